@@ -1,0 +1,278 @@
+//! Robot configuration files (TOML), validated once into typed values.
+//!
+//! A robot config names the URDF, the chain's base and tip links, the task rows, and
+//! the limits the controller enforces. Values are rejected, never clamped; every
+//! error names the file, the field, the value and the rule it breaks.
+
+use crate::kinematics::JointVector;
+use crate::model::{ModelError, RobotModel, MAX_JOINTS};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Which task rows the controller has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TaskSpace {
+    /// Planar arm: TCP x and y in the base frame (2 rows), no orientation.
+    Planar,
+    /// Spatial arm: TCP position (3 rows) and orientation (3 rows).
+    Spatial,
+}
+
+impl TaskSpace {
+    /// Number of position rows `mp`.
+    pub fn position_rows(self) -> usize {
+        match self {
+            TaskSpace::Planar => 2,
+            TaskSpace::Spatial => 3,
+        }
+    }
+    /// True when orientation rows are part of the task.
+    pub fn has_orientation(self) -> bool {
+        matches!(self, TaskSpace::Spatial)
+    }
+}
+
+/// A scalar for every joint, or one value per joint.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum PerJoint {
+    /// The same value for every joint.
+    Uniform(f64),
+    /// One value per joint, base to tip.
+    Each(Vec<f64>),
+}
+
+/// `[robot]` section as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSection {
+    /// URDF path, relative to the config file's directory.
+    pub urdf: PathBuf,
+    /// First link of the chain (the base frame).
+    pub base_link: String,
+    /// Last link of the chain (the TCP).
+    pub tip_link: String,
+    /// Task rows.
+    pub task: TaskSpace,
+}
+
+/// `[limits]` section as written: symmetric limits `±value` the controller enforces.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsSection {
+    /// Joint position limit, rad (m for prismatic joints).
+    pub position: PerJoint,
+    /// Joint velocity limit, rad/s.
+    pub velocity: PerJoint,
+    /// Contact-torque limit, N·m.
+    pub torque: PerJoint,
+}
+
+/// Limits the controller enforces, per joint; entries past `dof` are zero.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimits {
+    /// θmin, rad.
+    pub position_min: JointVector,
+    /// θmax, rad.
+    pub position_max: JointVector,
+    /// θ̇min, rad/s.
+    pub velocity_min: JointVector,
+    /// θ̇max, rad/s.
+    pub velocity_max: JointVector,
+    /// τmin, N·m.
+    pub torque_min: JointVector,
+    /// τmax, N·m.
+    pub torque_max: JointVector,
+}
+
+/// Why a config file was rejected.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Io {
+        /// File path.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or does not match the schema.
+    #[error("{path}: {message}")]
+    Syntax {
+        /// File path.
+        path: String,
+        /// Parser message with line and column.
+        message: String,
+    },
+    /// A value breaks a rule.
+    #[error("{path}: `{field}` = {value}: {rule}")]
+    Invalid {
+        /// File path.
+        path: String,
+        /// Dotted field name.
+        field: String,
+        /// The value as written.
+        value: String,
+        /// The rule it breaks.
+        rule: String,
+    },
+    /// The URDF named by the config could not be turned into a model.
+    #[error("{path}: robot model {urdf}: {source}")]
+    Model {
+        /// Config file path.
+        path: String,
+        /// URDF path as resolved.
+        urdf: String,
+        /// Why the model was rejected.
+        source: ModelError,
+    },
+}
+
+/// A validated robot: model, task rows and limits.
+#[derive(Debug, Clone)]
+pub struct RobotConfig {
+    /// Path of the config file it came from.
+    pub path: PathBuf,
+    /// The URDF path, resolved against the config file's directory.
+    pub urdf_path: PathBuf,
+    /// The kinematic model.
+    pub model: RobotModel,
+    /// Task rows.
+    pub task: TaskSpace,
+    /// Controller limits.
+    pub limits: JointLimits,
+    /// Accepted but noteworthy facts, e.g. a controller limit above the URDF's.
+    pub warnings: Vec<String>,
+}
+
+/// Parses a TOML document into `T`, mapping errors to [`ConfigError::Syntax`].
+pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| ConfigError::Syntax { path: path.display().to_string(), message: e.to_string() })
+}
+
+/// Reads a file into a string, mapping errors to [`ConfigError::Io`].
+pub fn read_text(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.display().to_string(), source })
+}
+
+/// Rule check helper: `Err(ConfigError::Invalid)` naming `field`, `value` and `rule`.
+pub fn invalid(
+    path: &Path,
+    field: impl Into<String>,
+    value: impl std::fmt::Display,
+    rule: impl Into<String>,
+) -> ConfigError {
+    ConfigError::Invalid {
+        path: path.display().to_string(),
+        field: field.into(),
+        value: value.to_string(),
+        rule: rule.into(),
+    }
+}
+
+/// Expands a [`PerJoint`] into `n` values, each finite and strictly positive.
+fn expand_positive(path: &Path, field: &str, v: &PerJoint, n: usize) -> Result<JointVector, ConfigError> {
+    let mut out = JointVector::zeros();
+    match v {
+        PerJoint::Uniform(x) => out.rows_mut(0, n).fill(*x),
+        PerJoint::Each(xs) => {
+            if xs.len() != n {
+                return Err(invalid(
+                    path,
+                    field,
+                    format!("{xs:?}"),
+                    format!("needs exactly {n} values, one per joint"),
+                ));
+            }
+            out.rows_mut(0, n).copy_from_slice(xs);
+        }
+    }
+    for i in 0..n {
+        // Written so that NaN fails.
+        if !(out[i].is_finite() && out[i] > 0.0) {
+            return Err(invalid(path, format!("{field}[{i}]"), out[i], "must be finite and greater than zero"));
+        }
+    }
+    Ok(out)
+}
+
+/// The `[robot]` and `[limits]` sections of a config file; other sections belong to
+/// other readers (controller, daemon, simulator) and are ignored here.
+#[derive(Debug, Deserialize)]
+struct RobotFile {
+    robot: RobotSection,
+    limits: LimitsSection,
+}
+
+impl RobotConfig {
+    /// Loads and validates the robot part of the config file at `path`.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = read_text(path)?;
+        let file: RobotFile = parse_toml(path, &text)?;
+        Self::from_sections(path, &file.robot, &file.limits)
+    }
+
+    /// Validates already parsed sections; `path` locates the URDF and names errors.
+    pub fn from_sections(path: &Path, robot: &RobotSection, limits: &LimitsSection) -> Result<Self, ConfigError> {
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let urdf_path = dir.join(&robot.urdf);
+        let model = RobotModel::from_urdf_file(&urdf_path, &robot.base_link, &robot.tip_link).map_err(|source| {
+            ConfigError::Model { path: path.display().to_string(), urdf: urdf_path.display().to_string(), source }
+        })?;
+        let n = model.dof();
+        if robot.task == TaskSpace::Spatial && n < 6 {
+            return Err(invalid(
+                path,
+                "robot.task",
+                "\"spatial\"",
+                format!("a spatial task has 6 rows; the chain has only {n} joints"),
+            ));
+        }
+        let pos = expand_positive(path, "limits.position", &limits.position, n)?;
+        let vel = expand_positive(path, "limits.velocity", &limits.velocity, n)?;
+        let tau = expand_positive(path, "limits.torque", &limits.torque, n)?;
+        let mut warnings = Vec::new();
+        for (i, j) in model.joints().iter().enumerate() {
+            if -pos[i] < j.limits.lower || pos[i] > j.limits.upper {
+                return Err(invalid(
+                    path,
+                    format!("limits.position[{i}]"),
+                    pos[i],
+                    format!(
+                        "joint `{}` may only move within [{}, {}] by its URDF",
+                        j.name, j.limits.lower, j.limits.upper
+                    ),
+                ));
+            }
+            if j.limits.velocity > 0.0 && vel[i] > j.limits.velocity {
+                warnings.push(format!(
+                    "joint `{}`: controller velocity limit {:.3} rad/s is above the URDF limit {:.3} rad/s",
+                    j.name, vel[i], j.limits.velocity
+                ));
+            }
+            if j.limits.effort > 0.0 && tau[i] > j.limits.effort {
+                warnings.push(format!(
+                    "joint `{}`: controller torque limit {:.1} N·m is above the URDF effort limit {:.1} N·m",
+                    j.name, tau[i], j.limits.effort
+                ));
+            }
+        }
+        debug_assert!(n <= MAX_JOINTS);
+        Ok(RobotConfig {
+            path: path.to_owned(),
+            urdf_path,
+            model,
+            task: robot.task,
+            limits: JointLimits {
+                position_min: -pos,
+                position_max: pos,
+                velocity_min: -vel,
+                velocity_max: vel,
+                torque_min: -tau,
+                torque_max: tau,
+            },
+            warnings,
+        })
+    }
+}

@@ -1,0 +1,134 @@
+//! Allocation-free forward kinematics, geometric Jacobian and the contact-torque Hessian.
+//!
+//! Everything is expressed in the model's base frame. Joint vectors are fixed-size
+//! [`JointVector`]s of length [`MAX_JOINTS`]; entries beyond the model's `dof()` are
+//! ignored on input and left at zero on output, so the same buffers serve every robot.
+
+use crate::model::{JointKind, RobotModel, MAX_JOINTS};
+use nalgebra::{IsometryMatrix3, Rotation3, SMatrix, SVector, Translation3, Vector3};
+
+/// Joint-space vector (rad or m per joint), padded to [`MAX_JOINTS`].
+pub type JointVector = SVector<f64, MAX_JOINTS>;
+/// Geometric Jacobian in the base frame: rows 0..3 linear (m/rad), rows 3..6 angular (rad/rad).
+pub type Jacobian = SMatrix<f64, 6, MAX_JOINTS>;
+/// Joint-by-joint matrix, padded to [`MAX_JOINTS`]².
+pub type JointMatrix = SMatrix<f64, MAX_JOINTS, MAX_JOINTS>;
+
+/// Every per-call buffer of the kinematics, allocated once by [`KinematicsWorkspace::new`].
+///
+/// `compute_*` methods fill it; the public fields are the results of the last call.
+#[derive(Debug, Clone)]
+pub struct KinematicsWorkspace {
+    /// Joint angles of the last [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian).
+    pub q: JointVector,
+    /// TCP pose in the base frame.
+    pub tcp: IsometryMatrix3<f64>,
+    /// Geometric Jacobian of the TCP in the base frame, linear rows first.
+    pub jacobian: Jacobian,
+    /// Joint axes in the base frame (unit vectors).
+    pub axes: [Vector3<f64>; MAX_JOINTS],
+    /// Points on the joint axes (the joint frame origins) in the base frame, m.
+    pub origins: [Vector3<f64>; MAX_JOINTS],
+    /// Force of the last [`compute_force_hessian`](Self::compute_force_hessian), N, base frame.
+    pub force: Vector3<f64>,
+    /// Contact torque `τ = J_pᵀ F`, N·m (N for prismatic joints).
+    pub tau: JointVector,
+    /// `H = ∂(J_pᵀ F)/∂θ`, the Hessian of `Fᵀ p(θ)`; symmetric.
+    pub force_hessian: JointMatrix,
+    /// `Hᵀ J_pᵀ F`, the gradient of `½‖J_pᵀF‖²` with `F` held constant.
+    pub torque_norm_gradient: JointVector,
+}
+
+impl Default for KinematicsWorkspace {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl KinematicsWorkspace {
+    /// A workspace with every buffer zeroed. The only allocation-free constructor needed:
+    /// all buffers are fixed-size.
+    pub fn new() -> Self {
+        KinematicsWorkspace {
+            q: JointVector::zeros(),
+            tcp: IsometryMatrix3::identity(),
+            jacobian: Jacobian::zeros(),
+            axes: [Vector3::zeros(); MAX_JOINTS],
+            origins: [Vector3::zeros(); MAX_JOINTS],
+            force: Vector3::zeros(),
+            tau: JointVector::zeros(),
+            force_hessian: JointMatrix::zeros(),
+            torque_norm_gradient: JointVector::zeros(),
+        }
+    }
+
+    /// TCP position `p(θ)` in the base frame, m.
+    pub fn tcp_position(&self) -> Vector3<f64> {
+        self.tcp.translation.vector
+    }
+
+    /// Computes the TCP pose and the geometric Jacobian at `q` (rad / m).
+    ///
+    /// Real-time safe: no allocation, no panic for finite or non-finite input
+    /// (non-finite input gives non-finite output).
+    pub fn compute_pose_and_jacobian(&mut self, model: &RobotModel, q: &JointVector) {
+        self.q = *q;
+        let mut frame = IsometryMatrix3::<f64>::identity();
+        for (i, joint) in model.joints().iter().enumerate() {
+            frame *= joint.origin;
+            let axis = frame.rotation * joint.axis.into_inner();
+            self.axes[i] = axis;
+            self.origins[i] = frame.translation.vector;
+            let motion = match joint.kind {
+                JointKind::Prismatic => IsometryMatrix3::from_parts(
+                    Translation3::from(joint.axis.into_inner() * q[i]),
+                    Rotation3::identity(),
+                ),
+                _ => {
+                    IsometryMatrix3::from_parts(Translation3::identity(), Rotation3::from_axis_angle(&joint.axis, q[i]))
+                }
+            };
+            frame *= motion;
+        }
+        self.tcp = frame * model.tip;
+        let p = self.tcp.translation.vector;
+        self.jacobian.fill(0.0);
+        for (i, joint) in model.joints().iter().enumerate() {
+            let z = self.axes[i];
+            let (lin, ang) = match joint.kind {
+                JointKind::Prismatic => (z, Vector3::zeros()),
+                _ => (z.cross(&(p - self.origins[i])), z),
+            };
+            self.jacobian.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
+            self.jacobian.fixed_view_mut::<3, 1>(3, i).copy_from(&ang);
+        }
+    }
+
+    /// For a constant force `force` (N, base frame) at the TCP computes `τ = J_pᵀF`, the
+    /// closed-form `H = ∂(J_pᵀF)/∂θ` and the gradient `Hᵀτ`. Uses the pose and Jacobian
+    /// of the last [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian).
+    ///
+    /// Closed form: with `a = min(i, j)`, `b = max(i, j)`, `H_ij = F·(z_a × J_p,b)` when
+    /// joint `a` rotates and `0` when it slides: rotating joint `a` turns every later
+    /// column about `z_a`, and the column of `a` itself depends on later joints only through `p`.
+    ///
+    /// Real-time safe: no allocation.
+    pub fn compute_force_hessian(&mut self, model: &RobotModel, force: &Vector3<f64>) {
+        self.force = *force;
+        let n = model.dof();
+        let joints = model.joints();
+        self.tau.fill(0.0);
+        self.force_hessian.fill(0.0);
+        for b in 0..n {
+            let jp_b: Vector3<f64> = self.jacobian.fixed_view::<3, 1>(0, b).into_owned();
+            self.tau[b] = jp_b.dot(force);
+            for a in 0..=b {
+                let h = if joints[a].kind.is_rotational() { force.dot(&self.axes[a].cross(&jp_b)) } else { 0.0 };
+                self.force_hessian[(a, b)] = h;
+                self.force_hessian[(b, a)] = h;
+            }
+        }
+        // H is symmetric, so Hᵀτ = Hτ.
+        self.torque_norm_gradient = self.force_hessian * self.tau;
+    }
+}

@@ -1,0 +1,209 @@
+//! Kinematics against finite differences, symmetry and the paper's known poses.
+
+mod common;
+
+use nalgebra::Vector3;
+use proptest::prelude::*;
+use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
+
+fn joint_vector(q: &[f64]) -> JointVector {
+    let mut v = JointVector::zeros();
+    v.rows_mut(0, q.len()).copy_from_slice(q);
+    v
+}
+
+/// Angular velocity from a central difference of rotations: `Ṙ R₀ᵀ` is skew, `[ω]×`.
+fn angular_rate(
+    rp: &nalgebra::Matrix3<f64>,
+    rm: &nalgebra::Matrix3<f64>,
+    r0: &nalgebra::Matrix3<f64>,
+    h: f64,
+) -> Vector3<f64> {
+    let w = (rp - rm) / (2.0 * h) * r0.transpose();
+    Vector3::new(w[(2, 1)] - w[(1, 2)], w[(0, 2)] - w[(2, 0)], w[(1, 0)] - w[(0, 1)]) / 2.0
+}
+
+fn check_jacobian_against_fd(model: &RobotModel, q: JointVector) -> Result<(), TestCaseError> {
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(model, &q);
+    let j = ws.jacobian;
+    let r0 = *ws.tcp.rotation.matrix();
+    let h = 1e-6;
+    for i in 0..model.dof() {
+        let mut qp = q;
+        qp[i] += h;
+        let mut qm = q;
+        qm[i] -= h;
+        ws.compute_pose_and_jacobian(model, &qp);
+        let (pp, rp) = (ws.tcp_position(), *ws.tcp.rotation.matrix());
+        ws.compute_pose_and_jacobian(model, &qm);
+        let (pm, rm) = (ws.tcp_position(), *ws.tcp.rotation.matrix());
+        let lin = (pp - pm) / (2.0 * h);
+        let ang = angular_rate(&rp, &rm, &r0, h);
+        for r in 0..3 {
+            prop_assert!((lin[r] - j[(r, i)]).abs() < 1e-7, "linear J[{r},{i}] = {} vs fd {}", j[(r, i)], lin[r]);
+            prop_assert!(
+                (ang[r] - j[(3 + r, i)]).abs() < 1e-7,
+                "angular J[{},{i}] = {} vs fd {}",
+                3 + r,
+                j[(3 + r, i)],
+                ang[r]
+            );
+        }
+    }
+    Ok(())
+}
+
+fn check_hessian_against_fd(model: &RobotModel, q: JointVector, f: Vector3<f64>) -> Result<(), TestCaseError> {
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(model, &q);
+    ws.compute_force_hessian(model, &f);
+    let hess = ws.force_hessian;
+    let tau0 = ws.tau;
+    let n = model.dof();
+    // τ = J_pᵀF checked independently of the closed form.
+    for i in 0..n {
+        let col = ws.jacobian.fixed_view::<3, 1>(0, i).into_owned();
+        prop_assert!((tau0[i] - col.dot(&f)).abs() < 1e-12);
+    }
+    let h = 1e-6;
+    for j in 0..n {
+        let mut qp = q;
+        qp[j] += h;
+        let mut qm = q;
+        qm[j] -= h;
+        ws.compute_pose_and_jacobian(model, &qp);
+        ws.compute_force_hessian(model, &f);
+        let tp = ws.tau;
+        ws.compute_pose_and_jacobian(model, &qm);
+        ws.compute_force_hessian(model, &f);
+        let tm = ws.tau;
+        for i in 0..n {
+            let fd = (tp[i] - tm[i]) / (2.0 * h);
+            prop_assert!(
+                (fd - hess[(i, j)]).abs() < 1e-6 * (1.0 + f.norm()),
+                "H[{i},{j}] = {} vs fd {fd}",
+                hess[(i, j)]
+            );
+        }
+    }
+    for i in 0..n {
+        for j in 0..n {
+            prop_assert_eq!(hess[(i, j)], hess[(j, i)]);
+        }
+    }
+    ws.compute_pose_and_jacobian(model, &q);
+    ws.compute_force_hessian(model, &f);
+    let grad = hess.transpose() * tau0;
+    for i in 0..n {
+        prop_assert!((grad[i] - ws.torque_norm_gradient[i]).abs() < 1e-12);
+    }
+    Ok(())
+}
+
+fn angles(n: usize) -> impl Strategy<Value = JointVector> {
+    proptest::collection::vec(-2.9f64..2.9, n).prop_map(|v| joint_vector(&v))
+}
+
+fn force() -> impl Strategy<Value = Vector3<f64>> {
+    (-20.0f64..20.0, -20.0f64..20.0, -20.0f64..20.0).prop_map(|(x, y, z)| Vector3::new(x, y, z))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn iiwa7_jacobian_matches_finite_difference_of_fk(q in angles(7)) {
+        check_jacobian_against_fd(&common::robot("iiwa7.toml").model, q)?;
+    }
+
+    #[test]
+    fn iiwa14_jacobian_matches_finite_difference_of_fk(q in angles(7)) {
+        check_jacobian_against_fd(&common::robot("iiwa14.toml").model, q)?;
+    }
+
+    #[test]
+    fn planar4_jacobian_matches_finite_difference_of_fk(q in angles(4)) {
+        check_jacobian_against_fd(&common::robot("planar4.toml").model, q)?;
+    }
+
+    #[test]
+    fn iiwa7_force_hessian_matches_finite_difference_and_is_symmetric(q in angles(7), f in force()) {
+        check_hessian_against_fd(&common::robot("iiwa7.toml").model, q, f)?;
+    }
+
+    #[test]
+    fn planar4_force_hessian_matches_finite_difference_and_is_symmetric(q in angles(4), fx in -20.0f64..20.0, fy in -20.0f64..20.0) {
+        check_hessian_against_fd(&common::robot("planar4.toml").model, q, Vector3::new(fx, fy, 0.0))?;
+    }
+
+    #[test]
+    fn prismatic_and_rotated_chain_hessian_matches_finite_difference(q in angles(4), f in force()) {
+        let model = RobotModel::from_urdf_str(MIXED_CHAIN, "base", "tip").expect("mixed chain loads");
+        check_jacobian_against_fd(&model, q)?;
+        check_hessian_against_fd(&model, q, f)?;
+    }
+}
+
+/// A chain with rpy rotations, a prismatic joint, a continuous joint and fixed joints in between.
+const MIXED_CHAIN: &str = r#"<robot name="mixed">
+  <link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="d"/><link name="e"/><link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><origin xyz="0.1 0 0.2" rpy="0.3 -0.2 0.5"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="f1" type="fixed"><parent link="a"/><child link="b"/><origin xyz="0 0.15 0" rpy="0 0.7 0"/></joint>
+  <joint name="j2" type="prismatic"><parent link="b"/><child link="c"/><origin xyz="0.05 0 0" rpy="0 0 0"/><axis xyz="1 1 0"/><limit lower="-0.5" upper="0.5" effort="10" velocity="1"/></joint>
+  <joint name="j3" type="continuous"><parent link="c"/><child link="d"/><origin xyz="0 0 0.3" rpy="-0.4 0 0"/><axis xyz="0 1 0"/></joint>
+  <joint name="j4" type="revolute"><parent link="d"/><child link="e"/><origin xyz="0.2 0 0" rpy="0 0 0.2"/><axis xyz="1 0 0.5"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="f2" type="fixed"><parent link="e"/><child link="tip"/><origin xyz="0 0 0.12" rpy="0.1 0.2 0.3"/></joint>
+</robot>"#;
+
+#[test]
+fn iiwa7_tcp_at_paper_theta0_is_paper_x0() {
+    let cfg = common::robot("iiwa7.toml");
+    let mut ws = KinematicsWorkspace::new();
+    let q = joint_vector(&[-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909]);
+    ws.compute_pose_and_jacobian(&cfg.model, &q);
+    let p = ws.tcp_position();
+    let x0 = Vector3::new(0.56, -0.068, 0.046);
+    assert!((p - x0).norm() < 1e-3, "TCP {p:?} vs paper x0 {x0:?}");
+    // controller.md: ‖J_pᵀ[0,0,5]‖ = 3.19 N·m at θ0.
+    ws.compute_force_hessian(&cfg.model, &Vector3::new(0.0, 0.0, 5.0));
+    assert!((ws.tau.norm() - 3.19).abs() < 0.01, "‖τ‖ = {}", ws.tau.norm());
+}
+
+#[test]
+fn planar4_tcp_at_paper_theta0_is_paper_x0() {
+    let cfg = common::robot("planar4.toml");
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(&cfg.model, &joint_vector(&[1.57, -1.26, -0.52, -0.52]));
+    let p = ws.tcp_position();
+    assert!((p.x - 0.268).abs() < 1e-3 && (p.y - 0.043).abs() < 1e-3 && p.z.abs() < 1e-12, "TCP {p:?}");
+}
+
+#[test]
+fn iiwa7_at_zero_is_straight_up_with_tool() {
+    let cfg = common::robot("iiwa7.toml");
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(&cfg.model, &JointVector::zeros());
+    let p = ws.tcp_position();
+    assert!((p - Vector3::new(0.0, 0.0, 0.34 + 0.4 + 0.4 + 0.126 + 0.195)).norm() < 1e-12, "{p:?}");
+    let expected_axes =
+        [[0., 0., 1.], [0., 1., 0.], [0., 0., 1.], [0., -1., 0.], [0., 0., 1.], [0., 1., 0.], [0., 0., 1.]];
+    for (i, a) in expected_axes.iter().enumerate() {
+        assert!((ws.axes[i] - Vector3::from(*a)).norm() < 1e-12, "axis {i}: {:?}", ws.axes[i]);
+    }
+}
+
+#[test]
+fn padded_entries_stay_zero() {
+    let cfg = common::robot("planar4.toml");
+    let mut ws = KinematicsWorkspace::new();
+    let mut q = joint_vector(&[0.3, 0.2, -0.1, 0.4]);
+    q[6] = 5.0; // ignored: beyond dof
+    ws.compute_pose_and_jacobian(&cfg.model, &q);
+    ws.compute_force_hessian(&cfg.model, &Vector3::new(1.0, -2.0, 0.0));
+    for i in 4..tactus_core::MAX_JOINTS {
+        assert!(ws.jacobian.column(i).iter().all(|&x| x == 0.0));
+        assert!(ws.force_hessian.row(i).iter().all(|&x| x == 0.0));
+        assert_eq!(ws.tau[i], 0.0);
+    }
+}
