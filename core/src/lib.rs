@@ -14,3 +14,6 @@ pub mod model;
 
 pub use kinematics::{Jacobian, JointMatrix, JointVector, KinematicsWorkspace};
 pub use model::{JointKind, ModelError, RobotModel, MAX_JOINTS};
+pub mod controller;
+pub mod network;
+pub mod setpoint;

@@ -1,1 +1,121 @@
-fn main() {}
+//! `tactus-sim`: the Tactus plant simulator and the paper's reproduction.
+
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use tactus_plant::report;
+use tactus_plant::scenario::{run, Run, Scenario};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "tactus-sim",
+    version,
+    about = "Tactus plant simulator: arm kinematics, contact surface, force sensor",
+    after_help = "Exit codes: 0 success; 1 scenario or config error; 2 malformed command line; 4 a plot could not be written."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the paper's scenarios in-process and deterministically with rnn, noopt and jmpi,
+    /// and print the figures beside the paper's.
+    Reproduce {
+        /// Scenario name (a file in the scenarios directory without `.toml`), a path to a
+        /// scenario file, or `all`.
+        #[arg(long, default_value = "all")]
+        scenario: String,
+        /// Directory holding the scenario files.
+        #[arg(long, default_value = "configs/scenarios")]
+        scenarios_dir: PathBuf,
+        /// Print one JSON object per scenario and controller, one per line.
+        #[arg(long)]
+        json: bool,
+        /// Write one PNG per scenario into this directory.
+        #[arg(long)]
+        plots: Option<PathBuf>,
+    },
+}
+
+fn scenario_files(name: &str, dir: &Path) -> Result<Vec<PathBuf>, String> {
+    if name == "all" {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(|e| format!("cannot read scenarios directory {}: {e}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            return Err(format!("no scenario files in {}", dir.display()));
+        }
+        return Ok(files);
+    }
+    let as_path = PathBuf::from(name);
+    if as_path.is_file() {
+        return Ok(vec![as_path]);
+    }
+    let in_dir = dir.join(format!("{name}.toml"));
+    if in_dir.is_file() {
+        Ok(vec![in_dir])
+    } else {
+        Err(format!("no scenario `{name}`: neither a file nor {}", in_dir.display()))
+    }
+}
+
+fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>) -> u8 {
+    let files = match scenario_files(name, dir) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return 1;
+        }
+    };
+    for file in files {
+        let scenario = match Scenario::load(&file) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return 1;
+            }
+        };
+        let mut runs: Vec<Run> = Vec::new();
+        for &v in &scenario.controllers {
+            match run(&scenario, v) {
+                Ok(r) => runs.push(r),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return 1;
+                }
+            }
+        }
+        if json {
+            for r in &runs {
+                println!("{}", report::json(&r.metrics, &runs));
+            }
+        } else {
+            print!("{}", report::table(&scenario, &runs));
+        }
+        if let Some(dir) = plots {
+            match report::plot(&scenario, &runs, dir) {
+                Ok(path) => eprintln!("wrote {}", path.display()),
+                Err(e) => {
+                    eprintln!("error: plot for {}: {e}", scenario.name);
+                    return 4;
+                }
+            }
+        }
+    }
+    0
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let code = match cli.command {
+        Command::Reproduce { scenario, scenarios_dir, json, plots } => {
+            reproduce(&scenario, &scenarios_dir, json, plots.as_deref())
+        }
+    };
+    ExitCode::from(code)
+}

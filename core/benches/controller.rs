@@ -1,0 +1,76 @@
+//! Controller tick (kinematics, H, problem set-up and the network) for iiwa7 and planar4,
+//! warm-started along a closed-loop run, against the same QP solved by Clarabel.
+//! Run: `cargo bench -p tactus-core --bench controller`.
+
+use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
+use nalgebra::Vector3;
+use std::path::PathBuf;
+use tactus_core::config::RobotConfig;
+use tactus_core::controller::{ActiveController, Controller, ControllerSection, TickInput};
+use tactus_core::setpoint::Setpoint;
+use tactus_core::JointVector;
+
+fn config(name: &str) -> (PathBuf, RobotConfig) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs").join(name);
+    let cfg = RobotConfig::load(&path).expect("shipped config loads");
+    (path, cfg)
+}
+
+/// A controller part-way through a closed loop on a kinematic plant with a flat surface,
+/// so the benchmark measures warm-started ticks as the daemon runs them.
+fn warmed(name: &str, q0: &[f64], setpoint: Setpoint, period: f64, ticks: usize) -> (ActiveController, TickInput) {
+    let (path, cfg) = config(name);
+    let mut section = ControllerSection::load(&path).expect("controller section");
+    section.period = period;
+    let settings = section.validate(&path).expect("valid settings");
+    let mut q = JointVector::zeros();
+    q.rows_mut(0, q0.len()).copy_from_slice(q0);
+    let ctl = Controller::configure(&cfg, settings);
+    let normal = Vector3::from(setpoint.normal);
+    let surface = setpoint.sample(0.0).position;
+    let force_at = |ctl: &ActiveController| {
+        let p = ctl.kinematics().tcp_position();
+        let depth = -(p - surface).dot(&normal);
+        if depth > 0.0 {
+            -normal * (1000.0 * depth)
+        } else {
+            Vector3::zeros()
+        }
+    };
+    let mut input = TickInput { time: 0.0, q, force: Vector3::zeros() };
+    let mut active = ctl.activate(&input, setpoint).expect("activates");
+    for k in 0..ticks {
+        let out = active.tick(&input);
+        q += out.omega * period;
+        input = TickInput { time: (k + 1) as f64 * period, q, force: force_at(&active) };
+    }
+    (active, input)
+}
+
+fn bench(c: &mut Criterion) {
+    let iiwa_q0 = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
+    let iiwa_sp = Setpoint::hold(Vector3::new(0.56, -0.068, 0.046), 5.0, Vector3::z());
+    let planar_q0 = [1.57, -1.26, -0.52, -0.52];
+    let planar_sp = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y());
+    for (label, name, q0, sp, period, ticks) in [
+        ("iiwa7/tick (point, 1 s in)", "iiwa7.toml", &iiwa_q0[..], iiwa_sp, 0.01, 100),
+        ("iiwa7/tick (point, settled)", "iiwa7.toml", &iiwa_q0[..], iiwa_sp, 0.01, 700),
+        ("planar4/tick (point, 0.7 s in)", "planar4.toml", &planar_q0[..], planar_sp, 0.001, 700),
+    ] {
+        let (active, input) = warmed(name, q0, sp, period, ticks);
+        let probe = active.clone().tick(&input);
+        println!(
+            "{label}: {} network steps, status {}, step {:.3}, residual {:.2e}",
+            probe.report.iterations,
+            probe.report.status.name(),
+            active.network_state().step,
+            probe.report.residual
+        );
+        c.bench_function(label, |b| {
+            b.iter_batched_ref(|| active.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
+        });
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,562 @@
+//! The position-force controller: task rows, inequalities and objective of
+//! controller.md sections 3–5 solved each tick by the network of section 6
+//! ([`crate::network`]), or by the baselines of section 7.
+//!
+//! Lifecycle (ros2_control style): [`Controller::configure`] may allocate and fails with
+//! rich errors; [`Controller::activate`] rejects non-finite state and seeds the
+//! orientation reference from the measured pose; [`ActiveController::tick`] is real-time
+//! safe: fixed-size state, no allocation, no panic, and a `Copy` status every tick.
+
+use crate::config::{invalid, ConfigError, JointLimits, RobotConfig, TaskSpace};
+use crate::kinematics::{JointVector, KinematicsWorkspace};
+use crate::model::{RobotModel, MAX_JOINTS};
+use crate::network::{
+    self, Integrator, NetworkState, SolveReport, SolveSettings, SolveStatus, TaskVector, TickProblem,
+};
+use crate::setpoint::{Setpoint, SetpointError, SetpointSample};
+use nalgebra::{Matrix3, Rotation3, SMatrix, UnitQuaternion, Vector3};
+use serde::Deserialize;
+use std::path::Path;
+
+/// Which command law runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Variant {
+    /// The paper's method: the network with torque optimisation (`c = Hᵀ J_pᵀ Fd`).
+    Rnn,
+    /// The network without optimisation (`c = 0`), the paper's "without optimization".
+    Noopt,
+    /// Jacobian pseudo-inverse with null-space torque descent, no inequalities (section 7).
+    Jmpi,
+}
+
+impl Variant {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Rnn => "rnn",
+            Variant::Noopt => "noopt",
+            Variant::Jmpi => "jmpi",
+        }
+    }
+}
+
+/// Network integrator as written in a config file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum IntegratorKind {
+    /// Adaptive extragradient (default).
+    Extragradient,
+    /// Explicit Euler with `r = period / (max_iterations · ε)`, the paper's reading.
+    Euler,
+}
+
+/// `[controller]` section as written; every field has a default.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSection {
+    /// Command law.
+    pub variant: Variant,
+    /// α, 1/s: joint-angle limits enter the box as `α(θlim − θ)`.
+    pub alpha: f64,
+    /// β, 1/s: torque limits enter as `β(τlim − τ)` on the torque rate.
+    pub beta: f64,
+    /// k, 1/s: position and force error feedback gain.
+    pub k: f64,
+    /// k_o, 1/s: orientation error feedback gain.
+    pub k_orientation: f64,
+    /// ε, s: network time constant (used by the Euler integrator).
+    pub epsilon: f64,
+    /// μ: weight of `½‖ω‖²` (0 is the paper's network).
+    pub mu: f64,
+    /// kf, N/m: the controller's model of the contact stiffness.
+    pub stiffness: f64,
+    /// Network integrator.
+    pub integrator: IntegratorKind,
+    /// Most network steps per tick.
+    pub max_iterations: u32,
+    /// Natural-residual tolerance that ends a tick's iteration early.
+    pub tolerance: f64,
+    /// Bound on every multiplier.
+    pub dual_bound: f64,
+    /// κ of the JMPI baseline's null-space descent `−κc`.
+    pub jmpi_gain: f64,
+    /// Nominal tick period, s.
+    pub period: f64,
+}
+
+impl Default for ControllerSection {
+    fn default() -> Self {
+        ControllerSection {
+            variant: Variant::Rnn,
+            alpha: 10.0,
+            beta: 10.0,
+            k: 8.0,
+            k_orientation: 8.0,
+            epsilon: 0.02,
+            mu: 0.05,
+            stiffness: 1000.0,
+            integrator: IntegratorKind::Extragradient,
+            max_iterations: 20,
+            tolerance: 1e-8,
+            dual_bound: 1e3,
+            jmpi_gain: 1.0,
+            period: 0.01,
+        }
+    }
+}
+
+/// Validated controller settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerSettings {
+    /// Command law.
+    pub variant: Variant,
+    /// α, 1/s.
+    pub alpha: f64,
+    /// β, 1/s.
+    pub beta: f64,
+    /// k, 1/s.
+    pub k: f64,
+    /// k_o, 1/s.
+    pub k_orientation: f64,
+    /// ε, s.
+    pub epsilon: f64,
+    /// μ.
+    pub mu: f64,
+    /// kf, N/m.
+    pub stiffness: f64,
+    /// How the network runs within a tick.
+    pub solve: SolveSettings,
+    /// κ of JMPI.
+    pub jmpi_gain: f64,
+    /// Nominal tick period, s.
+    pub period: f64,
+}
+
+impl ControllerSection {
+    /// Checks every rule (written so NaN fails) and returns typed settings. `path` names
+    /// the file in errors.
+    pub fn validate(&self, path: &Path) -> Result<ControllerSettings, ConfigError> {
+        let positive = |field: &str, x: f64| {
+            if x.is_finite() && x > 0.0 {
+                Ok(x)
+            } else {
+                Err(invalid(path, format!("controller.{field}"), x, "must be finite and greater than zero"))
+            }
+        };
+        positive("alpha", self.alpha)?;
+        positive("beta", self.beta)?;
+        positive("k", self.k)?;
+        positive("k_orientation", self.k_orientation)?;
+        positive("epsilon", self.epsilon)?;
+        positive("stiffness", self.stiffness)?;
+        positive("tolerance", self.tolerance)?;
+        positive("dual_bound", self.dual_bound)?;
+        positive("period", self.period)?;
+        if !(self.mu.is_finite() && self.mu >= 0.0) {
+            return Err(invalid(path, "controller.mu", self.mu, "must be finite and ≥ 0"));
+        }
+        if !(self.jmpi_gain.is_finite() && self.jmpi_gain >= 0.0) {
+            return Err(invalid(path, "controller.jmpi_gain", self.jmpi_gain, "must be finite and ≥ 0"));
+        }
+        if self.period > 1.0 {
+            return Err(invalid(path, "controller.period", self.period, "must be at most 1 s"));
+        }
+        if !(1..=1_000_000).contains(&self.max_iterations) {
+            return Err(invalid(
+                path,
+                "controller.max_iterations",
+                self.max_iterations,
+                "must be between 1 and 1000000",
+            ));
+        }
+        let integrator = match self.integrator {
+            IntegratorKind::Extragradient => Integrator::Extragradient,
+            IntegratorKind::Euler => {
+                let rate = self.period / (self.max_iterations as f64 * self.epsilon);
+                if rate > 1.0 {
+                    return Err(invalid(
+                        path,
+                        "controller.epsilon",
+                        self.epsilon,
+                        format!("Euler steps of r = period/(max_iterations·ε) = {rate:.3} > 1 overshoot the network; raise ε or max_iterations"),
+                    ));
+                }
+                Integrator::Euler { rate }
+            }
+        };
+        Ok(ControllerSettings {
+            variant: self.variant,
+            alpha: self.alpha,
+            beta: self.beta,
+            k: self.k,
+            k_orientation: self.k_orientation,
+            epsilon: self.epsilon,
+            mu: self.mu,
+            stiffness: self.stiffness,
+            solve: SolveSettings {
+                integrator,
+                max_iterations: self.max_iterations,
+                tolerance: self.tolerance,
+                dual_bound: self.dual_bound,
+            },
+            jmpi_gain: self.jmpi_gain,
+            period: self.period,
+        })
+    }
+}
+
+impl Default for ControllerSettings {
+    fn default() -> Self {
+        ControllerSection::default().validate(Path::new("<defaults>")).expect("the defaults satisfy every rule")
+    }
+}
+
+#[derive(Debug, Deserialize)]
+struct ControllerFile {
+    #[serde(default)]
+    controller: ControllerSection,
+}
+
+impl ControllerSection {
+    /// Reads the `[controller]` section of a config file (defaults when absent).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = crate::config::read_text(path)?;
+        let file: ControllerFile = crate::config::parse_toml(path, &text)?;
+        Ok(file.controller)
+    }
+}
+
+/// Measured input of one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickInput {
+    /// Controller time, s (monotonic).
+    pub time: f64,
+    /// Measured joint angles θ, rad.
+    pub q: JointVector,
+    /// Measured contact force `F` the tool applies, N, base frame.
+    pub force: Vector3<f64>,
+}
+
+/// Task errors of a tick, for telemetry and tests.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TaskErrors {
+    /// `‖e_p‖`: tangential position error, m.
+    pub position: f64,
+    /// Pressing force minus commanded pressing force along the normal, N.
+    pub force: f64,
+    /// `‖e_o‖`: orientation error, rad (0 for planar arms).
+    pub orientation: f64,
+}
+
+/// Output of one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickOutput {
+    /// Joint-velocity command ω, rad/s (zero beyond `dof`).
+    pub omega: JointVector,
+    /// Numerical outcome with the KKT residual and iteration count.
+    pub report: SolveReport,
+    /// Task errors at the tick's input.
+    pub errors: TaskErrors,
+    /// ‖τ‖ = ‖J_pᵀF‖ of the measured force, N·m.
+    pub tau_norm: f64,
+    /// TCP position at the input, m.
+    pub tcp: Vector3<f64>,
+}
+
+/// Why activation failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ActivateError {
+    /// A measured value is NaN or infinite.
+    #[error("measured {field} is not finite")]
+    NonFinite {
+        /// `time`, `q[i]` or `force`.
+        field: &'static str,
+    },
+    /// The set-point failed validation.
+    #[error("set-point rejected: {0}")]
+    Setpoint(#[from] SetpointError),
+}
+
+/// A configured controller: model, limits and settings, not yet running.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    model: RobotModel,
+    task: TaskSpace,
+    limits: JointLimits,
+    settings: ControllerSettings,
+}
+
+/// A running controller. [`tick`](Self::tick) is real-time safe.
+#[derive(Debug, Clone)]
+pub struct ActiveController {
+    base: Controller,
+    ws: KinematicsWorkspace,
+    state: NetworkState,
+    problem: TickProblem,
+    setpoint: Setpoint,
+    orientation_reference: Rotation3<f64>,
+    sample: SetpointSample,
+}
+
+impl Controller {
+    /// Builds a controller for `robot` with `settings`. May allocate.
+    pub fn configure(robot: &RobotConfig, settings: ControllerSettings) -> Self {
+        Controller { model: robot.model.clone(), task: robot.task, limits: robot.limits, settings }
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.settings
+    }
+
+    /// Starts the controller at the measured `input` with `setpoint`: validates both,
+    /// holds the measured tool orientation and clears the network state.
+    pub fn activate(&self, input: &TickInput, setpoint: Setpoint) -> Result<ActiveController, ActivateError> {
+        let mut active = ActiveController {
+            base: self.clone(),
+            ws: KinematicsWorkspace::new(),
+            state: NetworkState::new(),
+            problem: TickProblem::zeros(),
+            setpoint,
+            orientation_reference: Rotation3::identity(),
+            sample: setpoint.sample(input.time),
+        };
+        active.reactivate(input, setpoint)?;
+        Ok(active)
+    }
+}
+
+fn check_input(model: &RobotModel, input: &TickInput) -> Result<(), ActivateError> {
+    if !input.time.is_finite() {
+        return Err(ActivateError::NonFinite { field: "time" });
+    }
+    if !input.q.rows(0, model.dof()).iter().all(|x| x.is_finite()) {
+        return Err(ActivateError::NonFinite { field: "q" });
+    }
+    if !input.force.iter().all(|x| x.is_finite()) {
+        return Err(ActivateError::NonFinite { field: "force" });
+    }
+    Ok(())
+}
+
+impl ActiveController {
+    /// Re-seeds a running controller at `input` with `setpoint` (as [`Controller::activate`]),
+    /// without allocating.
+    pub fn reactivate(&mut self, input: &TickInput, setpoint: Setpoint) -> Result<(), ActivateError> {
+        check_input(&self.base.model, input)?;
+        setpoint.validate(self.base.task)?;
+        self.ws.compute_pose_and_jacobian(&self.base.model, &input.q);
+        self.orientation_reference = self.ws.tcp.rotation;
+        self.state = NetworkState::new();
+        self.setpoint = setpoint;
+        self.sample = setpoint.sample(input.time);
+        Ok(())
+    }
+
+    /// Replaces the set-point; the caller validated it with [`Setpoint::validate`] off the
+    /// real-time thread. Real-time safe.
+    pub fn set_setpoint(&mut self, setpoint: Setpoint) {
+        self.setpoint = setpoint;
+    }
+
+    /// Replaces the held tool orientation, base frame. Real-time safe.
+    pub fn set_orientation_reference(&mut self, r: Rotation3<f64>) {
+        self.orientation_reference = r;
+    }
+
+    /// The active set-point.
+    pub fn setpoint(&self) -> &Setpoint {
+        &self.setpoint
+    }
+
+    /// The set-point as sampled at the last tick.
+    pub fn last_sample(&self) -> &SetpointSample {
+        &self.sample
+    }
+
+    /// The model.
+    pub fn model(&self) -> &RobotModel {
+        &self.base.model
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.base.settings
+    }
+
+    /// The QP posed at the last tick (for oracles and diagnostics).
+    pub fn problem(&self) -> &TickProblem {
+        &self.problem
+    }
+
+    /// The network state after the last tick.
+    pub fn network_state(&self) -> &NetworkState {
+        &self.state
+    }
+
+    /// Kinematics of the last tick's input.
+    pub fn kinematics(&self) -> &KinematicsWorkspace {
+        &self.ws
+    }
+
+    /// Computes the joint-velocity command for `input`.
+    ///
+    /// Real-time safe: no allocation, no lock, no panic. Non-finite input gives a zero
+    /// command with [`SolveStatus::NonFinite`] and clears the warm start.
+    pub fn tick(&mut self, input: &TickInput) -> TickOutput {
+        if check_input(&self.base.model, input).is_err() {
+            return self.non_finite();
+        }
+        let errors = self.pose_problem(input);
+        let report = match self.base.settings.variant {
+            Variant::Rnn | Variant::Noopt => network::solve(&self.problem, &mut self.state, &self.base.settings.solve),
+            Variant::Jmpi => self.jmpi(),
+        };
+        if !self.state.omega.iter().all(|x| x.is_finite()) {
+            return self.non_finite();
+        }
+        TickOutput {
+            omega: self.state.omega,
+            report,
+            errors,
+            tau_norm: self.ws.tau.norm(),
+            tcp: self.ws.tcp_position(),
+        }
+    }
+
+    fn non_finite(&mut self) -> TickOutput {
+        self.state = NetworkState::new();
+        TickOutput {
+            omega: JointVector::zeros(),
+            report: SolveReport { status: SolveStatus::NonFinite, residual: f64::NAN, iterations: 0 },
+            errors: TaskErrors { position: f64::NAN, force: f64::NAN, orientation: f64::NAN },
+            tau_norm: f64::NAN,
+            tcp: Vector3::from_element(f64::NAN),
+        }
+    }
+
+    /// Fills `self.problem` for `input` (controller.md sections 3–5) and returns the task errors.
+    /// After it, `self.ws.tau` holds `J_pᵀF` of the measured force.
+    fn pose_problem(&mut self, input: &TickInput) -> TaskErrors {
+        let Controller { model, task, limits, settings } = &self.base;
+        let n = model.dof();
+        let mp = task.position_rows();
+        let sp = self.setpoint.sample(input.time);
+        self.sample = sp;
+        self.ws.compute_pose_and_jacobian(model, &input.q);
+        // c = Hᵀ J_pᵀ Fd and H = ∂(J_pᵀFd)/∂θ from the commanded force (paper eq. 12–13).
+        self.ws.compute_force_hessian(model, &sp.force);
+        let hessian = self.ws.force_hessian;
+        let cost = if settings.variant == Variant::Noopt { JointVector::zeros() } else { self.ws.torque_norm_gradient };
+        let j = self.ws.jacobian;
+        let jp = j.fixed_rows::<3>(0).into_owned();
+        let tau = jp.transpose() * input.force;
+        let tau_rate_ff = jp.transpose() * sp.force_rate;
+
+        // Task rows (eq. 15–16 corrected, force rows divided by kf; controller.md section 3).
+        let nn = sp.normal * sp.normal.transpose();
+        let tangent = Matrix3::identity() - nn;
+        let mut p = self.ws.tcp_position();
+        let mut pd = sp.position;
+        let mut force = input.force;
+        if *task == TaskSpace::Planar {
+            p.z = 0.0;
+            pd.z = 0.0;
+            force.z = 0.0;
+        }
+        let e_force = nn * (force - sp.force);
+        let e_pos = tangent * (p - pd);
+        let v_pos = sp.velocity + nn * (sp.force_rate - e_force * settings.k) / settings.stiffness - e_pos * settings.k;
+        let mut problem = TickProblem::zeros();
+        for r in 0..mp {
+            problem.task_jacobian.row_mut(r).copy_from(&j.row(r));
+            problem.task_rate[r] = v_pos[r];
+        }
+        let mut e_ori = 0.0;
+        if task.has_orientation() {
+            // e_o = log(R Rdᵀ), base frame; the quaternion form keeps precision near zero.
+            let rel = self.ws.tcp.rotation * self.orientation_reference.transpose();
+            let e = UnitQuaternion::from_rotation_matrix(&rel).scaled_axis();
+            e_ori = e.norm();
+            for r in 0..3 {
+                problem.task_jacobian.row_mut(mp + r).copy_from(&j.row(3 + r));
+                problem.task_rate[mp + r] = -settings.k_orientation * e[r];
+            }
+        }
+
+        // Joint angle and rate box (eq. 17).
+        for i in 0..n {
+            let to_min = settings.alpha * (limits.position_min[i] - input.q[i]);
+            let to_max = settings.alpha * (limits.position_max[i] - input.q[i]);
+            let lo = to_min.max(limits.velocity_min[i]);
+            let hi = to_max.min(limits.velocity_max[i]);
+            if lo <= hi {
+                problem.omega_min[i] = lo;
+                problem.omega_max[i] = hi;
+            } else {
+                // Empty box: θ is beyond a limit by more than the rate allows. Return towards
+                // the range at the full permitted rate, which keeps the rate limit.
+                let back =
+                    if to_max < limits.velocity_min[i] { limits.velocity_min[i] } else { limits.velocity_max[i] };
+                problem.omega_min[i] = back;
+                problem.omega_max[i] = back;
+                problem.box_empty = true;
+            }
+        }
+
+        // Torque-rate rows (eq. 18): β(τmin − τ) ≤ Hω + J_pᵀḞd ≤ β(τmax − τ), rows normalised.
+        for i in 0..MAX_JOINTS {
+            if i >= n {
+                problem.torque_lower[i] = 1.0;
+                problem.torque_upper[i] = 1.0;
+                continue;
+            }
+            let row = hessian.row(i);
+            let len = row.norm();
+            let scale = if len > 1e-12 { 1.0 / len } else { 1.0 };
+            problem.torque_rows.row_mut(i).copy_from(&(row * scale));
+            problem.torque_upper[i] = (settings.beta * (limits.torque_max[i] - tau[i]) - tau_rate_ff[i]) * scale;
+            problem.torque_lower[i] = (tau_rate_ff[i] - settings.beta * (limits.torque_min[i] - tau[i])) * scale;
+        }
+        problem.cost = cost;
+        problem.mu = settings.mu;
+        self.problem = problem;
+        self.ws.tau = tau;
+        // Pressing force is −n·F; its error against the commanded f = −n·Fd.
+        TaskErrors { position: e_pos.norm(), force: -sp.normal.dot(&(force - sp.force)), orientation: e_ori }
+    }
+
+    /// JMPI baseline (controller.md section 7): `ω = J̃⁺v + (I − J̃⁺J̃)(−κc)`, no inequalities.
+    fn jmpi(&mut self) -> SolveReport {
+        let p = &self.problem;
+        let z = -p.cost * self.base.settings.jmpi_gain;
+        let jj = p.task_jacobian * p.task_jacobian.transpose();
+        // Padded rows are zero: a tiny regulariser keeps the factorisation defined and
+        // leaves them at zero; real rows are full rank away from singularities.
+        let reg: SMatrix<f64, 6, 6> = jj + SMatrix::<f64, 6, 6>::identity() * 1e-10;
+        let rhs: TaskVector = p.task_rate - p.task_jacobian * z;
+        let y = match reg.cholesky() {
+            Some(ch) => ch.solve(&rhs),
+            None => TaskVector::zeros(),
+        };
+        self.state.omega = z + p.task_jacobian.transpose() * y;
+        let residual = (p.task_jacobian * self.state.omega - p.task_rate).amax();
+        SolveReport { status: SolveStatus::Converged, residual, iterations: 1 }
+    }
+}
+
+impl Controller {
+    /// The model.
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+    /// Task rows.
+    pub fn task(&self) -> TaskSpace {
+        self.task
+    }
+    /// Limits.
+    pub fn limits(&self) -> &JointLimits {
+        &self.limits
+    }
+}

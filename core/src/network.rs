@@ -1,0 +1,324 @@
+//! The projection recurrent neural network (paper eq. 23, signs corrected as in
+//! controller.md section 6) and the per-tick quadratic program it solves.
+//!
+//! Each tick poses
+//!
+//! ```text
+//! min  cᵀω + ½μ‖ω‖² + ½‖J̃ω − v‖²
+//! s.t. J̃ω = v                      (task rows, multiplier λ1)
+//!      −Ĥω ≤ h_lower,  Ĥω ≤ h_upper  (torque-rate rows, multipliers λ_lower, λ_upper ≥ 0)
+//!      ω_min ≤ ω ≤ ω_max            (joint angle and rate box Ω)
+//! ```
+//!
+//! and the network `ε ξ̇ = −ξ + P(ξ − F(ξ))`, `ξ = (ω, λ1, λ2)`, has exactly its KKT
+//! points as equilibria. The torque-rate rows are stored normalised (each row of `Ĥ` is
+//! `H`'s row divided by its length): the constraint set is the same, the multipliers are
+//! rescaled, and the network's step can be a hundred times larger than with raw rows.
+//!
+//! Everything here is fixed-size; [`solve`] is real-time safe (no allocation, no panic).
+
+use crate::kinematics::{JointMatrix, JointVector};
+use nalgebra::{SMatrix, SVector};
+
+/// Largest number of task (equality) rows: 3 position + 3 orientation.
+pub const MAX_TASK_ROWS: usize = 6;
+/// Task Jacobian `J̃`, rows padded with zeros to [`MAX_TASK_ROWS`].
+pub type TaskMatrix = SMatrix<f64, MAX_TASK_ROWS, { crate::model::MAX_JOINTS }>;
+/// Task-space vector (m/s for position rows, rad/s for orientation rows).
+pub type TaskVector = SVector<f64, MAX_TASK_ROWS>;
+
+/// One tick's QP (see the module doc). Entries for padded joints and rows are zero, and
+/// padded joints have the box `[0, 0]`, so they never move.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickProblem {
+    /// `J̃`: task Jacobian, rows = task rows, columns = joints.
+    pub task_jacobian: TaskMatrix,
+    /// `v`: commanded task rate.
+    pub task_rate: TaskVector,
+    /// `c`: linear cost (the torque-descent direction `Hᵀ J_pᵀ Fd`, or 0).
+    pub cost: JointVector,
+    /// `μ`: weight of `½‖ω‖²`.
+    pub mu: f64,
+    /// `ω_min`, rad/s.
+    pub omega_min: JointVector,
+    /// `ω_max`, rad/s.
+    pub omega_max: JointVector,
+    /// `Ĥ`: torque-rate rows, each normalised to unit length (or zero).
+    pub torque_rows: JointMatrix,
+    /// Right-hand side of `−Ĥω ≤ h_lower`.
+    pub torque_lower: JointVector,
+    /// Right-hand side of `Ĥω ≤ h_upper`.
+    pub torque_upper: JointVector,
+    /// True when the box came out empty (θ beyond a limit by more than the rate allows);
+    /// `omega_min = omega_max` then holds the rule's answer.
+    pub box_empty: bool,
+}
+
+impl TickProblem {
+    /// A problem with every entry zero.
+    pub fn zeros() -> Self {
+        TickProblem {
+            task_jacobian: TaskMatrix::zeros(),
+            task_rate: TaskVector::zeros(),
+            cost: JointVector::zeros(),
+            mu: 0.0,
+            omega_min: JointVector::zeros(),
+            omega_max: JointVector::zeros(),
+            torque_rows: JointMatrix::zeros(),
+            torque_lower: JointVector::zeros(),
+            torque_upper: JointVector::zeros(),
+            box_empty: false,
+        }
+    }
+
+    /// The QP objective `cᵀω + ½μ‖ω‖² + ½‖J̃ω − v‖²` at `omega`.
+    pub fn objective(&self, omega: &JointVector) -> f64 {
+        let r = self.task_jacobian * omega - self.task_rate;
+        self.cost.dot(omega) + 0.5 * self.mu * omega.norm_squared() + 0.5 * r.norm_squared()
+    }
+
+    /// Largest violation of any constraint at `omega` (0 when feasible).
+    pub fn max_violation(&self, omega: &JointVector) -> f64 {
+        let eq = (self.task_jacobian * omega - self.task_rate).amax();
+        let hw = self.torque_rows * omega;
+        let mut worst = eq;
+        for i in 0..omega.len() {
+            worst = worst
+                .max(-hw[i] - self.torque_lower[i])
+                .max(hw[i] - self.torque_upper[i])
+                .max(self.omega_min[i] - omega[i])
+                .max(omega[i] - self.omega_max[i]);
+        }
+        worst.max(0.0)
+    }
+}
+
+/// The network's state `ξ`, kept across ticks for warm starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NetworkState {
+    /// `ω`, the joint-velocity command, rad/s.
+    pub omega: JointVector,
+    /// `λ1`, multipliers of the task rows.
+    pub lambda_task: TaskVector,
+    /// Multipliers of `−Ĥω ≤ h_lower`.
+    pub lambda_lower: JointVector,
+    /// Multipliers of `Ĥω ≤ h_upper`.
+    pub lambda_upper: JointVector,
+    /// Current step length of the adaptive extragradient integrator (network time / ε).
+    pub step: f64,
+}
+
+impl Default for NetworkState {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NetworkState {
+    /// Zero state with the initial step length.
+    pub fn new() -> Self {
+        NetworkState {
+            omega: JointVector::zeros(),
+            lambda_task: TaskVector::zeros(),
+            lambda_lower: JointVector::zeros(),
+            lambda_upper: JointVector::zeros(),
+            step: 0.5,
+        }
+    }
+}
+
+/// How the network's ODE is integrated within a tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Integrator {
+    /// The paper's reading: explicit Euler `ξ ← ξ + r(P(ξ − F(ξ)) − ξ)` with fixed `r = h/ε`.
+    Euler {
+        /// `r = h/ε`, in (0, 1].
+        rate: f64,
+    },
+    /// Extragradient steps `ξ̄ = P(ξ − ρF(ξ))`, `ξ ← P(ξ − ρF(ξ̄))`, with `ρ` adapted so
+    /// that `ρ‖F(ξ̄) − F(ξ)‖ ≤ 0.9‖ξ̄ − ξ‖` (Lipschitz-safe, converges with active torque rows).
+    Extragradient,
+}
+
+/// Budget and stopping rule of one solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveSettings {
+    /// Integrator.
+    pub integrator: Integrator,
+    /// Most steps per solve.
+    pub max_iterations: u32,
+    /// Converged when the natural residual `‖ξ − P(ξ − F(ξ))‖∞` is at most this.
+    pub tolerance: f64,
+    /// Every multiplier is kept within `±dual_bound` (`[0, dual_bound]` for λ2), so an
+    /// infeasible problem cannot drive them to infinity.
+    pub dual_bound: f64,
+}
+
+/// Numerical outcome of a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolveStatus {
+    /// The natural residual met the tolerance.
+    Converged,
+    /// The step budget ran out first; the command is the last iterate (inside the box).
+    IterationLimit,
+    /// No command meets every constraint (a multiplier reached its bound, or the box was
+    /// empty); the command is the network's bounded compromise, inside the rate box.
+    Infeasible,
+    /// The input held NaN or infinity; the command is zero.
+    NonFinite,
+}
+
+impl SolveStatus {
+    /// Kebab-case name for logs, telemetry and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            SolveStatus::Converged => "converged",
+            SolveStatus::IterationLimit => "iteration-limit",
+            SolveStatus::Infeasible => "infeasible",
+            SolveStatus::NonFinite => "non-finite",
+        }
+    }
+}
+
+/// Result of one solve: status, natural residual and steps taken.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveReport {
+    /// Outcome.
+    pub status: SolveStatus,
+    /// Natural (KKT) residual at the returned state.
+    pub residual: f64,
+    /// Steps taken.
+    pub iterations: u32,
+}
+
+/// `F(ξ)` and the projection, with the problem's constant parts precomputed.
+struct Operator<'a> {
+    p: &'a TickProblem,
+    /// `μI + J̃ᵀJ̃`.
+    quad: JointMatrix,
+    /// `c − J̃ᵀv`.
+    lin: JointVector,
+    jt: SMatrix<f64, { crate::model::MAX_JOINTS }, MAX_TASK_ROWS>,
+    ht: JointMatrix,
+    bound: f64,
+}
+
+impl<'a> Operator<'a> {
+    fn new(p: &'a TickProblem, bound: f64) -> Self {
+        let jt = p.task_jacobian.transpose();
+        let mut quad = jt * p.task_jacobian;
+        for i in 0..quad.nrows() {
+            quad[(i, i)] += p.mu;
+        }
+        Operator { p, quad, lin: p.cost - jt * p.task_rate, jt, ht: p.torque_rows.transpose(), bound }
+    }
+
+    /// `F(ξ)` (paper eq. 25 with the corrected signs of controller.md section 6).
+    fn eval(&self, x: &NetworkState, out: &mut NetworkState) {
+        let hw = self.p.torque_rows * x.omega;
+        out.omega =
+            self.quad * x.omega + self.lin - self.jt * x.lambda_task + self.ht * (x.lambda_upper - x.lambda_lower);
+        out.lambda_task = self.p.task_jacobian * x.omega - self.p.task_rate;
+        out.lambda_lower = self.p.torque_lower + hw;
+        out.lambda_upper = self.p.torque_upper - hw;
+    }
+
+    /// `P(x − s·f)` into `out`.
+    fn project_step(&self, x: &NetworkState, f: &NetworkState, s: f64, out: &mut NetworkState) {
+        let b = self.bound;
+        for i in 0..x.omega.len() {
+            out.omega[i] = (x.omega[i] - s * f.omega[i]).max(self.p.omega_min[i]).min(self.p.omega_max[i]);
+            out.lambda_lower[i] = (x.lambda_lower[i] - s * f.lambda_lower[i]).clamp(0.0, b);
+            out.lambda_upper[i] = (x.lambda_upper[i] - s * f.lambda_upper[i]).clamp(0.0, b);
+        }
+        for i in 0..x.lambda_task.len() {
+            out.lambda_task[i] = (x.lambda_task[i] - s * f.lambda_task[i]).clamp(-b, b);
+        }
+    }
+}
+
+fn max_abs_diff(a: &NetworkState, b: &NetworkState) -> f64 {
+    (a.omega - b.omega)
+        .amax()
+        .max((a.lambda_task - b.lambda_task).amax())
+        .max((a.lambda_lower - b.lambda_lower).amax())
+        .max((a.lambda_upper - b.lambda_upper).amax())
+}
+
+fn norm_diff(a: &NetworkState, b: &NetworkState) -> f64 {
+    ((a.omega - b.omega).norm_squared()
+        + (a.lambda_task - b.lambda_task).norm_squared()
+        + (a.lambda_lower - b.lambda_lower).norm_squared()
+        + (a.lambda_upper - b.lambda_upper).norm_squared())
+    .sqrt()
+}
+
+const STEP_MIN: f64 = 1e-4;
+const STEP_MAX: f64 = 4.0;
+const LIPSCHITZ_SAFETY: f64 = 0.9;
+
+/// Runs the network on `problem` from `state` (warm start) until the natural residual
+/// meets the tolerance or the budget is spent. `state.omega` always ends inside the box.
+///
+/// Real-time safe: fixed-size arithmetic only, no allocation, no panic.
+pub fn solve(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSettings) -> SolveReport {
+    let op = Operator::new(problem, settings.dual_bound);
+    let mut f = NetworkState::new();
+    let mut trial = NetworkState::new();
+    let mut f_trial = NetworkState::new();
+    let mut next = NetworkState::new();
+    // Start from a point of Ω̄: the box may have moved since the last tick.
+    let start = *state;
+    op.project_step(&start, &f, 0.0, state);
+    let mut iterations = 0;
+    let mut residual;
+    loop {
+        op.eval(state, &mut f);
+        op.project_step(state, &f, 1.0, &mut trial);
+        residual = max_abs_diff(state, &trial);
+        if !(residual > settings.tolerance) || iterations >= settings.max_iterations {
+            break;
+        }
+        iterations += 1;
+        match settings.integrator {
+            Integrator::Euler { rate } => {
+                // ξ ← ξ + r(P(ξ − F(ξ)) − ξ); trial already holds P(ξ − F(ξ)).
+                state.omega += (trial.omega - state.omega) * rate;
+                state.lambda_task += (trial.lambda_task - state.lambda_task) * rate;
+                state.lambda_lower += (trial.lambda_lower - state.lambda_lower) * rate;
+                state.lambda_upper += (trial.lambda_upper - state.lambda_upper) * rate;
+            }
+            Integrator::Extragradient => {
+                let mut rho = state.step.clamp(STEP_MIN, STEP_MAX);
+                loop {
+                    op.project_step(state, &f, rho, &mut trial);
+                    op.eval(&trial, &mut f_trial);
+                    let moved = norm_diff(&trial, state);
+                    let df = norm_diff(&f_trial, &f);
+                    if rho * df <= LIPSCHITZ_SAFETY * moved || rho <= STEP_MIN {
+                        op.project_step(state, &f_trial, rho, &mut next);
+                        *state = NetworkState { step: rho, ..next };
+                        // Grow the step again when the local Lipschitz bound allows.
+                        if rho * df < 0.5 * LIPSCHITZ_SAFETY * moved {
+                            state.step = (rho * 1.25).min(STEP_MAX);
+                        }
+                        break;
+                    }
+                    rho = (rho * 0.5).max(STEP_MIN);
+                }
+            }
+        }
+    }
+    let at_bound = |x: f64| x.abs() >= settings.dual_bound * (1.0 - 1e-9);
+    let duals_at_bound = state.lambda_task.iter().any(|&x| at_bound(x))
+        || state.lambda_lower.iter().any(|&x| at_bound(x))
+        || state.lambda_upper.iter().any(|&x| at_bound(x));
+    let status = if problem.box_empty || duals_at_bound {
+        SolveStatus::Infeasible
+    } else if residual <= settings.tolerance {
+        SolveStatus::Converged
+    } else {
+        SolveStatus::IterationLimit
+    };
+    SolveReport { status, residual, iterations }
+}

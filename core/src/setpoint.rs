@@ -1,0 +1,463 @@
+//! Set-points: where the TCP should be, how hard it should press, and on what surface.
+//!
+//! A [`Setpoint`] is a small `Copy` value, validated once off the real-time thread with
+//! [`Setpoint::validate`] and then evaluated allocation-free at any time with
+//! [`Setpoint::sample`]. All vectors are in the robot's base frame, m, m/s, N, N/s; planar
+//! robots use the x and y components and leave z at zero.
+//!
+//! Force convention: `F` is the force the tool applies to the surface. The surface normal
+//! `n` points from the surface into free space, so pressing with `f > 0` newtons means
+//! `F = −f n` (the paper's planar `Fd = [0, −10]` on the surface `y = 0`).
+
+use crate::config::TaskSpace;
+use nalgebra::Vector3;
+use serde::Deserialize;
+
+/// Largest commanded TCP speed a set-point may ask for, m/s.
+pub const MAX_TCP_SPEED: f64 = 1.0;
+/// Largest commanded force a set-point may ask for, N.
+pub const MAX_FORCE: f64 = 200.0;
+/// Largest commanded force rate a set-point may ask for, N/s.
+pub const MAX_FORCE_RATE: f64 = 1000.0;
+
+/// Position part of a set-point.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Path {
+    /// Hold a point.
+    Hold {
+        /// The point, m.
+        point: [f64; 3],
+    },
+    /// Straight segment from `from` to `to` in `duration` seconds with minimum-jerk timing
+    /// (zero speed and acceleration at both ends), then hold `to`.
+    Line {
+        /// Start, m.
+        from: [f64; 3],
+        /// End, m.
+        to: [f64; 3],
+        /// Travel time, s.
+        duration: f64,
+    },
+    /// Back and forth along a line: `p = centre + amplitude·cos(omega·t + phase)·axis`
+    /// (the paper's line: centre [0.25, 0], amplitude 0.1 m, omega 0.5 rad/s).
+    Oscillate {
+        /// Centre of the motion, m.
+        centre: [f64; 3],
+        /// Direction of the motion (normalised on validation).
+        axis: [f64; 3],
+        /// Amplitude, m.
+        amplitude: f64,
+        /// Angular frequency, rad/s.
+        omega: f64,
+        /// Phase, rad.
+        #[serde(default)]
+        phase: f64,
+    },
+    /// Circle `p = centre + radius·(cos(φ)·u + sin(φ)·v)`, `φ = omega·t + phase`, in the
+    /// plane spanned by `u` and `v` (orthonormalised on validation).
+    Circle {
+        /// Centre, m.
+        centre: [f64; 3],
+        /// Radius, m.
+        radius: f64,
+        /// Angular speed, rad/s.
+        omega: f64,
+        /// Phase at t = 0, rad.
+        #[serde(default)]
+        phase: f64,
+        /// First in-plane axis.
+        #[serde(default = "default_u")]
+        u: [f64; 3],
+        /// Second in-plane axis.
+        #[serde(default = "default_v")]
+        v: [f64; 3],
+    },
+    /// Motion along a curved surface, a cylinder of axis `u × v` through `centre`: the TCP
+    /// goes from angle `start` to `end` (rad, measured from `u` towards `v`) with
+    /// minimum-jerk timing in `duration` s, and the contact normal follows the radius
+    /// (outwards when `outside`, the paper's quarter arc).
+    Arc {
+        /// Cylinder axis point, m.
+        centre: [f64; 3],
+        /// Radius, m.
+        radius: f64,
+        /// Start angle, rad.
+        start: f64,
+        /// End angle, rad.
+        end: f64,
+        /// Travel time, s.
+        duration: f64,
+        /// True when free space is outside the cylinder (pressing inwards).
+        #[serde(default = "default_true")]
+        outside: bool,
+        /// First in-plane axis.
+        #[serde(default = "default_u")]
+        u: [f64; 3],
+        /// Second in-plane axis.
+        #[serde(default = "default_v")]
+        v: [f64; 3],
+    },
+}
+
+fn default_u() -> [f64; 3] {
+    [1.0, 0.0, 0.0]
+}
+fn default_v() -> [f64; 3] {
+    [0.0, 1.0, 0.0]
+}
+fn default_true() -> bool {
+    true
+}
+
+/// Force magnitude profile, N (positive presses).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ForceProfile {
+    /// `f(t) = newtons`.
+    Constant {
+        /// Force, N.
+        newtons: f64,
+    },
+    /// Linear from `from` to `to` over `duration` s, then `to`.
+    Ramp {
+        /// Start force, N.
+        from: f64,
+        /// End force, N.
+        to: f64,
+        /// Ramp time, s.
+        duration: f64,
+    },
+    /// `f(t) = mean + amplitude·sin(omega·t + phase)`.
+    Sine {
+        /// Mean force, N.
+        mean: f64,
+        /// Amplitude, N.
+        amplitude: f64,
+        /// Angular frequency, rad/s.
+        omega: f64,
+        /// Phase, rad.
+        #[serde(default)]
+        phase: f64,
+    },
+}
+
+/// A complete set-point: path, force profile, surface normal (for flat surfaces) and the
+/// controller time at which it starts.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setpoint {
+    /// Position part.
+    pub path: Path,
+    /// Force part.
+    pub force: ForceProfile,
+    /// Surface normal, pointing into free space (ignored by `Arc`, whose normal follows the radius).
+    pub normal: [f64; 3],
+    /// Controller time at which `t = 0` of the path and force profile falls, s.
+    #[serde(default)]
+    pub start_time: f64,
+}
+
+/// Set-point evaluated at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SetpointSample {
+    /// Commanded TCP position `pd`, m.
+    pub position: Vector3<f64>,
+    /// Its rate `ṗd`, m/s.
+    pub velocity: Vector3<f64>,
+    /// Commanded force `Fd = −f n`, N.
+    pub force: Vector3<f64>,
+    /// Its rate `Ḟd`, N/s.
+    pub force_rate: Vector3<f64>,
+    /// Unit surface normal `n` at the commanded point (the contact frame's z axis).
+    pub normal: Vector3<f64>,
+}
+
+/// Why a set-point was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetpointError {
+    /// A number is NaN or infinite.
+    #[error("`{field}` is {value}: must be finite")]
+    NonFinite {
+        /// Field name.
+        field: &'static str,
+        /// Value.
+        value: f64,
+    },
+    /// A value breaks a rule.
+    #[error("`{field}` = {value}: {rule}")]
+    Invalid {
+        /// Field name.
+        field: &'static str,
+        /// Value.
+        value: f64,
+        /// The rule.
+        rule: &'static str,
+    },
+    /// A planar robot was given a 3-D set-point.
+    #[error("`{field}` has z = {value}: a planar robot's set-points lie in the x-y plane")]
+    OutOfPlane {
+        /// Field name.
+        field: &'static str,
+        /// The z component.
+        value: f64,
+    },
+}
+
+/// Minimum-jerk time scaling: `s(τ)`, `ds/dτ` for `τ ∈ [0, 1]`, clamped outside.
+fn min_jerk(tau: f64) -> (f64, f64) {
+    if tau <= 0.0 {
+        (0.0, 0.0)
+    } else if tau >= 1.0 {
+        (1.0, 0.0)
+    } else {
+        let t2 = tau * tau;
+        let t3 = t2 * tau;
+        (10.0 * t3 - 15.0 * t3 * tau + 6.0 * t3 * t2, 30.0 * t2 - 60.0 * t3 + 30.0 * t2 * t2)
+    }
+}
+
+/// Peak of `ds/dτ` of [`min_jerk`].
+const MIN_JERK_PEAK_RATE: f64 = 1.875;
+
+fn orthonormal(u: [f64; 3], v: [f64; 3]) -> (Vector3<f64>, Vector3<f64>) {
+    let u = Vector3::from(u).normalize();
+    let v = Vector3::from(v);
+    let v = (v - u * u.dot(&v)).normalize();
+    (u, v)
+}
+
+fn finite(field: &'static str, x: f64) -> Result<f64, SetpointError> {
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(SetpointError::NonFinite { field, value: x })
+    }
+}
+
+fn finite3(field: &'static str, v: &[f64; 3]) -> Result<(), SetpointError> {
+    v.iter().try_for_each(|&x| finite(field, x).map(|_| ()))
+}
+
+fn positive(field: &'static str, x: f64) -> Result<(), SetpointError> {
+    if finite(field, x)? > 0.0 {
+        Ok(())
+    } else {
+        Err(SetpointError::Invalid { field, value: x, rule: "must be greater than zero" })
+    }
+}
+
+fn at_most(field: &'static str, x: f64, max: f64, rule: &'static str) -> Result<(), SetpointError> {
+    if x <= max {
+        Ok(())
+    } else {
+        Err(SetpointError::Invalid { field, value: x, rule })
+    }
+}
+
+impl Setpoint {
+    /// Holds `point` pressing with `newtons` on a flat surface of normal `normal`.
+    pub fn hold(point: Vector3<f64>, newtons: f64, normal: Vector3<f64>) -> Self {
+        Setpoint {
+            path: Path::Hold { point: point.into() },
+            force: ForceProfile::Constant { newtons },
+            normal: normal.into(),
+            start_time: 0.0,
+        }
+    }
+
+    /// Checks every number and rule; call once before handing the set-point to the
+    /// real-time thread. `task` rejects out-of-plane set-points for planar robots.
+    pub fn validate(&self, task: TaskSpace) -> Result<(), SetpointError> {
+        finite("start_time", self.start_time)?;
+        finite3("normal", &self.normal)?;
+        let needs_normal = !matches!(self.path, Path::Arc { .. });
+        if needs_normal && Vector3::from(self.normal).norm() < 1e-9 {
+            return Err(SetpointError::Invalid { field: "normal", value: 0.0, rule: "must be a non-zero vector" });
+        }
+        let planar = task == TaskSpace::Planar;
+        let in_plane = |field: &'static str, v: &[f64; 3]| -> Result<(), SetpointError> {
+            if planar && v[2] != 0.0 {
+                Err(SetpointError::OutOfPlane { field, value: v[2] })
+            } else {
+                Ok(())
+            }
+        };
+        if needs_normal {
+            in_plane("normal", &self.normal)?;
+        }
+        let speed_rule = "asks for a TCP speed above MAX_TCP_SPEED (1 m/s)";
+        match self.path {
+            Path::Hold { point } => {
+                finite3("path.point", &point)?;
+                in_plane("path.point", &point)?;
+            }
+            Path::Line { from, to, duration } => {
+                finite3("path.from", &from)?;
+                finite3("path.to", &to)?;
+                in_plane("path.from", &from)?;
+                in_plane("path.to", &to)?;
+                positive("path.duration", duration)?;
+                let peak = (Vector3::from(to) - Vector3::from(from)).norm() * MIN_JERK_PEAK_RATE / duration;
+                at_most("peak speed", peak, MAX_TCP_SPEED, speed_rule)?;
+            }
+            Path::Oscillate { centre, axis, amplitude, omega, phase } => {
+                finite3("path.centre", &centre)?;
+                finite3("path.axis", &axis)?;
+                in_plane("path.centre", &centre)?;
+                in_plane("path.axis", &axis)?;
+                if Vector3::from(axis).norm() < 1e-9 {
+                    return Err(SetpointError::Invalid {
+                        field: "path.axis",
+                        value: 0.0,
+                        rule: "must be a non-zero vector",
+                    });
+                }
+                if !(finite("path.amplitude", amplitude)? >= 0.0) {
+                    return Err(SetpointError::Invalid {
+                        field: "path.amplitude",
+                        value: amplitude,
+                        rule: "must be ≥ 0",
+                    });
+                }
+                finite("path.omega", omega)?;
+                finite("path.phase", phase)?;
+                at_most("peak speed", amplitude * omega.abs(), MAX_TCP_SPEED, speed_rule)?;
+            }
+            Path::Circle { centre, radius, omega, phase, u, v } => {
+                finite3("path.centre", &centre)?;
+                in_plane("path.centre", &centre)?;
+                positive("path.radius", radius)?;
+                finite("path.omega", omega)?;
+                finite("path.phase", phase)?;
+                Self::check_plane_axes(planar, &u, &v)?;
+                at_most("peak speed", radius * omega.abs(), MAX_TCP_SPEED, speed_rule)?;
+            }
+            Path::Arc { centre, radius, start, end, duration, u, v, .. } => {
+                finite3("path.centre", &centre)?;
+                in_plane("path.centre", &centre)?;
+                positive("path.radius", radius)?;
+                finite("path.start", start)?;
+                finite("path.end", end)?;
+                positive("path.duration", duration)?;
+                Self::check_plane_axes(planar, &u, &v)?;
+                let peak = radius * (end - start).abs() * MIN_JERK_PEAK_RATE / duration;
+                at_most("peak speed", peak, MAX_TCP_SPEED, speed_rule)?;
+            }
+        }
+        let force_rule = "asks for a force above MAX_FORCE (200 N)";
+        let rate_rule = "asks for a force rate above MAX_FORCE_RATE (1000 N/s)";
+        let nonneg = "a force profile must not pull (the contact is unilateral)";
+        match self.force {
+            ForceProfile::Constant { newtons } => {
+                if !(finite("force.newtons", newtons)? >= 0.0) {
+                    return Err(SetpointError::Invalid { field: "force.newtons", value: newtons, rule: nonneg });
+                }
+                at_most("force.newtons", newtons, MAX_FORCE, force_rule)?;
+            }
+            ForceProfile::Ramp { from, to, duration } => {
+                for (field, x) in [("force.from", from), ("force.to", to)] {
+                    if !(finite(field, x)? >= 0.0) {
+                        return Err(SetpointError::Invalid { field, value: x, rule: nonneg });
+                    }
+                    at_most(field, x, MAX_FORCE, force_rule)?;
+                }
+                positive("force.duration", duration)?;
+                at_most("force rate", (to - from).abs() / duration, MAX_FORCE_RATE, rate_rule)?;
+            }
+            ForceProfile::Sine { mean, amplitude, omega, phase } => {
+                finite("force.mean", mean)?;
+                finite("force.amplitude", amplitude)?;
+                finite("force.omega", omega)?;
+                finite("force.phase", phase)?;
+                if mean - amplitude.abs() < 0.0 {
+                    return Err(SetpointError::Invalid { field: "force.amplitude", value: amplitude, rule: nonneg });
+                }
+                at_most("force.mean", mean + amplitude.abs(), MAX_FORCE, force_rule)?;
+                at_most("force rate", amplitude.abs() * omega.abs(), MAX_FORCE_RATE, rate_rule)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn check_plane_axes(planar: bool, u: &[f64; 3], v: &[f64; 3]) -> Result<(), SetpointError> {
+        finite3("path.u", u)?;
+        finite3("path.v", v)?;
+        let (uu, vv) = (Vector3::from(*u), Vector3::from(*v));
+        if uu.norm() < 1e-9 || uu.cross(&vv).norm() < 1e-9 * vv.norm().max(1e-300) || vv.norm() < 1e-9 {
+            return Err(SetpointError::Invalid { field: "path.v", value: 0.0, rule: "u and v must span a plane" });
+        }
+        if planar && (u[2] != 0.0 || v[2] != 0.0) {
+            return Err(SetpointError::OutOfPlane { field: "path.u", value: if u[2] != 0.0 { u[2] } else { v[2] } });
+        }
+        Ok(())
+    }
+
+    /// Evaluates the set-point at controller time `t` (s). Real-time safe: no allocation;
+    /// meaningful only for a set-point that passed [`validate`](Self::validate).
+    pub fn sample(&self, t: f64) -> SetpointSample {
+        let tl = t - self.start_time;
+        let mut normal = Vector3::from(self.normal).normalize();
+        let (position, velocity) = match self.path {
+            Path::Hold { point } => (Vector3::from(point), Vector3::zeros()),
+            Path::Line { from, to, duration } => {
+                let (s, ds) = min_jerk(tl / duration);
+                let d = Vector3::from(to) - Vector3::from(from);
+                (Vector3::from(from) + d * s, d * (ds / duration))
+            }
+            Path::Oscillate { centre, axis, amplitude, omega, phase } => {
+                let a = Vector3::from(axis).normalize();
+                let ph = omega * tl + phase;
+                (Vector3::from(centre) + a * (amplitude * ph.cos()), a * (-amplitude * omega * ph.sin()))
+            }
+            Path::Circle { centre, radius, omega, phase, u, v } => {
+                let (u, v) = orthonormal(u, v);
+                let ph = omega * tl + phase;
+                let (s, c) = ph.sin_cos();
+                (Vector3::from(centre) + (u * c + v * s) * radius, (v * c - u * s) * (radius * omega))
+            }
+            Path::Arc { centre, radius, start, end, duration, outside, u, v } => {
+                let (u, v) = orthonormal(u, v);
+                let (s, ds) = min_jerk(tl / duration);
+                let phi = start + (end - start) * s;
+                let phi_rate = (end - start) * ds / duration;
+                let (sn, cs) = phi.sin_cos();
+                let radial = u * cs + v * sn;
+                let tangent = v * cs - u * sn;
+                normal = if outside { radial } else { -radial };
+                // The normal turns with the commanded point: ṅ = ±φ̇·tangent.
+                let normal_rate = tangent * if outside { phi_rate } else { -phi_rate };
+                let (f, df) = self.force_magnitude(tl);
+                return SetpointSample {
+                    position: Vector3::from(centre) + radial * radius,
+                    velocity: tangent * (radius * phi_rate),
+                    force: -normal * f,
+                    force_rate: -normal * df - normal_rate * f,
+                    normal,
+                };
+            }
+        };
+        let (f, df) = self.force_magnitude(tl);
+        SetpointSample { position, velocity, force: -normal * f, force_rate: -normal * df, normal }
+    }
+
+    /// Force magnitude and its rate at local time `tl`, N and N/s.
+    fn force_magnitude(&self, tl: f64) -> (f64, f64) {
+        match self.force {
+            ForceProfile::Constant { newtons } => (newtons, 0.0),
+            ForceProfile::Ramp { from, to, duration } => {
+                if tl <= 0.0 {
+                    (from, 0.0)
+                } else if tl >= duration {
+                    (to, 0.0)
+                } else {
+                    (from + (to - from) * tl / duration, (to - from) / duration)
+                }
+            }
+            ForceProfile::Sine { mean, amplitude, omega, phase } => {
+                let ph = omega * tl + phase;
+                (mean + amplitude * ph.sin(), amplitude * omega * ph.cos())
+            }
+        }
+    }
+}

@@ -1,0 +1,213 @@
+//! The plant model: integrates commanded joint velocities and emulates a contact surface
+//! and a force sensor.
+//!
+//! Kinematic plant (the paper's Remark 5: the robot tracks the velocity command), with an
+//! optional first-order velocity lag. The surface is unilateral (it pushes, never pulls)
+//! with stiffness `kf`; its position and stiffness may differ from the controller's model.
+//! The sensor adds a seeded Gaussian noise and a constant bias.
+
+use nalgebra::Vector3;
+use serde::Deserialize;
+use tactus_core::config::TaskSpace;
+use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
+
+/// A contact surface. Normals point from the surface into free space.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Surface {
+    /// No surface: the force is always zero.
+    None,
+    /// Plane through `point` with normal `normal`.
+    Plane {
+        /// A point of the plane, m.
+        point: [f64; 3],
+        /// Normal into free space (normalised when used).
+        normal: [f64; 3],
+    },
+    /// Cylinder of radius `radius` around the line through `centre` along `axis`.
+    Cylinder {
+        /// A point of the axis, m.
+        centre: [f64; 3],
+        /// Axis direction.
+        #[serde(default = "default_axis")]
+        axis: [f64; 3],
+        /// Radius, m.
+        radius: f64,
+        /// True when free space is outside (a convex surface).
+        #[serde(default = "default_true")]
+        outside: bool,
+    },
+}
+
+fn default_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+fn default_true() -> bool {
+    true
+}
+
+/// Plant settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantSettings {
+    /// Contact surface.
+    pub surface: Surface,
+    /// Surface stiffness kf, N/m.
+    pub stiffness: f64,
+    /// Shift of the real surface along its normal against the nominal one, m (positive:
+    /// towards free space, so contact comes earlier).
+    pub surface_offset: f64,
+    /// Time constant of the joint-velocity response, s (0: ideal tracking).
+    pub velocity_lag: f64,
+    /// Standard deviation of the force-sensor noise per axis, N.
+    pub force_noise: f64,
+    /// Constant force-sensor bias, N.
+    pub force_bias: Vector3<f64>,
+    /// Seed of the noise generator.
+    pub seed: u64,
+}
+
+/// SplitMix64: small, seedable, reproducible across platforms.
+#[derive(Debug, Clone)]
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    /// Standard normal sample (Box–Muller).
+    fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// The simulated arm and its environment.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    model: RobotModel,
+    task: TaskSpace,
+    settings: PlantSettings,
+    ws: KinematicsWorkspace,
+    q: JointVector,
+    qdot: JointVector,
+    rng: Rng,
+    true_force: Vector3<f64>,
+}
+
+impl Plant {
+    /// A plant at joint angles `q0` (rad), at rest. A planar `task` senses x and y only.
+    pub fn new(model: RobotModel, task: TaskSpace, q0: JointVector, settings: PlantSettings) -> Self {
+        let mut p = Plant {
+            model,
+            task,
+            settings,
+            ws: KinematicsWorkspace::new(),
+            q: q0,
+            qdot: JointVector::zeros(),
+            rng: Rng(settings.seed),
+            true_force: Vector3::zeros(),
+        };
+        p.update_contact();
+        p
+    }
+
+    /// Joint angles θ, rad.
+    pub fn q(&self) -> &JointVector {
+        &self.q
+    }
+
+    /// Joint velocities θ̇, rad/s.
+    pub fn qdot(&self) -> &JointVector {
+        &self.qdot
+    }
+
+    /// TCP position, m.
+    pub fn tcp(&self) -> Vector3<f64> {
+        self.ws.tcp_position()
+    }
+
+    /// The contact force the tool applies (no sensor error), N.
+    pub fn true_force(&self) -> Vector3<f64> {
+        self.true_force
+    }
+
+    /// One force-sensor reading: true force plus bias plus noise, N. Draws from the noise
+    /// generator, so readings are reproducible for a given seed and call sequence.
+    pub fn measure_force(&mut self) -> Vector3<f64> {
+        let s = self.settings.force_noise;
+        let noise = if s > 0.0 {
+            Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * s
+        } else {
+            Vector3::zeros()
+        };
+        let mut f = self.true_force + self.settings.force_bias + noise;
+        if self.task == TaskSpace::Planar {
+            f.z = 0.0;
+        }
+        f
+    }
+
+    /// Applies the joint-velocity command `omega` (rad/s) for `dt` seconds.
+    pub fn step(&mut self, omega: &JointVector, dt: f64) {
+        let n = self.model.dof();
+        let lag = self.settings.velocity_lag;
+        for i in 0..n {
+            let target = omega[i];
+            let v0 = self.qdot[i];
+            if lag > 0.0 {
+                // Exact first-order response over the step; θ integrates it exactly.
+                let a = (-dt / lag).exp();
+                let v1 = target + (v0 - target) * a;
+                self.q[i] += target * dt + (v0 - target) * lag * (1.0 - a);
+                self.qdot[i] = v1;
+            } else {
+                self.q[i] += target * dt;
+                self.qdot[i] = target;
+            }
+        }
+        self.update_contact();
+    }
+
+    fn update_contact(&mut self) {
+        self.ws.compute_pose_and_jacobian(&self.model, &self.q);
+        let p = self.ws.tcp_position();
+        let kf = self.settings.stiffness;
+        let off = self.settings.surface_offset;
+        self.true_force = match self.settings.surface {
+            Surface::None => Vector3::zeros(),
+            Surface::Plane { point, normal } => {
+                let n = Vector3::from(normal).normalize();
+                let depth = -(p - Vector3::from(point)).dot(&n) + off;
+                if depth > 0.0 {
+                    -n * (kf * depth)
+                } else {
+                    Vector3::zeros()
+                }
+            }
+            Surface::Cylinder { centre, axis, radius, outside } => {
+                let a = Vector3::from(axis).normalize();
+                let d = p - Vector3::from(centre);
+                let radial = d - a * a.dot(&d);
+                let rho = radial.norm();
+                if rho < 1e-12 {
+                    Vector3::zeros()
+                } else {
+                    let out = radial / rho;
+                    let (n, depth) = if outside { (out, radius + off - rho) } else { (-out, rho - (radius - off)) };
+                    if depth > 0.0 {
+                        -n * (kf * depth)
+                    } else {
+                        Vector3::zeros()
+                    }
+                }
+            }
+        };
+    }
+}
