@@ -521,6 +521,8 @@ impl ActiveController {
         }
         problem.cost = cost;
         problem.mu = settings.mu;
+        problem.joints = n;
+        problem.task_rows = mp + if task.has_orientation() { 3 } else { 0 };
         self.problem = problem;
         self.ws.tau = tau;
         // Pressing force is −n·F; its error against the commanded f = −n·Fd.

@@ -49,6 +49,10 @@ pub struct TickProblem {
     pub torque_lower: JointVector,
     /// Right-hand side of `Ĥω ≤ h_upper`.
     pub torque_upper: JointVector,
+    /// Number of real joints `n`; columns beyond it are padding.
+    pub joints: usize,
+    /// Number of real task rows; rows beyond it are padding.
+    pub task_rows: usize,
     /// True when the box came out empty (θ beyond a limit by more than the rate allows);
     /// `omega_min = omega_max` then holds the rule's answer.
     pub box_empty: bool,
@@ -67,6 +71,8 @@ impl TickProblem {
             torque_rows: JointMatrix::zeros(),
             torque_lower: JointVector::zeros(),
             torque_upper: JointVector::zeros(),
+            joints: 0,
+            task_rows: 0,
             box_empty: false,
         }
     }

@@ -13,3 +13,4 @@ pub fn config_path(name: &str) -> PathBuf {
 pub fn robot(name: &str) -> RobotConfig {
     RobotConfig::load(&config_path(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
+pub mod qp_oracle;
