@@ -533,14 +533,19 @@ impl ActiveController {
     fn jmpi(&mut self) -> SolveReport {
         let p = &self.problem;
         let z = -p.cost * self.base.settings.jmpi_gain;
-        let jj = p.task_jacobian * p.task_jacobian.transpose();
-        // Padded rows are zero: a tiny regulariser keeps the factorisation defined and
-        // leaves them at zero; real rows are full rank away from singularities.
-        let reg: SMatrix<f64, 6, 6> = jj + SMatrix::<f64, 6, 6>::identity() * 1e-10;
+        let mut jj: SMatrix<f64, 6, 6> = p.task_jacobian * p.task_jacobian.transpose();
+        // Padded rows are zero: a unit diagonal there keeps the factorisation defined and
+        // their multipliers at zero. At a singularity fall back to damped least squares.
+        for r in p.task_rows..6 {
+            jj[(r, r)] = 1.0;
+        }
         let rhs: TaskVector = p.task_rate - p.task_jacobian * z;
-        let y = match reg.cholesky() {
+        let y = match jj.cholesky() {
             Some(ch) => ch.solve(&rhs),
-            None => TaskVector::zeros(),
+            None => match (jj + SMatrix::<f64, 6, 6>::identity() * 1e-6).cholesky() {
+                Some(ch) => ch.solve(&rhs),
+                None => TaskVector::zeros(),
+            },
         };
         self.state.omega = z + p.task_jacobian.transpose() * y;
         let residual = (p.task_jacobian * self.state.omega - p.task_rate).amax();

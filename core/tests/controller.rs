@@ -1,0 +1,147 @@
+//! Controller lifecycle, settings validation and the meaning of each tick status.
+
+mod common;
+
+use nalgebra::Vector3;
+use std::path::Path;
+use tactus_core::config::ConfigError;
+use tactus_core::controller::{
+    ActivateError, Controller, ControllerSection, ControllerSettings, IntegratorKind, TickInput, Variant,
+};
+use tactus_core::network::SolveStatus;
+use tactus_core::setpoint::Setpoint;
+use tactus_core::JointVector;
+
+fn planar_input() -> TickInput {
+    let mut q = JointVector::zeros();
+    q.rows_mut(0, 4).copy_from_slice(&[1.57, -1.26, -0.52, -0.52]);
+    TickInput { time: 0.0, q, force: Vector3::zeros() }
+}
+
+fn planar_controller(settings: ControllerSettings) -> Controller {
+    Controller::configure(&common::robot("planar4.toml"), settings)
+}
+
+#[test]
+fn defaults_validate_and_shipped_configs_load_their_controller_section() {
+    let d = ControllerSettings::default();
+    assert_eq!(d.variant, Variant::Rnn);
+    for name in ["iiwa7.toml", "planar4.toml"] {
+        let path = common::config_path(name);
+        let s = ControllerSection::load(&path).expect("section").validate(&path).expect("valid");
+        assert!(s.mu > 0.0 && s.solve.max_iterations >= 1);
+    }
+}
+
+#[test]
+fn settings_reject_nan_negative_and_overshooting_euler_steps() {
+    let p = Path::new("x.toml");
+    let cases: Vec<(ControllerSection, &str)> = vec![
+        (ControllerSection { alpha: f64::NAN, ..Default::default() }, "controller.alpha"),
+        (ControllerSection { k: -1.0, ..Default::default() }, "controller.k"),
+        (ControllerSection { mu: -0.1, ..Default::default() }, "controller.mu"),
+        (ControllerSection { stiffness: 0.0, ..Default::default() }, "controller.stiffness"),
+        (ControllerSection { max_iterations: 0, ..Default::default() }, "controller.max_iterations"),
+        (ControllerSection { period: 2.0, ..Default::default() }, "controller.period"),
+        (
+            ControllerSection {
+                integrator: IntegratorKind::Euler,
+                epsilon: 0.001,
+                max_iterations: 1,
+                period: 0.01,
+                ..Default::default()
+            },
+            "controller.epsilon",
+        ),
+    ];
+    for (section, field) in cases {
+        match section.validate(p) {
+            Err(ConfigError::Invalid { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: expected rejection, got {other:?}"),
+        }
+    }
+    let euler = ControllerSection {
+        integrator: IntegratorKind::Euler,
+        epsilon: 0.02,
+        max_iterations: 1,
+        period: 0.01,
+        ..Default::default()
+    };
+    assert!(euler.validate(p).is_ok(), "r = 0.5 is the paper's 100 Hz step");
+}
+
+#[test]
+fn activation_rejects_non_finite_state_and_invalid_set_points() {
+    let ctl = planar_controller(ControllerSettings::default());
+    let sp = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y());
+    let mut bad = planar_input();
+    bad.q[2] = f64::INFINITY;
+    assert_eq!(ctl.activate(&bad, sp).err(), Some(ActivateError::NonFinite { field: "q" }));
+    let mut bad = planar_input();
+    bad.force.x = f64::NAN;
+    assert_eq!(ctl.activate(&bad, sp).err(), Some(ActivateError::NonFinite { field: "force" }));
+    let out_of_plane = Setpoint::hold(Vector3::new(0.3, 0.0, 0.2), 10.0, Vector3::y());
+    assert!(matches!(ctl.activate(&planar_input(), out_of_plane), Err(ActivateError::Setpoint(_))));
+    assert!(ctl.activate(&planar_input(), sp).is_ok());
+}
+
+#[test]
+fn non_finite_tick_gives_a_zero_command_and_recovers() {
+    let ctl = planar_controller(ControllerSettings::default());
+    let sp = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y());
+    let mut active = ctl.activate(&planar_input(), sp).expect("activates");
+    let first = active.tick(&planar_input());
+    assert!(first.omega.amax() > 0.1, "the arm starts moving towards the surface");
+    let mut bad = planar_input();
+    bad.q[1] = f64::NAN;
+    let out = active.tick(&bad);
+    assert_eq!(out.report.status, SolveStatus::NonFinite);
+    assert_eq!(out.omega, JointVector::zeros());
+    let again = active.tick(&planar_input());
+    assert_ne!(again.report.status, SolveStatus::NonFinite);
+    assert!(again.omega.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn first_tick_approaches_the_surface_at_k_fd_over_kf() {
+    // Before contact F = 0, so the force row asks for a normal speed of k·f/kf.
+    let settings = ControllerSettings {
+        solve: tactus_core::network::SolveSettings {
+            max_iterations: 100_000,
+            tolerance: 1e-12,
+            ..ControllerSettings::default().solve
+        },
+        ..ControllerSettings::default()
+    };
+    let ctl = planar_controller(settings);
+    let sp = Setpoint::hold(Vector3::new(0.268, 0.0, 0.0), 1.0, Vector3::y());
+    let mut active = ctl.activate(&planar_input(), sp).expect("activates");
+    let out = active.tick(&planar_input());
+    assert_eq!(out.report.status, SolveStatus::Converged);
+    let tcp_velocity = active.kinematics().jacobian.fixed_rows::<3>(0) * out.omega;
+    let expected = -settings.k * 1.0 / settings.stiffness;
+    assert!((tcp_velocity.y - expected).abs() < 1e-8, "normal speed {} vs {expected}", tcp_velocity.y);
+}
+
+#[test]
+fn noopt_has_zero_cost_and_rnn_does_not() {
+    for (variant, zero) in [(Variant::Noopt, true), (Variant::Rnn, false)] {
+        let ctl = planar_controller(ControllerSettings { variant, ..ControllerSettings::default() });
+        let sp = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y());
+        let mut active = ctl.activate(&planar_input(), sp).expect("activates");
+        active.tick(&planar_input());
+        assert_eq!(active.problem().cost == JointVector::zeros(), zero, "{variant:?}");
+    }
+}
+
+#[test]
+fn jmpi_meets_the_task_rows_exactly_and_ignores_the_box() {
+    let ctl = planar_controller(ControllerSettings { variant: Variant::Jmpi, ..ControllerSettings::default() });
+    let sp = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y());
+    let mut active = ctl.activate(&planar_input(), sp).expect("activates");
+    let out = active.tick(&planar_input());
+    let p = active.problem();
+    assert!((p.task_jacobian * out.omega - p.task_rate).amax() < 1e-9);
+    // The paper's start asks for more than 2 rad/s of one joint: JMPI does not clip it.
+    assert!(out.omega.amax() > 2.0, "{:?}", out.omega);
+}

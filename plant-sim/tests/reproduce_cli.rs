@@ -1,0 +1,60 @@
+//! `tactus-sim reproduce` as a user runs it.
+
+use std::process::Command;
+
+fn sim(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_tactus-sim"))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .args(args)
+        .output()
+        .expect("run tactus-sim");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn json_has_one_object_per_controller_with_the_documented_keys() {
+    let (code, out, err) = sim(&["reproduce", "--scenario", "planar-point", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<serde_json::Value> = out.lines().map(|l| serde_json::from_str(l).expect("json line")).collect();
+    assert_eq!(rows.len(), 3);
+    for key in [
+        "scenario",
+        "controller",
+        "touch_s",
+        "tau_final",
+        "tau_mean",
+        "j_tau",
+        "max_pos_err_m",
+        "max_force_err_n",
+        "max_ori_err_rad",
+        "limit_violations",
+        "worst_violation",
+        "chatter",
+    ] {
+        assert!(rows.iter().all(|r| r.get(key).is_some()), "missing {key}");
+    }
+    let names: Vec<&str> = rows.iter().filter_map(|r| r["controller"].as_str()).collect();
+    assert_eq!(names, ["rnn", "noopt", "jmpi"]);
+}
+
+#[test]
+fn table_names_the_paper_figures_and_plots_are_written() {
+    let dir = std::env::temp_dir().join(format!("tactus-plots-{}", std::process::id()));
+    let (code, out, err) = sim(&["reproduce", "--scenario", "iiwa-point", "--plots", dir.to_str().expect("utf8")]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("paper:") && out.contains("rnn") && out.contains("noopt"), "{out}");
+    let png = std::fs::read(dir.join("iiwa-point.png")).expect("plot written");
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(png.len() > 20_000, "a plot with content, not an empty canvas");
+}
+
+#[test]
+fn unknown_scenario_is_an_error_naming_it() {
+    let (code, _, err) = sim(&["reproduce", "--scenario", "nope"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("nope"), "{err}");
+}

@@ -1,0 +1,88 @@
+//! The reproduction's physics (not the paper's exact figures), run in-process.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use tactus_core::controller::Variant;
+use tactus_plant::scenario::{run, Metrics, Scenario};
+
+fn scenario(name: &str) -> Scenario {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios").join(format!("{name}.toml"));
+    Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Every scenario × controller, run once for all tests of this file.
+fn all() -> &'static Vec<Metrics> {
+    static RUNS: OnceLock<Vec<Metrics>> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let mut out = vec![];
+        for name in ["planar-point", "planar-line", "planar-arc", "iiwa-point", "iiwa-circle"] {
+            let s = scenario(name);
+            for &v in &s.controllers {
+                out.push(run(&s, v).unwrap_or_else(|e| panic!("{name} {v:?}: {e}")).metrics);
+            }
+        }
+        out
+    })
+}
+
+fn metrics(name: &str, v: Variant) -> &'static Metrics {
+    all().iter().find(|m| m.scenario == name && m.controller == v).unwrap_or_else(|| panic!("no run {name} {v:?}"))
+}
+
+fn reduction(name: &str) -> f64 {
+    1.0 - metrics(name, Variant::Rnn).j_tau / metrics(name, Variant::Noopt).j_tau
+}
+
+#[test]
+fn the_network_breaks_no_limit_in_any_scenario() {
+    for m in all().iter().filter(|m| m.controller == Variant::Rnn) {
+        assert_eq!(m.limit_violations, 0, "{}: {:?}", m.scenario, m.worst_violation);
+    }
+}
+
+#[test]
+fn planar_point_touches_down_in_time_and_settles_at_lower_torque() {
+    let rnn = metrics("planar-point", Variant::Rnn);
+    let noopt = metrics("planar-point", Variant::Noopt);
+    let touch = rnn.touch_s.expect("touches the surface");
+    assert!((0.4..=0.7).contains(&touch), "touch-down at {touch} s");
+    assert!(rnn.tau_final <= 3.85, "rnn settles at {}", rnn.tau_final);
+    assert!(noopt.tau_final >= 4.2, "noopt settles at {}", noopt.tau_final);
+    assert!(rnn.max_pos_err_m < 1e-4 && rnn.max_force_err_n < 0.1, "{rnn:?}");
+}
+
+#[test]
+fn iiwa_point_lowers_torque_from_the_start_posture() {
+    let rnn = metrics("iiwa-point", Variant::Rnn);
+    let noopt = metrics("iiwa-point", Variant::Noopt);
+    assert!((noopt.tau_final - 3.19).abs() < 0.05, "noopt holds the start posture: {}", noopt.tau_final);
+    assert!(rnn.tau_final <= 2.9, "rnn ends at {}", rnn.tau_final);
+}
+
+#[test]
+fn optimisation_lowers_j_tau_by_ten_percent_or_more() {
+    for name in ["planar-point", "planar-line", "iiwa-point", "iiwa-circle"] {
+        let r = reduction(name);
+        assert!(r >= 0.10, "{name}: Jτ lowered by only {:.1}%", 100.0 * r);
+    }
+}
+
+#[test]
+fn iiwa_circle_tracks_position_force_and_orientation_after_settling() {
+    let m = metrics("iiwa-circle", Variant::Rnn);
+    assert!(m.max_pos_err_m <= 1e-3, "{}", m.max_pos_err_m);
+    assert!(m.max_force_err_n <= 1.0, "{}", m.max_force_err_n);
+    assert!(m.max_ori_err_rad.expect("spatial") <= 2e-3, "{:?}", m.max_ori_err_rad);
+}
+
+#[test]
+fn runs_are_deterministic() {
+    let s = scenario("iiwa-point");
+    let a = run(&s, Variant::Rnn).expect("runs");
+    let b = run(&s, Variant::Rnn).expect("runs");
+    assert_eq!(a.trace.len(), b.trace.len());
+    for (x, y) in a.trace.iter().zip(&b.trace) {
+        assert_eq!(x.q, y.q);
+        assert_eq!(x.omega, y.omega);
+    }
+}
