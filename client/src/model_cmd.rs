@@ -47,7 +47,7 @@ pub fn parse_numbers(option: &str, text: &str) -> Result<Vec<f64>, String> {
         .collect()
 }
 
-fn load(config: &PathBuf) -> Result<RobotConfig, u8> {
+fn load(config: &std::path::Path) -> Result<RobotConfig, u8> {
     RobotConfig::load(config).map_err(|e| {
         eprintln!("error: {e}");
         exit::CONFIG

@@ -2,6 +2,10 @@
 //! warm-started along a closed-loop run, against the same QP solved by Clarabel.
 //! Run: `cargo bench -p tactus-core --bench controller`.
 
+#[path = "../tests/common/qp_oracle.rs"]
+mod qp_oracle;
+
+use clarabel::solver::IPSolver;
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::Vector3;
 use std::path::PathBuf;
@@ -68,6 +72,24 @@ fn bench(c: &mut Criterion) {
         );
         c.bench_function(label, |b| {
             b.iter_batched_ref(|| active.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
+        });
+        // The same QP, from the same state, by Clarabel (set-up and solve, as a tick would).
+        let mut posed = active.clone();
+        let out = posed.tick(&input);
+        let problem = *posed.problem();
+        let oracle = qp_oracle::solve(&problem);
+        println!(
+            "{label}: network objective {:.9}, Clarabel {:.9}, |Δω|∞ {:.2e}",
+            problem.objective(&out.omega),
+            problem.objective(&oracle.omega),
+            (out.omega - oracle.omega).amax()
+        );
+        c.bench_function(&format!("{label} [Clarabel, same QP]"), |b| {
+            b.iter(|| {
+                let mut solver = qp_oracle::build(black_box(&problem));
+                solver.solve();
+                black_box(solver.solution.x[0])
+            })
         });
     }
 }

@@ -122,8 +122,8 @@ impl KinematicsWorkspace {
         for b in 0..n {
             let jp_b: Vector3<f64> = self.jacobian.fixed_view::<3, 1>(0, b).into_owned();
             self.tau[b] = jp_b.dot(force);
-            for a in 0..=b {
-                let h = if joints[a].kind.is_rotational() { force.dot(&self.axes[a].cross(&jp_b)) } else { 0.0 };
+            for (a, joint_a) in joints.iter().enumerate().take(b + 1) {
+                let h = if joint_a.kind.is_rotational() { force.dot(&self.axes[a].cross(&jp_b)) } else { 0.0 };
                 self.force_hessian[(a, b)] = h;
                 self.force_hessian[(b, a)] = h;
             }

@@ -86,8 +86,8 @@ fn arc_normal_follows_the_radius_at_the_commanded_point() {
         path: Path::Arc {
             centre: [0.3, 0.3, 0.0],
             radius: 0.2,
-            start: -1.5707963267948966,
-            end: -3.141592653589793,
+            start: -std::f64::consts::FRAC_PI_2,
+            end: -std::f64::consts::PI,
             duration: 15.0,
             outside: true,
             u: [1.0, 0.0, 0.0],

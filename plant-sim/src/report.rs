@@ -144,13 +144,15 @@ const JOINT_COLOURS: [RGBColor; 8] = [
 ];
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+/// Named, coloured line: label, colour, (t, y) points.
+type Series = (String, RGBColor, Vec<(f64, f64)>);
 
 fn panel(
     area: &Area,
     title: &str,
     y_label: &str,
     duration: f64,
-    series: &[(String, RGBColor, Vec<(f64, f64)>)],
+    series: &[Series],
     hlines: &[f64],
 ) -> Result<(), String> {
     let err = |e: &dyn std::fmt::Display| e.to_string();
@@ -226,7 +228,7 @@ pub fn plot(scenario: &Scenario, runs: &[Run], dir: &Path) -> Result<std::path::
         let d = scenario.duration;
         // Thin the traces: at most ~2000 points per line.
         let stride = |r: &Run| (r.trace.len() / 2000).max(1);
-        let per_controller = |f: &dyn Fn(&crate::scenario::Sample) -> f64| -> Vec<(String, RGBColor, Vec<(f64, f64)>)> {
+        let per_controller = |f: &dyn Fn(&crate::scenario::Sample) -> f64| -> Vec<Series> {
             runs.iter()
                 .map(|r| {
                     let pts = r.trace.iter().step_by(stride(r)).map(|s| (s.t, f(s))).collect();
@@ -242,15 +244,14 @@ pub fn plot(scenario: &Scenario, runs: &[Run], dir: &Path) -> Result<std::path::
         } else {
             panel(&areas[3], "(d) pressing-force error", "N", d, &per_controller(&|s| s.force_err), &[])?;
         }
-        let joints =
-            |r: &Run, f: &dyn Fn(&crate::scenario::Sample, usize) -> f64| -> Vec<(String, RGBColor, Vec<(f64, f64)>)> {
-                (0..n)
-                    .map(|i| {
-                        let pts = r.trace.iter().step_by(stride(r)).map(|s| (s.t, f(s, i))).collect();
-                        (format!("θ{}", i + 1), JOINT_COLOURS[i % 8], pts)
-                    })
-                    .collect()
-            };
+        let joints = |r: &Run, f: &dyn Fn(&crate::scenario::Sample, usize) -> f64| -> Vec<Series> {
+            (0..n)
+                .map(|i| {
+                    let pts = r.trace.iter().step_by(stride(r)).map(|s| (s.t, f(s, i))).collect();
+                    (format!("θ{}", i + 1), JOINT_COLOURS[i % 8], pts)
+                })
+                .collect()
+        };
         let angle_lines = [limits.position_min[0], limits.position_max[0]];
         let rate_lines = [limits.velocity_min[0], limits.velocity_max[0]];
         let slots = [(Variant::Rnn, 4, 5), (Variant::Jmpi, 6, 7)];

@@ -82,8 +82,7 @@ pub fn build(p: &TickProblem) -> DefaultSolver<f64> {
     }
     let amat = CscMatrix::new_from_triplets(row, n, ai, aj, av);
     let cones = [SupportedConeT::ZeroConeT(m), SupportedConeT::NonnegativeConeT(4 * n)];
-    let mut settings = DefaultSettings::<f64>::default();
-    settings.verbose = false;
+    let settings = DefaultSettings::<f64> { verbose: false, ..DefaultSettings::default() };
     DefaultSolver::new(&pmat, &q, &amat, &b, &cones, settings)
 }
 
