@@ -1,8 +1,12 @@
 //! `tactus`: the thin command-line client of the Tactus control stack.
 
+mod ctl;
+mod demo;
+mod link;
 mod model_cmd;
 
 use clap::{Parser, Subcommand};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Exit codes, shared by every subcommand.
@@ -15,6 +19,12 @@ pub mod exit {
     pub const USAGE: u8 = 2;
     /// An argument's value is invalid (wrong joint count, not a number, NaN, ...).
     pub const BAD_VALUE: u8 = 3;
+    /// The daemon rejected the request (the reason is printed).
+    pub const REJECTED: u8 = 4;
+    /// No daemon answered, or the bus could not be opened.
+    pub const UNREACHABLE: u8 = 5;
+    /// Interrupted by SIGINT or SIGTERM.
+    pub const INTERRUPTED: u8 = 130;
 }
 
 #[derive(Debug, Parser)]
@@ -22,9 +32,12 @@ pub mod exit {
     name = "tactus",
     version,
     about = "Tactus client: inspect robot models, set targets, watch the daemon",
-    after_help = "Exit codes: 0 success; 1 config, URDF or model error; 2 malformed command line; 3 invalid argument value."
+    after_help = "Exit codes: 0 success; 1 config, URDF or model error; 2 malformed command line; 3 invalid argument value; 4 rejected by the daemon (reason printed); 5 no daemon answered; 130 interrupted."
 )]
 struct Cli {
+    /// Instance name of the daemon to talk to.
+    #[arg(long, global = true, default_value = "default")]
+    instance: String,
     #[command(subcommand)]
     command: Command,
 }
@@ -34,12 +47,91 @@ enum Command {
     /// Inspect a robot model: load its config and URDF, print kinematics.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
+    /// Show the daemon's mode, target, errors, force, ‖τ‖, solver, latency and counters.
+    Status {
+        /// One JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Live view of the telemetry until Ctrl-C.
+    Watch {
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Send a new trajectory; it starts from where the arm is.
+    #[command(subcommand)]
+    Move(ctl::MoveCommand),
+    /// Change the pressing force.
+    #[command(subcommand)]
+    Force(ForceCommand),
+    /// Hold the TCP where it is, with the current force.
+    Hold,
+    /// Stop controlling: zero command, mode idle.
+    Stop,
+    /// Run a scenario file of configs/scenarios/ on the running daemon.
+    #[command(subcommand)]
+    Scenario(ScenarioCommand),
+    /// Record telemetry to CSV, one row per sample.
+    Record {
+        /// Output file.
+        file: PathBuf,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Start tactus-sim and tactusd, run the iiwa circle, print a summary, shut down.
+    Demo {
+        /// Robot config.
+        #[arg(long, default_value = "configs/iiwa7.toml")]
+        config: PathBuf,
+        /// Scenario file.
+        #[arg(long, default_value = "configs/scenarios/iiwa-circle.toml")]
+        scenario: PathBuf,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum ForceCommand {
+    /// Press with NEWTONS along the surface normal.
+    Set {
+        /// Force, N.
+        newtons: f64,
+        /// Ramp from the current force over this many seconds.
+        #[arg(long)]
+        ramp: Option<f64>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum ScenarioCommand {
+    /// Send the scenario's set-point and follow it for its duration.
+    Run {
+        /// Scenario file.
+        file: PathBuf,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let inst = cli.instance.as_str();
     let code = match cli.command {
         Command::Model(cmd) => model_cmd::run(cmd),
+        Command::Status { json } => ctl::status(inst, json),
+        Command::Watch { duration } => ctl::watch(inst, duration),
+        Command::Move(cmd) => ctl::move_cmd(inst, cmd),
+        Command::Force(ForceCommand::Set { newtons, ramp }) => ctl::force_set(inst, newtons, ramp),
+        Command::Hold => ctl::simple(inst, tactus_core::messages::RequestKind::Hold),
+        Command::Stop => ctl::simple(inst, tactus_core::messages::RequestKind::Stop),
+        Command::Scenario(ScenarioCommand::Run { file, json }) => ctl::scenario_run(inst, &file, json),
+        Command::Record { file, duration } => ctl::record(inst, &file, duration),
+        Command::Demo { config, scenario, json } => demo::run(&config, &scenario, json),
     };
     ExitCode::from(code)
 }

@@ -14,6 +14,8 @@ pub mod model;
 
 pub use kinematics::{Jacobian, JointMatrix, JointVector, KinematicsWorkspace};
 pub use model::{JointKind, ModelError, RobotModel, MAX_JOINTS};
+pub mod bus;
 pub mod controller;
+pub mod messages;
 pub mod network;
 pub mod setpoint;

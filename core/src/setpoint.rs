@@ -156,6 +156,10 @@ pub struct Setpoint {
     /// Controller time at which `t = 0` of the path and force profile falls, s.
     #[serde(default)]
     pub start_time: f64,
+    /// Controller time at which the force profile's `t = 0` falls, when it differs from
+    /// `start_time` (a force change during a motion), s.
+    #[serde(default)]
+    pub force_start_time: Option<f64>,
 }
 
 /// Set-point evaluated at one instant.
@@ -263,6 +267,7 @@ impl Setpoint {
             force: ForceProfile::Constant { newtons },
             normal: normal.into(),
             start_time: 0.0,
+            force_start_time: None,
         }
     }
 
@@ -270,6 +275,9 @@ impl Setpoint {
     /// real-time thread. `task` rejects out-of-plane set-points for planar robots.
     pub fn validate(&self, task: TaskSpace) -> Result<(), SetpointError> {
         finite("start_time", self.start_time)?;
+        if let Some(t) = self.force_start_time {
+            finite("force_start_time", t)?;
+        }
         finite3("normal", &self.normal)?;
         let needs_normal = !matches!(self.path, Path::Arc { .. });
         if needs_normal && Vector3::from(self.normal).norm() < 1e-9 {
@@ -427,7 +435,7 @@ impl Setpoint {
                 normal = if outside { radial } else { -radial };
                 // The normal turns with the commanded point: ṅ = ±φ̇·tangent.
                 let normal_rate = tangent * if outside { phi_rate } else { -phi_rate };
-                let (f, df) = self.force_magnitude(tl);
+                let (f, df) = self.force_magnitude(self.force_local_time(t));
                 return SetpointSample {
                     position: Vector3::from(centre) + radial * radius,
                     velocity: tangent * (radius * phi_rate),
@@ -437,8 +445,12 @@ impl Setpoint {
                 };
             }
         };
-        let (f, df) = self.force_magnitude(tl);
+        let (f, df) = self.force_magnitude(self.force_local_time(t));
         SetpointSample { position, velocity, force: -normal * f, force_rate: -normal * df, normal }
+    }
+
+    fn force_local_time(&self, t: f64) -> f64 {
+        t - self.force_start_time.unwrap_or(self.start_time)
     }
 
     /// Force magnitude and its rate at local time `tl`, N and N/s.
@@ -459,5 +471,49 @@ impl Setpoint {
                 (mean + amplitude * ph.sin(), amplitude * omega * ph.cos())
             }
         }
+    }
+}
+
+impl Setpoint {
+    /// The set-point re-based at controller time `t` on the arm's current TCP position
+    /// `tcp` (m) and commanded pressing force `force_now` (N), so that taking it causes
+    /// no jump: it starts now, a line starts at the TCP, a circle starts at its point
+    /// nearest the TCP, and a ramp with `ramp_from_current` starts at `force_now`.
+    /// Real-time safe.
+    pub fn rebased(mut self, tcp: Vector3<f64>, t: f64, force_now: f64, ramp_from_current: bool) -> Setpoint {
+        self.start_time = t;
+        self.force_start_time = None;
+        match &mut self.path {
+            Path::Line { from, .. } => *from = tcp.into(),
+            Path::Circle { centre, phase, u, v, .. } => {
+                let (uu, vv) = orthonormal(*u, *v);
+                let d = tcp - Vector3::from(*centre);
+                *phase = d.dot(&vv).atan2(d.dot(&uu));
+            }
+            _ => {}
+        }
+        if ramp_from_current {
+            if let ForceProfile::Ramp { from, .. } = &mut self.force {
+                *from = force_now;
+            }
+        }
+        self
+    }
+
+    /// Commanded pressing force at controller time `t`, N.
+    pub fn force_at(&self, t: f64) -> f64 {
+        self.force_magnitude(self.force_local_time(t)).0
+    }
+
+    /// This set-point with its force profile replaced by `force`, starting at controller
+    /// time `t` (a ramp from `force_now`, the force commanded at `t`); the path keeps its
+    /// timing. Real-time safe.
+    pub fn with_force_from(mut self, force: ForceProfile, t: f64, force_now: f64) -> Setpoint {
+        self.force = match force {
+            ForceProfile::Ramp { to, duration, .. } => ForceProfile::Ramp { from: force_now, to, duration },
+            other => other,
+        };
+        self.force_start_time = Some(t);
+        self
     }
 }

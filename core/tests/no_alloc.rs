@@ -73,6 +73,7 @@ fn controller_tick_allocates_nothing_for_every_variant_with_setpoint_changes() {
                 force: ForceProfile::Sine { mean: 5.0, amplitude: 1.0, omega: 2.0, phase: 0.0 },
                 normal: normal.into(),
                 start_time: 0.0,
+                force_start_time: None,
             };
             circle.validate(cfg.task).expect("valid");
             let hold = Setpoint::hold(tcp, 5.0, normal);

@@ -72,6 +72,7 @@ fn random_problem(robot: &RobotConfig, settings: ControllerSettings, rng: &mut R
         force: force_profile,
         normal: normal.into(),
         start_time: 0.0,
+        force_start_time: None,
     };
     sp.validate(robot.task).expect("valid set-point");
     active.set_setpoint(sp);

@@ -1,17 +1,47 @@
-//! `tactusd`: the Tactus real-time control daemon.
+//! `tactusd`: the Tactus real-time position-force control daemon.
 //!
-//! This build validates its configuration and exits: the real-time loop over iceoryx2
-//! is not part of it yet (see the README's status section).
+//! Two threads: `tactus-rt`, the allocation-free hard real-time loop (see [`rt`]), and the
+//! supervisor on the main thread (see [`supervisor`]), which serves clients and publishes
+//! telemetry. Logs go through `tracing` to stderr (the journal, under systemd).
+
+mod config;
+mod rt;
+mod supervisor;
+mod triple;
 
 use clap::Parser;
+use nalgebra::Vector3;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use tactus_core::alloc_counter::CountingAllocator;
 use tactus_core::config::RobotConfig;
+use tactus_core::controller::{Controller, ControllerSection, TickInput};
+use tactus_core::messages::{ServiceNames, Telemetry};
+use tactus_core::setpoint::Setpoint;
+use tactus_core::JointVector;
+
+// Counts allocations per thread so the real-time thread's count can be reported live.
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+/// Exit codes.
+mod exit {
+    pub const CONFIG: u8 = 1;
+    pub const BUS: u8 = 3;
+    pub const REALTIME: u8 = 4;
+}
 
 #[derive(Debug, Parser)]
-#[command(name = "tactusd", version, about = "Tactus real-time position-force control daemon")]
+#[command(
+    name = "tactusd",
+    version,
+    about = "Tactus real-time position-force control daemon",
+    after_help = "Exit codes: 0 clean shutdown (SIGINT/SIGTERM); 1 config error; 2 malformed command line; 3 iceoryx2 set-up failed; 4 real-time scheduling refused under policy = \"enforce\"."
+)]
 struct Args {
-    /// Robot and controller config file (TOML), e.g. configs/iiwa7.toml.
+    /// Robot, controller and daemon config (TOML), e.g. configs/iiwa7.toml.
     #[arg(long)]
     config: PathBuf,
     /// Instance name, part of every service name.
@@ -20,19 +50,97 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
     let args = Args::parse();
-    match RobotConfig::load(&args.config) {
-        Ok(cfg) => {
-            for w in &cfg.warnings {
-                tracing::warn!("{w}");
-            }
-            tracing::error!(instance = %args.instance, robot = %cfg.model.name, "config valid, but this build has no real-time loop yet");
-            ExitCode::from(70)
-        }
-        Err(e) => {
-            tracing::error!("{e}");
-            ExitCode::from(1)
+    tactus_core::bus::install_termination_handlers();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, msg)) => {
+            tracing::error!("{msg}");
+            ExitCode::from(code)
         }
     }
+}
+
+fn run(args: &Args) -> Result<(), (u8, String)> {
+    let cfg_err = |e: tactus_core::config::ConfigError| (exit::CONFIG, e.to_string());
+    let robot = RobotConfig::load(&args.config).map_err(cfg_err)?;
+    for w in &robot.warnings {
+        tracing::warn!("{w}");
+    }
+    let settings = ControllerSection::load(&args.config).and_then(|s| s.validate(&args.config)).map_err(cfg_err)?;
+    let daemon = config::DaemonSection::load(&args.config).map_err(cfg_err)?;
+    let names = ServiceNames::for_instance(&args.instance).map_err(|e| (exit::CONFIG, e.to_string()))?;
+
+    // Lock every page now and later so the loop never page-faults.
+    // SAFETY: mlockall has no memory-safety preconditions.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        let e = format!("mlockall refused: {}", std::io::Error::last_os_error());
+        if daemon.policy == config::RtPolicy::Enforce {
+            return Err((exit::REALTIME, e));
+        }
+        tracing::warn!("{e}; running with pageable memory");
+    }
+
+    // Set-up may allocate: configure and activate once; the loop only re-seeds.
+    let controller = Controller::configure(&robot, settings);
+    let seed_input = TickInput { time: 0.0, q: JointVector::zeros(), force: Vector3::zeros() };
+    let seed = Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z());
+    let active = controller.activate(&seed_input, seed).map_err(|e| (exit::CONFIG, e.to_string()))?;
+
+    let (order_tx, order_rx) = triple::channel(rt::Order { generation: 0, kind: rt::OrderKind::None });
+    let (status_tx, status_rx) = triple::channel(Telemetry::empty());
+    let stop = Arc::new(AtomicBool::new(false));
+    let setup = rt::RtSetup {
+        names: names.clone(),
+        instance: args.instance.clone(),
+        daemon: daemon.clone(),
+        controller: active,
+        task: robot.task,
+        orders: order_rx,
+        status: status_tx,
+        stop: stop.clone(),
+    };
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let rt_thread = std::thread::Builder::new()
+        .name("tactus-rt".into())
+        .stack_size(8 << 20)
+        .spawn(move || rt::run(setup, ready_tx))
+        .map_err(|e| (exit::REALTIME, format!("cannot start tactus-rt: {e}")))?;
+    match ready_rx.recv() {
+        Ok(Ok(report)) => {
+            for w in &report.warnings {
+                tracing::warn!("tactus-rt: {w}; running without it (policy = \"warn\")");
+            }
+        }
+        Ok(Err(e)) => {
+            let _ = rt_thread.join();
+            let code = if e.contains("enforce") { exit::REALTIME } else { exit::BUS };
+            return Err((code, format!("tactus-rt set-up failed: {e}")));
+        }
+        Err(_) => return Err((exit::BUS, "tactus-rt ended during set-up".into())),
+    }
+    tracing::info!(
+        instance = %args.instance, robot = %robot.model.name, variant = settings.variant.name(),
+        "tactusd running"
+    );
+    let supervisor = supervisor::Supervisor {
+        instance: args.instance.clone(),
+        names,
+        task: robot.task,
+        telemetry_hz: daemon.telemetry_hz,
+        orders: order_tx,
+        status: status_rx,
+        stop,
+    };
+    let result = supervisor.run();
+    let _ = rt_thread.join();
+    tracing::info!("tactusd stopped");
+    result.map_err(|e| (exit::BUS, e))
 }

@@ -4,5 +4,6 @@
 //! in-process ([`scenario`], [`report`]).
 
 pub mod plant;
+pub mod process;
 pub mod report;
 pub mod scenario;

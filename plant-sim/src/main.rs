@@ -11,11 +11,25 @@ use tactus_plant::scenario::{run, Run, Scenario};
     name = "tactus-sim",
     version,
     about = "Tactus plant simulator: arm kinematics, contact surface, force sensor",
-    after_help = "Exit codes: 0 success; 1 scenario or config error; 2 malformed command line; 4 a plot could not be written."
+    long_about = "Without a subcommand, runs the plant process: `tactus-sim --config FILE [--instance NAME] [--lockstep]` publishes the plant state over iceoryx2 every period and applies the daemon's commands until SIGINT or SIGTERM.",
+    args_conflicts_with_subcommands = true,
+    after_help = "Exit codes: 0 success; 1 scenario, config or bus error; 2 malformed command line; 4 a plot could not be written."
 )]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// Robot config with a [sim] section (plant process).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Instance name, part of every service name.
+    #[arg(long, default_value = "default")]
+    instance: String,
+    /// Simulated time: publish the next state as soon as the command arrives.
+    #[arg(long)]
+    lockstep: bool,
+    /// State rate, Hz (overrides [sim] rate_hz).
+    #[arg(long)]
+    rate: Option<f64>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -110,12 +124,44 @@ fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>) -> u8 {
     0
 }
 
+fn plant_process(config: &Path, instance: &str, lockstep: bool, rate: Option<f64>) -> u8 {
+    tactus_core::bus::install_termination_handlers();
+    let cfg = match tactus_plant::process::SimConfig::load(config, rate) {
+        Ok(c) => c,
+        Err(e) => {
+            tracing::error!("{e}");
+            return 1;
+        }
+    };
+    match tactus_plant::process::run(&cfg, instance, lockstep) {
+        Ok(()) => 0,
+        Err(e) => {
+            tracing::error!("{e}");
+            1
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
     let code = match cli.command {
-        Command::Reproduce { scenario, scenarios_dir, json, plots } => {
+        Some(Command::Reproduce { scenario, scenarios_dir, json, plots }) => {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref())
         }
+        None => match &cli.config {
+            Some(config) => plant_process(config, &cli.instance, cli.lockstep, cli.rate),
+            None => {
+                eprintln!("error: give --config FILE to run the plant, or a subcommand (see --help)");
+                2
+            }
+        },
     };
     ExitCode::from(code)
 }

@@ -1,0 +1,538 @@
+//! Client commands that talk to a running daemon. No control logic lives here: the
+//! client builds a set-point, the daemon validates, re-bases and runs it.
+
+use crate::exit;
+use crate::link::{Link, LinkError};
+use crate::model_cmd::parse_numbers;
+use clap::Subcommand;
+use nalgebra::Vector3;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tactus_core::messages::{status_name, Fault, Mode, RequestKind, Response, Telemetry};
+use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
+
+/// `tactus move ...`
+#[derive(Debug, Subcommand)]
+pub enum MoveCommand {
+    /// Hold a point: the TCP goes there under the position feedback.
+    Point {
+        /// Target x,y[,z], m.
+        target: String,
+        #[command(flatten)]
+        common: MoveOptions,
+    },
+    /// Straight line from where the TCP is to a target, minimum-jerk timed.
+    Line {
+        /// Target x,y[,z], m.
+        target: String,
+        /// Travel time, s.
+        #[arg(long)]
+        duration: f64,
+        #[command(flatten)]
+        common: MoveOptions,
+    },
+    /// Circle, starting at its point nearest the TCP.
+    Circle {
+        /// Centre x,y[,z], m.
+        #[arg(long, allow_hyphen_values = true)]
+        centre: String,
+        /// Radius, m.
+        #[arg(long)]
+        radius: f64,
+        /// Angular speed, rad/s.
+        #[arg(long, allow_hyphen_values = true)]
+        omega: f64,
+        #[command(flatten)]
+        common: MoveOptions,
+    },
+    /// Along a cylinder surface of axis z through centre; the normal follows the radius.
+    Arc {
+        /// Centre x,y[,z], m.
+        #[arg(long, allow_hyphen_values = true)]
+        centre: String,
+        /// Radius, m.
+        #[arg(long)]
+        radius: f64,
+        /// Start angle, rad.
+        #[arg(long, allow_hyphen_values = true)]
+        start: f64,
+        /// End angle, rad.
+        #[arg(long, allow_hyphen_values = true)]
+        end: f64,
+        /// Travel time, s.
+        #[arg(long)]
+        duration: f64,
+        /// Free space is inside the cylinder (a concave surface).
+        #[arg(long)]
+        inside: bool,
+        #[command(flatten)]
+        common: MoveOptions,
+    },
+}
+
+/// Options every move takes.
+#[derive(Debug, clap::Args)]
+pub struct MoveOptions {
+    /// Pressing force, N (default: keep the current one).
+    #[arg(long)]
+    force: Option<f64>,
+    /// Surface normal nx,ny[,nz] into free space (default: keep the current one).
+    #[arg(long, allow_hyphen_values = true)]
+    normal: Option<String>,
+}
+
+fn vec3(option: &str, text: &str) -> Result<Vector3<f64>, String> {
+    let v = parse_numbers(option, text)?;
+    match v.len() {
+        2 => Ok(Vector3::new(v[0], v[1], 0.0)),
+        3 => Ok(Vector3::new(v[0], v[1], v[2])),
+        k => Err(format!("--{option} has {k} values; give x,y or x,y,z")),
+    }
+}
+
+/// Prints a rejection or a transport error and returns the exit code.
+fn report(result: Result<Response, LinkError>, what: &str) -> u8 {
+    match result {
+        Ok(r) if r.accepted == 1 => {
+            println!("accepted: {what}");
+            exit::OK
+        }
+        Ok(r) => {
+            eprintln!("rejected: {what}: {}", r.reason_text());
+            exit::REJECTED
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            exit::UNREACHABLE
+        }
+    }
+}
+
+fn link(instance: &str) -> Result<Link, u8> {
+    Link::open(instance).map_err(|e| {
+        eprintln!("error: {e}");
+        exit::UNREACHABLE
+    })
+}
+
+/// Builds the set-point of a move, filling defaults from the daemon's status.
+fn move_setpoint(cmd: &MoveCommand, status: &Telemetry) -> Result<Setpoint, String> {
+    let common = match cmd {
+        MoveCommand::Point { common, .. }
+        | MoveCommand::Line { common, .. }
+        | MoveCommand::Circle { common, .. }
+        | MoveCommand::Arc { common, .. } => common,
+    };
+    let normal = match &common.normal {
+        Some(t) => vec3("normal", t)?,
+        None => {
+            let n = Vector3::from(status.normal);
+            if n.norm() < 0.5 {
+                return Err("no active set-point to take the surface normal from: give --normal".into());
+            }
+            n
+        }
+    };
+    let newtons = common.force.unwrap_or(status.target_force_n.max(0.0));
+    let path = match cmd {
+        MoveCommand::Point { target, .. } => Path::Hold { point: vec3("target", target)?.into() },
+        MoveCommand::Line { target, duration, .. } => {
+            Path::Line { from: status.tcp, to: vec3("target", target)?.into(), duration: *duration }
+        }
+        MoveCommand::Circle { centre, radius, omega, .. } => Path::Circle {
+            centre: vec3("centre", centre)?.into(),
+            radius: *radius,
+            omega: *omega,
+            phase: 0.0,
+            u: [1.0, 0.0, 0.0],
+            v: [0.0, 1.0, 0.0],
+        },
+        MoveCommand::Arc { centre, radius, start, end, duration, inside, .. } => Path::Arc {
+            centre: vec3("centre", centre)?.into(),
+            radius: *radius,
+            start: *start,
+            end: *end,
+            duration: *duration,
+            outside: !inside,
+            u: [1.0, 0.0, 0.0],
+            v: [0.0, 1.0, 0.0],
+        },
+    };
+    Ok(Setpoint {
+        path,
+        force: ForceProfile::Constant { newtons },
+        normal: normal.into(),
+        start_time: 0.0,
+        force_start_time: None,
+    })
+}
+
+/// `tactus move ...`
+pub fn move_cmd(instance: &str, cmd: MoveCommand) -> u8 {
+    let l = match link(instance) {
+        Ok(l) => l,
+        Err(c) => return c,
+    };
+    let status = match l.status() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::UNREACHABLE;
+        }
+    };
+    let sp = match move_setpoint(&cmd, &status) {
+        Ok(sp) => sp,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::BAD_VALUE;
+        }
+    };
+    report(l.request(RequestKind::Move, Some(&sp)), "move")
+}
+
+/// `tactus force set NEWTONS [--ramp SECONDS]`
+pub fn force_set(instance: &str, newtons: f64, ramp: Option<f64>) -> u8 {
+    let l = match link(instance) {
+        Ok(l) => l,
+        Err(c) => return c,
+    };
+    let force = match ramp {
+        Some(duration) => ForceProfile::Ramp { from: 0.0, to: newtons, duration },
+        None => ForceProfile::Constant { newtons },
+    };
+    let sp = Setpoint { force, ..Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()) };
+    report(l.request(RequestKind::Force, Some(&sp)), "force")
+}
+
+/// `tactus hold` and `tactus stop`.
+pub fn simple(instance: &str, kind: RequestKind) -> u8 {
+    let l = match link(instance) {
+        Ok(l) => l,
+        Err(c) => return c,
+    };
+    report(l.request(kind, None), if kind == RequestKind::Hold { "hold" } else { "stop" })
+}
+
+/// `status --json` object.
+pub fn status_json(t: &Telemetry) -> serde_json::Value {
+    let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
+    let fault = Fault::from_code(t.fault).and_then(|f| f.name());
+    let us = |ns: u64| ns as f64 / 1e3;
+    serde_json::json!({
+        "mode": mode,
+        "fault": fault,
+        "seq": t.seq,
+        "state_seq": t.state_seq,
+        "time_s": t.time,
+        "pos_err_m": t.pos_err_m,
+        "force_n": t.force_n,
+        "force_err_n": t.force_err_n,
+        "ori_err_rad": t.ori_err_rad,
+        "tau_norm": t.tau_norm,
+        "tcp": t.tcp,
+        "target": { "position": t.target_pos, "force_n": t.target_force_n, "normal": t.normal },
+        "solver": { "status": status_name(t.solver_status), "iterations": t.iterations, "residual": t.residual },
+        "rtt_us": { "p50": us(t.rtt_p50_ns), "p99": us(t.rtt_p99_ns), "max": us(t.rtt_max_ns) },
+        "misses": t.late + t.missing,
+        "late": t.late,
+        "missing": t.missing,
+        "skipped_states": t.skipped_states,
+        "unconverged_ticks": t.unconverged_ticks,
+        "compute_us": { "last": us(t.compute_last_ns), "max": us(t.compute_max_ns) },
+        "rt_allocations": t.rt_allocations,
+        "accepted": t.accepted,
+        "rejected": t.rejected,
+        "generation": t.generation,
+        "q": &t.q[..t.dof as usize],
+    })
+}
+
+fn status_line(t: &Telemetry) -> String {
+    let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
+    format!(
+        "{mode:<8} t {:>7.2} s  pos err {:>9.2e} m  force {:>6.2} N (target {:>5.2})  ‖τ‖ {:>5.3} N·m  {} ({} steps)  rtt p50/p99/max {:.0}/{:.0}/{:.0} µs  misses {}",
+        t.time,
+        t.pos_err_m,
+        t.force_n,
+        t.target_force_n,
+        t.tau_norm,
+        status_name(t.solver_status),
+        t.iterations,
+        t.rtt_p50_ns as f64 / 1e3,
+        t.rtt_p99_ns as f64 / 1e3,
+        t.rtt_max_ns as f64 / 1e3,
+        t.late + t.missing
+    )
+}
+
+/// `tactus status [--json]`
+pub fn status(instance: &str, json: bool) -> u8 {
+    let l = match link(instance) {
+        Ok(l) => l,
+        Err(c) => return c,
+    };
+    match l.status() {
+        Ok(t) => {
+            if json {
+                println!("{}", status_json(&t));
+            } else {
+                println!("{}", status_line(&t));
+                if let Some(f) = Fault::from_code(t.fault).and_then(|f| f.name()) {
+                    println!("fault: {f}");
+                }
+                println!(
+                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  compute last/max {:.1}/{:.1} µs",
+                    t.accepted,
+                    t.rejected,
+                    t.unconverged_ticks,
+                    t.skipped_states,
+                    t.rt_allocations,
+                    t.compute_last_ns as f64 / 1e3,
+                    t.compute_max_ns as f64 / 1e3
+                );
+            }
+            exit::OK
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            exit::UNREACHABLE
+        }
+    }
+}
+
+/// `tactus watch [--duration S]`
+pub fn watch(instance: &str, duration: Option<f64>) -> u8 {
+    let l = match link(instance) {
+        Ok(l) => l,
+        Err(c) => return c,
+    };
+    let stream = match l.telemetry() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::UNREACHABLE;
+        }
+    };
+    tactus_core::bus::install_termination_handlers();
+    let start = Instant::now();
+    let mut buf = Vec::new();
+    while !tactus_core::bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
+        buf.clear();
+        stream.drain(&mut buf);
+        if let Some(t) = buf.last() {
+            print!("\r{}\x1b[K", status_line(t));
+            let _ = std::io::stdout().flush();
+        }
+        l.wait(Duration::from_millis(100));
+    }
+    println!();
+    exit::OK
+}
+
+/// `tactus record FILE.csv [--duration S]`: one row per telemetry sample.
+pub fn record(instance: &str, file: &PathBuf, duration: Option<f64>) -> u8 {
+    let l = match link(instance) {
+        Ok(l) => l,
+        Err(c) => return c,
+    };
+    let stream = match l.telemetry() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::UNREACHABLE;
+        }
+    };
+    let mut out = match std::fs::File::create(file) {
+        Ok(f) => std::io::BufWriter::new(f),
+        Err(e) => {
+            eprintln!("error: cannot create {}: {e}", file.display());
+            return exit::BAD_VALUE;
+        }
+    };
+    let header = "time_s,mode,fault,seq,state_seq,pos_err_m,force_n,target_force_n,force_err_n,ori_err_rad,tau_norm_nm,\
+tcp_x_m,tcp_y_m,tcp_z_m,target_x_m,target_y_m,target_z_m,solver_status,iterations,residual,rtt_p50_us,rtt_p99_us,rtt_max_us,late,missing,compute_us";
+    if writeln!(out, "{header}").is_err() {
+        eprintln!("error: cannot write {}", file.display());
+        return exit::BAD_VALUE;
+    }
+    tactus_core::bus::install_termination_handlers();
+    let start = Instant::now();
+    let mut rows = 0u64;
+    let mut buf = Vec::new();
+    while !tactus_core::bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
+        buf.clear();
+        stream.drain(&mut buf);
+        for t in &buf {
+            let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
+            let fault = Fault::from_code(t.fault).and_then(|f| f.name()).unwrap_or("");
+            let ok = writeln!(
+                out,
+                "{},{mode},{fault},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                t.time,
+                t.seq,
+                t.state_seq,
+                t.pos_err_m,
+                t.force_n,
+                t.target_force_n,
+                t.force_err_n,
+                t.ori_err_rad,
+                t.tau_norm,
+                t.tcp[0],
+                t.tcp[1],
+                t.tcp[2],
+                t.target_pos[0],
+                t.target_pos[1],
+                t.target_pos[2],
+                status_name(t.solver_status),
+                t.iterations,
+                t.residual,
+                t.rtt_p50_ns as f64 / 1e3,
+                t.rtt_p99_ns as f64 / 1e3,
+                t.rtt_max_ns as f64 / 1e3,
+                t.late,
+                t.missing,
+                t.compute_last_ns as f64 / 1e3
+            )
+            .is_ok();
+            if !ok {
+                eprintln!("error: cannot write {}", file.display());
+                return exit::BAD_VALUE;
+            }
+            rows += 1;
+        }
+        l.wait(Duration::from_millis(20));
+    }
+    let _ = out.flush();
+    eprintln!("recorded {rows} rows to {}", file.display());
+    exit::OK
+}
+
+/// Summary figures of a run watched through telemetry.
+#[derive(Debug, Default, Clone)]
+pub struct RunFigures {
+    /// Largest position error after settling, m.
+    pub max_pos_err_m: f64,
+    /// Largest force error after settling, N.
+    pub max_force_err_n: f64,
+    /// Largest orientation error after settling, rad.
+    pub max_ori_err_rad: f64,
+    /// ∫‖τ‖dt over the run, N·m·s.
+    pub j_tau: f64,
+    /// Telemetry samples seen.
+    pub samples: usize,
+    /// Last telemetry.
+    pub last: Option<Telemetry>,
+}
+
+/// Sends `setpoint` and follows the run for `duration` s, printing a progress line;
+/// errors count from `settle` s on. Returns the figures, or an exit code.
+pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progress: bool) -> Result<RunFigures, u8> {
+    let stream = l.telemetry().map_err(|e| {
+        eprintln!("error: {e}");
+        exit::UNREACHABLE
+    })?;
+    match l.request(RequestKind::Move, Some(setpoint)) {
+        Ok(r) if r.accepted == 1 => {}
+        Ok(r) => {
+            eprintln!("rejected: {}", r.reason_text());
+            return Err(exit::REJECTED);
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Err(exit::UNREACHABLE);
+        }
+    }
+    let mut figures = RunFigures::default();
+    let mut buf = Vec::new();
+    let mut t0: Option<f64> = None;
+    let mut last_t: Option<f64> = None;
+    let wall = Instant::now();
+    loop {
+        if tactus_core::bus::termination_requested() {
+            return Err(exit::INTERRUPTED);
+        }
+        buf.clear();
+        stream.drain(&mut buf);
+        for t in &buf {
+            let start = *t0.get_or_insert(t.time);
+            let rel = t.time - start;
+            if let Some(prev) = last_t {
+                figures.j_tau += t.tau_norm * (t.time - prev).max(0.0);
+            }
+            last_t = Some(t.time);
+            if rel >= settle {
+                figures.max_pos_err_m = figures.max_pos_err_m.max(t.pos_err_m);
+                figures.max_force_err_n = figures.max_force_err_n.max(t.force_err_n.abs());
+                figures.max_ori_err_rad = figures.max_ori_err_rad.max(t.ori_err_rad);
+            }
+            figures.samples += 1;
+            figures.last = Some(*t);
+        }
+        if let Some(t) = figures.last {
+            let rel = t.time - t0.unwrap_or(t.time);
+            if progress {
+                eprint!(
+                    "\r  t {:>6.2} / {:.0} s   pos err {:>9.2e} m   force {:>5.2} N   ‖τ‖ {:>5.3} N·m   {}\x1b[K",
+                    rel,
+                    duration,
+                    t.pos_err_m,
+                    t.force_n,
+                    t.tau_norm,
+                    status_name(t.solver_status)
+                );
+            }
+            if rel >= duration {
+                break;
+            }
+        }
+        if wall.elapsed().as_secs_f64() > duration * 3.0 + 10.0 {
+            eprintln!("\nerror: the run did not progress (plant time stalled)");
+            return Err(exit::UNREACHABLE);
+        }
+        l.wait(Duration::from_millis(20));
+    }
+    if progress {
+        eprintln!();
+    }
+    Ok(figures)
+}
+
+/// `tactus scenario run FILE`
+pub fn scenario_run(instance: &str, file: &std::path::Path, json: bool) -> u8 {
+    let scenario = match tactus_plant::scenario::Scenario::load(file) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::CONFIG;
+        }
+    };
+    let l = match link(instance) {
+        Ok(l) => l,
+        Err(c) => return c,
+    };
+    tactus_core::bus::install_termination_handlers();
+    eprintln!("scenario {}: {} ({} s)", scenario.name, scenario.description, scenario.duration);
+    match follow(&l, &scenario.setpoint, scenario.duration, scenario.settle, !json) {
+        Ok(f) => {
+            let summary = serde_json::json!({
+                "scenario": scenario.name,
+                "max_pos_err_m": f.max_pos_err_m,
+                "max_force_err_n": f.max_force_err_n,
+                "max_ori_err_rad": f.max_ori_err_rad,
+                "j_tau": f.j_tau,
+                "samples": f.samples,
+            });
+            if json {
+                println!("{summary}");
+            } else {
+                println!(
+                    "{}: max errors after {} s: {:.2e} m, {:.3} N, {:.2e} rad; Jτ {:.2} N·m·s",
+                    scenario.name, scenario.settle, f.max_pos_err_m, f.max_force_err_n, f.max_ori_err_rad, f.j_tau
+                );
+            }
+            exit::OK
+        }
+        Err(c) => c,
+    }
+}

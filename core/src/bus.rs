@@ -1,0 +1,217 @@
+//! The iceoryx2 services of one instance, opened with identical settings by every process.
+//!
+//! The real-time path uses only blackboards and events: a blackboard entry is read with
+//! an atomic load and written with an atomic store into shared memory, and an event is a
+//! notify/wait pair, so neither allocates per tick (publishers do: one heap allocation per
+//! `loan_uninit`). Clients never touch these services; they talk to the supervisor over
+//! request-response and read decimated telemetry.
+//!
+//! Start-up order does not matter: each blackboard is created by its writer and opened by
+//! its readers, who retry until it exists ([`open_board_retrying`]).
+
+use crate::messages::{JointCommand, PlantState, Request, Response, ServiceNames, Telemetry};
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{blackboard, event, publish_subscribe, request_response};
+use std::time::{Duration, Instant};
+
+/// The iceoryx2 service flavour: inter-process, shared memory.
+pub type Ipc = ipc::Service;
+/// Key of the single entry of each blackboard.
+pub const ENTRY: u64 = 0;
+
+/// Why a service could not be opened or created.
+#[derive(Debug, thiserror::Error)]
+#[error("{what} `{name}`: {detail}")]
+pub struct BusError {
+    /// What was being opened.
+    pub what: &'static str,
+    /// Service or node name.
+    pub name: String,
+    /// iceoryx2's error.
+    pub detail: String,
+}
+
+fn err(what: &'static str, name: &str, e: impl std::fmt::Debug) -> BusError {
+    BusError { what, name: name.to_owned(), detail: format!("{e:?}") }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, BusError> {
+    ServiceName::new(name).map_err(|e| err("service name", name, e))
+}
+
+/// A node named `name`, after removing the shared-memory leftovers of dead processes
+/// (a crashed simulator or daemon would otherwise block re-creating its blackboard).
+/// Signal handling stays with the caller.
+pub fn node(name: &str) -> Result<Node<Ipc>, BusError> {
+    // iceoryx2 logs its own notices to stdout; keep only its errors (IOX2_LOG_LEVEL overrides).
+    set_log_level_from_env_or(LogLevel::Error);
+    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+    let node_name = NodeName::new(name).map_err(|e| err("node name", name, e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| err("node", name, e))
+}
+
+/// Blackboard port factory.
+pub type Board = blackboard::PortFactory<Ipc, u64>;
+
+/// Creates the plant-state blackboard (the simulator's).
+pub fn create_state_board(node: &Node<Ipc>, names: &ServiceNames) -> Result<Board, BusError> {
+    node.service_builder(&service_name(&names.state_board)?)
+        .blackboard_creator::<u64>()
+        .max_readers(8)
+        .max_nodes(16)
+        .add::<PlantState>(ENTRY, PlantState::empty())
+        .create()
+        .map_err(|e| err("blackboard", &names.state_board, e))
+}
+
+/// Creates the command blackboard (the daemon's).
+pub fn create_command_board(node: &Node<Ipc>, names: &ServiceNames) -> Result<Board, BusError> {
+    node.service_builder(&service_name(&names.command_board)?)
+        .blackboard_creator::<u64>()
+        .max_readers(8)
+        .max_nodes(16)
+        .add::<JointCommand>(ENTRY, JointCommand::empty())
+        .create()
+        .map_err(|e| err("blackboard", &names.command_board, e))
+}
+
+/// Opens the blackboard `name`, retrying until it exists, `deadline` passes, or `stop()`
+/// says to give up.
+pub fn open_board_retrying(
+    node: &Node<Ipc>,
+    name: &str,
+    deadline: Duration,
+    stop: &dyn Fn() -> bool,
+) -> Result<Board, BusError> {
+    let start = Instant::now();
+    let sn = service_name(name)?;
+    loop {
+        match node.service_builder(&sn).blackboard_opener::<u64>().max_readers(8).max_nodes(16).open() {
+            Ok(b) => return Ok(b),
+            Err(e) => {
+                if start.elapsed() >= deadline || stop() {
+                    return Err(err("blackboard", name, e));
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
+}
+
+/// Event port factory.
+pub type Event = event::PortFactory<Ipc>;
+
+/// Opens or creates the event service `name`. Port lifecycle events are disabled so a
+/// listener wakes only for data.
+pub fn event(node: &Node<Ipc>, name: &str) -> Result<Event, BusError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_listeners(4)
+        .max_notifiers(4)
+        .max_nodes(16)
+        .disable_notifier_created_event()
+        .disable_notifier_dropped_event()
+        .disable_notifier_dead_event()
+        .open_or_create()
+        .map_err(|e| err("event", name, e))
+}
+
+/// Request-response port factory for client requests.
+pub type Control = request_response::PortFactory<Ipc, Request, (), Response, ()>;
+
+/// Opens or creates the client request service.
+pub fn control(node: &Node<Ipc>, names: &ServiceNames) -> Result<Control, BusError> {
+    node.service_builder(&service_name(&names.control)?)
+        .request_response::<Request, Response>()
+        .max_servers(1)
+        .max_clients(16)
+        .max_nodes(24)
+        .max_active_requests_per_client(2)
+        .max_response_buffer_size(2)
+        .open_or_create()
+        .map_err(|e| err("request-response", &names.control, e))
+}
+
+/// Publish-subscribe port factory for telemetry.
+pub type TelemetryService = publish_subscribe::PortFactory<Ipc, Telemetry, ()>;
+
+/// Opens or creates the telemetry service.
+pub fn telemetry(node: &Node<Ipc>, names: &ServiceNames) -> Result<TelemetryService, BusError> {
+    node.service_builder(&service_name(&names.telemetry)?)
+        .publish_subscribe::<Telemetry>()
+        .max_publishers(1)
+        .max_subscribers(16)
+        .max_nodes(24)
+        .history_size(1)
+        .subscriber_max_buffer_size(64)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| err("publish-subscribe", &names.telemetry, e))
+}
+
+/// `CLOCK_MONOTONIC` in ns, the clock every message's stamp uses.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+static TERMINATE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+static SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+extern "C" fn on_termination_signal(sig: libc::c_int) {
+    // Async-signal-safe: two atomic stores.
+    SIGNAL.store(sig, std::sync::atomic::Ordering::SeqCst);
+    TERMINATE.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Installs handlers that turn SIGINT and SIGTERM into [`termination_requested`].
+pub fn install_termination_handlers() {
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: the handler only performs atomic stores, which are async-signal-safe;
+        // sigaction with a zeroed mask and SA_RESTART is a valid configuration.
+        unsafe {
+            let mut action: libc::sigaction = std::mem::zeroed();
+            action.sa_sigaction = on_termination_signal as extern "C" fn(libc::c_int) as usize;
+            action.sa_flags = libc::SA_RESTART;
+            libc::sigemptyset(&mut action.sa_mask);
+            libc::sigaction(sig, &action, std::ptr::null_mut());
+        }
+    }
+}
+
+/// True once SIGINT or SIGTERM arrived (after [`install_termination_handlers`]).
+pub fn termination_requested() -> bool {
+    TERMINATE.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+/// The signal that requested termination, 0 if none.
+pub fn termination_signal() -> i32 {
+    SIGNAL.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+/// Sleeps until `CLOCK_MONOTONIC` reaches `deadline_ns` (absolute, so no drift).
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+        let rc =
+            unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        if rc != libc::EINTR {
+            break;
+        }
+    }
+}

@@ -1,0 +1,672 @@
+//! Messages between `tactus-sim`, `tactusd` and `tactus`, defined once.
+//!
+//! Every message is `#[repr(C)]`, fixed-size and `ZeroCopySend` with a pinned type name
+//! that carries the schema version. Fields that look like enums are plain integers on the
+//! wire: a value written by another process is decoded and validated here, never
+//! transmuted, so a hostile or corrupt sample gives an error, not undefined behaviour.
+//!
+//! Units: s, ns, rad, rad/s, m, N, N·m; vectors in the robot's base frame. Joint arrays
+//! hold [`MAX_JOINTS`] entries; entries past `dof` are zero.
+
+use crate::model::MAX_JOINTS;
+use crate::network::SolveStatus;
+use crate::setpoint::{ForceProfile, Path, Setpoint};
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+/// Version of every message layout below; bumped on any change.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
+pub const PLANT_HOLDING: u32 = 1;
+/// [`PlantState::flags`]: the simulator runs in lockstep (simulated time).
+pub const PLANT_LOCKSTEP: u32 = 2;
+/// [`PlantState::flags`]: the tool touches the surface.
+pub const PLANT_IN_CONTACT: u32 = 4;
+
+/// One sample of the plant, published every period by `tactus-sim`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::PlantState.v1")]
+pub struct PlantState {
+    /// [`SCHEMA_VERSION`].
+    pub schema: u32,
+    /// `PLANT_*` bits.
+    pub flags: u32,
+    /// Sample number, starting at 1; 0 means "no sample yet".
+    pub seq: u64,
+    /// `CLOCK_MONOTONIC` at publication, ns.
+    pub stamp_ns: u64,
+    /// Plant time, s (simulated time in lockstep).
+    pub sim_time: f64,
+    /// Number of joints.
+    pub dof: u32,
+    /// Padding; zero.
+    pub reserved: u32,
+    /// Joint angles θ, rad.
+    pub q: [f64; MAX_JOINTS],
+    /// Joint velocities θ̇, rad/s.
+    pub qdot: [f64; MAX_JOINTS],
+    /// Force-sensor wrench at the TCP: force the tool applies (N) then torque (N·m).
+    pub wrench: [f64; 6],
+    /// Round trip of the last answered state (publish to command arrival), ns.
+    pub rtt_last_ns: u64,
+    /// Round-trip median since start, ns.
+    pub rtt_p50_ns: u64,
+    /// Round-trip 99th percentile since start, ns.
+    pub rtt_p99_ns: u64,
+    /// Largest round trip since start, ns.
+    pub rtt_max_ns: u64,
+    /// Commands that arrived after their period ended.
+    pub late: u64,
+    /// Periods that ended with no answer to their state.
+    pub missing: u64,
+    /// Times the simulator started holding the arm.
+    pub hold_events: u64,
+}
+
+impl PlantState {
+    /// An all-zero sample (`seq = 0`: nothing published yet).
+    pub const fn empty() -> Self {
+        PlantState {
+            schema: SCHEMA_VERSION,
+            flags: 0,
+            seq: 0,
+            stamp_ns: 0,
+            sim_time: 0.0,
+            dof: 0,
+            reserved: 0,
+            q: [0.0; MAX_JOINTS],
+            qdot: [0.0; MAX_JOINTS],
+            wrench: [0.0; 6],
+            rtt_last_ns: 0,
+            rtt_p50_ns: 0,
+            rtt_p99_ns: 0,
+            rtt_max_ns: 0,
+            late: 0,
+            missing: 0,
+            hold_events: 0,
+        }
+    }
+}
+
+/// The daemon's answer to one [`PlantState`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::JointCommand.v1")]
+pub struct JointCommand {
+    /// [`SCHEMA_VERSION`].
+    pub schema: u32,
+    /// [`status_code`] of the tick that produced it.
+    pub status: u32,
+    /// Command number, starting at 1.
+    pub seq: u64,
+    /// The [`PlantState::seq`] this command answers.
+    pub answers_seq: u64,
+    /// Joint-velocity command ω, rad/s.
+    pub omega: [f64; MAX_JOINTS],
+    /// [`Mode`] code of the daemon.
+    pub mode: u32,
+    /// Network steps of the tick.
+    pub iterations: u32,
+    /// KKT residual of the tick.
+    pub residual: f64,
+}
+
+impl JointCommand {
+    /// An all-zero command (`seq = 0`: nothing sent yet).
+    pub const fn empty() -> Self {
+        JointCommand {
+            schema: SCHEMA_VERSION,
+            status: 0,
+            seq: 0,
+            answers_seq: 0,
+            omega: [0.0; MAX_JOINTS],
+            mode: 0,
+            iterations: 0,
+            residual: 0.0,
+        }
+    }
+}
+
+/// What the daemon is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Not controlling: waiting for plant state or for a first target; command is zero.
+    Idle,
+    /// Tracking the active set-point.
+    Running,
+    /// Holding the TCP where it was when `hold` came, with the same force.
+    Holding,
+    /// A fault stopped control; the command is zero until the fault clears.
+    Fault,
+}
+
+impl Mode {
+    /// Wire code.
+    pub fn code(self) -> u32 {
+        match self {
+            Mode::Idle => 0,
+            Mode::Running => 1,
+            Mode::Holding => 2,
+            Mode::Fault => 3,
+        }
+    }
+    /// From a wire code.
+    pub fn from_code(c: u32) -> Option<Self> {
+        Some(match c {
+            0 => Mode::Idle,
+            1 => Mode::Running,
+            2 => Mode::Holding,
+            3 => Mode::Fault,
+            _ => return None,
+        })
+    }
+    /// Lower-case name, as in `status --json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Idle => "idle",
+            Mode::Running => "running",
+            Mode::Holding => "holding",
+            Mode::Fault => "fault",
+        }
+    }
+}
+
+/// Why the daemon is in [`Mode::Fault`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// No fault.
+    None,
+    /// The plant's state was non-finite or malformed for several ticks in a row.
+    BadPlantState,
+    /// The controller returned non-finite results several ticks in a row.
+    ControllerNonFinite,
+    /// The plant stopped publishing while the daemon was controlling.
+    PlantSilent,
+}
+
+impl Fault {
+    /// Wire code.
+    pub fn code(self) -> u32 {
+        match self {
+            Fault::None => 0,
+            Fault::BadPlantState => 1,
+            Fault::ControllerNonFinite => 2,
+            Fault::PlantSilent => 3,
+        }
+    }
+    /// From a wire code.
+    pub fn from_code(c: u32) -> Option<Self> {
+        Some(match c {
+            0 => Fault::None,
+            1 => Fault::BadPlantState,
+            2 => Fault::ControllerNonFinite,
+            3 => Fault::PlantSilent,
+            _ => return None,
+        })
+    }
+    /// Kebab-case name, `None` for no fault.
+    pub fn name(self) -> Option<&'static str> {
+        match self {
+            Fault::None => None,
+            Fault::BadPlantState => Some("bad-plant-state"),
+            Fault::ControllerNonFinite => Some("controller-non-finite"),
+            Fault::PlantSilent => Some("plant-silent"),
+        }
+    }
+}
+
+/// Wire code of a [`SolveStatus`] (0 is "no tick yet").
+pub fn status_code(s: SolveStatus) -> u32 {
+    match s {
+        SolveStatus::Converged => 1,
+        SolveStatus::IterationLimit => 2,
+        SolveStatus::Infeasible => 3,
+        SolveStatus::NonFinite => 4,
+    }
+}
+
+/// Name of a wire status code.
+pub fn status_name(code: u32) -> &'static str {
+    match code {
+        1 => "converged",
+        2 => "iteration-limit",
+        3 => "infeasible",
+        4 => "non-finite",
+        _ => "none",
+    }
+}
+
+/// A [`Setpoint`] on the wire: kinds as integers, parameters as floats.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::WireSetpoint.v1")]
+pub struct WireSetpoint {
+    /// 1 hold, 2 line, 3 oscillate, 4 circle, 5 arc.
+    pub path_kind: u32,
+    /// 1 constant, 2 ramp, 3 sine.
+    pub force_kind: u32,
+    /// Path parameters in the order of [`Path`]'s fields (booleans as 0.0 / 1.0).
+    pub path: [f64; 24],
+    /// Force-profile parameters in the order of [`ForceProfile`]'s fields.
+    pub force: [f64; 4],
+    /// Surface normal.
+    pub normal: [f64; 3],
+    /// Start time, s.
+    pub start_time: f64,
+    /// Force profile start time, s; NaN when it is `start_time`.
+    pub force_start_time: f64,
+}
+
+/// A wire value that does not decode.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    /// Unknown kind code.
+    #[error("unknown {what} code {code}")]
+    UnknownKind {
+        /// Which field.
+        what: &'static str,
+        /// The code received.
+        code: u32,
+    },
+    /// Schema version mismatch.
+    #[error("message schema {got}, this build speaks {want}")]
+    Schema {
+        /// Received.
+        got: u32,
+        /// Expected.
+        want: u32,
+    },
+}
+
+fn put(dst: &mut [f64], at: &mut usize, src: &[f64]) {
+    dst[*at..*at + src.len()].copy_from_slice(src);
+    *at += src.len();
+}
+
+fn take3(src: &[f64], at: &mut usize) -> [f64; 3] {
+    let v = [src[*at], src[*at + 1], src[*at + 2]];
+    *at += 3;
+    v
+}
+
+fn take(src: &[f64], at: &mut usize) -> f64 {
+    let v = src[*at];
+    *at += 1;
+    v
+}
+
+impl WireSetpoint {
+    /// Encodes a set-point.
+    pub fn encode(sp: &Setpoint) -> Self {
+        let mut path = [0.0; 24];
+        let mut at = 0;
+        let path_kind = match sp.path {
+            Path::Hold { point } => {
+                put(&mut path, &mut at, &point);
+                1
+            }
+            Path::Line { from, to, duration } => {
+                put(&mut path, &mut at, &from);
+                put(&mut path, &mut at, &to);
+                put(&mut path, &mut at, &[duration]);
+                2
+            }
+            Path::Oscillate { centre, axis, amplitude, omega, phase } => {
+                put(&mut path, &mut at, &centre);
+                put(&mut path, &mut at, &axis);
+                put(&mut path, &mut at, &[amplitude, omega, phase]);
+                3
+            }
+            Path::Circle { centre, radius, omega, phase, u, v } => {
+                put(&mut path, &mut at, &centre);
+                put(&mut path, &mut at, &[radius, omega, phase]);
+                put(&mut path, &mut at, &u);
+                put(&mut path, &mut at, &v);
+                4
+            }
+            Path::Arc { centre, radius, start, end, duration, outside, u, v } => {
+                put(&mut path, &mut at, &centre);
+                put(&mut path, &mut at, &[radius, start, end, duration, if outside { 1.0 } else { 0.0 }]);
+                put(&mut path, &mut at, &u);
+                put(&mut path, &mut at, &v);
+                5
+            }
+        };
+        let (force_kind, force) = match sp.force {
+            ForceProfile::Constant { newtons } => (1, [newtons, 0.0, 0.0, 0.0]),
+            ForceProfile::Ramp { from, to, duration } => (2, [from, to, duration, 0.0]),
+            ForceProfile::Sine { mean, amplitude, omega, phase } => (3, [mean, amplitude, omega, phase]),
+        };
+        WireSetpoint {
+            path_kind,
+            force_kind,
+            path,
+            force,
+            normal: sp.normal,
+            start_time: sp.start_time,
+            force_start_time: sp.force_start_time.unwrap_or(f64::NAN),
+        }
+    }
+
+    /// Decodes; the caller still runs [`Setpoint::validate`] on the result.
+    pub fn decode(&self) -> Result<Setpoint, DecodeError> {
+        let p = &self.path;
+        let mut at = 0;
+        let path = match self.path_kind {
+            1 => Path::Hold { point: take3(p, &mut at) },
+            2 => Path::Line { from: take3(p, &mut at), to: take3(p, &mut at), duration: take(p, &mut at) },
+            3 => Path::Oscillate {
+                centre: take3(p, &mut at),
+                axis: take3(p, &mut at),
+                amplitude: take(p, &mut at),
+                omega: take(p, &mut at),
+                phase: take(p, &mut at),
+            },
+            4 => Path::Circle {
+                centre: take3(p, &mut at),
+                radius: take(p, &mut at),
+                omega: take(p, &mut at),
+                phase: take(p, &mut at),
+                u: take3(p, &mut at),
+                v: take3(p, &mut at),
+            },
+            5 => Path::Arc {
+                centre: take3(p, &mut at),
+                radius: take(p, &mut at),
+                start: take(p, &mut at),
+                end: take(p, &mut at),
+                duration: take(p, &mut at),
+                outside: take(p, &mut at) != 0.0,
+                u: take3(p, &mut at),
+                v: take3(p, &mut at),
+            },
+            code => return Err(DecodeError::UnknownKind { what: "path kind", code }),
+        };
+        let f = &self.force;
+        let force = match self.force_kind {
+            1 => ForceProfile::Constant { newtons: f[0] },
+            2 => ForceProfile::Ramp { from: f[0], to: f[1], duration: f[2] },
+            3 => ForceProfile::Sine { mean: f[0], amplitude: f[1], omega: f[2], phase: f[3] },
+            code => return Err(DecodeError::UnknownKind { what: "force kind", code }),
+        };
+        let force_start_time = if self.force_start_time.is_nan() { None } else { Some(self.force_start_time) };
+        Ok(Setpoint { path, force, normal: self.normal, start_time: self.start_time, force_start_time })
+    }
+}
+
+/// What a client asks of the daemon.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RequestKind {
+    /// Reply with the current status.
+    Status,
+    /// Follow `setpoint`'s path (and force), starting from where the arm is.
+    Move,
+    /// Change only the force profile, ramping from the current force.
+    Force,
+    /// Hold the TCP where it is, with the current force.
+    Hold,
+    /// Stop controlling: zero command, mode idle.
+    Stop,
+}
+
+impl RequestKind {
+    /// Wire code.
+    pub fn code(self) -> u32 {
+        match self {
+            RequestKind::Status => 1,
+            RequestKind::Move => 2,
+            RequestKind::Force => 3,
+            RequestKind::Hold => 4,
+            RequestKind::Stop => 5,
+        }
+    }
+    /// From a wire code.
+    pub fn from_code(c: u32) -> Option<Self> {
+        Some(match c {
+            1 => RequestKind::Status,
+            2 => RequestKind::Move,
+            3 => RequestKind::Force,
+            4 => RequestKind::Hold,
+            5 => RequestKind::Stop,
+            _ => return None,
+        })
+    }
+}
+
+/// A client request.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::Request.v1")]
+pub struct Request {
+    /// [`SCHEMA_VERSION`].
+    pub schema: u32,
+    /// [`RequestKind`] code.
+    pub kind: u32,
+    /// The set-point for `Move` (path and force) and `Force` (force only).
+    pub setpoint: WireSetpoint,
+}
+
+/// Live figures of the daemon, served by `status` and published as telemetry.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::Telemetry.v1")]
+pub struct Telemetry {
+    /// [`SCHEMA_VERSION`].
+    pub schema: u32,
+    /// [`Mode`] code.
+    pub mode: u32,
+    /// [`Fault`] code.
+    pub fault: u32,
+    /// Wire status code of the last tick.
+    pub solver_status: u32,
+    /// Network steps of the last tick.
+    pub iterations: u32,
+    /// Number of joints.
+    pub dof: u32,
+    /// Ticks run.
+    pub seq: u64,
+    /// Plant state sequence of the last tick.
+    pub state_seq: u64,
+    /// Controller time of the last tick, s.
+    pub time: f64,
+    /// Tangential position error, m.
+    pub pos_err_m: f64,
+    /// Measured pressing force along the set-point's normal, N.
+    pub force_n: f64,
+    /// Pressing force minus commanded, N.
+    pub force_err_n: f64,
+    /// Orientation error, rad.
+    pub ori_err_rad: f64,
+    /// ‖J_pᵀF‖, N·m.
+    pub tau_norm: f64,
+    /// KKT residual of the last tick.
+    pub residual: f64,
+    /// TCP position, m.
+    pub tcp: [f64; 3],
+    /// Commanded TCP position, m.
+    pub target_pos: [f64; 3],
+    /// Commanded pressing force, N.
+    pub target_force_n: f64,
+    /// Surface normal of the active set-point (zero before the first).
+    pub normal: [f64; 3],
+    /// Joint angles, rad.
+    pub q: [f64; MAX_JOINTS],
+    /// Joint-velocity command, rad/s.
+    pub omega: [f64; MAX_JOINTS],
+    /// Round trip median, ns (as the plant measures it).
+    pub rtt_p50_ns: u64,
+    /// Round trip 99th percentile, ns.
+    pub rtt_p99_ns: u64,
+    /// Largest round trip, ns.
+    pub rtt_max_ns: u64,
+    /// Commands the plant got late.
+    pub late: u64,
+    /// Periods with no command.
+    pub missing: u64,
+    /// Plant state samples skipped between two ticks (the daemon fell behind).
+    pub skipped_states: u64,
+    /// Ticks that did not end converged.
+    pub unconverged_ticks: u64,
+    /// Controller compute time of the last tick, ns.
+    pub compute_last_ns: u64,
+    /// Largest controller compute time, ns.
+    pub compute_max_ns: u64,
+    /// Set-points accepted since start.
+    pub accepted: u64,
+    /// Requests rejected since start.
+    pub rejected: u64,
+    /// Heap allocations made by the real-time thread since its loop began.
+    pub rt_allocations: u64,
+    /// Set-points the real-time thread refused after re-basing them.
+    pub rt_refused: u64,
+    /// Set-point generation the real-time thread runs.
+    pub generation: u64,
+    /// Plant flags of the last state.
+    pub plant_flags: u32,
+    /// Padding.
+    pub reserved: u32,
+}
+
+impl Telemetry {
+    /// All zero, mode idle.
+    pub const fn empty() -> Self {
+        Telemetry {
+            schema: SCHEMA_VERSION,
+            mode: 0,
+            fault: 0,
+            solver_status: 0,
+            iterations: 0,
+            dof: 0,
+            seq: 0,
+            state_seq: 0,
+            time: 0.0,
+            pos_err_m: 0.0,
+            force_n: 0.0,
+            force_err_n: 0.0,
+            ori_err_rad: 0.0,
+            tau_norm: 0.0,
+            residual: 0.0,
+            tcp: [0.0; 3],
+            target_pos: [0.0; 3],
+            target_force_n: 0.0,
+            normal: [0.0; 3],
+            q: [0.0; MAX_JOINTS],
+            omega: [0.0; MAX_JOINTS],
+            rtt_p50_ns: 0,
+            rtt_p99_ns: 0,
+            rtt_max_ns: 0,
+            late: 0,
+            missing: 0,
+            skipped_states: 0,
+            unconverged_ticks: 0,
+            compute_last_ns: 0,
+            compute_max_ns: 0,
+            accepted: 0,
+            rejected: 0,
+            rt_allocations: 0,
+            rt_refused: 0,
+            generation: 0,
+            plant_flags: 0,
+            reserved: 0,
+        }
+    }
+}
+
+/// Longest rejection reason carried, bytes (UTF-8, zero-padded).
+pub const REASON_LEN: usize = 160;
+
+/// The daemon's answer to a [`Request`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::Response.v1")]
+pub struct Response {
+    /// [`SCHEMA_VERSION`].
+    pub schema: u32,
+    /// 1 accepted, 0 rejected.
+    pub accepted: u32,
+    /// Why it was rejected (UTF-8, zero-padded), empty when accepted.
+    pub reason: [u8; REASON_LEN],
+    /// Status at the time of the answer.
+    pub telemetry: Telemetry,
+}
+
+impl Response {
+    /// An acceptance with the current telemetry.
+    pub fn accept(telemetry: Telemetry) -> Self {
+        Response { schema: SCHEMA_VERSION, accepted: 1, reason: [0; REASON_LEN], telemetry }
+    }
+
+    /// A rejection with its reason (cut at a character boundary to fit).
+    pub fn reject(reason: &str, telemetry: Telemetry) -> Self {
+        let mut buf = [0u8; REASON_LEN];
+        let mut end = reason.len().min(REASON_LEN);
+        while !reason.is_char_boundary(end) {
+            end -= 1;
+        }
+        buf[..end].copy_from_slice(&reason.as_bytes()[..end]);
+        Response { schema: SCHEMA_VERSION, accepted: 0, reason: buf, telemetry }
+    }
+
+    /// The reason as text (invalid UTF-8 replaced).
+    pub fn reason_text(&self) -> String {
+        let end = self.reason.iter().position(|&b| b == 0).unwrap_or(REASON_LEN);
+        String::from_utf8_lossy(&self.reason[..end]).into_owned()
+    }
+}
+
+/// Names of every service of one instance; every process derives them here.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceNames {
+    /// Blackboard with the newest [`PlantState`] (written by the simulator).
+    pub state_board: String,
+    /// Event: a new plant state is on the board.
+    pub state_event: String,
+    /// Blackboard with the newest [`JointCommand`] (written by the daemon's real-time thread).
+    pub command_board: String,
+    /// Event: a new command is on the board.
+    pub command_event: String,
+    /// Request-response: client requests to the daemon's supervisor.
+    pub control: String,
+    /// Publish-subscribe: decimated [`Telemetry`].
+    pub telemetry: String,
+}
+
+/// Why an instance name was rejected.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("instance name `{0}` must be 1 to 40 characters of a-z, A-Z, 0-9, '-' and '_'")]
+pub struct InstanceNameError(pub String);
+
+impl ServiceNames {
+    /// The services of instance `instance`.
+    pub fn for_instance(instance: &str) -> Result<Self, InstanceNameError> {
+        let ok = !instance.is_empty()
+            && instance.len() <= 40
+            && instance.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !ok {
+            return Err(InstanceNameError(instance.to_owned()));
+        }
+        let n = |s: &str| format!("tactus/v{SCHEMA_VERSION}/{instance}/{s}");
+        Ok(ServiceNames {
+            state_board: n("plant/state"),
+            state_event: n("plant/state-ready"),
+            command_board: n("control/command"),
+            command_event: n("control/command-ready"),
+            control: n("control/requests"),
+            telemetry: n("control/telemetry"),
+        })
+    }
+}
+
+/// Compile-time check that the messages are `ZeroCopySend`.
+#[allow(dead_code)]
+fn assert_zero_copy_send<T: ZeroCopySend>() {}
+#[allow(dead_code)]
+fn messages_are_zero_copy_send() {
+    assert_zero_copy_send::<PlantState>();
+    assert_zero_copy_send::<JointCommand>();
+    assert_zero_copy_send::<Request>();
+    assert_zero_copy_send::<Response>();
+    assert_zero_copy_send::<Telemetry>();
+}

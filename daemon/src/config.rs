@@ -1,0 +1,83 @@
+//! The daemon's part of a robot config: the `[daemon]` section, validated once.
+
+use serde::Deserialize;
+use std::path::Path;
+use tactus_core::config::{invalid, parse_toml, read_text, ConfigError};
+
+/// What to do when the OS refuses real-time scheduling or memory locking.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RtPolicy {
+    /// Log a warning and run with normal scheduling.
+    Warn,
+    /// Exit with an error.
+    Enforce,
+}
+
+/// `[daemon]` section as written; every field has a default.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaemonSection {
+    /// SCHED_FIFO priority of `tactus-rt`, 1..=99.
+    pub priority: i32,
+    /// `warn` or `enforce` when SCHED_FIFO, affinity or mlockall are refused.
+    pub policy: RtPolicy,
+    /// CPUs `tactus-rt` may run on (empty: any).
+    pub cpus: Vec<usize>,
+    /// Telemetry rate, Hz.
+    pub telemetry_hz: f64,
+    /// Stack the real-time thread touches at start, KiB.
+    pub stack_prefault_kib: usize,
+    /// Consecutive bad plant states or non-finite ticks before a fault.
+    pub fault_after_bad_ticks: u32,
+    /// No plant state for this long while controlling is a fault, ms.
+    pub plant_silent_ms: u64,
+}
+
+impl Default for DaemonSection {
+    fn default() -> Self {
+        DaemonSection {
+            priority: 80,
+            policy: RtPolicy::Warn,
+            cpus: Vec::new(),
+            telemetry_hz: 50.0,
+            stack_prefault_kib: 256,
+            fault_after_bad_ticks: 5,
+            plant_silent_ms: 500,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+struct DaemonFile {
+    #[serde(default)]
+    daemon: DaemonSection,
+}
+
+impl DaemonSection {
+    /// Reads and validates the `[daemon]` section of `path` (defaults when absent).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file: DaemonFile = parse_toml(path, &read_text(path)?)?;
+        let d = file.daemon;
+        if !(1..=99).contains(&d.priority) {
+            return Err(invalid(path, "daemon.priority", d.priority, "SCHED_FIFO priorities are 1 to 99"));
+        }
+        if !(d.telemetry_hz.is_finite() && d.telemetry_hz > 0.0 && d.telemetry_hz <= 1000.0) {
+            return Err(invalid(path, "daemon.telemetry_hz", d.telemetry_hz, "must lie in (0, 1000] Hz"));
+        }
+        if d.stack_prefault_kib > 8192 {
+            return Err(invalid(path, "daemon.stack_prefault_kib", d.stack_prefault_kib, "at most 8192 KiB"));
+        }
+        if d.fault_after_bad_ticks == 0 {
+            return Err(invalid(path, "daemon.fault_after_bad_ticks", 0, "must be at least 1"));
+        }
+        if d.plant_silent_ms == 0 {
+            return Err(invalid(path, "daemon.plant_silent_ms", 0, "must be at least 1"));
+        }
+        let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        if let Some(&c) = d.cpus.iter().find(|&&c| c >= 1024) {
+            return Err(invalid(path, "daemon.cpus", c, format!("this machine has {cpus} CPUs")));
+        }
+        Ok(d)
+    }
+}

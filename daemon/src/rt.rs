@@ -1,0 +1,431 @@
+//! The real-time thread `tactus-rt`.
+//!
+//! Set-up (may allocate and fail): scheduling, affinity, stack pre-fault, its own iceoryx2
+//! node and ports. Then the loop, which allocates nothing, takes no lock of ours and
+//! blocks only in the listener's wait: wake on the plant's state event, take the newest
+//! state from the blackboard, apply the newest order from the supervisor, run the
+//! controller, write the command to the blackboard, notify, hand the status back.
+//! The telemetry field `rt_allocations` counts this thread's heap allocations since the
+//! loop began (the daemon installs a counting allocator), so the claim is checked live.
+
+use crate::config::{DaemonSection, RtPolicy};
+use crate::triple;
+use nalgebra::Vector3;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use tactus_core::alloc_counter::thread_allocations;
+use tactus_core::bus::{self, ENTRY};
+use tactus_core::config::TaskSpace;
+use tactus_core::controller::{ActiveController, TickInput};
+use tactus_core::messages::{
+    status_code, Fault, JointCommand, Mode, PlantState, ServiceNames, Telemetry, PLANT_HOLDING, SCHEMA_VERSION,
+};
+use tactus_core::network::SolveStatus;
+use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
+use tactus_core::{JointVector, KinematicsWorkspace, MAX_JOINTS};
+
+/// An order from the supervisor, validated there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OrderKind {
+    /// Nothing yet.
+    None,
+    /// Follow this set-point, re-based on the current TCP (and force, for a ramp).
+    Move(Setpoint),
+    /// Keep the path, change the force profile (a ramp starts at the current force).
+    Force(ForceProfile),
+    /// Hold the TCP where it is with the current force.
+    Hold,
+    /// Stop controlling.
+    Stop,
+}
+
+/// An order with its generation number (strictly increasing).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Order {
+    /// Generation.
+    pub generation: u64,
+    /// What to do.
+    pub kind: OrderKind,
+}
+
+/// Everything the real-time thread needs, built by the daemon's set-up.
+pub struct RtSetup {
+    /// Instance's service names.
+    pub names: ServiceNames,
+    /// Instance name (for the node name).
+    pub instance: String,
+    /// Daemon settings.
+    pub daemon: DaemonSection,
+    /// The controller, activated once at set-up and re-seeded in the loop.
+    pub controller: ActiveController,
+    /// Task rows of the robot.
+    pub task: TaskSpace,
+    /// Orders from the supervisor.
+    pub orders: triple::Reader<Order>,
+    /// Status to the supervisor.
+    pub status: triple::Writer<Telemetry>,
+    /// Set by the supervisor to end the loop.
+    pub stop: Arc<AtomicBool>,
+}
+
+impl std::fmt::Debug for RtSetup {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RtSetup").field("instance", &self.instance).finish_non_exhaustive()
+    }
+}
+
+/// How set-up of the real-time side went; sent to the supervisor once.
+#[derive(Debug, Clone)]
+pub struct RtReport {
+    /// Problems met and tolerated under `policy = "warn"`.
+    pub warnings: Vec<String>,
+}
+
+fn apply_scheduling(daemon: &DaemonSection) -> Result<Vec<String>, String> {
+    use thread_priority::{
+        set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
+        ThreadPriorityValue, ThreadSchedulePolicy,
+    };
+    let mut problems = Vec::new();
+    let prio =
+        ThreadPriorityValue::try_from(daemon.priority.clamp(1, 99) as u8).map_err(|e| format!("priority: {e:?}"))?;
+    if let Err(e) = set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Crossplatform(prio),
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    ) {
+        problems.push(format!("SCHED_FIFO priority {} refused: {e:?}", daemon.priority));
+    }
+    if !daemon.cpus.is_empty() {
+        // SAFETY: cpu_set_t is plain data; CPU_SET indexes within its fixed size (checked
+        // at config validation: cpu < 1024); sched_setaffinity(0) targets this thread.
+        let rc = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            for &c in &daemon.cpus {
+                libc::CPU_SET(c, &mut set);
+            }
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if rc != 0 {
+            problems.push(format!("CPU affinity {:?} refused: {}", daemon.cpus, std::io::Error::last_os_error()));
+        }
+    }
+    prefault_stack(daemon.stack_prefault_kib);
+    Ok(problems)
+}
+
+/// Touches `kib` KiB of stack so the loop never page-faults on it (with mlockall, the
+/// pages then stay resident).
+#[inline(never)]
+fn prefault_stack(kib: usize) {
+    const CHUNK: usize = 16 * 1024;
+    fn touch(remaining: usize) {
+        let mut buf = [0u8; CHUNK];
+        // SAFETY: writing within a local array.
+        unsafe { std::ptr::write_volatile(buf.as_mut_ptr(), 1) };
+        std::hint::black_box(&mut buf);
+        if remaining > CHUNK {
+            touch(remaining - CHUNK);
+        }
+    }
+    if kib > 0 {
+        touch(kib * 1024);
+    }
+}
+
+/// Runs set-up, reports through `ready`, then the loop until `stop`.
+pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, String>>) {
+    let mut warnings = match apply_scheduling(&s.daemon) {
+        Ok(w) => w,
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    if s.daemon.policy == RtPolicy::Enforce && !warnings.is_empty() {
+        let _ = ready.send(Err(format!("policy = \"enforce\": {}", warnings.join("; "))));
+        return;
+    }
+    let ports = (|| -> Result<_, String> {
+        let node = bus::node(&format!("tactusd-rt-{}", s.instance)).map_err(|e| e.to_string())?;
+        let command_board = bus::create_command_board(&node, &s.names).map_err(|e| e.to_string())?;
+        let writer = command_board.writer_builder().create().map_err(|e| format!("command writer: {e:?}"))?;
+        let state_event = bus::event(&node, &s.names.state_event).map_err(|e| e.to_string())?;
+        let listener = state_event.listener_builder().create().map_err(|e| format!("state listener: {e:?}"))?;
+        let command_event = bus::event(&node, &s.names.command_event).map_err(|e| e.to_string())?;
+        let notifier = command_event.notifier_builder().create().map_err(|e| format!("command notifier: {e:?}"))?;
+        Ok((node, command_board, writer, state_event, listener, command_event, notifier))
+    })();
+    let (node, _command_board, writer, _state_event, listener, _command_event, notifier) = match ports {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    let command_entry = match writer.entry::<JointCommand>(&ENTRY) {
+        Ok(e) => e,
+        Err(e) => {
+            let _ = ready.send(Err(format!("command entry: {e:?}")));
+            return;
+        }
+    };
+    warnings.retain(|w| !w.is_empty());
+    let _ = ready.send(Ok(RtReport { warnings }));
+
+    // The plant's board appears when tactus-sim starts; wait for it (set-up, may allocate).
+    let stop = s.stop.clone();
+    let state_board =
+        match bus::open_board_retrying(&node, &s.names.state_board, Duration::from_secs(365 * 86400), &|| {
+            stop.load(Ordering::Relaxed)
+        }) {
+            Ok(b) => b,
+            Err(_) => return,
+        };
+    let Ok(reader) = state_board.reader_builder().create() else { return };
+    let Ok(state_entry) = reader.entry::<PlantState>(&ENTRY) else { return };
+
+    let mut lp = Loop::new(&s);
+    let wait = Duration::from_millis(20);
+    let base_allocations = thread_allocations();
+    while !s.stop.load(Ordering::Relaxed) {
+        // The one blocking call: the plant's state event (or a timeout to check `stop`).
+        let _ = listener.timed_wait(|_| {}, wait);
+        let state: PlantState = *state_entry.get();
+        let now = bus::monotonic_ns();
+        let Some(cmd) = lp.step(&mut s, &state, now) else { continue };
+        command_entry.update_with_copy(cmd);
+        let _ = notifier.notify();
+        lp.telemetry.compute_last_ns = bus::monotonic_ns().saturating_sub(now);
+        lp.telemetry.compute_max_ns = lp.telemetry.compute_max_ns.max(lp.telemetry.compute_last_ns);
+        lp.telemetry.rt_allocations = thread_allocations() - base_allocations;
+        s.status.write(lp.telemetry);
+    }
+}
+
+/// State of the loop, fixed-size.
+struct Loop {
+    mode: Mode,
+    fault: Fault,
+    last_seq: u64,
+    last_state_ns: u64,
+    command_seq: u64,
+    bad_states: u32,
+    bad_ticks: u32,
+    generation: u64,
+    ws: KinematicsWorkspace,
+    telemetry: Telemetry,
+    active: bool,
+}
+
+impl Loop {
+    fn new(s: &RtSetup) -> Self {
+        let mut telemetry = Telemetry::empty();
+        telemetry.dof = s.controller.model().dof() as u32;
+        Loop {
+            mode: Mode::Idle,
+            fault: Fault::None,
+            last_seq: 0,
+            last_state_ns: 0,
+            command_seq: 0,
+            bad_states: 0,
+            bad_ticks: 0,
+            generation: 0,
+            ws: KinematicsWorkspace::new(),
+            telemetry,
+            active: false,
+        }
+    }
+
+    fn enter_fault(&mut self, fault: Fault) {
+        self.mode = Mode::Fault;
+        self.fault = fault;
+        self.active = false;
+    }
+
+    /// One tick for `state`; `None` when there is nothing new to answer. Real-time safe.
+    fn step(&mut self, s: &mut RtSetup, state: &PlantState, now: u64) -> Option<JointCommand> {
+        let n = s.controller.model().dof();
+        if state.seq == 0 || state.seq == self.last_seq {
+            if self.mode == Mode::Running || self.mode == Mode::Holding {
+                let silent_ns = s.daemon.plant_silent_ms * 1_000_000;
+                if self.last_state_ns > 0 && now.saturating_sub(self.last_state_ns) > silent_ns {
+                    self.enter_fault(Fault::PlantSilent);
+                    self.publish_mode();
+                    s.status.write(self.telemetry);
+                }
+            }
+            return None;
+        }
+        if self.last_seq > 0 && state.seq > self.last_seq + 1 {
+            self.telemetry.skipped_states += state.seq - self.last_seq - 1;
+        }
+        self.last_seq = state.seq;
+        self.last_state_ns = now;
+        if self.fault == Fault::PlantSilent {
+            // The plant is back: stay still until told otherwise.
+            self.mode = Mode::Idle;
+            self.fault = Fault::None;
+        }
+
+        let mut input = TickInput { time: state.sim_time, q: JointVector::zeros(), force: Vector3::zeros() };
+        let well_formed = state.schema == SCHEMA_VERSION && state.dof as usize == n;
+        if well_formed {
+            input.q.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&state.q);
+            input.force = Vector3::new(state.wrench[0], state.wrench[1], state.wrench[2]);
+        }
+        let finite = well_formed
+            && input.time.is_finite()
+            && input.q.iter().all(|x| x.is_finite())
+            && input.force.iter().all(|x| x.is_finite());
+        if s.task == TaskSpace::Planar {
+            input.force.z = 0.0;
+        }
+        self.telemetry.state_seq = state.seq;
+        self.telemetry.plant_flags = state.flags;
+        self.telemetry.rtt_p50_ns = state.rtt_p50_ns;
+        self.telemetry.rtt_p99_ns = state.rtt_p99_ns;
+        self.telemetry.rtt_max_ns = state.rtt_max_ns;
+        self.telemetry.late = state.late;
+        self.telemetry.missing = state.missing;
+
+        let mut omega = JointVector::zeros();
+        let mut status = 0;
+        let mut iterations = 0;
+        let mut residual = 0.0;
+        if !finite {
+            self.bad_states += 1;
+            if self.bad_states >= s.daemon.fault_after_bad_ticks && self.mode != Mode::Fault {
+                self.enter_fault(Fault::BadPlantState);
+            }
+        } else {
+            self.bad_states = 0;
+            if self.fault == Fault::BadPlantState {
+                self.mode = Mode::Idle;
+                self.fault = Fault::None;
+            }
+            self.ws.compute_pose_and_jacobian(s.controller.model(), &input.q);
+            let tcp = self.ws.tcp_position();
+            self.apply_order(s, &input, tcp);
+            if self.active && matches!(self.mode, Mode::Running | Mode::Holding) {
+                let out = s.controller.tick(&input);
+                status = status_code(out.report.status);
+                iterations = out.report.iterations;
+                residual = out.report.residual;
+                if out.report.status == SolveStatus::NonFinite {
+                    self.bad_ticks += 1;
+                    if self.bad_ticks >= s.daemon.fault_after_bad_ticks {
+                        self.enter_fault(Fault::ControllerNonFinite);
+                    }
+                } else {
+                    self.bad_ticks = 0;
+                    omega = out.omega;
+                    let t = &mut self.telemetry;
+                    t.pos_err_m = out.errors.position;
+                    t.force_err_n = out.errors.force;
+                    t.ori_err_rad = out.errors.orientation;
+                    t.tau_norm = out.tau_norm;
+                    t.residual = out.report.residual;
+                    t.iterations = out.report.iterations;
+                    if out.report.status != SolveStatus::Converged {
+                        t.unconverged_ticks += 1;
+                    }
+                }
+                self.telemetry.solver_status = status;
+                let sample = s.controller.last_sample();
+                self.telemetry.target_pos = sample.position.into();
+                self.telemetry.target_force_n = -sample.normal.dot(&sample.force);
+                self.telemetry.normal = sample.normal.into();
+                self.telemetry.force_n = -sample.normal.dot(&input.force);
+            } else {
+                self.telemetry.force_n = input.force.norm();
+            }
+            self.telemetry.tcp = tcp.into();
+            self.telemetry.q = state.q;
+        }
+        if state.flags & PLANT_HOLDING != 0 {
+            // The plant ignores commands while holding; keep the network's warm start honest.
+            omega = JointVector::zeros();
+        }
+        self.command_seq += 1;
+        self.telemetry.seq = self.command_seq;
+        self.telemetry.time = input.time;
+        self.telemetry.omega.copy_from_slice(&omega.as_slice()[..MAX_JOINTS]);
+        self.publish_mode();
+        Some(JointCommand {
+            schema: SCHEMA_VERSION,
+            status,
+            seq: self.command_seq,
+            answers_seq: state.seq,
+            omega: {
+                let mut o = [0.0; MAX_JOINTS];
+                o.copy_from_slice(&omega.as_slice()[..MAX_JOINTS]);
+                o
+            },
+            mode: self.mode.code(),
+            iterations,
+            residual,
+        })
+    }
+
+    fn publish_mode(&mut self) {
+        self.telemetry.mode = self.mode.code();
+        self.telemetry.fault = self.fault.code();
+        self.telemetry.generation = self.generation;
+    }
+
+    /// Takes the newest order, if any, re-basing it on the arm's state. Real-time safe.
+    fn apply_order(&mut self, s: &mut RtSetup, input: &TickInput, tcp: Vector3<f64>) {
+        let Some(order) = s.orders.take_fresh() else { return };
+        if order.generation <= self.generation {
+            return;
+        }
+        self.generation = order.generation;
+        let t = input.time;
+        let current = *s.controller.setpoint();
+        let force_now = if self.active { current.force_at(t) } else { 0.0 };
+        let candidate = match order.kind {
+            OrderKind::None => return,
+            OrderKind::Stop => {
+                self.mode = Mode::Idle;
+                self.active = false;
+                return;
+            }
+            OrderKind::Hold => {
+                let normal =
+                    if self.active { s.controller.last_sample().normal } else { Vector3::from(current.normal) };
+                Setpoint {
+                    path: Path::Hold { point: tcp.into() },
+                    force: ForceProfile::Constant { newtons: force_now },
+                    normal: normal.into(),
+                    start_time: t,
+                    force_start_time: None,
+                }
+            }
+            OrderKind::Move(sp) => sp.rebased(tcp, t, force_now, true),
+            OrderKind::Force(fp) => {
+                let base = if self.active {
+                    current
+                } else {
+                    Setpoint { path: Path::Hold { point: tcp.into() }, start_time: t, ..current }
+                };
+                base.with_force_from(fp, t, force_now)
+            }
+        };
+        if candidate.validate(s.task).is_err() {
+            self.telemetry.rt_refused += 1;
+            return;
+        }
+        let hold = matches!(order.kind, OrderKind::Hold);
+        if self.active {
+            s.controller.set_setpoint(candidate);
+        } else if s.controller.reactivate(input, candidate).is_err() {
+            self.telemetry.rt_refused += 1;
+            return;
+        }
+        self.active = true;
+        self.mode = if hold { Mode::Holding } else { Mode::Running };
+        self.fault = Fault::None;
+    }
+}

@@ -1,0 +1,178 @@
+//! The supervisor: the daemon's non-real-time side.
+//!
+//! Serves client requests over request-response, validates each set-point fully, and hands
+//! accepted ones to the real-time thread through a wait-free triple buffer; publishes the
+//! real-time thread's status as telemetry at a decimated rate. It never makes the real-time
+//! thread wait: both directions are wait-free, and only this thread touches the client
+//! services.
+
+use crate::rt::{Order, OrderKind};
+use crate::triple;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tactus_core::bus;
+use tactus_core::config::TaskSpace;
+use tactus_core::messages::{Mode, Request, RequestKind, Response, ServiceNames, Telemetry, SCHEMA_VERSION};
+use tactus_core::setpoint::Setpoint;
+
+/// What the supervisor needs.
+pub struct Supervisor {
+    /// Instance name.
+    pub instance: String,
+    /// Service names.
+    pub names: ServiceNames,
+    /// Task rows (set-point validation).
+    pub task: TaskSpace,
+    /// Telemetry rate, Hz.
+    pub telemetry_hz: f64,
+    /// Orders to the real-time thread.
+    pub orders: triple::Writer<Order>,
+    /// Status from the real-time thread.
+    pub status: triple::Reader<Telemetry>,
+    /// Tells the real-time thread to stop.
+    pub stop: Arc<AtomicBool>,
+}
+
+impl std::fmt::Debug for Supervisor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Supervisor").field("instance", &self.instance).finish_non_exhaustive()
+    }
+}
+
+/// Counters the supervisor keeps.
+#[derive(Debug, Default)]
+struct Counters {
+    accepted: u64,
+    rejected: u64,
+    generation: u64,
+}
+
+impl Supervisor {
+    /// Serves until SIGINT/SIGTERM; then stops the real-time thread.
+    pub fn run(mut self) -> Result<(), String> {
+        let node = bus::node(&format!("tactusd-{}", self.instance)).map_err(|e| e.to_string())?;
+        let control = bus::control(&node, &self.names).map_err(|e| e.to_string())?;
+        let server = control.server_builder().create().map_err(|e| format!("request server: {e:?}"))?;
+        let telemetry = bus::telemetry(&node, &self.names).map_err(|e| e.to_string())?;
+        let publisher = telemetry.publisher_builder().create().map_err(|e| format!("telemetry publisher: {e:?}"))?;
+        let period = Duration::from_secs_f64(1.0 / self.telemetry_hz);
+        let mut next_telemetry = Instant::now();
+        let mut counters = Counters::default();
+        tracing::info!(instance = %self.instance, "supervisor serving requests");
+        while !bus::termination_requested() {
+            let mut latest = self.status.latest();
+            latest.accepted = counters.accepted;
+            latest.rejected = counters.rejected;
+            loop {
+                match server.receive() {
+                    Ok(Some(active)) => {
+                        let request = *active.payload();
+                        let response = self.handle(&request, &latest, &mut counters);
+                        if active.send_copy(response).is_err() {
+                            tracing::warn!("a client left before its answer");
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::warn!("receiving a request failed: {e:?}");
+                        break;
+                    }
+                }
+            }
+            if Instant::now() >= next_telemetry {
+                next_telemetry += period;
+                if next_telemetry < Instant::now() {
+                    next_telemetry = Instant::now() + period;
+                }
+                if let Err(e) = publisher.send_copy(latest) {
+                    tracing::warn!("publishing telemetry failed: {e:?}");
+                }
+            }
+            std::thread::sleep(Duration::from_millis(2).min(period));
+        }
+        tracing::info!(signal = bus::termination_signal(), "termination requested: stopping");
+        self.stop.store(true, Ordering::SeqCst);
+        Ok(())
+    }
+
+    fn order(&mut self, counters: &mut Counters, kind: OrderKind) {
+        counters.generation += 1;
+        self.orders.write(Order { generation: counters.generation, kind });
+    }
+
+    /// Validates and answers one request. Every request gets an answer.
+    fn handle(&mut self, request: &Request, latest: &Telemetry, counters: &mut Counters) -> Response {
+        let reject = |counters: &mut Counters, reason: String| {
+            counters.rejected += 1;
+            tracing::info!(%reason, "request rejected");
+            let mut t = *latest;
+            t.rejected = counters.rejected;
+            Response::reject(&reason, t)
+        };
+        if request.schema != SCHEMA_VERSION {
+            return reject(
+                counters,
+                format!("request schema {} but this daemon speaks {SCHEMA_VERSION}", request.schema),
+            );
+        }
+        let Some(kind) = RequestKind::from_code(request.kind) else {
+            return reject(counters, format!("unknown request kind {}", request.kind));
+        };
+        if kind == RequestKind::Status {
+            return Response::accept(*latest);
+        }
+        if latest.state_seq == 0 && kind != RequestKind::Stop {
+            return reject(
+                counters,
+                format!("no plant state yet: is tactus-sim running on instance `{}`?", self.instance),
+            );
+        }
+        let order = match kind {
+            RequestKind::Status => unreachable_status(),
+            RequestKind::Stop => OrderKind::Stop,
+            RequestKind::Hold => OrderKind::Hold,
+            RequestKind::Move | RequestKind::Force => {
+                let sp = match request.setpoint.decode() {
+                    Ok(sp) => sp,
+                    Err(e) => return reject(counters, format!("set-point: {e}")),
+                };
+                // Check the set-point as the real-time thread will take it: re-based on the
+                // arm's current position and force.
+                let tcp = nalgebra::Vector3::from(latest.tcp);
+                let candidate = if kind == RequestKind::Move {
+                    sp.rebased(tcp, latest.time, latest.target_force_n, true)
+                } else {
+                    Setpoint::hold(
+                        tcp,
+                        0.0,
+                        nalgebra::Vector3::from(sp.normal).try_normalize(1e-12).unwrap_or(nalgebra::Vector3::z()),
+                    )
+                    .with_force_from(sp.force, latest.time, latest.target_force_n)
+                };
+                if let Err(e) = candidate.validate(self.task) {
+                    return reject(counters, format!("set-point: {e}"));
+                }
+                if kind == RequestKind::Move {
+                    OrderKind::Move(sp)
+                } else {
+                    if Mode::from_code(latest.mode) == Some(Mode::Idle) && latest.generation == 0 {
+                        return reject(counters, "force change with no active set-point: send a move first".into());
+                    }
+                    OrderKind::Force(sp.force)
+                }
+            }
+        };
+        self.order(counters, order);
+        counters.accepted += 1;
+        let mut t = *latest;
+        t.accepted = counters.accepted;
+        Response::accept(t)
+    }
+}
+
+#[cold]
+fn unreachable_status() -> OrderKind {
+    // Status requests return before orders are built.
+    OrderKind::None
+}

@@ -1,0 +1,331 @@
+//! `tactus-sim` as a process: the plant behind iceoryx2, driving the clock as a robot
+//! controller does.
+//!
+//! Every period it publishes a [`PlantState`] on the state blackboard and signals the
+//! state event; then it waits for the daemon's [`JointCommand`] answering that state,
+//! timestamps its arrival (the round trip), and at the period's absolute deadline steps
+//! the plant with the newest command. With no command for `hold_after_missed` periods it
+//! holds the arm still and says so in the state's flags. `--lockstep` replaces the clock by
+//! simulated time: the next state goes out as soon as the command arrives.
+
+use crate::plant::{Plant, PlantSettings, Surface};
+use hdrhistogram::Histogram;
+use nalgebra::Vector3;
+use serde::Deserialize;
+use std::path::Path;
+use std::time::Duration;
+use tactus_core::bus::{self, ENTRY};
+use tactus_core::config::{invalid, parse_toml, read_text, ConfigError, RobotConfig};
+use tactus_core::messages::{
+    JointCommand, PlantState, ServiceNames, PLANT_HOLDING, PLANT_IN_CONTACT, PLANT_LOCKSTEP, SCHEMA_VERSION,
+};
+use tactus_core::{JointVector, MAX_JOINTS};
+
+/// `[sim]` section of a robot config.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSection {
+    /// State rate, Hz.
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+    /// Initial joint angles, rad.
+    pub q0: Vec<f64>,
+    /// Periods without a command before the simulator holds the arm.
+    #[serde(default = "default_hold")]
+    pub hold_after_missed: u32,
+    /// Contact surface.
+    pub surface: Surface,
+    /// Surface stiffness, N/m.
+    #[serde(default = "default_stiffness")]
+    pub stiffness: f64,
+    /// Joint-velocity time constant, s.
+    #[serde(default)]
+    pub velocity_lag: f64,
+    /// Force-sensor noise, N.
+    #[serde(default)]
+    pub force_noise: f64,
+    /// Noise seed.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+fn default_rate() -> f64 {
+    100.0
+}
+fn default_hold() -> u32 {
+    10
+}
+fn default_stiffness() -> f64 {
+    1000.0
+}
+
+#[derive(Debug, Deserialize)]
+struct SimFile {
+    sim: SimSection,
+}
+
+/// A validated simulator set-up.
+#[derive(Debug, Clone)]
+pub struct SimConfig {
+    /// The robot.
+    pub robot: RobotConfig,
+    /// Period, s.
+    pub period: f64,
+    /// Initial angles.
+    pub q0: JointVector,
+    /// Hold after this many silent periods.
+    pub hold_after_missed: u32,
+    /// Plant settings.
+    pub plant: PlantSettings,
+}
+
+impl SimConfig {
+    /// Loads the robot and its `[sim]` section; `rate_hz` overrides the file's rate.
+    pub fn load(path: &Path, rate_hz: Option<f64>) -> Result<Self, ConfigError> {
+        let robot = RobotConfig::load(path)?;
+        let file: SimFile = parse_toml(path, &read_text(path)?)?;
+        let s = file.sim;
+        let rate = rate_hz.unwrap_or(s.rate_hz);
+        if !(rate.is_finite() && (1.0..=10_000.0).contains(&rate)) {
+            return Err(invalid(path, "sim.rate_hz", rate, "must lie in [1, 10000] Hz"));
+        }
+        let n = robot.model.dof();
+        if s.q0.len() != n || !s.q0.iter().all(|x| x.is_finite()) {
+            return Err(invalid(path, "sim.q0", format!("{:?}", s.q0), format!("needs {n} finite joint angles")));
+        }
+        if s.hold_after_missed == 0 {
+            return Err(invalid(path, "sim.hold_after_missed", 0, "must be at least 1"));
+        }
+        if !(s.stiffness.is_finite() && s.stiffness > 0.0) {
+            return Err(invalid(path, "sim.stiffness", s.stiffness, "must be finite and greater than zero"));
+        }
+        for (f, x) in [("sim.velocity_lag", s.velocity_lag), ("sim.force_noise", s.force_noise)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(invalid(path, f, x, "must be finite and ≥ 0"));
+            }
+        }
+        let mut q0 = JointVector::zeros();
+        q0.rows_mut(0, n).copy_from_slice(&s.q0);
+        Ok(SimConfig {
+            robot,
+            period: 1.0 / rate,
+            q0,
+            hold_after_missed: s.hold_after_missed,
+            plant: PlantSettings {
+                surface: s.surface,
+                stiffness: s.stiffness,
+                surface_offset: 0.0,
+                velocity_lag: s.velocity_lag,
+                force_noise: s.force_noise,
+                force_bias: Vector3::zeros(),
+                seed: s.seed,
+            },
+        })
+    }
+}
+
+/// Why the simulator stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// Bus set-up failed.
+    #[error(transparent)]
+    Bus(#[from] bus::BusError),
+    /// An iceoryx2 port could not be created.
+    #[error("{0}")]
+    Port(String),
+}
+
+/// Round-trip statistics the state messages carry.
+struct RoundTrips {
+    hist: Histogram<u64>,
+    last: u64,
+    p50: u64,
+    p99: u64,
+    max: u64,
+}
+
+impl RoundTrips {
+    fn new() -> Self {
+        RoundTrips {
+            hist: Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("constant bounds are valid"),
+            last: 0,
+            p50: 0,
+            p99: 0,
+            max: 0,
+        }
+    }
+    fn record(&mut self, ns: u64) {
+        self.last = ns;
+        let _ = self.hist.record(ns.max(1));
+        if self.hist.len() % 16 == 1 {
+            self.p50 = self.hist.value_at_quantile(0.5);
+            self.p99 = self.hist.value_at_quantile(0.99);
+        }
+        self.max = self.hist.max();
+    }
+}
+
+fn port_err(what: &str, e: impl std::fmt::Debug) -> SimError {
+    SimError::Port(format!("{what}: {e:?}"))
+}
+
+/// Runs the simulator until SIGINT/SIGTERM.
+pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool) -> Result<(), SimError> {
+    let names = ServiceNames::for_instance(instance).map_err(|e| SimError::Port(e.to_string()))?;
+    let node = bus::node(&format!("tactus-sim-{instance}"))?;
+    let state_board = bus::create_state_board(&node, &names)?;
+    let state_writer = state_board.writer_builder().create().map_err(|e| port_err("state writer", e))?;
+    let state_entry = state_writer.entry::<PlantState>(&ENTRY).map_err(|e| port_err("state entry", e))?;
+    let state_event = bus::event(&node, &names.state_event)?;
+    let notifier = state_event.notifier_builder().create().map_err(|e| port_err("state notifier", e))?;
+    let command_event = bus::event(&node, &names.command_event)?;
+    let listener = command_event.listener_builder().create().map_err(|e| port_err("command listener", e))?;
+
+    let robot = &cfg.robot;
+    let n = robot.model.dof();
+    let mut plant = Plant::new(robot.model.clone(), robot.task, cfg.q0, cfg.plant);
+    let period_ns = (cfg.period * 1e9).round() as u64;
+    let mut rtt = RoundTrips::new();
+    let (mut late, mut missing, mut hold_events) = (0u64, 0u64, 0u64);
+    let mut silent_periods = 0u32;
+    let mut holding = false;
+    let mut omega = JointVector::zeros();
+    let mut last_command_seq = 0u64;
+    let mut command_board: Option<bus::Board> = None;
+    let mut command_reader = None;
+    let mut command_entry = None;
+    let mut next_board_try = 0u64;
+    let mut seq = 0u64;
+    let mut sim_time = 0.0;
+    let start = bus::monotonic_ns();
+    let mut deadline = start + period_ns;
+    tracing::info!(instance, rate_hz = 1.0 / cfg.period, lockstep, robot = %robot.model.name, "simulator running");
+
+    while !bus::termination_requested() {
+        seq += 1;
+        let force = plant.measure_force();
+        let mut state = PlantState::empty();
+        state.schema = SCHEMA_VERSION;
+        state.seq = seq;
+        state.sim_time = sim_time;
+        state.dof = n as u32;
+        state.q[..n].copy_from_slice(&plant.q().as_slice()[..n]);
+        state.qdot[..n].copy_from_slice(&plant.qdot().as_slice()[..n]);
+        state.wrench[..3].copy_from_slice(force.as_slice());
+        state.flags = (if holding { PLANT_HOLDING } else { 0 })
+            | (if lockstep { PLANT_LOCKSTEP } else { 0 })
+            | (if plant.true_force().norm() > 0.0 { PLANT_IN_CONTACT } else { 0 });
+        state.rtt_last_ns = rtt.last;
+        state.rtt_p50_ns = rtt.p50;
+        state.rtt_p99_ns = rtt.p99;
+        state.rtt_max_ns = rtt.max;
+        state.late = late;
+        state.missing = missing;
+        state.hold_events = hold_events;
+        let published = bus::monotonic_ns();
+        state.stamp_ns = published;
+        state_entry.update_with_copy(state);
+        let _ = notifier.notify();
+
+        // The daemon creates the command board; look for it until it appears.
+        if command_entry.is_none() && published >= next_board_try {
+            next_board_try = published + 100_000_000;
+            if let Ok(b) = bus::open_board_retrying(&node, &names.command_board, Duration::ZERO, &|| true) {
+                command_board = Some(b);
+            }
+            if let Some(b) = &command_board {
+                command_reader = b.reader_builder().create().ok();
+                if let Some(r) = &command_reader {
+                    command_entry = r.entry::<JointCommand>(&ENTRY).ok();
+                }
+            }
+        }
+
+        // Wait for the answer to this state: until the deadline, or forever in lockstep.
+        let mut answered = false;
+        let mut republish_at = published + 100_000_000;
+        loop {
+            let now = bus::monotonic_ns();
+            let wait_ns = if lockstep { 20_000_000 } else { deadline.saturating_sub(now) };
+            if !lockstep && wait_ns == 0 {
+                break;
+            }
+            let _ = listener.timed_wait(|_| {}, Duration::from_nanos(wait_ns));
+            if let Some(entry) = &command_entry {
+                let cmd: JointCommand = *entry.get();
+                if cmd.seq != last_command_seq && cmd.seq != 0 {
+                    last_command_seq = cmd.seq;
+                    if cmd.schema == SCHEMA_VERSION && cmd.omega[..n].iter().all(|x| x.is_finite()) {
+                        omega.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&cmd.omega);
+                    } else {
+                        omega = JointVector::zeros();
+                    }
+                    if cmd.answers_seq == seq {
+                        rtt.record(bus::monotonic_ns() - published);
+                        answered = true;
+                        break;
+                    } else if cmd.answers_seq < seq {
+                        late += 1;
+                    }
+                }
+            }
+            if bus::termination_requested() {
+                break;
+            }
+            if lockstep && bus::monotonic_ns() >= republish_at {
+                // A daemon that started after our notification still gets one.
+                let _ = notifier.notify();
+                republish_at += 100_000_000;
+                if command_entry.is_none() {
+                    break; // go round to look for the command board
+                }
+            }
+        }
+        if bus::termination_requested() {
+            break;
+        }
+        if lockstep && !answered {
+            seq -= 1; // re-publish the same state number
+            continue;
+        }
+        if answered {
+            silent_periods = 0;
+            if holding {
+                holding = false;
+                tracing::info!(seq, "commands are back: releasing the hold");
+            }
+        } else {
+            missing += 1;
+            silent_periods += 1;
+            if silent_periods >= cfg.hold_after_missed && !holding {
+                holding = true;
+                hold_events += 1;
+                tracing::warn!(seq, silent_periods, "no command: holding the arm still");
+            }
+        }
+        let applied = if holding { JointVector::zeros() } else { omega };
+        if !lockstep {
+            bus::sleep_until_ns(deadline);
+            deadline += period_ns;
+            let now = bus::monotonic_ns();
+            if now > deadline {
+                // Overran by whole periods: skip them rather than burst to catch up.
+                let behind = (now - deadline) / period_ns + 1;
+                deadline += behind * period_ns;
+                tracing::warn!(behind, "simulator overran its period");
+            }
+        }
+        plant.step(&applied, cfg.period);
+        sim_time += cfg.period;
+    }
+    tracing::info!(
+        seq,
+        late,
+        missing,
+        rtt_p50_ns = rtt.p50,
+        rtt_p99_ns = rtt.p99,
+        rtt_max_ns = rtt.max,
+        "simulator stopped"
+    );
+    Ok(())
+}
