@@ -1,1 +1,160 @@
-//! System tests.
+//! Helpers for system tests: build the release binaries once, run them as child
+//! processes on a unique instance, stop them with SIGTERM, read their output.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::time::{Duration, Instant};
+
+/// Repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Builds `tactusd`, `tactus-sim` and `tactus` in release once per test run and returns
+/// the directory holding them.
+pub fn bin_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .current_dir(root())
+            .args(["build", "--release", "-p", "tactus-daemon", "-p", "tactus-plant", "-p", "tactus-client", "--bins"])
+            .status()
+            .expect("run cargo build");
+        assert!(status.success(), "building the binaries failed");
+        root().join("target/release")
+    })
+}
+
+/// System tests share the machine's two cores: run them one at a time so timing tests
+/// measure the stack, not each other.
+pub fn serial() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// A unique instance name for one test.
+pub fn instance(tag: &str) -> String {
+    format!("t-{tag}-{}", std::process::id())
+}
+
+/// A child process that gets SIGTERM (then SIGKILL) when dropped.
+#[derive(Debug)]
+pub struct Proc {
+    name: String,
+    child: Option<Child>,
+    log: PathBuf,
+}
+
+impl Proc {
+    /// Starts binary `name` with `args`; stderr goes to a log file.
+    pub fn start(name: &str, args: &[&str]) -> Proc {
+        let log = std::env::temp_dir().join(format!("{name}-{}-{}.log", std::process::id(), args.join("_").len()));
+        let file = std::fs::File::create(&log).expect("log file");
+        let child = Command::new(bin_dir().join(name))
+            .current_dir(root())
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(file)
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {name}: {e}"));
+        Proc { name: name.into(), child: Some(child), log }
+    }
+
+    /// Sends SIGTERM and waits up to 10 s; returns the exit code.
+    pub fn stop(&mut self) -> Option<i32> {
+        let mut child = self.child.take()?;
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(10) {
+            if let Ok(Some(status)) = child.try_wait() {
+                return status.code();
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+        panic!("{} did not stop within 10 s of SIGTERM; log:\n{}", self.name, self.log_text());
+    }
+
+    /// True while the process runs.
+    pub fn running(&mut self) -> bool {
+        self.child.as_mut().is_some_and(|c| matches!(c.try_wait(), Ok(None)))
+    }
+
+    /// Its stderr so far.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
+            std::thread::sleep(Duration::from_millis(200));
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Runs `tactus` to completion.
+pub fn tactus(args: &[&str]) -> Output {
+    Command::new(bin_dir().join("tactus")).current_dir(root()).args(args).output().expect("run tactus")
+}
+
+/// `tactus --instance I status --json`, parsed.
+pub fn status(instance: &str) -> Option<serde_json::Value> {
+    let out = tactus(&["--instance", instance, "status", "--json"]);
+    if !out.status.success() {
+        return None;
+    }
+    serde_json::from_slice(&out.stdout).ok()
+}
+
+/// Waits until `pred(status)` holds, up to `timeout`.
+pub fn wait_for(instance: &str, timeout: Duration, pred: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = status(instance) {
+            if pred(&s) {
+                return s;
+            }
+            if start.elapsed() > timeout {
+                panic!("condition not met within {timeout:?}; last status {s}");
+            }
+        } else if start.elapsed() > timeout {
+            panic!("no status within {timeout:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// A CSV file as rows of numbers keyed by the header.
+#[derive(Debug)]
+pub struct Csv {
+    /// Column names.
+    pub header: Vec<String>,
+    /// Rows.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Csv {
+    /// Reads a numeric CSV (non-numbers become NaN).
+    pub fn read(path: &Path) -> Csv {
+        let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut lines = text.lines();
+        let header = lines.next().unwrap_or_default().split(',').map(str::to_owned).collect();
+        let rows = lines.map(|l| l.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect()).collect();
+        Csv { header, rows }
+    }
+    /// Index of column `name`.
+    pub fn col(&self, name: &str) -> usize {
+        self.header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name} in {:?}", self.header))
+    }
+}

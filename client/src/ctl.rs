@@ -432,6 +432,11 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
         eprintln!("error: {e}");
         exit::UNREACHABLE
     })?;
+    // Count from the first sample in which the daemon runs this set-point.
+    let generation_before = l.status().map(|t| t.generation).map_err(|e| {
+        eprintln!("error: {e}");
+        exit::UNREACHABLE
+    })?;
     match l.request(RequestKind::Move, Some(setpoint)) {
         Ok(r) if r.accepted == 1 => {}
         Ok(r) => {
@@ -443,6 +448,9 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
             return Err(exit::UNREACHABLE);
         }
     }
+    use std::io::IsTerminal;
+    let tty = std::io::stderr().is_terminal();
+    let mut next_print = Instant::now();
     let mut figures = RunFigures::default();
     let mut buf = Vec::new();
     let mut t0: Option<f64> = None;
@@ -454,7 +462,7 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
         }
         buf.clear();
         stream.drain(&mut buf);
-        for t in &buf {
+        for t in buf.iter().filter(|t| t.generation > generation_before) {
             let start = *t0.get_or_insert(t.time);
             let rel = t.time - start;
             if let Some(prev) = last_t {
@@ -471,9 +479,12 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
         }
         if let Some(t) = figures.last {
             let rel = t.time - t0.unwrap_or(t.time);
-            if progress {
+            if progress && Instant::now() >= next_print {
+                // A live line on a terminal; one line a second into a pipe or log.
+                next_print = Instant::now() + Duration::from_millis(if tty { 100 } else { 1000 });
+                let (lead, tail) = if tty { ("\r", "\x1b[K") } else { ("", "\n") };
                 eprint!(
-                    "\r  t {:>6.2} / {:.0} s   pos err {:>9.2e} m   force {:>5.2} N   ‖τ‖ {:>5.3} N·m   {}\x1b[K",
+                    "{lead}  t {:>6.2} / {:.0} s   pos err {:>9.2e} m   force {:>5.2} N   ‖τ‖ {:>5.3} N·m   {}{tail}",
                     rel,
                     duration,
                     t.pos_err_m,
@@ -492,7 +503,7 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
         }
         l.wait(Duration::from_millis(20));
     }
-    if progress {
+    if progress && tty {
         eprintln!();
     }
     Ok(figures)

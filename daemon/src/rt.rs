@@ -151,13 +151,9 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         let node = bus::node(&format!("tactusd-rt-{}", s.instance)).map_err(|e| e.to_string())?;
         let command_board = bus::create_command_board(&node, &s.names).map_err(|e| e.to_string())?;
         let writer = command_board.writer_builder().create().map_err(|e| format!("command writer: {e:?}"))?;
-        let state_event = bus::event(&node, &s.names.state_event).map_err(|e| e.to_string())?;
-        let listener = state_event.listener_builder().create().map_err(|e| format!("state listener: {e:?}"))?;
-        let command_event = bus::event(&node, &s.names.command_event).map_err(|e| e.to_string())?;
-        let notifier = command_event.notifier_builder().create().map_err(|e| format!("command notifier: {e:?}"))?;
-        Ok((node, command_board, writer, state_event, listener, command_event, notifier))
+        Ok((node, command_board, writer))
     })();
-    let (node, _command_board, writer, _state_event, listener, _command_event, notifier) = match ports {
+    let (node, _command_board, writer) = match ports {
         Ok(p) => p,
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -185,6 +181,24 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         };
     let Ok(reader) = state_board.reader_builder().create() else { return };
     let Ok(state_entry) = reader.entry::<PlantState>(&ENTRY) else { return };
+    // Event ports now that the plant's ports exist: creating them connects to the plant's,
+    // and one notification here sets up the rest, so the loop's first notify allocates
+    // nothing (iceoryx2 allocates when a notifier meets a new listener).
+    let events = (|| -> Result<_, String> {
+        let state_event = bus::event(&node, &s.names.state_event).map_err(|e| e.to_string())?;
+        let listener = state_event.listener_builder().create().map_err(|e| format!("state listener: {e:?}"))?;
+        let command_event = bus::event(&node, &s.names.command_event).map_err(|e| e.to_string())?;
+        let notifier = command_event.notifier_builder().create().map_err(|e| format!("command notifier: {e:?}"))?;
+        Ok((state_event, listener, command_event, notifier))
+    })();
+    let (_state_event, listener, _command_event, notifier) = match events {
+        Ok(e) => e,
+        Err(e) => {
+            tracing::error!("tactus-rt: {e}");
+            return;
+        }
+    };
+    let _ = notifier.notify();
 
     let mut lp = Loop::new(&s);
     let wait = Duration::from_millis(20);

@@ -30,6 +30,9 @@ struct Cli {
     /// State rate, Hz (overrides [sim] rate_hz).
     #[arg(long)]
     rate: Option<f64>,
+    /// Write one CSV row per plant step to this file.
+    #[arg(long)]
+    trace: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -124,7 +127,7 @@ fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>) -> u8 {
     0
 }
 
-fn plant_process(config: &Path, instance: &str, lockstep: bool, rate: Option<f64>) -> u8 {
+fn plant_process(config: &Path, instance: &str, lockstep: bool, rate: Option<f64>, trace: Option<&Path>) -> u8 {
     tactus_core::bus::install_termination_handlers();
     let cfg = match tactus_plant::process::SimConfig::load(config, rate) {
         Ok(c) => c,
@@ -133,7 +136,7 @@ fn plant_process(config: &Path, instance: &str, lockstep: bool, rate: Option<f64
             return 1;
         }
     };
-    match tactus_plant::process::run(&cfg, instance, lockstep) {
+    match tactus_plant::process::run(&cfg, instance, lockstep, trace) {
         Ok(()) => 0,
         Err(e) => {
             tracing::error!("{e}");
@@ -156,7 +159,7 @@ fn main() -> ExitCode {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref())
         }
         None => match &cli.config {
-            Some(config) => plant_process(config, &cli.instance, cli.lockstep, cli.rate),
+            Some(config) => plant_process(config, &cli.instance, cli.lockstep, cli.rate, cli.trace.as_deref()),
             None => {
                 eprintln!("error: give --config FILE to run the plant, or a subcommand (see --help)");
                 2

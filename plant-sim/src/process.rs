@@ -169,17 +169,83 @@ fn port_err(what: &str, e: impl std::fmt::Debug) -> SimError {
     SimError::Port(format!("{what}: {e:?}"))
 }
 
-/// Runs the simulator until SIGINT/SIGTERM.
-pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool) -> Result<(), SimError> {
+/// Writes one CSV row per plant step (for tests and analysis); off the daemon's path.
+struct Trace {
+    out: std::io::BufWriter<std::fs::File>,
+    ws: tactus_core::KinematicsWorkspace,
+}
+
+impl Trace {
+    fn create(path: &Path, n: usize) -> Result<Self, SimError> {
+        use std::io::Write;
+        let f = std::fs::File::create(path).map_err(|e| SimError::Port(format!("trace {}: {e}", path.display())))?;
+        let mut out = std::io::BufWriter::new(f);
+        let mut header =
+            String::from("sim_time_s,seq,answered,mode,status,tau_norm_nm,fx_n,fy_n,fz_n,tcp_x_m,tcp_y_m,tcp_z_m");
+        for i in 0..n {
+            header += &format!(",q{i}_rad");
+        }
+        for i in 0..n {
+            header += &format!(",omega{i}_rad_s");
+        }
+        writeln!(out, "{header}").map_err(|e| SimError::Port(format!("trace: {e}")))?;
+        Ok(Trace { out, ws: tactus_core::KinematicsWorkspace::new() })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn row(
+        &mut self,
+        plant: &Plant,
+        model: &tactus_core::RobotModel,
+        t: f64,
+        seq: u64,
+        answered: bool,
+        cmd: &JointCommand,
+        omega: &JointVector,
+    ) {
+        use std::io::Write;
+        let n = model.dof();
+        self.ws.compute_pose_and_jacobian(model, plant.q());
+        self.ws.compute_force_hessian(model, &plant.true_force());
+        let f = plant.true_force();
+        let p = self.ws.tcp_position();
+        let mut line = format!(
+            "{t},{seq},{},{},{},{},{},{},{},{},{},{}",
+            answered as u8,
+            cmd.mode,
+            cmd.status,
+            self.ws.tau.norm(),
+            f.x,
+            f.y,
+            f.z,
+            p.x,
+            p.y,
+            p.z
+        );
+        for i in 0..n {
+            line += &format!(",{}", plant.q()[i]);
+        }
+        for i in 0..n {
+            line += &format!(",{}", omega[i]);
+        }
+        let _ = writeln!(self.out, "{line}");
+    }
+}
+
+/// Runs the simulator until SIGINT/SIGTERM; with `trace`, writes a CSV row per step.
+pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>) -> Result<(), SimError> {
     let names = ServiceNames::for_instance(instance).map_err(|e| SimError::Port(e.to_string()))?;
     let node = bus::node(&format!("tactus-sim-{instance}"))?;
+    // Ports before the board: the daemon waits for the board, so when it connects, our
+    // listener and notifier already exist and its first notification needs no new
+    // connection (which would allocate on its real-time thread).
+    let command_event = bus::event(&node, &names.command_event)?;
+    let listener = command_event.listener_builder().create().map_err(|e| port_err("command listener", e))?;
+    let state_event = bus::event(&node, &names.state_event)?;
+    let notifier = state_event.notifier_builder().create().map_err(|e| port_err("state notifier", e))?;
     let state_board = bus::create_state_board(&node, &names)?;
     let state_writer = state_board.writer_builder().create().map_err(|e| port_err("state writer", e))?;
     let state_entry = state_writer.entry::<PlantState>(&ENTRY).map_err(|e| port_err("state entry", e))?;
-    let state_event = bus::event(&node, &names.state_event)?;
-    let notifier = state_event.notifier_builder().create().map_err(|e| port_err("state notifier", e))?;
-    let command_event = bus::event(&node, &names.command_event)?;
-    let listener = command_event.listener_builder().create().map_err(|e| port_err("command listener", e))?;
 
     let robot = &cfg.robot;
     let n = robot.model.dof();
@@ -191,9 +257,18 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool) -> Result<(), SimErr
     let mut holding = false;
     let mut omega = JointVector::zeros();
     let mut last_command_seq = 0u64;
-    let mut command_board: Option<bus::Board> = None;
-    let mut command_reader = None;
-    let mut command_entry = None;
+    let mut last_command = JointCommand::empty();
+    let mut trace = match trace {
+        Some(p) => Some(Trace::create(p, n)?),
+        None => None,
+    };
+    // The daemon's command board with our reader and entry, once it exists.
+    type CommandPort = (
+        bus::Board,
+        iceoryx2::port::reader::Reader<bus::Ipc, u64>,
+        iceoryx2::port::reader::EntryHandle<bus::Ipc, u64, JointCommand>,
+    );
+    let mut command_port: Option<CommandPort> = None;
     let mut next_board_try = 0u64;
     let mut seq = 0u64;
     let mut sim_time = 0.0;
@@ -228,15 +303,13 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool) -> Result<(), SimErr
         let _ = notifier.notify();
 
         // The daemon creates the command board; look for it until it appears.
-        if command_entry.is_none() && published >= next_board_try {
+        if command_port.is_none() && published >= next_board_try {
             next_board_try = published + 100_000_000;
-            if let Ok(b) = bus::open_board_retrying(&node, &names.command_board, Duration::ZERO, &|| true) {
-                command_board = Some(b);
-            }
-            if let Some(b) = &command_board {
-                command_reader = b.reader_builder().create().ok();
-                if let Some(r) = &command_reader {
-                    command_entry = r.entry::<JointCommand>(&ENTRY).ok();
+            if let Ok(board) = bus::open_board_retrying(&node, &names.command_board, Duration::ZERO, &|| true) {
+                if let Ok(reader) = board.reader_builder().create() {
+                    if let Ok(entry) = reader.entry::<JointCommand>(&ENTRY) {
+                        command_port = Some((board, reader, entry));
+                    }
                 }
             }
         }
@@ -251,10 +324,11 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool) -> Result<(), SimErr
                 break;
             }
             let _ = listener.timed_wait(|_| {}, Duration::from_nanos(wait_ns));
-            if let Some(entry) = &command_entry {
+            if let Some((_, _, entry)) = &command_port {
                 let cmd: JointCommand = *entry.get();
                 if cmd.seq != last_command_seq && cmd.seq != 0 {
                     last_command_seq = cmd.seq;
+                    last_command = cmd;
                     if cmd.schema == SCHEMA_VERSION && cmd.omega[..n].iter().all(|x| x.is_finite()) {
                         omega.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&cmd.omega);
                     } else {
@@ -276,7 +350,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool) -> Result<(), SimErr
                 // A daemon that started after our notification still gets one.
                 let _ = notifier.notify();
                 republish_at += 100_000_000;
-                if command_entry.is_none() {
+                if command_port.is_none() {
                     break; // go round to look for the command board
                 }
             }
@@ -294,7 +368,8 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool) -> Result<(), SimErr
                 holding = false;
                 tracing::info!(seq, "commands are back: releasing the hold");
             }
-        } else {
+        } else if last_command_seq > 0 {
+            // Counted once a daemon has answered at all: before that nobody is late.
             missing += 1;
             silent_periods += 1;
             if silent_periods >= cfg.hold_after_missed && !holding {
@@ -304,6 +379,9 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool) -> Result<(), SimErr
             }
         }
         let applied = if holding { JointVector::zeros() } else { omega };
+        if let Some(tr) = &mut trace {
+            tr.row(&plant, &robot.model, sim_time, seq, answered, &last_command, &applied);
+        }
         if !lockstep {
             bus::sleep_until_ns(deadline);
             deadline += period_ns;

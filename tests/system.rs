@@ -1,0 +1,178 @@
+//! The product as a user runs it: tactus-sim, tactusd and tactus as real processes over
+//! real iceoryx2 shared memory, each test on its own instance.
+
+use nalgebra::Vector3;
+use std::time::Duration;
+use tactus_core::controller::Variant;
+use tactus_system_tests::{instance, root, serial, status, tactus, wait_for, Csv, Proc};
+
+fn trace_path(tag: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("tactus-trace-{tag}-{}.csv", std::process::id()))
+}
+
+fn u(v: &serde_json::Value, key: &str) -> u64 {
+    v[key].as_u64().unwrap_or_else(|| panic!("{key} missing in {v}"))
+}
+
+fn start_stack(inst: &str, trace: &std::path::Path, lockstep: bool) -> (Proc, Proc) {
+    let t = trace.to_str().expect("utf-8 path");
+    let mut sim_args = vec!["--config", "configs/iiwa7.toml", "--instance", inst, "--trace", t];
+    if lockstep {
+        sim_args.push("--lockstep");
+    }
+    let sim = Proc::start("tactus-sim", &sim_args);
+    let daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", inst]);
+    wait_for(inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
+    (sim, daemon)
+}
+
+#[test]
+fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates_nothing() {
+    let _g = serial();
+    let inst = instance("lockstep");
+    let trace = trace_path("lockstep");
+    let (mut sim, mut daemon) = start_stack(&inst, &trace, true);
+
+    let out = tactus(&["--instance", &inst, "scenario", "run", "configs/scenarios/iiwa-circle.toml", "--json"]);
+    assert!(out.status.success(), "scenario run: {}", String::from_utf8_lossy(&out.stderr));
+    // Set-point changes while the loop runs on, to at least 10,000 ticks.
+    for args in [
+        vec!["force", "set", "6", "--ramp", "0.5"],
+        vec!["move", "line", "0.6,-0.1,0.0458", "--duration", "2"],
+        vec!["hold"],
+        vec!["force", "set", "4"],
+        vec!["move", "circle", "--centre", "0.56,-0.168,0.0458", "--radius", "0.08", "--omega", "0.4"],
+    ] {
+        let mut full = vec!["--instance", inst.as_str()];
+        full.extend(args.iter().copied());
+        let o = tactus(&full);
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let st = wait_for(&inst, Duration::from_secs(60), |s| u(s, "seq") >= 10_000);
+    assert_eq!(u(&st, "rt_allocations"), 0, "the real-time thread allocated: {st}");
+    assert_eq!(st["mode"], "running");
+    assert_eq!(st["fault"], serde_json::Value::Null);
+    assert_eq!(sim.stop(), Some(0), "simulator exit code; log:\n{}", sim.log_text());
+    assert_eq!(daemon.stop(), Some(0), "daemon exit code; log:\n{}", daemon.log_text());
+
+    // The first 15 s after the daemon took the scenario, against the in-process run.
+    let csv = Csv::read(&trace);
+    let (t, mode, tau, fz, x, y) = (
+        csv.col("sim_time_s"),
+        csv.col("mode"),
+        csv.col("tau_norm_nm"),
+        csv.col("fz_n"),
+        csv.col("tcp_x_m"),
+        csv.col("tcp_y_m"),
+    );
+    let i0 = csv.rows.iter().position(|r| r[mode] == 1.0).expect("a running tick");
+    let t0 = csv.rows[i0][t];
+    let window: Vec<&Vec<f64>> = csv.rows[i0..].iter().take_while(|r| r[t] - t0 < 15.0 - 1e-9).collect();
+    assert_eq!(window.len(), 1500);
+    let j_tau: f64 = window.iter().map(|r| r[tau] * 0.01).sum();
+    let tau_final = window.last().map(|r| r[tau]).unwrap_or(0.0);
+    let scenario =
+        tactus_plant::scenario::Scenario::load(&root().join("configs/scenarios/iiwa-circle.toml")).expect("scenario");
+    let reference = tactus_plant::scenario::run(&scenario, Variant::Rnn).expect("in-process run").metrics;
+    assert!((j_tau - reference.j_tau).abs() <= 0.01 * reference.j_tau, "Jτ {j_tau} vs in-process {}", reference.j_tau);
+    assert!(
+        (tau_final - reference.tau_final).abs() <= 0.01 * reference.tau_final,
+        "τ_final {tau_final} vs {}",
+        reference.tau_final
+    );
+    for r in window.iter().filter(|r| r[t] - t0 >= scenario.settle) {
+        let press = -r[fz];
+        assert!((press - 5.0).abs() <= 1.0, "force {press} N at t = {}", r[t] - t0);
+        let radius = ((r[x] - 0.56).powi(2) + (r[y] + 0.168).powi(2)).sqrt();
+        assert!((radius - 0.1).abs() <= 1e-3, "off the circle by {} m at t = {}", radius - 0.1, r[t] - t0);
+    }
+}
+
+#[test]
+fn real_time_at_100_hz_misses_nothing_holds_the_force_and_takes_a_new_target_smoothly() {
+    let _g = serial();
+    let inst = instance("rt");
+    let trace = trace_path("rt");
+    let (mut sim, mut daemon) = start_stack(&inst, &trace, false);
+    let o = tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::thread::sleep(Duration::from_secs(5));
+    let before = status(&inst).expect("status");
+    let t_change = before["time_s"].as_f64().expect("time");
+    let o = tactus(&["--instance", &inst, "move", "line", "0.6,-0.05,0.0458", "--duration", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::thread::sleep(Duration::from_secs(5));
+
+    // What status reports is what the plant published.
+    let st = status(&inst).expect("status");
+    let state_seq = u(&st, "state_seq") as f64;
+    assert_eq!(u(&st, "misses"), 0, "missed or late commands: {st}");
+    assert_eq!(st["mode"], "running");
+    assert!((st["force_n"].as_f64().unwrap_or(0.0) - 5.0).abs() < 1.0, "{st}");
+    let q_status: Vec<f64> = serde_json::from_value(st["q"].clone()).expect("q");
+    assert_eq!(sim.stop(), Some(0), "{}", sim.log_text());
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+
+    let csv = Csv::read(&trace);
+    let (t, seq, mode, fz) = (csv.col("sim_time_s"), csv.col("seq"), csv.col("mode"), csv.col("fz_n"));
+    let row = csv.rows.iter().find(|r| r[seq] == state_seq).expect("the state status reported");
+    for (i, q) in q_status.iter().enumerate() {
+        assert_eq!(*q, row[csv.col(&format!("q{i}_rad"))], "joint {i}");
+    }
+    let i0 = csv.rows.iter().position(|r| r[mode] == 1.0).expect("running");
+    let t0 = csv.rows[i0][t];
+    let omega: Vec<usize> = (0..7).map(|i| csv.col(&format!("omega{i}_rad_s"))).collect();
+    let mut jump_before = 0.0f64;
+    let mut jump_after = 0.0f64;
+    for w in csv.rows[i0..].windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        if b[t] - t0 >= 2.0 {
+            assert!((-b[fz] - 5.0).abs() <= 1.0, "force {} N at {}", -b[fz], b[t]);
+        }
+        let dw = omega.iter().map(|&c| (b[c] - a[c]).abs()).fold(0.0, f64::max);
+        if b[t] > t_change - 1.0 && b[t] <= t_change {
+            jump_before = jump_before.max(dw);
+        }
+        if b[t] > t_change && b[t] <= t_change + 1.0 {
+            jump_after = jump_after.max(dw);
+        }
+    }
+    // A new target that jumped (a hold 5 cm away) would step ω by about 1 rad/s.
+    assert!(jump_after < 0.05, "command stepped by {jump_after} rad/s after the change (before: {jump_before})");
+}
+
+#[test]
+fn rejected_requests_name_the_reason_and_an_absent_daemon_is_reported() {
+    let _g = serial();
+    let inst = instance("reject");
+    let trace = trace_path("reject");
+    let (mut sim, mut daemon) = start_stack(&inst, &trace, true);
+    let fast = tactus(&[
+        "--instance",
+        &inst,
+        "move",
+        "line",
+        "0.5,0.3,0.0458",
+        "--duration",
+        "0.1",
+        "--force",
+        "5",
+        "--normal",
+        "0,0,1",
+    ]);
+    assert_eq!(fast.status.code(), Some(4));
+    assert!(String::from_utf8_lossy(&fast.stderr).contains("peak speed"), "{}", String::from_utf8_lossy(&fast.stderr));
+    let nan = tactus(&["--instance", &inst, "move", "point", "0.5,nan,0.0", "--force", "5", "--normal", "0,0,1"]);
+    assert_eq!(nan.status.code(), Some(3));
+    let pull = tactus(&["--instance", &inst, "force", "set", "-3"]);
+    assert_ne!(pull.status.code(), Some(0));
+    let st = status(&inst).expect("status");
+    assert!(u(&st, "rejected") >= 1, "{st}");
+    assert_eq!(st["mode"], "idle", "nothing was accepted: {st}");
+    assert_eq!(sim.stop(), Some(0));
+    assert_eq!(daemon.stop(), Some(0));
+    let gone = tactus(&["--instance", &instance("nobody"), "status"]);
+    assert_eq!(gone.status.code(), Some(5));
+    assert!(String::from_utf8_lossy(&gone.stderr).contains("no answer"), "{}", String::from_utf8_lossy(&gone.stderr));
+    let _ = Vector3::<f64>::zeros();
+}
