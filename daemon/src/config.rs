@@ -81,3 +81,41 @@ impl DaemonSection {
         Ok(d)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(body: &str) -> Result<DaemonSection, ConfigError> {
+        let path = std::env::temp_dir().join(format!("tactusd-config-{}-{}.toml", std::process::id(), body.len()));
+        std::fs::write(&path, body).expect("write");
+        DaemonSection::load(&path)
+    }
+
+    #[test]
+    fn absent_section_gives_defaults_and_shipped_configs_validate() {
+        let d = load("[robot]\nx = 1\n").expect("defaults");
+        assert_eq!(d.priority, 80);
+        for name in ["iiwa7.toml", "planar4.toml"] {
+            let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs").join(name);
+            DaemonSection::load(&p).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+    }
+
+    #[test]
+    fn bad_values_are_rejected_by_field() {
+        for (body, field) in [
+            ("[daemon]\npriority = 0\n", "daemon.priority"),
+            ("[daemon]\ntelemetry_hz = nan\n", "daemon.telemetry_hz"),
+            ("[daemon]\nfault_after_bad_ticks = 0\n", "daemon.fault_after_bad_ticks"),
+            ("[daemon]\ncpus = [5000]\n", "daemon.cpus"),
+        ] {
+            match load(body) {
+                Err(ConfigError::Invalid { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{body}: {other:?}"),
+            }
+        }
+        assert!(matches!(load("[daemon]\npriorty = 3\n"), Err(ConfigError::Syntax { .. })));
+        assert!(matches!(load("[daemon]\npolicy = \"maybe\"\n"), Err(ConfigError::Syntax { .. })));
+    }
+}
