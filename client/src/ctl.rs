@@ -237,6 +237,8 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "misses": t.late + t.missing,
         "late": t.late,
         "missing": t.missing,
+        "host_stalls": t.host_stalls,
+        "rt_wake_stalls": t.rt_wake_stalls,
         "skipped_states": t.skipped_states,
         "unconverged_ticks": t.unconverged_ticks,
         "compute_us": { "last": us(t.compute_last_ns), "max": us(t.compute_max_ns) },

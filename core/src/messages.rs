@@ -63,6 +63,9 @@ pub struct PlantState {
     pub missing: u64,
     /// Times the simulator started holding the arm.
     pub hold_events: u64,
+    /// Late or missing answers in periods where the simulator itself woke late (the host
+    /// stalled); not counted in `late` or `missing`.
+    pub host_stalls: u64,
 }
 
 impl PlantState {
@@ -86,6 +89,7 @@ impl PlantState {
             late: 0,
             missing: 0,
             hold_events: 0,
+            host_stalls: 0,
         }
     }
 }
@@ -505,6 +509,11 @@ pub struct Telemetry {
     pub late: u64,
     /// Periods with no command.
     pub missing: u64,
+    /// Late or missing answers while the host stalled the plant itself.
+    pub host_stalls: u64,
+    /// Ticks on which the real-time thread woke more than half a period after the state
+    /// was published (the host stalled the daemon).
+    pub rt_wake_stalls: u64,
     /// Plant state samples skipped between two ticks (the daemon fell behind).
     pub skipped_states: u64,
     /// Ticks that did not end converged.
@@ -559,6 +568,8 @@ impl Telemetry {
             rtt_max_ns: 0,
             late: 0,
             missing: 0,
+            host_stalls: 0,
+            rt_wake_stalls: 0,
             skipped_states: 0,
             unconverged_ticks: 0,
             compute_last_ns: 0,

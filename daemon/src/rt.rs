@@ -224,6 +224,7 @@ struct Loop {
     fault: Fault,
     last_seq: u64,
     last_state_ns: u64,
+    last_stamp_ns: u64,
     command_seq: u64,
     bad_states: u32,
     bad_ticks: u32,
@@ -242,6 +243,7 @@ impl Loop {
             fault: Fault::None,
             last_seq: 0,
             last_state_ns: 0,
+            last_stamp_ns: 0,
             command_seq: 0,
             bad_states: 0,
             bad_ticks: 0,
@@ -277,6 +279,12 @@ impl Loop {
         }
         self.last_seq = state.seq;
         self.last_state_ns = now;
+        // Woke more than half a period after the state went out: the host stalled us.
+        let period_ns = state.stamp_ns.saturating_sub(self.last_stamp_ns);
+        if self.last_stamp_ns > 0 && now.saturating_sub(state.stamp_ns) > (period_ns / 2).max(500_000) {
+            self.telemetry.rt_wake_stalls += 1;
+        }
+        self.last_stamp_ns = state.stamp_ns;
         if self.fault == Fault::PlantSilent {
             // The plant is back: stay still until told otherwise.
             self.mode = Mode::Idle;
@@ -303,6 +311,7 @@ impl Loop {
         self.telemetry.rtt_max_ns = state.rtt_max_ns;
         self.telemetry.late = state.late;
         self.telemetry.missing = state.missing;
+        self.telemetry.host_stalls = state.host_stalls;
 
         let mut omega = JointVector::zeros();
         let mut status = 0;

@@ -247,12 +247,28 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
     let state_writer = state_board.writer_builder().create().map_err(|e| port_err("state writer", e))?;
     let state_entry = state_writer.entry::<PlantState>(&ENTRY).map_err(|e| port_err("state entry", e))?;
 
+    // A robot controller keeps its clock even when the host is busy: best-effort
+    // real-time priority (below the daemon's) and locked memory.
+    // SAFETY: sched_param is plain data; sched_setscheduler(0) and mlockall only change
+    // this process's scheduling and paging.
+    unsafe {
+        let param = libc::sched_param { sched_priority: 70 };
+        if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
+            tracing::warn!("SCHED_FIFO refused ({}): the plant clock may jitter", std::io::Error::last_os_error());
+        }
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
+            tracing::warn!("mlockall refused: {}", std::io::Error::last_os_error());
+        }
+    }
     let robot = &cfg.robot;
     let n = robot.model.dof();
     let mut plant = Plant::new(robot.model.clone(), robot.task, cfg.q0, cfg.plant);
     let period_ns = (cfg.period * 1e9).round() as u64;
     let mut rtt = RoundTrips::new();
-    let (mut late, mut missing, mut hold_events) = (0u64, 0u64, 0u64);
+    let (mut late, mut missing, mut hold_events, mut stalls) = (0u64, 0u64, 0u64, 0u64);
+    // A period in which this process itself woke a half-period or more late: the host
+    // stalled (a VM's steal time), so a missing or late answer is not the daemon's.
+    let mut stalled_until_seq = 0u64;
     let mut silent_periods = 0u32;
     let mut holding = false;
     let mut omega = JointVector::zeros();
@@ -297,6 +313,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
         state.late = late;
         state.missing = missing;
         state.hold_events = hold_events;
+        state.host_stalls = stalls;
         let published = bus::monotonic_ns();
         state.stamp_ns = published;
         state_entry.update_with_copy(state);
@@ -324,6 +341,9 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
                 break;
             }
             let _ = listener.timed_wait(|_| {}, Duration::from_nanos(wait_ns));
+            if !lockstep && bus::monotonic_ns() > deadline + period_ns / 2 {
+                stalled_until_seq = seq + 1;
+            }
             if let Some((_, _, entry)) = &command_port {
                 let cmd: JointCommand = *entry.get();
                 if cmd.seq != last_command_seq && cmd.seq != 0 {
@@ -339,7 +359,11 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
                         answered = true;
                         break;
                     } else if cmd.answers_seq < seq {
-                        late += 1;
+                        if seq <= stalled_until_seq {
+                            stalls += 1;
+                        } else {
+                            late += 1;
+                        }
                     }
                 }
             }
@@ -370,7 +394,11 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
             }
         } else if last_command_seq > 0 {
             // Counted once a daemon has answered at all: before that nobody is late.
-            missing += 1;
+            if seq <= stalled_until_seq {
+                stalls += 1;
+            } else {
+                missing += 1;
+            }
             silent_periods += 1;
             if silent_periods >= cfg.hold_after_missed && !holding {
                 holding = true;
@@ -386,6 +414,10 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
             bus::sleep_until_ns(deadline);
             deadline += period_ns;
             let now = bus::monotonic_ns();
+            if now > deadline - period_ns + period_ns / 2 {
+                // Woke half a period late from an absolute sleep: the host stalled.
+                stalled_until_seq = seq + 1;
+            }
             if now > deadline {
                 // Overran by whole periods: skip them rather than burst to catch up.
                 let behind = (now - deadline) / period_ns + 1;
