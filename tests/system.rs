@@ -191,3 +191,22 @@ fn rejected_requests_name_the_reason_and_an_absent_daemon_is_reported() {
     assert!(String::from_utf8_lossy(&gone.stderr).contains("no answer"), "{}", String::from_utf8_lossy(&gone.stderr));
     let _ = Vector3::<f64>::zeros();
 }
+
+#[test]
+fn planar_arm_at_1_khz_presses_its_force_through_the_stack() {
+    let _g = serial();
+    let inst = instance("planar");
+    let mut sim = Proc::start("tactus-sim", &["--config", "configs/planar4.toml", "--instance", &inst, "--lockstep"]);
+    let mut daemon = Proc::start("tactusd", &["--config", "configs/planar4.toml", "--instance", &inst]);
+    wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
+    let o = tactus(&["--instance", &inst, "move", "point", "0.3,0", "--force", "10", "--normal", "0,1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let st = wait_for(&inst, Duration::from_secs(30), |s| {
+        s["time_s"].as_f64().unwrap_or(0.0) > 5.0 && s["mode"] == "running"
+    });
+    assert!((st["force_n"].as_f64().unwrap_or(0.0) - 10.0).abs() < 0.01, "{st}");
+    assert!(st["tau_norm"].as_f64().unwrap_or(9.0) <= 3.85, "optimised posture: {st}");
+    assert_eq!(u(&st, "rt_allocations"), 0);
+    assert_eq!(sim.stop(), Some(0));
+    assert_eq!(daemon.stop(), Some(0));
+}

@@ -91,7 +91,9 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     // Set-up may allocate: configure and activate once; the loop only re-seeds.
     let controller = Controller::configure(&robot, settings);
     let seed_input = TickInput { time: 0.0, q: JointVector::zeros(), force: Vector3::zeros() };
-    let seed = Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z());
+    // A placeholder the first order replaces; it only has to be valid for this robot.
+    let seed_normal = if robot.task == tactus_core::config::TaskSpace::Planar { Vector3::y() } else { Vector3::z() };
+    let seed = Setpoint::hold(Vector3::zeros(), 0.0, seed_normal);
     let active = controller.activate(&seed_input, seed).map_err(|e| (exit::CONFIG, e.to_string()))?;
 
     let (order_tx, order_rx) = triple::channel(rt::Order { generation: 0, kind: rt::OrderKind::None });
