@@ -80,6 +80,14 @@ impl Proc {
         panic!("{} did not stop within 10 s of SIGTERM; log:\n{}", self.name, self.log_text());
     }
 
+    /// SIGKILL: a crash, no clean-up.
+    pub fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
     /// True while the process runs.
     pub fn running(&mut self) -> bool {
         self.child.as_mut().is_some_and(|c| matches!(c.try_wait(), Ok(None)))

@@ -210,3 +210,67 @@ fn planar_arm_at_1_khz_presses_its_force_through_the_stack() {
     assert_eq!(sim.stop(), Some(0));
     assert_eq!(daemon.stop(), Some(0));
 }
+
+#[test]
+fn plant_holds_the_arm_when_the_daemon_dies_and_says_so() {
+    let _g = serial();
+    let inst = instance("hold");
+    let trace = trace_path("hold");
+    let (mut sim, mut daemon) = start_stack(&inst, &trace, false);
+    let o = tactus(&[
+        "--instance",
+        &inst,
+        "move",
+        "circle",
+        "--centre",
+        "0.56,-0.168,0.0458",
+        "--radius",
+        "0.1",
+        "--omega",
+        "0.5",
+        "--force",
+        "5",
+        "--normal",
+        "0,0,1",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::thread::sleep(Duration::from_secs(2));
+    daemon.kill();
+    std::thread::sleep(Duration::from_millis(800));
+    assert!(sim.running(), "the simulator keeps its clock without a daemon");
+    assert_eq!(sim.stop(), Some(0));
+    assert!(sim.log_text().contains("holding the arm still"), "{}", sim.log_text());
+    let csv = Csv::read(&trace);
+    let answered = csv.col("answered");
+    let last_answer = csv.rows.iter().rposition(|r| r[answered] == 1.0).expect("answers before the kill");
+    // hold_after_missed = 10 periods; from then on the arm does not move.
+    let held: Vec<&Vec<f64>> = csv.rows[last_answer + 11..].iter().collect();
+    assert!(held.len() >= 20, "{} rows after the hold began", held.len());
+    let q0 = csv.col("q0_rad");
+    for r in &held {
+        for i in 0..7 {
+            assert_eq!(r[q0 + i], held[0][q0 + i], "joint {i} moved while holding");
+        }
+    }
+}
+
+#[test]
+fn record_writes_a_csv_row_per_telemetry_sample_with_units() {
+    let _g = serial();
+    let inst = instance("record");
+    let trace = trace_path("record");
+    let (mut sim, mut daemon) = start_stack(&inst, &trace, false);
+    let file = std::env::temp_dir().join(format!("tactus-record-{}.csv", std::process::id()));
+    let o = tactus(&["--instance", &inst, "record", file.to_str().expect("utf-8"), "--duration", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = Csv::read(&file);
+    for col in ["time_s", "pos_err_m", "force_n", "tau_norm_nm", "rtt_p99_us"] {
+        csv.col(col);
+    }
+    // 50 Hz telemetry for 1 s.
+    assert!((35..=60).contains(&csv.rows.len()), "{} rows", csv.rows.len());
+    let t = csv.col("time_s");
+    assert!(csv.rows.windows(2).all(|w| w[1][t] >= w[0][t]), "time runs forward");
+    assert_eq!(sim.stop(), Some(0));
+    assert_eq!(daemon.stop(), Some(0));
+}

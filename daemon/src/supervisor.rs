@@ -119,17 +119,14 @@ impl Supervisor {
         let Some(kind) = RequestKind::from_code(request.kind) else {
             return reject(counters, format!("unknown request kind {}", request.kind));
         };
-        if kind == RequestKind::Status {
-            return Response::accept(*latest);
-        }
-        if latest.state_seq == 0 && kind != RequestKind::Stop {
+        if latest.state_seq == 0 && !matches!(kind, RequestKind::Stop | RequestKind::Status) {
             return reject(
                 counters,
                 format!("no plant state yet: is tactus-sim running on instance `{}`?", self.instance),
             );
         }
         let order = match kind {
-            RequestKind::Status => unreachable_status(),
+            RequestKind::Status => return Response::accept(*latest),
             RequestKind::Stop => OrderKind::Stop,
             RequestKind::Hold => OrderKind::Hold,
             RequestKind::Move | RequestKind::Force => {
@@ -169,10 +166,4 @@ impl Supervisor {
         t.accepted = counters.accepted;
         Response::accept(t)
     }
-}
-
-#[cold]
-fn unreachable_status() -> OrderKind {
-    // Status requests return before orders are built.
-    OrderKind::None
 }
