@@ -123,6 +123,9 @@ pub fn run(config: &Path, scenario_file: &Path, json: bool) -> u8 {
         Ok(f) => f,
         Err(code) => {
             children.shutdown();
+            if code == exit::INTERRUPTED {
+                eprintln!("\ninterrupted: tactus-sim and tactusd stopped");
+            }
             return code;
         }
     };

@@ -53,6 +53,10 @@ enum Command {
         /// Write one PNG per scenario into this directory.
         #[arg(long)]
         plots: Option<PathBuf>,
+        /// Override a [controller] setting for every run, e.g. `--set mu=0` or
+        /// `--set 'integrator="euler"'` (TOML value syntax; repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
 }
 
@@ -81,7 +85,23 @@ fn scenario_files(name: &str, dir: &Path) -> Result<Vec<PathBuf>, String> {
     }
 }
 
-fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>) -> u8 {
+fn overrides(set: &[String]) -> Result<toml::Table, String> {
+    let mut table = toml::Table::new();
+    for item in set {
+        let parsed: toml::Table = toml::from_str(item).map_err(|e| format!("--set {item}: {e}"))?;
+        table.extend(parsed);
+    }
+    Ok(table)
+}
+
+fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>, set: &[String]) -> u8 {
+    let overrides = match overrides(set) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return 1;
+        }
+    };
     let files = match scenario_files(name, dir) {
         Ok(f) => f,
         Err(e) => {
@@ -90,7 +110,7 @@ fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>) -> u8 {
         }
     };
     for file in files {
-        let scenario = match Scenario::load(&file) {
+        let scenario = match Scenario::load_with(&file, &overrides) {
             Ok(s) => s,
             Err(e) => {
                 eprintln!("error: {e}");
@@ -155,8 +175,8 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let code = match cli.command {
-        Some(Command::Reproduce { scenario, scenarios_dir, json, plots }) => {
-            reproduce(&scenario, &scenarios_dir, json, plots.as_deref())
+        Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set }) => {
+            reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set)
         }
         None => match &cli.config {
             Some(config) => plant_process(config, &cli.instance, cli.lockstep, cli.rate, cli.trace.as_deref()),

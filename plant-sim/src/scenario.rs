@@ -122,6 +122,11 @@ pub struct Scenario {
 impl Scenario {
     /// Loads and validates a scenario file; its `robot` path is relative to the file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        Self::load_with(path, &toml::Table::new())
+    }
+
+    /// Loads a scenario with `[controller]` keys overridden by `overrides` (applied last).
+    pub fn load_with(path: &Path, overrides: &toml::Table) -> Result<Self, ConfigError> {
         let text = read_text(path)?;
         let file: ScenarioFile = parse_toml(path, &text)?;
         let dir = path.parent().unwrap_or(Path::new("."));
@@ -135,6 +140,7 @@ impl Scenario {
             _ => toml::Table::new(),
         };
         table.extend(file.controller.clone());
+        table.extend(overrides.clone());
         let controller: ControllerSection = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
             ConfigError::Syntax { path: path.display().to_string(), message: e.to_string() }
         })?;
