@@ -274,3 +274,33 @@ fn record_writes_a_csv_row_per_telemetry_sample_with_units() {
     assert_eq!(sim.stop(), Some(0));
     assert_eq!(daemon.stop(), Some(0));
 }
+
+#[test]
+fn watch_shows_the_live_line_stop_idles_and_a_silent_plant_is_a_fault() {
+    let _g = serial();
+    let inst = instance("watch");
+    let trace = trace_path("watch");
+    let (mut sim, mut daemon) = start_stack(&inst, &trace, false);
+    let o = tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let w = tactus(&["--instance", &inst, "watch", "--duration", "1"]);
+    let line = String::from_utf8_lossy(&w.stdout);
+    assert!(w.status.success() && line.contains("running") && line.contains("rtt"), "{line}");
+
+    let o = tactus(&["--instance", &inst, "stop"]);
+    assert!(o.status.success());
+    let st = wait_for(&inst, Duration::from_secs(5), |s| s["mode"] == "idle");
+    let omega: Vec<f64> = serde_json::from_value(st["omega"].clone()).expect("omega");
+    assert_eq!(omega, vec![0.0; 7], "stopped: the command is zero");
+
+    // Running again, then the plant dies: the daemon reports a fault and commands nothing.
+    let o = tactus(&["--instance", &inst, "hold"]);
+    assert!(o.status.success());
+    wait_for(&inst, Duration::from_secs(5), |s| s["mode"] == "holding");
+    sim.kill();
+    let st = wait_for(&inst, Duration::from_secs(5), |s| s["mode"] == "fault");
+    assert_eq!(st["fault"], "plant-silent", "{st}");
+    assert!(daemon.running(), "the daemon keeps running through a fault");
+    assert_eq!(daemon.stop(), Some(0));
+    assert!(daemon.log_text().contains("plant-silent"), "{}", daemon.log_text());
+}

@@ -247,6 +247,7 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "rejected": t.rejected,
         "generation": t.generation,
         "q": &t.q[..t.dof as usize],
+        "omega": &t.omega[..t.dof as usize],
     })
 }
 

@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tactus_core::bus;
 use tactus_core::config::TaskSpace;
-use tactus_core::messages::{Mode, Request, RequestKind, Response, ServiceNames, Telemetry, SCHEMA_VERSION};
+use tactus_core::messages::{Fault, Mode, Request, RequestKind, Response, ServiceNames, Telemetry, SCHEMA_VERSION};
 use tactus_core::setpoint::Setpoint;
 
 /// What the supervisor needs.
@@ -59,11 +59,21 @@ impl Supervisor {
         let period = Duration::from_secs_f64(1.0 / self.telemetry_hz);
         let mut next_telemetry = Instant::now();
         let mut counters = Counters::default();
+        let mut last_logged = (Mode::Idle.code(), Fault::None.code());
         tracing::info!(instance = %self.instance, "supervisor serving requests");
         while !bus::termination_requested() {
             let mut latest = self.status.latest();
             latest.accepted = counters.accepted;
             latest.rejected = counters.rejected;
+            // The real-time thread cannot log; its mode and fault changes are logged here.
+            if (latest.mode, latest.fault) != last_logged {
+                let mode = Mode::from_code(latest.mode).map_or("unknown", |m| m.name());
+                match Fault::from_code(latest.fault).and_then(|f| f.name()) {
+                    Some(fault) => tracing::warn!(mode, fault, state_seq = latest.state_seq, "fault"),
+                    None => tracing::info!(mode, state_seq = latest.state_seq, "mode"),
+                }
+                last_logged = (latest.mode, latest.fault);
+            }
             loop {
                 match server.receive() {
                     Ok(Some(active)) => {
