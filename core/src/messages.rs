@@ -512,7 +512,7 @@ pub struct Telemetry {
     /// Late or missing answers while the host stalled the plant itself.
     pub host_stalls: u64,
     /// Ticks on which the real-time thread woke more than half a period after the state
-    /// was published (the host stalled the daemon).
+    /// was published, or took more than half a period (the host stalled the daemon).
     pub rt_wake_stalls: u64,
     /// Plant state samples skipped between two ticks (the daemon fell behind).
     pub skipped_states: u64,

@@ -213,6 +213,10 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         let _ = notifier.notify();
         lp.telemetry.compute_last_ns = bus::monotonic_ns().saturating_sub(now);
         lp.telemetry.compute_max_ns = lp.telemetry.compute_max_ns.max(lp.telemetry.compute_last_ns);
+        if lp.period_ns > 0 && lp.telemetry.compute_last_ns > lp.period_ns / 2 {
+            // A tick of ~30 µs that took half a period: the host stopped this thread mid-tick.
+            lp.telemetry.rt_wake_stalls += 1;
+        }
         lp.telemetry.rt_allocations = thread_allocations() - base_allocations;
         s.status.write(lp.telemetry);
     }
@@ -225,6 +229,8 @@ struct Loop {
     last_seq: u64,
     last_state_ns: u64,
     last_stamp_ns: u64,
+    /// Plant period as measured between consecutive states, ns.
+    period_ns: u64,
     command_seq: u64,
     bad_states: u32,
     bad_ticks: u32,
@@ -244,6 +250,7 @@ impl Loop {
             last_seq: 0,
             last_state_ns: 0,
             last_stamp_ns: 0,
+            period_ns: 0,
             command_seq: 0,
             bad_states: 0,
             bad_ticks: 0,
@@ -277,11 +284,15 @@ impl Loop {
         if self.last_seq > 0 && state.seq > self.last_seq + 1 {
             self.telemetry.skipped_states += state.seq - self.last_seq - 1;
         }
+        let consecutive = state.seq == self.last_seq + 1;
         self.last_seq = state.seq;
         self.last_state_ns = now;
         // Woke more than half a period after the state went out: the host stalled us.
         let period_ns = state.stamp_ns.saturating_sub(self.last_stamp_ns);
-        if self.last_stamp_ns > 0 && now.saturating_sub(state.stamp_ns) > (period_ns / 2).max(500_000) {
+        if self.last_stamp_ns > 0 && consecutive {
+            self.period_ns = period_ns;
+        }
+        if self.last_stamp_ns > 0 && now.saturating_sub(state.stamp_ns) > (self.period_ns / 2).max(500_000) {
             self.telemetry.rt_wake_stalls += 1;
         }
         self.last_stamp_ns = state.stamp_ns;
