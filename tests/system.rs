@@ -201,9 +201,10 @@ fn planar_arm_at_1_khz_presses_its_force_through_the_stack() {
     wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
     let o = tactus(&["--instance", &inst, "move", "point", "0.3,0", "--force", "10", "--normal", "0,1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let st = wait_for(&inst, Duration::from_secs(30), |s| {
-        s["time_s"].as_f64().unwrap_or(0.0) > 5.0 && s["mode"] == "running"
-    });
+    // Plant time runs as fast as the loop in lockstep: measure 5 s from when the move runs.
+    let started = wait_for(&inst, Duration::from_secs(10), |s| s["mode"] == "running");
+    let t0 = started["time_s"].as_f64().expect("time");
+    let st = wait_for(&inst, Duration::from_secs(30), |s| s["time_s"].as_f64().unwrap_or(0.0) > t0 + 5.0);
     assert!((st["force_n"].as_f64().unwrap_or(0.0) - 10.0).abs() < 0.01, "{st}");
     assert!(st["tau_norm"].as_f64().unwrap_or(9.0) <= 3.85, "optimised posture: {st}");
     assert_eq!(u(&st, "rt_allocations"), 0);
