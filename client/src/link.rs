@@ -57,10 +57,14 @@ impl Link {
         );
         let request = Request { schema: SCHEMA_VERSION, kind: kind.code(), setpoint };
         let start = Instant::now();
-        // A server that appeared a moment ago may not be connected yet: resend until answered.
+        // A server that appeared a moment ago may not be connected yet: resend until one
+        // received the request, but never twice to a server that has it (a move taken twice
+        // would restart its trajectory).
         while start.elapsed() < REQUEST_TIMEOUT {
             let pending = self.client.send_copy(request).map_err(|e| LinkError::Bus(format!("send request: {e:?}")))?;
-            let resend_at = Instant::now() + Duration::from_millis(250);
+            let delivered = pending.number_of_server_connections() > 0;
+            let resend_at =
+                if delivered { start + REQUEST_TIMEOUT } else { Instant::now() + Duration::from_millis(250) };
             while Instant::now() < resend_at {
                 if let Ok(Some(response)) = pending.receive() {
                     return Ok(*response.payload());
