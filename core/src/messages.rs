@@ -670,14 +670,12 @@ impl ServiceNames {
     }
 }
 
-/// Compile-time check that the messages are `ZeroCopySend`.
-#[allow(dead_code)]
-fn assert_zero_copy_send<T: ZeroCopySend>() {}
-#[allow(dead_code)]
-fn messages_are_zero_copy_send() {
-    assert_zero_copy_send::<PlantState>();
-    assert_zero_copy_send::<JointCommand>();
-    assert_zero_copy_send::<Request>();
-    assert_zero_copy_send::<Response>();
-    assert_zero_copy_send::<Telemetry>();
-}
+// Compile-time check that every message is `ZeroCopySend`.
+const _: fn() = || {
+    fn zero_copy_send<T: ZeroCopySend>() {}
+    zero_copy_send::<PlantState>();
+    zero_copy_send::<JointCommand>();
+    zero_copy_send::<Request>();
+    zero_copy_send::<Response>();
+    zero_copy_send::<Telemetry>();
+};

@@ -124,10 +124,12 @@ fn prefault_stack(kib: usize) {
         let mut buf = [0u8; CHUNK];
         // SAFETY: writing within a local array.
         unsafe { std::ptr::write_volatile(buf.as_mut_ptr(), 1) };
-        std::hint::black_box(&mut buf);
         if remaining > CHUNK {
             touch(remaining - CHUNK);
         }
+        // Used after the call, so the frame stays live and the recursion cannot become a
+        // loop that reuses one frame.
+        std::hint::black_box(&mut buf);
     }
     if kib > 0 {
         touch(kib * 1024);
@@ -136,7 +138,7 @@ fn prefault_stack(kib: usize) {
 
 /// Runs set-up, reports through `ready`, then the loop until `stop`.
 pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, String>>) {
-    let mut warnings = match apply_scheduling(&s.daemon) {
+    let warnings = match apply_scheduling(&s.daemon) {
         Ok(w) => w,
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -167,7 +169,6 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
             return;
         }
     };
-    warnings.retain(|w| !w.is_empty());
     let _ = ready.send(Ok(RtReport { warnings }));
 
     // The plant's board appears when tactus-sim starts; wait for it (set-up, may allocate).
