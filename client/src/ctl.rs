@@ -102,18 +102,23 @@ fn report(result: Result<Response, LinkError>, what: &str) -> u8 {
             eprintln!("rejected: {what}: {}", r.reason_text());
             exit::REJECTED
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            exit::UNREACHABLE
-        }
+        Err(e) => unreachable(e),
     }
 }
 
+/// Prints a transport error and returns its exit code.
+fn unreachable(e: LinkError) -> u8 {
+    eprintln!("error: {e}");
+    exit::UNREACHABLE
+}
+
+/// The daemon's telemetry stream, or the exit code after printing why not.
+fn stream(l: &Link) -> Result<crate::link::TelemetryStream, u8> {
+    l.telemetry().map_err(unreachable)
+}
+
 fn link(instance: &str) -> Result<Link, u8> {
-    Link::open(instance).map_err(|e| {
-        eprintln!("error: {e}");
-        exit::UNREACHABLE
-    })
+    Link::open(instance).map_err(unreachable)
 }
 
 /// Builds the set-point of a move, filling defaults from the daemon's status.
@@ -176,10 +181,7 @@ pub fn move_cmd(instance: &str, cmd: MoveCommand) -> u8 {
     };
     let status = match l.status() {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return exit::UNREACHABLE;
-        }
+        Err(e) => return unreachable(e),
     };
     let sp = match move_setpoint(&cmd, &status) {
         Ok(sp) => sp,
@@ -297,10 +299,7 @@ pub fn status(instance: &str, json: bool) -> u8 {
             }
             exit::OK
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            exit::UNREACHABLE
-        }
+        Err(e) => unreachable(e),
     }
 }
 
@@ -310,12 +309,9 @@ pub fn watch(instance: &str, duration: Option<f64>) -> u8 {
         Ok(l) => l,
         Err(c) => return c,
     };
-    let stream = match l.telemetry() {
+    let stream = match stream(&l) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return exit::UNREACHABLE;
-        }
+        Err(c) => return c,
     };
     tactus_core::bus::install_termination_handlers();
     let start = Instant::now();
@@ -339,12 +335,9 @@ pub fn record(instance: &str, file: &PathBuf, duration: Option<f64>) -> u8 {
         Ok(l) => l,
         Err(c) => return c,
     };
-    let stream = match l.telemetry() {
+    let stream = match stream(&l) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return exit::UNREACHABLE;
-        }
+        Err(c) => return c,
     };
     let mut out = match std::fs::File::create(file) {
         Ok(f) => std::io::BufWriter::new(f),
@@ -431,25 +424,16 @@ pub struct RunFigures {
 /// Sends `setpoint` and follows the run for `duration` s, printing a progress line;
 /// errors count from `settle` s on. Returns the figures, or an exit code.
 pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progress: bool) -> Result<RunFigures, u8> {
-    let stream = l.telemetry().map_err(|e| {
-        eprintln!("error: {e}");
-        exit::UNREACHABLE
-    })?;
+    let stream = stream(l)?;
     // Count from the first sample in which the daemon runs this set-point.
-    let generation_before = l.status().map(|t| t.generation).map_err(|e| {
-        eprintln!("error: {e}");
-        exit::UNREACHABLE
-    })?;
+    let generation_before = l.status().map(|t| t.generation).map_err(unreachable)?;
     match l.request(RequestKind::Move, Some(setpoint)) {
         Ok(r) if r.accepted == 1 => {}
         Ok(r) => {
             eprintln!("rejected: {}", r.reason_text());
             return Err(exit::REJECTED);
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            return Err(exit::UNREACHABLE);
-        }
+        Err(e) => return Err(unreachable(e)),
     }
     use std::io::IsTerminal;
     let tty = std::io::stderr().is_terminal();

@@ -451,7 +451,6 @@ impl ActiveController {
         let cost = if settings.variant == Variant::Noopt { JointVector::zeros() } else { self.ws.torque_norm_gradient };
         let j = self.ws.jacobian;
         let jp = j.fixed_rows::<3>(0).into_owned();
-        let tau = jp.transpose() * input.force;
         let tau_rate_ff = jp.transpose() * sp.force_rate;
 
         // Task rows (eq. 15–16 corrected, force rows divided by kf; controller.md section 3).
@@ -465,6 +464,8 @@ impl ActiveController {
             pd.z = 0.0;
             force.z = 0.0;
         }
+        // τ = J_pᵀF of the measured force, in the task's own space (planar: x, y only).
+        let tau = jp.transpose() * force;
         let e_force = nn * (force - sp.force);
         let e_pos = tangent * (p - pd);
         let v_pos = sp.velocity + nn * (sp.force_rate - e_force * settings.k) / settings.stiffness - e_pos * settings.k;

@@ -274,14 +274,6 @@ pub enum DecodeError {
         /// The code received.
         code: u32,
     },
-    /// Schema version mismatch.
-    #[error("message schema {got}, this build speaks {want}")]
-    Schema {
-        /// Received.
-        got: u32,
-        /// Expected.
-        want: u32,
-    },
 }
 
 fn put(dst: &mut [f64], at: &mut usize, src: &[f64]) {

@@ -1,40 +1,14 @@
 //! Wire messages: set-points survive the round trip, bad codes are errors, names are per instance.
 
+mod common;
+
 use tactus_core::messages::{DecodeError, Mode, Response, ServiceNames, Telemetry, WireSetpoint, REASON_LEN};
-use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
+use tactus_core::setpoint::Setpoint;
 
 #[test]
 fn every_set_point_kind_survives_the_wire() {
-    let paths = [
-        Path::Hold { point: [0.1, 0.2, 0.3] },
-        Path::Line { from: [0.1, 0.2, 0.3], to: [0.4, 0.5, 0.6], duration: 2.0 },
-        Path::Oscillate { centre: [0.25, 0.0, 0.0], axis: [1.0, 0.0, 0.0], amplitude: 0.1, omega: 0.5, phase: 0.2 },
-        Path::Circle {
-            centre: [0.56, -0.168, 0.0458],
-            radius: 0.1,
-            omega: 0.5,
-            phase: 1.5,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, 1.0, 0.0],
-        },
-        Path::Arc {
-            centre: [0.3, 0.3, 0.0],
-            radius: 0.2,
-            start: -1.5,
-            end: -3.1,
-            duration: 15.0,
-            outside: false,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, 0.0, 1.0],
-        },
-    ];
-    let forces = [
-        ForceProfile::Constant { newtons: 5.0 },
-        ForceProfile::Ramp { from: 1.0, to: 6.0, duration: 0.5 },
-        ForceProfile::Sine { mean: 5.0, amplitude: 1.0, omega: 2.0, phase: 0.3 },
-    ];
-    for path in paths {
-        for force in forces {
+    for path in common::setpoints::every_path() {
+        for force in common::setpoints::every_force() {
             for force_start_time in [None, Some(3.5)] {
                 let sp = Setpoint { path, force, normal: [0.0, 0.0, 1.0], start_time: 1.25, force_start_time };
                 assert_eq!(WireSetpoint::encode(&sp).decode(), Ok(sp));

@@ -1,51 +1,15 @@
 //! Set-points: rates match finite differences of positions and forces, rules reject bad values.
 
+mod common;
+
 use nalgebra::Vector3;
 use tactus_core::config::TaskSpace;
 use tactus_core::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
 
 fn all_kinds() -> Vec<Setpoint> {
-    let paths = [
-        Path::Hold { point: [0.3, 0.0, 0.0] },
-        Path::Line { from: [0.2, 0.0, 0.0], to: [0.3, 0.05, 0.0], duration: 2.0 },
-        Path::Oscillate { centre: [0.25, 0.0, 0.0], axis: [1.0, 0.0, 0.0], amplitude: 0.1, omega: 0.5, phase: 0.3 },
-        Path::Circle {
-            centre: [0.56, -0.168, 0.0458],
-            radius: 0.1,
-            omega: 0.5,
-            phase: 1.0,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, 1.0, 0.0],
-        },
-        Path::Arc {
-            centre: [0.3, 0.3, 0.0],
-            radius: 0.2,
-            start: -1.5,
-            end: -3.0,
-            duration: 4.0,
-            outside: true,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, 1.0, 0.0],
-        },
-        Path::Arc {
-            centre: [0.3, 0.3, 0.0],
-            radius: 0.2,
-            start: 0.0,
-            end: 1.0,
-            duration: 3.0,
-            outside: false,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, 1.0, 0.0],
-        },
-    ];
-    let forces = [
-        ForceProfile::Constant { newtons: 10.0 },
-        ForceProfile::Ramp { from: 1.0, to: 6.0, duration: 2.5 },
-        ForceProfile::Sine { mean: 5.0, amplitude: 2.0, omega: 3.0, phase: 0.1 },
-    ];
     let mut out = vec![];
-    for p in paths {
-        for f in forces {
+    for p in common::setpoints::every_path() {
+        for f in common::setpoints::every_force() {
             out.push(Setpoint { path: p, force: f, normal: [0.0, 1.0, 0.0], start_time: 0.7, force_start_time: None });
         }
     }
@@ -64,7 +28,7 @@ fn rates_match_finite_differences_for_every_path_and_force_profile() {
             let df = (b.force - a.force) / (2.0 * h);
             // Piecewise profiles have kinks at their ends: skip instants next to one.
             let near_kink = |t0: f64| (t - t0).abs() < 1e-3;
-            if [0.7, 0.7 + 2.0, 0.7 + 2.5, 0.7 + 3.0, 0.7 + 4.0].iter().any(|&k| near_kink(k)) {
+            if [0.7, 0.7 + 2.0, 0.7 + 2.5, 0.7 + 3.0, 0.7 + 4.0, 0.7 + 15.0].iter().any(|&k| near_kink(k)) {
                 continue;
             }
             assert!((dp - s.velocity).norm() < 1e-6, "{sp:?} at {t}: ṗd {:?} vs fd {dp:?}", s.velocity);

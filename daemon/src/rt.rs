@@ -236,9 +236,9 @@ struct Loop {
     bad_states: u32,
     bad_ticks: u32,
     generation: u64,
+    /// Kinematics for the ticks the controller does not run (idle, fault, re-basing an order).
     ws: KinematicsWorkspace,
     telemetry: Telemetry,
-    active: bool,
 }
 
 impl Loop {
@@ -258,21 +258,30 @@ impl Loop {
             generation: 0,
             ws: KinematicsWorkspace::new(),
             telemetry,
-            active: false,
         }
+    }
+
+    /// True while the controller runs a set-point (the only modes that command motion).
+    fn controlling(&self) -> bool {
+        matches!(self.mode, Mode::Running | Mode::Holding)
+    }
+
+    /// The TCP at `q` from the loop's own workspace, for ticks the controller does not run.
+    fn tcp_at(&mut self, s: &RtSetup, q: &JointVector) -> Vector3<f64> {
+        self.ws.compute_pose_and_jacobian(s.controller.model(), q);
+        self.ws.tcp_position()
     }
 
     fn enter_fault(&mut self, fault: Fault) {
         self.mode = Mode::Fault;
         self.fault = fault;
-        self.active = false;
     }
 
     /// One tick for `state`; `None` when there is nothing new to answer. Real-time safe.
     fn step(&mut self, s: &mut RtSetup, state: &PlantState, now: u64) -> Option<JointCommand> {
         let n = s.controller.model().dof();
         if state.seq == 0 || state.seq == self.last_seq {
-            if self.mode == Mode::Running || self.mode == Mode::Holding {
+            if self.controlling() {
                 let silent_ns = s.daemon.plant_silent_ms * 1_000_000;
                 if self.last_state_ns > 0 && now.saturating_sub(self.last_state_ns) > silent_ns {
                     self.enter_fault(Fault::PlantSilent);
@@ -313,9 +322,6 @@ impl Loop {
             && input.time.is_finite()
             && input.q.iter().all(|x| x.is_finite())
             && input.force.iter().all(|x| x.is_finite());
-        if s.task == TaskSpace::Planar {
-            input.force.z = 0.0;
-        }
         self.telemetry.state_seq = state.seq;
         self.telemetry.plant_flags = state.flags;
         self.telemetry.rtt_p50_ns = state.rtt_p50_ns;
@@ -340,10 +346,9 @@ impl Loop {
                 self.mode = Mode::Idle;
                 self.fault = Fault::None;
             }
-            self.ws.compute_pose_and_jacobian(s.controller.model(), &input.q);
-            let tcp = self.ws.tcp_position();
-            self.apply_order(s, &input, tcp);
-            if self.active && matches!(self.mode, Mode::Running | Mode::Holding) {
+            self.apply_order(s, &input);
+            // The controller computes the kinematics of its tick; the loop only when it idles.
+            let tcp = if self.controlling() {
                 let out = s.controller.tick(&input);
                 status = status_code(out.report.status);
                 iterations = out.report.iterations;
@@ -373,9 +378,11 @@ impl Loop {
                 self.telemetry.target_force_n = -sample.normal.dot(&sample.force);
                 self.telemetry.normal = sample.normal.into();
                 self.telemetry.force_n = -sample.normal.dot(&input.force);
+                s.controller.kinematics().tcp_position()
             } else {
                 self.telemetry.force_n = input.force.norm();
-            }
+                self.tcp_at(s, &input.q)
+            };
             self.telemetry.tcp = tcp.into();
             self.telemetry.q = state.q;
         }
@@ -411,25 +418,25 @@ impl Loop {
     }
 
     /// Takes the newest order, if any, re-basing it on the arm's state. Real-time safe.
-    fn apply_order(&mut self, s: &mut RtSetup, input: &TickInput, tcp: Vector3<f64>) {
+    fn apply_order(&mut self, s: &mut RtSetup, input: &TickInput) {
         let Some(order) = s.orders.take_fresh() else { return };
         if order.generation <= self.generation {
             return;
         }
         self.generation = order.generation;
         let t = input.time;
+        let tcp = self.tcp_at(s, &input.q);
+        let active = self.controlling();
         let current = *s.controller.setpoint();
-        let force_now = if self.active { current.force_at(t) } else { 0.0 };
+        let force_now = if active { current.force_at(t) } else { 0.0 };
         let candidate = match order.kind {
             OrderKind::None => return,
             OrderKind::Stop => {
                 self.mode = Mode::Idle;
-                self.active = false;
                 return;
             }
             OrderKind::Hold => {
-                let normal =
-                    if self.active { s.controller.last_sample().normal } else { Vector3::from(current.normal) };
+                let normal = if active { s.controller.last_sample().normal } else { Vector3::from(current.normal) };
                 Setpoint {
                     path: Path::Hold { point: tcp.into() },
                     force: ForceProfile::Constant { newtons: force_now },
@@ -440,7 +447,7 @@ impl Loop {
             }
             OrderKind::Move(sp) => sp.rebased(tcp, t, force_now, true),
             OrderKind::Force(fp) => {
-                let base = if self.active {
+                let base = if active {
                     current
                 } else {
                     Setpoint { path: Path::Hold { point: tcp.into() }, start_time: t, ..current }
@@ -453,13 +460,12 @@ impl Loop {
             return;
         }
         let hold = matches!(order.kind, OrderKind::Hold);
-        if self.active {
+        if active {
             s.controller.set_setpoint(candidate);
         } else if s.controller.reactivate(input, candidate).is_err() {
             self.telemetry.rt_refused += 1;
             return;
         }
-        self.active = true;
         self.mode = if hold { Mode::Holding } else { Mode::Running };
         self.fault = Fault::None;
     }

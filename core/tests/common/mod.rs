@@ -14,3 +14,4 @@ pub fn robot(name: &str) -> RobotConfig {
     RobotConfig::load(&config_path(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 pub mod qp_oracle;
+pub mod setpoints;
