@@ -50,6 +50,10 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
     }
     let st = wait_for(&inst, Duration::from_secs(60), |s| u(s, "seq") >= 10_000);
     assert_eq!(u(&st, "rt_allocations"), 0, "the real-time thread allocated: {st}");
+    // It blocked only in its wait: each wait gives up the CPU at most once (in lockstep the
+    // next state is often there already), anything else that blocked would add switches.
+    assert!(u(&st, "rt_waits") >= 10_000, "{st}");
+    assert!(u(&st, "rt_voluntary_switches") <= u(&st, "rt_waits"), "tactus-rt blocked outside its wait: {st}");
     assert_eq!(st["mode"], "running");
     assert_eq!(st["fault"], serde_json::Value::Null);
     assert_eq!(sim.stop(), Some(0), "simulator exit code; log:\n{}", sim.log_text());
@@ -121,6 +125,9 @@ fn real_time_at_100_hz_misses_nothing_holds_the_force_and_takes_a_new_target_smo
     );
     assert!(misses <= rt_stalls, "{misses} missed or late commands, only {rt_stalls} explained by host stalls: {st}");
     assert!(d("seq") >= 900, "ticks in 10 s: {st}");
+    // At 100 Hz every wait really sleeps, and nothing else does.
+    assert!(d("rt_voluntary_switches") <= d("rt_waits"), "tactus-rt blocked outside its wait: {st}");
+    assert!(d("rt_voluntary_switches") >= d("seq") / 2, "the loop sleeps in its wait between ticks: {st}");
     assert_eq!(st["mode"], "running");
     assert!((st["force_n"].as_f64().unwrap_or(0.0) - 5.0).abs() < 1.0, "{st}");
     let q_status: Vec<f64> = serde_json::from_value(st["q"].clone()).expect("q");

@@ -245,6 +245,8 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "unconverged_ticks": t.unconverged_ticks,
         "compute_us": { "last": us(t.compute_last_ns), "max": us(t.compute_max_ns) },
         "rt_allocations": t.rt_allocations,
+        "rt_waits": t.rt_waits,
+        "rt_voluntary_switches": t.rt_voluntary_switches,
         "accepted": t.accepted,
         "rejected": t.rejected,
         "generation": t.generation,
@@ -287,12 +289,14 @@ pub fn status(instance: &str, json: bool) -> u8 {
                     println!("fault: {f}");
                 }
                 println!(
-                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  compute last/max {:.1}/{:.1} µs",
+                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  rt waits {} (blocked {} times)  compute last/max {:.1}/{:.1} µs",
                     t.accepted,
                     t.rejected,
                     t.unconverged_ticks,
                     t.skipped_states,
                     t.rt_allocations,
+                    t.rt_waits,
+                    t.rt_voluntary_switches,
                     t.compute_last_ns as f64 / 1e3,
                     t.compute_max_ns as f64 / 1e3
                 );

@@ -94,5 +94,48 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// The first tick after activation: no warm start, so it may take up to
+/// `cold_start_iterations` network steps. The daemon runs it in the real-time thread when a
+/// set-point starts from idle; it must fit well inside one period.
+fn bench_cold(c: &mut Criterion) {
+    let iiwa_q0 = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
+    let planar_q0 = [1.57, -1.26, -0.52, -0.52];
+    for (label, name, q0, sp, period) in [
+        (
+            "iiwa7/first tick after activation",
+            "iiwa7.toml",
+            &iiwa_q0[..],
+            Setpoint::hold(Vector3::new(0.56, -0.068, 0.046), 5.0, Vector3::z()),
+            0.01,
+        ),
+        (
+            "planar4/first tick after activation",
+            "planar4.toml",
+            &planar_q0[..],
+            Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y()),
+            0.001,
+        ),
+    ] {
+        let (path, cfg) = config(name);
+        let mut section = ControllerSection::load(&path).expect("controller section");
+        section.period = period;
+        let ctl = Controller::configure(&cfg, section.validate(&path).expect("valid settings"));
+        let mut q = JointVector::zeros();
+        q.rows_mut(0, q0.len()).copy_from_slice(q0);
+        let input = TickInput { time: 0.0, q, force: Vector3::zeros() };
+        let active = ctl.activate(&input, sp).expect("activates");
+        let probe = active.clone().tick(&input);
+        println!(
+            "{label}: {} network steps, status {}, residual {:.2e}",
+            probe.report.iterations,
+            probe.report.status.name(),
+            probe.report.residual
+        );
+        c.bench_function(label, |b| {
+            b.iter_batched_ref(|| active.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
+        });
+    }
+}
+
+criterion_group!(benches, bench, bench_cold);
 criterion_main!(benches);

@@ -71,10 +71,17 @@ pub struct ControllerSection {
     pub mu: f64,
     /// kf, N/m: the controller's model of the contact stiffness.
     pub stiffness: f64,
+    /// m/s: the fastest the force loop may move the tool along the surface normal (the
+    /// approach before touch-down, and the retreat). Bounds the impact speed.
+    pub max_normal_speed: f64,
     /// Network integrator.
     pub integrator: IntegratorKind,
     /// Most network steps per tick.
     pub max_iterations: u32,
+    /// Most network steps on the first tick after activation or a reset, when there is no
+    /// warm start (at least `max_iterations`): the first command is then the converged one,
+    /// not a transient of the network started from zero.
+    pub cold_start_iterations: u32,
     /// Natural-residual tolerance that ends a tick's iteration early.
     pub tolerance: f64,
     /// Bound on every multiplier.
@@ -96,8 +103,10 @@ impl Default for ControllerSection {
             epsilon: 0.02,
             mu: 0.05,
             stiffness: 1000.0,
+            max_normal_speed: 0.1,
             integrator: IntegratorKind::Extragradient,
             max_iterations: 20,
+            cold_start_iterations: 2000,
             tolerance: 1e-8,
             dual_bound: 1e3,
             jmpi_gain: 1.0,
@@ -125,8 +134,12 @@ pub struct ControllerSettings {
     pub mu: f64,
     /// kf, N/m.
     pub stiffness: f64,
+    /// m/s, bound on the force loop's normal speed.
+    pub max_normal_speed: f64,
     /// How the network runs within a tick.
     pub solve: SolveSettings,
+    /// Step budget of a tick without warm start (≥ `solve.max_iterations`).
+    pub cold_start_iterations: u32,
     /// κ of JMPI.
     pub jmpi_gain: f64,
     /// Nominal tick period, s.
@@ -150,6 +163,7 @@ impl ControllerSection {
         positive("k_orientation", self.k_orientation)?;
         positive("epsilon", self.epsilon)?;
         positive("stiffness", self.stiffness)?;
+        positive("max_normal_speed", self.max_normal_speed)?;
         positive("tolerance", self.tolerance)?;
         positive("dual_bound", self.dual_bound)?;
         positive("period", self.period)?;
@@ -168,6 +182,14 @@ impl ControllerSection {
                 "controller.max_iterations",
                 self.max_iterations,
                 "must be between 1 and 1000000",
+            ));
+        }
+        if self.cold_start_iterations > 1_000_000 {
+            return Err(invalid(
+                path,
+                "controller.cold_start_iterations",
+                self.cold_start_iterations,
+                "must be at most 1000000",
             ));
         }
         let integrator = match self.integrator {
@@ -194,12 +216,14 @@ impl ControllerSection {
             epsilon: self.epsilon,
             mu: self.mu,
             stiffness: self.stiffness,
+            max_normal_speed: self.max_normal_speed,
             solve: SolveSettings {
                 integrator,
                 max_iterations: self.max_iterations,
                 tolerance: self.tolerance,
                 dual_bound: self.dual_bound,
             },
+            cold_start_iterations: self.cold_start_iterations.max(self.max_iterations),
             jmpi_gain: self.jmpi_gain,
             period: self.period,
         })
@@ -297,6 +321,8 @@ pub struct ActiveController {
     setpoint: Setpoint,
     orientation_reference: Rotation3<f64>,
     sample: SetpointSample,
+    /// The network state holds no warm start (after activation or a reset).
+    cold: bool,
 }
 
 impl Controller {
@@ -321,6 +347,7 @@ impl Controller {
             setpoint,
             orientation_reference: Rotation3::identity(),
             sample: setpoint.sample(input.time),
+            cold: true,
         };
         active.reactivate(input, setpoint)?;
         Ok(active)
@@ -349,6 +376,7 @@ impl ActiveController {
         self.ws.compute_pose_and_jacobian(&self.base.model, &input.q);
         self.orientation_reference = self.ws.tcp.rotation;
         self.state = NetworkState::new();
+        self.cold = true;
         self.setpoint = setpoint;
         self.sample = setpoint.sample(input.time);
         Ok(())
@@ -410,9 +438,16 @@ impl ActiveController {
         }
         let errors = self.pose_problem(input);
         let report = match self.base.settings.variant {
-            Variant::Rnn | Variant::Noopt => network::solve(&self.problem, &mut self.state, &self.base.settings.solve),
+            Variant::Rnn | Variant::Noopt => {
+                let mut solve = self.base.settings.solve;
+                if self.cold {
+                    solve.max_iterations = self.base.settings.cold_start_iterations;
+                }
+                network::solve(&self.problem, &mut self.state, &solve)
+            }
             Variant::Jmpi => self.jmpi(),
         };
+        self.cold = false;
         if !self.state.omega.iter().all(|x| x.is_finite()) {
             return self.non_finite();
         }
@@ -427,6 +462,7 @@ impl ActiveController {
 
     fn non_finite(&mut self) -> TickOutput {
         self.state = NetworkState::new();
+        self.cold = true;
         TickOutput {
             omega: JointVector::zeros(),
             report: SolveReport { status: SolveStatus::NonFinite, residual: f64::NAN, iterations: 0 },
@@ -468,7 +504,12 @@ impl ActiveController {
         let tau = jp.transpose() * force;
         let e_force = nn * (force - sp.force);
         let e_pos = tangent * (p - pd);
-        let v_pos = sp.velocity + nn * (sp.force_rate - e_force * settings.k) / settings.stiffness - e_pos * settings.k;
+        // The force loop's normal speed. Before contact F = 0 and it asks for k·|Fd|/kf
+        // towards the surface; bounded, so a large force set-point cannot turn into a fast
+        // impact (controller.md section 3: touch-down needs a bounded approach policy).
+        let normal_speed = (sp.normal.dot(&(sp.force_rate - e_force * settings.k)) / settings.stiffness)
+            .clamp(-settings.max_normal_speed, settings.max_normal_speed);
+        let v_pos = sp.velocity + sp.normal * normal_speed - e_pos * settings.k;
         let mut problem = TickProblem::zeros();
         for r in 0..mp {
             problem.task_jacobian.row_mut(r).copy_from(&j.row(r));

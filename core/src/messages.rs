@@ -15,7 +15,7 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of every message layout below; bumped on any change.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
 pub const PLANT_HOLDING: u32 = 1;
@@ -447,7 +447,7 @@ pub struct Request {
 /// Live figures of the daemon, served by `status` and published as telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Telemetry.v1")]
+#[type_name("tactus::Telemetry.v2")]
 pub struct Telemetry {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -524,6 +524,12 @@ pub struct Telemetry {
     pub rt_refused: u64,
     /// Set-point generation the real-time thread runs.
     pub generation: u64,
+    /// Waits (on the plant's state event, or its timeout) the real-time loop has made.
+    pub rt_waits: u64,
+    /// Times the real-time thread gave up the CPU since its loop began (the kernel's
+    /// voluntary context switches of that thread). At most `rt_waits` while the thread
+    /// blocks only in its one wait; more means it blocked somewhere else.
+    pub rt_voluntary_switches: u64,
     /// Plant flags of the last state.
     pub plant_flags: u32,
     /// Padding.
@@ -571,6 +577,8 @@ impl Telemetry {
             rt_allocations: 0,
             rt_refused: 0,
             generation: 0,
+            rt_waits: 0,
+            rt_voluntary_switches: 0,
             plant_flags: 0,
             reserved: 0,
         }

@@ -43,6 +43,12 @@ fn settings_reject_nan_negative_and_overshooting_euler_steps() {
         (ControllerSection { stiffness: 0.0, ..Default::default() }, "controller.stiffness"),
         (ControllerSection { max_iterations: 0, ..Default::default() }, "controller.max_iterations"),
         (ControllerSection { period: 2.0, ..Default::default() }, "controller.period"),
+        (ControllerSection { max_normal_speed: f64::NAN, ..Default::default() }, "controller.max_normal_speed"),
+        (ControllerSection { max_normal_speed: 0.0, ..Default::default() }, "controller.max_normal_speed"),
+        (
+            ControllerSection { cold_start_iterations: 2_000_000, ..Default::default() },
+            "controller.cold_start_iterations",
+        ),
         (
             ControllerSection {
                 integrator: IntegratorKind::Euler,
@@ -102,17 +108,22 @@ fn non_finite_tick_gives_a_zero_command_and_recovers() {
     assert!(again.omega.iter().all(|x| x.is_finite()));
 }
 
-#[test]
-fn first_tick_approaches_the_surface_at_k_fd_over_kf() {
-    // Before contact F = 0, so the force row asks for a normal speed of k·f/kf.
-    let settings = ControllerSettings {
+/// Default settings with a network budget large enough to converge every tick.
+fn converging_settings() -> ControllerSettings {
+    ControllerSettings {
         solve: tactus_core::network::SolveSettings {
             max_iterations: 100_000,
             tolerance: 1e-12,
             ..ControllerSettings::default().solve
         },
         ..ControllerSettings::default()
-    };
+    }
+}
+
+#[test]
+fn first_tick_approaches_the_surface_at_k_fd_over_kf() {
+    // Before contact F = 0, so the force row asks for a normal speed of k·f/kf.
+    let settings = converging_settings();
     let ctl = planar_controller(settings);
     let sp = Setpoint::hold(Vector3::new(0.268, 0.0, 0.0), 1.0, Vector3::y());
     let mut active = ctl.activate(&planar_input(), sp).expect("activates");
@@ -121,6 +132,43 @@ fn first_tick_approaches_the_surface_at_k_fd_over_kf() {
     let tcp_velocity = active.kinematics().jacobian.fixed_rows::<3>(0) * out.omega;
     let expected = -settings.k * 1.0 / settings.stiffness;
     assert!((tcp_velocity.y - expected).abs() < 1e-8, "normal speed {} vs {expected}", tcp_velocity.y);
+}
+
+#[test]
+fn a_large_force_set_point_approaches_no_faster_than_max_normal_speed() {
+    // 100 N would ask for k·f/kf = 0.8 m/s towards the surface; the approach policy caps it.
+    let settings = converging_settings();
+    assert!(settings.k * 100.0 / settings.stiffness > 5.0 * settings.max_normal_speed);
+    let ctl = planar_controller(settings);
+    let sp = Setpoint::hold(Vector3::new(0.268, 0.0, 0.0), 100.0, Vector3::y());
+    let mut active = ctl.activate(&planar_input(), sp).expect("activates");
+    active.tick(&planar_input());
+    // The task row asks for exactly the bound along the normal (towards the surface).
+    let asked = active.problem().task_rate[1];
+    assert!((asked + settings.max_normal_speed).abs() < 1e-12, "normal rate asked {asked}");
+}
+
+#[test]
+fn first_tick_after_activation_or_reset_converges_then_ticks_keep_their_budget() {
+    let settings = ControllerSettings::default();
+    assert!(settings.cold_start_iterations > settings.solve.max_iterations);
+    let ctl = planar_controller(settings);
+    let sp = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y());
+    let mut active = ctl.activate(&planar_input(), sp).expect("activates");
+    let first = active.tick(&planar_input());
+    assert_eq!(first.report.status, SolveStatus::Converged, "{:?}", first.report);
+    assert!(first.report.iterations > settings.solve.max_iterations, "{:?}", first.report);
+    // The same state again: warm, within the ordinary budget, and the same answer.
+    let second = active.tick(&planar_input());
+    assert!(second.report.iterations <= settings.solve.max_iterations, "{:?}", second.report);
+    assert!((second.omega - first.omega).amax() < 1e-6);
+    // A non-finite tick clears the warm start; the next tick is cold again.
+    let mut bad = planar_input();
+    bad.q[0] = f64::NAN;
+    active.tick(&bad);
+    let after_reset = active.tick(&planar_input());
+    assert_eq!(after_reset.report.status, SolveStatus::Converged, "{:?}", after_reset.report);
+    assert!((after_reset.omega - first.omega).amax() < 1e-6);
 }
 
 #[test]

@@ -204,8 +204,10 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
     let mut lp = Loop::new(&s);
     let wait = Duration::from_millis(20);
     let base_allocations = thread_allocations();
+    let base_switches = voluntary_switches();
     while !s.stop.load(Ordering::Relaxed) {
         // The one blocking call: the plant's state event (or a timeout to check `stop`).
+        lp.telemetry.rt_waits += 1;
         let _ = listener.timed_wait(|_| {}, wait);
         let state: PlantState = *state_entry.get();
         let now = bus::monotonic_ns();
@@ -219,7 +221,23 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
             lp.telemetry.rt_wake_stalls += 1;
         }
         lp.telemetry.rt_allocations = thread_allocations() - base_allocations;
+        lp.telemetry.rt_voluntary_switches = voluntary_switches().saturating_sub(base_switches);
         s.status.write(lp.telemetry);
+    }
+}
+
+/// Voluntary context switches of the calling thread so far (`getrusage(RUSAGE_THREAD)`:
+/// one non-blocking system call, no allocation). Each time the thread blocks it gives up
+/// the CPU once, so the count bounds how often it blocked.
+fn voluntary_switches() -> u64 {
+    // SAFETY: `usage` is plain data written by the kernel; RUSAGE_THREAD names this thread.
+    unsafe {
+        let mut usage: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(libc::RUSAGE_THREAD, &mut usage) == 0 {
+            usage.ru_nvcsw as u64
+        } else {
+            0
+        }
     }
 }
 

@@ -167,13 +167,7 @@ fn plant_process(config: &Path, instance: &str, lockstep: bool, rate: Option<f64
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    tactus_core::bus::init_logging();
     let code = match cli.command {
         Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set }) => {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set)

@@ -70,10 +70,12 @@ fn set_overrides_controller_settings_and_rejects_bad_values() {
         "integrator=\"euler\"",
         "--set",
         "max_iterations=1",
+        "--set",
+        "cold_start_iterations=0",
     ]);
     assert_eq!(code, 0, "{err}");
     let rnn: serde_json::Value = serde_json::from_str(out.lines().next().expect("a line")).expect("json");
-    // The paper's reading (one explicit step per tick, r = 0.5) does not track.
+    // The paper's reading (one explicit step per tick, r = 0.5, from a cold start) does not track.
     assert!(rnn["max_force_err_n"].as_f64().unwrap_or(0.0) > 10.0, "{rnn}");
     assert_eq!(rnn["mean_iterations"].as_f64(), Some(1.0));
     let (code, _, err) = sim(&["reproduce", "--scenario", "planar-point", "--set", "mu=nan"]);

@@ -3,6 +3,8 @@
 use std::path::PathBuf;
 use std::sync::OnceLock;
 use tactus_core::controller::Variant;
+use tactus_core::setpoint::ForceProfile;
+use tactus_core::KinematicsWorkspace;
 use tactus_plant::scenario::{run, Metrics, Scenario};
 
 fn scenario(name: &str) -> Scenario {
@@ -85,4 +87,34 @@ fn runs_are_deterministic() {
         assert_eq!(x.q, y.q);
         assert_eq!(x.omega, y.omega);
     }
+}
+
+/// Largest speed of the TCP along the surface normal (+y) before the first contact, m/s.
+fn approach_speed(s: &Scenario) -> f64 {
+    let out = run(s, Variant::Rnn).expect("runs");
+    let mut ws = KinematicsWorkspace::new();
+    let mut fastest = 0.0f64;
+    for sample in out.trace.iter().take_while(|x| x.true_force.norm() == 0.0) {
+        ws.compute_pose_and_jacobian(&s.robot.model, &sample.q);
+        let v = ws.jacobian.fixed_rows::<3>(0) * sample.omega;
+        fastest = fastest.max(-v.y);
+    }
+    fastest
+}
+
+#[test]
+fn touch_down_speed_is_bounded_whatever_the_force_set_point() {
+    // 25 N on the planar floor asks for k·f/kf = 0.2 m/s before contact.
+    let mut s = scenario("planar-point");
+    s.setpoint.force = ForceProfile::Constant { newtons: 25.0 };
+    s.duration = 1.0;
+    let bound = s.controller.max_normal_speed;
+    let bounded = approach_speed(&s);
+    // The bound is on the commanded normal rate; the network, at its step budget, tracks
+    // the task rows to within a few hundredths of a metre per second while the joints slew.
+    assert!(bounded <= 1.25 * bound, "approached at {bounded} m/s, bound {bound}");
+    assert!(bounded >= 0.9 * bound, "the bound, not something else, sets the speed: {bounded}");
+    s.controller.max_normal_speed = 1.0;
+    let unbounded = approach_speed(&s);
+    assert!(unbounded > 0.15, "without the bound the force law approaches at {unbounded} m/s");
 }
