@@ -50,7 +50,9 @@ pub struct Proc {
 impl Proc {
     /// Starts binary `name` with `args`; stderr goes to a log file.
     pub fn start(name: &str, args: &[&str]) -> Proc {
-        let log = std::env::temp_dir().join(format!("{name}-{}-{}.log", std::process::id(), args.join("_").len()));
+        static STARTED: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = STARTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let log = std::env::temp_dir().join(format!("tactus-test-{name}-{}-{n}.log", std::process::id()));
         let file = std::fs::File::create(&log).expect("log file");
         let child = Command::new(bin_dir().join(name))
             .current_dir(root())

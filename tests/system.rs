@@ -1,10 +1,9 @@
 //! The product as a user runs it: tactus-sim, tactusd and tactus as real processes over
 //! real iceoryx2 shared memory, each test on its own instance.
 
-use nalgebra::Vector3;
 use std::time::Duration;
 use tactus_core::controller::Variant;
-use tactus_system_tests::{instance, root, serial, status, tactus, wait_for, Csv, Proc};
+use tactus_system_tests::{bin_dir, instance, root, serial, status, tactus, wait_for, Csv, Proc};
 
 fn trace_path(tag: &str) -> std::path::PathBuf {
     std::env::temp_dir().join(format!("tactus-trace-{tag}-{}.csv", std::process::id()))
@@ -196,7 +195,6 @@ fn rejected_requests_name_the_reason_and_an_absent_daemon_is_reported() {
     let gone = tactus(&["--instance", &instance("nobody"), "status"]);
     assert_eq!(gone.status.code(), Some(5));
     assert!(String::from_utf8_lossy(&gone.stderr).contains("no answer"), "{}", String::from_utf8_lossy(&gone.stderr));
-    let _ = Vector3::<f64>::zeros();
 }
 
 #[test]
@@ -311,4 +309,144 @@ fn watch_shows_the_live_line_stop_idles_and_a_silent_plant_is_a_fault() {
     assert!(daemon.running(), "the daemon keeps running through a fault");
     assert_eq!(daemon.stop(), Some(0));
     assert!(daemon.log_text().contains("plant-silent"), "{}", daemon.log_text());
+}
+
+/// Processes whose command line names `instance` (the demo's children).
+fn processes_on(instance: &str) -> Vec<String> {
+    let mut found = vec![];
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        if let Ok(cmd) = std::fs::read(entry.path().join("cmdline")) {
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            if cmd.contains(instance) && (cmd.contains("tactusd") || cmd.contains("tactus-sim")) {
+                found.push(cmd);
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn demo_runs_the_circle_through_the_stack_and_reports_its_summary() {
+    let _g = serial();
+    let out = tactus(&["demo", "--json"]);
+    assert_eq!(out.status.code(), Some(0), "demo: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let summary: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));
+    let f = |k: &str| summary[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {summary}"));
+    assert!(f("max_pos_err_m") <= 1e-3, "{summary}");
+    assert!(f("max_force_err_n") <= 1.0, "{summary}");
+    assert!(f("max_ori_err_rad") <= 2e-3, "{summary}");
+    assert!(f("tau_reduction") >= 0.10, "{summary}");
+    for k in ["p50", "p99", "max"] {
+        assert!(summary["rtt_us"][k].as_f64().is_some_and(|x| x > 0.0), "rtt_us.{k}: {summary}");
+    }
+    assert!(summary["misses"].as_u64().is_some(), "{summary}");
+    assert_eq!(summary["rt_allocations"].as_u64(), Some(0), "{summary}");
+}
+
+#[test]
+fn ctrl_c_stops_the_demo_and_both_children() {
+    let _g = serial();
+    let mut demo = std::process::Command::new(bin_dir().join("tactus"))
+        .current_dir(root())
+        .arg("demo")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start tactus demo");
+    let instance = format!("demo-{}", demo.id());
+    // Interrupt once the circle runs.
+    let start = std::time::Instant::now();
+    while processes_on(&instance).len() < 2 && start.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(processes_on(&instance).len(), 2, "the demo started tactus-sim and tactusd");
+    std::thread::sleep(Duration::from_secs(3));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(demo.id() as libc::pid_t, libc::SIGINT) };
+    let start = std::time::Instant::now();
+    let code = loop {
+        if let Some(status) = demo.try_wait().expect("wait") {
+            break status.code();
+        }
+        assert!(start.elapsed() < Duration::from_secs(10), "demo still running 10 s after Ctrl-C");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    use std::io::Read;
+    let _ = demo.stderr.take().expect("stderr").read_to_string(&mut err);
+    assert_eq!(code, Some(130), "exit code after Ctrl-C; stderr:\n{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    assert!(processes_on(&instance).is_empty(), "left running: {:?}", processes_on(&instance));
+}
+
+/// Presses 5 N where the iiwa tool is and checks, 3 s of plant time after the move runs,
+/// that the force holds and the real-time thread allocated nothing.
+fn press_and_settle(inst: &str) {
+    let o = tactus(&["--instance", inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t0 = wait_for(inst, Duration::from_secs(5), |s| s["mode"] == "running")["time_s"].as_f64().expect("time");
+    let st = wait_for(inst, Duration::from_secs(10), |s| s["time_s"].as_f64().unwrap_or(0.0) > t0 + 3.0);
+    assert!((st["force_n"].as_f64().unwrap_or(0.0) - 5.0).abs() < 1.0, "{st}");
+    assert_eq!(u(&st, "rt_allocations"), 0, "steady-state allocations: {st}");
+}
+
+#[test]
+fn a_daemon_restarted_after_a_crash_takes_over_the_running_plant() {
+    let _g = serial();
+    let inst = instance("daemon-restart");
+    let trace = trace_path("daemon-restart");
+    let (mut sim, mut daemon) = start_stack(&inst, &trace, false);
+    press_and_settle(&inst);
+    // A crash, then the service manager starts it again while the plant keeps its clock.
+    daemon.kill();
+    std::thread::sleep(Duration::from_millis(300));
+    let mut daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    let fresh = wait_for(&inst, Duration::from_secs(15), |s| u(s, "state_seq") > 0);
+    assert_eq!(fresh["mode"], "idle", "a new daemon starts idle: {fresh}");
+    press_and_settle(&inst);
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+    assert_eq!(sim.stop(), Some(0), "{}", sim.log_text());
+    let log = sim.log_text();
+    assert!(log.contains("holding the arm still") && log.contains("a restarted tactusd answers"), "{log}");
+}
+
+#[test]
+fn a_plant_restarted_after_a_crash_is_picked_up_idle_and_controllable() {
+    let _g = serial();
+    let inst = instance("plant-restart");
+    let trace = trace_path("plant-restart");
+    let (mut sim, mut daemon) = start_stack(&inst, &trace, false);
+    press_and_settle(&inst);
+    sim.kill();
+    // While it is gone: a fault, and no motion commanded.
+    let silent = wait_for(&inst, Duration::from_secs(5), |s| s["fault"] == "plant-silent");
+    assert_eq!(silent["mode"], "fault", "{silent}");
+    let mut sim = Proc::start("tactus-sim", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    // The new plant's arm is not where the old set-point left it: idle until told again.
+    let back = wait_for(&inst, Duration::from_secs(15), |s| u(s, "plant_restarts") == 1 && u(s, "state_seq") > 10);
+    assert_eq!(back["mode"], "idle", "{back}");
+    assert_eq!(back["fault"], serde_json::Value::Null, "{back}");
+    let omega: Vec<f64> = serde_json::from_value(back["omega"].clone()).expect("omega");
+    assert_eq!(omega, vec![0.0; 7], "idle after the restart: the command is zero");
+    press_and_settle(&inst);
+    assert_eq!(sim.stop(), Some(0), "{}", sim.log_text());
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+}
+
+#[test]
+fn a_second_simulator_on_an_instance_is_refused_with_the_reason() {
+    let _g = serial();
+    let inst = instance("second-sim");
+    let mut sim = Proc::start("tactus-sim", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    std::thread::sleep(Duration::from_millis(500));
+    let mut second = Proc::start("tactus-sim", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    let start = std::time::Instant::now();
+    while second.running() && start.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!second.running(), "a second simulator on the instance kept running");
+    assert!(second.log_text().contains("second tactus-sim or tactusd"), "{}", second.log_text());
+    assert!(sim.running(), "the first simulator is unaffected");
+    assert_eq!(sim.stop(), Some(0));
 }

@@ -12,22 +12,39 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use tactus_core::controller::Variant;
 
-struct Children(Vec<(String, Child)>);
+/// A child with the file its stderr goes to.
+struct Running {
+    name: String,
+    child: Child,
+    log: PathBuf,
+}
+
+struct Children(Vec<Running>);
 
 impl Children {
+    /// The first child that has exited, with its status and the end of its log; it leaves
+    /// the list.
+    fn exited(&mut self) -> Option<String> {
+        let i = self.0.iter_mut().position(|r| matches!(r.child.try_wait(), Ok(Some(_))))?;
+        // Reported here, so shutdown does not report it again.
+        let mut r = self.0.remove(i);
+        let status = r.child.wait().ok()?;
+        Some(format!("{} exited ({status}); its log {}:\n{}", r.name, r.log.display(), log_tail(&r.log)))
+    }
+
     /// SIGTERM every child, then wait up to 5 s each (SIGKILL after).
     fn shutdown(&mut self) {
-        for (_, c) in &self.0 {
+        for r in &self.0 {
             // SAFETY: kill(2) on our own child's pid.
-            unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
+            unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
         }
-        for (name, c) in &mut self.0 {
+        for Running { name, child: c, log } in &mut self.0 {
             let start = Instant::now();
             loop {
                 match c.try_wait() {
                     Ok(Some(status)) => {
                         if !status.success() {
-                            eprintln!("{name} exited with {status}");
+                            eprintln!("{name} exited with {status}; its log {}:\n{}", log.display(), log_tail(log));
                         }
                         break;
                     }
@@ -58,20 +75,31 @@ fn sibling(name: &str) -> PathBuf {
     exe.parent().map(|d| d.join(name)).unwrap_or_else(|| PathBuf::from(name))
 }
 
-fn spawn(children: &mut Children, name: &str, args: &[&str]) -> Result<(), String> {
+/// The last lines of a log file (empty when unreadable).
+fn log_tail(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(8)..].join("\n")
+}
+
+/// Starts `name` beside this executable; its stderr goes to `<tmp>/<instance>-<name>.log`
+/// (the progress line owns the terminal), named again if it fails.
+fn spawn(children: &mut Children, name: &str, instance: &str, args: &[&str]) -> Result<(), String> {
+    let log = std::env::temp_dir().join(format!("tactus-{instance}-{name}.log"));
+    let file = std::fs::File::create(&log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
     let child = Command::new(sibling(name))
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(file)
         .spawn()
         .map_err(|e| format!("cannot start {}: {e}", sibling(name).display()))?;
-    children.0.push((name.to_owned(), child));
+    children.0.push(Running { name: name.to_owned(), child, log });
     Ok(())
 }
 
 /// Runs the demo; `config` is the robot config, `scenario` the scenario file.
-pub fn run(config: &Path, scenario_file: &Path, json: bool) -> u8 {
+pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool) -> u8 {
     tactus_core::bus::install_termination_handlers();
     let scenario = match tactus_plant::scenario::Scenario::load(scenario_file) {
         Ok(s) => s,
@@ -80,14 +108,14 @@ pub fn run(config: &Path, scenario_file: &Path, json: bool) -> u8 {
             return exit::CONFIG;
         }
     };
-    let instance = format!("demo-{}", std::process::id());
+    let instance = instance.to_owned();
     let mut children = Children(Vec::new());
     let cfg = config.to_string_lossy().into_owned();
     for (name, args) in [
         ("tactus-sim", vec!["--config", cfg.as_str(), "--instance", instance.as_str()]),
         ("tactusd", vec!["--config", cfg.as_str(), "--instance", instance.as_str()]),
     ] {
-        if let Err(e) = spawn(&mut children, name, &args) {
+        if let Err(e) = spawn(&mut children, name, &instance, &args) {
             eprintln!("error: {e}");
             return exit::UNREACHABLE;
         }
@@ -109,6 +137,10 @@ pub fn run(config: &Path, scenario_file: &Path, json: bool) -> u8 {
             if t.state_seq > 0 {
                 break;
             }
+        }
+        if let Some(why) = children.exited() {
+            eprintln!("error: {why}");
+            return exit::UNREACHABLE;
         }
         if start.elapsed() > Duration::from_secs(15) {
             eprintln!("error: tactusd and tactus-sim did not connect within 15 s");

@@ -81,6 +81,8 @@ enum Command {
         duration: Option<f64>,
     },
     /// Start tactus-sim and tactusd, run the iiwa circle, print a summary, shut down.
+    ///
+    /// The children run on instance `demo-<pid>` unless `--instance` names one.
     Demo {
         /// Robot config.
         #[arg(long, default_value = "configs/iiwa7.toml")]
@@ -131,7 +133,10 @@ fn main() -> ExitCode {
         Command::Stop => ctl::simple(inst, tactus_core::messages::RequestKind::Stop),
         Command::Scenario(ScenarioCommand::Run { file, json }) => ctl::scenario_run(inst, &file, json),
         Command::Record { file, duration } => ctl::record(inst, &file, duration),
-        Command::Demo { config, scenario, json } => demo::run(&config, &scenario, json),
+        Command::Demo { config, scenario, json } => {
+            let own = format!("demo-{}", std::process::id());
+            demo::run(&config, &scenario, if inst == "default" { &own } else { inst }, json)
+        }
     };
     ExitCode::from(code)
 }

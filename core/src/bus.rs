@@ -7,9 +7,10 @@
 //! request-response and read decimated telemetry.
 //!
 //! Start-up order does not matter: each blackboard is created by its writer and opened by
-//! its readers, who retry until it exists ([`open_board_retrying`]).
+//! its readers, who retry until it exists ([`open_board_retrying`]). Either side may
+//! restart while the other runs: the restarted writer takes its board over.
 
-use crate::messages::{JointCommand, PlantState, Request, Response, ServiceNames, Telemetry};
+use crate::messages::{Request, Response, ServiceNames, Telemetry};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{blackboard, event, publish_subscribe, request_response};
 use std::time::{Duration, Instant};
@@ -45,12 +46,7 @@ fn service_name(name: &str) -> Result<ServiceName, BusError> {
 pub fn node(name: &str) -> Result<Node<Ipc>, BusError> {
     // iceoryx2 logs its own notices to stdout; keep only its errors (IOX2_LOG_LEVEL overrides).
     set_log_level_from_env_or(LogLevel::Error);
-    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
-        if let NodeState::Dead(view) = state {
-            let _ = view.try_remove_stale_resources();
-        }
-        CallbackProgression::Continue
-    });
+    remove_dead_nodes();
     let node_name = NodeName::new(name).map_err(|e| err("node name", name, e))?;
     NodeBuilder::new()
         .name(&node_name)
@@ -59,29 +55,123 @@ pub fn node(name: &str) -> Result<Node<Ipc>, BusError> {
         .map_err(|e| err("node", name, e))
 }
 
+/// Removes what dead processes left registered in shared memory (their nodes, ports and
+/// their share of every service), so a service only they held goes away. May allocate.
+pub fn remove_dead_nodes() {
+    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
 /// Blackboard port factory.
 pub type Board = blackboard::PortFactory<Ipc, u64>;
 
-/// Creates the plant-state blackboard (the simulator's).
-pub fn create_state_board(node: &Node<Ipc>, names: &ServiceNames) -> Result<Board, BusError> {
-    node.service_builder(&service_name(&names.state_board)?)
+/// Creates blackboard `name` with one entry of `initial`'s type, or opens it when it exists
+/// already: the other side keeps it open while this process restarts (a crashed daemon
+/// under a service manager, a rebooted plant), and the restarted writer takes it over.
+/// One attempt; [`take_board`] retries.
+fn create_or_open_board<T: ZeroCopySend + Copy + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    initial: T,
+) -> Result<Board, BusError> {
+    use iceoryx2::service::builder::blackboard::BlackboardCreateError;
+    let sn = service_name(name)?;
+    let created = node
+        .service_builder(&sn)
         .blackboard_creator::<u64>()
         .max_readers(8)
         .max_nodes(16)
-        .add::<PlantState>(ENTRY, PlantState::empty())
-        .create()
-        .map_err(|e| err("blackboard", &names.state_board, e))
+        .add::<T>(ENTRY, initial)
+        .create();
+    let detail = match created {
+        Ok(board) => return Ok(board),
+        Err(BlackboardCreateError::AlreadyExists) => {
+            match node.service_builder(&sn).blackboard_opener::<u64>().max_readers(8).max_nodes(16).open() {
+                Ok(board) => return Ok(board),
+                Err(e) => format!("exists but cannot be opened: {e:?}"),
+            }
+        }
+        Err(e) => format!("{e:?}"),
+    };
+    Err(BusError { what: "blackboard", name: name.to_owned(), detail })
 }
 
-/// Creates the command blackboard (the daemon's).
-pub fn create_command_board(node: &Node<Ipc>, names: &ServiceNames) -> Result<Board, BusError> {
-    node.service_builder(&service_name(&names.command_board)?)
-        .blackboard_creator::<u64>()
-        .max_readers(8)
-        .max_nodes(16)
-        .add::<JointCommand>(ENTRY, JointCommand::empty())
-        .create()
-        .map_err(|e| err("blackboard", &names.command_board, e))
+/// A blackboard this process writes: its single entry's handle, the writer and the
+/// service, dropped in that order.
+pub struct WrittenBoard<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
+    /// The entry; `update_with_copy` is an atomic store into shared memory.
+    pub entry: iceoryx2::port::writer::EntryHandleMut<Ipc, u64, T>,
+    _writer: iceoryx2::port::writer::Writer<Ipc, u64>,
+    _board: Board,
+}
+
+impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> std::fmt::Debug for WrittenBoard<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WrittenBoard").finish_non_exhaustive()
+    }
+}
+
+/// Why one attempt to take a board failed, and whether waiting may help.
+enum TakeError {
+    Retry(String),
+    Fatal(String),
+}
+
+fn try_take_board<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    initial: T,
+) -> Result<WrittenBoard<T>, TakeError> {
+    use iceoryx2::port::writer::{EntryHandleMutError, WriterCreateError};
+    let board = create_or_open_board(node, name, initial).map_err(|e| TakeError::Retry(e.detail))?;
+    let writer = board.writer_builder().create().map_err(|e| match e {
+        WriterCreateError::ExceedsMaxSupportedWriters => TakeError::Fatal(
+            "another live process writes it: is a second tactus-sim or tactusd running on this instance?".into(),
+        ),
+        other => TakeError::Fatal(format!("writer: {other:?}")),
+    })?;
+    let entry = writer.entry::<T>(&ENTRY).map_err(|e| match e {
+        // iceoryx2 0.10 (upstream issue #2008): a writer killed while holding the entry
+        // leaves it marked taken for as long as the service lives. The service lives while
+        // a reader holds it; our readers release a silent writer's board, so wait for that
+        // (this attempt's handles are dropped first, or they would keep the service alive).
+        EntryHandleMutError::HandleAlreadyExists => TakeError::Retry(
+            "its entry is still held by a writer that died; waiting for the readers to release the board".into(),
+        ),
+        other => TakeError::Fatal(format!("entry: {other:?}")),
+    })?;
+    Ok(WrittenBoard { entry, _writer: writer, _board: board })
+}
+
+/// Creates blackboard `name` with one entry (initially `initial`) and takes its writer and
+/// entry; when it exists already (the readers held it while this process restarted), takes
+/// it over. Retries until `deadline` passes or `stop()` says to give up. May allocate.
+pub fn take_board<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    initial: T,
+    deadline: Duration,
+    stop: &dyn Fn() -> bool,
+) -> Result<WrittenBoard<T>, BusError> {
+    let start = Instant::now();
+    loop {
+        match try_take_board(node, name, initial) {
+            Ok(board) => return Ok(board),
+            Err(TakeError::Fatal(detail)) => {
+                return Err(BusError { what: "blackboard", name: name.to_owned(), detail })
+            }
+            Err(TakeError::Retry(detail)) => {
+                if start.elapsed() >= deadline || stop() {
+                    return Err(BusError { what: "blackboard", name: name.to_owned(), detail });
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
 }
 
 /// Opens the blackboard `name`, retrying until it exists, `deadline` passes, or `stop()`

@@ -27,7 +27,7 @@ pub const PLANT_IN_CONTACT: u32 = 4;
 /// One sample of the plant, published every period by `tactus-sim`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::PlantState.v1")]
+#[type_name("tactus::PlantState.v2")]
 pub struct PlantState {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -66,6 +66,9 @@ pub struct PlantState {
     /// Late or missing answers in periods where the simulator itself woke late (the host
     /// stalled); not counted in `late` or `missing`.
     pub host_stalls: u64,
+    /// Identifies this run of the simulator (`CLOCK_MONOTONIC` at its start, ns): a new
+    /// value means the plant restarted, and `seq` counts from 1 again.
+    pub epoch: u64,
 }
 
 impl PlantState {
@@ -90,6 +93,7 @@ impl PlantState {
             missing: 0,
             hold_events: 0,
             host_stalls: 0,
+            epoch: 0,
         }
     }
 }
@@ -97,7 +101,7 @@ impl PlantState {
 /// The daemon's answer to one [`PlantState`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::JointCommand.v1")]
+#[type_name("tactus::JointCommand.v2")]
 pub struct JointCommand {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -115,6 +119,9 @@ pub struct JointCommand {
     pub iterations: u32,
     /// KKT residual of the tick.
     pub residual: f64,
+    /// Identifies this run of the daemon (`CLOCK_MONOTONIC` at its start, ns): a new value
+    /// means the daemon restarted, and `seq` counts from 1 again.
+    pub epoch: u64,
 }
 
 impl JointCommand {
@@ -129,6 +136,7 @@ impl JointCommand {
             mode: 0,
             iterations: 0,
             residual: 0.0,
+            epoch: 0,
         }
     }
 }
@@ -530,6 +538,15 @@ pub struct Telemetry {
     /// voluntary context switches of that thread). At most `rt_waits` while the thread
     /// blocks only in its one wait; more means it blocked somewhere else.
     pub rt_voluntary_switches: u64,
+    /// Times the plant restarted (a new [`PlantState::epoch`]) while this daemon ran.
+    pub plant_restarts: u64,
+    /// Times the plant fell silent for `plant_silent_ms` and the daemon released its board
+    /// to wait for it afresh (a dead plant's board must go before a new one can be made).
+    pub plant_reconnects: u64,
+    /// Heap allocations of the real-time thread while reconnecting to a restarted plant
+    /// (iceoryx2 sets up the connection to the new plant's listener); kept apart from
+    /// `rt_allocations`, which counts the steady state.
+    pub rt_reconnect_allocations: u64,
     /// Plant flags of the last state.
     pub plant_flags: u32,
     /// Padding.
@@ -579,6 +596,9 @@ impl Telemetry {
             generation: 0,
             rt_waits: 0,
             rt_voluntary_switches: 0,
+            plant_restarts: 0,
+            plant_reconnects: 0,
+            rt_reconnect_allocations: 0,
             plant_flags: 0,
             reserved: 0,
         }

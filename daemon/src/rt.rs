@@ -149,79 +149,101 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         let _ = ready.send(Err(format!("policy = \"enforce\": {}", warnings.join("; "))));
         return;
     }
+    let stop = s.stop.clone();
+    let stopping = move || stop.load(Ordering::Relaxed);
     let ports = (|| -> Result<_, String> {
         let node = bus::node(&format!("tactusd-rt-{}", s.instance)).map_err(|e| e.to_string())?;
-        let command_board = bus::create_command_board(&node, &s.names).map_err(|e| e.to_string())?;
-        let writer = command_board.writer_builder().create().map_err(|e| format!("command writer: {e:?}"))?;
-        Ok((node, command_board, writer))
+        // A tactus-sim that outlived a previous daemon releases the old board once it has
+        // held the arm for a while; wait that long for it.
+        let board =
+            bus::take_board(&node, &s.names.command_board, JointCommand::empty(), Duration::from_secs(10), &stopping)
+                .map_err(|e| e.to_string())?;
+        Ok((node, board))
     })();
-    let (node, _command_board, writer) = match ports {
+    let (node, command_board) = match ports {
         Ok(p) => p,
         Err(e) => {
             let _ = ready.send(Err(e));
             return;
         }
     };
-    let command_entry = match writer.entry::<JointCommand>(&ENTRY) {
-        Ok(e) => e,
-        Err(e) => {
-            let _ = ready.send(Err(format!("command entry: {e:?}")));
-            return;
-        }
-    };
     let _ = ready.send(Ok(RtReport { warnings }));
-
-    // The plant's board appears when tactus-sim starts; wait for it (set-up, may allocate).
-    let stop = s.stop.clone();
-    let state_board =
-        match bus::open_board_retrying(&node, &s.names.state_board, Duration::from_secs(365 * 86400), &|| {
-            stop.load(Ordering::Relaxed)
-        }) {
-            Ok(b) => b,
-            Err(_) => return,
-        };
-    let Ok(reader) = state_board.reader_builder().create() else { return };
-    let Ok(state_entry) = reader.entry::<PlantState>(&ENTRY) else { return };
-    // Event ports now that the plant's ports exist: creating them connects to the plant's,
-    // and one notification here sets up the rest, so the loop's first notify allocates
-    // nothing (iceoryx2 allocates when a notifier meets a new listener).
-    let events = (|| -> Result<_, String> {
-        let state_event = bus::event(&node, &s.names.state_event).map_err(|e| e.to_string())?;
-        let listener = state_event.listener_builder().create().map_err(|e| format!("state listener: {e:?}"))?;
-        let command_event = bus::event(&node, &s.names.command_event).map_err(|e| e.to_string())?;
-        let notifier = command_event.notifier_builder().create().map_err(|e| format!("command notifier: {e:?}"))?;
-        Ok((state_event, listener, command_event, notifier))
-    })();
-    let (_state_event, listener, _command_event, notifier) = match events {
-        Ok(e) => e,
-        Err(e) => {
-            tracing::error!("tactus-rt: {e}");
-            return;
-        }
-    };
-    let _ = notifier.notify();
 
     let mut lp = Loop::new(&s);
     let wait = Duration::from_millis(20);
-    let base_allocations = thread_allocations();
-    let base_switches = voluntary_switches();
-    while !s.stop.load(Ordering::Relaxed) {
-        // The one blocking call: the plant's state event (or a timeout to check `stop`).
-        lp.telemetry.rt_waits += 1;
-        let _ = listener.timed_wait(|_| {}, wait);
-        let state: PlantState = *state_entry.get();
-        let now = bus::monotonic_ns();
-        let Some(cmd) = lp.step(&mut s, &state, now) else { continue };
-        command_entry.update_with_copy(cmd);
+    // Heap allocations and voluntary switches of earlier connections' loops.
+    let (mut earlier_allocations, mut earlier_switches) = (0, 0);
+    while !stopping() {
+        // Set-up (may allocate): the plant's board, which appears when tactus-sim starts.
+        let Ok(state_board) =
+            bus::open_board_retrying(&node, &s.names.state_board, Duration::from_secs(365 * 86400), &stopping)
+        else {
+            return;
+        };
+        let Ok(reader) = state_board.reader_builder().create() else { return };
+        let Ok(state_entry) = reader.entry::<PlantState>(&ENTRY) else { return };
+        // Event ports now that the plant's ports exist: creating them connects to the
+        // plant's, and one notification here sets up the rest, so the loop's first notify
+        // allocates nothing (iceoryx2 allocates when a notifier meets a new listener).
+        let events = (|| -> Result<_, String> {
+            let state_event = bus::event(&node, &s.names.state_event).map_err(|e| e.to_string())?;
+            let listener = state_event.listener_builder().create().map_err(|e| format!("state listener: {e:?}"))?;
+            let command_event = bus::event(&node, &s.names.command_event).map_err(|e| e.to_string())?;
+            let notifier = command_event.notifier_builder().create().map_err(|e| format!("command notifier: {e:?}"))?;
+            Ok((state_event, listener, command_event, notifier))
+        })();
+        let (_state_event, listener, _command_event, notifier) = match events {
+            Ok(e) => e,
+            Err(e) => {
+                tracing::error!("tactus-rt: {e}");
+                return;
+            }
+        };
         let _ = notifier.notify();
-        lp.telemetry.compute_last_ns = bus::monotonic_ns().saturating_sub(now);
-        lp.telemetry.compute_max_ns = lp.telemetry.compute_max_ns.max(lp.telemetry.compute_last_ns);
-        if lp.period_ns > 0 && lp.telemetry.compute_last_ns > lp.period_ns / 2 {
-            // A tick of ~30 µs that took half a period: the host stopped this thread mid-tick.
-            lp.telemetry.rt_wake_stalls += 1;
+        lp.connected(bus::monotonic_ns());
+
+        let mut base_allocations = thread_allocations();
+        let base_switches = voluntary_switches();
+        while !stopping() {
+            // The one blocking call: the plant's state event (or a timeout to check `stop`).
+            lp.telemetry.rt_waits += 1;
+            let _ = listener.timed_wait(|_| {}, wait);
+            let state: PlantState = *state_entry.get();
+            let now = bus::monotonic_ns();
+            let before_tick = thread_allocations();
+            let Some(cmd) = lp.step(&mut s, &state, now) else {
+                if lp.plant_lost(&s, now) {
+                    break;
+                }
+                continue;
+            };
+            command_board.entry.update_with_copy(cmd);
+            let _ = notifier.notify();
+            if std::mem::take(&mut lp.plant_restarted) {
+                // The first notification to a restarted plant connects to its new listener
+                // (iceoryx2 allocates for it): a set-up cost, counted apart from the steady state.
+                let reconnect = thread_allocations() - before_tick;
+                lp.telemetry.rt_reconnect_allocations += reconnect;
+                base_allocations += reconnect;
+            }
+            lp.telemetry.compute_last_ns = bus::monotonic_ns().saturating_sub(now);
+            lp.telemetry.compute_max_ns = lp.telemetry.compute_max_ns.max(lp.telemetry.compute_last_ns);
+            if lp.period_ns > 0 && lp.telemetry.compute_last_ns > lp.period_ns / 2 {
+                // A tick of ~30 µs that took half a period: the host stopped this thread mid-tick.
+                lp.telemetry.rt_wake_stalls += 1;
+            }
+            lp.telemetry.rt_allocations = earlier_allocations + thread_allocations() - base_allocations;
+            lp.telemetry.rt_voluntary_switches = earlier_switches + voluntary_switches().saturating_sub(base_switches);
+            s.status.write(lp.telemetry);
         }
-        lp.telemetry.rt_allocations = thread_allocations() - base_allocations;
-        lp.telemetry.rt_voluntary_switches = voluntary_switches().saturating_sub(base_switches);
+        earlier_allocations = lp.telemetry.rt_allocations;
+        earlier_switches = lp.telemetry.rt_voluntary_switches;
+        // The plant went silent. Release its board: if it died, its board (whose entry a
+        // dead writer keeps marked taken) must go away before a restarted plant can create
+        // a fresh one. Then clear what the dead left behind and wait for a plant again.
+        drop((_state_event, listener, _command_event, notifier, state_entry, reader, state_board));
+        bus::remove_dead_nodes();
+        lp.telemetry.plant_reconnects += 1;
         s.status.write(lp.telemetry);
     }
 }
@@ -245,8 +267,16 @@ fn voluntary_switches() -> u64 {
 struct Loop {
     mode: Mode,
     fault: Fault,
+    /// [`PlantState::epoch`] of the plant run being served (0: none yet).
+    plant_epoch: u64,
+    /// Set by the tick that met a new plant epoch; the loop accounts its reconnection.
+    plant_restarted: bool,
+    /// This daemon run's [`JointCommand::epoch`].
+    epoch: u64,
     last_seq: u64,
     last_state_ns: u64,
+    /// When the current connection to the plant's board was made, ns.
+    connected_ns: u64,
     last_stamp_ns: u64,
     /// Plant period as measured between consecutive states, ns.
     period_ns: u64,
@@ -266,8 +296,12 @@ impl Loop {
         Loop {
             mode: Mode::Idle,
             fault: Fault::None,
+            plant_epoch: 0,
+            plant_restarted: false,
+            epoch: bus::monotonic_ns(),
             last_seq: 0,
             last_state_ns: 0,
+            connected_ns: 0,
             last_stamp_ns: 0,
             period_ns: 0,
             command_seq: 0,
@@ -290,6 +324,17 @@ impl Loop {
         self.ws.tcp_position()
     }
 
+    /// A connection to the plant's board was just made.
+    fn connected(&mut self, now: u64) {
+        self.connected_ns = now;
+    }
+
+    /// No new state for `plant_silent_ms` on this connection: the plant stalled or died.
+    fn plant_lost(&self, s: &RtSetup, now: u64) -> bool {
+        let since = self.last_state_ns.max(self.connected_ns);
+        now.saturating_sub(since) > s.daemon.plant_silent_ms * 1_000_000
+    }
+
     fn enter_fault(&mut self, fault: Fault) {
         self.mode = Mode::Fault;
         self.fault = fault;
@@ -298,6 +343,21 @@ impl Loop {
     /// One tick for `state`; `None` when there is nothing new to answer. Real-time safe.
     fn step(&mut self, s: &mut RtSetup, state: &PlantState, now: u64) -> Option<JointCommand> {
         let n = s.controller.model().dof();
+        if state.seq != 0 && state.epoch != self.plant_epoch {
+            if self.plant_epoch != 0 {
+                // The plant restarted: its arm is not where the set-point left it. Stop
+                // commanding motion until told again; counters start over with its seq.
+                self.telemetry.plant_restarts += 1;
+                self.plant_restarted = true;
+                self.mode = Mode::Idle;
+                self.fault = Fault::None;
+                self.last_seq = 0;
+                self.last_stamp_ns = 0;
+                self.period_ns = 0;
+                self.publish_mode();
+            }
+            self.plant_epoch = state.epoch;
+        }
         if state.seq == 0 || state.seq == self.last_seq {
             if self.controlling() {
                 let silent_ns = s.daemon.plant_silent_ms * 1_000_000;
@@ -426,6 +486,7 @@ impl Loop {
             mode: self.mode.code(),
             iterations,
             residual,
+            epoch: self.epoch,
         })
     }
 

@@ -60,6 +60,7 @@ impl Supervisor {
         let mut next_telemetry = Instant::now();
         let mut counters = Counters::default();
         let mut last_logged = (Mode::Idle.code(), Fault::None.code());
+        let mut plant_restarts_logged = 0;
         tracing::info!(instance = %self.instance, "supervisor serving requests");
         while !bus::termination_requested() {
             let mut latest = self.status.latest();
@@ -73,6 +74,14 @@ impl Supervisor {
                     None => tracing::info!(mode, state_seq = latest.state_seq, "mode"),
                 }
                 last_logged = (latest.mode, latest.fault);
+            }
+            if latest.plant_restarts != plant_restarts_logged {
+                tracing::warn!(
+                    restarts = latest.plant_restarts,
+                    reconnect_allocations = latest.rt_reconnect_allocations,
+                    "the plant restarted: idle until a new set-point"
+                );
+                plant_restarts_logged = latest.plant_restarts;
             }
             loop {
                 match server.receive() {

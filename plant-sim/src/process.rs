@@ -232,6 +232,17 @@ impl Trace {
     }
 }
 
+/// Drops our reader of the daemon's command board after the daemon fell silent. If it
+/// died, its board (whose entry a dead writer keeps marked taken, iceoryx2 0.10) must go
+/// away before a restarted daemon can create a fresh one; we look for the board again
+/// every 100 ms, so a daemon that only stalled is back within that.
+fn release_command_board<T>(port: &mut Option<T>, seq: u64) {
+    if port.take().is_some() {
+        bus::remove_dead_nodes();
+        tracing::info!(seq, "released the silent daemon's command board");
+    }
+}
+
 /// Runs the simulator until SIGINT/SIGTERM; with `trace`, writes a CSV row per step.
 pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>) -> Result<(), SimError> {
     let names = ServiceNames::for_instance(instance).map_err(|e| SimError::Port(e.to_string()))?;
@@ -243,9 +254,15 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
     let listener = command_event.listener_builder().create().map_err(|e| port_err("command listener", e))?;
     let state_event = bus::event(&node, &names.state_event)?;
     let notifier = state_event.notifier_builder().create().map_err(|e| port_err("state notifier", e))?;
-    let state_board = bus::create_state_board(&node, &names)?;
-    let state_writer = state_board.writer_builder().create().map_err(|e| port_err("state writer", e))?;
-    let state_entry = state_writer.entry::<PlantState>(&ENTRY).map_err(|e| port_err("state entry", e))?;
+    // After a crash of ours, the daemon releases our old board once we have been silent for
+    // its `plant_silent_ms`; wait that long for it.
+    let state_board = bus::take_board(
+        &node,
+        &names.state_board,
+        PlantState::empty(),
+        Duration::from_secs(10),
+        &bus::termination_requested,
+    )?;
 
     // A robot controller keeps its clock even when the host is busy: best-effort
     // real-time priority (below the daemon's) and locked memory.
@@ -289,6 +306,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
     let mut seq = 0u64;
     let mut sim_time = 0.0;
     let start = bus::monotonic_ns();
+    let mut daemon_epoch = 0u64;
     let mut deadline = start + period_ns;
     tracing::info!(instance, rate_hz = 1.0 / cfg.period, lockstep, robot = %robot.model.name, "simulator running");
 
@@ -314,9 +332,10 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
         state.missing = missing;
         state.hold_events = hold_events;
         state.host_stalls = stalls;
+        state.epoch = start;
         let published = bus::monotonic_ns();
         state.stamp_ns = published;
-        state_entry.update_with_copy(state);
+        state_board.entry.update_with_copy(state);
         let _ = notifier.notify();
 
         // The daemon creates the command board; look for it until it appears.
@@ -334,6 +353,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
         // Wait for the answer to this state: until the deadline, or forever in lockstep.
         let mut answered = false;
         let mut republish_at = published + 100_000_000;
+        let mut unanswered_republishes = 0u32;
         loop {
             let now = bus::monotonic_ns();
             let wait_ns = if lockstep { 20_000_000 } else { deadline.saturating_sub(now) };
@@ -346,6 +366,13 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
             }
             if let Some((_, _, entry)) = &command_port {
                 let cmd: JointCommand = *entry.get();
+                if cmd.epoch != daemon_epoch && cmd.seq != 0 {
+                    if daemon_epoch != 0 {
+                        tracing::info!(seq, "a restarted tactusd answers");
+                    }
+                    daemon_epoch = cmd.epoch;
+                    last_command_seq = 0;
+                }
                 if cmd.seq != last_command_seq && cmd.seq != 0 {
                     last_command_seq = cmd.seq;
                     last_command = cmd;
@@ -374,6 +401,10 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
                 // A daemon that started after our notification still gets one.
                 let _ = notifier.notify();
                 republish_at += 100_000_000;
+                unanswered_republishes += 1;
+                if unanswered_republishes >= 5 && command_port.is_some() {
+                    release_command_board(&mut command_port, seq);
+                }
                 if command_port.is_none() {
                     break; // go round to look for the command board
                 }
@@ -404,6 +435,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
                 holding = true;
                 hold_events += 1;
                 tracing::warn!(seq, silent_periods, "no command: holding the arm still");
+                release_command_board(&mut command_port, seq);
             }
         }
         let applied = if holding { JointVector::zeros() } else { omega };
