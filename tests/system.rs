@@ -450,3 +450,41 @@ fn a_second_simulator_on_an_instance_is_refused_with_the_reason() {
     assert!(sim.running(), "the first simulator is unaffected");
     assert_eq!(sim.stop(), Some(0));
 }
+
+/// A copy of configs/iiwa7.toml with `[daemon]` replaced, in the temp directory.
+fn iiwa_config_with_daemon(tag: &str, daemon_section: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
+    let urdf = root().join("configs/iiwa7.urdf");
+    let head = text.split("[daemon]").next().expect("text before [daemon]");
+    let body = head.replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")));
+    let path = std::env::temp_dir().join(format!("tactus-{tag}-{}.toml", std::process::id()));
+    std::fs::write(&path, format!("{body}[daemon]\n{daemon_section}\n")).expect("write config");
+    path
+}
+
+#[test]
+fn refused_real_time_settings_exit_under_enforce_and_warn_under_warn() {
+    let _g = serial();
+    // CPU 1000 passes validation (a cpu_set_t holds it) but this machine has no such CPU,
+    // so the kernel refuses the affinity when tactus-rt starts.
+    let enforce = iiwa_config_with_daemon("enforce", "policy = \"enforce\"\ncpus = [1000]");
+    let inst = instance("enforce");
+    let mut d = Proc::start("tactusd", &["--config", enforce.to_str().expect("utf-8"), "--instance", &inst]);
+    let start = std::time::Instant::now();
+    while d.running() && start.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!d.running(), "tactusd kept running with a refused affinity under enforce");
+    assert_eq!(d.stop(), Some(4), "exit code 4: real-time settings refused under enforce");
+    let log = d.log_text();
+    assert!(log.contains("CPU affinity [1000] refused") && log.contains("enforce"), "{log}");
+
+    let warn = iiwa_config_with_daemon("warn", "policy = \"warn\"\ncpus = [1000]");
+    let inst = instance("warn");
+    let mut sim = Proc::start("tactus-sim", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    let mut d = Proc::start("tactusd", &["--config", warn.to_str().expect("utf-8"), "--instance", &inst]);
+    wait_for(&inst, Duration::from_secs(15), |s| u(s, "state_seq") > 0);
+    assert!(d.log_text().contains("CPU affinity [1000] refused"), "{}", d.log_text());
+    assert_eq!(d.stop(), Some(0));
+    assert_eq!(sim.stop(), Some(0));
+}

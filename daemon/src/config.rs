@@ -74,9 +74,10 @@ impl DaemonSection {
         if d.plant_silent_ms == 0 {
             return Err(invalid(path, "daemon.plant_silent_ms", 0, "must be at least 1"));
         }
-        let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-        if let Some(&c) = d.cpus.iter().find(|&&c| c >= 1024) {
-            return Err(invalid(path, "daemon.cpus", c, format!("this machine has {cpus} CPUs")));
+        // CPUs the kernel lacks are refused when the thread starts (see `policy`); numbers a
+        // cpu_set_t cannot hold are wrong anywhere.
+        if let Some(&c) = d.cpus.iter().find(|&&c| c >= libc::CPU_SETSIZE as usize) {
+            return Err(invalid(path, "daemon.cpus", c, format!("CPU numbers are below {}", libc::CPU_SETSIZE)));
         }
         Ok(d)
     }

@@ -549,3 +549,176 @@ impl Loop {
         self.fault = Fault::None;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! The loop's mode and fault state machine, tick by tick, without processes.
+
+    use super::*;
+    use tactus_core::config::RobotConfig;
+    use tactus_core::controller::{Controller, ControllerSection};
+
+    const THETA0: [f64; 7] = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
+    const PERIOD_NS: u64 = 10_000_000;
+
+    struct Rig {
+        setup: RtSetup,
+        orders: triple::Writer<Order>,
+        lp: Loop,
+        generation: u64,
+    }
+
+    fn rig() -> Rig {
+        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/iiwa7.toml");
+        let robot = RobotConfig::load(&path).expect("shipped config");
+        let settings = ControllerSection::load(&path).and_then(|s| s.validate(&path)).expect("settings");
+        let seed_input = TickInput { time: 0.0, q: JointVector::zeros(), force: Vector3::zeros() };
+        let controller = Controller::configure(&robot, settings)
+            .activate(&seed_input, Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()))
+            .expect("activates");
+        let (orders, order_rx) = triple::channel(Order { generation: 0, kind: OrderKind::None });
+        let (status, _status_rx) = triple::channel(Telemetry::empty());
+        let setup = RtSetup {
+            names: ServiceNames::for_instance("unit").expect("name"),
+            instance: "unit".into(),
+            daemon: DaemonSection::default(),
+            controller,
+            task: robot.task,
+            orders: order_rx,
+            status,
+            stop: Arc::new(AtomicBool::new(false)),
+        };
+        let lp = Loop::new(&setup);
+        Rig { setup, orders, lp, generation: 0 }
+    }
+
+    /// A well-formed iiwa state number `seq` of plant run `epoch`, at the paper's θ0.
+    fn state(seq: u64, epoch: u64) -> PlantState {
+        let mut s = PlantState::empty();
+        s.seq = seq;
+        s.epoch = epoch;
+        s.dof = 7;
+        s.stamp_ns = 1_000_000_000 + seq * PERIOD_NS;
+        s.sim_time = seq as f64 * 0.01;
+        s.q[..7].copy_from_slice(&THETA0);
+        s
+    }
+
+    impl Rig {
+        fn order(&mut self, kind: OrderKind) {
+            self.generation += 1;
+            self.orders.write(Order { generation: self.generation, kind });
+        }
+        /// One tick for `s`, woken just after it was published.
+        fn tick(&mut self, s: &PlantState) -> Option<JointCommand> {
+            self.lp.step(&mut self.setup, s, s.stamp_ns + 50_000)
+        }
+        fn press(&mut self) {
+            let q = JointVector::from_column_slice(&state(1, 1).q);
+            let tcp = self.lp.tcp_at(&self.setup, &q);
+            self.order(OrderKind::Move(Setpoint::hold(tcp, 5.0, Vector3::z())));
+        }
+    }
+
+    fn moving(cmd: &JointCommand) -> bool {
+        cmd.omega.iter().any(|w| w.abs() > 1e-9)
+    }
+
+    #[test]
+    fn idle_answers_each_new_state_once_with_a_zero_command() {
+        let mut r = rig();
+        let cmd = r.tick(&state(1, 1)).expect("an answer");
+        assert_eq!((cmd.answers_seq, cmd.mode, moving(&cmd)), (1, Mode::Idle.code(), false));
+        assert!(r.tick(&state(1, 1)).is_none(), "the same state is not answered twice");
+        assert!(r.tick(&PlantState::empty()).is_none(), "seq 0 is no state");
+        assert_eq!(r.tick(&state(2, 1)).expect("answer").seq, cmd.seq + 1);
+    }
+
+    #[test]
+    fn a_move_runs_and_stop_idles_with_a_zero_command() {
+        let mut r = rig();
+        r.press();
+        let cmd = r.tick(&state(1, 1)).expect("answer");
+        assert_eq!(cmd.mode, Mode::Running.code());
+        assert!(moving(&cmd), "approaching the surface: {:?}", cmd.omega);
+        r.order(OrderKind::Stop);
+        let cmd = r.tick(&state(2, 1)).expect("answer");
+        assert_eq!((cmd.mode, moving(&cmd)), (Mode::Idle.code(), false));
+    }
+
+    #[test]
+    fn an_order_of_an_old_generation_is_ignored() {
+        let mut r = rig();
+        r.press();
+        r.tick(&state(1, 1));
+        r.orders.write(Order { generation: 1, kind: OrderKind::Stop });
+        assert_eq!(r.tick(&state(2, 1)).expect("answer").mode, Mode::Running.code());
+    }
+
+    #[test]
+    fn malformed_plant_states_fault_after_the_configured_count_and_never_resume_motion() {
+        let mut r = rig();
+        r.press();
+        assert!(moving(&r.tick(&state(1, 1)).expect("answer")));
+        let limit = r.setup.daemon.fault_after_bad_ticks as u64;
+        for k in 0..limit {
+            let mut bad = state(2 + k, 1);
+            // Hostile input of every kind: NaN, wrong joint count, wrong schema.
+            match k % 3 {
+                0 => bad.q[3] = f64::NAN,
+                1 => bad.dof = 6,
+                _ => bad.schema = SCHEMA_VERSION + 1,
+            }
+            let cmd = r.tick(&bad).expect("every state is answered");
+            assert!(!moving(&cmd), "a bad state gets a zero command");
+            let expected = if k + 1 < limit { Mode::Running } else { Mode::Fault };
+            assert_eq!(cmd.mode, expected.code(), "after {} bad states", k + 1);
+        }
+        assert_eq!(r.lp.fault, Fault::BadPlantState);
+        // Good states again: the fault clears to idle, not back into motion.
+        let cmd = r.tick(&state(2 + limit, 1)).expect("answer");
+        assert_eq!((cmd.mode, r.lp.fault, moving(&cmd)), (Mode::Idle.code(), Fault::None, false));
+    }
+
+    #[test]
+    fn a_silent_plant_while_controlling_is_a_fault_and_a_returning_one_idles() {
+        let mut r = rig();
+        r.press();
+        let s1 = state(1, 1);
+        r.tick(&s1);
+        let silent_ns = r.setup.daemon.plant_silent_ms * 1_000_000;
+        assert!(r.lp.step(&mut r.setup, &s1, s1.stamp_ns + silent_ns / 2).is_none());
+        assert_eq!(r.lp.mode, Mode::Running, "not silent yet");
+        assert!(r.lp.step(&mut r.setup, &s1, s1.stamp_ns + silent_ns + 100_000_000).is_none());
+        assert_eq!((r.lp.mode, r.lp.fault), (Mode::Fault, Fault::PlantSilent));
+        assert!(r.lp.plant_lost(&r.setup, s1.stamp_ns + silent_ns + 100_000_000));
+        let cmd = r.tick(&state(2, 1)).expect("answer");
+        assert_eq!((cmd.mode, r.lp.fault, moving(&cmd)), (Mode::Idle.code(), Fault::None, false));
+    }
+
+    #[test]
+    fn a_restarted_plant_stops_motion_and_is_counted() {
+        let mut r = rig();
+        r.press();
+        for seq in 1..=5 {
+            r.tick(&state(seq, 1));
+        }
+        assert_eq!(r.lp.mode, Mode::Running);
+        let cmd = r.tick(&state(1, 2)).expect("the new plant's first state is answered");
+        assert_eq!((cmd.mode, moving(&cmd)), (Mode::Idle.code(), false));
+        assert_eq!(r.lp.telemetry.plant_restarts, 1);
+        assert!(r.lp.plant_restarted, "the loop accounts the reconnection");
+        assert_eq!(r.tick(&state(2, 2)).expect("answer").answers_seq, 2);
+    }
+
+    #[test]
+    fn a_holding_plant_gets_a_zero_command() {
+        let mut r = rig();
+        r.press();
+        let mut s = state(1, 1);
+        s.flags = PLANT_HOLDING;
+        let cmd = r.tick(&s).expect("answer");
+        assert_eq!(cmd.mode, Mode::Running.code());
+        assert!(!moving(&cmd), "the plant ignores commands while holding");
+    }
+}
