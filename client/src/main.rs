@@ -121,6 +121,10 @@ enum ScenarioCommand {
 }
 
 fn main() -> ExitCode {
+    // Output piped into `head` and the like: end quietly on a closed pipe, as Unix tools
+    // do, instead of panicking in print! (Rust ignores SIGPIPE by default).
+    // SAFETY: restoring a signal's default disposition before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let cli = Cli::parse();
     let inst = cli.instance.as_str();
     let code = match cli.command {

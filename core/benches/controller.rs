@@ -73,6 +73,26 @@ fn bench(c: &mut Criterion) {
         c.bench_function(label, |b| {
             b.iter_batched_ref(|| active.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
         });
+        // Twice the step budget: in closed loop (iiwa circle) this matches the tracking of
+        // an exactly solved QP every tick (README, "Benchmarks").
+        let mut doubled = active.clone();
+        doubled.set_solve_budget(2 * active.settings().solve.max_iterations);
+        c.bench_function(&format!("{label} [twice the step budget]"), |b| {
+            b.iter_batched_ref(|| doubled.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
+        });
+        // Equal per-tick quality: the same warm-started tick run to the 1e-8 tolerance.
+        let mut converging = active.clone();
+        converging.set_solve_budget(1_000_000);
+        let probe = converging.clone().tick(&input);
+        println!(
+            "{label} [converged]: {} network steps, status {}, residual {:.2e}",
+            probe.report.iterations,
+            probe.report.status.name(),
+            probe.report.residual
+        );
+        c.bench_function(&format!("{label} [network to 1e-8]"), |b| {
+            b.iter_batched_ref(|| converging.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
+        });
         // The same QP, from the same state, by Clarabel (set-up and solve, as a tick would).
         let mut posed = active.clone();
         let out = posed.tick(&input);

@@ -388,6 +388,12 @@ impl ActiveController {
         self.setpoint = setpoint;
     }
 
+    /// Changes the network's step budget per tick (`max_iterations`), keeping the warm
+    /// start: for benchmarks and studies of what the budget costs. Real-time safe.
+    pub fn set_solve_budget(&mut self, max_iterations: u32) {
+        self.base.settings.solve.max_iterations = max_iterations.max(1);
+    }
+
     /// Replaces the held tool orientation, base frame. Real-time safe.
     pub fn set_orientation_reference(&mut self, r: Rotation3<f64>) {
         self.orientation_reference = r;

@@ -166,6 +166,10 @@ fn plant_process(config: &Path, instance: &str, lockstep: bool, rate: Option<f64
 }
 
 fn main() -> ExitCode {
+    // Output piped into `head` and the like: end quietly on a closed pipe, as Unix tools
+    // do, instead of panicking in print! (Rust ignores SIGPIPE by default).
+    // SAFETY: restoring a signal's default disposition before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let cli = Cli::parse();
     tactus_core::bus::init_logging();
     let code = match cli.command {
