@@ -34,7 +34,8 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
 
     let out = tactus(&["--instance", &inst, "scenario", "run", "configs/scenarios/iiwa-circle.toml", "--json"]);
     assert!(out.status.success(), "scenario run: {}", String::from_utf8_lossy(&out.stderr));
-    // Set-point changes while the loop runs on, to at least 10,000 ticks.
+    // Set-point changes spread over the run (one every 1,500 ticks or more), to at least
+    // 10,000 ticks: the counting allocator sees every kind of order taken mid-run.
     for args in [
         vec!["force", "set", "6", "--ramp", "0.5"],
         vec!["move", "line", "0.6,-0.1,0.0458", "--duration", "2"],
@@ -44,10 +45,13 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
     ] {
         let mut full = vec!["--instance", inst.as_str()];
         full.extend(args.iter().copied());
+        let before = u(&status(&inst).expect("status"), "seq");
         let o = tactus(&full);
         assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        wait_for(&inst, Duration::from_secs(30), |s| u(s, "seq") >= before + 1_500);
     }
     let st = wait_for(&inst, Duration::from_secs(60), |s| u(s, "seq") >= 10_000);
+    assert!(u(&st, "generation") >= 6, "every order reached the real-time thread: {st}");
     assert_eq!(u(&st, "rt_allocations"), 0, "the real-time thread allocated: {st}");
     // It blocked only in its wait: each wait gives up the CPU at most once (in lockstep the
     // next state is often there already), anything else that blocked would add switches.
