@@ -184,6 +184,8 @@ fn summary(scenario: &tactus_plant::scenario::Scenario, f: &RunFigures, json: bo
                 "j_tau_noopt": baseline,
                 "rtt_us": { "p50": us(last.rtt_p50_ns), "p99": us(last.rtt_p99_ns), "max": us(last.rtt_max_ns) },
                 "misses": misses,
+                "host_stalls": last.host_stalls,
+                "rt_wake_stalls": last.rt_wake_stalls,
                 "rt_allocations": last.rt_allocations,
             })
         );
@@ -210,6 +212,14 @@ fn summary(scenario: &tactus_plant::scenario::Scenario, f: &RunFigures, json: bo
             us(last.rtt_max_ns)
         );
         println!("  misses                 {misses} (late {}, missing {})", last.late, last.missing);
+        if last.host_stalls + last.rt_wake_stalls > 0 {
+            // A VM's host can stop either process for tens of milliseconds; such periods are
+            // counted apart (and explain a large round-trip maximum).
+            println!(
+                "  host stalls            {} plant periods, {} daemon ticks (not counted as misses)",
+                last.host_stalls, last.rt_wake_stalls
+            );
+        }
         println!("  rt allocations         {}", last.rt_allocations);
     }
     exit::OK
