@@ -492,3 +492,66 @@ fn refused_real_time_settings_exit_under_enforce_and_warn_under_warn() {
     assert_eq!(d.stop(), Some(0));
     assert_eq!(sim.stop(), Some(0));
 }
+
+/// Datagrams on `socket` until `until` holds for one or `timeout` passes.
+fn notifications(socket: &std::os::unix::net::UnixDatagram, timeout: Duration, until: &str) -> Vec<String> {
+    let mut got = vec![];
+    let start = std::time::Instant::now();
+    let mut buf = [0u8; 4096];
+    while start.elapsed() < timeout {
+        if let Ok(n) = socket.recv(&mut buf) {
+            let text = String::from_utf8_lossy(&buf[..n]).into_owned();
+            let done = text.contains(until);
+            got.push(text);
+            if done {
+                break;
+            }
+        }
+    }
+    got
+}
+
+#[test]
+fn under_a_service_manager_the_daemon_signals_ready_feeds_the_watchdog_and_says_stopping() {
+    let _g = serial();
+    let inst = instance("notify");
+    let path = std::env::temp_dir().join(format!("tactus-notify-{}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let socket = std::os::unix::net::UnixDatagram::bind(&path).expect("bind the notify socket");
+    socket.set_read_timeout(Some(Duration::from_millis(100))).expect("timeout");
+    // A malformed environment is a config error, not a daemon that runs unsupervised.
+    let args = ["--config", "configs/iiwa7.toml", "--instance", inst.as_str()];
+    let mut bad = Proc::start_with_env("tactusd", &args, &[("NOTIFY_SOCKET", "relative/path")]);
+    let t = std::time::Instant::now();
+    while bad.running() && t.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(bad.stop(), Some(1), "{}", bad.log_text());
+    assert!(bad.log_text().contains("NOTIFY_SOCKET"), "{}", bad.log_text());
+
+    let mut sim = Proc::start("tactus-sim", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    let env = [("NOTIFY_SOCKET", path.to_str().expect("utf-8")), ("WATCHDOG_USEC", "400000")];
+    let mut daemon = Proc::start_with_env("tactusd", &args, &env);
+    let pid = daemon.pid().expect("running");
+
+    let start = notifications(&socket, Duration::from_secs(15), "READY=1");
+    let ready = start.iter().find(|m| m.contains("READY=1")).unwrap_or_else(|| panic!("no READY=1 in {start:?}"));
+    assert!(ready.contains(&format!("MAINPID={pid}")), "{ready}");
+    // Half the 400 ms timeout: about five pings in a second, each after real-time progress.
+    let second = notifications(&socket, Duration::from_secs(1), "never");
+    let pings = second.iter().filter(|m| m.as_str() == "WATCHDOG=1").count();
+    assert!((3..=8).contains(&pings), "{pings} watchdog pings in 1 s: {second:?}");
+    // A mode change shows in the status line.
+    let o = tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]);
+    assert!(o.status.success());
+    let status = notifications(&socket, Duration::from_secs(3), "mode running");
+    assert!(status.iter().any(|m| m.starts_with("STATUS=") && m.contains("mode running")), "{status:?}");
+
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
+    let end = notifications(&socket, Duration::from_secs(5), "STOPPING=1");
+    assert!(end.iter().any(|m| m == "STOPPING=1"), "{end:?}");
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+    assert_eq!(sim.stop(), Some(0));
+    let _ = std::fs::remove_file(&path);
+}

@@ -5,6 +5,7 @@
 //! telemetry. Logs go through `tracing` to stderr (the journal, under systemd).
 
 mod config;
+mod notify;
 mod rt;
 mod supervisor;
 mod triple;
@@ -13,7 +14,7 @@ use clap::Parser;
 use nalgebra::Vector3;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::sync::Arc;
 use tactus_core::alloc_counter::CountingAllocator;
 use tactus_core::config::RobotConfig;
@@ -92,7 +93,13 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
 
     let (order_tx, order_rx) = triple::channel(rt::Order { generation: 0, kind: rt::OrderKind::None });
     let (status_tx, status_rx) = triple::channel(Telemetry::empty());
+    let manager = notify::ServiceManager::from_env().map_err(|e| (exit::CONFIG, e.to_string()))?;
+    if manager.present() {
+        let watchdog_ms = manager.watchdog_interval().map(|d| d.as_millis() as u64 * 2);
+        tracing::info!(?watchdog_ms, "a service manager listens: readiness, status and watchdog go to it");
+    }
     let stop = Arc::new(AtomicBool::new(false));
+    let heartbeat = Arc::new(AtomicU64::new(0));
     let setup = rt::RtSetup {
         names: names.clone(),
         instance: args.instance.clone(),
@@ -102,6 +109,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         orders: order_rx,
         status: status_tx,
         stop: stop.clone(),
+        heartbeat: heartbeat.clone(),
     };
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let rt_thread = std::thread::Builder::new()
@@ -134,6 +142,8 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         orders: order_tx,
         status: status_rx,
         stop,
+        heartbeat,
+        manager,
     };
     let result = supervisor.run();
     let _ = rt_thread.join();

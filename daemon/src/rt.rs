@@ -11,7 +11,7 @@
 use crate::config::{DaemonSection, RtPolicy};
 use crate::triple;
 use nalgebra::Vector3;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 use tactus_core::alloc_counter::thread_allocations;
@@ -67,6 +67,9 @@ pub struct RtSetup {
     pub status: triple::Writer<Telemetry>,
     /// Set by the supervisor to end the loop.
     pub stop: Arc<AtomicBool>,
+    /// Advanced on every pass of the loop and of set-up retries (the supervisor feeds the
+    /// service manager's watchdog only while it moves). A relaxed atomic add: no lock.
+    pub heartbeat: Arc<AtomicU64>,
 }
 
 impl std::fmt::Debug for RtSetup {
@@ -150,7 +153,11 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         return;
     }
     let stop = s.stop.clone();
-    let stopping = move || stop.load(Ordering::Relaxed);
+    let heartbeat = s.heartbeat.clone();
+    let stopping = move || {
+        heartbeat.fetch_add(1, Ordering::Relaxed);
+        stop.load(Ordering::Relaxed)
+    };
     let ports = (|| -> Result<_, String> {
         let node = bus::node(&format!("tactusd-rt-{}", s.instance)).map_err(|e| e.to_string())?;
         // A tactus-sim that outlived a previous daemon releases the old board once it has
@@ -587,6 +594,7 @@ mod tests {
             orders: order_rx,
             status,
             stop: Arc::new(AtomicBool::new(false)),
+            heartbeat: Arc::new(AtomicU64::new(0)),
         };
         let lp = Loop::new(&setup);
         Rig { setup, orders, lp, generation: 0 }

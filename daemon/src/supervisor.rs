@@ -6,9 +6,10 @@
 //! thread wait: both directions are wait-free, and only this thread touches the client
 //! services.
 
+use crate::notify::ServiceManager;
 use crate::rt::{Order, OrderKind};
 use crate::triple;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tactus_core::bus;
@@ -32,6 +33,10 @@ pub struct Supervisor {
     pub status: triple::Reader<Telemetry>,
     /// Tells the real-time thread to stop.
     pub stop: Arc<AtomicBool>,
+    /// Advanced by the real-time thread on every pass of its loop and of its set-up retries.
+    pub heartbeat: Arc<AtomicU64>,
+    /// The service manager (systemd), if one started us.
+    pub manager: ServiceManager,
 }
 
 impl std::fmt::Debug for Supervisor {
@@ -62,6 +67,10 @@ impl Supervisor {
         let mut last_logged = (Mode::Idle.code(), Fault::None.code());
         let mut plant_restarts_logged = 0;
         tracing::info!(instance = %self.instance, "supervisor serving requests");
+        self.manager.ready(&format!("serving instance {}; mode idle", self.instance));
+        let watchdog = self.manager.watchdog_interval();
+        let mut next_watchdog = Instant::now();
+        let mut heartbeat_seen = self.heartbeat.load(Ordering::Relaxed);
         while !bus::termination_requested() {
             let mut latest = self.status.latest();
             latest.accepted = counters.accepted;
@@ -74,6 +83,18 @@ impl Supervisor {
                     None => tracing::info!(mode, state_seq = latest.state_seq, "mode"),
                 }
                 last_logged = (latest.mode, latest.fault);
+                let fault = Fault::from_code(latest.fault).and_then(|f| f.name()).unwrap_or("none");
+                self.manager.status(&format!("serving instance {}; mode {mode}; fault {fault}", self.instance));
+            }
+            if let Some(interval) = watchdog {
+                // Confirm liveness only while the real-time thread makes progress: a hung
+                // tactus-rt lets the manager's watchdog expire and restart the daemon.
+                let heartbeat = self.heartbeat.load(Ordering::Relaxed);
+                if Instant::now() >= next_watchdog && heartbeat != heartbeat_seen {
+                    self.manager.watchdog();
+                    heartbeat_seen = heartbeat;
+                    next_watchdog = Instant::now() + interval;
+                }
             }
             if latest.plant_restarts != plant_restarts_logged {
                 tracing::warn!(
@@ -111,6 +132,7 @@ impl Supervisor {
             std::thread::sleep(Duration::from_millis(2).min(period));
         }
         tracing::info!(signal = bus::termination_signal(), "termination requested: stopping");
+        self.manager.stopping();
         self.stop.store(true, Ordering::SeqCst);
         Ok(())
     }
