@@ -555,3 +555,61 @@ fn under_a_service_manager_the_daemon_signals_ready_feeds_the_watchdog_and_says_
     assert_eq!(sim.stop(), Some(0));
     let _ = std::fs::remove_file(&path);
 }
+
+#[test]
+fn sighup_reloads_live_settings_between_ticks_and_rejects_fixed_ones_without_stopping() {
+    let _g = serial();
+    let inst = instance("reload");
+    let cfg = iiwa_config_with_daemon("reload", "");
+    let cfg_arg = cfg.to_str().expect("utf-8").to_owned();
+    let trace = trace_path("reload");
+    let mut sim = Proc::start(
+        "tactus-sim",
+        &["--config", "configs/iiwa7.toml", "--instance", &inst, "--trace", trace.to_str().expect("utf-8")],
+    );
+    let mut daemon = Proc::start("tactusd", &["--config", &cfg_arg, "--instance", &inst]);
+    wait_for(&inst, Duration::from_secs(15), |s| u(s, "state_seq") > 0);
+    let circle = ["move", "circle", "--centre", "0.56,-0.168,0.0458", "--radius", "0.1", "--omega", "0.5"];
+    let press = ["--force", "5", "--normal", "0,0,1"];
+    let o = tactus(&[&["--instance", inst.as_str()][..], &circle[..], &press[..]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    wait_for(&inst, Duration::from_secs(5), |s| s["mode"] == "running");
+    let pid = daemon.pid().expect("running") as libc::pid_t;
+    let edit = |from: &str, to: &str| {
+        let text = std::fs::read_to_string(&cfg).expect("config");
+        assert!(text.contains(from), "{from}");
+        std::fs::write(&cfg, text.replace(from, to)).expect("write config");
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(pid, libc::SIGHUP) };
+    };
+
+    // Live: a much lower joint-rate limit, taken by the real-time thread between ticks.
+    edit("velocity = 2.0 ", "velocity = 0.05");
+    let st = wait_for(&inst, Duration::from_secs(5), |s| u(s, "config_generation") == 1);
+    assert_eq!(st["mode"], "running", "the circle carries on: {st}");
+    assert!(daemon.log_text().contains("limits.velocity: 2.0 → 0.05"), "{}", daemon.log_text());
+    let t_reload = st["time_s"].as_f64().expect("time");
+    std::thread::sleep(Duration::from_secs(1));
+
+    // Fixed after start: rejected whole, the running settings stay, nothing stops.
+    edit("period = 0.01 ", "period = 0.002");
+    let st = wait_for(&inst, Duration::from_secs(5), |s| u(s, "reloads_rejected") == 1);
+    assert_eq!((u(&st, "config_generation"), st["mode"].as_str()), (1, Some("running")), "{st}");
+    assert!(daemon.log_text().contains("controller.period is fixed after start"), "{}", daemon.log_text());
+    edit("[controller]", "[controller"); // not TOML any more
+    let st = wait_for(&inst, Duration::from_secs(5), |s| u(s, "reloads_rejected") == 2);
+    assert_eq!(u(&st, "config_generation"), 1, "{st}");
+    assert!(daemon.running(), "tactusd keeps running after rejected reloads");
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+    assert_eq!(sim.stop(), Some(0));
+
+    // What the plant applied after the reload obeys the new limit.
+    let csv = Csv::read(&trace);
+    let t = csv.col("sim_time_s");
+    let omega: Vec<usize> = (0..7).map(|i| csv.col(&format!("omega{i}_rad_s"))).collect();
+    let after: Vec<&Vec<f64>> = csv.rows.iter().filter(|r| r[t] > t_reload + 0.05).collect();
+    assert!(after.len() > 50, "{} rows after the reload", after.len());
+    let fastest = after.iter().flat_map(|r| omega.iter().map(|&c| r[c].abs())).fold(0.0, f64::max);
+    assert!(fastest <= 0.05 + 1e-9, "joint rate {fastest} rad/s after the limit became 0.05");
+    let _ = std::fs::remove_file(&cfg);
+}

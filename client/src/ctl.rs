@@ -249,6 +249,8 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "rt_voluntary_switches": t.rt_voluntary_switches,
         "plant_restarts": t.plant_restarts,
         "plant_reconnects": t.plant_reconnects,
+        "config_generation": t.config_generation,
+        "reloads_rejected": t.reloads_rejected,
         "rt_reconnect_allocations": t.rt_reconnect_allocations,
         "accepted": t.accepted,
         "rejected": t.rejected,

@@ -280,6 +280,31 @@ pub fn install_termination_handlers() {
     }
 }
 
+static RELOAD: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_reload_signal(_sig: libc::c_int) {
+    // Async-signal-safe: one atomic store.
+    RELOAD.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Installs a SIGHUP handler that turns the signal into [`take_reload_request`] (a
+/// service manager's `systemctl reload`). Without it SIGHUP ends the process.
+pub fn install_reload_handler() {
+    // SAFETY: as in `install_termination_handlers`: the handler only stores an atomic.
+    unsafe {
+        let mut action: libc::sigaction = std::mem::zeroed();
+        action.sa_sigaction = on_reload_signal as extern "C" fn(libc::c_int) as usize;
+        action.sa_flags = libc::SA_RESTART;
+        libc::sigemptyset(&mut action.sa_mask);
+        libc::sigaction(libc::SIGHUP, &action, std::ptr::null_mut());
+    }
+}
+
+/// True once per SIGHUP received since the last call.
+pub fn take_reload_request() -> bool {
+    RELOAD.swap(false, std::sync::atomic::Ordering::SeqCst)
+}
+
 /// True once SIGINT or SIGTERM arrived (after [`install_termination_handlers`]).
 pub fn termination_requested() -> bool {
     TERMINATE.load(std::sync::atomic::Ordering::SeqCst)

@@ -388,6 +388,21 @@ impl ActiveController {
         self.setpoint = setpoint;
     }
 
+    /// Replaces the live-tunable settings (gains, μ, step budget, variant) and the joint
+    /// limits, keeping the warm start, the set-point and the orientation reference: a
+    /// reload takes effect on the next tick without a jump in the references. The caller
+    /// validated both off the real-time thread; the model, task rows and period stay as
+    /// configured. Real-time safe.
+    pub fn retune(&mut self, settings: ControllerSettings, limits: JointLimits) {
+        self.base.settings = ControllerSettings { period: self.base.settings.period, ..settings };
+        self.base.limits = limits;
+    }
+
+    /// The joint limits in force.
+    pub fn limits(&self) -> &JointLimits {
+        &self.base.limits
+    }
+
     /// Changes the network's step budget per tick (`max_iterations`), keeping the warm
     /// start: for benchmarks and studies of what the budget costs. Real-time safe.
     pub fn set_solve_budget(&mut self, max_iterations: u32) {

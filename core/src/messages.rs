@@ -547,6 +547,10 @@ pub struct Telemetry {
     /// (iceoryx2 sets up the connection to the new plant's listener); kept apart from
     /// `rt_allocations`, which counts the steady state.
     pub rt_reconnect_allocations: u64,
+    /// Config reloads (SIGHUP) the real-time thread has applied.
+    pub config_generation: u64,
+    /// Config reloads rejected (a fixed setting changed, or the file is invalid).
+    pub reloads_rejected: u64,
     /// Plant flags of the last state.
     pub plant_flags: u32,
     /// Padding.
@@ -599,6 +603,8 @@ impl Telemetry {
             plant_restarts: 0,
             plant_reconnects: 0,
             rt_reconnect_allocations: 0,
+            config_generation: 0,
+            reloads_rejected: 0,
             plant_flags: 0,
             reserved: 0,
         }

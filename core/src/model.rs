@@ -46,7 +46,7 @@ pub struct UrdfLimits {
 }
 
 /// One movable joint of the chain.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Joint {
     /// Joint name from the URDF.
     pub name: String,
@@ -65,7 +65,7 @@ pub struct Joint {
 }
 
 /// Immutable kinematic model of the serial chain from `base_link` to `tip_link`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RobotModel {
     /// Robot name from the URDF.
     pub name: String,

@@ -15,7 +15,7 @@ pub enum RtPolicy {
 }
 
 /// `[daemon]` section as written; every field has a default.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DaemonSection {
     /// SCHED_FIFO priority of `tactus-rt`, 1..=99.

@@ -6,6 +6,7 @@
 
 mod config;
 mod notify;
+mod reload;
 mod rt;
 mod supervisor;
 mod triple;
@@ -17,8 +18,7 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::sync::Arc;
 use tactus_core::alloc_counter::CountingAllocator;
-use tactus_core::config::RobotConfig;
-use tactus_core::controller::{Controller, ControllerSection, TickInput};
+use tactus_core::controller::{Controller, TickInput};
 use tactus_core::messages::{ServiceNames, Telemetry};
 use tactus_core::setpoint::Setpoint;
 use tactus_core::JointVector;
@@ -54,6 +54,7 @@ fn main() -> ExitCode {
     tactus_core::bus::init_logging();
     let args = Args::parse();
     tactus_core::bus::install_termination_handlers();
+    tactus_core::bus::install_reload_handler();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err((code, msg)) => {
@@ -64,13 +65,11 @@ fn main() -> ExitCode {
 }
 
 fn run(args: &Args) -> Result<(), (u8, String)> {
-    let cfg_err = |e: tactus_core::config::ConfigError| (exit::CONFIG, e.to_string());
-    let robot = RobotConfig::load(&args.config).map_err(cfg_err)?;
-    for w in &robot.warnings {
+    let config = reload::DaemonConfig::load(&args.config).map_err(|e| (exit::CONFIG, e))?;
+    for w in &config.robot.warnings {
         tracing::warn!("{w}");
     }
-    let settings = ControllerSection::load(&args.config).and_then(|s| s.validate(&args.config)).map_err(cfg_err)?;
-    let daemon = config::DaemonSection::load(&args.config).map_err(cfg_err)?;
+    let (robot, settings, daemon) = (&config.robot, config.settings, config.daemon.clone());
     let names = ServiceNames::for_instance(&args.instance).map_err(|e| (exit::CONFIG, e.to_string()))?;
 
     // Lock every page now and later so the loop never page-faults.
@@ -84,7 +83,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     }
 
     // Set-up may allocate: configure and activate once; the loop only re-seeds.
-    let controller = Controller::configure(&robot, settings);
+    let controller = Controller::configure(robot, settings);
     let seed_input = TickInput { time: 0.0, q: JointVector::zeros(), force: Vector3::zeros() };
     // A placeholder the first order replaces; it only has to be valid for this robot.
     let seed_normal = if robot.task == tactus_core::config::TaskSpace::Planar { Vector3::y() } else { Vector3::z() };
@@ -93,6 +92,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
 
     let (order_tx, order_rx) = triple::channel(rt::Order { generation: 0, kind: rt::OrderKind::None });
     let (status_tx, status_rx) = triple::channel(Telemetry::empty());
+    let (retune_tx, retune_rx) = triple::channel(reload::Retune { generation: 0, settings, limits: robot.limits });
     let manager = notify::ServiceManager::from_env().map_err(|e| (exit::CONFIG, e.to_string()))?;
     if manager.present() {
         let watchdog_ms = manager.watchdog_interval().map(|d| d.as_millis() as u64 * 2);
@@ -107,6 +107,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         controller: active,
         task: robot.task,
         orders: order_rx,
+        retunes: retune_rx,
         status: status_tx,
         stop: stop.clone(),
         heartbeat: heartbeat.clone(),
@@ -144,6 +145,9 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         stop,
         heartbeat,
         manager,
+        config_path: args.config.clone(),
+        config: config.clone(),
+        retunes: retune_tx,
     };
     let result = supervisor.run();
     let _ = rt_thread.join();

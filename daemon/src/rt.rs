@@ -63,6 +63,8 @@ pub struct RtSetup {
     pub task: TaskSpace,
     /// Orders from the supervisor.
     pub orders: triple::Reader<Order>,
+    /// Live-tunable settings from a reload, validated by the supervisor.
+    pub retunes: triple::Reader<crate::reload::Retune>,
     /// Status to the supervisor.
     pub status: triple::Writer<Telemetry>,
     /// Set by the supervisor to end the loop.
@@ -350,6 +352,11 @@ impl Loop {
     /// One tick for `state`; `None` when there is nothing new to answer. Real-time safe.
     fn step(&mut self, s: &mut RtSetup, state: &PlantState, now: u64) -> Option<JointCommand> {
         let n = s.controller.model().dof();
+        if let Some(r) = s.retunes.take_fresh() {
+            // A reload, between two ticks: references and warm start carry on.
+            s.controller.retune(r.settings, r.limits);
+            self.telemetry.config_generation = r.generation;
+        }
         if state.seq != 0 && state.epoch != self.plant_epoch {
             if self.plant_epoch != 0 {
                 // The plant restarted: its arm is not where the set-point left it. Stop
@@ -571,6 +578,7 @@ mod tests {
     struct Rig {
         setup: RtSetup,
         orders: triple::Writer<Order>,
+        retunes: triple::Writer<crate::reload::Retune>,
         lp: Loop,
         generation: u64,
     }
@@ -584,6 +592,8 @@ mod tests {
             .activate(&seed_input, Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()))
             .expect("activates");
         let (orders, order_rx) = triple::channel(Order { generation: 0, kind: OrderKind::None });
+        let (retunes, retune_rx) =
+            triple::channel(crate::reload::Retune { generation: 0, settings, limits: robot.limits });
         let (status, _status_rx) = triple::channel(Telemetry::empty());
         let setup = RtSetup {
             names: ServiceNames::for_instance("unit").expect("name"),
@@ -592,12 +602,13 @@ mod tests {
             controller,
             task: robot.task,
             orders: order_rx,
+            retunes: retune_rx,
             status,
             stop: Arc::new(AtomicBool::new(false)),
             heartbeat: Arc::new(AtomicU64::new(0)),
         };
         let lp = Loop::new(&setup);
-        Rig { setup, orders, lp, generation: 0 }
+        Rig { setup, orders, retunes, lp, generation: 0 }
     }
 
     /// A well-formed iiwa state number `seq` of plant run `epoch`, at the paper's θ0.
@@ -728,5 +739,25 @@ mod tests {
         let cmd = r.tick(&s).expect("answer");
         assert_eq!(cmd.mode, Mode::Running.code());
         assert!(!moving(&cmd), "the plant ignores commands while holding");
+    }
+
+    #[test]
+    fn a_reload_takes_effect_on_the_next_tick_without_dropping_the_set_point() {
+        let mut r = rig();
+        r.press();
+        let before = r.tick(&state(1, 1)).expect("answer");
+        let fastest = before.omega.iter().fold(0.0f64, |m, w| m.max(w.abs()));
+        assert!(fastest > 0.06, "moving fast enough to see a tighter limit: {fastest}");
+        let mut limits = *r.setup.controller.limits();
+        for i in 0..7 {
+            limits.velocity_min[i] = -0.03;
+            limits.velocity_max[i] = 0.03;
+        }
+        let settings = *r.setup.controller.settings();
+        r.retunes.write(crate::reload::Retune { generation: 1, settings, limits });
+        let after = r.tick(&state(2, 1)).expect("answer");
+        assert_eq!(after.mode, Mode::Running.code(), "the set-point carries on");
+        assert!(after.omega.iter().all(|w| w.abs() <= 0.03 + 1e-9), "new rate limit: {:?}", after.omega);
+        assert_eq!(r.lp.telemetry.config_generation, 1);
     }
 }

@@ -7,6 +7,7 @@
 //! services.
 
 use crate::notify::ServiceManager;
+use crate::reload::{DaemonConfig, Retune};
 use crate::rt::{Order, OrderKind};
 use crate::triple;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -37,6 +38,12 @@ pub struct Supervisor {
     pub heartbeat: Arc<AtomicU64>,
     /// The service manager (systemd), if one started us.
     pub manager: ServiceManager,
+    /// The config file, read again on SIGHUP.
+    pub config_path: std::path::PathBuf,
+    /// The config in force.
+    pub config: DaemonConfig,
+    /// Live-tunable settings to the real-time thread.
+    pub retunes: triple::Writer<Retune>,
 }
 
 impl std::fmt::Debug for Supervisor {
@@ -51,6 +58,8 @@ struct Counters {
     accepted: u64,
     rejected: u64,
     generation: u64,
+    reloads: u64,
+    reloads_rejected: u64,
 }
 
 impl Supervisor {
@@ -75,6 +84,10 @@ impl Supervisor {
             let mut latest = self.status.latest();
             latest.accepted = counters.accepted;
             latest.rejected = counters.rejected;
+            latest.reloads_rejected = counters.reloads_rejected;
+            if bus::take_reload_request() {
+                self.reload(&mut counters);
+            }
             // The real-time thread cannot log; its mode and fault changes are logged here.
             if (latest.mode, latest.fault) != last_logged {
                 let mode = Mode::from_code(latest.mode).map_or("unknown", |m| m.name());
@@ -135,6 +148,33 @@ impl Supervisor {
         self.manager.stopping();
         self.stop.store(true, Ordering::SeqCst);
         Ok(())
+    }
+
+    /// SIGHUP: read and validate the config file again; hand its live-tunable part to the
+    /// real-time thread, or keep the running settings and say why not.
+    fn reload(&mut self, counters: &mut Counters) {
+        self.manager.reloading();
+        match self.config.reload(&self.config_path) {
+            Ok((new, changes)) => {
+                counters.reloads += 1;
+                for w in &new.robot.warnings {
+                    tracing::warn!("{w}");
+                }
+                self.retunes.write(Retune {
+                    generation: counters.reloads,
+                    settings: new.settings,
+                    limits: new.robot.limits,
+                });
+                let summary = if changes.is_empty() { "nothing changed".to_owned() } else { changes.join(", ") };
+                tracing::info!(generation = counters.reloads, "config reloaded: {summary}");
+                self.config = new;
+            }
+            Err(e) => {
+                counters.reloads_rejected += 1;
+                tracing::warn!("config reload rejected, the running settings stay: {e}");
+            }
+        }
+        self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
     }
 
     fn order(&mut self, counters: &mut Counters, kind: OrderKind) {
