@@ -127,7 +127,11 @@ fn real_time_at_100_hz_misses_nothing_holds_the_force_and_takes_a_new_target_smo
         d("seq")
     );
     assert!(misses <= rt_stalls, "{misses} missed or late commands, only {rt_stalls} explained by host stalls: {st}");
-    assert!(d("seq") >= 900, "ticks in 10 s: {st}");
+    // Every state the plant published was answered, or skipped because a newer one was
+    // already there when the daemon woke: none lost silently. The plant publishes about
+    // 1,000 in 10 s; when the host stops it, it skips periods rather than burst.
+    assert_eq!(d("seq") + d("skipped_states"), d("state_seq"), "answered + skipped = published: {st}");
+    assert!(d("state_seq") >= 500, "states published in 10 s: {st}");
     // At 100 Hz every wait really sleeps, and nothing else does.
     assert!(d("rt_voluntary_switches") <= d("rt_waits"), "tactus-rt blocked outside its wait: {st}");
     assert!(d("rt_voluntary_switches") >= d("seq") / 2, "the loop sleeps in its wait between ticks: {st}");

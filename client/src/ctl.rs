@@ -243,7 +243,13 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "rt_wake_stalls": t.rt_wake_stalls,
         "skipped_states": t.skipped_states,
         "unconverged_ticks": t.unconverged_ticks,
-        "compute_us": { "last": us(t.compute_last_ns), "max": us(t.compute_max_ns) },
+        "compute_us": {
+            "last": us(t.compute_last_ns),
+            "p50": us(t.compute_p50_ns),
+            "p99": us(t.compute_p99_ns),
+            "max": us(t.compute_max_ns)
+        },
+        "wake_us": { "p50": us(t.wake_p50_ns), "p99": us(t.wake_p99_ns), "max": us(t.wake_max_ns) },
         "rt_allocations": t.rt_allocations,
         "rt_waits": t.rt_waits,
         "rt_voluntary_switches": t.rt_voluntary_switches,
@@ -293,8 +299,18 @@ pub fn status(instance: &str, json: bool) -> u8 {
                 if let Some(f) = Fault::from_code(t.fault).and_then(|f| f.name()) {
                     println!("fault: {f}");
                 }
+                let us = |ns: u64| ns as f64 / 1e3;
                 println!(
-                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  rt waits {} (blocked {} times)  compute last/max {:.1}/{:.1} µs",
+                    "latency: wake p50/p99/max {:.1}/{:.1}/{:.1} µs  compute p50/p99/max {:.1}/{:.1}/{:.1} µs",
+                    us(t.wake_p50_ns),
+                    us(t.wake_p99_ns),
+                    us(t.wake_max_ns),
+                    us(t.compute_p50_ns),
+                    us(t.compute_p99_ns),
+                    us(t.compute_max_ns)
+                );
+                println!(
+                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  rt waits {} (blocked {} times)  reloads {} ({} rejected)  plant restarts {}",
                     t.accepted,
                     t.rejected,
                     t.unconverged_ticks,
@@ -302,8 +318,9 @@ pub fn status(instance: &str, json: bool) -> u8 {
                     t.rt_allocations,
                     t.rt_waits,
                     t.rt_voluntary_switches,
-                    t.compute_last_ns as f64 / 1e3,
-                    t.compute_max_ns as f64 / 1e3
+                    t.config_generation,
+                    t.reloads_rejected,
+                    t.plant_restarts
                 );
             }
             exit::OK

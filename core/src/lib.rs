@@ -10,6 +10,7 @@
 pub mod alloc_counter;
 pub mod config;
 pub mod kinematics;
+pub mod latency;
 pub mod model;
 
 pub use kinematics::{Jacobian, JointMatrix, JointVector, KinematicsWorkspace};

@@ -522,6 +522,16 @@ pub struct Telemetry {
     pub compute_last_ns: u64,
     /// Largest controller compute time, ns.
     pub compute_max_ns: u64,
+    /// Compute time (state read → command notified) median, ns.
+    pub compute_p50_ns: u64,
+    /// Compute time 99th percentile, ns.
+    pub compute_p99_ns: u64,
+    /// Wake latency (state published by the plant → read by `tactus-rt`) median, ns.
+    pub wake_p50_ns: u64,
+    /// Wake latency 99th percentile, ns.
+    pub wake_p99_ns: u64,
+    /// Largest wake latency, ns.
+    pub wake_max_ns: u64,
     /// Set-points accepted since start.
     pub accepted: u64,
     /// Requests rejected since start.
@@ -593,6 +603,11 @@ impl Telemetry {
             unconverged_ticks: 0,
             compute_last_ns: 0,
             compute_max_ns: 0,
+            compute_p50_ns: 0,
+            compute_p99_ns: 0,
+            wake_p50_ns: 0,
+            wake_p99_ns: 0,
+            wake_max_ns: 0,
             accepted: 0,
             rejected: 0,
             rt_allocations: 0,

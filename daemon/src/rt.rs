@@ -18,6 +18,7 @@ use tactus_core::alloc_counter::thread_allocations;
 use tactus_core::bus::{self, ENTRY};
 use tactus_core::config::TaskSpace;
 use tactus_core::controller::{ActiveController, TickInput};
+use tactus_core::latency::LatencyStats;
 use tactus_core::messages::{
     status_code, Fault, JointCommand, Mode, PlantState, ServiceNames, Telemetry, PLANT_HOLDING, SCHEMA_VERSION,
 };
@@ -236,7 +237,8 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
                 base_allocations += reconnect;
             }
             lp.telemetry.compute_last_ns = bus::monotonic_ns().saturating_sub(now);
-            lp.telemetry.compute_max_ns = lp.telemetry.compute_max_ns.max(lp.telemetry.compute_last_ns);
+            // The command is out: the statistics' occasional quantile scan delays nothing.
+            lp.record_latencies(now.saturating_sub(state.stamp_ns));
             if lp.period_ns > 0 && lp.telemetry.compute_last_ns > lp.period_ns / 2 {
                 // A tick of ~30 µs that took half a period: the host stopped this thread mid-tick.
                 lp.telemetry.rt_wake_stalls += 1;
@@ -295,6 +297,10 @@ struct Loop {
     generation: u64,
     /// Kinematics for the ticks the controller does not run (idle, fault, re-basing an order).
     ws: KinematicsWorkspace,
+    /// State published → read by this thread, ns.
+    wake: LatencyStats,
+    /// State read → command notified, ns.
+    compute: LatencyStats,
     telemetry: Telemetry,
 }
 
@@ -318,6 +324,8 @@ impl Loop {
             bad_ticks: 0,
             generation: 0,
             ws: KinematicsWorkspace::new(),
+            wake: LatencyStats::new(),
+            compute: LatencyStats::new(),
             telemetry,
         }
     }
@@ -331,6 +339,16 @@ impl Loop {
     fn tcp_at(&mut self, s: &RtSetup, q: &JointVector) -> Vector3<f64> {
         self.ws.compute_pose_and_jacobian(s.controller.model(), q);
         self.ws.tcp_position()
+    }
+
+    /// Records this tick's wake latency (state published → read here) and compute time
+    /// (read → command notified), ns, and copies their quantiles to the telemetry.
+    fn record_latencies(&mut self, wake_ns: u64) {
+        self.wake.record(wake_ns);
+        self.compute.record(self.telemetry.compute_last_ns);
+        let t = &mut self.telemetry;
+        (t.wake_p50_ns, t.wake_p99_ns, t.wake_max_ns) = (self.wake.p50, self.wake.p99, self.wake.max);
+        (t.compute_p50_ns, t.compute_p99_ns, t.compute_max_ns) = (self.compute.p50, self.compute.p99, self.compute.max);
     }
 
     /// A connection to the plant's board was just made.

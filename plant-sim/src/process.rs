@@ -9,13 +9,13 @@
 //! simulated time: the next state goes out as soon as the command arrives.
 
 use crate::plant::{Plant, PlantSettings, Surface};
-use hdrhistogram::Histogram;
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;
 use std::time::Duration;
 use tactus_core::bus::{self, ENTRY};
 use tactus_core::config::{invalid, parse_toml, read_text, ConfigError, RobotConfig};
+use tactus_core::latency::LatencyStats;
 use tactus_core::messages::{
     JointCommand, PlantState, ServiceNames, PLANT_HOLDING, PLANT_IN_CONTACT, PLANT_LOCKSTEP, SCHEMA_VERSION,
 };
@@ -135,36 +135,6 @@ pub enum SimError {
     Port(String),
 }
 
-/// Round-trip statistics the state messages carry.
-struct RoundTrips {
-    hist: Histogram<u64>,
-    last: u64,
-    p50: u64,
-    p99: u64,
-    max: u64,
-}
-
-impl RoundTrips {
-    fn new() -> Self {
-        RoundTrips {
-            hist: Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("constant bounds are valid"),
-            last: 0,
-            p50: 0,
-            p99: 0,
-            max: 0,
-        }
-    }
-    fn record(&mut self, ns: u64) {
-        self.last = ns;
-        let _ = self.hist.record(ns.max(1));
-        if self.hist.len() % 16 == 1 {
-            self.p50 = self.hist.value_at_quantile(0.5);
-            self.p99 = self.hist.value_at_quantile(0.99);
-        }
-        self.max = self.hist.max();
-    }
-}
-
 fn port_err(what: &str, e: impl std::fmt::Debug) -> SimError {
     SimError::Port(format!("{what}: {e:?}"))
 }
@@ -281,7 +251,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
     let n = robot.model.dof();
     let mut plant = Plant::new(robot.model.clone(), robot.task, cfg.q0, cfg.plant);
     let period_ns = (cfg.period * 1e9).round() as u64;
-    let mut rtt = RoundTrips::new();
+    let mut rtt = LatencyStats::new();
     let (mut late, mut missing, mut hold_events, mut stalls) = (0u64, 0u64, 0u64, 0u64);
     // A period in which this process itself woke a half-period or more late: the host
     // stalled (a VM's steal time), so a missing or late answer is not the daemon's.
