@@ -617,3 +617,27 @@ fn sighup_reloads_live_settings_between_ticks_and_rejects_fixed_ones_without_sto
     assert!(fastest <= 0.05 + 1e-9, "joint rate {fastest} rad/s after the limit became 0.05");
     let _ = std::fs::remove_file(&cfg);
 }
+
+#[test]
+fn a_short_soak_at_1_khz_reports_the_latency_distribution_and_passes() {
+    let _g = serial();
+    let report = std::env::temp_dir().join(format!("tactus-soak-{}.json", std::process::id()));
+    let out = tactus(&["soak", "--duration", "3", "--json", "--report", report.to_str().expect("utf-8")]);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let s: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));
+    assert_eq!(out.status.code(), Some(0), "soak failed: {s}");
+    assert_eq!(s["pass"], true, "{s}");
+    assert_eq!(s["rate_hz"].as_f64(), Some(1000.0), "{s}");
+    let (states, answered) = (s["states"].as_u64().unwrap_or(0), s["answered"].as_u64().unwrap_or(0));
+    assert!(states >= 1500 && answered <= states && answered >= states / 2, "{s}");
+    let rtt: Vec<f64> = ["p50", "p90", "p99", "p999", "p9999", "max"]
+        .iter()
+        .map(|k| s["rtt_us"][k].as_f64().unwrap_or_else(|| panic!("rtt_us.{k}: {s}")))
+        .collect();
+    assert!(rtt[0] > 0.0 && rtt.windows(2).all(|w| w[0] <= w[1]), "quantiles in order: {rtt:?}");
+    assert_eq!(s["rt_allocations"].as_u64(), Some(0), "{s}");
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report file")).expect("json");
+    assert_eq!(written, s, "--report writes the same object");
+    let _ = std::fs::remove_file(&report);
+}

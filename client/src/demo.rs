@@ -6,97 +6,9 @@
 
 use crate::ctl::{follow, RunFigures};
 use crate::exit;
-use crate::link::Link;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use crate::stack::Children;
+use std::path::Path;
 use tactus_core::controller::Variant;
-
-/// A child with the file its stderr goes to.
-struct Running {
-    name: String,
-    child: Child,
-    log: PathBuf,
-}
-
-struct Children(Vec<Running>);
-
-impl Children {
-    /// The first child that has exited, with its status and the end of its log; it leaves
-    /// the list.
-    fn exited(&mut self) -> Option<String> {
-        let i = self.0.iter_mut().position(|r| matches!(r.child.try_wait(), Ok(Some(_))))?;
-        // Reported here, so shutdown does not report it again.
-        let mut r = self.0.remove(i);
-        let status = r.child.wait().ok()?;
-        Some(format!("{} exited ({status}); its log {}:\n{}", r.name, r.log.display(), log_tail(&r.log)))
-    }
-
-    /// SIGTERM every child, then wait up to 5 s each (SIGKILL after).
-    fn shutdown(&mut self) {
-        for r in &self.0 {
-            // SAFETY: kill(2) on our own child's pid.
-            unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
-        }
-        for Running { name, child: c, log } in &mut self.0 {
-            let start = Instant::now();
-            loop {
-                match c.try_wait() {
-                    Ok(Some(status)) => {
-                        if !status.success() {
-                            eprintln!("{name} exited with {status}; its log {}:\n{}", log.display(), log_tail(log));
-                        }
-                        break;
-                    }
-                    Ok(None) if start.elapsed() < Duration::from_secs(5) => {
-                        std::thread::sleep(Duration::from_millis(20))
-                    }
-                    _ => {
-                        eprintln!("{name} did not stop on SIGTERM: killing it");
-                        let _ = c.kill();
-                        let _ = c.wait();
-                        break;
-                    }
-                }
-            }
-        }
-        self.0.clear();
-    }
-}
-
-impl Drop for Children {
-    fn drop(&mut self) {
-        self.shutdown();
-    }
-}
-
-fn sibling(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from(name));
-    exe.parent().map(|d| d.join(name)).unwrap_or_else(|| PathBuf::from(name))
-}
-
-/// The last lines of a log file (empty when unreadable).
-fn log_tail(path: &Path) -> String {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    let lines: Vec<&str> = text.lines().collect();
-    lines[lines.len().saturating_sub(8)..].join("\n")
-}
-
-/// Starts `name` beside this executable; its stderr goes to `<tmp>/<instance>-<name>.log`
-/// (the progress line owns the terminal), named again if it fails.
-fn spawn(children: &mut Children, name: &str, instance: &str, args: &[&str]) -> Result<(), String> {
-    let log = std::env::temp_dir().join(format!("tactus-{instance}-{name}.log"));
-    let file = std::fs::File::create(&log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
-    let child = Command::new(sibling(name))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(file)
-        .spawn()
-        .map_err(|e| format!("cannot start {}: {e}", sibling(name).display()))?;
-    children.0.push(Running { name: name.to_owned(), child, log });
-    Ok(())
-}
 
 /// Runs the demo; `config` is the robot config, `scenario` the scenario file.
 pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool) -> u8 {
@@ -108,58 +20,16 @@ pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool) -> u
             return exit::CONFIG;
         }
     };
-    let instance = instance.to_owned();
-    let mut children = Children(Vec::new());
-    let cfg = config.to_string_lossy().into_owned();
-    for (name, args) in [
-        ("tactus-sim", vec!["--config", cfg.as_str(), "--instance", instance.as_str()]),
-        ("tactusd", vec!["--config", cfg.as_str(), "--instance", instance.as_str()]),
-    ] {
-        if let Err(e) = spawn(&mut children, name, &instance, &args) {
-            eprintln!("error: {e}");
-            return exit::UNREACHABLE;
-        }
-    }
-    let link = match Link::open(&instance) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return exit::UNREACHABLE;
-        }
+    let (mut children, link) = match Children::start_stack(config, instance, &[]) {
+        Ok(c) => c,
+        Err(code) => return code,
     };
-    // Wait until the daemon sees the plant.
-    let start = Instant::now();
-    loop {
-        if tactus_core::bus::termination_requested() {
-            return exit::INTERRUPTED;
-        }
-        if let Ok(t) = link.status() {
-            if t.state_seq > 0 {
-                break;
-            }
-        }
-        if let Some(why) = children.exited() {
-            eprintln!("error: {why}");
-            return exit::UNREACHABLE;
-        }
-        if start.elapsed() > Duration::from_secs(15) {
-            eprintln!("error: tactusd and tactus-sim did not connect within 15 s");
-            return exit::UNREACHABLE;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
     if !json {
         eprintln!("demo: {} on instance {instance} ({} s, real time)", scenario.description, scenario.duration);
     }
     let figures = match follow(&link, &scenario.setpoint, scenario.duration, scenario.settle, !json) {
         Ok(f) => f,
-        Err(code) => {
-            children.shutdown();
-            if code == exit::INTERRUPTED {
-                eprintln!("\ninterrupted: tactus-sim and tactusd stopped");
-            }
-            return code;
-        }
+        Err(code) => return children.stop_after(code),
     };
     children.shutdown();
     summary(&scenario, &figures, json)

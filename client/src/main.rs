@@ -4,6 +4,8 @@ mod ctl;
 mod demo;
 mod link;
 mod model_cmd;
+mod soak;
+mod stack;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -23,6 +25,8 @@ pub mod exit {
     pub const REJECTED: u8 = 4;
     /// No daemon answered, or the bus could not be opened.
     pub const UNREACHABLE: u8 = 5;
+    /// A soak found a real-time problem (each is printed).
+    pub const SOAK_FAILED: u8 = 6;
     /// Interrupted by SIGINT or SIGTERM.
     pub const INTERRUPTED: u8 = 130;
 }
@@ -32,7 +36,7 @@ pub mod exit {
     name = "tactus",
     version,
     about = "Tactus client: inspect robot models, set targets, watch the daemon",
-    after_help = "Exit codes: 0 success; 1 config, URDF or model error; 2 malformed command line; 3 invalid argument value; 4 rejected by the daemon (reason printed); 5 no daemon answered; 130 interrupted."
+    after_help = "Exit codes: 0 success; 1 config, URDF or model error; 2 malformed command line; 3 invalid argument value; 4 rejected by the daemon (reason printed); 5 no daemon answered; 6 a soak found a real-time problem; 130 interrupted."
 )]
 struct Cli {
     /// Instance name of the daemon to talk to.
@@ -79,6 +83,32 @@ enum Command {
         /// Stop after this many seconds (default: until Ctrl-C).
         #[arg(long)]
         duration: Option<f64>,
+    },
+    /// Start tactus-sim and tactusd, run a moving set-point for a while, report the latency.
+    ///
+    /// Passes (exit 0) when the real-time thread allocated nothing, blocked only in its
+    /// wait, every missed command is explained by a measured stall of the daemon, and the
+    /// daemon ends running without a fault; otherwise exit 6 with the reasons. The children
+    /// run on instance `soak-<pid>` unless `--instance` names one.
+    Soak {
+        /// Robot config.
+        #[arg(long, default_value = "configs/planar4.toml")]
+        config: PathBuf,
+        /// Scenario whose set-point runs (a periodic path keeps going).
+        #[arg(long, default_value = "configs/scenarios/planar-line.toml")]
+        scenario: PathBuf,
+        /// Length, s.
+        #[arg(long, default_value_t = 60.0)]
+        duration: f64,
+        /// Plant rate, Hz (default: the config's [sim] rate_hz).
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Print the report as one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Also write the JSON report to this file.
+        #[arg(long)]
+        report: Option<PathBuf>,
     },
     /// Start tactus-sim and tactusd, run the iiwa circle, print a summary, shut down.
     ///
@@ -137,6 +167,19 @@ fn main() -> ExitCode {
         Command::Stop => ctl::simple(inst, tactus_core::messages::RequestKind::Stop),
         Command::Scenario(ScenarioCommand::Run { file, json }) => ctl::scenario_run(inst, &file, json),
         Command::Record { file, duration } => ctl::record(inst, &file, duration),
+        Command::Soak { config, scenario, duration, rate, json, report } => {
+            let own = format!("soak-{}", std::process::id());
+            let instance = if inst == "default" { own.as_str() } else { inst };
+            soak::run(&soak::SoakArgs {
+                config: &config,
+                scenario: &scenario,
+                instance,
+                duration,
+                rate,
+                json,
+                report: report.as_deref(),
+            })
+        }
         Command::Demo { config, scenario, json } => {
             let own = format!("demo-{}", std::process::id());
             demo::run(&config, &scenario, if inst == "default" { &own } else { inst }, json)

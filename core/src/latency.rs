@@ -47,8 +47,8 @@ impl LatencyStats {
         self.max = self.max.max(ns);
         self.hist.saturating_record(ns.clamp(1, 60_000_000_000));
         if self.hist.len() % REFRESH_EVERY == 1 {
-            self.p50 = self.hist.value_at_quantile(0.5);
-            self.p99 = self.hist.value_at_quantile(0.99);
+            self.p50 = self.quantile(0.5);
+            self.p99 = self.quantile(0.99);
         }
     }
 
@@ -57,8 +57,9 @@ impl LatencyStats {
         self.hist.len()
     }
 
-    /// The value at `q` (0 to 1) now, ns; an exact scan, for reports off the hot path.
+    /// The value at `q` (0 to 1) now, ns: the top of its 1% bucket, but never above the
+    /// exact maximum. A scan of the fixed buckets; does not allocate.
     pub fn quantile(&self, q: f64) -> u64 {
-        self.hist.value_at_quantile(q)
+        self.hist.value_at_quantile(q).min(self.max)
     }
 }

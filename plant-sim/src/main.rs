@@ -33,6 +33,10 @@ struct Cli {
     /// Write one CSV row per plant step to this file.
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// At exit, write the round-trip distribution (p50 to p99.99, max) and the late,
+    /// missing and host-stall counts to this file as JSON.
+    #[arg(long)]
+    latency_report: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -147,7 +151,13 @@ fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>, set: &[St
     0
 }
 
-fn plant_process(config: &Path, instance: &str, lockstep: bool, rate: Option<f64>, trace: Option<&Path>) -> u8 {
+fn plant_process(
+    config: &Path,
+    instance: &str,
+    lockstep: bool,
+    rate: Option<f64>,
+    outputs: tactus_plant::process::Outputs<'_>,
+) -> u8 {
     tactus_core::bus::install_termination_handlers();
     let cfg = match tactus_plant::process::SimConfig::load(config, rate) {
         Ok(c) => c,
@@ -156,7 +166,7 @@ fn plant_process(config: &Path, instance: &str, lockstep: bool, rate: Option<f64
             return 1;
         }
     };
-    match tactus_plant::process::run(&cfg, instance, lockstep, trace) {
+    match tactus_plant::process::run(&cfg, instance, lockstep, outputs) {
         Ok(()) => 0,
         Err(e) => {
             tracing::error!("{e}");
@@ -177,7 +187,13 @@ fn main() -> ExitCode {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set)
         }
         None => match &cli.config {
-            Some(config) => plant_process(config, &cli.instance, cli.lockstep, cli.rate, cli.trace.as_deref()),
+            Some(config) => {
+                let outputs = tactus_plant::process::Outputs {
+                    trace: cli.trace.as_deref(),
+                    latency_report: cli.latency_report.as_deref(),
+                };
+                plant_process(config, &cli.instance, cli.lockstep, cli.rate, outputs)
+            }
             None => {
                 eprintln!("error: give --config FILE to run the plant, or a subcommand (see --help)");
                 2

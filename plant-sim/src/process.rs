@@ -213,8 +213,18 @@ fn release_command_board<T>(port: &mut Option<T>, seq: u64) {
     }
 }
 
-/// Runs the simulator until SIGINT/SIGTERM; with `trace`, writes a CSV row per step.
-pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>) -> Result<(), SimError> {
+/// Files the simulator writes besides its log.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Outputs<'a> {
+    /// One CSV row per plant step.
+    pub trace: Option<&'a Path>,
+    /// At exit: the round-trip distribution and the counters, as one JSON object.
+    pub latency_report: Option<&'a Path>,
+}
+
+/// Runs the simulator until SIGINT/SIGTERM, writing `outputs`.
+pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>) -> Result<(), SimError> {
+    let trace = outputs.trace;
     let names = ServiceNames::for_instance(instance).map_err(|e| SimError::Port(e.to_string()))?;
     let node = bus::node(&format!("tactus-sim-{instance}"))?;
     // Ports before the board: the daemon waits for the board, so when it connects, our
@@ -439,5 +449,28 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, trace: Option<&Path>
         rtt_max_ns = rtt.max,
         "simulator stopped"
     );
+    if let Some(path) = outputs.latency_report {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let report = serde_json::json!({
+            "rate_hz": 1.0 / cfg.period,
+            "lockstep": lockstep,
+            "states": seq,
+            "answered": rtt.count(),
+            "rtt_us": {
+                "p50": us(rtt.quantile(0.5)),
+                "p90": us(rtt.quantile(0.9)),
+                "p99": us(rtt.quantile(0.99)),
+                "p999": us(rtt.quantile(0.999)),
+                "p9999": us(rtt.quantile(0.9999)),
+                "max": us(rtt.max),
+            },
+            "late": late,
+            "missing": missing,
+            "host_stalls": stalls,
+            "hold_events": hold_events,
+        });
+        std::fs::write(path, format!("{report}\n"))
+            .map_err(|e| SimError::Port(format!("latency report {}: {e}", path.display())))?;
+    }
     Ok(())
 }
