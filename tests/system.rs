@@ -56,6 +56,7 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
     // It blocked only in its wait: each wait gives up the CPU at most once (in lockstep the
     // next state is often there already), anything else that blocked would add switches.
     assert!(u(&st, "rt_waits") >= 10_000, "{st}");
+    assert_eq!(u(&st, "guard_interventions"), 0, "the network kept its box; the guard had nothing to do: {st}");
     assert!(u(&st, "rt_voluntary_switches") <= u(&st, "rt_waits"), "tactus-rt blocked outside its wait: {st}");
     assert_eq!(st["mode"], "running");
     assert_eq!(st["fault"], serde_json::Value::Null);

@@ -255,6 +255,7 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "rt_voluntary_switches": t.rt_voluntary_switches,
         "plant_restarts": t.plant_restarts,
         "plant_reconnects": t.plant_reconnects,
+        "guard_interventions": t.guard_interventions,
         "config_generation": t.config_generation,
         "reloads_rejected": t.reloads_rejected,
         "rt_reconnect_allocations": t.rt_reconnect_allocations,

@@ -150,6 +150,7 @@ fn summary_json(a: &SoakArgs<'_>, plant: &serde_json::Value, t: &Telemetry, prob
         "rt_wake_stalls": t.rt_wake_stalls,
         "skipped_states": t.skipped_states,
         "unconverged_ticks": t.unconverged_ticks,
+        "guard_interventions": t.guard_interventions,
         "rt_allocations": t.rt_allocations,
         "rt_waits": t.rt_waits,
         "rt_voluntary_switches": t.rt_voluntary_switches,

@@ -17,6 +17,7 @@ pub use kinematics::{Jacobian, JointMatrix, JointVector, KinematicsWorkspace};
 pub use model::{JointKind, ModelError, RobotModel, MAX_JOINTS};
 pub mod bus;
 pub mod controller;
+pub mod guard;
 pub mod messages;
 pub mod network;
 pub mod setpoint;

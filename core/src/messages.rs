@@ -557,6 +557,9 @@ pub struct Telemetry {
     /// (iceoryx2 sets up the connection to the new plant's listener); kept apart from
     /// `rt_allocations`, which counts the steady state.
     pub rt_reconnect_allocations: u64,
+    /// Ticks on which the command guard changed the controller's command (a rate or range
+    /// limit it would have broken); 0 for the network, which keeps its box.
+    pub guard_interventions: u64,
     /// Config reloads (SIGHUP) the real-time thread has applied.
     pub config_generation: u64,
     /// Config reloads rejected (a fixed setting changed, or the file is invalid).
@@ -618,6 +621,7 @@ impl Telemetry {
             plant_restarts: 0,
             plant_reconnects: 0,
             rt_reconnect_allocations: 0,
+            guard_interventions: 0,
             config_generation: 0,
             reloads_rejected: 0,
             plant_flags: 0,

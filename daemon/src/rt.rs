@@ -18,6 +18,7 @@ use tactus_core::alloc_counter::thread_allocations;
 use tactus_core::bus::{self, ENTRY};
 use tactus_core::config::TaskSpace;
 use tactus_core::controller::{ActiveController, TickInput};
+use tactus_core::guard::guard_command;
 use tactus_core::latency::LatencyStats;
 use tactus_core::messages::{
     status_code, Fault, JointCommand, Mode, PlantState, ServiceNames, Telemetry, PLANT_HOLDING, SCHEMA_VERSION,
@@ -471,6 +472,12 @@ impl Loop {
                 } else {
                     self.bad_ticks = 0;
                     omega = out.omega;
+                    // The last check before the command leaves: rate and range limits over
+                    // the longer of the nominal and the measured period.
+                    let period = s.controller.settings().period.max(self.period_ns as f64 * 1e-9);
+                    if guard_command(&mut omega, &input.q, s.controller.limits(), n, period) > 0 {
+                        self.telemetry.guard_interventions += 1;
+                    }
                     let t = &mut self.telemetry;
                     t.pos_err_m = out.errors.position;
                     t.force_err_n = out.errors.force;
@@ -588,7 +595,7 @@ mod tests {
 
     use super::*;
     use tactus_core::config::RobotConfig;
-    use tactus_core::controller::{Controller, ControllerSection};
+    use tactus_core::controller::{Controller, ControllerSection, ControllerSettings, Variant};
 
     const THETA0: [f64; 7] = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
     const PERIOD_NS: u64 = 10_000_000;
@@ -777,5 +784,25 @@ mod tests {
         assert_eq!(after.mode, Mode::Running.code(), "the set-point carries on");
         assert!(after.omega.iter().all(|w| w.abs() <= 0.03 + 1e-9), "new rate limit: {:?}", after.omega);
         assert_eq!(r.lp.telemetry.config_generation, 1);
+    }
+
+    #[test]
+    fn the_guard_cuts_a_command_that_would_leave_the_range_and_counts_it() {
+        let mut r = rig();
+        r.press();
+        r.tick(&state(1, 1));
+        assert_eq!(r.lp.telemetry.guard_interventions, 0, "the network's own command passes");
+        // JMPI ignores the joint box: with every joint on the edge of its range, only the
+        // guard stands between its command and the limits.
+        let mut limits = *r.setup.controller.limits();
+        for (i, q) in THETA0.iter().enumerate() {
+            limits.position_min[i] = *q;
+            limits.position_max[i] = *q;
+        }
+        let settings = ControllerSettings { variant: Variant::Jmpi, ..*r.setup.controller.settings() };
+        r.retunes.write(crate::reload::Retune { generation: 1, settings, limits });
+        let cmd = r.tick(&state(2, 1)).expect("answer");
+        assert!(!moving(&cmd), "no joint may move off its edge: {:?}", cmd.omega);
+        assert_eq!(r.lp.telemetry.guard_interventions, 1);
     }
 }

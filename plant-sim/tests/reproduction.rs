@@ -118,3 +118,19 @@ fn touch_down_speed_is_bounded_whatever_the_force_set_point() {
     let unbounded = approach_speed(&s);
     assert!(unbounded > 0.15, "without the bound the force law approaches at {unbounded} m/s");
 }
+
+#[test]
+fn the_command_guard_never_touches_the_networks_commands_but_catches_jmpi() {
+    use tactus_core::guard::guard_command;
+    let touched = |name: &str, v: Variant| {
+        let s = scenario(name);
+        let out = run(&s, v).expect("runs");
+        let n = s.robot.model.dof();
+        out.trace.iter().filter(|x| guard_command(&mut x.omega.clone(), &x.q, &s.robot.limits, n, s.period) > 0).count()
+    };
+    for name in ["planar-point", "planar-arc", "iiwa-point", "iiwa-circle"] {
+        assert_eq!(touched(name, Variant::Rnn), 0, "{name}: the guard changed a network command");
+    }
+    // JMPI ignores the box and breaks joint 4's angle in the arc: the guard would stop it.
+    assert!(touched("planar-arc", Variant::Jmpi) > 0);
+}
