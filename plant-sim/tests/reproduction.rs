@@ -128,7 +128,7 @@ fn the_command_guard_never_touches_the_networks_commands_but_catches_jmpi() {
         let n = s.robot.model.dof();
         out.trace.iter().filter(|x| guard_command(&mut x.omega.clone(), &x.q, &s.robot.limits, n, s.period) > 0).count()
     };
-    for name in ["planar-point", "planar-arc", "iiwa-point", "iiwa-circle"] {
+    for name in ["planar-point", "planar-line", "planar-arc", "iiwa-point", "iiwa-circle"] {
         assert_eq!(touched(name, Variant::Rnn), 0, "{name}: the guard changed a network command");
     }
     // JMPI ignores the box and breaks joint 4's angle in the arc: the guard would stop it.
