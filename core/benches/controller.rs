@@ -51,6 +51,14 @@ fn warmed(name: &str, q0: &[f64], setpoint: Setpoint, period: f64, ticks: usize)
     (active, input)
 }
 
+/// Times one tick of `controller` on `input`, from a fresh copy each time (so every
+/// iteration starts from the same warm start).
+fn bench_tick(c: &mut Criterion, label: &str, controller: &ActiveController, input: &TickInput) {
+    c.bench_function(label, |b| {
+        b.iter_batched_ref(|| controller.clone(), |a| black_box(a.tick(black_box(input))), BatchSize::SmallInput)
+    });
+}
+
 fn bench(c: &mut Criterion) {
     let iiwa_q0 = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
     let iiwa_sp = Setpoint::hold(Vector3::new(0.56, -0.068, 0.046), 5.0, Vector3::z());
@@ -70,16 +78,12 @@ fn bench(c: &mut Criterion) {
             active.network_state().step,
             probe.report.residual
         );
-        c.bench_function(label, |b| {
-            b.iter_batched_ref(|| active.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
-        });
+        bench_tick(c, label, &active, &input);
         // Twice the step budget: in closed loop (iiwa circle) this matches the tracking of
         // an exactly solved QP every tick (README, "Benchmarks").
         let mut doubled = active.clone();
         doubled.set_solve_budget(2 * active.settings().solve.max_iterations);
-        c.bench_function(&format!("{label} [twice the step budget]"), |b| {
-            b.iter_batched_ref(|| doubled.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
-        });
+        bench_tick(c, &format!("{label} [twice the step budget]"), &doubled, &input);
         // Equal per-tick quality: the same warm-started tick run to the 1e-8 tolerance.
         let mut converging = active.clone();
         converging.set_solve_budget(1_000_000);
@@ -90,9 +94,7 @@ fn bench(c: &mut Criterion) {
             probe.report.status.name(),
             probe.report.residual
         );
-        c.bench_function(&format!("{label} [network to 1e-8]"), |b| {
-            b.iter_batched_ref(|| converging.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
-        });
+        bench_tick(c, &format!("{label} [network to 1e-8]"), &converging, &input);
         // The same QP, from the same state, by Clarabel (set-up and solve, as a tick would).
         let mut posed = active.clone();
         let out = posed.tick(&input);
@@ -151,9 +153,7 @@ fn bench_cold(c: &mut Criterion) {
             probe.report.status.name(),
             probe.report.residual
         );
-        c.bench_function(label, |b| {
-            b.iter_batched_ref(|| active.clone(), |a| black_box(a.tick(black_box(&input))), BatchSize::SmallInput)
-        });
+        bench_tick(c, label, &active, &input);
     }
 }
 
