@@ -248,6 +248,9 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
             lp.telemetry.rt_voluntary_switches = earlier_switches + voluntary_switches().saturating_sub(base_switches);
             s.status.write(lp.telemetry);
         }
+        if s.stop.load(Ordering::Relaxed) {
+            return;
+        }
         earlier_allocations = lp.telemetry.rt_allocations;
         earlier_switches = lp.telemetry.rt_voluntary_switches;
         // The plant went silent. Release its board: if it died, its board (whose entry a
