@@ -642,3 +642,23 @@ fn a_short_soak_at_1_khz_reports_the_latency_distribution_and_passes() {
     assert_eq!(written, s, "--report writes the same object");
     let _ = std::fs::remove_file(&report);
 }
+
+#[test]
+fn a_foreign_board_in_the_plants_place_stops_the_daemon_with_the_reason_and_exit_5() {
+    let _g = serial();
+    let inst = instance("foreign");
+    // Something that is not tactus-sim holds the plant's board, with another entry type.
+    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let node = tactus_core::bus::node(&format!("impostor-{inst}")).expect("node");
+    let _board = tactus_core::bus::take_board(&node, &names.state_board, 7u64, Duration::from_secs(2), &|| false)
+        .expect("board");
+    let mut daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    let start = std::time::Instant::now();
+    while daemon.running() && start.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!daemon.running(), "tactusd kept running without its real-time thread");
+    assert_eq!(daemon.stop(), Some(5), "{}", daemon.log_text());
+    let log = daemon.log_text();
+    assert!(log.contains("has no PlantState entry") && log.contains("tactus-rt ended unexpectedly"), "{log}");
+}

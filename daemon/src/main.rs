@@ -32,6 +32,7 @@ mod exit {
     pub const CONFIG: u8 = 1;
     pub const BUS: u8 = 3;
     pub const REALTIME: u8 = 4;
+    pub const RT_ENDED: u8 = 5;
 }
 
 #[derive(Debug, Parser)]
@@ -39,7 +40,7 @@ mod exit {
     name = "tactusd",
     version,
     about = "Tactus real-time position-force control daemon",
-    after_help = "Exit codes: 0 clean shutdown (SIGINT/SIGTERM); 1 config error; 2 malformed command line; 3 iceoryx2 set-up failed; 4 real-time scheduling refused under policy = \"enforce\"."
+    after_help = "Exit codes: 0 clean shutdown (SIGINT/SIGTERM); 1 config error; 2 malformed command line; 3 iceoryx2 set-up failed; 4 real-time scheduling refused under policy = \"enforce\"; 5 the real-time thread ended unexpectedly (reason logged)."
 )]
 struct Args {
     /// Robot, controller and daemon config (TOML), e.g. configs/iiwa7.toml.
@@ -100,6 +101,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     }
     let stop = Arc::new(AtomicBool::new(false));
     let heartbeat = Arc::new(AtomicU64::new(0));
+    let rt_exited = Arc::new(AtomicBool::new(false));
     let setup = rt::RtSetup {
         names: names.clone(),
         instance: args.instance.clone(),
@@ -111,6 +113,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         status: status_tx,
         stop: stop.clone(),
         heartbeat: heartbeat.clone(),
+        exited: rt_exited.clone(),
     };
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let rt_thread = std::thread::Builder::new()
@@ -145,6 +148,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         stop,
         heartbeat,
         manager,
+        rt_exited,
         config_path: args.config.clone(),
         config: config.clone(),
         retunes: retune_tx,
@@ -152,5 +156,8 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     let result = supervisor.run();
     let _ = rt_thread.join();
     tracing::info!("tactusd stopped");
-    result.map_err(|e| (exit::BUS, e))
+    result.map_err(|e| match e {
+        supervisor::SupervisorError::Bus(m) => (exit::BUS, m),
+        e @ supervisor::SupervisorError::RealTimeEnded => (exit::RT_ENDED, e.to_string()),
+    })
 }

@@ -74,6 +74,17 @@ pub struct RtSetup {
     /// Advanced on every pass of the loop and of set-up retries (the supervisor feeds the
     /// service manager's watchdog only while it moves). A relaxed atomic add: no lock.
     pub heartbeat: Arc<AtomicU64>,
+    /// Set when [`run`] returns or unwinds, for whatever reason.
+    pub exited: Arc<AtomicBool>,
+}
+
+/// Sets its flag when dropped: at the end of [`run`], also on a panic.
+struct ExitFlag(Arc<AtomicBool>);
+
+impl Drop for ExitFlag {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
 }
 
 impl std::fmt::Debug for RtSetup {
@@ -145,6 +156,7 @@ fn prefault_stack(kib: usize) {
 
 /// Runs set-up, reports through `ready`, then the loop until `stop`.
 pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, String>>) {
+    let _exit_flag = ExitFlag(s.exited.clone());
     let warnings = match apply_scheduling(&s.daemon) {
         Ok(w) => w,
         Err(e) => {
@@ -191,8 +203,23 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         else {
             return;
         };
-        let Ok(reader) = state_board.reader_builder().create() else { return };
-        let Ok(state_entry) = reader.entry::<PlantState>(&ENTRY) else { return };
+        let ports = (|| -> Result<_, String> {
+            let reader = state_board.reader_builder().create().map_err(|e| format!("state reader: {e:?}"))?;
+            let entry = reader.entry::<PlantState>(&ENTRY).map_err(|e| {
+                format!(
+                    "the plant's board `{}` has no PlantState entry ({e:?}): not a tactus-sim of this schema",
+                    s.names.state_board
+                )
+            })?;
+            Ok((reader, entry))
+        })();
+        let (reader, state_entry) = match ports {
+            Ok(p) => p,
+            Err(e) => {
+                tracing::error!("tactus-rt: {e}");
+                return;
+            }
+        };
         // Event ports now that the plant's ports exist: creating them connects to the
         // plant's, and one notification here sets up the rest, so the loop's first notify
         // allocates nothing (iceoryx2 allocates when a notifier meets a new listener).
@@ -634,6 +661,7 @@ mod tests {
             status,
             stop: Arc::new(AtomicBool::new(false)),
             heartbeat: Arc::new(AtomicU64::new(0)),
+            exited: Arc::new(AtomicBool::new(false)),
         };
         let lp = Loop::new(&setup);
         Rig { setup, orders, retunes, lp, generation: 0 }

@@ -38,6 +38,8 @@ pub struct Supervisor {
     pub heartbeat: Arc<AtomicU64>,
     /// The service manager (systemd), if one started us.
     pub manager: ServiceManager,
+    /// Set when the real-time thread has ended (it logs why).
+    pub rt_exited: Arc<AtomicBool>,
     /// The config file, read again on SIGHUP.
     pub config_path: std::path::PathBuf,
     /// The config in force.
@@ -52,6 +54,17 @@ impl std::fmt::Debug for Supervisor {
     }
 }
 
+/// Why the supervisor stopped serving other than by a termination signal.
+#[derive(Debug, thiserror::Error)]
+pub enum SupervisorError {
+    /// A client-side service could not be set up.
+    #[error("{0}")]
+    Bus(String),
+    /// The real-time thread ended while the daemon was meant to run.
+    #[error("tactus-rt ended unexpectedly (its reason is logged above): stopping so the service manager can restart tactusd")]
+    RealTimeEnded,
+}
+
 /// Counters the supervisor keeps.
 #[derive(Debug, Default)]
 struct Counters {
@@ -64,12 +77,17 @@ struct Counters {
 
 impl Supervisor {
     /// Serves until SIGINT/SIGTERM; then stops the real-time thread.
-    pub fn run(mut self) -> Result<(), String> {
-        let node = bus::node(&format!("tactusd-{}", self.instance)).map_err(|e| e.to_string())?;
-        let control = bus::control(&node, &self.names).map_err(|e| e.to_string())?;
-        let server = control.server_builder().create().map_err(|e| format!("request server: {e:?}"))?;
-        let telemetry = bus::telemetry(&node, &self.names).map_err(|e| e.to_string())?;
-        let publisher = telemetry.publisher_builder().create().map_err(|e| format!("telemetry publisher: {e:?}"))?;
+    pub fn run(mut self) -> Result<(), SupervisorError> {
+        let bus_err = |e: bus::BusError| SupervisorError::Bus(e.to_string());
+        let node = bus::node(&format!("tactusd-{}", self.instance)).map_err(bus_err)?;
+        let control = bus::control(&node, &self.names).map_err(bus_err)?;
+        let server =
+            control.server_builder().create().map_err(|e| SupervisorError::Bus(format!("request server: {e:?}")))?;
+        let telemetry = bus::telemetry(&node, &self.names).map_err(bus_err)?;
+        let publisher = telemetry
+            .publisher_builder()
+            .create()
+            .map_err(|e| SupervisorError::Bus(format!("telemetry publisher: {e:?}")))?;
         let period = Duration::from_secs_f64(1.0 / self.telemetry_hz);
         let mut next_telemetry = Instant::now();
         let mut counters = Counters::default();
@@ -81,6 +99,10 @@ impl Supervisor {
         let mut next_watchdog = Instant::now();
         let mut heartbeat_seen = self.heartbeat.load(Ordering::Relaxed);
         while !bus::termination_requested() {
+            if self.rt_exited.load(Ordering::SeqCst) {
+                self.manager.stopping();
+                return Err(SupervisorError::RealTimeEnded);
+            }
             let mut latest = self.status.latest();
             latest.accepted = counters.accepted;
             latest.rejected = counters.rejected;
