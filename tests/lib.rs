@@ -39,6 +39,39 @@ pub fn instance(tag: &str) -> String {
     format!("t-{tag}-{}", std::process::id())
 }
 
+/// A file in the temp directory, removed when dropped unless the test is failing (then it
+/// stays for a look).
+#[derive(Debug)]
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    /// `<tmp>/tactus-<tag>-<pid>.<ext>`.
+    pub fn new(tag: &str, ext: &str) -> Scratch {
+        Scratch(std::env::temp_dir().join(format!("tactus-{tag}-{}.{ext}", std::process::id())))
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+}
+
 /// A child process that gets SIGTERM (then SIGKILL) when dropped.
 #[derive(Debug)]
 pub struct Proc {
@@ -114,6 +147,10 @@ impl Proc {
 
 impl Drop for Proc {
     fn drop(&mut self) {
+        if !std::thread::panicking() {
+            // A passing test needs no log; a failing one keeps it.
+            let _ = std::fs::remove_file(&self.log);
+        }
         if let Some(mut c) = self.child.take() {
             // SAFETY: kill(2) on our own child.
             unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };

@@ -3,10 +3,10 @@
 
 use std::time::Duration;
 use tactus_core::controller::Variant;
-use tactus_system_tests::{bin_dir, instance, root, serial, status, tactus, wait_for, Csv, Proc};
+use tactus_system_tests::{bin_dir, instance, root, serial, status, tactus, wait_for, Csv, Proc, Scratch};
 
-fn trace_path(tag: &str) -> std::path::PathBuf {
-    std::env::temp_dir().join(format!("tactus-trace-{tag}-{}.csv", std::process::id()))
+fn trace_path(tag: &str) -> Scratch {
+    Scratch::new(&format!("trace-{tag}"), "csv")
 }
 
 fn u(v: &serde_json::Value, key: &str) -> u64 {
@@ -275,7 +275,7 @@ fn record_writes_a_csv_row_per_telemetry_sample_with_units() {
     let inst = instance("record");
     let trace = trace_path("record");
     let (mut sim, mut daemon) = start_stack(&inst, &trace, false);
-    let file = std::env::temp_dir().join(format!("tactus-record-{}.csv", std::process::id()));
+    let file = Scratch::new("record", "csv");
     let o = tactus(&["--instance", &inst, "record", file.to_str().expect("utf-8"), "--duration", "1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = Csv::read(&file);
@@ -461,12 +461,12 @@ fn a_second_simulator_on_an_instance_is_refused_with_the_reason() {
 }
 
 /// A copy of configs/iiwa7.toml with `[daemon]` replaced, in the temp directory.
-fn iiwa_config_with_daemon(tag: &str, daemon_section: &str) -> std::path::PathBuf {
+fn iiwa_config_with_daemon(tag: &str, daemon_section: &str) -> Scratch {
     let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
     let urdf = root().join("configs/iiwa7.urdf");
     let head = text.split("[daemon]").next().expect("text before [daemon]");
     let body = head.replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")));
-    let path = std::env::temp_dir().join(format!("tactus-{tag}-{}.toml", std::process::id()));
+    let path = Scratch::new(tag, "toml");
     std::fs::write(&path, format!("{body}[daemon]\n{daemon_section}\n")).expect("write config");
     path
 }
@@ -618,7 +618,6 @@ fn sighup_reloads_live_settings_between_ticks_and_rejects_fixed_ones_without_sto
     assert!(after.len() > 50, "{} rows after the reload", after.len());
     let fastest = after.iter().flat_map(|r| omega.iter().map(|&c| r[c].abs())).fold(0.0, f64::max);
     assert!(fastest <= 0.05 + 1e-9, "joint rate {fastest} rad/s after the limit became 0.05");
-    let _ = std::fs::remove_file(&cfg);
 }
 
 #[test]
