@@ -121,6 +121,18 @@ fn link(instance: &str) -> Result<Link, u8> {
     Link::open(instance).map_err(unreachable)
 }
 
+/// The link and its telemetry stream, for the commands that follow the daemon.
+fn link_and_stream(instance: &str) -> Result<(Link, crate::link::TelemetryStream), u8> {
+    let l = link(instance)?;
+    let s = stream(&l)?;
+    Ok((l, s))
+}
+
+/// ns → µs, for printing.
+pub(crate) fn us(ns: u64) -> f64 {
+    ns as f64 / 1e3
+}
+
 /// Builds the set-point of a move, filling defaults from the daemon's status.
 fn move_setpoint(cmd: &MoveCommand, status: &Telemetry) -> Result<Setpoint, String> {
     let common = match cmd {
@@ -220,7 +232,6 @@ pub fn simple(instance: &str, kind: RequestKind) -> u8 {
 pub fn status_json(t: &Telemetry) -> serde_json::Value {
     let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
     let fault = Fault::from_code(t.fault).and_then(|f| f.name());
-    let us = |ns: u64| ns as f64 / 1e3;
     serde_json::json!({
         "mode": mode,
         "fault": fault,
@@ -278,9 +289,9 @@ fn status_line(t: &Telemetry) -> String {
         t.tau_norm,
         status_name(t.solver_status),
         t.iterations,
-        t.rtt_p50_ns as f64 / 1e3,
-        t.rtt_p99_ns as f64 / 1e3,
-        t.rtt_max_ns as f64 / 1e3,
+        us(t.rtt_p50_ns),
+        us(t.rtt_p99_ns),
+        us(t.rtt_max_ns),
         t.late + t.missing
     )
 }
@@ -300,7 +311,6 @@ pub fn status(instance: &str, json: bool) -> u8 {
                 if let Some(f) = Fault::from_code(t.fault).and_then(|f| f.name()) {
                     println!("fault: {f}");
                 }
-                let us = |ns: u64| ns as f64 / 1e3;
                 println!(
                     "latency: wake p50/p99/max {:.1}/{:.1}/{:.1} µs  compute p50/p99/max {:.1}/{:.1}/{:.1} µs",
                     us(t.wake_p50_ns),
@@ -332,12 +342,8 @@ pub fn status(instance: &str, json: bool) -> u8 {
 
 /// `tactus watch [--duration S]`
 pub fn watch(instance: &str, duration: Option<f64>) -> u8 {
-    let l = match link(instance) {
-        Ok(l) => l,
-        Err(c) => return c,
-    };
-    let stream = match stream(&l) {
-        Ok(s) => s,
+    let (l, stream) = match link_and_stream(instance) {
+        Ok(x) => x,
         Err(c) => return c,
     };
     tactus_core::bus::install_termination_handlers();
@@ -358,12 +364,8 @@ pub fn watch(instance: &str, duration: Option<f64>) -> u8 {
 
 /// `tactus record FILE.csv [--duration S]`: one row per telemetry sample.
 pub fn record(instance: &str, file: &PathBuf, duration: Option<f64>) -> u8 {
-    let l = match link(instance) {
-        Ok(l) => l,
-        Err(c) => return c,
-    };
-    let stream = match stream(&l) {
-        Ok(s) => s,
+    let (l, stream) = match link_and_stream(instance) {
+        Ok(x) => x,
         Err(c) => return c,
     };
     let mut out = match std::fs::File::create(file) {
@@ -410,12 +412,12 @@ tcp_x_m,tcp_y_m,tcp_z_m,target_x_m,target_y_m,target_z_m,solver_status,iteration
                 status_name(t.solver_status),
                 t.iterations,
                 t.residual,
-                t.rtt_p50_ns as f64 / 1e3,
-                t.rtt_p99_ns as f64 / 1e3,
-                t.rtt_max_ns as f64 / 1e3,
+                us(t.rtt_p50_ns),
+                us(t.rtt_p99_ns),
+                us(t.rtt_max_ns),
                 t.late,
                 t.missing,
-                t.compute_last_ns as f64 / 1e3
+                us(t.compute_last_ns)
             )
             .is_ok();
             if !ok {

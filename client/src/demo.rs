@@ -4,7 +4,7 @@
 //! circle scenario with a live progress line, prints a summary, and shuts both down with
 //! SIGTERM, also on Ctrl-C.
 
-use crate::ctl::{follow, RunFigures};
+use crate::ctl::{follow, us, RunFigures};
 use crate::exit;
 use crate::stack::Children;
 use std::path::Path;
@@ -40,7 +40,6 @@ fn summary(scenario: &tactus_plant::scenario::Scenario, f: &RunFigures, json: bo
     let baseline = tactus_plant::scenario::run(scenario, Variant::Noopt).map(|r| r.metrics.j_tau).ok();
     let reduction = baseline.map(|b| 1.0 - f.j_tau / b);
     let last = f.last.unwrap_or_else(tactus_core::messages::Telemetry::empty);
-    let us = |ns: u64| ns as f64 / 1e3;
     let misses = last.late + last.missing;
     if json {
         println!(

@@ -8,10 +8,10 @@
 //! missed command is explained by a measured stall of the daemon (the plant's own stalls
 //! are counted apart), and the daemon ends running without a fault.
 
-use crate::ctl::follow;
+use crate::ctl::{follow, us};
 use crate::exit;
 use crate::stack::Children;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use tactus_core::messages::{Fault, Mode, Telemetry};
 
 /// What to soak.
@@ -131,8 +131,7 @@ fn verdict(t: &Telemetry) -> Vec<String> {
 }
 
 fn summary_json(a: &SoakArgs<'_>, plant: &serde_json::Value, t: &Telemetry, problems: &[String]) -> serde_json::Value {
-    let us = |ns: u64| ns as f64 / 1e3;
-    let path = |p: &Path| PathBuf::from(p).display().to_string();
+    let path = |p: &Path| p.display().to_string();
     serde_json::json!({
         "config": path(a.config),
         "scenario": path(a.scenario),

@@ -20,16 +20,31 @@ fn config(name: &str) -> (PathBuf, RobotConfig) {
     (path, cfg)
 }
 
-/// A controller part-way through a closed loop on a kinematic plant with a flat surface,
-/// so the benchmark measures warm-started ticks as the daemon runs them.
-fn warmed(name: &str, q0: &[f64], setpoint: Setpoint, period: f64, ticks: usize) -> (ActiveController, TickInput) {
+/// The shipped config's controller, run at `period`.
+fn controller_for(name: &str, period: f64) -> Controller {
     let (path, cfg) = config(name);
     let mut section = ControllerSection::load(&path).expect("controller section");
     section.period = period;
-    let settings = section.validate(&path).expect("valid settings");
+    Controller::configure(&cfg, section.validate(&path).expect("valid settings"))
+}
+
+fn joint_vector(q0: &[f64]) -> JointVector {
     let mut q = JointVector::zeros();
     q.rows_mut(0, q0.len()).copy_from_slice(q0);
-    let ctl = Controller::configure(&cfg, settings);
+    q
+}
+
+/// Prints what one tick of `controller` on `input` does (steps, status, residual).
+fn probe(label: &str, controller: &ActiveController, input: &TickInput) {
+    let r = controller.clone().tick(input).report;
+    println!("{label}: {} network steps, status {}, residual {:.2e}", r.iterations, r.status.name(), r.residual);
+}
+
+/// A controller part-way through a closed loop on a kinematic plant with a flat surface,
+/// so the benchmark measures warm-started ticks as the daemon runs them.
+fn warmed(name: &str, q0: &[f64], setpoint: Setpoint, period: f64, ticks: usize) -> (ActiveController, TickInput) {
+    let ctl = controller_for(name, period);
+    let mut q = joint_vector(q0);
     let normal = Vector3::from(setpoint.normal);
     let surface = setpoint.sample(0.0).position;
     let force_at = |ctl: &ActiveController| {
@@ -70,14 +85,8 @@ fn bench(c: &mut Criterion) {
         ("planar4/tick (point, 0.7 s in)", "planar4.toml", &planar_q0[..], planar_sp, 0.001, 700),
     ] {
         let (active, input) = warmed(name, q0, sp, period, ticks);
-        let probe = active.clone().tick(&input);
-        println!(
-            "{label}: {} network steps, status {}, step {:.3}, residual {:.2e}",
-            probe.report.iterations,
-            probe.report.status.name(),
-            active.network_state().step,
-            probe.report.residual
-        );
+        probe(label, &active, &input);
+        println!("{label}: warm step length {:.3}", active.network_state().step);
         bench_tick(c, label, &active, &input);
         // Twice the step budget: in closed loop (iiwa circle) this matches the tracking of
         // an exactly solved QP every tick (README, "Benchmarks").
@@ -87,13 +96,7 @@ fn bench(c: &mut Criterion) {
         // Equal per-tick quality: the same warm-started tick run to the 1e-8 tolerance.
         let mut converging = active.clone();
         converging.set_solve_budget(1_000_000);
-        let probe = converging.clone().tick(&input);
-        println!(
-            "{label} [converged]: {} network steps, status {}, residual {:.2e}",
-            probe.report.iterations,
-            probe.report.status.name(),
-            probe.report.residual
-        );
+        probe(&format!("{label} [converged]"), &converging, &input);
         bench_tick(c, &format!("{label} [network to 1e-8]"), &converging, &input);
         // The same QP, from the same state, by Clarabel (set-up and solve, as a tick would).
         let mut posed = active.clone();
@@ -138,21 +141,9 @@ fn bench_cold(c: &mut Criterion) {
             0.001,
         ),
     ] {
-        let (path, cfg) = config(name);
-        let mut section = ControllerSection::load(&path).expect("controller section");
-        section.period = period;
-        let ctl = Controller::configure(&cfg, section.validate(&path).expect("valid settings"));
-        let mut q = JointVector::zeros();
-        q.rows_mut(0, q0.len()).copy_from_slice(q0);
-        let input = TickInput { time: 0.0, q, force: Vector3::zeros() };
-        let active = ctl.activate(&input, sp).expect("activates");
-        let probe = active.clone().tick(&input);
-        println!(
-            "{label}: {} network steps, status {}, residual {:.2e}",
-            probe.report.iterations,
-            probe.report.status.name(),
-            probe.report.residual
-        );
+        let input = TickInput { time: 0.0, q: joint_vector(q0), force: Vector3::zeros() };
+        let active = controller_for(name, period).activate(&input, sp).expect("activates");
+        probe(label, &active, &input);
         bench_tick(c, label, &active, &input);
     }
 }

@@ -115,34 +115,56 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> std::fmt::Debug for Wri
     }
 }
 
-/// Why one attempt to take a board failed, and whether waiting may help.
-enum TakeError {
+/// Why one attempt failed, and whether waiting may help.
+enum Attempt {
     Retry(String),
     Fatal(String),
+}
+
+/// Runs `attempt` every 10 ms until it succeeds, fails for good, `deadline` passes or
+/// `stop()` says to give up; the error is the last attempt's. Set-up only (sleeps).
+fn retrying<T>(
+    deadline: Duration,
+    stop: &dyn Fn() -> bool,
+    mut attempt: impl FnMut() -> Result<T, Attempt>,
+) -> Result<T, String> {
+    let start = Instant::now();
+    loop {
+        match attempt() {
+            Ok(x) => return Ok(x),
+            Err(Attempt::Fatal(detail)) => return Err(detail),
+            Err(Attempt::Retry(detail)) => {
+                if start.elapsed() >= deadline || stop() {
+                    return Err(detail);
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
 }
 
 fn try_take_board<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
     node: &Node<Ipc>,
     name: &str,
     initial: T,
-) -> Result<WrittenBoard<T>, TakeError> {
+) -> Result<WrittenBoard<T>, Attempt> {
     use iceoryx2::port::writer::{EntryHandleMutError, WriterCreateError};
-    let board = create_or_open_board(node, name, initial).map_err(|e| TakeError::Retry(e.detail))?;
+    let board = create_or_open_board(node, name, initial).map_err(|e| Attempt::Retry(e.detail))?;
     let writer = board.writer_builder().create().map_err(|e| match e {
-        WriterCreateError::ExceedsMaxSupportedWriters => TakeError::Fatal(
+        WriterCreateError::ExceedsMaxSupportedWriters => Attempt::Fatal(
             "another live process writes it: is a second tactus-sim or tactusd running on this instance?".into(),
         ),
-        other => TakeError::Fatal(format!("writer: {other:?}")),
+        other => Attempt::Fatal(format!("writer: {other:?}")),
     })?;
     let entry = writer.entry::<T>(&ENTRY).map_err(|e| match e {
         // iceoryx2 0.10 (upstream issue #2008): a writer killed while holding the entry
         // leaves it marked taken for as long as the service lives. The service lives while
         // a reader holds it; our readers release a silent writer's board, so wait for that
         // (this attempt's handles are dropped first, or they would keep the service alive).
-        EntryHandleMutError::HandleAlreadyExists => TakeError::Retry(
+        EntryHandleMutError::HandleAlreadyExists => Attempt::Retry(
             "its entry is still held by a writer that died; waiting for the readers to release the board".into(),
         ),
-        other => TakeError::Fatal(format!("entry: {other:?}")),
+        other => Attempt::Fatal(format!("entry: {other:?}")),
     })?;
     Ok(WrittenBoard { entry, _writer: writer, _board: board })
 }
@@ -157,21 +179,11 @@ pub fn take_board<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
     deadline: Duration,
     stop: &dyn Fn() -> bool,
 ) -> Result<WrittenBoard<T>, BusError> {
-    let start = Instant::now();
-    loop {
-        match try_take_board(node, name, initial) {
-            Ok(board) => return Ok(board),
-            Err(TakeError::Fatal(detail)) => {
-                return Err(BusError { what: "blackboard", name: name.to_owned(), detail })
-            }
-            Err(TakeError::Retry(detail)) => {
-                if start.elapsed() >= deadline || stop() {
-                    return Err(BusError { what: "blackboard", name: name.to_owned(), detail });
-                }
-                std::thread::sleep(Duration::from_millis(10));
-            }
-        }
-    }
+    retrying(deadline, stop, || try_take_board(node, name, initial)).map_err(|detail| BusError {
+        what: "blackboard",
+        name: name.to_owned(),
+        detail,
+    })
 }
 
 /// Opens the blackboard `name`, retrying until it exists, `deadline` passes, or `stop()`
@@ -182,19 +194,16 @@ pub fn open_board_retrying(
     deadline: Duration,
     stop: &dyn Fn() -> bool,
 ) -> Result<Board, BusError> {
-    let start = Instant::now();
     let sn = service_name(name)?;
-    loop {
-        match node.service_builder(&sn).blackboard_opener::<u64>().max_readers(8).max_nodes(16).open() {
-            Ok(b) => return Ok(b),
-            Err(e) => {
-                if start.elapsed() >= deadline || stop() {
-                    return Err(err("blackboard", name, e));
-                }
-                std::thread::sleep(Duration::from_millis(10));
-            }
-        }
-    }
+    retrying(deadline, stop, || {
+        node.service_builder(&sn)
+            .blackboard_opener::<u64>()
+            .max_readers(8)
+            .max_nodes(16)
+            .open()
+            .map_err(|e| Attempt::Retry(format!("{e:?}")))
+    })
+    .map_err(|detail| BusError { what: "blackboard", name: name.to_owned(), detail })
 }
 
 /// Event port factory.
@@ -268,15 +277,20 @@ extern "C" fn on_termination_signal(sig: libc::c_int) {
 /// Installs handlers that turn SIGINT and SIGTERM into [`termination_requested`].
 pub fn install_termination_handlers() {
     for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only performs atomic stores, which are async-signal-safe;
-        // sigaction with a zeroed mask and SA_RESTART is a valid configuration.
-        unsafe {
-            let mut action: libc::sigaction = std::mem::zeroed();
-            action.sa_sigaction = on_termination_signal as extern "C" fn(libc::c_int) as usize;
-            action.sa_flags = libc::SA_RESTART;
-            libc::sigemptyset(&mut action.sa_mask);
-            libc::sigaction(sig, &action, std::ptr::null_mut());
-        }
+        install_handler(sig, on_termination_signal);
+    }
+}
+
+/// Installs `handler` for `sig`; the handlers here only store atomics.
+fn install_handler(sig: libc::c_int, handler: extern "C" fn(libc::c_int)) {
+    // SAFETY: the handlers passed here only perform atomic stores, which are
+    // async-signal-safe; sigaction with a zeroed mask and SA_RESTART is a valid configuration.
+    unsafe {
+        let mut action: libc::sigaction = std::mem::zeroed();
+        action.sa_sigaction = handler as usize;
+        action.sa_flags = libc::SA_RESTART;
+        libc::sigemptyset(&mut action.sa_mask);
+        libc::sigaction(sig, &action, std::ptr::null_mut());
     }
 }
 
@@ -290,14 +304,7 @@ extern "C" fn on_reload_signal(_sig: libc::c_int) {
 /// Installs a SIGHUP handler that turns the signal into [`take_reload_request`] (a
 /// service manager's `systemctl reload`). Without it SIGHUP ends the process.
 pub fn install_reload_handler() {
-    // SAFETY: as in `install_termination_handlers`: the handler only stores an atomic.
-    unsafe {
-        let mut action: libc::sigaction = std::mem::zeroed();
-        action.sa_sigaction = on_reload_signal as extern "C" fn(libc::c_int) as usize;
-        action.sa_flags = libc::SA_RESTART;
-        libc::sigemptyset(&mut action.sa_mask);
-        libc::sigaction(libc::SIGHUP, &action, std::ptr::null_mut());
-    }
+    install_handler(libc::SIGHUP, on_reload_signal);
 }
 
 /// True once per SIGHUP received since the last call.

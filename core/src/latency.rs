@@ -30,7 +30,7 @@ impl Default for LatencyStats {
 }
 
 impl LatencyStats {
-    /// Empty statistics. Allocates the bucket array (about 14 KiB): call at set-up.
+    /// Empty statistics. Allocates the bucket array (3,840 counters, 30 KiB): call at set-up.
     pub fn new() -> Self {
         LatencyStats {
             hist: Histogram::new_with_bounds(1, 60_000_000_000, 2).expect("constant bounds are valid"),

@@ -44,8 +44,9 @@ fn kinematics_and_force_hessian_allocate_nothing() {
 }
 
 #[test]
-fn controller_tick_allocates_nothing_for_every_variant_with_setpoint_changes() {
+fn controller_tick_allocates_nothing_for_every_variant_with_setpoint_changes_reloads_and_the_guard() {
     use tactus_core::controller::{Controller, ControllerSettings, TickInput, Variant};
+    use tactus_core::guard::guard_command;
     use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
     for (name, q0, normal, period) in [
         ("iiwa7.toml", vec![-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909], Vector3::z(), 0.01),
@@ -77,6 +78,15 @@ fn controller_tick_allocates_nothing_for_every_variant_with_setpoint_changes() {
             };
             circle.validate(cfg.task).expect("valid");
             let hold = Setpoint::hold(tcp, 5.0, normal);
+            // What a reload hands the real-time thread: other gains, tighter rate limits.
+            let mut tighter = *active.limits();
+            for i in 0..cfg.model.dof() {
+                tighter.velocity_min[i] = -1.0;
+                tighter.velocity_max[i] = 1.0;
+            }
+            let retuned = ControllerSettings { mu: 0.1, k: 6.0, ..settings };
+            let dof = cfg.model.dof();
+            let mut guarded = 0;
             let n = allocations_during(|| {
                 for k in 0..2000 {
                     if k % 500 == 250 {
@@ -88,12 +98,21 @@ fn controller_tick_allocates_nothing_for_every_variant_with_setpoint_changes() {
                     if k == 1500 {
                         input.q[0] = f64::NAN; // the non-finite path must not allocate either
                     }
-                    let out = active.tick(&input);
+                    if k == 1000 {
+                        active.retune(retuned, tighter);
+                    }
+                    if k == 1750 {
+                        // Idle → running again, as tactus-rt does for a move from idle.
+                        active.reactivate(&input, hold).expect("reactivates");
+                    }
+                    let mut out = active.tick(&input);
+                    guarded += guard_command(&mut out.omega, &input.q, active.limits(), dof, period);
                     q += out.omega * period;
                     std::hint::black_box(out);
                 }
             });
             assert_eq!(n, 0, "{name} {variant:?}: {n} allocations in 2000 ticks");
+            std::hint::black_box(guarded);
         }
     }
 }

@@ -90,10 +90,7 @@ impl ServiceManager {
 
     /// A reload has begun; [`ServiceManager::ready`] ends it (`Type=notify-reload`).
     pub fn reloading(&self) {
-        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-        // SAFETY: `ts` is a valid, writable timespec.
-        unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-        let usec = ts.tv_sec as u64 * 1_000_000 + ts.tv_nsec as u64 / 1000;
+        let usec = tactus_core::bus::monotonic_ns() / 1000;
         self.send(&format!("RELOADING=1\nMONOTONIC_USEC={usec}"));
     }
 

@@ -422,13 +422,12 @@ impl Loop {
             self.plant_epoch = state.epoch;
         }
         if state.seq == 0 || state.seq == self.last_seq {
-            if self.controlling() {
-                let silent_ns = s.daemon.plant_silent_ms * 1_000_000;
-                if self.last_state_ns > 0 && now.saturating_sub(self.last_state_ns) > silent_ns {
-                    self.enter_fault(Fault::PlantSilent);
-                    self.publish_mode();
-                    s.status.write(self.telemetry);
-                }
+            // The same silence that makes the loop release the plant's board (`plant_lost`)
+            // is a fault while the arm is being controlled.
+            if self.controlling() && self.plant_lost(s, now) {
+                self.enter_fault(Fault::PlantSilent);
+                self.publish_mode();
+                s.status.write(self.telemetry);
             }
             return None;
         }

@@ -382,7 +382,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
                 let _ = notifier.notify();
                 republish_at += 100_000_000;
                 unanswered_republishes += 1;
-                if unanswered_republishes >= 5 && command_port.is_some() {
+                if unanswered_republishes >= 5 {
                     release_command_board(&mut command_port, seq);
                 }
                 if command_port.is_none() {
