@@ -121,6 +121,24 @@ impl Proc {
         panic!("{} did not stop within 10 s of SIGTERM; log:\n{}", self.name, self.log_text());
     }
 
+    /// Sends SIGTERM and returns the exit code with how long the process took to end
+    /// (polled every millisecond, up to 10 s).
+    pub fn stop_timed(&mut self) -> (Option<i32>, Duration) {
+        let mut child = self.child.take().expect("a running process");
+        let start = Instant::now();
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+        while start.elapsed() < Duration::from_secs(10) {
+            if let Ok(Some(status)) = child.try_wait() {
+                return (status.code(), start.elapsed());
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+        panic!("{} did not stop within 10 s of SIGTERM; log:\n{}", self.name, self.log_text());
+    }
+
     /// SIGKILL: a crash, no clean-up.
     pub fn kill(&mut self) {
         if let Some(mut c) = self.child.take() {

@@ -224,6 +224,68 @@ pub fn event(node: &Node<Ipc>, name: &str) -> Result<Event, BusError> {
         .map_err(|e| err("event", name, e))
 }
 
+/// How a [`wait_until`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// A notification arrived (and every pending one was consumed).
+    Notified,
+    /// `CLOCK_MONOTONIC` reached the deadline with no notification.
+    Deadline,
+    /// A signal interrupted the wait: the caller checks why (e.g. termination) and waits
+    /// again if it wants to.
+    Interrupted,
+}
+
+/// Waits for `listener`'s event until `CLOCK_MONOTONIC` reaches `deadline_ns` (absolute),
+/// and never longer. Allocation-free; the one blocking call is `ppoll(2)` on the listener's
+/// socket, whose timeout is a high-resolution timer.
+///
+/// Why not iceoryx2's `Listener::timed_wait`: 0.10 turns its timeout into a socket receive
+/// timeout truncated to whole microseconds, and a receive timeout of 0 means "wait forever",
+/// so a wait with under 1 µs left blocks until the next notification, which never comes
+/// once the notifier's process is gone. Its timeouts are also rounded up to the kernel's
+/// tick (4-8 ms measured for a 1 µs wait). Here the remaining time is recomputed from the
+/// absolute deadline on every pass, a deadline already reached returns at once (after a
+/// non-blocking check), and an error of the poll itself sleeps to the deadline instead of
+/// spinning or blocking.
+pub fn wait_until(listener: &iceoryx2::port::listener::Listener<Ipc>, deadline_ns: u64) -> Wake {
+    // SAFETY: the descriptor stays open for as long as `listener` lives, which outlasts
+    // this call; it is only polled, never closed here.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    loop {
+        let now = monotonic_ns();
+        if now >= deadline_ns {
+            // Nothing blocks here: a notification that came in the meantime still counts.
+            return match listener.try_wait(|_| {}) {
+                Ok(k) if k > 0 => Wake::Notified,
+                _ => Wake::Deadline,
+            };
+        }
+        let remaining = deadline_ns - now;
+        let timeout = libc::timespec {
+            tv_sec: (remaining / 1_000_000_000) as libc::time_t,
+            tv_nsec: (remaining % 1_000_000_000) as libc::c_long,
+        };
+        let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+        // SAFETY: one valid pollfd, a valid relative timeout, no signal mask change.
+        let rc = unsafe { libc::ppoll(&mut pfd, 1, &timeout, std::ptr::null()) };
+        if rc > 0 && pfd.revents & libc::POLLIN != 0 {
+            let _ = listener.try_wait(|_| {});
+            return Wake::Notified;
+        }
+        if rc < 0 && std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+            return Wake::Interrupted;
+        }
+        if rc != 0 {
+            // The socket is in error (or poll failed): never spin, never block past the
+            // deadline.
+            sleep_until_ns(deadline_ns);
+            return Wake::Deadline;
+        }
+        // rc == 0: the timer expired; the next pass checks the clock itself.
+    }
+}
+
 /// Request-response port factory for client requests.
 pub type Control = request_response::PortFactory<Ipc, Request, (), Response, ()>;
 

@@ -52,10 +52,11 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    tactus_core::bus::init_logging();
-    let args = Args::parse();
+    // Handlers first: a SIGTERM during start-up ends set-up cleanly.
     tactus_core::bus::install_termination_handlers();
     tactus_core::bus::install_reload_handler();
+    tactus_core::bus::init_logging();
+    let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err((code, msg)) => {
@@ -121,7 +122,22 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         .stack_size(8 << 20)
         .spawn(move || rt::run(setup, ready_tx))
         .map_err(|e| (exit::REALTIME, format!("cannot start tactus-rt: {e}")))?;
-    match ready_rx.recv() {
+    // Set-up can wait (up to 10 s) for a plant to release the old command board; a SIGTERM
+    // meanwhile ends it at once rather than after that wait.
+    let ready = loop {
+        match ready_rx.recv_timeout(std::time::Duration::from_millis(20)) {
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) if tactus_core::bus::termination_requested() => {
+                stop.store(true, std::sync::atomic::Ordering::SeqCst);
+                let _ = rt_thread.join();
+                tracing::info!("termination requested during set-up: stopped");
+                return Ok(());
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
+            Ok(r) => break Ok(r),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break Err(()),
+        }
+    };
+    match ready {
         Ok(Ok(report)) => {
             for w in &report.warnings {
                 tracing::warn!("tactus-rt: {w}; running without it (policy = \"warn\")");

@@ -193,7 +193,6 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
     let _ = ready.send(Ok(RtReport { warnings }));
 
     let mut lp = Loop::new(&s);
-    let wait = Duration::from_millis(20);
     // Heap allocations and voluntary switches of earlier connections' loops.
     let (mut earlier_allocations, mut earlier_switches) = (0, 0);
     while !stopping() {
@@ -245,7 +244,7 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         while !stopping() {
             // The one blocking call: the plant's state event (or a timeout to check `stop`).
             lp.telemetry.rt_waits += 1;
-            let _ = listener.timed_wait(|_| {}, wait);
+            let _ = bus::wait_until(&listener, bus::monotonic_ns() + WAIT_NS);
             let state: PlantState = *state_entry.get();
             let now = bus::monotonic_ns();
             let before_tick = thread_allocations();
@@ -289,6 +288,10 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         s.status.write(lp.telemetry);
     }
 }
+
+/// Longest single wait for the plant's state event, ns: how soon the loop sees `stop`
+/// and a silent plant.
+const WAIT_NS: u64 = 20_000_000;
 
 /// Voluntary context switches of the calling thread so far (`getrusage(RUSAGE_THREAD)`:
 /// one non-blocking system call, no allocation). Each time the thread blocks it gives up

@@ -336,11 +336,12 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         let mut unanswered_republishes = 0u32;
         loop {
             let now = bus::monotonic_ns();
-            let wait_ns = if lockstep { 20_000_000 } else { deadline.saturating_sub(now) };
-            if !lockstep && wait_ns == 0 {
+            if !lockstep && now >= deadline {
                 break;
             }
-            let _ = listener.timed_wait(|_| {}, Duration::from_nanos(wait_ns));
+            // Bounded by the absolute deadline whatever is left (never iceoryx2's
+            // timed_wait, which blocks for good with under 1 µs left: see bus::wait_until).
+            let _ = bus::wait_until(&listener, if lockstep { now + 20_000_000 } else { deadline });
             if !lockstep && bus::monotonic_ns() > deadline + period_ns / 2 {
                 stalled_until_seq = seq + 1;
             }
