@@ -116,9 +116,10 @@ impl Proc {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+        let stacks = stacks_of(child.id());
         let _ = child.kill();
         let _ = child.wait();
-        panic!("{} did not stop within 10 s of SIGTERM; log:\n{}", self.name, self.log_text());
+        panic!("{} did not stop within 10 s of SIGTERM; log:\n{}\nits threads:\n{stacks}", self.name, self.log_text());
     }
 
     /// Sends SIGTERM and returns the exit code with how long the process took to end
@@ -134,9 +135,10 @@ impl Proc {
             }
             std::thread::sleep(Duration::from_millis(1));
         }
+        let stacks = stacks_of(child.id());
         let _ = child.kill();
         let _ = child.wait();
-        panic!("{} did not stop within 10 s of SIGTERM; log:\n{}", self.name, self.log_text());
+        panic!("{} did not stop within 10 s of SIGTERM; log:\n{}\nits threads:\n{stacks}", self.name, self.log_text());
     }
 
     /// SIGKILL: a crash, no clean-up.
@@ -176,6 +178,22 @@ impl Drop for Proc {
             let _ = c.kill();
             let _ = c.wait();
         }
+    }
+}
+
+/// Every thread's stack of a hung process, when gdb is installed (a hung wait shows where).
+fn stacks_of(pid: u32) -> String {
+    let out = Command::new("gdb")
+        .args(["-p", &pid.to_string(), "-batch", "-ex", "thread apply all bt"])
+        .stdin(Stdio::null())
+        .output();
+    match out {
+        Ok(o) => String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| l.starts_with('#') || l.starts_with("Thread"))
+            .collect::<Vec<_>>()
+            .join("\n"),
+        Err(e) => format!("(no gdb: {e})"),
     }
 }
 

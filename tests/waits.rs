@@ -199,3 +199,26 @@ fn the_plant_publishes_and_holds_through_50_daemon_kills_at_100_hz() {
         800,
     );
 }
+
+/// A daemon whose supervisor cannot set up its services (here: another process already
+/// serves the instance's requests) exits with code 3 and the reason. It used to log nothing
+/// and wait for ever on its real-time thread, which nobody told to stop.
+#[test]
+fn a_daemon_whose_supervisor_cannot_serve_exits_with_the_reason_instead_of_hanging() {
+    let _g = serial();
+    let inst = instance("no-serve");
+    let names = ServiceNames::for_instance(&inst).expect("names");
+    let node = bus::node(&format!("squatter-{inst}")).expect("node");
+    let control = bus::control(&node, &names).expect("request service");
+    let _server = control.server_builder().create().expect("the one server");
+    let mut plant = sim("configs/iiwa7.toml", &inst);
+    let mut d = daemon("configs/iiwa7.toml", &inst);
+    let start = Instant::now();
+    while d.running() && start.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!d.running(), "tactusd hung after its supervisor failed; log:\n{}", d.log_text());
+    assert_eq!(d.stop(), Some(3), "{}", d.log_text());
+    assert!(d.log_text().contains("request server"), "the reason is logged: {}", d.log_text());
+    assert_eq!(plant.stop(), Some(0));
+}

@@ -101,6 +101,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         tracing::info!(?watchdog_ms, "a service manager listens: readiness, status and watchdog go to it");
     }
     let stop = Arc::new(AtomicBool::new(false));
+    let rt_stop = stop.clone();
     let heartbeat = Arc::new(AtomicU64::new(0));
     let rt_exited = Arc::new(AtomicBool::new(false));
     let setup = rt::RtSetup {
@@ -170,6 +171,9 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         retunes: retune_tx,
     };
     let result = supervisor.run();
+    // However the supervisor ended (a signal, or a set-up failure of its own services),
+    // tactus-rt must stop too: joining it without telling it would wait for ever.
+    rt_stop.store(true, std::sync::atomic::Ordering::SeqCst);
     let _ = rt_thread.join();
     tracing::info!("tactusd stopped");
     result.map_err(|e| match e {
