@@ -81,7 +81,20 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
     let tau_final = window.last().map(|r| r[tau]).unwrap_or(0.0);
     let scenario =
         tactus_plant::scenario::Scenario::load(&root().join("configs/scenarios/iiwa-circle.toml")).expect("scenario");
-    let reference = tactus_plant::scenario::run(&scenario, Variant::Rnn).expect("in-process run").metrics;
+    let reference_run = tactus_plant::scenario::run(&scenario, Variant::Rnn).expect("in-process run");
+    // The same task ran in both: the daemon's commands are the in-process run's, tick by
+    // tick (up to the rounding of controller time, which starts at another value there).
+    let omega: Vec<usize> = (0..7).map(|i| csv.col(&format!("omega{i}_rad_s"))).collect();
+    let mut worst = 0.0f64;
+    for (k, (row, sample)) in window.iter().zip(&reference_run.trace).enumerate() {
+        for (i, &c) in omega.iter().enumerate() {
+            let d = (row[c] - sample.omega[i]).abs();
+            assert!(d <= 1e-9, "tick {k} joint {i}: daemon {} vs in-process {} rad/s", row[c], sample.omega[i]);
+            worst = worst.max(d);
+        }
+    }
+    eprintln!("lockstep vs in-process: largest command difference {worst:e} rad/s over 1500 ticks");
+    let reference = reference_run.metrics;
     assert!((j_tau - reference.j_tau).abs() <= 0.01 * reference.j_tau, "Jτ {j_tau} vs in-process {}", reference.j_tau);
     assert!(
         (tau_final - reference.tau_final).abs() <= 0.01 * reference.tau_final,

@@ -21,3 +21,4 @@ pub mod guard;
 pub mod messages;
 pub mod network;
 pub mod setpoint;
+pub mod task;

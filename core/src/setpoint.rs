@@ -19,6 +19,11 @@ pub const MAX_TCP_SPEED: f64 = 1.0;
 pub const MAX_FORCE: f64 = 200.0;
 /// Largest commanded force rate a set-point may ask for, N/s.
 pub const MAX_FORCE_RATE: f64 = 1000.0;
+/// Largest angular rate of a periodic path or force profile, rad/s: far above any motion
+/// an arm makes, low enough that `ω·t` stays finite and exact enough at any valid time.
+pub const MAX_OMEGA: f64 = 1e3;
+/// Largest magnitude of a start time, s (about 30 years of controller time).
+pub const MAX_TIME: f64 = 1e9;
 
 /// Position part of a set-point.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -178,7 +183,7 @@ pub struct SetpointSample {
 }
 
 /// Why a set-point was rejected.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum SetpointError {
     /// A number is NaN or infinite.
     #[error("`{field}` is {value}: must be finite")]
@@ -274,10 +279,12 @@ impl Setpoint {
     /// Checks every number and rule; call once before handing the set-point to the
     /// real-time thread. `task` rejects out-of-plane set-points for planar robots.
     pub fn validate(&self, task: TaskSpace) -> Result<(), SetpointError> {
-        finite("start_time", self.start_time)?;
+        let time_rule = "must lie within ±MAX_TIME (1e9 s)";
+        at_most("start_time", finite("start_time", self.start_time)?.abs(), MAX_TIME, time_rule)?;
         if let Some(t) = self.force_start_time {
-            finite("force_start_time", t)?;
+            at_most("force_start_time", finite("force_start_time", t)?.abs(), MAX_TIME, time_rule)?;
         }
+        let omega_rule = "must lie within ±MAX_OMEGA (1000 rad/s)";
         finite3("normal", &self.normal)?;
         let needs_normal = !matches!(self.path, Path::Arc { .. });
         if needs_normal && Vector3::from(self.normal).norm() < 1e-9 {
@@ -328,7 +335,7 @@ impl Setpoint {
                         rule: "must be ≥ 0",
                     });
                 }
-                finite("path.omega", omega)?;
+                at_most("path.omega", finite("path.omega", omega)?.abs(), MAX_OMEGA, omega_rule)?;
                 finite("path.phase", phase)?;
                 at_most("peak speed", amplitude * omega.abs(), MAX_TCP_SPEED, speed_rule)?;
             }
@@ -336,7 +343,7 @@ impl Setpoint {
                 finite3("path.centre", &centre)?;
                 in_plane("path.centre", &centre)?;
                 positive("path.radius", radius)?;
-                finite("path.omega", omega)?;
+                at_most("path.omega", finite("path.omega", omega)?.abs(), MAX_OMEGA, omega_rule)?;
                 finite("path.phase", phase)?;
                 Self::check_plane_axes(planar, &u, &v)?;
                 at_most("peak speed", radius * omega.abs(), MAX_TCP_SPEED, speed_rule)?;
@@ -376,7 +383,7 @@ impl Setpoint {
             ForceProfile::Sine { mean, amplitude, omega, phase } => {
                 finite("force.mean", mean)?;
                 finite("force.amplitude", amplitude)?;
-                finite("force.omega", omega)?;
+                at_most("force.omega", finite("force.omega", omega)?.abs(), MAX_OMEGA, omega_rule)?;
                 finite("force.phase", phase)?;
                 if mean - amplitude.abs() < 0.0 {
                     return Err(SetpointError::Invalid { field: "force.amplitude", value: amplitude, rule: nonneg });

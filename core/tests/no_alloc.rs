@@ -44,24 +44,25 @@ fn kinematics_and_force_hessian_allocate_nothing() {
 }
 
 #[test]
-fn controller_tick_allocates_nothing_for_every_variant_with_setpoint_changes_reloads_and_the_guard() {
-    use tactus_core::controller::{Controller, ControllerSettings, TickInput, Variant};
-    use tactus_core::guard::guard_command;
+fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloads_restarts_and_the_guard() {
+    use tactus_core::controller::{ControllerSettings, Variant};
+    use tactus_core::messages::PlantState;
     use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
+    use tactus_core::task::{ControlTask, Order, OrderKind, TaskSettings};
     for (name, q0, normal, period) in [
         ("iiwa7.toml", vec![-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909], Vector3::z(), 0.01),
         ("planar4.toml", vec![1.57, -1.26, -0.52, -0.52], Vector3::y(), 0.001),
     ] {
         let cfg = common::robot(name);
+        let dof = cfg.model.dof();
         for variant in [Variant::Rnn, Variant::Noopt, Variant::Jmpi] {
             let settings = ControllerSettings { variant, period, ..ControllerSettings::default() };
-            let ctl = Controller::configure(&cfg, settings);
+            let mut task = ControlTask::new(&cfg, settings, TaskSettings::default(), 7).expect("task");
             let mut q = JointVector::zeros();
-            q.rows_mut(0, q0.len()).copy_from_slice(&q0);
-            let input = TickInput { time: 0.0, q, force: Vector3::zeros() };
-            let mut active =
-                ctl.activate(&input, Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 5.0, normal)).expect("activates");
-            let tcp = active.kinematics().tcp_position();
+            q.rows_mut(0, dof).copy_from_slice(&q0);
+            let mut ws = KinematicsWorkspace::new();
+            ws.compute_pose_and_jacobian(&cfg.model, &q);
+            let tcp = ws.tcp_position();
             let circle = Setpoint {
                 path: Path::Circle {
                     centre: tcp.into(),
@@ -76,43 +77,74 @@ fn controller_tick_allocates_nothing_for_every_variant_with_setpoint_changes_rel
                 start_time: 0.0,
                 force_start_time: None,
             };
-            circle.validate(cfg.task).expect("valid");
-            let hold = Setpoint::hold(tcp, 5.0, normal);
-            // What a reload hands the real-time thread: other gains, tighter rate limits.
-            let mut tighter = *active.limits();
-            for i in 0..cfg.model.dof() {
+            let orders = [
+                OrderKind::Move(Setpoint::hold(tcp, 5.0, normal)),
+                OrderKind::Move(circle),
+                OrderKind::Force(ForceProfile::Ramp { from: 0.0, to: 8.0, duration: 0.5 }),
+                OrderKind::Hold,
+                OrderKind::Stop,
+                OrderKind::Move(Setpoint::hold(tcp, 5.0, normal)),
+            ];
+            // What a reload hands the real-time thread: other gains, tighter rate limits;
+            // for JMPI, which ignores the box, ranges that close on the arm so the guard acts.
+            let mut tighter = *task.controller().limits();
+            for (i, q0i) in q0.iter().enumerate() {
                 tighter.velocity_min[i] = -1.0;
                 tighter.velocity_max[i] = 1.0;
+                if variant == Variant::Jmpi {
+                    tighter.position_min[i] = q0i - 0.01;
+                    tighter.position_max[i] = q0i + 0.01;
+                }
             }
             let retuned = ControllerSettings { mu: 0.1, k: 6.0, ..settings };
-            let dof = cfg.model.dof();
-            let mut guarded = 0;
+            let period_ns = (period * 1e9) as u64;
+            let mut epoch = 1;
+            let mut seq = 0;
+            let mut order = None;
+            let mut commands = 0u64;
             let n = allocations_during(|| {
-                for k in 0..2000 {
-                    if k % 500 == 250 {
-                        active.set_setpoint(if k % 1000 == 250 { circle } else { hold });
-                    }
-                    let depth = -(active.kinematics().tcp_position() - tcp).dot(&normal);
-                    let force = if depth > 0.0 { -normal * 1000.0 * depth } else { Vector3::zeros() };
-                    let mut input = TickInput { time: k as f64 * period, q, force };
-                    if k == 1500 {
-                        input.q[0] = f64::NAN; // the non-finite path must not allocate either
+                for k in 0..2400u64 {
+                    if k % 300 == 10 {
+                        let kind = orders[(k / 300) as usize % orders.len()];
+                        order = Some(Order { generation: k + 1, kind });
                     }
                     if k == 1000 {
-                        active.retune(retuned, tighter);
+                        task.retune(retuned, tighter, 1);
                     }
-                    if k == 1750 {
-                        // Idle → running again, as tactus-rt does for a move from idle.
-                        active.reactivate(&input, hold).expect("reactivates");
+                    if k == 2000 {
+                        (epoch, seq) = (2, 0); // the plant restarted
                     }
-                    let mut out = active.tick(&input);
-                    guarded += guard_command(&mut out.omega, &input.q, active.limits(), dof, period);
-                    q += out.omega * period;
+                    seq += 1;
+                    ws.compute_pose_and_jacobian(&cfg.model, &q);
+                    let depth = -(ws.tcp_position() - tcp).dot(&normal);
+                    let force = if depth > 0.0 { -normal * 1000.0 * depth } else { Vector3::zeros() };
+                    let mut state = PlantState::empty();
+                    (state.seq, state.epoch, state.dof) = (seq, epoch, dof as u32);
+                    state.stamp_ns = k * period_ns + 1;
+                    state.sim_time = k as f64 * period;
+                    state.q[..dof].copy_from_slice(&q.as_slice()[..dof]);
+                    state.wrench[..3].copy_from_slice(force.as_slice());
+                    if (1500..1503).contains(&k) {
+                        state.q[0] = f64::NAN; // the malformed-state path must not allocate either
+                    }
+                    let out = task.process(&state, order.as_ref(), state.stamp_ns);
+                    if let Some(cmd) = out.command {
+                        commands += 1;
+                        q += JointVector::from_column_slice(&cmd.omega) * period;
+                    }
                     std::hint::black_box(out);
                 }
             });
-            assert_eq!(n, 0, "{name} {variant:?}: {n} allocations in 2000 ticks");
-            std::hint::black_box(guarded);
+            assert_eq!(n, 0, "{name} {variant:?}: {n} allocations in 2400 ticks");
+            let status = task.status();
+            assert_eq!(commands, 2400, "{name} {variant:?}: every state answered");
+            assert_eq!(status.plant_restarts, 1);
+            assert_eq!(status.generation, 2111, "{name} {variant:?}: every order reached the task");
+            if variant == Variant::Jmpi {
+                assert!(status.guard_interventions > 0, "{name}: the guard acted on JMPI (its path ran)");
+            } else {
+                assert_eq!(status.guard_interventions, 0, "{name} {variant:?}: the network keeps its box");
+            }
         }
     }
 }

@@ -177,3 +177,39 @@ fn planar_robots_reject_out_of_plane_set_points() {
     let tilted = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::new(0.0, 1.0, 0.5));
     assert!(matches!(rejected(tilted, TaskSpace::Planar), SetpointError::OutOfPlane { field: "normal", .. }));
 }
+
+/// Found by the hostile-wire property test: a tiny amplitude at an enormous rate, started
+/// at an enormous time, passed every rule and sampled NaN (`ω·t` overflowed).
+#[test]
+fn enormous_rates_and_times_are_refused_by_name() {
+    use tactus_core::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
+    let mut sp = Setpoint {
+        path: Path::Hold { point: [0.0; 3] },
+        force: ForceProfile::Sine { mean: 1.77, amplitude: 1e-300, omega: 1e300, phase: 0.0 },
+        normal: [0.0, 0.0, -0.77],
+        start_time: 0.0,
+        force_start_time: Some(1e300),
+    };
+    let field = |sp: &Setpoint| match sp.validate(tactus_core::config::TaskSpace::Spatial) {
+        Err(SetpointError::Invalid { field, .. }) => field,
+        other => panic!("{sp:?} must be refused: {other:?}"),
+    };
+    assert_eq!(field(&sp), "force_start_time");
+    sp.force_start_time = None;
+    assert_eq!(field(&sp), "force.omega");
+    sp.force = ForceProfile::Constant { newtons: 5.0 };
+    sp.path = Path::Circle {
+        centre: [0.0; 3],
+        radius: 1e-300,
+        omega: 1e300,
+        phase: 0.0,
+        u: [1.0, 0.0, 0.0],
+        v: [0.0, 1.0, 0.0],
+    };
+    assert_eq!(field(&sp), "path.omega");
+    sp.path = Path::Hold { point: [0.0; 3] };
+    sp.start_time = -2e9;
+    assert_eq!(field(&sp), "start_time");
+    sp.start_time = 1e8;
+    assert!(sp.validate(tactus_core::config::TaskSpace::Spatial).is_ok());
+}

@@ -10,18 +10,16 @@ mod reload;
 mod rt;
 mod supervisor;
 mod triple;
+mod wire;
 
 use clap::Parser;
-use nalgebra::Vector3;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::sync::Arc;
 use tactus_core::alloc_counter::CountingAllocator;
-use tactus_core::controller::{Controller, TickInput};
-use tactus_core::messages::{ServiceNames, Telemetry};
-use tactus_core::setpoint::Setpoint;
-use tactus_core::JointVector;
+use tactus_core::messages::ServiceNames;
+use tactus_core::task::{ControlTask, Order, OrderKind, TaskSettings};
 
 // Counts allocations per thread so the real-time thread's count can be reported live.
 #[global_allocator]
@@ -84,16 +82,16 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         tracing::warn!("{e}; running with pageable memory");
     }
 
-    // Set-up may allocate: configure and activate once; the loop only re-seeds.
-    let controller = Controller::configure(robot, settings);
-    let seed_input = TickInput { time: 0.0, q: JointVector::zeros(), force: Vector3::zeros() };
-    // A placeholder the first order replaces; it only has to be valid for this robot.
-    let seed_normal = if robot.task == tactus_core::config::TaskSpace::Planar { Vector3::y() } else { Vector3::z() };
-    let seed = Setpoint::hold(Vector3::zeros(), 0.0, seed_normal);
-    let active = controller.activate(&seed_input, seed).map_err(|e| (exit::CONFIG, e.to_string()))?;
-
-    let (order_tx, order_rx) = triple::channel(rt::Order { generation: 0, kind: rt::OrderKind::None });
-    let (status_tx, status_rx) = triple::channel(Telemetry::empty());
+    // Set-up may allocate: the task is built once; the loop only re-seeds it.
+    let task_settings = TaskSettings {
+        fault_after_bad_ticks: daemon.fault_after_bad_ticks,
+        plant_silent_ns: daemon.plant_silent_ms * 1_000_000,
+    };
+    let task = ControlTask::new(robot, settings, task_settings, tactus_core::bus::monotonic_ns())
+        .map_err(|e| (exit::CONFIG, e.to_string()))?;
+    let initial_status = rt::RtStatus { task: *task.status(), rt: rt::RtFigures::default() };
+    let (order_tx, order_rx) = triple::channel(Order { generation: 0, kind: OrderKind::Stop });
+    let (status_tx, status_rx) = triple::channel(initial_status);
     let (retune_tx, retune_rx) = triple::channel(reload::Retune { generation: 0, settings, limits: robot.limits });
     let manager = notify::ServiceManager::from_env().map_err(|e| (exit::CONFIG, e.to_string()))?;
     if manager.present() {
@@ -108,8 +106,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         names: names.clone(),
         instance: args.instance.clone(),
         daemon: daemon.clone(),
-        controller: active,
-        task: robot.task,
+        task,
         orders: order_rx,
         retunes: retune_rx,
         status: status_tx,
@@ -162,6 +159,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         telemetry_hz: daemon.telemetry_hz,
         orders: order_tx,
         status: status_rx,
+        dof: robot.model.dof(),
         stop,
         heartbeat,
         manager,
@@ -176,8 +174,14 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     rt_stop.store(true, std::sync::atomic::Ordering::SeqCst);
     let _ = rt_thread.join();
     tracing::info!("tactusd stopped");
-    result.map_err(|e| match e {
-        supervisor::SupervisorError::Bus(m) => (exit::BUS, m),
-        e @ supervisor::SupervisorError::RealTimeEnded => (exit::RT_ENDED, e.to_string()),
-    })
+    match result {
+        Ok(()) => Ok(()),
+        // A SIGTERM that interrupted the supervisor's set-up is a requested stop.
+        Err(supervisor::SupervisorError::Bus(m)) if tactus_core::bus::termination_requested() => {
+            tracing::info!("set-up interrupted by the termination request: {m}");
+            Ok(())
+        }
+        Err(supervisor::SupervisorError::Bus(m)) => Err((exit::BUS, m)),
+        Err(e @ supervisor::SupervisorError::RealTimeEnded) => Err((exit::RT_ENDED, e.to_string())),
+    }
 }

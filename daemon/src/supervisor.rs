@@ -8,15 +8,16 @@
 
 use crate::notify::ServiceManager;
 use crate::reload::{DaemonConfig, Retune};
-use crate::rt::{Order, OrderKind};
+use crate::rt::RtStatus;
 use crate::triple;
+use crate::wire::{telemetry, SupervisorCounters};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tactus_core::bus;
 use tactus_core::config::TaskSpace;
-use tactus_core::messages::{Fault, Mode, Request, RequestKind, Response, ServiceNames, Telemetry, SCHEMA_VERSION};
-use tactus_core::setpoint::Setpoint;
+use tactus_core::messages::{Fault, Mode, Request, RequestKind, Response, ServiceNames, SCHEMA_VERSION};
+use tactus_core::task::{Order, OrderKind};
 
 /// What the supervisor needs.
 pub struct Supervisor {
@@ -31,7 +32,9 @@ pub struct Supervisor {
     /// Orders to the real-time thread.
     pub orders: triple::Writer<Order>,
     /// Status from the real-time thread.
-    pub status: triple::Reader<Telemetry>,
+    pub status: triple::Reader<RtStatus>,
+    /// Number of joints.
+    pub dof: usize,
     /// Tells the real-time thread to stop.
     pub stop: Arc<AtomicBool>,
     /// Advanced by the real-time thread on every pass of its loop and of its set-up retries.
@@ -68,11 +71,9 @@ pub enum SupervisorError {
 /// Counters the supervisor keeps.
 #[derive(Debug, Default)]
 struct Counters {
-    accepted: u64,
-    rejected: u64,
+    wire: SupervisorCounters,
     generation: u64,
     reloads: u64,
-    reloads_rejected: u64,
 }
 
 impl Supervisor {
@@ -83,8 +84,8 @@ impl Supervisor {
         let control = bus::control(&node, &self.names).map_err(bus_err)?;
         let server =
             control.server_builder().create().map_err(|e| SupervisorError::Bus(format!("request server: {e:?}")))?;
-        let telemetry = bus::telemetry(&node, &self.names).map_err(bus_err)?;
-        let publisher = telemetry
+        let telemetry_service = bus::telemetry(&node, &self.names).map_err(bus_err)?;
+        let publisher = telemetry_service
             .publisher_builder()
             .create()
             .map_err(|e| SupervisorError::Bus(format!("telemetry publisher: {e:?}")))?;
@@ -103,10 +104,8 @@ impl Supervisor {
                 self.manager.stopping();
                 return Err(SupervisorError::RealTimeEnded);
             }
-            let mut latest = self.status.latest();
-            latest.accepted = counters.accepted;
-            latest.rejected = counters.rejected;
-            latest.reloads_rejected = counters.reloads_rejected;
+            let rt_status = self.status.latest();
+            let latest = telemetry(&rt_status, &counters.wire, self.dof);
             if bus::take_reload_request() {
                 self.reload(&mut counters);
             }
@@ -143,7 +142,7 @@ impl Supervisor {
                 match server.receive() {
                     Ok(Some(active)) => {
                         let request = *active.payload();
-                        let response = self.handle(&request, &latest, &mut counters);
+                        let response = self.handle(&request, &rt_status, &mut counters);
                         if active.send_copy(response).is_err() {
                             tracing::warn!("a client left before its answer");
                         }
@@ -192,26 +191,22 @@ impl Supervisor {
                 self.config = new;
             }
             Err(e) => {
-                counters.reloads_rejected += 1;
+                counters.wire.reloads_rejected += 1;
                 tracing::warn!("config reload rejected, the running settings stay: {e}");
             }
         }
         self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
     }
 
-    fn order(&mut self, counters: &mut Counters, kind: OrderKind) {
-        counters.generation += 1;
-        self.orders.write(Order { generation: counters.generation, kind });
-    }
-
-    /// Validates and answers one request. Every request gets an answer.
-    fn handle(&mut self, request: &Request, latest: &Telemetry, counters: &mut Counters) -> Response {
+    /// Validates and answers one request with the task's own [`OrderKind::resolve`] on the
+    /// arm the real-time thread last reported, so an accepted order is one the task takes
+    /// (unless the arm moves in between; such refusals are counted as `rt_refused`).
+    /// Every request gets an answer.
+    fn handle(&mut self, request: &Request, status: &RtStatus, counters: &mut Counters) -> Response {
         let reject = |counters: &mut Counters, reason: String| {
-            counters.rejected += 1;
+            counters.wire.rejected += 1;
             tracing::info!(%reason, "request rejected");
-            let mut t = *latest;
-            t.rejected = counters.rejected;
-            Response::reject(&reason, t)
+            Response::reject(&reason, telemetry(status, &counters.wire, self.dof))
         };
         if request.schema != SCHEMA_VERSION {
             return reject(
@@ -222,51 +217,28 @@ impl Supervisor {
         let Some(kind) = RequestKind::from_code(request.kind) else {
             return reject(counters, format!("unknown request kind {}", request.kind));
         };
-        if latest.state_seq == 0 && !matches!(kind, RequestKind::Stop | RequestKind::Status) {
+        if status.task.state_seq == 0 && !matches!(kind, RequestKind::Stop | RequestKind::Status) {
             return reject(
                 counters,
                 format!("no plant state yet: is tactus-sim running on instance `{}`?", self.instance),
             );
         }
         let order = match kind {
-            RequestKind::Status => return Response::accept(*latest),
+            RequestKind::Status => return Response::accept(telemetry(status, &counters.wire, self.dof)),
             RequestKind::Stop => OrderKind::Stop,
             RequestKind::Hold => OrderKind::Hold,
-            RequestKind::Move | RequestKind::Force => {
-                let sp = match request.setpoint.decode() {
-                    Ok(sp) => sp,
-                    Err(e) => return reject(counters, format!("set-point: {e}")),
-                };
-                // Check the set-point as the real-time thread will take it: re-based on the
-                // arm's current position and force.
-                let tcp = nalgebra::Vector3::from(latest.tcp);
-                let candidate = if kind == RequestKind::Move {
-                    sp.rebased(tcp, latest.time, latest.target_force_n, true)
-                } else {
-                    Setpoint::hold(
-                        tcp,
-                        0.0,
-                        nalgebra::Vector3::from(sp.normal).try_normalize(1e-12).unwrap_or(nalgebra::Vector3::z()),
-                    )
-                    .with_force_from(sp.force, latest.time, latest.target_force_n)
-                };
-                if let Err(e) = candidate.validate(self.task) {
-                    return reject(counters, format!("set-point: {e}"));
-                }
-                if kind == RequestKind::Move {
-                    OrderKind::Move(sp)
-                } else {
-                    if Mode::from_code(latest.mode) == Some(Mode::Idle) && latest.generation == 0 {
-                        return reject(counters, "force change with no active set-point: send a move first".into());
-                    }
-                    OrderKind::Force(sp.force)
-                }
-            }
+            RequestKind::Move | RequestKind::Force => match request.setpoint.decode() {
+                Ok(sp) if kind == RequestKind::Move => OrderKind::Move(sp),
+                Ok(sp) => OrderKind::Force(sp.force),
+                Err(e) => return reject(counters, format!("set-point: {e}")),
+            },
         };
-        self.order(counters, order);
-        counters.accepted += 1;
-        let mut t = *latest;
-        t.accepted = counters.accepted;
-        Response::accept(t)
+        if let Err(e) = order.resolve(&status.task.arm, self.task) {
+            return reject(counters, e.to_string());
+        }
+        counters.generation += 1;
+        self.orders.write(Order { generation: counters.generation, kind: order });
+        counters.wire.accepted += 1;
+        Response::accept(telemetry(status, &counters.wire, self.dof))
     }
 }

@@ -1,9 +1,11 @@
 //! # tactus-plant
 //!
-//! The plant model of the Tactus simulator ([`plant`]) and the paper's scenarios run
-//! in-process ([`scenario`], [`report`]).
+//! The plant model of the Tactus simulator ([`plant`]), one period of the simulated robot
+//! controller ([`task`]) and its process behind iceoryx2 ([`process`]), and the paper's
+//! scenarios run in-process ([`scenario`], [`report`]).
 
 pub mod plant;
 pub mod process;
 pub mod report;
 pub mod scenario;
+pub mod task;

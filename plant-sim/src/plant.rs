@@ -9,6 +9,7 @@
 use nalgebra::Vector3;
 use serde::Deserialize;
 use tactus_core::config::TaskSpace;
+use tactus_core::messages::{PlantState, PLANT_IN_CONTACT};
 use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
 
 /// A contact surface. Normals point from the surface into free space.
@@ -152,6 +153,25 @@ impl Plant {
             f.z = 0.0;
         }
         f
+    }
+
+    /// The state sample a plant publishes: θ, θ̇ and one force-sensor reading (drawing from
+    /// the noise generator), `seq` and `sim_time` (s) as given, `PLANT_IN_CONTACT` set from
+    /// the true force. The caller fills in timing, flags of its own and round-trip figures.
+    pub fn sample(&mut self, seq: u64, sim_time: f64) -> PlantState {
+        let n = self.model.dof();
+        let force = self.measure_force();
+        let mut state = PlantState::empty();
+        state.seq = seq;
+        state.sim_time = sim_time;
+        state.dof = n as u32;
+        state.q[..n].copy_from_slice(&self.q.as_slice()[..n]);
+        state.qdot[..n].copy_from_slice(&self.qdot.as_slice()[..n]);
+        state.wrench[..3].copy_from_slice(force.as_slice());
+        if self.true_force.norm() > 0.0 {
+            state.flags |= PLANT_IN_CONTACT;
+        }
+        state
     }
 
     /// Applies the joint-velocity command `omega` (rad/s) for `dt` seconds.

@@ -8,18 +8,16 @@
 //! holds the arm still and says so in the state's flags. `--lockstep` replaces the clock by
 //! simulated time: the next state goes out as soon as the command arrives.
 
-use crate::plant::{Plant, PlantSettings, Surface};
+use crate::plant::{PlantSettings, Surface};
+use crate::task::{PeriodEnd, PlantTask, Receipt};
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;
 use std::time::Duration;
 use tactus_core::bus::{self, ENTRY};
 use tactus_core::config::{invalid, parse_toml, read_text, ConfigError, RobotConfig};
-use tactus_core::latency::LatencyStats;
-use tactus_core::messages::{
-    JointCommand, PlantState, ServiceNames, PLANT_HOLDING, PLANT_IN_CONTACT, PLANT_LOCKSTEP, SCHEMA_VERSION,
-};
-use tactus_core::{JointVector, MAX_JOINTS};
+use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
+use tactus_core::JointVector;
 
 /// `[sim]` section of a robot config.
 #[derive(Debug, Clone, Deserialize)]
@@ -162,26 +160,21 @@ impl Trace {
         Ok(Trace { out, ws: tactus_core::KinematicsWorkspace::new() })
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn row(
-        &mut self,
-        plant: &Plant,
-        model: &tactus_core::RobotModel,
-        t: f64,
-        seq: u64,
-        answered: bool,
-        cmd: &JointCommand,
-        omega: &JointVector,
-    ) {
+    /// One row for the period that `end` closed, before the arm moves.
+    fn row(&mut self, task: &PlantTask, model: &tactus_core::RobotModel, end: &PeriodEnd) {
         use std::io::Write;
         let n = model.dof();
+        let plant = task.plant();
+        let cmd = task.last_command();
         self.ws.compute_pose_and_jacobian(model, plant.q());
         self.ws.compute_force_hessian(model, &plant.true_force());
         let f = plant.true_force();
         let p = self.ws.tcp_position();
         let mut line = format!(
-            "{t},{seq},{},{},{},{},{},{},{},{},{},{}",
-            answered as u8,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            task.sim_time(),
+            task.seq(),
+            end.answered as u8,
             cmd.mode,
             cmd.status,
             self.ws.tau.norm(),
@@ -196,7 +189,7 @@ impl Trace {
             line += &format!(",{}", plant.q()[i]);
         }
         for i in 0..n {
-            line += &format!(",{}", omega[i]);
+            line += &format!(",{}", end.applied[i]);
         }
         let _ = writeln!(self.out, "{line}");
     }
@@ -224,28 +217,150 @@ pub struct Outputs<'a> {
 
 /// Runs the simulator until SIGINT/SIGTERM, writing `outputs`.
 pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>) -> Result<(), SimError> {
-    let trace = outputs.trace;
     let names = ServiceNames::for_instance(instance).map_err(|e| SimError::Port(e.to_string()))?;
-    let node = bus::node(&format!("tactus-sim-{instance}"))?;
-    // Ports before the board: the daemon waits for the board, so when it connects, our
-    // listener and notifier already exist and its first notification needs no new
-    // connection (which would allocate on its real-time thread).
-    let command_event = bus::event(&node, &names.command_event)?;
-    let listener = command_event.listener_builder().create().map_err(|e| port_err("command listener", e))?;
-    let state_event = bus::event(&node, &names.state_event)?;
-    let notifier = state_event.notifier_builder().create().map_err(|e| port_err("state notifier", e))?;
-    // After a crash of ours, the daemon releases our old board once we have been silent for
-    // its `plant_silent_ms`; wait that long for it.
-    let state_board = bus::take_board(
-        &node,
-        &names.state_board,
-        PlantState::empty(),
-        Duration::from_secs(10),
-        &bus::termination_requested,
-    )?;
+    let Ports { node, listener, notifier, state_board, _events } = Ports::open(instance, &names)?;
+    set_real_time_priority();
+    let robot = &cfg.robot;
+    let mut task = PlantTask::new(cfg, lockstep, bus::monotonic_ns());
+    let period_ns = (cfg.period * 1e9).round() as u64;
+    let mut trace = match outputs.trace {
+        Some(p) => Some(Trace::create(p, robot.model.dof())?),
+        None => None,
+    };
+    let mut command_port: Option<CommandPort> = None;
+    let mut next_board_try = 0u64;
+    let mut deadline = bus::monotonic_ns() + period_ns;
+    tracing::info!(instance, rate_hz = 1.0 / cfg.period, lockstep, robot = %robot.model.name, "simulator running");
 
-    // A robot controller keeps its clock even when the host is busy: best-effort
-    // real-time priority (below the daemon's) and locked memory.
+    while !bus::termination_requested() {
+        let published = bus::monotonic_ns();
+        state_board.entry.update_with_copy(task.state(published));
+        let _ = notifier.notify();
+        // The daemon creates the command board; look for it every 100 ms until it appears.
+        if command_port.is_none() && published >= next_board_try {
+            next_board_try = published + 100_000_000;
+            command_port = open_command_board(&node, &names.command_board);
+        }
+        let answered = if lockstep {
+            wait_in_lockstep(&mut task, &listener, &notifier, &mut command_port)
+        } else {
+            wait_until_deadline(&mut task, &listener, &command_port, deadline, period_ns)
+        };
+        if bus::termination_requested() {
+            break;
+        }
+        if lockstep && !answered {
+            task.repeat_period();
+            continue;
+        }
+        let end = task.end_period();
+        if end.hold_released {
+            tracing::info!(seq = task.seq(), "commands are back: releasing the hold");
+        }
+        if end.hold_started {
+            tracing::warn!(seq = task.seq(), silent_periods = end.silent_periods, "no command: holding the arm still");
+            release_command_board(&mut command_port, task.seq());
+        }
+        if let Some(tr) = &mut trace {
+            tr.row(&task, &robot.model, &end);
+        }
+        if !lockstep {
+            deadline = sleep_to_next_period(&mut task, deadline, period_ns);
+        }
+        task.step(&end.applied);
+    }
+    let (rtt, c) = (task.rtt(), *task.counters());
+    tracing::info!(
+        seq = task.seq(),
+        late = c.late,
+        missing = c.missing,
+        rtt_p50_ns = rtt.p50,
+        rtt_p99_ns = rtt.p99,
+        rtt_max_ns = rtt.max,
+        "simulator stopped"
+    );
+    match outputs.latency_report {
+        Some(path) => write_latency_report(path, &task, 1.0 / cfg.period, lockstep),
+        None => Ok(()),
+    }
+}
+
+/// The round-trip distribution and the counters at exit, as one JSON object.
+fn write_latency_report(path: &Path, task: &PlantTask, rate_hz: f64, lockstep: bool) -> Result<(), SimError> {
+    let (rtt, c) = (task.rtt(), task.counters());
+    let us = |ns: u64| ns as f64 / 1e3;
+    let report = serde_json::json!({
+        "rate_hz": rate_hz,
+        "lockstep": lockstep,
+        "states": task.seq(),
+        "answered": rtt.count(),
+        "rtt_us": {
+            "p50": us(rtt.quantile(0.5)),
+            "p90": us(rtt.quantile(0.9)),
+            "p99": us(rtt.quantile(0.99)),
+            "p999": us(rtt.quantile(0.999)),
+            "p9999": us(rtt.quantile(0.9999)),
+            "max": us(rtt.max),
+        },
+        "late": c.late,
+        "missing": c.missing,
+        "host_stalls": c.host_stalls,
+        "hold_events": c.hold_events,
+    });
+    std::fs::write(path, format!("{report}\n"))
+        .map_err(|e| SimError::Port(format!("latency report {}: {e}", path.display())))
+}
+
+/// The plant's own ports, made before the main loop.
+struct Ports {
+    node: iceoryx2::node::Node<bus::Ipc>,
+    listener: iceoryx2::port::listener::Listener<bus::Ipc>,
+    notifier: iceoryx2::port::notifier::Notifier<bus::Ipc>,
+    state_board: bus::WrittenBoard<PlantState>,
+    _events: (bus::Event, bus::Event),
+}
+
+impl Ports {
+    fn open(instance: &str, names: &ServiceNames) -> Result<Ports, SimError> {
+        let node = bus::node(&format!("tactus-sim-{instance}"))?;
+        // Ports before the board: the daemon waits for the board, so when it connects, our
+        // listener and notifier already exist and its first notification needs no new
+        // connection (which would allocate on its real-time thread).
+        let command_event = bus::event(&node, &names.command_event)?;
+        let listener = command_event.listener_builder().create().map_err(|e| port_err("command listener", e))?;
+        let state_event = bus::event(&node, &names.state_event)?;
+        let notifier = state_event.notifier_builder().create().map_err(|e| port_err("state notifier", e))?;
+        // After a crash of ours, the daemon releases our old board once we have been silent
+        // for its `plant_silent_ms`; wait that long for it.
+        let state_board = bus::take_board(
+            &node,
+            &names.state_board,
+            PlantState::empty(),
+            Duration::from_secs(10),
+            &bus::termination_requested,
+        )?;
+        Ok(Ports { node, listener, notifier, state_board, _events: (command_event, state_event) })
+    }
+}
+
+/// The daemon's command board with our reader and its entry.
+type CommandPort = (
+    bus::Board,
+    iceoryx2::port::reader::Reader<bus::Ipc, u64>,
+    iceoryx2::port::reader::EntryHandle<bus::Ipc, u64, JointCommand>,
+);
+
+/// One attempt at the daemon's command board (it creates the board). May allocate.
+fn open_command_board(node: &iceoryx2::node::Node<bus::Ipc>, name: &str) -> Option<CommandPort> {
+    let board = bus::open_board_retrying(node, name, Duration::ZERO, &|| true).ok()?;
+    let reader = board.reader_builder().create().ok()?;
+    let entry = reader.entry::<JointCommand>(&ENTRY).ok()?;
+    Some((board, reader, entry))
+}
+
+/// A robot controller keeps its clock even when the host is busy: best-effort real-time
+/// priority (below the daemon's) and locked memory.
+fn set_real_time_priority() {
     // SAFETY: sched_param is plain data; sched_setscheduler(0) and mlockall only change
     // this process's scheduling and paging.
     unsafe {
@@ -257,221 +372,85 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
             tracing::warn!("mlockall refused: {}", std::io::Error::last_os_error());
         }
     }
-    let robot = &cfg.robot;
-    let n = robot.model.dof();
-    let mut plant = Plant::new(robot.model.clone(), robot.task, cfg.q0, cfg.plant);
-    let period_ns = (cfg.period * 1e9).round() as u64;
-    let mut rtt = LatencyStats::new();
-    let (mut late, mut missing, mut hold_events, mut stalls) = (0u64, 0u64, 0u64, 0u64);
-    // A period in which this process itself woke a half-period or more late: the host
-    // stalled (a VM's steal time), so a missing or late answer is not the daemon's.
-    let mut stalled_until_seq = 0u64;
-    let mut silent_periods = 0u32;
-    let mut holding = false;
-    let mut omega = JointVector::zeros();
-    let mut last_command_seq = 0u64;
-    let mut last_command = JointCommand::empty();
-    let mut trace = match trace {
-        Some(p) => Some(Trace::create(p, n)?),
-        None => None,
-    };
-    // The daemon's command board with our reader and entry, once it exists.
-    type CommandPort = (
-        bus::Board,
-        iceoryx2::port::reader::Reader<bus::Ipc, u64>,
-        iceoryx2::port::reader::EntryHandle<bus::Ipc, u64, JointCommand>,
-    );
-    let mut command_port: Option<CommandPort> = None;
-    let mut next_board_try = 0u64;
-    let mut seq = 0u64;
-    let mut sim_time = 0.0;
-    let start = bus::monotonic_ns();
-    let mut daemon_epoch = 0u64;
-    let mut deadline = start + period_ns;
-    tracing::info!(instance, rate_hz = 1.0 / cfg.period, lockstep, robot = %robot.model.name, "simulator running");
+}
 
+/// Hands the newest command on the board to the task; true when it answers this period.
+fn take_command(task: &mut PlantTask, port: &Option<CommandPort>) -> bool {
+    let Some((_, _, entry)) = port else { return false };
+    let cmd: JointCommand = *entry.get();
+    let received = task.receive(&cmd, bus::monotonic_ns());
+    if received.daemon_restarted {
+        tracing::info!(seq = task.seq(), "a restarted tactusd answers");
+    }
+    received.receipt == Receipt::Answer
+}
+
+/// Waits for the answer to this period's state until the absolute `deadline` and never
+/// longer (see `bus::wait_until`); true when it came.
+fn wait_until_deadline(
+    task: &mut PlantTask,
+    listener: &iceoryx2::port::listener::Listener<bus::Ipc>,
+    port: &Option<CommandPort>,
+    deadline: u64,
+    period_ns: u64,
+) -> bool {
+    while bus::monotonic_ns() < deadline && !bus::termination_requested() {
+        let _ = bus::wait_until(listener, deadline);
+        if bus::monotonic_ns() > deadline + period_ns / 2 {
+            task.host_stalled();
+        }
+        if take_command(task, port) {
+            return true;
+        }
+    }
+    false
+}
+
+/// Lockstep: waits for the answer without a clock, notifying again every 100 ms (a daemon
+/// that started after our notification still gets one) and giving up the daemon's board
+/// after 5 unanswered notifications; true when the answer came.
+fn wait_in_lockstep(
+    task: &mut PlantTask,
+    listener: &iceoryx2::port::listener::Listener<bus::Ipc>,
+    notifier: &iceoryx2::port::notifier::Notifier<bus::Ipc>,
+    port: &mut Option<CommandPort>,
+) -> bool {
+    let mut republish_at = bus::monotonic_ns() + 100_000_000;
+    let mut unanswered = 0u32;
     while !bus::termination_requested() {
-        seq += 1;
-        let force = plant.measure_force();
-        let mut state = PlantState::empty();
-        state.schema = SCHEMA_VERSION;
-        state.seq = seq;
-        state.sim_time = sim_time;
-        state.dof = n as u32;
-        state.q[..n].copy_from_slice(&plant.q().as_slice()[..n]);
-        state.qdot[..n].copy_from_slice(&plant.qdot().as_slice()[..n]);
-        state.wrench[..3].copy_from_slice(force.as_slice());
-        state.flags = (if holding { PLANT_HOLDING } else { 0 })
-            | (if lockstep { PLANT_LOCKSTEP } else { 0 })
-            | (if plant.true_force().norm() > 0.0 { PLANT_IN_CONTACT } else { 0 });
-        state.rtt_last_ns = rtt.last;
-        state.rtt_p50_ns = rtt.p50;
-        state.rtt_p99_ns = rtt.p99;
-        state.rtt_max_ns = rtt.max;
-        state.late = late;
-        state.missing = missing;
-        state.hold_events = hold_events;
-        state.host_stalls = stalls;
-        state.epoch = start;
-        let published = bus::monotonic_ns();
-        state.stamp_ns = published;
-        state_board.entry.update_with_copy(state);
-        let _ = notifier.notify();
-
-        // The daemon creates the command board; look for it until it appears.
-        if command_port.is_none() && published >= next_board_try {
-            next_board_try = published + 100_000_000;
-            if let Ok(board) = bus::open_board_retrying(&node, &names.command_board, Duration::ZERO, &|| true) {
-                if let Ok(reader) = board.reader_builder().create() {
-                    if let Ok(entry) = reader.entry::<JointCommand>(&ENTRY) {
-                        command_port = Some((board, reader, entry));
-                    }
-                }
+        let _ = bus::wait_until(listener, bus::monotonic_ns() + 20_000_000);
+        if take_command(task, port) {
+            return true;
+        }
+        if bus::monotonic_ns() >= republish_at {
+            let _ = notifier.notify();
+            republish_at += 100_000_000;
+            unanswered += 1;
+            if unanswered >= 5 {
+                release_command_board(port, task.seq());
+            }
+            if port.is_none() {
+                return false; // go round to look for the command board
             }
         }
-
-        // Wait for the answer to this state: until the deadline, or forever in lockstep.
-        let mut answered = false;
-        let mut republish_at = published + 100_000_000;
-        let mut unanswered_republishes = 0u32;
-        loop {
-            let now = bus::monotonic_ns();
-            if !lockstep && now >= deadline {
-                break;
-            }
-            // Bounded by the absolute deadline whatever is left (never iceoryx2's
-            // timed_wait, which blocks for good with under 1 µs left: see bus::wait_until).
-            let _ = bus::wait_until(&listener, if lockstep { now + 20_000_000 } else { deadline });
-            if !lockstep && bus::monotonic_ns() > deadline + period_ns / 2 {
-                stalled_until_seq = seq + 1;
-            }
-            if let Some((_, _, entry)) = &command_port {
-                let cmd: JointCommand = *entry.get();
-                if cmd.epoch != daemon_epoch && cmd.seq != 0 {
-                    if daemon_epoch != 0 {
-                        tracing::info!(seq, "a restarted tactusd answers");
-                    }
-                    daemon_epoch = cmd.epoch;
-                    last_command_seq = 0;
-                }
-                if cmd.seq != last_command_seq && cmd.seq != 0 {
-                    last_command_seq = cmd.seq;
-                    last_command = cmd;
-                    if cmd.schema == SCHEMA_VERSION && cmd.omega[..n].iter().all(|x| x.is_finite()) {
-                        omega.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&cmd.omega);
-                    } else {
-                        omega = JointVector::zeros();
-                    }
-                    if cmd.answers_seq == seq {
-                        rtt.record(bus::monotonic_ns() - published);
-                        answered = true;
-                        break;
-                    } else if cmd.answers_seq < seq {
-                        if seq <= stalled_until_seq {
-                            stalls += 1;
-                        } else {
-                            late += 1;
-                        }
-                    }
-                }
-            }
-            if bus::termination_requested() {
-                break;
-            }
-            if lockstep && bus::monotonic_ns() >= republish_at {
-                // A daemon that started after our notification still gets one.
-                let _ = notifier.notify();
-                republish_at += 100_000_000;
-                unanswered_republishes += 1;
-                if unanswered_republishes >= 5 {
-                    release_command_board(&mut command_port, seq);
-                }
-                if command_port.is_none() {
-                    break; // go round to look for the command board
-                }
-            }
-        }
-        if bus::termination_requested() {
-            break;
-        }
-        if lockstep && !answered {
-            seq -= 1; // re-publish the same state number
-            continue;
-        }
-        if answered {
-            silent_periods = 0;
-            if holding {
-                holding = false;
-                tracing::info!(seq, "commands are back: releasing the hold");
-            }
-        } else if last_command_seq > 0 {
-            // Counted once a daemon has answered at all: before that nobody is late.
-            if seq <= stalled_until_seq {
-                stalls += 1;
-            } else {
-                missing += 1;
-            }
-            silent_periods += 1;
-            if silent_periods >= cfg.hold_after_missed && !holding {
-                holding = true;
-                hold_events += 1;
-                tracing::warn!(seq, silent_periods, "no command: holding the arm still");
-                release_command_board(&mut command_port, seq);
-            }
-        }
-        let applied = if holding { JointVector::zeros() } else { omega };
-        if let Some(tr) = &mut trace {
-            tr.row(&plant, &robot.model, sim_time, seq, answered, &last_command, &applied);
-        }
-        if !lockstep {
-            bus::sleep_until_ns(deadline);
-            deadline += period_ns;
-            let now = bus::monotonic_ns();
-            if now > deadline - period_ns + period_ns / 2 {
-                // Woke half a period late from an absolute sleep: the host stalled.
-                stalled_until_seq = seq + 1;
-            }
-            if now > deadline {
-                // Overran by whole periods: skip them rather than burst to catch up.
-                let behind = (now - deadline) / period_ns + 1;
-                deadline += behind * period_ns;
-                tracing::warn!(behind, "simulator overran its period");
-            }
-        }
-        plant.step(&applied, cfg.period);
-        sim_time += cfg.period;
     }
-    tracing::info!(
-        seq,
-        late,
-        missing,
-        rtt_p50_ns = rtt.p50,
-        rtt_p99_ns = rtt.p99,
-        rtt_max_ns = rtt.max,
-        "simulator stopped"
-    );
-    if let Some(path) = outputs.latency_report {
-        let us = |ns: u64| ns as f64 / 1e3;
-        let report = serde_json::json!({
-            "rate_hz": 1.0 / cfg.period,
-            "lockstep": lockstep,
-            "states": seq,
-            "answered": rtt.count(),
-            "rtt_us": {
-                "p50": us(rtt.quantile(0.5)),
-                "p90": us(rtt.quantile(0.9)),
-                "p99": us(rtt.quantile(0.99)),
-                "p999": us(rtt.quantile(0.999)),
-                "p9999": us(rtt.quantile(0.9999)),
-                "max": us(rtt.max),
-            },
-            "late": late,
-            "missing": missing,
-            "host_stalls": stalls,
-            "hold_events": hold_events,
-        });
-        std::fs::write(path, format!("{report}\n"))
-            .map_err(|e| SimError::Port(format!("latency report {}: {e}", path.display())))?;
+    false
+}
+
+/// Sleeps to the period's absolute `deadline` and returns the next one; a wake-up half a
+/// period late is the host's stall, and whole periods overrun are skipped rather than
+/// burst through.
+fn sleep_to_next_period(task: &mut PlantTask, deadline: u64, period_ns: u64) -> u64 {
+    bus::sleep_until_ns(deadline);
+    let now = bus::monotonic_ns();
+    if now > deadline + period_ns / 2 {
+        task.host_stalled();
     }
-    Ok(())
+    let mut next = deadline + period_ns;
+    if now > next {
+        let behind = (now - next) / period_ns + 1;
+        next += behind * period_ns;
+        tracing::warn!(behind, "simulator overran its period");
+    }
+    next
 }

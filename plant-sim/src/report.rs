@@ -36,6 +36,7 @@ pub fn json(m: &Metrics, runs: &[Run]) -> serde_json::Value {
         "mean_iterations": m.mean_iterations,
         "max_iterations": m.max_iterations,
         "unconverged_ticks": m.unconverged_ticks,
+        "guard_interventions": m.guard_interventions,
     })
 }
 
@@ -55,7 +56,7 @@ pub fn table(scenario: &Scenario, runs: &[Run]) -> String {
         scenario.settle
     );
     s += &format!(
-        "{:<10} {:>7} {:>8} {:>8} {:>8} {:>7} {:>10} {:>9} {:>10} {:>6} {:>26} {:>9} {:>6}\n",
+        "{:<10} {:>7} {:>8} {:>8} {:>8} {:>7} {:>10} {:>9} {:>10} {:>6} {:>26} {:>6} {:>9} {:>6}\n",
         "controller",
         "touch s",
         "τ0 N·m",
@@ -67,6 +68,7 @@ pub fn table(scenario: &Scenario, runs: &[Run]) -> String {
         "force N",
         "viol",
         "worst violation",
+        "guard",
         "chatter",
         "steps"
     );
@@ -76,7 +78,7 @@ pub fn table(scenario: &Scenario, runs: &[Run]) -> String {
             .worst_violation
             .map_or("-".to_string(), |v| format!("j{} {} +{:.3} at {:.2}s", v.joint + 1, v.kind, v.excess, v.t));
         s += &format!(
-            "{:<10} {:>7} {:>8.3} {:>8.3} {:>8.3} {:>7.2} {:>10} {:>9.2e} {:>10.2e} {:>6} {:>26} {:>9.2e} {:>6.1}\n",
+            "{:<10} {:>7} {:>8.3} {:>8.3} {:>8.3} {:>7.2} {:>10} {:>9.2e} {:>10.2e} {:>6} {:>26} {:>6} {:>9.2e} {:>6.1}\n",
             m.controller.name(),
             opt(m.touch_s, 3),
             m.tau_initial,
@@ -88,6 +90,7 @@ pub fn table(scenario: &Scenario, runs: &[Run]) -> String {
             m.max_force_err_n,
             m.limit_violations,
             worst,
+            m.guard_interventions,
             m.chatter,
             m.mean_iterations,
         );

@@ -6,9 +6,10 @@ use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use tactus_core::config::{invalid, parse_toml, read_text, ConfigError, RobotConfig, TaskSpace};
-use tactus_core::controller::{Controller, ControllerSection, TickInput, Variant};
+use tactus_core::controller::{ControllerSection, Variant};
 use tactus_core::network::SolveStatus;
 use tactus_core::setpoint::Setpoint;
+use tactus_core::task::{ControlTask, Order, OrderKind, OrderOutcome, TaskSettings};
 use tactus_core::JointVector;
 
 /// `[plant]` section of a scenario.
@@ -295,6 +296,9 @@ pub struct Metrics {
     pub max_iterations: u32,
     /// Ticks that ended other than converged.
     pub unconverged_ticks: usize,
+    /// Ticks on which the command guard changed the controller's command (0 for the
+    /// network, which keeps its box; the JMPI baseline's limit breaks are cut here).
+    pub guard_interventions: u64,
 }
 
 /// A finished run: its trace and figures.
@@ -309,47 +313,56 @@ pub struct Run {
 /// Limit tolerance: numerical noise is not a violation.
 const LIMIT_TOL: f64 = 1e-9;
 
-/// Runs `scenario` with `variant`, deterministically.
+/// Runs `scenario` with `variant`, deterministically: the daemon's own tick
+/// ([`ControlTask::process`], guard included) against the plant, one tick per plant step,
+/// the scenario's set-point given as the first order (placed on the arm as a client's move is).
 pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
     let mut section = scenario.controller.clone();
     section.variant = variant;
     section.period = scenario.period;
     let settings = section.validate(&scenario.path)?;
     let robot = &scenario.robot;
-    let controller = Controller::configure(robot, settings);
+    let refused = |why: String| invalid(&scenario.path, "setpoint", "", why);
+    let mut task = ControlTask::new(robot, settings, TaskSettings::default(), 1).map_err(|e| refused(e.to_string()))?;
     let mut plant = Plant::new(robot.model.clone(), robot.task, scenario.q0, scenario.plant);
-    let first = TickInput { time: 0.0, q: *plant.q(), force: plant.measure_force() };
-    let mut active = controller
-        .activate(&first, scenario.setpoint)
-        .map_err(|e| invalid(&scenario.path, "setpoint", "", e.to_string()))?;
+    let order = Order { generation: 1, kind: OrderKind::Move(scenario.setpoint) };
+    let period_ns = (scenario.period * 1e9).round() as u64;
     let n = robot.model.dof();
     let limits = robot.limits;
     let mut trace = Vec::with_capacity(scenario.ticks());
-    let mut input = first;
     for k in 0..scenario.ticks() {
         let t = k as f64 * scenario.period;
-        if k > 0 {
-            input = TickInput { time: t, q: *plant.q(), force: plant.measure_force() };
+        let mut state = plant.sample(k as u64 + 1, t);
+        state.epoch = 1;
+        state.stamp_ns = (k as u64 + 1) * period_ns;
+        let out = task.process(&state, Some(&order), state.stamp_ns);
+        if let OrderOutcome::Refused(why) = out.order {
+            return Err(refused(why.to_string()));
         }
-        let out = active.tick(&input);
+        let command = out.command.ok_or_else(|| refused("the task did not answer a new state".into()))?;
+        let omega = JointVector::from_column_slice(&command.omega);
+        let (status, controller) = (task.status(), task.controller());
+        let force = Vector3::new(state.wrench[0], state.wrench[1], state.wrench[2]);
+        let solve = status.solve.ok_or_else(|| refused("the controller did not run".into()))?;
         trace.push(Sample {
             t,
-            q: input.q,
-            omega: out.omega,
-            force: input.force,
+            q: JointVector::from_column_slice(&state.q),
+            omega,
+            force,
             true_force: plant.true_force(),
-            pressing_force: -active.last_sample().normal.dot(&input.force),
-            tau_norm: out.tau_norm,
-            tau: active.kinematics().tau,
-            pos_err: out.errors.position,
-            force_err: out.errors.force,
-            ori_err: out.errors.orientation,
-            status: out.report.status,
-            iterations: out.report.iterations,
-            residual: out.report.residual,
+            pressing_force: -controller.last_sample().normal.dot(&force),
+            tau_norm: status.tau_norm,
+            tau: controller.kinematics().tau,
+            pos_err: status.pos_err_m,
+            force_err: status.force_err_n,
+            ori_err: status.ori_err_rad,
+            status: solve.status,
+            iterations: solve.iterations,
+            residual: solve.residual,
         });
-        plant.step(&out.omega, scenario.period);
+        plant.step(&omega, scenario.period);
     }
+    let guard_interventions = task.status().guard_interventions;
 
     let dt = scenario.period;
     let touch_s = trace.iter().find(|s| s.true_force.norm() > 0.0).map(|s| s.t);
@@ -400,6 +413,7 @@ pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
         mean_iterations: trace.iter().map(|s| s.iterations as f64).sum::<f64>() / trace.len().max(1) as f64,
         max_iterations: trace.iter().map(|s| s.iterations).max().unwrap_or(0),
         unconverged_ticks: trace.iter().filter(|s| s.status != SolveStatus::Converged).count(),
+        guard_interventions,
     };
     Ok(Run { metrics, trace })
 }

@@ -120,17 +120,15 @@ fn touch_down_speed_is_bounded_whatever_the_force_set_point() {
 }
 
 #[test]
-fn the_command_guard_never_touches_the_networks_commands_but_catches_jmpi() {
-    use tactus_core::guard::guard_command;
-    let touched = |name: &str, v: Variant| {
-        let s = scenario(name);
-        let out = run(&s, v).expect("runs");
-        let n = s.robot.model.dof();
-        out.trace.iter().filter(|x| guard_command(&mut x.omega.clone(), &x.q, &s.robot.limits, n, s.period) > 0).count()
-    };
+fn the_command_guard_never_touches_the_networks_commands_but_holds_jmpi_at_the_limit() {
+    // The reproduction runs the daemon's tick, guard included.
     for name in ["planar-point", "planar-line", "planar-arc", "iiwa-point", "iiwa-circle"] {
-        assert_eq!(touched(name, Variant::Rnn), 0, "{name}: the guard changed a network command");
+        let m = metrics(name, Variant::Rnn);
+        assert_eq!(m.guard_interventions, 0, "{name}: the guard changed a network command");
     }
-    // JMPI ignores the box and breaks joint 4's angle in the arc: the guard would stop it.
-    assert!(touched("planar-arc", Variant::Jmpi) > 0);
+    // JMPI ignores the box and would break joint 4's angle in the arc (by 0.50 rad before
+    // the guard was in the reproduction's loop): the guard cuts its commands at the limit.
+    let jmpi = metrics("planar-arc", Variant::Jmpi);
+    assert!(jmpi.guard_interventions > 0, "{jmpi:?}");
+    assert_eq!(jmpi.limit_violations, 0, "the guard kept JMPI inside the range: {:?}", jmpi.worst_violation);
 }

@@ -1,0 +1,648 @@
+//! The control task: everything between a plant state and the command that answers it.
+//!
+//! One tick, in one place, for `tactus-rt`, the paper's reproduction and the tests:
+//! check the state (once), run the mode/fault machine ([`transition`]), take the newest
+//! order ([`OrderKind::resolve`], the same function the supervisor validates a request
+//! with), run the controller, pass its command through the guard, and say what happened.
+//!
+//! Lifecycle (ros2_control / copper-rs shape): [`ControlTask::new`] allocates and may fail;
+//! [`ControlTask::start`] begins serving a plant; [`ControlTask::process`] is the tick and
+//! allocates nothing, takes no lock and never blocks; [`ControlTask::stop`] idles it.
+//! Counters live in a small `Copy` [`TaskStatus`]; they become wire telemetry only at the
+//! daemon's edge.
+
+use crate::config::{JointLimits, RobotConfig, TaskSpace};
+use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, TickInput};
+use crate::guard::guard_command;
+use crate::messages::{status_code, Fault, JointCommand, Mode, PlantState, PLANT_HOLDING, SCHEMA_VERSION};
+use crate::network::{SolveReport, SolveStatus};
+use crate::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
+use crate::{JointVector, KinematicsWorkspace, MAX_JOINTS};
+use nalgebra::Vector3;
+
+/// What a client asked for, before it is placed on the arm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OrderKind {
+    /// Follow this set-point, re-based on the current TCP (and force, for a ramp).
+    Move(Setpoint),
+    /// Keep the path, change the force profile (a ramp starts at the current force).
+    Force(ForceProfile),
+    /// Hold the TCP where it is with the current force.
+    Hold,
+    /// Stop controlling: zero command, mode idle.
+    Stop,
+}
+
+/// An order with its generation number (strictly increasing; an older one is stale).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Order {
+    /// Generation, from 1.
+    pub generation: u64,
+    /// What to do.
+    pub kind: OrderKind,
+}
+
+/// The arm as an order is resolved against: what the task knew at its last tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmSnapshot {
+    /// Controller time, s.
+    pub time: f64,
+    /// TCP position, m, base frame.
+    pub tcp: Vector3<f64>,
+    /// The controller runs a set-point (running or holding).
+    pub controlling: bool,
+    /// A move or hold was ever taken (a force change needs a path to keep).
+    pub has_setpoint: bool,
+    /// The set-point in force (a placeholder before the first).
+    pub setpoint: Setpoint,
+    /// Surface normal in force, unit.
+    pub normal: Vector3<f64>,
+    /// Pressing force commanded now, N (0 when not controlling).
+    pub force_now: f64,
+}
+
+/// What a resolved order asks of the task.
+// Not boxed: it is made on the real-time thread, which must not allocate.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Resolved {
+    /// Run this set-point; `hold` says the mode is holding rather than running.
+    Follow {
+        /// The set-point, placed on the arm.
+        setpoint: Setpoint,
+        /// True for a hold.
+        hold: bool,
+    },
+    /// Stop controlling.
+    Stop,
+}
+
+/// Why an order was refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum OrderRefusal {
+    /// The set-point, placed on the arm, fails validation.
+    #[error("set-point: {0}")]
+    Setpoint(#[from] SetpointError),
+    /// A force change with nothing to keep.
+    #[error("force change with no active set-point: send a move first")]
+    NoSetpoint,
+    /// The measured state does not allow starting the controller.
+    #[error("cannot start the controller: measured {field} is not finite")]
+    NonFinite {
+        /// Which input.
+        field: &'static str,
+    },
+}
+
+impl OrderKind {
+    /// Places the order on the arm: a move starts now, a line at the TCP, a circle at its
+    /// point nearest the TCP, a ramp at the current force; a hold keeps the TCP and force.
+    /// The supervisor calls this to answer a request and the task calls it to take the
+    /// order, so "accepted" means the task would take it on the arm the supervisor saw.
+    /// Real-time safe.
+    pub fn resolve(&self, arm: &ArmSnapshot, task: TaskSpace) -> Result<Resolved, OrderRefusal> {
+        let t = arm.time;
+        let (setpoint, hold) = match *self {
+            OrderKind::Stop => return Ok(Resolved::Stop),
+            OrderKind::Hold => (
+                Setpoint {
+                    path: Path::Hold { point: arm.tcp.into() },
+                    force: ForceProfile::Constant { newtons: arm.force_now },
+                    normal: arm.normal.into(),
+                    start_time: t,
+                    force_start_time: None,
+                },
+                true,
+            ),
+            OrderKind::Move(sp) => (sp.rebased(arm.tcp, t, arm.force_now, true), false),
+            OrderKind::Force(fp) => {
+                if !arm.controlling && !arm.has_setpoint {
+                    return Err(OrderRefusal::NoSetpoint);
+                }
+                let base = if arm.controlling {
+                    arm.setpoint
+                } else {
+                    Setpoint { path: Path::Hold { point: arm.tcp.into() }, start_time: t, ..arm.setpoint }
+                };
+                (base.with_force_from(fp, t, arm.force_now), false)
+            }
+        };
+        setpoint.validate(task)?;
+        Ok(Resolved::Follow { setpoint, hold })
+    }
+}
+
+/// Settings of the task around the controller, validated with the daemon's config.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskSettings {
+    /// Malformed states (or non-finite controller results) in a row before a fault.
+    pub fault_after_bad_ticks: u32,
+    /// No new state for this long while controlling is the `plant-silent` fault, ns.
+    pub plant_silent_ns: u64,
+}
+
+impl Default for TaskSettings {
+    fn default() -> Self {
+        TaskSettings { fault_after_bad_ticks: 5, plant_silent_ns: 100_000_000 }
+    }
+}
+
+/// What happened that the mode/fault machine answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TaskEvent {
+    /// A state of a new plant run (its arm is not where the set-point left it).
+    PlantRestarted,
+    /// No new state for `plant_silent_ns`.
+    PlantSilent,
+    /// A new state arrived (after silence, the plant is back).
+    StateArrived,
+    /// `fault_after_bad_ticks` malformed states in a row.
+    BadStates,
+    /// A well-formed state.
+    GoodState,
+    /// `fault_after_bad_ticks` non-finite controller results in a row.
+    ControllerNonFinite,
+    /// An order was taken: running, or holding when `hold`.
+    OrderTaken {
+        /// True for a hold.
+        hold: bool,
+    },
+    /// A stop order.
+    Stop,
+}
+
+/// The mode/fault machine: the whole of it. A fault stops motion; it clears to idle (never
+/// back into motion) when its cause goes, or to a new order.
+pub fn transition(mode: Mode, fault: Fault, event: TaskEvent) -> (Mode, Fault) {
+    use Mode::{Fault as Faulted, Holding, Idle, Running};
+    use TaskEvent as E;
+    match (mode, fault, event) {
+        (_, _, E::PlantRestarted) => (Idle, Fault::None),
+        (Running | Holding, _, E::PlantSilent) => (Faulted, Fault::PlantSilent),
+        (Faulted, Fault::PlantSilent, E::StateArrived) => (Idle, Fault::None),
+        (Faulted, _, E::BadStates) => (mode, fault),
+        (_, _, E::BadStates) => (Faulted, Fault::BadPlantState),
+        (Faulted, Fault::BadPlantState, E::GoodState) => (Idle, Fault::None),
+        (Running | Holding, _, E::ControllerNonFinite) => (Faulted, Fault::ControllerNonFinite),
+        (_, _, E::OrderTaken { hold: true }) => (Holding, Fault::None),
+        (_, _, E::OrderTaken { hold: false }) => (Running, Fault::None),
+        (_, _, E::Stop) => (Idle, Fault::None),
+        _ => (mode, fault),
+    }
+}
+
+/// What became of the order given to one [`ControlTask::process`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OrderOutcome {
+    /// No order, or one already seen (its generation is not newer).
+    None,
+    /// Taken.
+    Taken,
+    /// Refused when placed on the arm at this tick.
+    Refused(OrderRefusal),
+    /// Not looked at: the state of this tick was malformed.
+    Deferred,
+}
+
+/// The result of one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickOutcome {
+    /// The command answering the state; `None` when there was nothing new to answer.
+    pub command: Option<JointCommand>,
+    /// The controller's command before the guard (zero when it did not run), rad/s.
+    pub requested: JointVector,
+    /// What became of the order.
+    pub order: OrderOutcome,
+    /// Mode and fault after the tick changed from before it.
+    pub changed: bool,
+}
+
+/// Counters and the last tick's figures: small, `Copy`, handed to the supervisor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskStatus {
+    /// Mode.
+    pub mode: Mode,
+    /// Fault.
+    pub fault: Fault,
+    /// Order generation in force.
+    pub generation: u64,
+    /// Commands sent.
+    pub commands: u64,
+    /// The plant state last answered.
+    pub state_seq: u64,
+    /// The last state answered, as received (plant's own figures: round trip, misses).
+    pub plant: PlantState,
+    /// Controller time of the last tick, s.
+    pub time: f64,
+    /// The arm, for resolving the next order.
+    pub arm: ArmSnapshot,
+    /// The last controller tick's solve (status, residual, steps); `None` before the first.
+    pub solve: Option<SolveReport>,
+    /// Tangential position error, m.
+    pub pos_err_m: f64,
+    /// Pressing force minus commanded, N.
+    pub force_err_n: f64,
+    /// Orientation error, rad.
+    pub ori_err_rad: f64,
+    /// ‖J_pᵀF‖, N·m.
+    pub tau_norm: f64,
+    /// Measured pressing force along the normal (‖F‖ when not controlling), N.
+    pub force_n: f64,
+    /// Commanded TCP position, m.
+    pub target_pos: [f64; 3],
+    /// Commanded pressing force, N.
+    pub target_force_n: f64,
+    /// The command sent, rad/s.
+    pub omega: [f64; MAX_JOINTS],
+    /// States skipped between ticks.
+    pub skipped_states: u64,
+    /// Ticks woken more than half a period after the state went out.
+    pub wake_stalls: u64,
+    /// Controller ticks that did not end converged.
+    pub unconverged_ticks: u64,
+    /// Commands the guard changed.
+    pub guard_interventions: u64,
+    /// Plant restarts seen.
+    pub plant_restarts: u64,
+    /// Orders refused when placed on the arm.
+    pub refused: u64,
+    /// Reloads applied.
+    pub config_generation: u64,
+    /// Plant period measured between consecutive states, ns (0: not yet).
+    pub period_ns: u64,
+}
+
+/// Why the task could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TaskError {
+    /// The controller would not activate on its placeholder set-point.
+    #[error("controller: {0}")]
+    Activate(#[from] ActivateError),
+}
+
+/// The control task of one robot. See the module docs for the lifecycle.
+#[derive(Debug, Clone)]
+pub struct ControlTask {
+    controller: ActiveController,
+    task: TaskSpace,
+    settings: TaskSettings,
+    /// Kinematics for the ticks the controller does not run (idle, fault, re-basing).
+    ws: KinematicsWorkspace,
+    /// This task's run, carried in every command ([`JointCommand::epoch`]).
+    epoch: u64,
+    plant_epoch: u64,
+    last_seq: u64,
+    last_state_ns: u64,
+    connected_ns: u64,
+    last_stamp_ns: u64,
+    bad_states: u32,
+    bad_ticks: u32,
+    status: TaskStatus,
+}
+
+impl ControlTask {
+    /// Builds the task for `robot`: configures and activates the controller on a
+    /// placeholder set-point (the first order replaces it) and preallocates everything.
+    /// `epoch` identifies this run to the plant. May allocate.
+    pub fn new(
+        robot: &RobotConfig,
+        controller: ControllerSettings,
+        settings: TaskSettings,
+        epoch: u64,
+    ) -> Result<Self, TaskError> {
+        let normal = if robot.task == TaskSpace::Planar { Vector3::y() } else { Vector3::z() };
+        let seed = Setpoint::hold(Vector3::zeros(), 0.0, normal);
+        let input = TickInput { time: 0.0, q: JointVector::zeros(), force: Vector3::zeros() };
+        let active = Controller::configure(robot, controller).activate(&input, seed)?;
+        let arm = ArmSnapshot {
+            time: 0.0,
+            tcp: Vector3::zeros(),
+            controlling: false,
+            has_setpoint: false,
+            setpoint: seed,
+            normal,
+            force_now: 0.0,
+        };
+        let status = TaskStatus {
+            mode: Mode::Idle,
+            fault: Fault::None,
+            generation: 0,
+            commands: 0,
+            state_seq: 0,
+            plant: PlantState::empty(),
+            time: 0.0,
+            arm,
+            solve: None,
+            pos_err_m: 0.0,
+            force_err_n: 0.0,
+            ori_err_rad: 0.0,
+            tau_norm: 0.0,
+            force_n: 0.0,
+            target_pos: [0.0; 3],
+            target_force_n: 0.0,
+            omega: [0.0; MAX_JOINTS],
+            skipped_states: 0,
+            wake_stalls: 0,
+            unconverged_ticks: 0,
+            guard_interventions: 0,
+            plant_restarts: 0,
+            refused: 0,
+            config_generation: 0,
+            period_ns: 0,
+        };
+        Ok(ControlTask {
+            controller: active,
+            task: robot.task,
+            settings,
+            ws: KinematicsWorkspace::new(),
+            epoch,
+            plant_epoch: 0,
+            last_seq: 0,
+            last_state_ns: 0,
+            connected_ns: 0,
+            last_stamp_ns: 0,
+            bad_states: 0,
+            bad_ticks: 0,
+            status,
+        })
+    }
+
+    /// Begins serving a plant (a new connection to its board) at `now_ns`: the silence
+    /// clock starts, and a well-formed `state` places the arm for the supervisor's first
+    /// validations. Motion starts only with an order, re-seeded on the measured arm
+    /// (bumpless). Real-time safe.
+    pub fn start(&mut self, state: &PlantState, now_ns: u64) {
+        self.connected_ns = now_ns;
+        if let Some(input) = self.input_of(state) {
+            self.status.arm.tcp = self.tcp_at(&input.q);
+            self.status.arm.time = input.time;
+        }
+    }
+
+    /// Stops controlling: the next command is zero, mode idle. Real-time safe.
+    pub fn stop(&mut self) {
+        self.apply(TaskEvent::Stop);
+    }
+
+    /// Replaces the live-tunable settings and limits between two ticks (a reload),
+    /// keeping the set-point and the warm start. Real-time safe.
+    pub fn retune(&mut self, settings: ControllerSettings, limits: JointLimits, generation: u64) {
+        self.controller.retune(settings, limits);
+        self.status.config_generation = generation;
+    }
+
+    /// The counters and the last tick's figures.
+    pub fn status(&self) -> &TaskStatus {
+        &self.status
+    }
+
+    /// The controller (its kinematics, set-point and network state after the last tick).
+    pub fn controller(&self) -> &ActiveController {
+        &self.controller
+    }
+
+    /// The controller, for benchmarks and studies (e.g. its step budget). Real-time safe.
+    pub fn controller_mut(&mut self) -> &mut ActiveController {
+        &mut self.controller
+    }
+
+    /// No new state for `plant_silent_ns` on this connection: the plant stalled or died.
+    pub fn plant_lost(&self, now_ns: u64) -> bool {
+        now_ns.saturating_sub(self.last_state_ns.max(self.connected_ns)) > self.settings.plant_silent_ns
+    }
+
+    fn controlling(&self) -> bool {
+        matches!(self.status.mode, Mode::Running | Mode::Holding)
+    }
+
+    fn apply(&mut self, event: TaskEvent) {
+        (self.status.mode, self.status.fault) = transition(self.status.mode, self.status.fault, event);
+        self.status.arm.controlling = self.controlling();
+    }
+
+    fn tcp_at(&mut self, q: &JointVector) -> Vector3<f64> {
+        self.ws.compute_pose_and_jacobian(self.controller.model(), q);
+        self.ws.tcp_position()
+    }
+
+    /// The controller's input from `state`, or `None` when it is malformed (wrong schema
+    /// or joint count, anything non-finite).
+    fn input_of(&self, state: &PlantState) -> Option<TickInput> {
+        let n = self.controller.model().dof();
+        if state.schema != SCHEMA_VERSION || state.dof as usize != n {
+            return None;
+        }
+        let mut q = JointVector::zeros();
+        q.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&state.q);
+        let force = Vector3::new(state.wrench[0], state.wrench[1], state.wrench[2]);
+        let finite =
+            state.sim_time.is_finite() && q.iter().all(|x| x.is_finite()) && force.iter().all(|x| x.is_finite());
+        finite.then_some(TickInput { time: state.sim_time, q, force })
+    }
+
+    /// One tick: answers `state` (once per new state) after taking `order` if it is newer
+    /// than the one in force. `now_ns` is `CLOCK_MONOTONIC` when the state was read.
+    /// Real-time safe: no allocation, no lock, no blocking.
+    pub fn process(&mut self, state: &PlantState, order: Option<&Order>, now_ns: u64) -> TickOutcome {
+        let before = (self.status.mode, self.status.fault);
+        let mut outcome =
+            TickOutcome { command: None, requested: JointVector::zeros(), order: OrderOutcome::None, changed: false };
+        if self.is_new(state, now_ns) {
+            outcome = self.answer(state, order);
+        }
+        outcome.changed = (self.status.mode, self.status.fault) != before;
+        outcome
+    }
+
+    /// Book-keeping of the state's sequence and timing; false when there is nothing new to
+    /// answer (then a long silence while controlling is the plant-silent fault).
+    fn is_new(&mut self, state: &PlantState, now_ns: u64) -> bool {
+        if state.seq != 0 && state.epoch != self.plant_epoch {
+            if self.plant_epoch != 0 {
+                // Counters start over with the new plant's seq.
+                self.status.plant_restarts += 1;
+                self.apply(TaskEvent::PlantRestarted);
+                (self.last_seq, self.last_stamp_ns, self.status.period_ns) = (0, 0, 0);
+            }
+            self.plant_epoch = state.epoch;
+        }
+        if state.seq == 0 || state.seq == self.last_seq {
+            if self.plant_lost(now_ns) {
+                self.apply(TaskEvent::PlantSilent);
+            }
+            return false;
+        }
+        if self.last_seq > 0 && state.seq > self.last_seq + 1 {
+            self.status.skipped_states += state.seq - self.last_seq - 1;
+        }
+        let consecutive = state.seq == self.last_seq + 1;
+        if self.last_stamp_ns > 0 && consecutive {
+            self.status.period_ns = state.stamp_ns.saturating_sub(self.last_stamp_ns);
+        }
+        // Woke more than half a period after the state went out: the host stalled us.
+        if self.last_stamp_ns > 0 && now_ns.saturating_sub(state.stamp_ns) > (self.status.period_ns / 2).max(500_000) {
+            self.status.wake_stalls += 1;
+        }
+        (self.last_seq, self.last_state_ns, self.last_stamp_ns) = (state.seq, now_ns, state.stamp_ns);
+        self.apply(TaskEvent::StateArrived);
+        true
+    }
+
+    fn answer(&mut self, state: &PlantState, order: Option<&Order>) -> TickOutcome {
+        let mut outcome =
+            TickOutcome { command: None, requested: JointVector::zeros(), order: OrderOutcome::None, changed: false };
+        self.status.state_seq = state.seq;
+        self.status.plant = *state;
+        let mut omega = JointVector::zeros();
+        match self.input_of(state) {
+            None => {
+                self.bad_states += 1;
+                if self.bad_states >= self.settings.fault_after_bad_ticks {
+                    self.apply(TaskEvent::BadStates);
+                }
+                if order.is_some_and(|o| o.generation > self.status.generation) {
+                    outcome.order = OrderOutcome::Deferred;
+                }
+                self.status.time = state.sim_time;
+            }
+            Some(input) => {
+                self.bad_states = 0;
+                self.apply(TaskEvent::GoodState);
+                outcome.order = self.take_order(order, &input);
+                outcome.requested = self.control(&input, &mut omega);
+            }
+        }
+        if state.flags & PLANT_HOLDING != 0 {
+            // The plant ignores commands while holding; keep the network's warm start honest.
+            omega = JointVector::zeros();
+        }
+        outcome.command = Some(self.command(state, &omega));
+        outcome
+    }
+
+    /// Takes `order` if it is newer than the one in force. Real-time safe.
+    fn take_order(&mut self, order: Option<&Order>, input: &TickInput) -> OrderOutcome {
+        let Some(order) = order.filter(|o| o.generation > self.status.generation) else {
+            return OrderOutcome::None;
+        };
+        self.status.generation = order.generation;
+        self.refresh_arm(input);
+        let resolved = match order.kind.resolve(&self.status.arm, self.task) {
+            Ok(r) => r,
+            Err(e) => return self.refuse(e),
+        };
+        match resolved {
+            Resolved::Stop => self.apply(TaskEvent::Stop),
+            Resolved::Follow { setpoint, hold } => {
+                if self.controlling() {
+                    self.controller.set_setpoint(setpoint);
+                } else if let Err(e) = self.controller.reactivate(input, setpoint) {
+                    return self.refuse(match e {
+                        ActivateError::NonFinite { field } => OrderRefusal::NonFinite { field },
+                        ActivateError::Setpoint(e) => OrderRefusal::Setpoint(e),
+                    });
+                }
+                self.status.arm.has_setpoint = true;
+                self.apply(TaskEvent::OrderTaken { hold });
+            }
+        }
+        OrderOutcome::Taken
+    }
+
+    fn refuse(&mut self, why: OrderRefusal) -> OrderOutcome {
+        self.status.refused += 1;
+        OrderOutcome::Refused(why)
+    }
+
+    /// The arm as an order is placed on it at `input`.
+    fn refresh_arm(&mut self, input: &TickInput) {
+        let tcp = self.tcp_at(&input.q);
+        let controlling = self.controlling();
+        let setpoint = *self.controller.setpoint();
+        let arm = &mut self.status.arm;
+        arm.time = input.time;
+        arm.tcp = tcp;
+        arm.controlling = controlling;
+        arm.setpoint = setpoint;
+        arm.normal = if controlling { self.controller.last_sample().normal } else { Vector3::from(setpoint.normal) };
+        arm.force_now = if controlling { setpoint.force_at(input.time) } else { 0.0 };
+    }
+
+    /// Runs the controller when controlling and guards its command into `omega`; returns
+    /// the command before the guard.
+    fn control(&mut self, input: &TickInput, omega: &mut JointVector) -> JointVector {
+        self.status.time = input.time;
+        if !self.controlling() {
+            self.status.force_n = input.force.norm();
+            self.refresh_arm(input);
+            return JointVector::zeros();
+        }
+        let out = self.controller.tick(input);
+        let s = &mut self.status;
+        s.solve = Some(out.report);
+        let sample = *self.controller.last_sample();
+        s.target_pos = sample.position.into();
+        s.target_force_n = -sample.normal.dot(&sample.force);
+        s.force_n = -sample.normal.dot(&input.force);
+        if out.report.status == SolveStatus::NonFinite {
+            self.bad_ticks += 1;
+            if self.bad_ticks >= self.settings.fault_after_bad_ticks {
+                self.apply(TaskEvent::ControllerNonFinite);
+            }
+            self.refresh_arm(input);
+            return JointVector::zeros();
+        }
+        self.bad_ticks = 0;
+        *omega = out.omega;
+        // The last check before the command leaves: rate and range limits over the longer
+        // of the nominal and the measured period.
+        let period = self.controller.settings().period.max(self.status.period_ns as f64 * 1e-9);
+        let n = self.controller.model().dof();
+        let s = &mut self.status;
+        if guard_command(omega, &input.q, self.controller.limits(), n, period) > 0 {
+            s.guard_interventions += 1;
+        }
+        s.pos_err_m = out.errors.position;
+        s.force_err_n = out.errors.force;
+        s.ori_err_rad = out.errors.orientation;
+        s.tau_norm = out.tau_norm;
+        if out.report.status != SolveStatus::Converged {
+            s.unconverged_ticks += 1;
+        }
+        self.refresh_arm_after_tick(input.time, out.tcp);
+        out.omega
+    }
+
+    /// The arm after a controller tick, without recomputing kinematics.
+    fn refresh_arm_after_tick(&mut self, time: f64, tcp: Vector3<f64>) {
+        let setpoint = *self.controller.setpoint();
+        let arm = &mut self.status.arm;
+        arm.time = time;
+        arm.tcp = tcp;
+        arm.controlling = true;
+        arm.setpoint = setpoint;
+        arm.normal = self.controller.last_sample().normal;
+        arm.force_now = setpoint.force_at(time);
+    }
+
+    fn command(&mut self, state: &PlantState, omega: &JointVector) -> JointCommand {
+        let controlling = self.controlling();
+        let s = &mut self.status;
+        s.commands += 1;
+        s.omega.copy_from_slice(&omega.as_slice()[..MAX_JOINTS]);
+        JointCommand {
+            schema: SCHEMA_VERSION,
+            status: match s.solve {
+                Some(r) if controlling => status_code(r.status),
+                _ => 0,
+            },
+            seq: s.commands,
+            answers_seq: state.seq,
+            omega: s.omega,
+            mode: s.mode.code(),
+            iterations: s.solve.filter(|_| controlling).map_or(0, |r| r.iterations),
+            residual: s.solve.filter(|_| controlling).map_or(0.0, |r| r.residual),
+            epoch: self.epoch,
+        }
+    }
+}

@@ -1,0 +1,75 @@
+//! The edge: what `tactus-rt` hands over ([`RtStatus`]) becomes the wire [`Telemetry`]
+//! here and nowhere else.
+
+use crate::rt::RtStatus;
+use tactus_core::messages::{status_code, Telemetry, SCHEMA_VERSION};
+
+/// The supervisor's own counters that go on the wire.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct SupervisorCounters {
+    /// Requests accepted.
+    pub accepted: u64,
+    /// Requests rejected.
+    pub rejected: u64,
+    /// Reloads rejected.
+    pub reloads_rejected: u64,
+}
+
+/// The telemetry of `status` with the supervisor's `counters`, for `dof` joints.
+pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -> Telemetry {
+    let (t, rt, plant) = (&status.task, &status.rt, &status.task.plant);
+    Telemetry {
+        schema: SCHEMA_VERSION,
+        mode: t.mode.code(),
+        fault: t.fault.code(),
+        solver_status: t.solve.map_or(0, |r| status_code(r.status)),
+        iterations: t.solve.map_or(0, |r| r.iterations),
+        dof: dof as u32,
+        seq: t.commands,
+        state_seq: t.state_seq,
+        time: t.time,
+        pos_err_m: t.pos_err_m,
+        force_n: t.force_n,
+        force_err_n: t.force_err_n,
+        ori_err_rad: t.ori_err_rad,
+        tau_norm: t.tau_norm,
+        residual: t.solve.map_or(0.0, |r| r.residual),
+        tcp: t.arm.tcp.into(),
+        target_pos: t.target_pos,
+        target_force_n: t.target_force_n,
+        normal: t.arm.normal.into(),
+        q: plant.q,
+        omega: t.omega,
+        rtt_p50_ns: plant.rtt_p50_ns,
+        rtt_p99_ns: plant.rtt_p99_ns,
+        rtt_max_ns: plant.rtt_max_ns,
+        late: plant.late,
+        missing: plant.missing,
+        host_stalls: plant.host_stalls,
+        rt_wake_stalls: t.wake_stalls + rt.compute_stalls,
+        skipped_states: t.skipped_states,
+        unconverged_ticks: t.unconverged_ticks,
+        compute_last_ns: rt.compute_ns[0],
+        compute_p50_ns: rt.compute_ns[1],
+        compute_p99_ns: rt.compute_ns[2],
+        compute_max_ns: rt.compute_ns[3],
+        wake_p50_ns: rt.wake_ns[0],
+        wake_p99_ns: rt.wake_ns[1],
+        wake_max_ns: rt.wake_ns[2],
+        accepted: counters.accepted,
+        rejected: counters.rejected,
+        rt_allocations: rt.allocations,
+        rt_refused: t.refused,
+        generation: t.generation,
+        rt_waits: rt.waits,
+        rt_voluntary_switches: rt.voluntary_switches,
+        plant_restarts: t.plant_restarts,
+        plant_reconnects: rt.plant_reconnects,
+        rt_reconnect_allocations: rt.reconnect_allocations,
+        guard_interventions: t.guard_interventions,
+        config_generation: t.config_generation,
+        reloads_rejected: counters.reloads_rejected,
+        plant_flags: plant.flags,
+        reserved: 0,
+    }
+}

@@ -1,0 +1,137 @@
+//! The plant task period by period, without processes: answers and the round trip, late
+//! and missing commands, host stalls, holding and releasing, daemon restarts, hostile
+//! commands, lockstep repeats.
+
+use std::path::PathBuf;
+use tactus_core::messages::{JointCommand, PLANT_HOLDING, PLANT_LOCKSTEP, SCHEMA_VERSION};
+use tactus_core::JointVector;
+use tactus_plant::process::SimConfig;
+use tactus_plant::task::{PlantTask, Receipt};
+
+const PERIOD_NS: u64 = 1_000_000;
+
+fn task(lockstep: bool) -> PlantTask {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/planar4.toml");
+    let cfg = SimConfig::load(&path, None).expect("shipped config");
+    assert_eq!(cfg.hold_after_missed, 20, "the tests below count on the shipped value");
+    PlantTask::new(&cfg, lockstep, 77)
+}
+
+/// Daemon run `epoch`'s command number `seq`, answering state `answers`, at 0.1 rad/s.
+fn command(epoch: u64, seq: u64, answers: u64) -> JointCommand {
+    let mut c = JointCommand::empty();
+    (c.epoch, c.seq, c.answers_seq) = (epoch, seq, answers);
+    c.omega[..4].copy_from_slice(&[0.1, -0.1, 0.1, -0.1]);
+    c
+}
+
+/// One period: publish at `t`, receive `cmd` (if any) 50 µs later, end, step.
+fn period(task: &mut PlantTask, t: u64, cmd: Option<JointCommand>) -> (Option<Receipt>, tactus_plant::task::PeriodEnd) {
+    task.state(t);
+    let receipt = cmd.map(|c| task.receive(&c, t + 50_000).receipt);
+    let end = task.end_period();
+    task.step(&end.applied);
+    (receipt, end)
+}
+
+#[test]
+fn an_answer_in_time_is_applied_and_its_round_trip_recorded() {
+    let mut t = task(false);
+    let s = t.state(1_000);
+    assert_eq!((s.seq, s.epoch, s.stamp_ns, s.dof, s.schema), (1, 77, 1_000, 4, SCHEMA_VERSION));
+    let r = t.receive(&command(5, 1, 1), 41_000);
+    assert_eq!((r.receipt, r.daemon_restarted), (Receipt::Answer, false));
+    assert_eq!(t.rtt().last, 40_000);
+    assert_eq!(t.receive(&command(5, 1, 1), 42_000).receipt, Receipt::Nothing, "the same command twice");
+    let end = t.end_period();
+    assert!(end.answered && !end.hold_started);
+    assert_eq!(end.applied.rows(0, 4).as_slice(), &[0.1, -0.1, 0.1, -0.1]);
+    let q0 = *t.plant().q();
+    t.step(&end.applied);
+    assert!((t.plant().q()[0] - q0[0] - 0.1e-3).abs() < 1e-12, "moved for one period");
+    assert_eq!(t.state(2_000_000).rtt_last_ns, 40_000, "the next state carries the round trip");
+}
+
+#[test]
+fn nothing_is_missing_before_a_daemon_ever_answered() {
+    let mut t = task(false);
+    for k in 0..50 {
+        let (_, end) = period(&mut t, k * PERIOD_NS, None);
+        assert!(!end.hold_started);
+    }
+    assert_eq!(t.counters().missing, 0);
+    assert!(!t.holding());
+}
+
+#[test]
+fn a_silent_daemon_is_missed_then_held_after_hold_after_missed_periods_and_released_on_an_answer() {
+    let mut t = task(false);
+    period(&mut t, 0, Some(command(5, 1, 1)));
+    for k in 1..=20u64 {
+        let (_, end) = period(&mut t, k * PERIOD_NS, None);
+        assert_eq!(end.silent_periods, k as u32);
+        assert_eq!(end.hold_started, k == 20, "holds after exactly 20 silent periods (k = {k})");
+        if k == 20 {
+            assert_eq!(end.applied, JointVector::zeros(), "a held arm gets no motion");
+        } else {
+            assert_ne!(end.applied, JointVector::zeros(), "the last command carries on until the hold");
+        }
+    }
+    assert_eq!((t.counters().missing, t.counters().hold_events), (20, 1));
+    assert_ne!(t.state(21 * PERIOD_NS).flags & PLANT_HOLDING, 0, "the state says it holds");
+    assert_eq!(t.receive(&command(5, 2, 22), 21 * PERIOD_NS + 10).receipt, Receipt::Answer);
+    let end = t.end_period();
+    assert!(end.hold_released && !t.holding());
+}
+
+#[test]
+fn a_late_command_is_counted_late_unless_the_host_stalled_us() {
+    let mut t = task(false);
+    period(&mut t, 0, Some(command(5, 1, 1)));
+    let (r, _) = period(&mut t, PERIOD_NS, Some(command(5, 2, 1)));
+    assert_eq!(r, Some(Receipt::Late));
+    assert_eq!((t.counters().late, t.counters().missing), (1, 1), "late, and this period unanswered");
+    // The host stalled this process: the miss is the host's, not the daemon's.
+    t.state(2 * PERIOD_NS);
+    t.host_stalled();
+    assert_eq!(t.receive(&command(5, 3, 1), 2 * PERIOD_NS + 10).receipt, Receipt::Late);
+    let end = t.end_period();
+    assert!(!end.answered);
+    let c = t.counters();
+    assert_eq!((c.late, c.missing, c.host_stalls), (1, 1, 2), "this late and missing answer are the host's");
+}
+
+#[test]
+fn a_restarted_daemon_counts_from_one_again() {
+    let mut t = task(false);
+    for k in 1..=5 {
+        period(&mut t, k * PERIOD_NS, Some(command(5, k, k)));
+    }
+    t.state(6 * PERIOD_NS);
+    let r = t.receive(&command(9, 1, 6), 6 * PERIOD_NS + 10);
+    assert_eq!((r.receipt, r.daemon_restarted), (Receipt::Answer, true));
+}
+
+#[test]
+fn a_hostile_command_moves_nothing() {
+    let mut t = task(false);
+    let mut nan = command(5, 1, 1);
+    nan.omega[2] = f64::NAN;
+    let (_, end) = period(&mut t, 0, Some(nan));
+    assert!(end.answered);
+    assert_eq!(end.applied, JointVector::zeros(), "NaN in a command: zero motion");
+    let mut foreign = command(5, 2, 2);
+    foreign.schema = SCHEMA_VERSION + 1;
+    let (_, end) = period(&mut t, PERIOD_NS, Some(foreign));
+    assert_eq!(end.applied, JointVector::zeros(), "another schema: zero motion");
+}
+
+#[test]
+fn in_lockstep_an_unanswered_state_goes_out_again_under_its_number() {
+    let mut t = task(true);
+    let s = t.state(0);
+    assert_ne!(s.flags & PLANT_LOCKSTEP, 0);
+    t.repeat_period();
+    assert_eq!(t.state(10).seq, s.seq, "the same state number again");
+    assert_eq!(t.sim_time(), 0.0, "time does not move without an answer");
+}
