@@ -41,7 +41,7 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
         vec!["move", "line", "0.6,-0.1,0.0458", "--duration", "2"],
         vec!["hold"],
         vec!["force", "set", "4"],
-        vec!["move", "circle", "--centre", "0.56,-0.168,0.0458", "--radius", "0.08", "--omega", "0.4"],
+        vec!["move", "circle", "--center", "0.56,-0.168,0.0458", "--radius", "0.08", "--omega", "0.4"],
     ] {
         let mut full = vec!["--instance", inst.as_str()];
         full.extend(args.iter().copied());
@@ -207,11 +207,21 @@ fn rejected_requests_name_the_reason_and_an_absent_daemon_is_reported() {
     assert!(String::from_utf8_lossy(&fast.stderr).contains("peak speed"), "{}", String::from_utf8_lossy(&fast.stderr));
     let nan = tactus(&["--instance", &inst, "move", "point", "0.5,nan,0.0", "--force", "5", "--normal", "0,0,1"]);
     assert_eq!(nan.status.code(), Some(3));
-    let pull = tactus(&["--instance", &inst, "force", "set", "-3"]);
-    assert_ne!(pull.status.code(), Some(0));
+    // A force change reaches the daemon (a negative number is a value, not a flag) and is
+    // refused there with the reason: first for want of a set-point, then for pulling.
+    let stderr = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).into_owned();
+    let early = tactus(&["--instance", &inst, "force", "set", "3"]);
+    assert_eq!(early.status.code(), Some(4), "{}", stderr(&early));
+    assert!(stderr(&early).contains("send a move first"), "{}", stderr(&early));
     let st = status(&inst).expect("status");
-    assert!(u(&st, "rejected") >= 1, "{st}");
+    assert_eq!(u(&st, "rejected"), 2, "the fast line and the early force change: {st}");
     assert_eq!(st["mode"], "idle", "nothing was accepted: {st}");
+    let o = tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let pull = tactus(&["--instance", &inst, "force", "set", "-3"]);
+    assert_eq!(pull.status.code(), Some(4), "rejected by the daemon: {}", stderr(&pull));
+    assert!(stderr(&pull).contains("must not pull"), "{}", stderr(&pull));
+    assert_eq!(u(&status(&inst).expect("status"), "rejected"), 3);
     assert_eq!(sim.stop(), Some(0));
     assert_eq!(daemon.stop(), Some(0));
     let gone = tactus(&["--instance", &instance("nobody"), "status"]);
@@ -226,13 +236,18 @@ fn planar_arm_at_1_khz_presses_its_force_through_the_stack() {
     let mut sim = Proc::start("tactus-sim", &["--config", "configs/planar4.toml", "--instance", &inst, "--lockstep"]);
     let mut daemon = Proc::start("tactusd", &["--config", "configs/planar4.toml", "--instance", &inst]);
     wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
-    let o = tactus(&["--instance", &inst, "move", "point", "0.3,0", "--force", "10", "--normal", "0,1"]);
+    let o = tactus(&["--instance", &inst, "move", "point", "0.3,0", "--force", "8", "--normal", "0,1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A force change on the planar arm keeps the arm's own normal (the client sends only
+    // the force profile).
+    let o = tactus(&["--instance", &inst, "force", "set", "10"]);
+    assert!(o.status.success(), "force set on a planar arm: {}", String::from_utf8_lossy(&o.stderr));
     // Plant time runs as fast as the loop in lockstep: measure 5 s from when the move runs.
     let started = wait_for(&inst, Duration::from_secs(10), |s| s["mode"] == "running");
     let t0 = started["time_s"].as_f64().expect("time");
     let st = wait_for(&inst, Duration::from_secs(30), |s| s["time_s"].as_f64().unwrap_or(0.0) > t0 + 5.0);
     assert!((st["force_n"].as_f64().unwrap_or(0.0) - 10.0).abs() < 0.01, "{st}");
+    assert_eq!(st["target"]["force_n"].as_f64(), Some(10.0), "{st}");
     assert!(st["tau_norm"].as_f64().unwrap_or(9.0) <= 3.85, "optimised posture: {st}");
     assert_eq!(u(&st, "rt_allocations"), 0);
     assert_eq!(sim.stop(), Some(0));
@@ -663,9 +678,9 @@ fn a_foreign_board_in_the_plants_place_stops_the_daemon_with_the_reason_and_exit
     let inst = instance("foreign");
     // Something that is not tactus-sim holds the plant's board, with another entry type.
     let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
-    let node = tactus_core::bus::node(&format!("impostor-{inst}")).expect("node");
-    let _board = tactus_core::bus::take_board(&node, &names.state_board, 7u64, Duration::from_secs(2), &|| false)
-        .expect("board");
+    let node = tactus_bus::node(&format!("impostor-{inst}")).expect("node");
+    let _board =
+        tactus_bus::take_board(&node, &names.state_board, 7u64, Duration::from_secs(2), &|| false).expect("board");
     let mut daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
     let start = std::time::Instant::now();
     while daemon.running() && start.elapsed() < Duration::from_secs(15) {

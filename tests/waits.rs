@@ -6,7 +6,7 @@
 //! SIGTERM for good. The plant's state is read here straight from its blackboard.
 
 use std::time::{Duration, Instant};
-use tactus_core::bus::{self, ENTRY};
+use tactus_bus::{self as bus, ENTRY};
 use tactus_core::messages::{PlantState, ServiceNames, PLANT_HOLDING};
 use tactus_system_tests::{instance, serial, status, Proc};
 

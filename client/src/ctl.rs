@@ -35,7 +35,7 @@ pub enum MoveCommand {
     /// Circle, starting at its point nearest the TCP.
     Circle {
         /// Centre x,y[,z], m.
-        #[arg(long, allow_hyphen_values = true)]
+        #[arg(long, visible_alias = "center", allow_hyphen_values = true)]
         centre: String,
         /// Radius, m.
         #[arg(long)]
@@ -49,7 +49,7 @@ pub enum MoveCommand {
     /// Along a cylinder surface of axis z through centre; the normal follows the radius.
     Arc {
         /// Centre x,y[,z], m.
-        #[arg(long, allow_hyphen_values = true)]
+        #[arg(long, visible_alias = "center", allow_hyphen_values = true)]
         centre: String,
         /// Radius, m.
         #[arg(long)]
@@ -346,10 +346,10 @@ pub fn watch(instance: &str, duration: Option<f64>) -> u8 {
         Ok(x) => x,
         Err(c) => return c,
     };
-    tactus_core::bus::install_termination_handlers();
+    tactus_bus::install_termination_handlers();
     let start = Instant::now();
     let mut buf = Vec::new();
-    while !tactus_core::bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
+    while !tactus_bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
         buf.clear();
         stream.drain(&mut buf);
         if let Some(t) = buf.last() {
@@ -381,11 +381,11 @@ tcp_x_m,tcp_y_m,tcp_z_m,target_x_m,target_y_m,target_z_m,solver_status,iteration
         eprintln!("error: cannot write {}", file.display());
         return exit::BAD_VALUE;
     }
-    tactus_core::bus::install_termination_handlers();
+    tactus_bus::install_termination_handlers();
     let start = Instant::now();
     let mut rows = 0u64;
     let mut buf = Vec::new();
-    while !tactus_core::bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
+    while !tactus_bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
         buf.clear();
         stream.drain(&mut buf);
         for t in &buf {
@@ -473,7 +473,7 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
     let mut last_t: Option<f64> = None;
     let wall = Instant::now();
     loop {
-        if tactus_core::bus::termination_requested() {
+        if tactus_bus::termination_requested() {
             return Err(exit::INTERRUPTED);
         }
         buf.clear();
@@ -527,7 +527,7 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
 
 /// `tactus scenario run FILE`
 pub fn scenario_run(instance: &str, file: &std::path::Path, json: bool) -> u8 {
-    let scenario = match tactus_plant::scenario::Scenario::load(file) {
+    let scenario = match tactus_core::scenario::Scenario::load(file) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
@@ -538,7 +538,7 @@ pub fn scenario_run(instance: &str, file: &std::path::Path, json: bool) -> u8 {
         Ok(l) => l,
         Err(c) => return c,
     };
-    tactus_core::bus::install_termination_handlers();
+    tactus_bus::install_termination_handlers();
     eprintln!("scenario {}: {} ({} s)", scenario.name, scenario.description, scenario.duration);
     match follow(&l, &scenario.setpoint, scenario.duration, scenario.settle, !json) {
         Ok(f) => {

@@ -12,8 +12,8 @@ use tactus_core::controller::Variant;
 
 /// Runs the demo; `config` is the robot config, `scenario` the scenario file.
 pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool) -> u8 {
-    tactus_core::bus::install_termination_handlers();
-    let scenario = match tactus_plant::scenario::Scenario::load(scenario_file) {
+    tactus_bus::install_termination_handlers();
+    let scenario = match tactus_core::scenario::Scenario::load(scenario_file) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
@@ -32,12 +32,40 @@ pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool) -> u
         Err(code) => return children.stop_after(code),
     };
     children.shutdown();
-    summary(&scenario, &figures, json)
+    let baseline = noopt_baseline(scenario_file);
+    summary(&scenario, &figures, baseline, json)
 }
 
-fn summary(scenario: &tactus_plant::scenario::Scenario, f: &RunFigures, json: bool) -> u8 {
-    // The baseline: the same scenario without optimisation, run in-process.
-    let baseline = tactus_plant::scenario::run(scenario, Variant::Noopt).map(|r| r.metrics.j_tau).ok();
+/// Jτ of the same scenario without optimisation, from the plant simulator's deterministic
+/// reproduction (`tactus-sim reproduce --scenario FILE --json`, a real process: this client
+/// links no simulation). `None`, said on stderr, when it cannot be had.
+fn noopt_baseline(scenario_file: &Path) -> Option<f64> {
+    let out = std::process::Command::new(crate::stack::sibling("tactus-sim"))
+        .arg("reproduce")
+        .arg("--scenario")
+        .arg(scenario_file)
+        .arg("--json")
+        .stdin(std::process::Stdio::null())
+        .output();
+    let out = match out {
+        Ok(o) if o.status.success() => o,
+        Ok(o) => {
+            eprintln!("no baseline: tactus-sim reproduce failed: {}", String::from_utf8_lossy(&o.stderr).trim());
+            return None;
+        }
+        Err(e) => {
+            eprintln!("no baseline: cannot run tactus-sim reproduce: {e}");
+            return None;
+        }
+    };
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|v| v["controller"] == Variant::Noopt.name())
+        .and_then(|v| v["j_tau"].as_f64())
+}
+
+fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline: Option<f64>, json: bool) -> u8 {
     let reduction = baseline.map(|b| 1.0 - f.j_tau / b);
     let last = f.last.unwrap_or_else(tactus_core::messages::Telemetry::empty);
     let misses = last.late + last.missing;

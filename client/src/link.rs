@@ -1,7 +1,7 @@
 //! The client's link to one daemon instance: requests with a timeout, telemetry stream.
 
 use std::time::{Duration, Instant};
-use tactus_core::bus::{self, Ipc};
+use tactus_bus::{self as bus, Ipc};
 use tactus_core::messages::{Request, RequestKind, Response, ServiceNames, Telemetry, WireSetpoint, SCHEMA_VERSION};
 use tactus_core::setpoint::Setpoint;
 

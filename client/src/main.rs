@@ -128,9 +128,11 @@ enum Command {
 
 #[derive(Debug, Subcommand)]
 enum ForceCommand {
-    /// Press with NEWTONS along the surface normal.
+    /// Press with NEWTONS along the surface normal (a negative force is sent and refused
+    /// by the daemon: a surface can only be pushed).
     Set {
         /// Force, N.
+        #[arg(allow_negative_numbers = true)]
         newtons: f64,
         /// Ramp from the current force over this many seconds.
         #[arg(long)]

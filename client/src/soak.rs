@@ -35,7 +35,7 @@ pub struct SoakArgs<'a> {
 
 /// Runs the soak; exit code 0 when it passes, [`exit::SOAK_FAILED`] when it does not.
 pub fn run(a: &SoakArgs<'_>) -> u8 {
-    tactus_core::bus::install_termination_handlers();
+    tactus_bus::install_termination_handlers();
     if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= 1e6) {
         eprintln!("error: --duration {}: must lie in (0, 1e6] s", a.duration);
         return exit::BAD_VALUE;
@@ -46,7 +46,7 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
             return exit::BAD_VALUE;
         }
     }
-    let scenario = match tactus_plant::scenario::Scenario::load(a.scenario) {
+    let scenario = match tactus_core::scenario::Scenario::load(a.scenario) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");

@@ -67,7 +67,8 @@ impl Drop for Children {
     }
 }
 
-fn sibling(name: &str) -> PathBuf {
+/// `name` beside this executable (the stack's binaries are installed together).
+pub fn sibling(name: &str) -> PathBuf {
     let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from(name));
     exe.parent().map(|d| d.join(name)).unwrap_or_else(|| PathBuf::from(name))
 }
@@ -126,7 +127,7 @@ impl Children {
         })?;
         let start = Instant::now();
         loop {
-            if tactus_core::bus::termination_requested() {
+            if tactus_bus::termination_requested() {
                 return Err(exit::INTERRUPTED);
             }
             if link.status().is_ok_and(|t| t.state_seq > 0) {

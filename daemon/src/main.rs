@@ -51,9 +51,9 @@ struct Args {
 
 fn main() -> ExitCode {
     // Handlers first: a SIGTERM during start-up ends set-up cleanly.
-    tactus_core::bus::install_termination_handlers();
-    tactus_core::bus::install_reload_handler();
-    tactus_core::bus::init_logging();
+    tactus_bus::install_termination_handlers();
+    tactus_bus::install_reload_handler();
+    tactus_bus::init_logging();
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
@@ -87,7 +87,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         fault_after_bad_ticks: daemon.fault_after_bad_ticks,
         plant_silent_ns: daemon.plant_silent_ms * 1_000_000,
     };
-    let task = ControlTask::new(robot, settings, task_settings, tactus_core::bus::monotonic_ns())
+    let task = ControlTask::new(robot, settings, task_settings, tactus_bus::monotonic_ns())
         .map_err(|e| (exit::CONFIG, e.to_string()))?;
     let initial_status = rt::RtStatus { task: *task.status(), rt: rt::RtFigures::default() };
     let (order_tx, order_rx) = triple::channel(Order { generation: 0, kind: OrderKind::Stop });
@@ -124,7 +124,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     // meanwhile ends it at once rather than after that wait.
     let ready = loop {
         match ready_rx.recv_timeout(std::time::Duration::from_millis(20)) {
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) if tactus_core::bus::termination_requested() => {
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) if tactus_bus::termination_requested() => {
                 stop.store(true, std::sync::atomic::Ordering::SeqCst);
                 let _ = rt_thread.join();
                 tracing::info!("termination requested during set-up: stopped");
@@ -143,7 +143,10 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         }
         Ok(Err(e)) => {
             let _ = rt_thread.join();
-            let code = if e.contains("enforce") { exit::REALTIME } else { exit::BUS };
+            let code = match e {
+                rt::RtSetupError::Enforced(_) | rt::RtSetupError::Priority(_) => exit::REALTIME,
+                rt::RtSetupError::Bus(_) => exit::BUS,
+            };
             return Err((code, format!("tactus-rt set-up failed: {e}")));
         }
         Err(_) => return Err((exit::BUS, "tactus-rt ended during set-up".into())),
@@ -176,12 +179,12 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     tracing::info!("tactusd stopped");
     match result {
         Ok(()) => Ok(()),
+        Err(e @ supervisor::SupervisorError::RealTimeEnded) => Err((exit::RT_ENDED, e.to_string())),
         // A SIGTERM that interrupted the supervisor's set-up is a requested stop.
-        Err(supervisor::SupervisorError::Bus(m)) if tactus_core::bus::termination_requested() => {
-            tracing::info!("set-up interrupted by the termination request: {m}");
+        Err(e) if tactus_bus::termination_requested() => {
+            tracing::info!("set-up interrupted by the termination request: {e}");
             Ok(())
         }
-        Err(supervisor::SupervisorError::Bus(m)) => Err((exit::BUS, m)),
-        Err(e @ supervisor::SupervisorError::RealTimeEnded) => Err((exit::RT_ENDED, e.to_string())),
+        Err(e) => Err((exit::BUS, e.to_string())),
     }
 }

@@ -90,7 +90,7 @@ impl ServiceManager {
 
     /// A reload has begun; [`ServiceManager::ready`] ends it (`Type=notify-reload`).
     pub fn reloading(&self) {
-        let usec = tactus_core::bus::monotonic_ns() / 1000;
+        let usec = tactus_bus::monotonic_ns() / 1000;
         self.send(&format!("RELOADING=1\nMONOTONIC_USEC={usec}"));
     }
 

@@ -14,8 +14,8 @@ use crate::triple;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
+use tactus_bus::{self as bus, ENTRY};
 use tactus_core::alloc_counter::thread_allocations;
-use tactus_core::bus::{self, ENTRY};
 use tactus_core::latency::LatencyStats;
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
 use tactus_core::task::{ControlTask, Order, TaskStatus};
@@ -90,6 +90,20 @@ impl std::fmt::Debug for RtSetup {
     }
 }
 
+/// Why the real-time thread could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RtSetupError {
+    /// Scheduling, affinity or memory locking refused under `policy = "enforce"`.
+    #[error("policy = \"enforce\": {}", .0.join("; "))]
+    Enforced(Vec<String>),
+    /// The priority is not one the OS takes.
+    #[error("priority: {0}")]
+    Priority(String),
+    /// Its node or the command board could not be set up.
+    #[error(transparent)]
+    Bus(#[from] bus::BusError),
+}
+
 /// How set-up of the real-time side went; sent to the supervisor once.
 #[derive(Debug, Clone)]
 pub struct RtReport {
@@ -97,14 +111,14 @@ pub struct RtReport {
     pub warnings: Vec<String>,
 }
 
-fn apply_scheduling(daemon: &DaemonSection) -> Result<Vec<String>, String> {
+fn apply_scheduling(daemon: &DaemonSection) -> Result<Vec<String>, RtSetupError> {
     use thread_priority::{
         set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
         ThreadPriorityValue, ThreadSchedulePolicy,
     };
     let mut problems = Vec::new();
-    let prio =
-        ThreadPriorityValue::try_from(daemon.priority.clamp(1, 99) as u8).map_err(|e| format!("priority: {e:?}"))?;
+    let prio = ThreadPriorityValue::try_from(daemon.priority.clamp(1, 99) as u8)
+        .map_err(|e| RtSetupError::Priority(format!("{e:?}")))?;
     if let Err(e) = set_thread_priority_and_policy(
         thread_native_id(),
         ThreadPriority::Crossplatform(prio),
@@ -152,7 +166,7 @@ fn prefault_stack(kib: usize) {
 }
 
 /// Runs set-up, reports through `ready`, then the loop until `stop`.
-pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, String>>) {
+pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, RtSetupError>>) {
     let _exit_flag = ExitFlag(s.exited.clone());
     let warnings = match apply_scheduling(&s.daemon) {
         Ok(w) => w,
@@ -162,7 +176,7 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         }
     };
     if s.daemon.policy == RtPolicy::Enforce && !warnings.is_empty() {
-        let _ = ready.send(Err(format!("policy = \"enforce\": {}", warnings.join("; "))));
+        let _ = ready.send(Err(RtSetupError::Enforced(warnings)));
         return;
     }
     let stop = s.stop.clone();
@@ -171,13 +185,13 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, Strin
         heartbeat.fetch_add(1, Ordering::Relaxed);
         stop.load(Ordering::Relaxed)
     };
-    let ports = (|| -> Result<_, String> {
-        let node = bus::node(&format!("tactusd-rt-{}", s.instance)).map_err(|e| e.to_string())?;
+    let ports = (|| -> Result<_, RtSetupError> {
+        let node = bus::node(&format!("tactusd-rt-{}", s.instance)).map_err(bus::BusError::from)?;
         // A tactus-sim that outlived a previous daemon releases the old board once it has
         // held the arm for a while; wait that long for it.
         let board =
             bus::take_board(&node, &s.names.command_board, JointCommand::empty(), Duration::from_secs(10), &stopping)
-                .map_err(|e| e.to_string())?;
+                .map_err(bus::BusError::from)?;
         Ok((node, board))
     })();
     let (node, command_board) = match ports {

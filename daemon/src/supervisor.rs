@@ -14,7 +14,7 @@ use crate::wire::{telemetry, SupervisorCounters};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tactus_core::bus;
+use tactus_bus as bus;
 use tactus_core::config::TaskSpace;
 use tactus_core::messages::{Fault, Mode, Request, RequestKind, Response, ServiceNames, SCHEMA_VERSION};
 use tactus_core::task::{Order, OrderKind};
@@ -61,8 +61,16 @@ impl std::fmt::Debug for Supervisor {
 #[derive(Debug, thiserror::Error)]
 pub enum SupervisorError {
     /// A client-side service could not be set up.
-    #[error("{0}")]
-    Bus(String),
+    #[error(transparent)]
+    Bus(#[from] bus::BusError),
+    /// A port of a client-side service could not be created.
+    #[error("{what}: {detail}")]
+    Port {
+        /// Which port.
+        what: &'static str,
+        /// iceoryx2's reason.
+        detail: String,
+    },
     /// The real-time thread ended while the daemon was meant to run.
     #[error("tactus-rt ended unexpectedly (its reason is logged above): stopping so the service manager can restart tactusd")]
     RealTimeEnded,
@@ -79,16 +87,18 @@ struct Counters {
 impl Supervisor {
     /// Serves until SIGINT/SIGTERM; then stops the real-time thread.
     pub fn run(mut self) -> Result<(), SupervisorError> {
-        let bus_err = |e: bus::BusError| SupervisorError::Bus(e.to_string());
-        let node = bus::node(&format!("tactusd-{}", self.instance)).map_err(bus_err)?;
+        let bus_err = |e: bus::ServiceError| SupervisorError::Bus(e.into());
+        let node = bus::node(&format!("tactusd-{}", self.instance)).map_err(|e| SupervisorError::Bus(e.into()))?;
         let control = bus::control(&node, &self.names).map_err(bus_err)?;
-        let server =
-            control.server_builder().create().map_err(|e| SupervisorError::Bus(format!("request server: {e:?}")))?;
+        let server = control
+            .server_builder()
+            .create()
+            .map_err(|e| SupervisorError::Port { what: "request server", detail: format!("{e:?}") })?;
         let telemetry_service = bus::telemetry(&node, &self.names).map_err(bus_err)?;
         let publisher = telemetry_service
             .publisher_builder()
             .create()
-            .map_err(|e| SupervisorError::Bus(format!("telemetry publisher: {e:?}")))?;
+            .map_err(|e| SupervisorError::Port { what: "telemetry publisher", detail: format!("{e:?}") })?;
         let period = Duration::from_secs_f64(1.0 / self.telemetry_hz);
         let mut next_telemetry = Instant::now();
         let mut counters = Counters::default();

@@ -158,7 +158,7 @@ fn plant_process(
     rate: Option<f64>,
     outputs: tactus_plant::process::Outputs<'_>,
 ) -> u8 {
-    tactus_core::bus::install_termination_handlers();
+    tactus_bus::install_termination_handlers();
     let cfg = match tactus_plant::process::SimConfig::load(config, rate) {
         Ok(c) => c,
         Err(e) => {
@@ -181,7 +181,7 @@ fn main() -> ExitCode {
     // SAFETY: restoring a signal's default disposition before any thread starts.
     unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let cli = Cli::parse();
-    tactus_core::bus::init_logging();
+    tactus_bus::init_logging();
     let code = match cli.command {
         Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set }) => {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set)

@@ -7,65 +7,11 @@
 //! The sensor adds a seeded Gaussian noise and a constant bias.
 
 use nalgebra::Vector3;
-use serde::Deserialize;
 use tactus_core::config::TaskSpace;
 use tactus_core::messages::{PlantState, PLANT_IN_CONTACT};
 use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
 
-/// A contact surface. Normals point from the surface into free space.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
-pub enum Surface {
-    /// No surface: the force is always zero.
-    None,
-    /// Plane through `point` with normal `normal`.
-    Plane {
-        /// A point of the plane, m.
-        point: [f64; 3],
-        /// Normal into free space (normalised when used).
-        normal: [f64; 3],
-    },
-    /// Cylinder of radius `radius` around the line through `centre` along `axis`.
-    Cylinder {
-        /// A point of the axis, m.
-        centre: [f64; 3],
-        /// Axis direction.
-        #[serde(default = "default_axis")]
-        axis: [f64; 3],
-        /// Radius, m.
-        radius: f64,
-        /// True when free space is outside (a convex surface).
-        #[serde(default = "default_true")]
-        outside: bool,
-    },
-}
-
-fn default_axis() -> [f64; 3] {
-    [0.0, 0.0, 1.0]
-}
-fn default_true() -> bool {
-    true
-}
-
-/// Plant settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlantSettings {
-    /// Contact surface.
-    pub surface: Surface,
-    /// Surface stiffness kf, N/m.
-    pub stiffness: f64,
-    /// Shift of the real surface along its normal against the nominal one, m (positive:
-    /// towards free space, so contact comes earlier).
-    pub surface_offset: f64,
-    /// Time constant of the joint-velocity response, s (0: ideal tracking).
-    pub velocity_lag: f64,
-    /// Standard deviation of the force-sensor noise per axis, N.
-    pub force_noise: f64,
-    /// Constant force-sensor bias, N.
-    pub force_bias: Vector3<f64>,
-    /// Seed of the noise generator.
-    pub seed: u64,
-}
+pub use tactus_core::scenario::{PlantSettings, Surface};
 
 /// SplitMix64: small, seedable, reproducible across platforms.
 #[derive(Debug, Clone)]

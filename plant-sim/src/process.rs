@@ -14,7 +14,7 @@ use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;
 use std::time::Duration;
-use tactus_core::bus::{self, ENTRY};
+use tactus_bus::{self as bus, ENTRY};
 use tactus_core::config::{invalid, parse_toml, read_text, ConfigError, RobotConfig};
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
 use tactus_core::JointVector;
@@ -125,16 +125,52 @@ impl SimConfig {
 /// Why the simulator stopped with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    /// Bus set-up failed.
+    /// The instance name is not valid.
+    #[error(transparent)]
+    Instance(#[from] tactus_core::messages::InstanceNameError),
+    /// A node, service or board could not be set up.
     #[error(transparent)]
     Bus(#[from] bus::BusError),
     /// An iceoryx2 port could not be created.
-    #[error("{0}")]
-    Port(String),
+    #[error("{what}: {detail}")]
+    Port {
+        /// Which port.
+        what: &'static str,
+        /// iceoryx2's reason.
+        detail: String,
+    },
+    /// An output file could not be written.
+    #[error("{what} {path}: {source}")]
+    Output {
+        /// `trace` or `latency report`.
+        what: &'static str,
+        /// The file.
+        path: std::path::PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
 }
 
-fn port_err(what: &str, e: impl std::fmt::Debug) -> SimError {
-    SimError::Port(format!("{what}: {e:?}"))
+impl From<bus::NodeError> for SimError {
+    fn from(e: bus::NodeError) -> Self {
+        SimError::Bus(e.into())
+    }
+}
+
+impl From<bus::ServiceError> for SimError {
+    fn from(e: bus::ServiceError) -> Self {
+        SimError::Bus(e.into())
+    }
+}
+
+impl From<bus::BoardError> for SimError {
+    fn from(e: bus::BoardError) -> Self {
+        SimError::Bus(e.into())
+    }
+}
+
+fn port_err(what: &'static str, e: impl std::fmt::Debug) -> SimError {
+    SimError::Port { what, detail: format!("{e:?}") }
 }
 
 /// Writes one CSV row per plant step (for tests and analysis); off the daemon's path.
@@ -146,7 +182,8 @@ struct Trace {
 impl Trace {
     fn create(path: &Path, n: usize) -> Result<Self, SimError> {
         use std::io::Write;
-        let f = std::fs::File::create(path).map_err(|e| SimError::Port(format!("trace {}: {e}", path.display())))?;
+        let output = |source| SimError::Output { what: "trace", path: path.to_owned(), source };
+        let f = std::fs::File::create(path).map_err(output)?;
         let mut out = std::io::BufWriter::new(f);
         let mut header =
             String::from("sim_time_s,seq,answered,mode,status,tau_norm_nm,fx_n,fy_n,fz_n,tcp_x_m,tcp_y_m,tcp_z_m");
@@ -156,7 +193,7 @@ impl Trace {
         for i in 0..n {
             header += &format!(",omega{i}_rad_s");
         }
-        writeln!(out, "{header}").map_err(|e| SimError::Port(format!("trace: {e}")))?;
+        writeln!(out, "{header}").map_err(output)?;
         Ok(Trace { out, ws: tactus_core::KinematicsWorkspace::new() })
     }
 
@@ -217,7 +254,7 @@ pub struct Outputs<'a> {
 
 /// Runs the simulator until SIGINT/SIGTERM, writing `outputs`.
 pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>) -> Result<(), SimError> {
-    let names = ServiceNames::for_instance(instance).map_err(|e| SimError::Port(e.to_string()))?;
+    let names = ServiceNames::for_instance(instance)?;
     let Ports { node, listener, notifier, state_board, _events } = Ports::open(instance, &names)?;
     set_real_time_priority();
     let robot = &cfg.robot;
@@ -307,8 +344,11 @@ fn write_latency_report(path: &Path, task: &PlantTask, rate_hz: f64, lockstep: b
         "host_stalls": c.host_stalls,
         "hold_events": c.hold_events,
     });
-    std::fs::write(path, format!("{report}\n"))
-        .map_err(|e| SimError::Port(format!("latency report {}: {e}", path.display())))
+    std::fs::write(path, format!("{report}\n")).map_err(|source| SimError::Output {
+        what: "latency report",
+        path: path.to_owned(),
+        source,
+    })
 }
 
 /// The plant's own ports, made before the main loop.

@@ -4,7 +4,7 @@
 
 use std::sync::mpsc;
 use std::time::Duration;
-use tactus_core::bus::{self, Wake};
+use tactus_bus::{self as bus, Wake};
 
 fn listener(tag: &str) -> (iceoryx2::node::Node<bus::Ipc>, bus::Event, iceoryx2::port::listener::Listener<bus::Ipc>) {
     let name = format!("tactus-test-wait-{tag}-{}", std::process::id());

@@ -1,0 +1,336 @@
+//! The iceoryx2 services of one instance, opened with identical settings by every process.
+//!
+//! The real-time path uses only blackboards and events: a blackboard entry is read with
+//! an atomic load and written with an atomic store into shared memory, and an event is a
+//! notify/wait pair, so neither allocates per tick (publishers do: one heap allocation per
+//! `loan_uninit`). Clients never touch these services; they talk to the supervisor over
+//! request-response and read decimated telemetry.
+//!
+//! Start-up order does not matter: each blackboard is created by its writer and opened by
+//! its readers, who retry until it exists ([`open_board_retrying`]). Either side may
+//! restart while the other runs: the restarted writer takes its board over.
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{blackboard, event, publish_subscribe, request_response};
+use std::time::{Duration, Instant};
+use tactus_core::messages::{Request, Response, ServiceNames, Telemetry};
+
+/// The iceoryx2 service flavour: inter-process, shared memory.
+pub type Ipc = ipc::Service;
+/// Key of the single entry of each blackboard.
+pub const ENTRY: u64 = 0;
+
+/// Why a node could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// iceoryx2 refused the name.
+    #[error("node name `{name}` is not valid: {detail}")]
+    InvalidName {
+        /// The name.
+        name: String,
+        /// iceoryx2's reason.
+        detail: String,
+    },
+    /// iceoryx2 could not create it.
+    #[error("cannot create node `{name}`: {detail}")]
+    Create {
+        /// The name.
+        name: String,
+        /// iceoryx2's reason.
+        detail: String,
+    },
+}
+
+/// Why an event, request-response or publish-subscribe service could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// iceoryx2 refused the name.
+    #[error("service name `{name}` is not valid: {detail}")]
+    InvalidName {
+        /// The name.
+        name: String,
+        /// iceoryx2's reason.
+        detail: String,
+    },
+    /// It exists with other settings, or could not be created.
+    #[error("{kind} service `{name}` cannot be opened or created: {detail}")]
+    Open {
+        /// `event`, `request-response` or `publish-subscribe`.
+        kind: &'static str,
+        /// The name.
+        name: String,
+        /// iceoryx2's reason.
+        detail: String,
+    },
+}
+
+/// Why a blackboard could not be taken (written) or opened (read).
+#[derive(Debug, thiserror::Error)]
+pub enum BoardError {
+    /// iceoryx2 refused the name.
+    #[error(transparent)]
+    Name(#[from] ServiceError),
+    /// Another live process holds the single writer.
+    #[error("blackboard `{name}`: another live process writes it: is a second tactus-sim or tactusd running on this instance?")]
+    SecondWriter {
+        /// The board.
+        name: String,
+    },
+    /// A writer that died still marks the entry taken (iceoryx2 0.10, upstream #2008) and
+    /// the readers did not release the board in time.
+    #[error("blackboard `{name}`: its entry is still held by a writer that died; the readers did not release the board in time")]
+    HeldByDeadWriter {
+        /// The board.
+        name: String,
+    },
+    /// It does not exist (yet) or cannot be opened or created.
+    #[error("blackboard `{name}` is not available: {detail}")]
+    Unavailable {
+        /// The board.
+        name: String,
+        /// iceoryx2's reason.
+        detail: String,
+    },
+    /// Its writer or entry could not be made.
+    #[error("blackboard `{name}`: {detail}")]
+    Port {
+        /// The board.
+        name: String,
+        /// iceoryx2's reason.
+        detail: String,
+    },
+}
+
+/// Any bus set-up failure, for callers that only pass it on.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// A node.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// A service.
+    #[error(transparent)]
+    Service(#[from] ServiceError),
+    /// A blackboard.
+    #[error(transparent)]
+    Board(#[from] BoardError),
+}
+
+fn open_err(kind: &'static str, name: &str, e: impl std::fmt::Debug) -> ServiceError {
+    ServiceError::Open { kind, name: name.to_owned(), detail: format!("{e:?}") }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
+    ServiceName::new(name).map_err(|e| ServiceError::InvalidName { name: name.to_owned(), detail: format!("{e:?}") })
+}
+
+/// A node named `name`, after removing the shared-memory leftovers of dead processes
+/// (a crashed simulator or daemon would otherwise block re-creating its blackboard).
+/// Signal handling stays with the caller.
+pub fn node(name: &str) -> Result<Node<Ipc>, NodeError> {
+    // iceoryx2 logs its own notices to stdout; keep only its errors (IOX2_LOG_LEVEL overrides).
+    set_log_level_from_env_or(LogLevel::Error);
+    remove_dead_nodes();
+    let node_name =
+        NodeName::new(name).map_err(|e| NodeError::InvalidName { name: name.to_owned(), detail: format!("{e:?}") })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| NodeError::Create { name: name.to_owned(), detail: format!("{e:?}") })
+}
+
+/// Removes what dead processes left registered in shared memory (their nodes, ports and
+/// their share of every service), so a service only they held goes away. May allocate.
+pub fn remove_dead_nodes() {
+    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
+/// Blackboard port factory.
+pub type Board = blackboard::PortFactory<Ipc, u64>;
+
+/// Creates blackboard `name` with one entry of `initial`'s type, or opens it when it exists
+/// already: the other side keeps it open while this process restarts (a crashed daemon
+/// under a service manager, a rebooted plant), and the restarted writer takes it over.
+/// One attempt; [`take_board`] retries.
+fn create_or_open_board<T: ZeroCopySend + Copy + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    initial: T,
+) -> Result<Board, BoardError> {
+    use iceoryx2::service::builder::blackboard::BlackboardCreateError;
+    let sn = service_name(name)?;
+    let created = node
+        .service_builder(&sn)
+        .blackboard_creator::<u64>()
+        .max_readers(8)
+        .max_nodes(16)
+        .add::<T>(ENTRY, initial)
+        .create();
+    let detail = match created {
+        Ok(board) => return Ok(board),
+        Err(BlackboardCreateError::AlreadyExists) => {
+            match node.service_builder(&sn).blackboard_opener::<u64>().max_readers(8).max_nodes(16).open() {
+                Ok(board) => return Ok(board),
+                Err(e) => format!("exists but cannot be opened: {e:?}"),
+            }
+        }
+        Err(e) => format!("{e:?}"),
+    };
+    Err(BoardError::Unavailable { name: name.to_owned(), detail })
+}
+
+/// A blackboard this process writes: its single entry's handle, the writer and the
+/// service, dropped in that order.
+pub struct WrittenBoard<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> {
+    /// The entry; `update_with_copy` is an atomic store into shared memory.
+    pub entry: iceoryx2::port::writer::EntryHandleMut<Ipc, u64, T>,
+    _writer: iceoryx2::port::writer::Writer<Ipc, u64>,
+    _board: Board,
+}
+
+impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> std::fmt::Debug for WrittenBoard<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WrittenBoard").finish_non_exhaustive()
+    }
+}
+
+/// Why one attempt failed, and whether waiting may help.
+enum Attempt {
+    Retry(BoardError),
+    Fatal(BoardError),
+}
+
+/// Runs `attempt` every 10 ms until it succeeds, fails for good, `deadline` passes or
+/// `stop()` says to give up; the error is the last attempt's. Set-up only (sleeps).
+fn retrying<T>(
+    deadline: Duration,
+    stop: &dyn Fn() -> bool,
+    mut attempt: impl FnMut() -> Result<T, Attempt>,
+) -> Result<T, BoardError> {
+    let start = Instant::now();
+    loop {
+        match attempt() {
+            Ok(x) => return Ok(x),
+            Err(Attempt::Fatal(detail)) => return Err(detail),
+            Err(Attempt::Retry(detail)) => {
+                if start.elapsed() >= deadline || stop() {
+                    return Err(detail);
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
+}
+
+fn try_take_board<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    initial: T,
+) -> Result<WrittenBoard<T>, Attempt> {
+    use iceoryx2::port::writer::{EntryHandleMutError, WriterCreateError};
+    let board = create_or_open_board(node, name, initial).map_err(Attempt::Retry)?;
+    let name = name.to_owned();
+    let writer = board.writer_builder().create().map_err(|e| match e {
+        WriterCreateError::ExceedsMaxSupportedWriters => {
+            Attempt::Fatal(BoardError::SecondWriter { name: name.clone() })
+        }
+        other => Attempt::Fatal(BoardError::Port { name: name.clone(), detail: format!("writer: {other:?}") }),
+    })?;
+    let entry = writer.entry::<T>(&ENTRY).map_err(|e| match e {
+        // iceoryx2 0.10 (upstream issue #2008): a writer killed while holding the entry
+        // leaves it marked taken for as long as the service lives. The service lives while
+        // a reader holds it; our readers release a silent writer's board, so wait for that
+        // (this attempt's handles are dropped first, or they would keep the service alive).
+        EntryHandleMutError::HandleAlreadyExists => Attempt::Retry(BoardError::HeldByDeadWriter { name: name.clone() }),
+        other => Attempt::Fatal(BoardError::Port { name: name.clone(), detail: format!("entry: {other:?}") }),
+    })?;
+    Ok(WrittenBoard { entry, _writer: writer, _board: board })
+}
+
+/// Creates blackboard `name` with one entry (initially `initial`) and takes its writer and
+/// entry; when it exists already (the readers held it while this process restarted), takes
+/// it over. Retries until `deadline` passes or `stop()` says to give up. May allocate.
+pub fn take_board<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    initial: T,
+    deadline: Duration,
+    stop: &dyn Fn() -> bool,
+) -> Result<WrittenBoard<T>, BoardError> {
+    retrying(deadline, stop, || try_take_board(node, name, initial))
+}
+
+/// Opens the blackboard `name`, retrying until it exists, `deadline` passes, or `stop()`
+/// says to give up.
+pub fn open_board_retrying(
+    node: &Node<Ipc>,
+    name: &str,
+    deadline: Duration,
+    stop: &dyn Fn() -> bool,
+) -> Result<Board, BoardError> {
+    let sn = service_name(name)?;
+    retrying(deadline, stop, || {
+        node.service_builder(&sn)
+            .blackboard_opener::<u64>()
+            .max_readers(8)
+            .max_nodes(16)
+            .open()
+            .map_err(|e| Attempt::Retry(BoardError::Unavailable { name: name.to_owned(), detail: format!("{e:?}") }))
+    })
+}
+
+/// Event port factory.
+pub type Event = event::PortFactory<Ipc>;
+
+/// Opens or creates the event service `name`. Port lifecycle events are disabled so a
+/// listener wakes only for data.
+pub fn event(node: &Node<Ipc>, name: &str) -> Result<Event, ServiceError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_listeners(4)
+        .max_notifiers(4)
+        .max_nodes(16)
+        .disable_notifier_created_event()
+        .disable_notifier_dropped_event()
+        .disable_notifier_dead_event()
+        .open_or_create()
+        .map_err(|e| open_err("event", name, e))
+}
+
+/// Request-response port factory for client requests.
+pub type Control = request_response::PortFactory<Ipc, Request, (), Response, ()>;
+
+/// Opens or creates the client request service.
+pub fn control(node: &Node<Ipc>, names: &ServiceNames) -> Result<Control, ServiceError> {
+    node.service_builder(&service_name(&names.control)?)
+        .request_response::<Request, Response>()
+        .max_servers(1)
+        .max_clients(16)
+        .max_nodes(24)
+        .max_active_requests_per_client(2)
+        .max_response_buffer_size(2)
+        .open_or_create()
+        .map_err(|e| open_err("request-response", &names.control, e))
+}
+
+/// Publish-subscribe port factory for telemetry.
+pub type TelemetryService = publish_subscribe::PortFactory<Ipc, Telemetry, ()>;
+
+/// Opens or creates the telemetry service.
+pub fn telemetry(node: &Node<Ipc>, names: &ServiceNames) -> Result<TelemetryService, ServiceError> {
+    node.service_builder(&service_name(&names.telemetry)?)
+        .publish_subscribe::<Telemetry>()
+        .max_publishers(1)
+        .max_subscribers(16)
+        .max_nodes(24)
+        .history_size(1)
+        .subscriber_max_buffer_size(64)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_err("publish-subscribe", &names.telemetry, e))
+}

@@ -1,0 +1,270 @@
+//! Scenario files (`configs/scenarios/*.toml`): a robot, a start posture, a set-point, the
+//! plant it meets (surface, stiffness, sensor errors, lag) and what the paper reports.
+//! Validated once here; `tactus-sim reproduce` runs them, `tactus scenario run` and
+//! `tactus demo` send their set-points to a daemon.
+
+use crate::config::{invalid, parse_toml, read_text, ConfigError, RobotConfig};
+use crate::controller::{ControllerSection, Variant};
+use crate::setpoint::Setpoint;
+use crate::JointVector;
+use nalgebra::Vector3;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// A contact surface. Normals point from the surface into free space.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Surface {
+    /// No surface: the force is always zero.
+    None,
+    /// Plane through `point` with normal `normal`.
+    Plane {
+        /// A point of the plane, m.
+        point: [f64; 3],
+        /// Normal into free space (normalised when used).
+        normal: [f64; 3],
+    },
+    /// Cylinder of radius `radius` around the line through `centre` along `axis`.
+    Cylinder {
+        /// A point of the axis, m.
+        centre: [f64; 3],
+        /// Axis direction.
+        #[serde(default = "default_axis")]
+        axis: [f64; 3],
+        /// Radius, m.
+        radius: f64,
+        /// True when free space is outside (a convex surface).
+        #[serde(default = "default_true")]
+        outside: bool,
+    },
+}
+
+fn default_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+fn default_true() -> bool {
+    true
+}
+
+/// Plant settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantSettings {
+    /// Contact surface.
+    pub surface: Surface,
+    /// Surface stiffness kf, N/m.
+    pub stiffness: f64,
+    /// Shift of the real surface along its normal against the nominal one, m (positive:
+    /// towards free space, so contact comes earlier).
+    pub surface_offset: f64,
+    /// Time constant of the joint-velocity response, s (0: ideal tracking).
+    pub velocity_lag: f64,
+    /// Standard deviation of the force-sensor noise per axis, N.
+    pub force_noise: f64,
+    /// Constant force-sensor bias, N.
+    pub force_bias: Vector3<f64>,
+    /// Seed of the noise generator.
+    pub seed: u64,
+}
+
+/// `[plant]` section of a scenario.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// The real surface.
+    pub surface: Surface,
+    /// Its stiffness, N/m; defaults to the controller's model `stiffness`.
+    pub stiffness: Option<f64>,
+    /// Real surface shifted along its normal, m.
+    #[serde(default)]
+    pub surface_offset: f64,
+    /// Joint-velocity time constant, s.
+    #[serde(default)]
+    pub velocity_lag: f64,
+    /// Force-sensor noise, N (standard deviation per axis).
+    #[serde(default)]
+    pub force_noise: f64,
+    /// Force-sensor bias, N.
+    #[serde(default)]
+    pub force_bias: [f64; 3],
+    /// Noise seed.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// What the paper reports for a scenario, shown beside the reproduction.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperFigures {
+    /// Touch-down time, s.
+    pub touch_s: Option<f64>,
+    /// Final ‖τ‖ with optimisation, N·m.
+    pub tau_final_rnn: Option<f64>,
+    /// Final ‖τ‖ without optimisation, N·m.
+    pub tau_final_noopt: Option<f64>,
+    /// Jτ with optimisation.
+    pub j_tau_rnn: Option<f64>,
+    /// Jτ without optimisation.
+    pub j_tau_noopt: Option<f64>,
+    /// Relative reduction of Jτ (or of the mean ‖τ‖), 0..1.
+    pub reduction: Option<f64>,
+    /// Largest position error, m.
+    pub max_pos_err_m: Option<f64>,
+    /// Largest force error, N.
+    pub max_force_err_n: Option<f64>,
+    /// Largest orientation error, rad.
+    pub max_ori_err_rad: Option<f64>,
+    /// What else the paper says.
+    #[serde(default)]
+    pub notes: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    robot: PathBuf,
+    period: f64,
+    duration: f64,
+    settle: f64,
+    q0: Vec<f64>,
+    #[serde(default = "all_variants")]
+    controllers: Vec<Variant>,
+    setpoint: Setpoint,
+    plant: PlantSection,
+    #[serde(default)]
+    controller: toml::Table,
+    #[serde(default)]
+    paper: PaperFigures,
+}
+
+fn all_variants() -> Vec<Variant> {
+    vec![Variant::Rnn, Variant::Noopt, Variant::Jmpi]
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// Short name, e.g. `planar-point`.
+    pub name: String,
+    /// One line on what it shows.
+    pub description: String,
+    /// File it came from.
+    pub path: PathBuf,
+    /// The robot.
+    pub robot: RobotConfig,
+    /// Tick and plant step, s.
+    pub period: f64,
+    /// Run length, s.
+    pub duration: f64,
+    /// Metrics "after settling" start at this time, s.
+    pub settle: f64,
+    /// Initial joint angles, rad.
+    pub q0: JointVector,
+    /// Controllers to run.
+    pub controllers: Vec<Variant>,
+    /// The set-point, from t = 0.
+    pub setpoint: Setpoint,
+    /// The plant.
+    pub plant: PlantSettings,
+    /// Controller settings (robot config's `[controller]` overlaid by the scenario's).
+    pub controller: ControllerSection,
+    /// What the paper reports.
+    pub paper: PaperFigures,
+}
+
+impl Scenario {
+    /// Loads and validates a scenario file; its `robot` path is relative to the file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        Self::load_with(path, &toml::Table::new())
+    }
+
+    /// Loads a scenario with `[controller]` keys overridden by `overrides` (applied last).
+    pub fn load_with(path: &Path, overrides: &toml::Table) -> Result<Self, ConfigError> {
+        let text = read_text(path)?;
+        let file: ScenarioFile = parse_toml(path, &text)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let robot_path = dir.join(&file.robot);
+        let robot = RobotConfig::load(&robot_path)?;
+        // Overlay: the robot config's [controller] table, then the scenario's.
+        let robot_text = read_text(&robot_path)?;
+        let robot_toml: toml::Table = parse_toml(&robot_path, &robot_text)?;
+        let mut table = match robot_toml.get("controller") {
+            Some(toml::Value::Table(t)) => t.clone(),
+            _ => toml::Table::new(),
+        };
+        table.extend(file.controller.clone());
+        table.extend(overrides.clone());
+        let controller: ControllerSection = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
+            ConfigError::Syntax { path: path.display().to_string(), message: e.to_string() }
+        })?;
+        let settings = controller.validate(path)?;
+        let check_pos = |field: &str, x: f64| {
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(path, field, x, "must be finite and greater than zero"))
+            }
+        };
+        check_pos("period", file.period)?;
+        check_pos("duration", file.duration)?;
+        if !(file.settle.is_finite() && file.settle >= 0.0 && file.settle < file.duration) {
+            return Err(invalid(path, "settle", file.settle, "must lie in [0, duration)"));
+        }
+        let n = robot.model.dof();
+        if file.q0.len() != n {
+            return Err(invalid(path, "q0", format!("{:?}", file.q0), format!("needs {n} joint angles")));
+        }
+        let mut q0 = JointVector::zeros();
+        for (i, &x) in file.q0.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(invalid(path, format!("q0[{i}]"), x, "must be finite"));
+            }
+            q0[i] = x;
+        }
+        file.setpoint.validate(robot.task).map_err(|e| invalid(path, "setpoint", "", e.to_string()))?;
+        let p = &file.plant;
+        let stiffness = p.stiffness.unwrap_or(settings.stiffness);
+        check_pos("plant.stiffness", stiffness)?;
+        for (field, x) in [("plant.velocity_lag", p.velocity_lag), ("plant.force_noise", p.force_noise)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(invalid(path, field, x, "must be finite and ≥ 0"));
+            }
+        }
+        if !p.surface_offset.is_finite() || !p.force_bias.iter().all(|x| x.is_finite()) {
+            return Err(invalid(path, "plant", "", "surface_offset and force_bias must be finite"));
+        }
+        if file.controllers.is_empty() {
+            return Err(invalid(path, "controllers", "[]", "name at least one of rnn, noopt, jmpi"));
+        }
+        Ok(Scenario {
+            name: file.name,
+            description: file.description,
+            path: path.to_owned(),
+            robot,
+            period: file.period,
+            duration: file.duration,
+            settle: file.settle,
+            q0,
+            controllers: file.controllers,
+            setpoint: file.setpoint,
+            plant: PlantSettings {
+                surface: p.surface,
+                stiffness,
+                surface_offset: p.surface_offset,
+                velocity_lag: p.velocity_lag,
+                force_noise: p.force_noise,
+                force_bias: Vector3::from(p.force_bias),
+                seed: p.seed,
+            },
+            controller,
+            paper: file.paper,
+        })
+    }
+
+    /// Number of ticks in a run.
+    pub fn ticks(&self) -> usize {
+        (self.duration / self.period).round() as usize
+    }
+}
