@@ -691,3 +691,51 @@ fn a_foreign_board_in_the_plants_place_stops_the_daemon_with_the_reason_and_exit
     let log = daemon.log_text();
     assert!(log.contains("has no PlantState entry") && log.contains("tactus-rt ended unexpectedly"), "{log}");
 }
+
+#[test]
+fn check_config_lists_every_unknown_name_with_a_suggestion_and_exits_1() {
+    let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
+    let urdf = root().join("configs/iiwa7.urdf");
+    let typos = text
+        .replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")))
+        .replace("[controller]", "[controler]")
+        .replace("plant_silent_ms", "plant_silent_s")
+        .replace("hold_after_missed", "hold_after_mised");
+    let path = Scratch::new("check-config", "toml");
+    std::fs::write(&path, typos).expect("write");
+    let run = |bin: &str, file: &std::path::Path| {
+        let o = std::process::Command::new(bin_dir().join(bin))
+            .args(["--check-config", file.to_str().expect("utf-8")])
+            .output()
+            .expect("run");
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+        )
+    };
+    let (code, err, _) = run("tactusd", &path);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("unknown section `controler`") && err.contains("did you mean `controller`?"), "{err}");
+    assert!(err.contains("unknown key `plant_silent_s` in [daemon]") && err.contains("`plant_silent_ms`"), "{err}");
+    assert_eq!(err.matches("plant_silent_s`").count(), 1, "each misspelling once: {err}");
+    let (code, err, _) = run("tactus-sim", &path);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("unknown section `controler`"), "{err}");
+    assert!(err.contains("unknown key `hold_after_mised` in [sim]") && err.contains("`hold_after_missed`"), "{err}");
+    for (bin, file) in [
+        ("tactusd", "configs/iiwa7.toml"),
+        ("tactus-sim", "configs/planar4.toml"),
+        ("tactus-sim", "configs/scenarios/iiwa-circle.toml"),
+    ] {
+        let (code, err, out) = run(bin, &root().join(file));
+        assert_eq!(code, Some(0), "{bin} {file}: {err}");
+        assert!(out.contains("valid"), "{out}");
+    }
+    // A misspelt section makes the daemon refuse to start rather than run on defaults.
+    let d = std::process::Command::new(bin_dir().join("tactusd"))
+        .args(["--config", path.to_str().expect("utf-8"), "--instance", &instance("typo")])
+        .output()
+        .expect("run");
+    assert_eq!(d.status.code(), Some(1), "{}", String::from_utf8_lossy(&d.stderr));
+}

@@ -117,6 +117,20 @@ pub enum ConfigError {
         /// The rule it breaks.
         rule: String,
     },
+    /// Names the file's kind does not know (misspelt sections or keys), all of them.
+    #[error("{}", errors.join("\n"))]
+    Unknown {
+        /// One line per unknown name, with the nearest valid one.
+        errors: Vec<String>,
+    },
+    /// A section the file must have is missing.
+    #[error("{path}: missing section [{section}]")]
+    Missing {
+        /// File path.
+        path: String,
+        /// The section.
+        section: &'static str,
+    },
     /// The URDF named by the config could not be turned into a model.
     #[error("{path}: robot model {urdf}: {source}")]
     Model {
@@ -197,20 +211,33 @@ fn expand_positive(path: &Path, field: &str, v: &PerJoint, n: usize) -> Result<J
     Ok(out)
 }
 
-/// The `[robot]` and `[limits]` sections of a config file; other sections belong to
-/// other readers (controller, daemon, simulator) and are ignored here.
-#[derive(Debug, Deserialize)]
-struct RobotFile {
-    robot: RobotSection,
-    limits: LimitsSection,
-}
+/// The tables of a robot config every program reads: `[robot]`, `[limits]` and
+/// `[controller]`, with the fields of each. Programs add the sections they own.
+pub const ROBOT_TABLES: [(&str, Option<crate::config_file::Fields>); 3] = [
+    ("robot", Some(crate::config_file::fields_of::<RobotSection>)),
+    ("limits", Some(crate::config_file::fields_of::<LimitsSection>)),
+    ("controller", Some(crate::config_file::fields_of::<crate::controller::ControllerSection>)),
+];
+
+/// [`ROBOT_TABLES`] and the sections of the daemon and the simulator, known by name only:
+/// for a reader of the robot part (a scenario, `tactus model`), which checks those three.
+pub const ROBOT_TABLES_AND_OTHERS: [(&str, Option<crate::config_file::Fields>); 5] =
+    [ROBOT_TABLES[0], ROBOT_TABLES[1], ROBOT_TABLES[2], ("sim", None), ("daemon", None)];
 
 impl RobotConfig {
     /// Loads and validates the robot part of the config file at `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = read_text(path)?;
-        let file: RobotFile = parse_toml(path, &text)?;
-        Self::from_sections(path, &file.robot, &file.limits)
+        let file = crate::config_file::ConfigFile::read(path)?;
+        file.check_names(&ROBOT_TABLES_AND_OTHERS)?;
+        Self::from_file(&file)
+    }
+
+    /// Validates the `[robot]` and `[limits]` sections of a file already read.
+    pub fn from_file(file: &crate::config_file::ConfigFile) -> Result<Self, ConfigError> {
+        let missing = |section| ConfigError::Missing { path: file.path.display().to_string(), section };
+        let robot: RobotSection = file.section("robot")?.ok_or_else(|| missing("robot"))?;
+        let limits: LimitsSection = file.section("limits")?.ok_or_else(|| missing("limits"))?;
+        Self::from_sections(&file.path, &robot, &limits)
     }
 
     /// Validates already parsed sections; `path` locates the URDF and names errors.

@@ -236,18 +236,15 @@ impl Default for ControllerSettings {
     }
 }
 
-#[derive(Debug, Deserialize)]
-struct ControllerFile {
-    #[serde(default)]
-    controller: ControllerSection,
-}
-
 impl ControllerSection {
     /// Reads the `[controller]` section of a config file (defaults when absent).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = crate::config::read_text(path)?;
-        let file: ControllerFile = crate::config::parse_toml(path, &text)?;
-        Ok(file.controller)
+        Self::from_file(&crate::config_file::ConfigFile::read(path)?)
+    }
+
+    /// The `[controller]` section of a file already read (defaults when absent).
+    pub fn from_file(file: &crate::config_file::ConfigFile) -> Result<Self, ConfigError> {
+        Ok(file.section("controller")?.unwrap_or_default())
     }
 }
 

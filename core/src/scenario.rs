@@ -3,7 +3,8 @@
 //! Validated once here; `tactus-sim reproduce` runs them, `tactus scenario run` and
 //! `tactus demo` send their set-points to a daemon.
 
-use crate::config::{invalid, parse_toml, read_text, ConfigError, RobotConfig};
+use crate::config::{invalid, ConfigError, RobotConfig};
+use crate::config_file::{fields_of, nearest, ConfigFile, Schema};
 use crate::controller::{ControllerSection, Variant};
 use crate::setpoint::Setpoint;
 use crate::JointVector;
@@ -143,6 +144,22 @@ fn all_variants() -> Vec<Variant> {
     vec![Variant::Rnn, Variant::Noopt, Variant::Jmpi]
 }
 
+/// The tables of a scenario file, with the fields of each.
+pub const SCENARIO_TABLES: Schema<'static> = &[
+    ("name", None),
+    ("description", None),
+    ("robot", None),
+    ("period", None),
+    ("duration", None),
+    ("settle", None),
+    ("q0", None),
+    ("controllers", None),
+    ("setpoint", Some(fields_of::<Setpoint>)),
+    ("plant", Some(fields_of::<PlantSection>)),
+    ("controller", Some(fields_of::<ControllerSection>)),
+    ("paper", Some(fields_of::<PaperFigures>)),
+];
+
 /// A validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -182,20 +199,31 @@ impl Scenario {
 
     /// Loads a scenario with `[controller]` keys overridden by `overrides` (applied last).
     pub fn load_with(path: &Path, overrides: &toml::Table) -> Result<Self, ConfigError> {
-        let text = read_text(path)?;
-        let file: ScenarioFile = parse_toml(path, &text)?;
+        let scenario_file = ConfigFile::read(path)?;
+        scenario_file.check_names(SCENARIO_TABLES)?;
+        let file: ScenarioFile = scenario_file.whole()?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let robot_path = dir.join(&file.robot);
-        let robot = RobotConfig::load(&robot_path)?;
-        // Overlay: the robot config's [controller] table, then the scenario's.
-        let robot_text = read_text(&robot_path)?;
-        let robot_toml: toml::Table = parse_toml(&robot_path, &robot_text)?;
-        let mut table = match robot_toml.get("controller") {
+        // The robot's file, read once: its model and limits, and its [controller] table
+        // under the scenario's.
+        let robot_file = ConfigFile::read(&robot_path)?;
+        robot_file.check_names(&crate::config::ROBOT_TABLES_AND_OTHERS)?;
+        let robot = RobotConfig::from_file(&robot_file)?;
+        let mut table = match robot_file.table.get("controller") {
             Some(toml::Value::Table(t)) => t.clone(),
             _ => toml::Table::new(),
         };
         table.extend(file.controller.clone());
         table.extend(overrides.clone());
+        for key in overrides.keys() {
+            if !fields_of::<ControllerSection>().contains(&key.as_str()) {
+                let hint = nearest(key, fields_of::<ControllerSection>())
+                    .map_or(String::new(), |n| format!(": did you mean `{n}`?"));
+                return Err(ConfigError::Unknown {
+                    errors: vec![format!("unknown [controller] key `{key}` in --set{hint}")],
+                });
+            }
+        }
         let controller: ControllerSection = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
             ConfigError::Syntax { path: path.display().to_string(), message: e.to_string() }
         })?;

@@ -218,7 +218,8 @@ fn config_rejects_unknown_field() {
     let d = temp_dir("unknown");
     let p = write_config(&d, &GOOD.replace("task = \"planar\"", "task = \"planar\"\ntpi_link = \"x\""));
     let e = RobotConfig::load(&p).unwrap_err();
-    assert!(matches!(&e, ConfigError::Syntax { message, .. } if message.contains("tpi_link")), "{e}");
+    assert!(matches!(&e, ConfigError::Unknown { .. }), "{e:?}");
+    assert!(e.to_string().contains("unknown key `tpi_link` in [robot]") && e.to_string().contains("`tip_link`"), "{e}");
 }
 
 #[test]

@@ -1,8 +1,18 @@
 //! The daemon's part of a robot config: the `[daemon]` section, validated once.
 
 use serde::Deserialize;
-use std::path::Path;
-use tactus_core::config::{invalid, parse_toml, read_text, ConfigError};
+
+use tactus_core::config::{invalid, ConfigError};
+use tactus_core::config_file::{fields_of, ConfigFile, Fields};
+
+/// The sections of a robot config tactusd reads, with their fields; `[sim]` is tactus-sim's.
+pub const DAEMON_FILE: [(&str, Option<Fields>); 5] = [
+    tactus_core::config::ROBOT_TABLES[0],
+    tactus_core::config::ROBOT_TABLES[1],
+    tactus_core::config::ROBOT_TABLES[2],
+    ("daemon", Some(fields_of::<DaemonSection>)),
+    ("sim", None),
+];
 
 /// What to do when the OS refuses real-time scheduling or memory locking.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -48,17 +58,17 @@ impl Default for DaemonSection {
     }
 }
 
-#[derive(Debug, Deserialize)]
-struct DaemonFile {
-    #[serde(default)]
-    daemon: DaemonSection,
-}
-
 impl DaemonSection {
     /// Reads and validates the `[daemon]` section of `path` (defaults when absent).
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let file: DaemonFile = parse_toml(path, &read_text(path)?)?;
-        let d = file.daemon;
+    #[cfg(test)]
+    pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
+        Self::from_file(&ConfigFile::read(path)?)
+    }
+
+    /// Validates the `[daemon]` section of a file already read (defaults when absent).
+    pub fn from_file(file: &ConfigFile) -> Result<Self, ConfigError> {
+        let path = file.path.as_path();
+        let d: DaemonSection = file.section("daemon")?.unwrap_or_default();
         if !(1..=99).contains(&d.priority) {
             return Err(invalid(path, "daemon.priority", d.priority, "SCHED_FIFO priorities are 1 to 99"));
         }
@@ -117,6 +127,23 @@ mod tests {
             }
         }
         assert!(matches!(load("[daemon]\npriorty = 3\n"), Err(ConfigError::Syntax { .. })));
+        let file = |body: &str| {
+            let path = std::env::temp_dir().join(format!("tactusd-names-{}-{}.toml", std::process::id(), body.len()));
+            std::fs::write(&path, body).expect("write");
+            ConfigFile::read(&path).expect("TOML")
+        };
+        let errors = file("[daemon]\npriorty = 3\n[deamon]\n").unknown_names(&DAEMON_FILE);
+        let text: Vec<String> = errors.iter().map(ToString::to_string).collect();
+        assert_eq!(text.len(), 2, "{text:?}");
+        assert!(
+            text.iter()
+                .any(|e| e.contains("unknown key `priorty` in [daemon]") && e.contains("did you mean `priority`?")),
+            "{text:?}"
+        );
+        assert!(
+            text.iter().any(|e| e.contains("unknown section `deamon`") && e.contains("did you mean `daemon`?")),
+            "{text:?}"
+        );
         assert!(matches!(load("[daemon]\npolicy = \"maybe\"\n"), Err(ConfigError::Syntax { .. })));
     }
 }

@@ -42,8 +42,12 @@ mod exit {
 )]
 struct Args {
     /// Robot, controller and daemon config (TOML), e.g. configs/iiwa7.toml.
-    #[arg(long)]
-    config: PathBuf,
+    #[arg(long, required_unless_present = "check_config")]
+    config: Option<PathBuf>,
+    /// Validate FILE as tactusd would read it, print every error (or that it is valid) and
+    /// exit: 0 valid, 1 not.
+    #[arg(long, value_name = "FILE", conflicts_with = "config")]
+    check_config: Option<PathBuf>,
     /// Instance name, part of every service name.
     #[arg(long, default_value = "default")]
     instance: String,
@@ -55,6 +59,9 @@ fn main() -> ExitCode {
     tactus_bus::install_reload_handler();
     tactus_bus::init_logging();
     let args = Args::parse();
+    if let Some(path) = &args.check_config {
+        return check_config(path);
+    }
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err((code, msg)) => {
@@ -64,8 +71,30 @@ fn main() -> ExitCode {
     }
 }
 
+/// `--check-config FILE`: every error of the file, one per line, or that it is valid.
+fn check_config(path: &std::path::Path) -> ExitCode {
+    match reload::DaemonConfig::check(path) {
+        Ok(config) => {
+            for w in &config.robot.warnings {
+                eprintln!("warning: {w}");
+            }
+            println!("{}: valid", path.display());
+            ExitCode::SUCCESS
+        }
+        Err(errors) => {
+            for e in &errors {
+                eprintln!("error: {e}");
+            }
+            ExitCode::from(exit::CONFIG)
+        }
+    }
+}
+
 fn run(args: &Args) -> Result<(), (u8, String)> {
-    let config = reload::DaemonConfig::load(&args.config).map_err(|e| (exit::CONFIG, e))?;
+    let Some(config_path) = args.config.as_deref() else {
+        return Err((exit::CONFIG, "--config FILE is required".into()));
+    };
+    let config = reload::DaemonConfig::load(config_path).map_err(|e| (exit::CONFIG, e))?;
     for w in &config.robot.warnings {
         tracing::warn!("{w}");
     }
@@ -167,7 +196,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         heartbeat,
         manager,
         rt_exited,
-        config_path: args.config.clone(),
+        config_path: config_path.to_owned(),
         config: config.clone(),
         retunes: retune_tx,
     };

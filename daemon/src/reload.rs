@@ -7,9 +7,11 @@
 //! restart, and a reload that changes them is rejected whole. Live-tunable: every other
 //! `[controller]` setting and the `[limits]`.
 
-use crate::config::DaemonSection;
+use crate::config::{DaemonSection, DAEMON_FILE};
 use std::path::Path;
+use tactus_core::config::ConfigError;
 use tactus_core::config::{JointLimits, RobotConfig};
+use tactus_core::config_file::{is_unknown_field, ConfigFile};
 use tactus_core::controller::{ControllerSection, ControllerSettings};
 
 /// Everything tactusd reads from its config file, validated.
@@ -39,11 +41,28 @@ pub struct Retune {
 impl DaemonConfig {
     /// Reads and validates `path`: `[robot]`, `[limits]`, `[controller]`, `[daemon]`.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let robot = RobotConfig::load(path).map_err(|e| e.to_string())?;
-        let settings = ControllerSection::load(path).and_then(|s| s.validate(path)).map_err(|e| e.to_string())?;
-        let daemon = DaemonSection::load(path).map_err(|e| e.to_string())?;
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Ok(DaemonConfig { robot, settings, daemon, text })
+        Self::check(path).map_err(|errors| errors.join("\n"))
+    }
+
+    /// Reads `path` once and validates all of it, collecting every error: unknown names,
+    /// then each section's first broken rule.
+    pub fn check(path: &Path) -> Result<Self, Vec<String>> {
+        let file = ConfigFile::read(path).map_err(|e| vec![e.to_string()])?;
+        let mut errors: Vec<String> = file.unknown_names(&DAEMON_FILE).iter().map(ToString::to_string).collect();
+        let mut note = |e: ConfigError| {
+            if !is_unknown_field(&e) || errors.is_empty() {
+                errors.push(e.to_string());
+            }
+        };
+        let robot = RobotConfig::from_file(&file).map_err(&mut note);
+        let settings = ControllerSection::from_file(&file).and_then(|s| s.validate(path)).map_err(&mut note);
+        let daemon = DaemonSection::from_file(&file).map_err(&mut note);
+        match (robot, settings, daemon) {
+            (Ok(robot), Ok(settings), Ok(daemon)) if errors.is_empty() => {
+                Ok(DaemonConfig { robot, settings, daemon, text: file.text })
+            }
+            _ => Err(errors),
+        }
     }
 
     /// Reads `path` again and checks it against this running config. On success returns

@@ -27,6 +27,10 @@ struct Cli {
     /// Simulated time: publish the next state as soon as the command arrives.
     #[arg(long)]
     lockstep: bool,
+    /// Validate FILE (a robot config as tactus-sim reads it, or a scenario file), print
+    /// every error (or that it is valid) and exit: 0 valid, 1 not.
+    #[arg(long, value_name = "FILE", conflicts_with = "config")]
+    check_config: Option<PathBuf>,
     /// State rate, Hz (overrides [sim] rate_hz).
     #[arg(long)]
     rate: Option<f64>,
@@ -175,6 +179,24 @@ fn plant_process(
     }
 }
 
+/// `--check-config FILE`: a scenario file (it has a `setpoint`) or a robot config.
+fn check_config(path: &Path) -> u8 {
+    let is_scenario = tactus_core::config_file::ConfigFile::read(path).is_ok_and(|f| f.table.contains_key("setpoint"));
+    let errors = if is_scenario {
+        Scenario::load(path).err().map(|e| vec![e]).unwrap_or_default()
+    } else {
+        tactus_plant::process::SimConfig::check(path, None).err().unwrap_or_default()
+    };
+    if errors.is_empty() {
+        println!("{}: valid", path.display());
+        return 0;
+    }
+    for e in &errors {
+        eprintln!("error: {e}");
+    }
+    1
+}
+
 fn main() -> ExitCode {
     // Output piped into `head` and the like: end quietly on a closed pipe, as Unix tools
     // do, instead of panicking in print! (Rust ignores SIGPIPE by default).
@@ -186,6 +208,7 @@ fn main() -> ExitCode {
         Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set }) => {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set)
         }
+        None if cli.check_config.is_some() => check_config(cli.check_config.as_deref().unwrap_or(Path::new(""))),
         None => match &cli.config {
             Some(config) => {
                 let outputs = tactus_plant::process::Outputs {

@@ -15,7 +15,18 @@ use serde::Deserialize;
 use std::path::Path;
 use std::time::Duration;
 use tactus_bus::{self as bus, ENTRY};
-use tactus_core::config::{invalid, parse_toml, read_text, ConfigError, RobotConfig};
+use tactus_core::config::{invalid, ConfigError, RobotConfig};
+use tactus_core::config_file::{fields_of, ConfigFile, Fields};
+
+/// The sections of a robot config tactus-sim reads, with their fields; `[daemon]` is
+/// tactusd's.
+pub const SIM_FILE: [(&str, Option<Fields>); 5] = [
+    tactus_core::config::ROBOT_TABLES[0],
+    tactus_core::config::ROBOT_TABLES[1],
+    tactus_core::config::ROBOT_TABLES[2],
+    ("sim", Some(fields_of::<SimSection>)),
+    ("daemon", None),
+];
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
 use tactus_core::JointVector;
 
@@ -57,11 +68,6 @@ fn default_stiffness() -> f64 {
     1000.0
 }
 
-#[derive(Debug, Deserialize)]
-struct SimFile {
-    sim: SimSection,
-}
-
 /// A validated simulator set-up.
 #[derive(Debug, Clone)]
 pub struct SimConfig {
@@ -80,9 +86,40 @@ pub struct SimConfig {
 impl SimConfig {
     /// Loads the robot and its `[sim]` section; `rate_hz` overrides the file's rate.
     pub fn load(path: &Path, rate_hz: Option<f64>) -> Result<Self, ConfigError> {
-        let robot = RobotConfig::load(path)?;
-        let file: SimFile = parse_toml(path, &read_text(path)?)?;
-        let s = file.sim;
+        Self::check(path, rate_hz).map_err(|mut errors| errors.remove(0))
+    }
+
+    /// Reads `path` once and validates what tactus-sim reads of it, collecting every error:
+    /// unknown names, then the robot's and the `[sim]` section's first broken rule.
+    pub fn check(path: &Path, rate_hz: Option<f64>) -> Result<Self, Vec<ConfigError>> {
+        let file = ConfigFile::read(path).map_err(|e| vec![e])?;
+        let mut errors = file.unknown_names(&SIM_FILE);
+        let named = !errors.is_empty();
+        let mut note = |e: ConfigError| {
+            if !(named && tactus_core::config_file::is_unknown_field(&e)) {
+                errors.push(e);
+            }
+        };
+        let robot = RobotConfig::from_file(&file).map_err(&mut note);
+        let sim = Self::from_sections(&file, robot.as_ref().ok(), rate_hz).map_err(&mut note);
+        match (robot, sim) {
+            (Ok(_), Ok(Some(cfg))) if errors.is_empty() => Ok(cfg),
+            _ => Err(errors),
+        }
+    }
+
+    /// The `[sim]` section validated against `robot` (`None` when the robot is invalid:
+    /// the section's own errors are still reported).
+    fn from_sections(
+        file: &ConfigFile,
+        robot: Option<&RobotConfig>,
+        rate_hz: Option<f64>,
+    ) -> Result<Option<Self>, ConfigError> {
+        let path = file.path.as_path();
+        let missing = || ConfigError::Missing { path: path.display().to_string(), section: "sim" };
+        let s: SimSection = file.section("sim")?.ok_or_else(missing)?;
+        let Some(robot) = robot else { return Ok(None) };
+        let robot = robot.clone();
         let rate = rate_hz.unwrap_or(s.rate_hz);
         if !(rate.is_finite() && (1.0..=10_000.0).contains(&rate)) {
             return Err(invalid(path, "sim.rate_hz", rate, "must lie in [1, 10000] Hz"));
@@ -104,7 +141,7 @@ impl SimConfig {
         }
         let mut q0 = JointVector::zeros();
         q0.rows_mut(0, n).copy_from_slice(&s.q0);
-        Ok(SimConfig {
+        Ok(Some(SimConfig {
             robot,
             period: 1.0 / rate,
             q0,
@@ -118,7 +155,7 @@ impl SimConfig {
                 force_bias: Vector3::zeros(),
                 seed: s.seed,
             },
-        })
+        }))
     }
 }
 
