@@ -377,8 +377,17 @@ fn demo_runs_the_circle_through_the_stack_and_reports_its_summary() {
     for k in ["p50", "p99", "max"] {
         assert!(summary["rtt_us"][k].as_f64().is_some_and(|x| x > 0.0), "rtt_us.{k}: {summary}");
     }
-    assert!(summary["misses"].as_u64().is_some(), "{summary}");
+    // Every missed command is explained by a measured stall of either process (a VM's host
+    // stops them now and then); on a quiet host all three are 0.
+    let n = |k: &str| summary[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {summary}"));
+    assert!(n("misses") <= n("rt_wake_stalls") + n("host_stalls"), "unexplained misses: {summary}");
     assert_eq!(summary["rt_allocations"].as_u64(), Some(0), "{summary}");
+    // The baseline is the deterministic no-optimisation reproduction (from tactus-sim).
+    let scenario =
+        tactus_plant::scenario::Scenario::load(&root().join("configs/scenarios/iiwa-circle.toml")).expect("scenario");
+    let noopt = tactus_plant::scenario::run(&scenario, Variant::Noopt).expect("in-process run").metrics.j_tau;
+    assert!((f("j_tau_noopt") - noopt).abs() <= 1e-9 * noopt, "baseline {} vs {noopt}: {summary}", f("j_tau_noopt"));
+    assert!((f("tau_reduction") - (1.0 - f("j_tau") / noopt)).abs() < 1e-12, "{summary}");
 }
 
 #[test]

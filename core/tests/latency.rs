@@ -36,5 +36,7 @@ fn a_single_odd_value_is_its_own_maximum_and_every_quantile() {
         assert_eq!(s.quantile(q), 50_279_548, "q{q}");
     }
     s.record(0); // clamped into the range, not lost
-    assert_eq!(s.count(), 2);
+    assert_eq!((s.count(), s.last, s.max), (2, 0, 50_279_548));
+    assert_eq!(s.quantile(0.25), 1, "recorded as the histogram's lowest value, 1 ns");
+    assert_eq!(s.quantile(0.75), 50_279_548);
 }

@@ -96,6 +96,12 @@ fn converge(problem: &TickProblem, max_iterations: u32) -> (NetworkState, networ
 
 struct Tally {
     compared: usize,
+    /// States Clarabel proved infeasible: there the network must not claim convergence
+    /// and must keep its command in the rate box (checked, counted).
+    infeasible: usize,
+    /// States Clarabel could not decide (numerical trouble): skipped, counted and bounded,
+    /// so the comparison cannot quietly run on a few easy states.
+    skipped: usize,
     torque_active: usize,
     worst_objective: f64,
     worst_violation: f64,
@@ -108,6 +114,27 @@ fn compare(problem: &TickProblem, tally: &mut Tally, max_iterations: u32, label:
     if oracle.status != clarabel::solver::SolverStatus::Solved {
         if std::env::var("ORACLE_DEBUG").is_ok() {
             eprintln!("{label}: oracle {:?}", oracle.status);
+        }
+        if oracle.status == clarabel::solver::SolverStatus::PrimalInfeasible {
+            tally.infeasible += 1;
+            let (state, report) = converge(problem, max_iterations.min(20_000));
+            assert_ne!(
+                report.status,
+                SolveStatus::Converged,
+                "{label}: converged on a problem Clarabel proves infeasible"
+            );
+            for i in 0..problem.joints {
+                let w = state.omega[i];
+                assert!(w.is_finite(), "{label}: non-finite command on an infeasible problem");
+                if !problem.box_empty {
+                    assert!(
+                        w >= problem.omega_min[i] - 1e-9 && w <= problem.omega_max[i] + 1e-9,
+                        "{label}: joint {i} rate {w} outside its box on an infeasible problem"
+                    );
+                }
+            }
+        } else {
+            tally.skipped += 1;
         }
         return false;
     }
@@ -140,7 +167,8 @@ fn run_random(name: &str, seed: u64, wanted: usize, mu: f64, max_iterations: u32
     let robot = robot(name);
     let settings = ControllerSettings { mu, ..ControllerSettings::default() };
     let mut rng = Rng(seed);
-    let mut tally = Tally { compared: 0, torque_active: 0, worst_objective: 0.0, worst_violation: 0.0 };
+    let mut tally =
+        Tally { compared: 0, infeasible: 0, skipped: 0, torque_active: 0, worst_objective: 0.0, worst_violation: 0.0 };
     let mut attempts = 0;
     while tally.compared < wanted {
         attempts += 1;
@@ -149,8 +177,13 @@ fn run_random(name: &str, seed: u64, wanted: usize, mu: f64, max_iterations: u32
         compare(&problem, &mut tally, max_iterations, &format!("{name} state {attempts}"));
     }
     eprintln!(
-        "{name} mu={mu}: {} states ({attempts} drawn), worst objective gap {:.1e}, worst violation {:.1e}, {} with a torque row active",
-        tally.compared, tally.worst_objective, tally.worst_violation, tally.torque_active
+        "{name} mu={mu}: {} states ({attempts} drawn; {} infeasible, checked; {} undecided by Clarabel), worst objective gap {:.1e}, worst violation {:.1e}, {} with a torque row active",
+        tally.compared, tally.infeasible, tally.skipped, tally.worst_objective, tally.worst_violation, tally.torque_active
+    );
+    assert!(
+        tally.skipped <= (attempts / 20).max(2),
+        "{name}: {} of {attempts} states undecided by the oracle",
+        tally.skipped
     );
     tally
 }
@@ -177,7 +210,8 @@ fn torque_active_states(name: &str, seed: u64, wanted: usize) {
     let base = robot(name);
     let settings = ControllerSettings::default();
     let mut rng = Rng(seed);
-    let mut tally = Tally { compared: 0, torque_active: 0, worst_objective: 0.0, worst_violation: 0.0 };
+    let mut tally =
+        Tally { compared: 0, infeasible: 0, skipped: 0, torque_active: 0, worst_objective: 0.0, worst_violation: 0.0 };
     let mut attempts = 0;
     while tally.torque_active < wanted {
         attempts += 1;
@@ -206,13 +240,24 @@ fn torque_active_states(name: &str, seed: u64, wanted: usize) {
             tight.torque_lower[i] = -0.5 * hw[i];
         }
         let before = tally.torque_active;
-        compare(&tight, &mut tally, 2_000_000, &format!("{name} torque-active state {attempts}"));
-        assert!(tally.torque_active >= before);
+        if compare(&tight, &mut tally, 2_000_000, &format!("{name} torque-active state {attempts}")) {
+            // Halving the rate the free optimum used must make that row bind.
+            assert_eq!(
+                tally.torque_active,
+                before + 1,
+                "{name} state {attempts}: the tightened torque row is not active"
+            );
+        }
         let _ = active;
     }
     eprintln!(
-        "{name}: {} torque-active states, worst objective gap {:.1e}",
-        tally.torque_active, tally.worst_objective
+        "{name}: {} torque-active states ({attempts} drawn; {} infeasible once tightened, checked; {} undecided by Clarabel), worst objective gap {:.1e}",
+        tally.torque_active, tally.infeasible, tally.skipped, tally.worst_objective
+    );
+    assert!(
+        tally.skipped <= (attempts / 20).max(2),
+        "{name}: {} of {attempts} states undecided by the oracle",
+        tally.skipped
     );
 }
 
