@@ -150,6 +150,15 @@ pub fn remove_dead_nodes() {
     });
 }
 
+/// Readers and nodes a blackboard admits; the same on every side, or opening fails.
+const BOARD_READERS: usize = 8;
+const BOARD_NODES: usize = 16;
+
+/// The opener of blackboard `sn`, with the settings every process uses.
+fn opener<'a>(node: &'a Node<Ipc>, sn: &'a ServiceName) -> iceoryx2::service::builder::blackboard::Opener<u64, Ipc> {
+    node.service_builder(sn).blackboard_opener::<u64>().max_readers(BOARD_READERS).max_nodes(BOARD_NODES)
+}
+
 /// Blackboard port factory.
 pub type Board = blackboard::PortFactory<Ipc, u64>;
 
@@ -167,18 +176,16 @@ fn create_or_open_board<T: ZeroCopySend + Copy + 'static>(
     let created = node
         .service_builder(&sn)
         .blackboard_creator::<u64>()
-        .max_readers(8)
-        .max_nodes(16)
+        .max_readers(BOARD_READERS)
+        .max_nodes(BOARD_NODES)
         .add::<T>(ENTRY, initial)
         .create();
     let detail = match created {
         Ok(board) => return Ok(board),
-        Err(BlackboardCreateError::AlreadyExists) => {
-            match node.service_builder(&sn).blackboard_opener::<u64>().max_readers(8).max_nodes(16).open() {
-                Ok(board) => return Ok(board),
-                Err(e) => format!("exists but cannot be opened: {e:?}"),
-            }
-        }
+        Err(BlackboardCreateError::AlreadyExists) => match opener(node, &sn).open() {
+            Ok(board) => return Ok(board),
+            Err(e) => format!("exists but cannot be opened: {e:?}"),
+        },
         Err(e) => format!("{e:?}"),
     };
     Err(BoardError::Unavailable { name: name.to_owned(), detail })

@@ -231,7 +231,7 @@ pub fn simple(instance: &str, kind: RequestKind) -> u8 {
 /// `status --json` object.
 pub fn status_json(t: &Telemetry) -> serde_json::Value {
     let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
-    let fault = Fault::from_code(t.fault).and_then(|f| f.name());
+    let fault = Fault::from_code(t.fault).and_then(Fault::label);
     serde_json::json!({
         "mode": mode,
         "fault": fault,
@@ -308,7 +308,7 @@ pub fn status(instance: &str, json: bool) -> u8 {
                 println!("{}", status_json(&t));
             } else {
                 println!("{}", status_line(&t));
-                if let Some(f) = Fault::from_code(t.fault).and_then(|f| f.name()) {
+                if let Some(f) = Fault::from_code(t.fault).and_then(Fault::label) {
                     println!("fault: {f}");
                 }
                 println!(
@@ -390,7 +390,7 @@ tcp_x_m,tcp_y_m,tcp_z_m,target_x_m,target_y_m,target_z_m,solver_status,iteration
         stream.drain(&mut buf);
         for t in &buf {
             let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
-            let fault = Fault::from_code(t.fault).and_then(|f| f.name()).unwrap_or("");
+            let fault = Fault::from_code(t.fault).and_then(Fault::label).unwrap_or("");
             let ok = writeln!(
                 out,
                 "{},{mode},{fault},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",

@@ -70,6 +70,9 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
     let last = f.last.unwrap_or_else(tactus_core::messages::Telemetry::empty);
     let misses = last.late + last.missing;
     if json {
+        // The daemon's figures as `status --json` names them, mapped in one place (ctl).
+        let status = crate::ctl::status_json(&last);
+        let rtt = &status["rtt_us"];
         println!(
             "{}",
             serde_json::json!({
@@ -79,11 +82,11 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
                 "tau_reduction": reduction,
                 "j_tau": f.j_tau,
                 "j_tau_noopt": baseline,
-                "rtt_us": { "p50": us(last.rtt_p50_ns), "p99": us(last.rtt_p99_ns), "max": us(last.rtt_max_ns) },
-                "misses": misses,
-                "host_stalls": last.host_stalls,
-                "rt_wake_stalls": last.rt_wake_stalls,
-                "rt_allocations": last.rt_allocations,
+                "rtt_us": { "p50": rtt["p50"], "p99": rtt["p99"], "max": rtt["max"] },
+                "misses": status["misses"],
+                "host_stalls": status["host_stalls"],
+                "rt_wake_stalls": status["rt_wake_stalls"],
+                "rt_allocations": status["rt_allocations"],
             })
         );
     } else {

@@ -8,7 +8,7 @@
 //! missed command is explained by a measured stall of the daemon (the plant's own stalls
 //! are counted apart), and the daemon ends running without a fault.
 
-use crate::ctl::{follow, us};
+use crate::ctl::follow;
 use crate::exit;
 use crate::stack::Children;
 use std::path::Path;
@@ -124,7 +124,7 @@ fn verdict(t: &Telemetry) -> Vec<String> {
     }
     if Mode::from_code(t.mode) != Some(Mode::Running) || t.fault != Fault::None.code() {
         let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
-        let fault = Fault::from_code(t.fault).and_then(|f| f.name()).unwrap_or("none");
+        let fault = Fault::from_code(t.fault).and_then(Fault::label).unwrap_or("none");
         problems.push(format!("ended in mode {mode} (fault {fault}) instead of running"));
     }
     problems
@@ -132,31 +132,42 @@ fn verdict(t: &Telemetry) -> Vec<String> {
 
 fn summary_json(a: &SoakArgs<'_>, plant: &serde_json::Value, t: &Telemetry, problems: &[String]) -> serde_json::Value {
     let path = |p: &Path| p.display().to_string();
-    serde_json::json!({
+    let mut out = serde_json::json!({
         "config": path(a.config),
         "scenario": path(a.scenario),
         "duration_s": a.duration,
         "rate_hz": plant["rate_hz"],
         "states": plant["states"],
         "answered": plant["answered"],
+        // The plant's own distribution, to p99.99, and its stall count at exit.
         "rtt_us": plant["rtt_us"],
-        "wake_us": { "p50": us(t.wake_p50_ns), "p99": us(t.wake_p99_ns), "max": us(t.wake_max_ns) },
-        "compute_us": { "p50": us(t.compute_p50_ns), "p99": us(t.compute_p99_ns), "max": us(t.compute_max_ns) },
-        "misses": t.late + t.missing,
-        "late": t.late,
-        "missing": t.missing,
         "host_stalls": plant["host_stalls"],
-        "rt_wake_stalls": t.rt_wake_stalls,
-        "skipped_states": t.skipped_states,
-        "unconverged_ticks": t.unconverged_ticks,
-        "guard_interventions": t.guard_interventions,
-        "rt_allocations": t.rt_allocations,
-        "rt_waits": t.rt_waits,
-        "rt_voluntary_switches": t.rt_voluntary_switches,
         "pass": problems.is_empty(),
         "problems": problems,
-    })
+    });
+    // The daemon's figures as `status --json` names them, mapped in one place (ctl).
+    let status = crate::ctl::status_json(t);
+    for key in SOAK_STATUS_KEYS {
+        out[key] = status[key].clone();
+    }
+    out
 }
+
+/// The `status --json` keys a soak report carries.
+const SOAK_STATUS_KEYS: [&str; 12] = [
+    "wake_us",
+    "compute_us",
+    "misses",
+    "late",
+    "missing",
+    "rt_wake_stalls",
+    "skipped_states",
+    "unconverged_ticks",
+    "guard_interventions",
+    "rt_allocations",
+    "rt_waits",
+    "rt_voluntary_switches",
+];
 
 fn print_table(s: &serde_json::Value) {
     let f = |v: &serde_json::Value| v.as_f64().map_or("-".to_owned(), |x| format!("{x:.1}"));

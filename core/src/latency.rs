@@ -63,3 +63,11 @@ impl LatencyStats {
         self.hist.value_at_quantile(q).min(self.max)
     }
 }
+
+/// True when something `late_ns` past its time, in a loop of period `period_ns`, was
+/// stopped by the host (a VM's steal time, another process) rather than delayed by
+/// ordinary scheduling: half a period or more, and at least 500 µs. Every process counts
+/// its host stalls with this one rule, apart from misses.
+pub fn host_stalled(late_ns: u64, period_ns: u64) -> bool {
+    period_ns > 0 && late_ns > (period_ns / 2).max(500_000)
+}

@@ -141,113 +141,87 @@ impl JointCommand {
     }
 }
 
-/// What the daemon is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// Not controlling: waiting for plant state or for a first target; command is zero.
-    Idle,
-    /// Tracking the active set-point.
-    Running,
-    /// Holding the TCP where it was when `hold` came, with the same force.
-    Holding,
-    /// A fault stopped control; the command is zero until the fault clears.
-    Fault,
+/// A `Copy` enum carried on the wire as a `u32`: each variant with its code and name,
+/// written once. Generates `ALL`, `code`, `from_code` (which refuses unknown codes: a value
+/// from another process is decoded, never transmuted) and `name`.
+macro_rules! wire_enum {
+    ($(#[$m:meta])* $vis:vis enum $name:ident {
+        $($(#[$vm:meta])* $variant:ident = $code:literal => $text:literal,)+
+    }) => {
+        $(#[$m])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        $vis enum $name { $($(#[$vm])* $variant,)+ }
+
+        impl $name {
+            /// Every variant, in code order.
+            pub const ALL: &'static [$name] = &[$($name::$variant,)+];
+            /// Wire code.
+            pub const fn code(self) -> u32 {
+                match self { $($name::$variant => $code,)+ }
+            }
+            /// From a wire code; `None` for a code this build does not know.
+            pub fn from_code(c: u32) -> Option<Self> {
+                match c { $($code => Some($name::$variant),)+ _ => None }
+            }
+            /// Name, as in `status --json` and the logs.
+            pub const fn name(self) -> &'static str {
+                match self { $($name::$variant => $text,)+ }
+            }
+        }
+    };
 }
 
-impl Mode {
-    /// Wire code.
-    pub fn code(self) -> u32 {
-        match self {
-            Mode::Idle => 0,
-            Mode::Running => 1,
-            Mode::Holding => 2,
-            Mode::Fault => 3,
-        }
-    }
-    /// From a wire code.
-    pub fn from_code(c: u32) -> Option<Self> {
-        Some(match c {
-            0 => Mode::Idle,
-            1 => Mode::Running,
-            2 => Mode::Holding,
-            3 => Mode::Fault,
-            _ => return None,
-        })
-    }
-    /// Lower-case name, as in `status --json`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Idle => "idle",
-            Mode::Running => "running",
-            Mode::Holding => "holding",
-            Mode::Fault => "fault",
-        }
+wire_enum! {
+    /// What the daemon is doing.
+    pub enum Mode {
+        /// Not controlling: waiting for plant state or for a first target; command is zero.
+        Idle = 0 => "idle",
+        /// Tracking the active set-point.
+        Running = 1 => "running",
+        /// Holding the TCP where it was when `hold` came, with the same force.
+        Holding = 2 => "holding",
+        /// A fault stopped control; the command is zero until the fault clears.
+        Fault = 3 => "fault",
     }
 }
 
-/// Why the daemon is in [`Mode::Fault`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Fault {
-    /// No fault.
-    None,
-    /// The plant's state was non-finite or malformed for several ticks in a row.
-    BadPlantState,
-    /// The controller returned non-finite results several ticks in a row.
-    ControllerNonFinite,
-    /// The plant stopped publishing while the daemon was controlling.
-    PlantSilent,
+wire_enum! {
+    /// Why the daemon is in [`Mode::Fault`].
+    pub enum Fault {
+        /// No fault.
+        None = 0 => "none",
+        /// The plant's state was non-finite or malformed for several ticks in a row.
+        BadPlantState = 1 => "bad-plant-state",
+        /// The controller returned non-finite results several ticks in a row.
+        ControllerNonFinite = 2 => "controller-non-finite",
+        /// The plant stopped publishing while the daemon was controlling.
+        PlantSilent = 3 => "plant-silent",
+    }
 }
 
 impl Fault {
-    /// Wire code.
-    pub fn code(self) -> u32 {
-        match self {
-            Fault::None => 0,
-            Fault::BadPlantState => 1,
-            Fault::ControllerNonFinite => 2,
-            Fault::PlantSilent => 3,
-        }
-    }
-    /// From a wire code.
-    pub fn from_code(c: u32) -> Option<Self> {
-        Some(match c {
-            0 => Fault::None,
-            1 => Fault::BadPlantState,
-            2 => Fault::ControllerNonFinite,
-            3 => Fault::PlantSilent,
-            _ => return None,
-        })
-    }
-    /// Kebab-case name, `None` for no fault.
-    pub fn name(self) -> Option<&'static str> {
-        match self {
-            Fault::None => None,
-            Fault::BadPlantState => Some("bad-plant-state"),
-            Fault::ControllerNonFinite => Some("controller-non-finite"),
-            Fault::PlantSilent => Some("plant-silent"),
-        }
+    /// The fault's name, `None` for no fault (`null` in `status --json`).
+    pub fn label(self) -> Option<&'static str> {
+        (self != Fault::None).then(|| self.name())
     }
 }
 
+/// Each [`SolveStatus`] with its wire code and name (0, "none", is "no tick yet").
+const SOLVE_STATUSES: [(SolveStatus, u32, &str); 4] = [
+    (SolveStatus::Converged, 1, "converged"),
+    (SolveStatus::IterationLimit, 2, "iteration-limit"),
+    (SolveStatus::Infeasible, 3, "infeasible"),
+    (SolveStatus::NonFinite, 4, "non-finite"),
+];
+
 /// Wire code of a [`SolveStatus`] (0 is "no tick yet").
 pub fn status_code(s: SolveStatus) -> u32 {
-    match s {
-        SolveStatus::Converged => 1,
-        SolveStatus::IterationLimit => 2,
-        SolveStatus::Infeasible => 3,
-        SolveStatus::NonFinite => 4,
-    }
+    SOLVE_STATUSES.iter().find(|(x, _, _)| *x == s).map_or(0, |(_, c, _)| *c)
 }
 
 /// Name of a wire status code.
 pub fn status_name(code: u32) -> &'static str {
-    match code {
-        1 => "converged",
-        2 => "iteration-limit",
-        3 => "infeasible",
-        4 => "non-finite",
-        _ => "none",
-    }
+    SOLVE_STATUSES.iter().find(|(_, c, _)| *c == code).map_or("none", |(_, _, n)| *n)
 }
 
 /// A [`Setpoint`] on the wire: kinds as integers, parameters as floats.
@@ -400,42 +374,19 @@ impl WireSetpoint {
     }
 }
 
-/// What a client asks of the daemon.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RequestKind {
-    /// Reply with the current status.
-    Status,
-    /// Follow `setpoint`'s path (and force), starting from where the arm is.
-    Move,
-    /// Change only the force profile, ramping from the current force.
-    Force,
-    /// Hold the TCP where it is, with the current force.
-    Hold,
-    /// Stop controlling: zero command, mode idle.
-    Stop,
-}
-
-impl RequestKind {
-    /// Wire code.
-    pub fn code(self) -> u32 {
-        match self {
-            RequestKind::Status => 1,
-            RequestKind::Move => 2,
-            RequestKind::Force => 3,
-            RequestKind::Hold => 4,
-            RequestKind::Stop => 5,
-        }
-    }
-    /// From a wire code.
-    pub fn from_code(c: u32) -> Option<Self> {
-        Some(match c {
-            1 => RequestKind::Status,
-            2 => RequestKind::Move,
-            3 => RequestKind::Force,
-            4 => RequestKind::Hold,
-            5 => RequestKind::Stop,
-            _ => return None,
-        })
+wire_enum! {
+    /// What a client asks of the daemon.
+    pub enum RequestKind {
+        /// Reply with the current status.
+        Status = 1 => "status",
+        /// Follow `setpoint`'s path (and force), starting from where the arm is.
+        Move = 2 => "move",
+        /// Change only the force profile, ramping from the current force.
+        Force = 3 => "force",
+        /// Hold the TCP where it is, with the current force.
+        Hold = 4 => "hold",
+        /// Stop controlling: zero command, mode idle.
+        Stop = 5 => "stop",
     }
 }
 
@@ -511,8 +462,9 @@ pub struct Telemetry {
     pub missing: u64,
     /// Late or missing answers while the host stalled the plant itself.
     pub host_stalls: u64,
-    /// Ticks on which the real-time thread woke more than half a period after the state
-    /// was published, or took more than half a period (the host stalled the daemon).
+    /// Periods in which the host stalled the daemon: ticks on which the real-time thread
+    /// woke more than half a period after the state was published or took more than half
+    /// a period, plus one per plant state it slept through.
     pub rt_wake_stalls: u64,
     /// Plant state samples skipped between two ticks (the daemon fell behind).
     pub skipped_states: u64,

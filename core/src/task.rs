@@ -14,6 +14,7 @@
 use crate::config::{JointLimits, RobotConfig, TaskSpace};
 use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, TickInput};
 use crate::guard::guard_command;
+use crate::latency::host_stalled;
 use crate::messages::{status_code, Fault, JointCommand, Mode, PlantState, PLANT_HOLDING, SCHEMA_VERSION};
 use crate::network::{SolveReport, SolveStatus};
 use crate::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
@@ -256,7 +257,8 @@ pub struct TaskStatus {
     pub omega: [f64; MAX_JOINTS],
     /// States skipped between ticks.
     pub skipped_states: u64,
-    /// Ticks woken more than half a period after the state went out.
+    /// Periods the host kept this thread away: ticks woken more than half a period after
+    /// their state went out, plus one per state slept through.
     pub wake_stalls: u64,
     /// Controller ticks that did not end converged.
     pub unconverged_ticks: u64,
@@ -295,6 +297,8 @@ pub struct ControlTask {
     last_state_ns: u64,
     connected_ns: u64,
     last_stamp_ns: u64,
+    /// When the last tick's command was out, ns (0: never told).
+    last_sent_ns: u64,
     bad_states: u32,
     bad_ticks: u32,
     status: TaskStatus,
@@ -361,6 +365,7 @@ impl ControlTask {
             last_state_ns: 0,
             connected_ns: 0,
             last_stamp_ns: 0,
+            last_sent_ns: 0,
             bad_states: 0,
             bad_ticks: 0,
             status,
@@ -377,6 +382,13 @@ impl ControlTask {
             self.status.arm.tcp = self.tcp_at(&input.q);
             self.status.arm.time = input.time;
         }
+    }
+
+    /// The last tick's command left at `now_ns` (`CLOCK_MONOTONIC`, after the notify): a
+    /// state slept through after this is the host's stall, one before it is ours.
+    /// Real-time safe.
+    pub fn sent(&mut self, now_ns: u64) {
+        self.last_sent_ns = now_ns;
     }
 
     /// Stops controlling: the next command is zero, mode idle. Real-time safe.
@@ -472,15 +484,27 @@ impl ControlTask {
             }
             return false;
         }
-        if self.last_seq > 0 && state.seq > self.last_seq + 1 {
+        let skipped = self.last_seq > 0 && state.seq > self.last_seq + 1;
+        if skipped {
             self.status.skipped_states += state.seq - self.last_seq - 1;
         }
-        let consecutive = state.seq == self.last_seq + 1;
-        if self.last_stamp_ns > 0 && consecutive {
+        if self.last_stamp_ns > 0 && state.seq == self.last_seq + 1 {
             self.status.period_ns = state.stamp_ns.saturating_sub(self.last_stamp_ns);
         }
-        // Woke more than half a period after the state went out: the host stalled us.
-        if self.last_stamp_ns > 0 && now_ns.saturating_sub(state.stamp_ns) > (self.status.period_ns / 2).max(500_000) {
+        // Woke half a period after the state went out, or so late that the next one was out
+        // already (measured from the skipped state, a period or more): the host stalled us.
+        // The thread blocks only in its wait and its notifications are not lost, which
+        // `rt_voluntary_switches` and the bus tests show.
+        let late = now_ns.saturating_sub(state.stamp_ns);
+        // Slept through states while idle in the wait (the last tick's command was out
+        // before the next state came): one stalled period per state. A tick of ours that
+        // ran into the next period is no stall: those misses stay unexplained.
+        let waiting = self.last_sent_ns < self.last_stamp_ns + self.status.period_ns.max(1);
+        if skipped {
+            if waiting {
+                self.status.wake_stalls += state.seq - self.last_seq - 1;
+            }
+        } else if self.last_stamp_ns > 0 && host_stalled(late, self.status.period_ns) {
             self.status.wake_stalls += 1;
         }
         (self.last_seq, self.last_state_ns, self.last_stamp_ns) = (state.seq, now_ns, state.stamp_ns);

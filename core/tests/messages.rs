@@ -157,3 +157,37 @@ mod hostile {
         }
     }
 }
+
+#[test]
+fn every_wire_enum_round_trips_its_codes_and_refuses_unknown_ones() {
+    use tactus_core::messages::{status_code, status_name, Fault, Mode, RequestKind};
+    use tactus_core::network::SolveStatus;
+    fn check<T: Copy + PartialEq + std::fmt::Debug>(
+        all: &[T],
+        code: fn(T) -> u32,
+        from: fn(u32) -> Option<T>,
+        name: fn(T) -> &'static str,
+    ) {
+        let mut names: Vec<&str> = all.iter().map(|&v| name(v)).collect();
+        for &v in all {
+            assert_eq!(from(code(v)), Some(v), "{v:?}");
+        }
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), all.len(), "names are unique: {names:?}");
+        let highest = all.iter().map(|&v| code(v)).max().unwrap_or(0);
+        assert_eq!(from(highest + 1), None);
+        assert_eq!(from(u32::MAX), None);
+    }
+    check(Mode::ALL, Mode::code, Mode::from_code, Mode::name);
+    check(Fault::ALL, Fault::code, Fault::from_code, Fault::name);
+    check(RequestKind::ALL, RequestKind::code, RequestKind::from_code, RequestKind::name);
+    assert_eq!(Fault::None.label(), None);
+    assert_eq!(Fault::PlantSilent.label(), Some("plant-silent"));
+    for s in [SolveStatus::Converged, SolveStatus::IterationLimit, SolveStatus::Infeasible, SolveStatus::NonFinite] {
+        assert_ne!(status_code(s), 0, "0 means no tick yet");
+        assert_ne!(status_name(status_code(s)), "none", "{s:?}");
+    }
+    assert_eq!(status_name(0), "none");
+    assert_eq!(status_name(99), "none");
+}

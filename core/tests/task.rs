@@ -319,9 +319,16 @@ fn skipped_states_and_late_wake_ups_are_counted() {
     r.tick(&state(2, 1));
     r.tick(&state(5, 1));
     assert_eq!(r.task.status().skipped_states, 2);
-    let s = state(6, 1);
+    assert_eq!(r.task.status().wake_stalls, 2, "slept through two states: two stalled periods");
+    // A tick of ours that ran past the next state's arrival: the states it missed are ours.
+    let s2 = state(5, 1);
+    r.task.sent(s2.stamp_ns + 3 * PERIOD_NS);
+    r.tick(&state(8, 1));
+    assert_eq!(r.task.status().skipped_states, 4);
+    assert_eq!(r.task.status().wake_stalls, 2, "skips after our own overrun are not the host's");
+    let s = state(9, 1);
     r.task.process(&s, None, s.stamp_ns + PERIOD_NS);
-    assert_eq!(r.task.status().wake_stalls, 1, "woke a whole period after the state went out");
+    assert_eq!(r.task.status().wake_stalls, 3, "woke a whole period after the state went out");
 }
 
 #[test]

@@ -282,7 +282,9 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, RtSet
                 // (iceoryx2 allocates for it): a set-up cost, counted apart from the steady state.
                 lp.reconnected(thread_allocations() - before_tick);
             }
-            let compute = bus::monotonic_ns().saturating_sub(now);
+            let sent = bus::monotonic_ns();
+            s.task.sent(sent);
+            let compute = sent.saturating_sub(now);
             // The command is out: the statistics' occasional quantile scan delays nothing.
             lp.record(now.saturating_sub(state.stamp_ns), compute, s.task.status().period_ns);
             lp.publish(&mut s);
@@ -368,7 +370,7 @@ impl Loop {
     fn record(&mut self, wake_ns: u64, compute_ns: u64, period_ns: u64) {
         self.wake.record(wake_ns);
         self.compute.record(compute_ns);
-        if period_ns > 0 && compute_ns > period_ns / 2 {
+        if tactus_core::latency::host_stalled(compute_ns, period_ns) {
             // A tick of ~30 µs that took half a period: the host stopped this thread mid-tick.
             self.figures.compute_stalls += 1;
         }

@@ -122,12 +122,12 @@ impl Supervisor {
             // The real-time thread cannot log; its mode and fault changes are logged here.
             if (latest.mode, latest.fault) != last_logged {
                 let mode = Mode::from_code(latest.mode).map_or("unknown", |m| m.name());
-                match Fault::from_code(latest.fault).and_then(|f| f.name()) {
+                match Fault::from_code(latest.fault).and_then(Fault::label) {
                     Some(fault) => tracing::warn!(mode, fault, state_seq = latest.state_seq, "fault"),
                     None => tracing::info!(mode, state_seq = latest.state_seq, "mode"),
                 }
                 last_logged = (latest.mode, latest.fault);
-                let fault = Fault::from_code(latest.fault).and_then(|f| f.name()).unwrap_or("none");
+                let fault = Fault::from_code(latest.fault).and_then(Fault::label).unwrap_or("none");
                 self.manager.status(&format!("serving instance {}; mode {mode}; fault {fault}", self.instance));
             }
             if let Some(interval) = watchdog {

@@ -27,6 +27,7 @@ pub const SIM_FILE: [(&str, Option<Fields>); 5] = [
     ("sim", Some(fields_of::<SimSection>)),
     ("daemon", None),
 ];
+use tactus_core::latency::host_stalled;
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
 use tactus_core::JointVector;
 
@@ -473,7 +474,7 @@ fn wait_until_deadline(
 ) -> bool {
     while bus::monotonic_ns() < deadline && !bus::termination_requested() {
         let _ = bus::wait_until(listener, deadline);
-        if bus::monotonic_ns() > deadline + period_ns / 2 {
+        if host_stalled(bus::monotonic_ns().saturating_sub(deadline), period_ns) {
             task.host_stalled();
         }
         if take_command(task, port) {
@@ -520,7 +521,7 @@ fn wait_in_lockstep(
 fn sleep_to_next_period(task: &mut PlantTask, deadline: u64, period_ns: u64) -> u64 {
     bus::sleep_until_ns(deadline);
     let now = bus::monotonic_ns();
-    if now > deadline + period_ns / 2 {
+    if host_stalled(now.saturating_sub(deadline), period_ns) {
         task.host_stalled();
     }
     let mut next = deadline + period_ns;
