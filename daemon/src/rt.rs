@@ -165,130 +165,37 @@ fn prefault_stack(kib: usize) {
     }
 }
 
-/// Runs set-up, reports through `ready`, then the loop until `stop`.
+/// Runs set-up, reports through `ready`, then serves plants until `stop`.
 pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, RtSetupError>>) {
     let _exit_flag = ExitFlag(s.exited.clone());
-    let warnings = match apply_scheduling(&s.daemon) {
-        Ok(w) => w,
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            return;
-        }
-    };
-    if s.daemon.policy == RtPolicy::Enforce && !warnings.is_empty() {
-        let _ = ready.send(Err(RtSetupError::Enforced(warnings)));
-        return;
-    }
     let stop = s.stop.clone();
     let heartbeat = s.heartbeat.clone();
     let stopping = move || {
         heartbeat.fetch_add(1, Ordering::Relaxed);
         stop.load(Ordering::Relaxed)
     };
-    let ports = (|| -> Result<_, RtSetupError> {
-        let node = bus::node(&format!("tactusd-rt-{}", s.instance)).map_err(bus::BusError::from)?;
-        // A tactus-sim that outlived a previous daemon releases the old board once it has
-        // held the arm for a while; wait that long for it.
-        let board =
-            bus::take_board(&node, &s.names.command_board, JointCommand::empty(), Duration::from_secs(10), &stopping)
-                .map_err(bus::BusError::from)?;
-        Ok((node, board))
-    })();
-    let (node, command_board) = match ports {
-        Ok(p) => p,
+    let (node, command_board) = match set_up(&s, &stopping) {
+        Ok((node, board, warnings)) => {
+            let _ = ready.send(Ok(RtReport { warnings }));
+            (node, board)
+        }
         Err(e) => {
             let _ = ready.send(Err(e));
             return;
         }
     };
-    let _ = ready.send(Ok(RtReport { warnings }));
-
     let mut lp = Loop::new();
     while !stopping() {
         // Set-up (may allocate): the plant's board, which appears when tactus-sim starts.
-        let Ok(state_board) =
-            bus::open_board_retrying(&node, &s.names.state_board, Duration::from_secs(365 * 86400), &stopping)
-        else {
-            return;
-        };
-        let ports = (|| -> Result<_, String> {
-            let reader = state_board.reader_builder().create().map_err(|e| format!("state reader: {e:?}"))?;
-            let entry = reader.entry::<PlantState>(&ENTRY).map_err(|e| {
-                format!(
-                    "the plant's board `{}` has no PlantState entry ({e:?}): not a tactus-sim of this schema",
-                    s.names.state_board
-                )
-            })?;
-            Ok((reader, entry))
-        })();
-        let (reader, state_entry) = match ports {
-            Ok(p) => p,
+        let ports = match PlantPorts::open(&node, &s.names, &stopping) {
+            Ok(Some(p)) => p,
+            Ok(None) => return, // stopped while waiting for a plant
             Err(e) => {
                 tracing::error!("tactus-rt: {e}");
                 return;
             }
         };
-        // Event ports now that the plant's ports exist: creating them connects to the
-        // plant's, and one notification here sets up the rest, so the loop's first notify
-        // allocates nothing (iceoryx2 allocates when a notifier meets a new listener).
-        let events = (|| -> Result<_, String> {
-            let state_event = bus::event(&node, &s.names.state_event).map_err(|e| e.to_string())?;
-            let listener = state_event.listener_builder().create().map_err(|e| format!("state listener: {e:?}"))?;
-            let command_event = bus::event(&node, &s.names.command_event).map_err(|e| e.to_string())?;
-            let notifier = command_event.notifier_builder().create().map_err(|e| format!("command notifier: {e:?}"))?;
-            Ok((state_event, listener, command_event, notifier))
-        })();
-        let (_state_event, listener, _command_event, notifier) = match events {
-            Ok(e) => e,
-            Err(e) => {
-                tracing::error!("tactus-rt: {e}");
-                return;
-            }
-        };
-        let _ = notifier.notify();
-        let first: PlantState = *state_entry.get();
-        s.task.start(&first, bus::monotonic_ns());
-        lp.begin_connection();
-
-        while !stopping() {
-            // The one blocking call: the plant's state event, or 20 ms to check `stop`.
-            lp.figures.waits += 1;
-            let _ = bus::wait_until(&listener, bus::monotonic_ns() + WAIT_NS);
-            let state: PlantState = *state_entry.get();
-            let now = bus::monotonic_ns();
-            let before_tick = thread_allocations();
-            if let Some(r) = s.retunes.take_fresh() {
-                // A reload, between two ticks: references and warm start carry on.
-                s.task.retune(r.settings, r.limits, r.generation);
-            }
-            if let Some(order) = s.orders.take_fresh() {
-                lp.order = Some(order);
-            }
-            let restarts = s.task.status().plant_restarts;
-            let outcome = s.task.process(&state, lp.order.as_ref(), now);
-            let Some(cmd) = outcome.command else {
-                if outcome.changed {
-                    lp.publish(&mut s);
-                }
-                if s.task.plant_lost(now) {
-                    break;
-                }
-                continue;
-            };
-            command_board.entry.update_with_copy(cmd);
-            let _ = notifier.notify();
-            if s.task.status().plant_restarts != restarts {
-                // The first notification to a restarted plant connects to its new listener
-                // (iceoryx2 allocates for it): a set-up cost, counted apart from the steady state.
-                lp.reconnected(thread_allocations() - before_tick);
-            }
-            let sent = bus::monotonic_ns();
-            s.task.sent(sent);
-            let compute = sent.saturating_sub(now);
-            // The command is out: the statistics' occasional quantile scan delays nothing.
-            lp.record(now.saturating_sub(state.stamp_ns), compute, s.task.status().period_ns);
-            lp.publish(&mut s);
-        }
+        serve(&mut s, &mut lp, &ports, &command_board, &stopping);
         if s.stop.load(Ordering::Relaxed) {
             return;
         }
@@ -296,10 +203,143 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, RtSet
         // The plant went silent. Release its board: if it died, its board (whose entry a
         // dead writer keeps marked taken) must go away before a restarted plant can create
         // a fresh one. Then clear what the dead left behind and wait for a plant again.
-        drop((_state_event, listener, _command_event, notifier, state_entry, reader, state_board));
+        drop(ports);
         bus::remove_dead_nodes();
         lp.publish(&mut s);
     }
+}
+
+/// What set-up leaves the loop: its node, the command board it writes, and the problems
+/// tolerated under `policy = "warn"`.
+type SetUp = (iceoryx2::node::Node<bus::Ipc>, bus::WrittenBoard<JointCommand>, Vec<String>);
+
+/// Scheduling, affinity, stack, the node and the command board (may allocate, may fail).
+fn set_up(s: &RtSetup, stopping: &dyn Fn() -> bool) -> Result<SetUp, RtSetupError> {
+    let warnings = apply_scheduling(&s.daemon)?;
+    if s.daemon.policy == RtPolicy::Enforce && !warnings.is_empty() {
+        return Err(RtSetupError::Enforced(warnings));
+    }
+    let node = bus::node(&format!("tactusd-rt-{}", s.instance)).map_err(bus::BusError::from)?;
+    // A tactus-sim that outlived a previous daemon releases the old board once it has held
+    // the arm for a while; wait that long for it.
+    let board =
+        bus::take_board(&node, &s.names.command_board, JointCommand::empty(), Duration::from_secs(10), stopping)
+            .map_err(bus::BusError::from)?;
+    Ok((node, board, warnings))
+}
+
+/// The ports of one plant connection, dropped together when the plant falls silent.
+struct PlantPorts {
+    // Dropped in this order: ports before their services.
+    notifier: iceoryx2::port::notifier::Notifier<bus::Ipc>,
+    listener: iceoryx2::port::listener::Listener<bus::Ipc>,
+    state_entry: iceoryx2::port::reader::EntryHandle<bus::Ipc, u64, PlantState>,
+    _reader: iceoryx2::port::reader::Reader<bus::Ipc, u64>,
+    _events: (bus::Event, bus::Event),
+    _state_board: bus::Board,
+}
+
+impl PlantPorts {
+    /// Waits for the plant's board, then makes the reader and the event ports; `None`
+    /// when stopped meanwhile. May allocate.
+    fn open(
+        node: &iceoryx2::node::Node<bus::Ipc>,
+        names: &ServiceNames,
+        stopping: &dyn Fn() -> bool,
+    ) -> Result<Option<Self>, String> {
+        let Ok(state_board) =
+            bus::open_board_retrying(node, &names.state_board, Duration::from_secs(365 * 86400), stopping)
+        else {
+            return Ok(None);
+        };
+        let reader = state_board.reader_builder().create().map_err(|e| format!("state reader: {e:?}"))?;
+        let state_entry = reader.entry::<PlantState>(&ENTRY).map_err(|e| {
+            format!(
+                "the plant's board `{}` has no PlantState entry ({e:?}): not a tactus-sim of this schema",
+                names.state_board
+            )
+        })?;
+        // Event ports now that the plant's ports exist: creating them connects to the
+        // plant's, and one notification here sets up the rest, so the loop's first notify
+        // allocates nothing (iceoryx2 allocates when a notifier meets a new listener).
+        let state_event = bus::event(node, &names.state_event).map_err(|e| e.to_string())?;
+        let listener = state_event.listener_builder().create().map_err(|e| format!("state listener: {e:?}"))?;
+        let command_event = bus::event(node, &names.command_event).map_err(|e| e.to_string())?;
+        let notifier = command_event.notifier_builder().create().map_err(|e| format!("command notifier: {e:?}"))?;
+        let _ = notifier.notify();
+        Ok(Some(PlantPorts {
+            notifier,
+            listener,
+            state_entry,
+            _reader: reader,
+            _events: (state_event, command_event),
+            _state_board: state_board,
+        }))
+    }
+}
+
+/// The loop for one plant connection, until `stop` or the plant falls silent. Allocates
+/// nothing, takes no lock of ours, blocks only in its wait.
+fn serve(
+    s: &mut RtSetup,
+    lp: &mut Loop,
+    ports: &PlantPorts,
+    command_board: &bus::WrittenBoard<JointCommand>,
+    stopping: &dyn Fn() -> bool,
+) {
+    let first: PlantState = *ports.state_entry.get();
+    s.task.start(&first, bus::monotonic_ns());
+    lp.begin_connection();
+    while !stopping() {
+        // The one blocking call: the plant's state event, or 20 ms to check `stop`.
+        lp.figures.waits += 1;
+        let _ = bus::wait_until(&ports.listener, bus::monotonic_ns() + WAIT_NS);
+        let state: PlantState = *ports.state_entry.get();
+        if !tick(s, lp, ports, command_board, &state) {
+            return;
+        }
+    }
+}
+
+/// One tick for `state`: the newest reload and order, the task, the command out, the
+/// figures; false when the plant has been silent too long. Real-time safe.
+fn tick(
+    s: &mut RtSetup,
+    lp: &mut Loop,
+    ports: &PlantPorts,
+    command_board: &bus::WrittenBoard<JointCommand>,
+    state: &PlantState,
+) -> bool {
+    let now = bus::monotonic_ns();
+    let before_tick = thread_allocations();
+    if let Some(r) = s.retunes.take_fresh() {
+        // A reload, between two ticks: references and warm start carry on.
+        s.task.retune(r.settings, r.limits, r.generation);
+    }
+    if let Some(order) = s.orders.take_fresh() {
+        lp.order = Some(order);
+    }
+    let restarts = s.task.status().plant_restarts;
+    let outcome = s.task.process(state, lp.order.as_ref(), now);
+    let Some(cmd) = outcome.command else {
+        if outcome.changed {
+            lp.publish(s);
+        }
+        return !s.task.plant_lost(now);
+    };
+    command_board.entry.update_with_copy(cmd);
+    let _ = ports.notifier.notify();
+    if s.task.status().plant_restarts != restarts {
+        // The first notification to a restarted plant connects to its new listener
+        // (iceoryx2 allocates for it): a set-up cost, counted apart from the steady state.
+        lp.reconnected(thread_allocations() - before_tick);
+    }
+    let sent = bus::monotonic_ns();
+    s.task.sent(sent);
+    // The command is out: the statistics' occasional quantile scan delays nothing.
+    lp.record(now.saturating_sub(state.stamp_ns), sent.saturating_sub(now), s.task.status().period_ns);
+    lp.publish(s);
+    true
 }
 
 /// Longest single wait for the plant's state event, ns: how soon the loop sees `stop`
