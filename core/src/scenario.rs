@@ -67,7 +67,8 @@ pub struct PlantSettings {
     pub seed: u64,
 }
 
-/// `[plant]` section of a scenario.
+/// The plant as configured: a scenario's `[plant]`, and the plant part of a robot
+/// config's `[sim]` (the same keys and rules, [`PlantSection::settings`]).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
@@ -90,6 +91,48 @@ pub struct PlantSection {
     /// Noise seed.
     #[serde(default)]
     pub seed: u64,
+}
+
+impl PlantSection {
+    /// The plant these keys describe, validated: the same keys and rules in a scenario's
+    /// `[plant]` and a robot config's `[sim]` (named `section` in errors); an unset
+    /// stiffness is `default_stiffness`, N/m.
+    pub fn settings(&self, path: &Path, section: &str, default_stiffness: f64) -> Result<PlantSettings, ConfigError> {
+        let stiffness = self.stiffness.unwrap_or(default_stiffness);
+        if !(stiffness.is_finite() && stiffness > 0.0) {
+            return Err(invalid(
+                path,
+                format!("{section}.stiffness"),
+                stiffness,
+                "must be finite and greater than zero",
+            ));
+        }
+        for (key, x) in [("velocity_lag", self.velocity_lag), ("force_noise", self.force_noise)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(invalid(path, format!("{section}.{key}"), x, "must be finite and ≥ 0"));
+            }
+        }
+        if !self.surface_offset.is_finite() {
+            return Err(invalid(path, format!("{section}.surface_offset"), self.surface_offset, "must be finite"));
+        }
+        if !self.force_bias.iter().all(|x| x.is_finite()) {
+            return Err(invalid(
+                path,
+                format!("{section}.force_bias"),
+                format!("{:?}", self.force_bias),
+                "must be finite",
+            ));
+        }
+        Ok(PlantSettings {
+            surface: self.surface,
+            stiffness,
+            surface_offset: self.surface_offset,
+            velocity_lag: self.velocity_lag,
+            force_noise: self.force_noise,
+            force_bias: Vector3::from(self.force_bias),
+            seed: self.seed,
+        })
+    }
 }
 
 /// What the paper reports for a scenario, shown beside the reproduction.
@@ -252,17 +295,7 @@ impl Scenario {
             q0[i] = x;
         }
         file.setpoint.validate(robot.task).map_err(|e| invalid(path, "setpoint", "", e.to_string()))?;
-        let p = &file.plant;
-        let stiffness = p.stiffness.unwrap_or(settings.stiffness);
-        check_pos("plant.stiffness", stiffness)?;
-        for (field, x) in [("plant.velocity_lag", p.velocity_lag), ("plant.force_noise", p.force_noise)] {
-            if !(x.is_finite() && x >= 0.0) {
-                return Err(invalid(path, field, x, "must be finite and ≥ 0"));
-            }
-        }
-        if !p.surface_offset.is_finite() || !p.force_bias.iter().all(|x| x.is_finite()) {
-            return Err(invalid(path, "plant", "", "surface_offset and force_bias must be finite"));
-        }
+        let plant = file.plant.settings(path, "plant", settings.stiffness)?;
         if file.controllers.is_empty() {
             return Err(invalid(path, "controllers", "[]", "name at least one of rnn, noopt, jmpi"));
         }
@@ -277,15 +310,7 @@ impl Scenario {
             q0,
             controllers: file.controllers,
             setpoint: file.setpoint,
-            plant: PlantSettings {
-                surface: p.surface,
-                stiffness,
-                surface_offset: p.surface_offset,
-                velocity_lag: p.velocity_lag,
-                force_noise: p.force_noise,
-                force_bias: Vector3::from(p.force_bias),
-                seed: p.seed,
-            },
+            plant,
             controller,
             paper: file.paper,
         })

@@ -8,15 +8,14 @@
 //! holds the arm still and says so in the state's flags. `--lockstep` replaces the clock by
 //! simulated time: the next state goes out as soon as the command arrives.
 
-use crate::plant::{PlantSettings, Surface};
 use crate::task::{PeriodEnd, PlantTask, Receipt};
-use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;
 use std::time::Duration;
 use tactus_bus::{self as bus, ENTRY};
 use tactus_core::config::{invalid, ConfigError, RobotConfig};
 use tactus_core::config_file::{fields_of, ConfigFile, Fields};
+use tactus_core::scenario::{PlantSection, PlantSettings};
 
 /// The sections of a robot config tactus-sim reads, with their fields; `[daemon]` is
 /// tactusd's.
@@ -24,16 +23,17 @@ pub const SIM_FILE: [(&str, Option<Fields>); 5] = [
     tactus_core::config::ROBOT_TABLES[0],
     tactus_core::config::ROBOT_TABLES[1],
     tactus_core::config::ROBOT_TABLES[2],
-    ("sim", Some(fields_of::<SimSection>)),
+    ("sim", Some(sim_fields)),
     ("daemon", None),
 ];
 use tactus_core::latency::host_stalled;
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
 use tactus_core::JointVector;
 
-/// `[sim]` section of a robot config.
+/// `[sim]` section of a robot config: the simulator's own keys, and the plant's keys of a
+/// scenario's `[plant]` ([`PlantSection`], the same keys and rules; the stiffness
+/// defaults to 1000 N/m here).
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct SimSection {
     /// State rate, Hz.
     #[serde(default = "default_rate")]
@@ -43,20 +43,20 @@ pub struct SimSection {
     /// Periods without a command before the simulator holds the arm.
     #[serde(default = "default_hold")]
     pub hold_after_missed: u32,
-    /// Contact surface.
-    pub surface: Surface,
-    /// Surface stiffness, N/m.
-    #[serde(default = "default_stiffness")]
-    pub stiffness: f64,
-    /// Joint-velocity time constant, s.
-    #[serde(default)]
-    pub velocity_lag: f64,
-    /// Force-sensor noise, N.
-    #[serde(default)]
-    pub force_noise: f64,
-    /// Noise seed.
-    #[serde(default)]
-    pub seed: u64,
+    /// Surface, stiffness, sensor noise and bias, lag, seed.
+    #[serde(flatten)]
+    pub plant: PlantSection,
+}
+
+/// The keys of `[sim]`: its own and the plant's (a flattened struct has no field list of
+/// its own for serde to give).
+fn sim_fields() -> &'static [&'static str] {
+    static FIELDS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
+    FIELDS.get_or_init(|| {
+        let mut all = vec!["rate_hz", "q0", "hold_after_missed"];
+        all.extend_from_slice(fields_of::<PlantSection>());
+        all
+    })
 }
 
 fn default_rate() -> f64 {
@@ -65,9 +65,8 @@ fn default_rate() -> f64 {
 fn default_hold() -> u32 {
     10
 }
-fn default_stiffness() -> f64 {
-    1000.0
-}
+/// Surface stiffness when `[sim]` sets none, N/m.
+const DEFAULT_STIFFNESS: f64 = 1000.0;
 
 /// A validated simulator set-up.
 #[derive(Debug, Clone)]
@@ -132,31 +131,10 @@ impl SimConfig {
         if s.hold_after_missed == 0 {
             return Err(invalid(path, "sim.hold_after_missed", 0, "must be at least 1"));
         }
-        if !(s.stiffness.is_finite() && s.stiffness > 0.0) {
-            return Err(invalid(path, "sim.stiffness", s.stiffness, "must be finite and greater than zero"));
-        }
-        for (f, x) in [("sim.velocity_lag", s.velocity_lag), ("sim.force_noise", s.force_noise)] {
-            if !(x.is_finite() && x >= 0.0) {
-                return Err(invalid(path, f, x, "must be finite and ≥ 0"));
-            }
-        }
+        let plant = s.plant.settings(path, "sim", DEFAULT_STIFFNESS)?;
         let mut q0 = JointVector::zeros();
         q0.rows_mut(0, n).copy_from_slice(&s.q0);
-        Ok(Some(SimConfig {
-            robot,
-            period: 1.0 / rate,
-            q0,
-            hold_after_missed: s.hold_after_missed,
-            plant: PlantSettings {
-                surface: s.surface,
-                stiffness: s.stiffness,
-                surface_offset: 0.0,
-                velocity_lag: s.velocity_lag,
-                force_noise: s.force_noise,
-                force_bias: Vector3::zeros(),
-                seed: s.seed,
-            },
-        }))
+        Ok(Some(SimConfig { robot, period: 1.0 / rate, q0, hold_after_missed: s.hold_after_missed, plant }))
     }
 }
 

@@ -135,3 +135,25 @@ fn in_lockstep_an_unanswered_state_goes_out_again_under_its_number() {
     assert_eq!(t.state(10).seq, s.seq, "the same state number again");
     assert_eq!(t.sim_time(), 0.0, "time does not move without an answer");
 }
+
+/// `[sim]` takes the plant keys of a scenario's `[plant]`, with the same rules: a biased,
+/// offset plant can run as a process too, and a bad value is named under `sim.`.
+#[test]
+fn sim_section_shares_the_scenarios_plant_keys_and_rules() {
+    let src = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/planar4.toml");
+    let dir = src.parent().expect("dir").to_str().expect("utf-8").to_owned();
+    let text = std::fs::read_to_string(&src).expect("shipped").replace("urdf = \"", &format!("urdf = \"{dir}/"));
+    let write = |extra: &str, tag: &str| {
+        let p = std::env::temp_dir().join(format!("tactus-sim-keys-{tag}-{}.toml", std::process::id()));
+        std::fs::write(&p, text.replace("[sim]\n", &format!("[sim]\n{extra}\n"))).expect("write");
+        p
+    };
+    let cfg =
+        SimConfig::load(&write("force_bias = [0.0, 0.5, 0.0]\nsurface_offset = 0.002", "ok"), None).expect("valid");
+    assert_eq!(cfg.plant.force_bias, nalgebra::Vector3::new(0.0, 0.5, 0.0));
+    assert_eq!(cfg.plant.surface_offset, 0.002);
+    match SimConfig::load(&write("force_bias = [0.0, nan, 0.0]", "bad"), None) {
+        Err(tactus_core::config::ConfigError::Invalid { field, .. }) => assert_eq!(field, "sim.force_bias"),
+        other => panic!("{other:?}"),
+    }
+}
