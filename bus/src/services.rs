@@ -101,6 +101,21 @@ pub enum BoardError {
     },
 }
 
+/// A port (reader, writer, listener, notifier, server, publisher) that could not be made.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: {detail}")]
+pub struct PortError {
+    /// Which port, e.g. `state listener`.
+    pub what: &'static str,
+    /// iceoryx2's reason.
+    pub detail: String,
+}
+
+/// `map_err` helper: a [`PortError`] for `what` from iceoryx2's error.
+pub fn port_error<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> PortError {
+    move |e| PortError { what, detail: format!("{e:?}") }
+}
+
 /// Any bus set-up failure, for callers that only pass it on.
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
@@ -113,6 +128,9 @@ pub enum BusError {
     /// A blackboard.
     #[error(transparent)]
     Board(#[from] BoardError),
+    /// A port.
+    #[error(transparent)]
+    Port(#[from] PortError),
 }
 
 fn open_err(kind: &'static str, name: &str, e: impl std::fmt::Debug) -> ServiceError {

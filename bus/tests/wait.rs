@@ -5,6 +5,10 @@
 use std::sync::mpsc;
 use std::time::Duration;
 use tactus_bus::{self as bus, Wake};
+use tactus_core::alloc_counter::{thread_allocations, CountingAllocator};
+
+#[global_allocator]
+static ALLOC: CountingAllocator = CountingAllocator;
 
 fn listener(tag: &str) -> (iceoryx2::node::Node<bus::Ipc>, bus::Event, iceoryx2::port::listener::Listener<bus::Ipc>) {
     let name = format!("tactus-test-wait-{tag}-{}", std::process::id());
@@ -74,4 +78,31 @@ fn a_longer_wait_ends_at_its_deadline_and_a_notification_ends_it_early() {
     assert_eq!(woke, Wake::Notified);
     assert!(took < 1_000_000_000, "a pending notification ended the wait after {took} ns");
     assert_eq!(next, Wake::Deadline, "the notification was consumed");
+}
+
+/// "Allocation-free": neither a wait to the deadline, nor one a notification ends, nor one
+/// whose deadline has passed allocates.
+#[test]
+fn waiting_allocates_nothing() {
+    let counts = returns_within(Duration::from_secs(30), || {
+        let (_node, event, listener) = listener("alloc");
+        let notifier = event.notifier_builder().create().expect("notifier");
+        let mut woke = [0u32; 3];
+        let before = thread_allocations();
+        for k in 0..300u64 {
+            if k % 3 == 0 {
+                let _ = notifier.notify();
+            }
+            let deadline = if k % 3 == 2 { bus::monotonic_ns() - 1 } else { bus::monotonic_ns() + 200_000 };
+            match bus::wait_until(&listener, deadline) {
+                Wake::Notified => woke[0] += 1,
+                Wake::Deadline => woke[1] += 1,
+                Wake::Interrupted => woke[2] += 1,
+            }
+        }
+        (thread_allocations() - before, woke)
+    });
+    let (allocations, woke) = counts;
+    assert_eq!(allocations, 0, "{allocations} allocations in 300 waits");
+    assert!(woke[0] >= 100 && woke[1] >= 100, "both endings ran: {woke:?}");
 }

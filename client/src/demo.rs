@@ -72,7 +72,6 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
     if json {
         // The daemon's figures as `status --json` names them, mapped in one place (ctl).
         let status = crate::ctl::status_json(&last);
-        let rtt = &status["rtt_us"];
         println!(
             "{}",
             serde_json::json!({
@@ -82,7 +81,7 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
                 "tau_reduction": reduction,
                 "j_tau": f.j_tau,
                 "j_tau_noopt": baseline,
-                "rtt_us": { "p50": rtt["p50"], "p99": rtt["p99"], "max": rtt["max"] },
+                "rtt_us": status["rtt_us"],
                 "misses": status["misses"],
                 "host_stalls": status["host_stalls"],
                 "rt_wake_stalls": status["rt_wake_stalls"],

@@ -62,6 +62,12 @@ impl ConfigFile {
         errors
     }
 
+    /// The unknown names under `schema`, to which a reader adds each section's error.
+    pub fn errors(&self, schema: Schema) -> FileErrors {
+        let errors = self.unknown_names(schema);
+        FileErrors { named: !errors.is_empty(), errors }
+    }
+
     /// Fails with every unknown name (see [`unknown_names`](Self::unknown_names)).
     pub fn check_names(&self, schema: Schema) -> Result<(), ConfigError> {
         let errors = self.unknown_names(schema);
@@ -90,10 +96,33 @@ impl ConfigFile {
     }
 }
 
-/// True for a section's own "unknown field" error, which [`ConfigFile::unknown_names`]
-/// already reports with a suggestion (so a collector shows each misspelling once).
-pub fn is_unknown_field(e: &ConfigError) -> bool {
-    matches!(e, ConfigError::Syntax { message, .. } if message.contains("unknown field"))
+/// Every error of one file, in order: its unknown names, then each section's first broken
+/// rule. A section's own "unknown field" error is dropped when the names check reported
+/// names (it is one of them, without the suggestion), so each misspelling shows once.
+#[derive(Debug)]
+pub struct FileErrors {
+    errors: Vec<ConfigError>,
+    named: bool,
+}
+
+impl FileErrors {
+    /// Adds a section's error.
+    pub fn note(&mut self, e: ConfigError) {
+        let repeats_a_name = matches!(&e, ConfigError::Syntax { message, .. } if message.contains("unknown field"));
+        if !(self.named && repeats_a_name) {
+            self.errors.push(e);
+        }
+    }
+
+    /// True when nothing is wrong.
+    pub fn is_empty(&self) -> bool {
+        self.errors.is_empty()
+    }
+
+    /// The errors, in order.
+    pub fn into_vec(self) -> Vec<ConfigError> {
+        self.errors
+    }
 }
 
 fn unknown(file: &str, what: &str, key: &str, section: Option<&str>, valid: &[&str]) -> ConfigError {

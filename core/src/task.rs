@@ -218,6 +218,16 @@ pub struct TickOutcome {
     pub changed: bool,
 }
 
+impl TickOutcome {
+    /// Nothing to answer, nothing taken.
+    const NOTHING: TickOutcome = TickOutcome {
+        command: None,
+        requested: JointVector::from_array_storage(nalgebra::ArrayStorage([[0.0; MAX_JOINTS]; 1])),
+        order: OrderOutcome::None,
+        changed: false,
+    };
+}
+
 /// Counters and the last tick's figures: small, `Copy`, handed to the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TaskStatus {
@@ -379,8 +389,8 @@ impl ControlTask {
     pub fn start(&mut self, state: &PlantState, now_ns: u64) {
         self.connected_ns = now_ns;
         if let Some(input) = self.input_of(state) {
-            self.status.arm.tcp = self.tcp_at(&input.q);
-            self.status.arm.time = input.time;
+            let tcp = self.tcp_at(&input.q);
+            self.place_arm(input.time, tcp);
         }
     }
 
@@ -413,11 +423,6 @@ impl ControlTask {
         &self.controller
     }
 
-    /// The controller, for benchmarks and studies (e.g. its step budget). Real-time safe.
-    pub fn controller_mut(&mut self) -> &mut ActiveController {
-        &mut self.controller
-    }
-
     /// No new state for `plant_silent_ns` on this connection: the plant stalled or died.
     pub fn plant_lost(&self, now_ns: u64) -> bool {
         now_ns.saturating_sub(self.last_state_ns.max(self.connected_ns)) > self.settings.plant_silent_ns
@@ -428,8 +433,13 @@ impl ControlTask {
     }
 
     fn apply(&mut self, event: TaskEvent) {
-        (self.status.mode, self.status.fault) = transition(self.status.mode, self.status.fault, event);
-        self.status.arm.controlling = self.controlling();
+        let before = (self.status.mode, self.status.fault);
+        (self.status.mode, self.status.fault) = transition(before.0, before.1, event);
+        if (self.status.mode, self.status.fault) != before {
+            // What the supervisor resolves the next order against follows the mode.
+            let (time, tcp) = (self.status.arm.time, self.status.arm.tcp);
+            self.place_arm(time, tcp);
+        }
     }
 
     fn tcp_at(&mut self, q: &JointVector) -> Vector3<f64> {
@@ -457,8 +467,7 @@ impl ControlTask {
     /// Real-time safe: no allocation, no lock, no blocking.
     pub fn process(&mut self, state: &PlantState, order: Option<&Order>, now_ns: u64) -> TickOutcome {
         let before = (self.status.mode, self.status.fault);
-        let mut outcome =
-            TickOutcome { command: None, requested: JointVector::zeros(), order: OrderOutcome::None, changed: false };
+        let mut outcome = TickOutcome::NOTHING;
         if self.is_new(state, now_ns) {
             outcome = self.answer(state, order);
         }
@@ -491,14 +500,13 @@ impl ControlTask {
         if self.last_stamp_ns > 0 && state.seq == self.last_seq + 1 {
             self.status.period_ns = state.stamp_ns.saturating_sub(self.last_stamp_ns);
         }
-        // Woke half a period after the state went out, or so late that the next one was out
-        // already (measured from the skipped state, a period or more): the host stalled us.
-        // The thread blocks only in its wait and its notifications are not lost, which
-        // `rt_voluntary_switches` and the bus tests show.
+        // The host stalled us: we woke half a period after the state went out, or slept
+        // through whole states while idle in the wait (the last tick's command was out before
+        // the next state came), one stalled period per state; the thread blocks only in its
+        // wait (`rt_voluntary_switches`) and the wait loses no notification
+        // (`bus/examples/wake_gaps.rs`). States missed because a tick of ours ran into the
+        // next period are no stall: those misses stay unexplained.
         let late = now_ns.saturating_sub(state.stamp_ns);
-        // Slept through states while idle in the wait (the last tick's command was out
-        // before the next state came): one stalled period per state. A tick of ours that
-        // ran into the next period is no stall: those misses stay unexplained.
         let waiting = self.last_sent_ns < self.last_stamp_ns + self.status.period_ns.max(1);
         if skipped {
             if waiting {
@@ -513,8 +521,7 @@ impl ControlTask {
     }
 
     fn answer(&mut self, state: &PlantState, order: Option<&Order>) -> TickOutcome {
-        let mut outcome =
-            TickOutcome { command: None, requested: JointVector::zeros(), order: OrderOutcome::None, changed: false };
+        let mut outcome = TickOutcome::NOTHING;
         self.status.state_seq = state.seq;
         self.status.plant = *state;
         let mut omega = JointVector::zeros();
@@ -532,8 +539,9 @@ impl ControlTask {
             Some(input) => {
                 self.bad_states = 0;
                 self.apply(TaskEvent::GoodState);
-                outcome.order = self.take_order(order, &input);
-                outcome.requested = self.control(&input, &mut omega);
+                let (taken, tcp) = self.take_order(order, &input);
+                outcome.order = taken;
+                outcome.requested = self.control(&input, &mut omega, tcp);
             }
         }
         if state.flags & PLANT_HOLDING != 0 {
@@ -544,13 +552,19 @@ impl ControlTask {
         outcome
     }
 
-    /// Takes `order` if it is newer than the one in force. Real-time safe.
-    fn take_order(&mut self, order: Option<&Order>, input: &TickInput) -> OrderOutcome {
+    /// Takes `order` if it is newer than the one in force, placing it on the arm at `input`;
+    /// also returns the TCP computed for that, when it was. Real-time safe.
+    fn take_order(&mut self, order: Option<&Order>, input: &TickInput) -> (OrderOutcome, Option<Vector3<f64>>) {
         let Some(order) = order.filter(|o| o.generation > self.status.generation) else {
-            return OrderOutcome::None;
+            return (OrderOutcome::None, None);
         };
         self.status.generation = order.generation;
-        self.refresh_arm(input);
+        let tcp = self.tcp_at(&input.q);
+        self.place_arm(input.time, tcp);
+        (self.take_placed(order, input), Some(tcp))
+    }
+
+    fn take_placed(&mut self, order: &Order, input: &TickInput) -> OrderOutcome {
         let resolved = match order.kind.resolve(&self.status.arm, self.task) {
             Ok(r) => r,
             Err(e) => return self.refuse(e),
@@ -578,27 +592,25 @@ impl ControlTask {
         OrderOutcome::Refused(why)
     }
 
-    /// The arm as an order is placed on it at `input`.
-    fn refresh_arm(&mut self, input: &TickInput) {
-        let tcp = self.tcp_at(&input.q);
+    /// The arm snapshot at `time` and `tcp`; the rest of it follows from the mode and the
+    /// controller. The one place it is written.
+    fn place_arm(&mut self, time: f64, tcp: Vector3<f64>) {
         let controlling = self.controlling();
         let setpoint = *self.controller.setpoint();
+        let normal = if controlling { self.controller.last_sample().normal } else { Vector3::from(setpoint.normal) };
         let arm = &mut self.status.arm;
-        arm.time = input.time;
-        arm.tcp = tcp;
-        arm.controlling = controlling;
-        arm.setpoint = setpoint;
-        arm.normal = if controlling { self.controller.last_sample().normal } else { Vector3::from(setpoint.normal) };
-        arm.force_now = if controlling { setpoint.force_at(input.time) } else { 0.0 };
+        (arm.time, arm.tcp, arm.controlling, arm.setpoint, arm.normal) = (time, tcp, controlling, setpoint, normal);
+        arm.force_now = if controlling { setpoint.force_at(time) } else { 0.0 };
     }
 
     /// Runs the controller when controlling and guards its command into `omega`; returns
-    /// the command before the guard.
-    fn control(&mut self, input: &TickInput, omega: &mut JointVector) -> JointVector {
+    /// the command before the guard. `tcp` is the TCP at `input` when already computed.
+    fn control(&mut self, input: &TickInput, omega: &mut JointVector, tcp: Option<Vector3<f64>>) -> JointVector {
         self.status.time = input.time;
         if !self.controlling() {
             self.status.force_n = input.force.norm();
-            self.refresh_arm(input);
+            let tcp = tcp.unwrap_or_else(|| self.tcp_at(&input.q));
+            self.place_arm(input.time, tcp);
             return JointVector::zeros();
         }
         let out = self.controller.tick(input);
@@ -613,7 +625,7 @@ impl ControlTask {
             if self.bad_ticks >= self.settings.fault_after_bad_ticks {
                 self.apply(TaskEvent::ControllerNonFinite);
             }
-            self.refresh_arm(input);
+            self.place_arm(input.time, out.tcp);
             return JointVector::zeros();
         }
         self.bad_ticks = 0;
@@ -633,39 +645,24 @@ impl ControlTask {
         if out.report.status != SolveStatus::Converged {
             s.unconverged_ticks += 1;
         }
-        self.refresh_arm_after_tick(input.time, out.tcp);
+        self.place_arm(input.time, out.tcp);
         out.omega
     }
 
-    /// The arm after a controller tick, without recomputing kinematics.
-    fn refresh_arm_after_tick(&mut self, time: f64, tcp: Vector3<f64>) {
-        let setpoint = *self.controller.setpoint();
-        let arm = &mut self.status.arm;
-        arm.time = time;
-        arm.tcp = tcp;
-        arm.controlling = true;
-        arm.setpoint = setpoint;
-        arm.normal = self.controller.last_sample().normal;
-        arm.force_now = setpoint.force_at(time);
-    }
-
     fn command(&mut self, state: &PlantState, omega: &JointVector) -> JointCommand {
-        let controlling = self.controlling();
+        let solve = self.status.solve.filter(|_| self.controlling());
         let s = &mut self.status;
         s.commands += 1;
         s.omega.copy_from_slice(&omega.as_slice()[..MAX_JOINTS]);
         JointCommand {
             schema: SCHEMA_VERSION,
-            status: match s.solve {
-                Some(r) if controlling => status_code(r.status),
-                _ => 0,
-            },
+            status: solve.map_or(0, |r| status_code(r.status)),
             seq: s.commands,
             answers_seq: state.seq,
             omega: s.omega,
             mode: s.mode.code(),
-            iterations: s.solve.filter(|_| controlling).map_or(0, |r| r.iterations),
-            residual: s.solve.filter(|_| controlling).map_or(0.0, |r| r.residual),
+            iterations: solve.map_or(0, |r| r.iterations),
+            residual: solve.map_or(0.0, |r| r.residual),
             epoch: self.epoch,
         }
     }

@@ -45,6 +45,8 @@ fn kinematics_and_force_hessian_allocate_nothing() {
 
 #[test]
 fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloads_restarts_and_the_guard() {
+    // Every method documented real-time safe runs inside the count: process, retune,
+    // start, sent, stop.
     use tactus_core::controller::{ControllerSettings, Variant};
     use tactus_core::messages::PlantState;
     use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
@@ -114,6 +116,9 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     if k == 2000 {
                         (epoch, seq) = (2, 0); // the plant restarted
                     }
+                    if k == 2200 {
+                        task.stop();
+                    }
                     seq += 1;
                     ws.compute_pose_and_jacobian(&cfg.model, &q);
                     let depth = -(ws.tcp_position() - tcp).dot(&normal);
@@ -127,7 +132,11 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     if (1500..1503).contains(&k) {
                         state.q[0] = f64::NAN; // the malformed-state path must not allocate either
                     }
+                    if k == 1200 {
+                        task.start(&state, state.stamp_ns); // a new plant connection
+                    }
                     let out = task.process(&state, order.as_ref(), state.stamp_ns);
+                    task.sent(state.stamp_ns + 50_000);
                     if let Some(cmd) = out.command {
                         commands += 1;
                         q += JointVector::from_column_slice(&cmd.omega) * period;

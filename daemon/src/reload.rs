@@ -9,9 +9,8 @@
 
 use crate::config::{DaemonSection, DAEMON_FILE};
 use std::path::Path;
-use tactus_core::config::ConfigError;
 use tactus_core::config::{JointLimits, RobotConfig};
-use tactus_core::config_file::{is_unknown_field, ConfigFile};
+use tactus_core::config_file::ConfigFile;
 use tactus_core::controller::{ControllerSection, ControllerSettings};
 
 /// Everything tactusd reads from its config file, validated.
@@ -48,20 +47,15 @@ impl DaemonConfig {
     /// then each section's first broken rule.
     pub fn check(path: &Path) -> Result<Self, Vec<String>> {
         let file = ConfigFile::read(path).map_err(|e| vec![e.to_string()])?;
-        let mut errors: Vec<String> = file.unknown_names(&DAEMON_FILE).iter().map(ToString::to_string).collect();
-        let mut note = |e: ConfigError| {
-            if !is_unknown_field(&e) || errors.is_empty() {
-                errors.push(e.to_string());
-            }
-        };
-        let robot = RobotConfig::from_file(&file).map_err(&mut note);
-        let settings = ControllerSection::from_file(&file).and_then(|s| s.validate(path)).map_err(&mut note);
-        let daemon = DaemonSection::from_file(&file).map_err(&mut note);
+        let mut errors = file.errors(&DAEMON_FILE);
+        let robot = RobotConfig::from_file(&file).map_err(|e| errors.note(e));
+        let settings = ControllerSection::from_file(&file).and_then(|s| s.validate(path)).map_err(|e| errors.note(e));
+        let daemon = DaemonSection::from_file(&file).map_err(|e| errors.note(e));
         match (robot, settings, daemon) {
             (Ok(robot), Ok(settings), Ok(daemon)) if errors.is_empty() => {
                 Ok(DaemonConfig { robot, settings, daemon, text: file.text })
             }
-            _ => Err(errors),
+            _ => Err(errors.into_vec().iter().map(ToString::to_string).collect()),
         }
     }
 

@@ -246,26 +246,24 @@ impl PlantPorts {
         node: &iceoryx2::node::Node<bus::Ipc>,
         names: &ServiceNames,
         stopping: &dyn Fn() -> bool,
-    ) -> Result<Option<Self>, String> {
+    ) -> Result<Option<Self>, bus::BusError> {
         let Ok(state_board) =
             bus::open_board_retrying(node, &names.state_board, Duration::from_secs(365 * 86400), stopping)
         else {
             return Ok(None);
         };
-        let reader = state_board.reader_builder().create().map_err(|e| format!("state reader: {e:?}"))?;
-        let state_entry = reader.entry::<PlantState>(&ENTRY).map_err(|e| {
-            format!(
-                "the plant's board `{}` has no PlantState entry ({e:?}): not a tactus-sim of this schema",
-                names.state_board
-            )
+        let reader = state_board.reader_builder().create().map_err(bus::port_error("state reader"))?;
+        let state_entry = reader.entry::<PlantState>(&ENTRY).map_err(|e| bus::BoardError::Port {
+            name: names.state_board.clone(),
+            detail: format!("has no PlantState entry ({e:?}): not a tactus-sim of this schema"),
         })?;
         // Event ports now that the plant's ports exist: creating them connects to the
         // plant's, and one notification here sets up the rest, so the loop's first notify
         // allocates nothing (iceoryx2 allocates when a notifier meets a new listener).
-        let state_event = bus::event(node, &names.state_event).map_err(|e| e.to_string())?;
-        let listener = state_event.listener_builder().create().map_err(|e| format!("state listener: {e:?}"))?;
-        let command_event = bus::event(node, &names.command_event).map_err(|e| e.to_string())?;
-        let notifier = command_event.notifier_builder().create().map_err(|e| format!("command notifier: {e:?}"))?;
+        let state_event = bus::event(node, &names.state_event)?;
+        let listener = state_event.listener_builder().create().map_err(bus::port_error("state listener"))?;
+        let command_event = bus::event(node, &names.command_event)?;
+        let notifier = command_event.notifier_builder().create().map_err(bus::port_error("command notifier"))?;
         let _ = notifier.notify();
         Ok(Some(PlantPorts {
             notifier,

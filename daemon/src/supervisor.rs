@@ -63,14 +63,6 @@ pub enum SupervisorError {
     /// A client-side service could not be set up.
     #[error(transparent)]
     Bus(#[from] bus::BusError),
-    /// A port of a client-side service could not be created.
-    #[error("{what}: {detail}")]
-    Port {
-        /// Which port.
-        what: &'static str,
-        /// iceoryx2's reason.
-        detail: String,
-    },
     /// The real-time thread ended while the daemon was meant to run.
     #[error("tactus-rt ended unexpectedly (its reason is logged above): stopping so the service manager can restart tactusd")]
     RealTimeEnded,
@@ -93,12 +85,12 @@ impl Supervisor {
         let server = control
             .server_builder()
             .create()
-            .map_err(|e| SupervisorError::Port { what: "request server", detail: format!("{e:?}") })?;
+            .map_err(|e| SupervisorError::Bus(bus::port_error("request server")(e).into()))?;
         let telemetry_service = bus::telemetry(&node, &self.names).map_err(bus_err)?;
         let publisher = telemetry_service
             .publisher_builder()
             .create()
-            .map_err(|e| SupervisorError::Port { what: "telemetry publisher", detail: format!("{e:?}") })?;
+            .map_err(|e| SupervisorError::Bus(bus::port_error("telemetry publisher")(e).into()))?;
         let period = Duration::from_secs_f64(1.0 / self.telemetry_hz);
         let mut next_telemetry = Instant::now();
         let mut counters = Counters::default();

@@ -93,18 +93,12 @@ impl SimConfig {
     /// unknown names, then the robot's and the `[sim]` section's first broken rule.
     pub fn check(path: &Path, rate_hz: Option<f64>) -> Result<Self, Vec<ConfigError>> {
         let file = ConfigFile::read(path).map_err(|e| vec![e])?;
-        let mut errors = file.unknown_names(&SIM_FILE);
-        let named = !errors.is_empty();
-        let mut note = |e: ConfigError| {
-            if !(named && tactus_core::config_file::is_unknown_field(&e)) {
-                errors.push(e);
-            }
-        };
-        let robot = RobotConfig::from_file(&file).map_err(&mut note);
-        let sim = Self::from_sections(&file, robot.as_ref().ok(), rate_hz).map_err(&mut note);
+        let mut errors = file.errors(&SIM_FILE);
+        let robot = RobotConfig::from_file(&file).map_err(|e| errors.note(e));
+        let sim = Self::from_sections(&file, robot.as_ref().ok(), rate_hz).map_err(|e| errors.note(e));
         match (robot, sim) {
             (Ok(_), Ok(Some(cfg))) if errors.is_empty() => Ok(cfg),
-            _ => Err(errors),
+            _ => Err(errors.into_vec()),
         }
     }
 
@@ -147,14 +141,6 @@ pub enum SimError {
     /// A node, service or board could not be set up.
     #[error(transparent)]
     Bus(#[from] bus::BusError),
-    /// An iceoryx2 port could not be created.
-    #[error("{what}: {detail}")]
-    Port {
-        /// Which port.
-        what: &'static str,
-        /// iceoryx2's reason.
-        detail: String,
-    },
     /// An output file could not be written.
     #[error("{what} {path}: {source}")]
     Output {
@@ -185,8 +171,10 @@ impl From<bus::BoardError> for SimError {
     }
 }
 
-fn port_err(what: &'static str, e: impl std::fmt::Debug) -> SimError {
-    SimError::Port { what, detail: format!("{e:?}") }
+impl From<bus::PortError> for SimError {
+    fn from(e: bus::PortError) -> Self {
+        SimError::Bus(e.into())
+    }
 }
 
 /// Writes one CSV row per plant step (for tests and analysis); off the daemon's path.
@@ -383,9 +371,9 @@ impl Ports {
         // listener and notifier already exist and its first notification needs no new
         // connection (which would allocate on its real-time thread).
         let command_event = bus::event(&node, &names.command_event)?;
-        let listener = command_event.listener_builder().create().map_err(|e| port_err("command listener", e))?;
+        let listener = command_event.listener_builder().create().map_err(bus::port_error("command listener"))?;
         let state_event = bus::event(&node, &names.state_event)?;
-        let notifier = state_event.notifier_builder().create().map_err(|e| port_err("state notifier", e))?;
+        let notifier = state_event.notifier_builder().create().map_err(bus::port_error("state notifier"))?;
         // After a crash of ours, the daemon releases our old board once we have been silent
         // for its `plant_silent_ms`; wait that long for it.
         let state_board = bus::take_board(

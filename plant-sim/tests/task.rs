@@ -10,6 +10,9 @@ use tactus_plant::task::{PlantTask, Receipt};
 
 const PERIOD_NS: u64 = 1_000_000;
 
+#[global_allocator]
+static ALLOC: tactus_core::alloc_counter::CountingAllocator = tactus_core::alloc_counter::CountingAllocator;
+
 fn task(lockstep: bool) -> PlantTask {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/planar4.toml");
     let cfg = SimConfig::load(&path, None).expect("shipped config");
@@ -156,4 +159,41 @@ fn sim_section_shares_the_scenarios_plant_keys_and_rules() {
         Err(tactus_core::config::ConfigError::Invalid { field, .. }) => assert_eq!(field, "sim.force_bias"),
         other => panic!("{other:?}"),
     }
+}
+
+/// "Allocation-free after `new`": 3,000 periods of every kind (answered, late, silent until
+/// it holds, released, a restarted daemon, hostile commands) allocate nothing.
+#[test]
+fn the_plant_task_allocates_nothing_after_new() {
+    let mut t = task(false);
+    let (_, n) = tactus_core::alloc_counter::count_allocations(|| {
+        let mut cmd_seq = 0;
+        for k in 0..3000u64 {
+            let now = k * PERIOD_NS;
+            let s = t.state(now);
+            cmd_seq += 1;
+            let epoch = if k < 1500 { 5 } else { 9 };
+            match k % 100 {
+                0..=59 => {
+                    t.receive(&command(epoch, cmd_seq, s.seq), now + 40_000);
+                }
+                60..=64 => {
+                    t.receive(&command(epoch, cmd_seq, s.seq - 1), now + 40_000);
+                }
+                65 => {
+                    let mut nan = command(epoch, cmd_seq, s.seq);
+                    nan.omega[1] = f64::NAN;
+                    t.receive(&nan, now + 40_000);
+                }
+                _ => {} // silent: the plant holds after 20 periods
+            }
+            if k % 500 == 7 {
+                t.host_stalled();
+            }
+            let end = t.end_period();
+            t.step(&end.applied);
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 3,000 periods");
+    assert!(t.counters().hold_events >= 20 && t.counters().late > 0, "every path ran: {:?}", t.counters());
 }
