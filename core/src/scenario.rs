@@ -47,28 +47,80 @@ fn default_true() -> bool {
     true
 }
 
-/// Plant settings.
+/// Most whole periods of transport delay the plant emulates on its state or its command.
+pub const MAX_PLANT_DELAY: u32 = 16;
+
+/// Plant settings: the paper's plant (a kinematic arm on a linear spring, a perfect sensor)
+/// by default, and every way a real one is wrong, each off at its default.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantSettings {
-    /// Contact surface.
+    /// Contact surface (nominal: where the scenario's set-point says it is).
     pub surface: Surface,
-    /// Surface stiffness kf, N/m.
+    /// Surface stiffness, N/m (ignored when `rigid`).
     pub stiffness: f64,
+    /// The surface does not yield at all: the force is whatever the arm's servos push
+    /// (needs `servo_stiffness` > 0, the only compliance left).
+    pub rigid: bool,
+    /// Contact damping along the normal, N·s/m (compliant surfaces only).
+    pub contact_damping: f64,
     /// Shift of the real surface along its normal against the nominal one, m (positive:
     /// towards free space, so contact comes earlier).
     pub surface_offset: f64,
+    /// Rotation vector tilting the real surface about its point against the nominal one,
+    /// rad, base frame (its normal, and a cylinder's axis, turn by it).
+    pub surface_tilt: Vector3<f64>,
+    /// Coulomb friction coefficient along the surface (the sensor sees the friction force).
+    pub friction: f64,
+    /// Joint position-servo stiffness, N·m/rad, every joint (0: the paper's kinematic arm,
+    /// which moves exactly as commanded). With it the commanded rates integrate into a
+    /// set-point the servo tracks, and a contact deflects the arm away from it.
+    pub servo_stiffness: f64,
+    /// Bandwidth of the position servo, 1/s (0: the arm reaches its set-point at once).
+    pub servo_bandwidth: f64,
     /// Time constant of the joint-velocity response, s (0: ideal tracking).
     pub velocity_lag: f64,
+    /// Whole periods between a state being measured and being published.
+    pub state_delay: u32,
+    /// Whole periods between a command arriving and the arm following it.
+    pub command_delay: u32,
     /// Standard deviation of the force-sensor noise per axis, N.
     pub force_noise: f64,
     /// Constant force-sensor bias, N.
     pub force_bias: Vector3<f64>,
+    /// Time constant of the force sensor's first-order filter, s (0: unfiltered).
+    pub force_filter: f64,
     /// Seed of the noise generator.
     pub seed: u64,
 }
 
+impl PlantSettings {
+    /// The paper's plant: a kinematic arm, `surface` a linear spring of `stiffness` N/m,
+    /// a perfect sensor, no delay.
+    pub fn ideal(surface: Surface, stiffness: f64) -> Self {
+        PlantSettings {
+            surface,
+            stiffness,
+            rigid: false,
+            contact_damping: 0.0,
+            surface_offset: 0.0,
+            surface_tilt: Vector3::zeros(),
+            friction: 0.0,
+            servo_stiffness: 0.0,
+            servo_bandwidth: 0.0,
+            velocity_lag: 0.0,
+            state_delay: 0,
+            command_delay: 0,
+            force_noise: 0.0,
+            force_bias: Vector3::zeros(),
+            force_filter: 0.0,
+            seed: 0,
+        }
+    }
+}
+
 /// The plant as configured: a scenario's `[plant]`, and the plant part of a robot
-/// config's `[sim]` (the same keys and rules, [`PlantSection::settings`]).
+/// config's `[sim]` (the same keys and rules, [`PlantSection::settings`]). Every key but
+/// `surface` has a default that leaves the paper's plant.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
@@ -76,18 +128,45 @@ pub struct PlantSection {
     pub surface: Surface,
     /// Its stiffness, N/m; defaults to the controller's model `stiffness`.
     pub stiffness: Option<f64>,
+    /// A surface that does not yield (a table, a metal part).
+    #[serde(default)]
+    pub rigid: bool,
+    /// Contact damping, N·s/m.
+    #[serde(default)]
+    pub contact_damping: f64,
     /// Real surface shifted along its normal, m.
     #[serde(default)]
     pub surface_offset: f64,
+    /// Real surface tilted by this rotation vector, rad.
+    #[serde(default)]
+    pub surface_tilt: [f64; 3],
+    /// Coulomb friction coefficient.
+    #[serde(default)]
+    pub friction: f64,
+    /// Joint position-servo stiffness, N·m/rad.
+    #[serde(default)]
+    pub servo_stiffness: f64,
+    /// Position-servo bandwidth, 1/s.
+    #[serde(default)]
+    pub servo_bandwidth: f64,
     /// Joint-velocity time constant, s.
     #[serde(default)]
     pub velocity_lag: f64,
+    /// State transport delay, periods.
+    #[serde(default)]
+    pub state_delay: u32,
+    /// Command transport delay, periods.
+    #[serde(default)]
+    pub command_delay: u32,
     /// Force-sensor noise, N (standard deviation per axis).
     #[serde(default)]
     pub force_noise: f64,
     /// Force-sensor bias, N.
     #[serde(default)]
     pub force_bias: [f64; 3],
+    /// Force-sensor filter time constant, s.
+    #[serde(default)]
+    pub force_filter: f64,
     /// Noise seed.
     #[serde(default)]
     pub seed: u64,
@@ -98,38 +177,65 @@ impl PlantSection {
     /// `[plant]` and a robot config's `[sim]` (named `section` in errors); an unset
     /// stiffness is `default_stiffness`, N/m.
     pub fn settings(&self, path: &Path, section: &str, default_stiffness: f64) -> Result<PlantSettings, ConfigError> {
+        let key = |k: &str| format!("{section}.{k}");
         let stiffness = self.stiffness.unwrap_or(default_stiffness);
         if !(stiffness.is_finite() && stiffness > 0.0) {
-            return Err(invalid(
-                path,
-                format!("{section}.stiffness"),
-                stiffness,
-                "must be finite and greater than zero",
-            ));
+            return Err(invalid(path, key("stiffness"), stiffness, "must be finite and greater than zero"));
         }
-        for (key, x) in [("velocity_lag", self.velocity_lag), ("force_noise", self.force_noise)] {
+        for (k, x) in [
+            ("velocity_lag", self.velocity_lag),
+            ("force_noise", self.force_noise),
+            ("force_filter", self.force_filter),
+            ("contact_damping", self.contact_damping),
+            ("friction", self.friction),
+            ("servo_stiffness", self.servo_stiffness),
+            ("servo_bandwidth", self.servo_bandwidth),
+        ] {
             if !(x.is_finite() && x >= 0.0) {
-                return Err(invalid(path, format!("{section}.{key}"), x, "must be finite and ≥ 0"));
+                return Err(invalid(path, key(k), x, "must be finite and ≥ 0"));
             }
         }
-        if !self.surface_offset.is_finite() {
-            return Err(invalid(path, format!("{section}.surface_offset"), self.surface_offset, "must be finite"));
+        for (k, d) in [("state_delay", self.state_delay), ("command_delay", self.command_delay)] {
+            if d > MAX_PLANT_DELAY {
+                return Err(invalid(path, key(k), d, format!("must be at most {MAX_PLANT_DELAY} periods")));
+            }
         }
-        if !self.force_bias.iter().all(|x| x.is_finite()) {
+        if self.rigid && self.servo_stiffness == 0.0 {
             return Err(invalid(
                 path,
-                format!("{section}.force_bias"),
-                format!("{:?}", self.force_bias),
-                "must be finite",
+                key("rigid"),
+                true,
+                format!("a rigid surface against a kinematic arm has no compliance to set a force: give {section}.servo_stiffness"),
             ));
+        }
+        if !self.surface_offset.is_finite() {
+            return Err(invalid(path, key("surface_offset"), self.surface_offset, "must be finite"));
+        }
+        for (k, v) in [("force_bias", self.force_bias), ("surface_tilt", self.surface_tilt)] {
+            if !v.iter().all(|x| x.is_finite()) {
+                return Err(invalid(path, key(k), format!("{v:?}"), "must be finite"));
+            }
+        }
+        let tilt = Vector3::from(self.surface_tilt);
+        if tilt.norm() >= std::f64::consts::FRAC_PI_2 {
+            return Err(invalid(path, key("surface_tilt"), format!("{:?}", self.surface_tilt), "must tilt by less than 90°"));
         }
         Ok(PlantSettings {
             surface: self.surface,
             stiffness,
+            rigid: self.rigid,
+            contact_damping: self.contact_damping,
             surface_offset: self.surface_offset,
+            surface_tilt: tilt,
+            friction: self.friction,
+            servo_stiffness: self.servo_stiffness,
+            servo_bandwidth: self.servo_bandwidth,
             velocity_lag: self.velocity_lag,
+            state_delay: self.state_delay,
+            command_delay: self.command_delay,
             force_noise: self.force_noise,
             force_bias: Vector3::from(self.force_bias),
+            force_filter: self.force_filter,
             seed: self.seed,
         })
     }

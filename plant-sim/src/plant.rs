@@ -1,13 +1,26 @@
 //! The plant model: integrates commanded joint velocities and emulates a contact surface
-//! and a force sensor.
+//! and a force sensor, and every way a real one is wrong (each off by default).
 //!
-//! Kinematic plant (the paper's Remark 5: the robot tracks the velocity command), with an
-//! optional first-order velocity lag. The surface is unilateral (it pushes, never pulls)
-//! with stiffness `kf`; its position and stiffness may differ from the controller's model.
-//! The sensor adds a seeded Gaussian noise and a constant bias.
+//! By default the paper's plant: a kinematic arm (the paper's Remark 5: the robot tracks
+//! the velocity command) pressing on a unilateral spring (it pushes, never pulls).
+//! Optionally, as on a real arm under joint-position control (an iiwa under FRI):
+//! - the commanded rates, after a command delay and a first-order velocity lag, integrate
+//!   into a joint set-point; a position servo of bandwidth `servo_bandwidth` moves the
+//!   arm's free pose towards it, and its stiffness `servo_stiffness` K yields to the
+//!   contact wrench w: θ = θ_free + K⁻¹J_pᵀw (quasi-static), so in contact the measured
+//!   angles part from the commanded ones;
+//! - the surface is compliant (stiffness, damping) or rigid; then the servo's deflection
+//!   alone sets the force. Along the true normal n the two compliances are in series:
+//!   with c = ‖J_pᵀn‖²/K (m/N) and d_free the depth of the free pose,
+//!   f = k_s·d_free/(1 + k_s·c), or d_free/c on a rigid surface;
+//! - the real surface is shifted and tilted against the nominal one, with Coulomb friction
+//!   along it (the sensor sees the friction force);
+//! - the state reaches the controller whole periods late, and the sensor is noisy, biased
+//!   and low-pass filtered. Seeded and deterministic.
 
-use nalgebra::Vector3;
+use nalgebra::{Rotation3, Vector3};
 use tactus_core::config::TaskSpace;
+use tactus_core::scenario::MAX_PLANT_DELAY;
 use tactus_core::messages::{PlantState, PLANT_IN_CONTACT};
 use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
 
@@ -35,37 +48,110 @@ impl Rng {
     }
 }
 
+/// Below this tangential speed, m/s, Coulomb friction is regularised linearly (a quasi-static
+/// plant has no stiction state); above it the friction force is μ·f against the sliding.
+const SLIP_SPEED: f64 = 1e-3;
+/// Passes of the quasi-static contact solve (servo plant): each re-linearises at the last
+/// deflected pose.
+const CONTACT_PASSES: usize = 4;
+const RING: usize = MAX_PLANT_DELAY as usize + 1;
+
+/// What a sensor reading carries: the arm as measured, at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Measured {
+    q: JointVector,
+    qdot: JointVector,
+    force: Vector3<f64>,
+    in_contact: bool,
+}
+
 /// The simulated arm and its environment.
 #[derive(Debug, Clone)]
 pub struct Plant {
     model: RobotModel,
     task: TaskSpace,
     settings: PlantSettings,
+    /// Kinematics at the arm's actual pose `q`.
     ws: KinematicsWorkspace,
+    /// Scratch kinematics for the contact solve.
+    solve_ws: KinematicsWorkspace,
     q: JointVector,
     qdot: JointVector,
+    /// The joint-velocity response to the command (after its lag), rad/s.
+    velocity: JointVector,
+    /// The servo's set-point, the integrated command, rad.
+    q_set: JointVector,
+    /// The pose the servo would hold without contact, rad.
+    q_free: JointVector,
     rng: Rng,
     true_force: Vector3<f64>,
+    depth: f64,
+    tcp_before: Vector3<f64>,
+    /// The filtered sensor's state, N.
+    sensor: Vector3<f64>,
+    commands: [JointVector; RING],
+    measured: [Measured; RING],
+    /// Steps taken (index into the rings).
+    steps: usize,
+}
+
+/// Where the real surface is against a point: its normal into free space there and the
+/// depth of the point below it (negative above).
+fn contact_geometry(surface: &Surface, tilt: &Rotation3<f64>, offset: f64, p: &Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
+    match *surface {
+        Surface::None => None,
+        Surface::Plane { point, normal } => {
+            let n = tilt * Vector3::from(normal).normalize();
+            Some((n, -(p - Vector3::from(point)).dot(&n) + offset))
+        }
+        Surface::Cylinder { centre, axis, radius, outside } => {
+            let a = tilt * Vector3::from(axis).normalize();
+            let d = p - Vector3::from(centre);
+            let radial = d - a * a.dot(&d);
+            let rho = radial.norm();
+            if rho < 1e-12 {
+                return None;
+            }
+            let out = radial / rho;
+            Some(if outside { (out, radius + offset - rho) } else { (-out, rho - (radius - offset)) })
+        }
+    }
 }
 
 impl Plant {
     /// A plant at joint angles `q0` (rad), at rest. A planar `task` senses x and y only.
     pub fn new(model: RobotModel, task: TaskSpace, q0: JointVector, settings: PlantSettings) -> Self {
+        let still = Measured { q: q0, qdot: JointVector::zeros(), force: Vector3::zeros(), in_contact: false };
         let mut p = Plant {
             model,
             task,
             settings,
             ws: KinematicsWorkspace::new(),
+            solve_ws: KinematicsWorkspace::new(),
             q: q0,
             qdot: JointVector::zeros(),
+            velocity: JointVector::zeros(),
+            q_set: q0,
+            q_free: q0,
             rng: Rng(settings.seed),
             true_force: Vector3::zeros(),
+            depth: 0.0,
+            tcp_before: Vector3::zeros(),
+            sensor: Vector3::zeros(),
+            commands: [JointVector::zeros(); RING],
+            measured: [still; RING],
+            steps: 0,
         };
-        p.update_contact();
+        p.ws.compute_pose_and_jacobian(&p.model, &p.q);
+        p.tcp_before = p.ws.tcp_position();
+        p.update_contact(0.0);
+        p.sensor = p.true_force + p.settings.force_bias;
+        let now = p.measure_now(0.0);
+        p.measured = [now; RING];
         p
     }
 
-    /// Joint angles θ, rad.
+    /// Joint angles θ, rad (the arm's, now; the published state may be older).
     pub fn q(&self) -> &JointVector {
         &self.q
     }
@@ -75,18 +161,36 @@ impl Plant {
         &self.qdot
     }
 
+    /// The servo's set-point, the integrated command, rad (θ itself on a kinematic arm
+    /// without servo bandwidth).
+    pub fn q_commanded(&self) -> &JointVector {
+        &self.q_set
+    }
+
     /// TCP position, m.
     pub fn tcp(&self) -> Vector3<f64> {
         self.ws.tcp_position()
     }
 
-    /// The contact force the tool applies (no sensor error), N.
+    /// The contact force the tool applies (no sensor error), N, base frame.
     pub fn true_force(&self) -> Vector3<f64> {
         self.true_force
     }
 
-    /// One force-sensor reading: true force plus bias plus noise, N. Draws from the noise
-    /// generator, so readings are reproducible for a given seed and call sequence.
+    /// The real surface's normal into free space at the tool, unit (`None` without one).
+    pub fn true_normal(&self) -> Option<Vector3<f64>> {
+        let tilt = Rotation3::new(self.settings.surface_tilt);
+        contact_geometry(&self.settings.surface, &tilt, self.settings.surface_offset, &self.tcp()).map(|(n, _)| n)
+    }
+
+    /// True while the tool touches the surface.
+    pub fn in_contact(&self) -> bool {
+        self.true_force.norm() > 0.0
+    }
+
+    /// One raw force-sensor reading, before the sensor's filter: true force plus bias plus
+    /// noise, N. Draws from the noise generator, so readings are reproducible for a given
+    /// seed and call sequence.
     pub fn measure_force(&mut self) -> Vector3<f64> {
         let s = self.settings.force_noise;
         let noise = if s > 0.0 {
@@ -101,79 +205,123 @@ impl Plant {
         f
     }
 
-    /// The state sample a plant publishes: θ, θ̇ and one force-sensor reading (drawing from
-    /// the noise generator), `seq` and `sim_time` (s) as given, `PLANT_IN_CONTACT` set from
-    /// the true force. The caller fills in timing, flags of its own and round-trip figures.
+    /// The sensor read `dt` s after the last reading (through its filter), with the arm.
+    fn measure_now(&mut self, dt: f64) -> Measured {
+        let raw = self.measure_force();
+        let tau = self.settings.force_filter;
+        self.sensor = if tau > 0.0 && dt > 0.0 { raw + (self.sensor - raw) * (-dt / tau).exp() } else { raw };
+        Measured { q: self.q, qdot: self.qdot, force: self.sensor, in_contact: self.in_contact() }
+    }
+
+    /// The state sample a plant publishes: θ, θ̇ and the force-sensor reading as measured
+    /// `state_delay` periods ago, `seq` and `sim_time` (s) as given, `PLANT_IN_CONTACT` set
+    /// from the true force then. The caller fills in timing, flags of its own and round-trip
+    /// figures.
     pub fn sample(&mut self, seq: u64, sim_time: f64) -> PlantState {
         let n = self.model.dof();
-        let force = self.measure_force();
+        let delay = self.settings.state_delay as usize;
+        let m = self.measured[(self.steps + RING - delay) % RING];
         let mut state = PlantState::empty();
         state.seq = seq;
         state.sim_time = sim_time;
         state.dof = n as u32;
-        state.q[..n].copy_from_slice(&self.q.as_slice()[..n]);
-        state.qdot[..n].copy_from_slice(&self.qdot.as_slice()[..n]);
-        state.wrench[..3].copy_from_slice(force.as_slice());
-        if self.true_force.norm() > 0.0 {
+        state.q[..n].copy_from_slice(&m.q.as_slice()[..n]);
+        state.qdot[..n].copy_from_slice(&m.qdot.as_slice()[..n]);
+        state.wrench[..3].copy_from_slice(m.force.as_slice());
+        if m.in_contact {
             state.flags |= PLANT_IN_CONTACT;
         }
         state
     }
 
-    /// Applies the joint-velocity command `omega` (rad/s) for `dt` seconds.
+    /// Applies the joint-velocity command `omega` (rad/s) for `dt` seconds (the arm follows
+    /// the command received `command_delay` steps before).
     pub fn step(&mut self, omega: &JointVector, dt: f64) {
+        self.steps += 1;
+        self.commands[self.steps % RING] = *omega;
+        let delay = self.settings.command_delay as usize;
+        let command = self.commands[(self.steps + RING - delay) % RING];
         let n = self.model.dof();
         let lag = self.settings.velocity_lag;
+        let q_before = self.q;
+        self.tcp_before = self.ws.tcp_position();
         for i in 0..n {
-            let target = omega[i];
-            let v0 = self.qdot[i];
+            let target = command[i];
+            let v0 = self.velocity[i];
             if lag > 0.0 {
                 // Exact first-order response over the step; θ integrates it exactly.
                 let a = (-dt / lag).exp();
-                let v1 = target + (v0 - target) * a;
-                self.q[i] += target * dt + (v0 - target) * lag * (1.0 - a);
-                self.qdot[i] = v1;
+                self.q_set[i] += target * dt + (v0 - target) * lag * (1.0 - a);
+                self.velocity[i] = target + (v0 - target) * a;
             } else {
-                self.q[i] += target * dt;
-                self.qdot[i] = target;
+                self.q_set[i] += target * dt;
+                self.velocity[i] = target;
             }
         }
-        self.update_contact();
+        let b = self.settings.servo_bandwidth;
+        if b > 0.0 {
+            let a = (-b * dt).exp();
+            self.q_free = self.q_set + (self.q_free - self.q_set) * a;
+        } else {
+            self.q_free = self.q_set;
+        }
+        self.q = self.q_free;
+        self.update_contact(dt);
+        // The exact response when the arm is the command's integral; measured otherwise.
+        let exact = self.settings.servo_stiffness == 0.0 && b == 0.0;
+        self.qdot = if exact { self.velocity } else { (self.q - q_before) / dt };
+        let now = self.measure_now(dt);
+        self.measured[self.steps % RING] = now;
     }
 
-    fn update_contact(&mut self) {
+    /// The contact force at the arm's free pose, and the servo's deflection by it.
+    fn update_contact(&mut self, dt: f64) {
+        let s = self.settings;
+        let tilt = Rotation3::new(s.surface_tilt);
+        let servo = s.servo_stiffness;
+        let passes = if servo > 0.0 { CONTACT_PASSES } else { 1 };
+        let mut wrench = Vector3::zeros();
+        let mut depth = 0.0;
+        let mut q = self.q_free;
+        for _ in 0..passes {
+            self.solve_ws.compute_pose_and_jacobian(&self.model, &q);
+            let jp = self.solve_ws.jacobian.fixed_rows::<3>(0).into_owned();
+            // The free pose's TCP, linearised about the last deflected pose.
+            let p_free = self.solve_ws.tcp_position() + jp * (self.q_free - q);
+            let Some((n, d_free)) = contact_geometry(&s.surface, &tilt, s.surface_offset, &p_free) else {
+                break;
+            };
+            let compliance = if servo > 0.0 { (jp.transpose() * n).norm_squared() / servo } else { 0.0 };
+            let spring = if d_free <= 0.0 {
+                0.0
+            } else if s.rigid {
+                d_free / compliance.max(1e-12)
+            } else {
+                s.stiffness * d_free / (1.0 + s.stiffness * compliance)
+            };
+            // The real surface's depth under the force: it yields f/k_s (rigid: none).
+            depth = if s.rigid { 0.0 } else { spring / s.stiffness };
+            let damping = if dt > 0.0 && spring > 0.0 { s.contact_damping * (depth - self.depth) / dt } else { 0.0 };
+            let f = (spring + damping).max(0.0);
+            let mut w = n * f;
+            if f > 0.0 && s.friction > 0.0 && dt > 0.0 {
+                let p_now = self.solve_ws.tcp_position();
+                let v = (p_now - self.tcp_before) / dt;
+                let slide = v - n * n.dot(&v);
+                w -= slide * (s.friction * f / slide.norm().max(SLIP_SPEED));
+            }
+            wrench = w;
+            if servo == 0.0 {
+                break;
+            }
+            q = self.q_free + jp.transpose() * w / servo;
+        }
+        if servo > 0.0 {
+            self.q = q;
+        }
+        self.depth = depth;
         self.ws.compute_pose_and_jacobian(&self.model, &self.q);
-        let p = self.ws.tcp_position();
-        let kf = self.settings.stiffness;
-        let off = self.settings.surface_offset;
-        self.true_force = match self.settings.surface {
-            Surface::None => Vector3::zeros(),
-            Surface::Plane { point, normal } => {
-                let n = Vector3::from(normal).normalize();
-                let depth = -(p - Vector3::from(point)).dot(&n) + off;
-                if depth > 0.0 {
-                    -n * (kf * depth)
-                } else {
-                    Vector3::zeros()
-                }
-            }
-            Surface::Cylinder { centre, axis, radius, outside } => {
-                let a = Vector3::from(axis).normalize();
-                let d = p - Vector3::from(centre);
-                let radial = d - a * a.dot(&d);
-                let rho = radial.norm();
-                if rho < 1e-12 {
-                    Vector3::zeros()
-                } else {
-                    let out = radial / rho;
-                    let (n, depth) = if outside { (out, radius + off - rho) } else { (-out, rho - (radius - off)) };
-                    if depth > 0.0 {
-                        -n * (kf * depth)
-                    } else {
-                        Vector3::zeros()
-                    }
-                }
-            }
-        };
+        // The tool applies the opposite of what the surface does to it.
+        self.true_force = -wrench;
     }
 }
