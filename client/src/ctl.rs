@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use tactus_core::messages::{status_name, Fault, Mode, RequestKind, Response, Telemetry};
+use tactus_core::messages::{Fault, Mode, RequestKind, Response, Telemetry, TickStatus};
 use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
 
 /// `tactus move ...`
@@ -245,7 +245,30 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "tau_norm": t.tau_norm,
         "tcp": t.tcp,
         "target": { "position": t.target_pos, "force_n": t.target_force_n, "normal": t.normal },
-        "solver": { "status": status_name(t.solver_status), "iterations": t.iterations, "residual": t.residual },
+        "true_force_n": t.true_force_n,
+        "solver": {
+            "status": TickStatus::name_of(t.solver_status),
+            "iterations": t.iterations,
+            "residual": t.residual,
+            "residuals": {
+                "linear_m_s": t.residual_linear,
+                "angular_rad_s": t.residual_angular,
+                "joint_rate_rad_s": t.violation_joint_rate,
+                "torque_rate_nm_s": t.violation_torque_rate,
+            },
+        },
+        "ticks": {
+            "controlled": t.controlled_ticks,
+            "tracking": t.tracking_ticks,
+            "unconverged": t.unconverged_ticks,
+            "infeasible": t.infeasible_ticks,
+            "saturated": t.saturated_ticks,
+            "tracking_share": share(t.tracking_ticks, t.controlled_ticks),
+            "unconverged_share": share(t.unconverged_ticks, t.controlled_ticks),
+            "infeasible_share": share(t.infeasible_ticks, t.controlled_ticks),
+            "saturated_share": share(t.saturated_ticks, t.controlled_ticks),
+        },
+        "reflexes": t.reflexes,
         "rtt_us": { "p50": us(t.rtt_p50_ns), "p99": us(t.rtt_p99_ns), "max": us(t.rtt_max_ns) },
         "misses": t.late + t.missing,
         "late": t.late,
@@ -278,6 +301,16 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
     })
 }
 
+/// `part` of `whole` as a fraction; `None` (null) before any.
+fn share(part: u64, whole: u64) -> Option<f64> {
+    (whole > 0).then(|| part as f64 / whole as f64)
+}
+
+/// `part` of `whole` as a percentage for people.
+fn percent(part: u64, whole: u64) -> String {
+    share(part, whole).map_or("-".into(), |x| format!("{:.1}%", 100.0 * x))
+}
+
 fn status_line(t: &Telemetry) -> String {
     let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
     format!(
@@ -287,7 +320,7 @@ fn status_line(t: &Telemetry) -> String {
         t.force_n,
         t.target_force_n,
         t.tau_norm,
-        status_name(t.solver_status),
+        TickStatus::name_of(t.solver_status),
         t.iterations,
         us(t.rtt_p50_ns),
         us(t.rtt_p99_ns),
@@ -310,6 +343,22 @@ pub fn status(instance: &str, json: bool) -> u8 {
                 println!("{}", status_line(&t));
                 if let Some(f) = Fault::from_code(t.fault).and_then(Fault::label) {
                     println!("fault: {f}");
+                }
+                println!(
+                    "solver: of {} ticks tracking {}  saturated {}  unconverged {}  infeasible {}; last residuals {:.1e} m/s, {:.1e} rad/s, box {:.1e} rad/s, torque rate {:.1e} N·m/s; reflexes {}",
+                    t.controlled_ticks,
+                    percent(t.tracking_ticks, t.controlled_ticks),
+                    percent(t.saturated_ticks, t.controlled_ticks),
+                    percent(t.unconverged_ticks, t.controlled_ticks),
+                    percent(t.infeasible_ticks, t.controlled_ticks),
+                    t.residual_linear,
+                    t.residual_angular,
+                    t.violation_joint_rate,
+                    t.violation_torque_rate,
+                    t.reflexes
+                );
+                if t.true_force_n.is_finite() {
+                    println!("plant: true pressing force {:.3} N (the simulator's; measured {:.3} N)", t.true_force_n, t.force_n);
                 }
                 println!(
                     "latency: wake p50/p99/max {:.1}/{:.1}/{:.1} µs  compute p50/p99/max {:.1}/{:.1}/{:.1} µs",
@@ -409,7 +458,7 @@ tcp_x_m,tcp_y_m,tcp_z_m,target_x_m,target_y_m,target_z_m,solver_status,iteration
                 t.target_pos[0],
                 t.target_pos[1],
                 t.target_pos[2],
-                status_name(t.solver_status),
+                TickStatus::name_of(t.solver_status),
                 t.iterations,
                 t.residual,
                 us(t.rtt_p50_ns),
@@ -506,7 +555,7 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
                     t.pos_err_m,
                     t.force_n,
                     t.tau_norm,
-                    status_name(t.solver_status)
+                    TickStatus::name_of(t.solver_status)
                 );
             }
             if rel >= duration {

@@ -67,6 +67,16 @@ pub struct LimitsSection {
     pub velocity: PerJoint,
     /// Contact-torque limit, N·m.
     pub torque: PerJoint,
+    /// Hard limit on the measured contact force ‖F‖, N: crossing it fires the reflex.
+    #[serde(default = "default_max_force")]
+    pub max_force: f64,
+}
+
+/// `[limits] max_force` when a config sets none, N.
+pub const DEFAULT_MAX_FORCE: f64 = 50.0;
+
+fn default_max_force() -> f64 {
+    DEFAULT_MAX_FORCE
 }
 
 /// Limits the controller enforces, per joint; entries past `dof` are zero.
@@ -84,6 +94,8 @@ pub struct JointLimits {
     pub torque_min: JointVector,
     /// τmax, N·m.
     pub torque_max: JointVector,
+    /// Hard limit on the measured contact force ‖F‖, N (not per joint): the reflex's.
+    pub max_force: f64,
 }
 
 /// Why a config file was rejected.
@@ -259,6 +271,9 @@ impl RobotConfig {
         let pos = expand_positive(path, "limits.position", &limits.position, n)?;
         let vel = expand_positive(path, "limits.velocity", &limits.velocity, n)?;
         let tau = expand_positive(path, "limits.torque", &limits.torque, n)?;
+        if !(limits.max_force.is_finite() && limits.max_force > 0.0) {
+            return Err(invalid(path, "limits.max_force", limits.max_force, "must be finite and greater than zero"));
+        }
         let mut warnings = Vec::new();
         for (i, j) in model.joints().iter().enumerate() {
             if -pos[i] < j.limits.lower || pos[i] > j.limits.upper {
@@ -298,6 +313,7 @@ impl RobotConfig {
                 velocity_max: vel,
                 torque_min: -tau,
                 torque_max: tau,
+                max_force: limits.max_force,
             },
             warnings,
         })

@@ -10,9 +10,11 @@
 use crate::config::{invalid, ConfigError, JointLimits, RobotConfig, TaskSpace};
 use crate::kinematics::{JointVector, KinematicsWorkspace};
 use crate::model::{RobotModel, MAX_JOINTS};
+use crate::messages::TickStatus;
 use crate::network::{
     self, Integrator, NetworkState, SolveReport, SolveSettings, SolveStatus, TaskVector, TickProblem,
 };
+pub use crate::network::Residuals;
 use crate::setpoint::{Setpoint, SetpointError, SetpointSample};
 use nalgebra::{Matrix3, Rotation3, SMatrix, UnitQuaternion, Vector3};
 use serde::Deserialize;
@@ -90,6 +92,22 @@ pub struct ControllerSection {
     pub jmpi_gain: f64,
     /// Nominal tick period, s.
     pub period: f64,
+    /// m/s: a tick is `tracking` when every position row's error `|J̃ω − v|` is at most this.
+    pub tracking_tolerance: f64,
+    /// rad/s: the same for the orientation rows.
+    pub tracking_tolerance_angular: f64,
+    /// rad/s: the largest joint-rate box violation a `tracking` tick may have.
+    pub constraint_tolerance: f64,
+    /// N·m/s: the largest torque-rate row violation a `tracking` tick may have.
+    pub torque_rate_tolerance: f64,
+    /// m/s: speed of the reflex's retreat along the normal (force or torque limit crossed,
+    /// a run of infeasible ticks).
+    pub retreat_speed: f64,
+    /// m: how far the reflex retreats (commanded) before it holds, once the force is down.
+    pub retreat_distance: f64,
+    /// Infeasible ticks in a row that make the `infeasible` fault (each one alone is
+    /// answered with the safe fallback).
+    pub infeasible_fault_after: u32,
 }
 
 impl Default for ControllerSection {
@@ -111,6 +129,16 @@ impl Default for ControllerSection {
             dual_bound: 1e3,
             jmpi_gain: 1.0,
             period: 0.01,
+            // A steady row error r leaves a tracking error r/k: 5 mm/s is at most 0.6 mm at
+            // k = 8 and 10 mrad/s at most 1.3 mrad at k_o = 8, inside the paper's reported
+            // 1 mm and 2 mrad. The box is kept by projection, so only rounding may remain.
+            tracking_tolerance: 5e-3,
+            tracking_tolerance_angular: 1e-2,
+            constraint_tolerance: 1e-6,
+            torque_rate_tolerance: 1e-2,
+            retreat_speed: 0.05,
+            retreat_distance: 0.005,
+            infeasible_fault_after: 10,
         }
     }
 }
@@ -144,6 +172,14 @@ pub struct ControllerSettings {
     pub jmpi_gain: f64,
     /// Nominal tick period, s.
     pub period: f64,
+    /// The residuals a `tracking` tick may have (m/s, rad/s, rad/s, N·m/s).
+    pub tolerances: Residuals,
+    /// Reflex retreat speed, m/s.
+    pub retreat_speed: f64,
+    /// Reflex retreat distance, m.
+    pub retreat_distance: f64,
+    /// Infeasible ticks in a row before the `infeasible` fault.
+    pub infeasible_fault_after: u32,
 }
 
 impl ControllerSection {
@@ -167,6 +203,15 @@ impl ControllerSection {
         positive("tolerance", self.tolerance)?;
         positive("dual_bound", self.dual_bound)?;
         positive("period", self.period)?;
+        positive("tracking_tolerance", self.tracking_tolerance)?;
+        positive("tracking_tolerance_angular", self.tracking_tolerance_angular)?;
+        positive("constraint_tolerance", self.constraint_tolerance)?;
+        positive("torque_rate_tolerance", self.torque_rate_tolerance)?;
+        positive("retreat_speed", self.retreat_speed)?;
+        positive("retreat_distance", self.retreat_distance)?;
+        if self.infeasible_fault_after == 0 {
+            return Err(invalid(path, "controller.infeasible_fault_after", 0, "must be at least 1"));
+        }
         if !(self.mu.is_finite() && self.mu >= 0.0) {
             return Err(invalid(path, "controller.mu", self.mu, "must be finite and ≥ 0"));
         }
@@ -226,6 +271,15 @@ impl ControllerSection {
             cold_start_iterations: self.cold_start_iterations.max(self.max_iterations),
             jmpi_gain: self.jmpi_gain,
             period: self.period,
+            tolerances: Residuals {
+                linear: self.tracking_tolerance,
+                angular: self.tracking_tolerance_angular,
+                joint_rate: self.constraint_tolerance,
+                torque_rate: self.torque_rate_tolerance,
+            },
+            retreat_speed: self.retreat_speed,
+            retreat_distance: self.retreat_distance,
+            infeasible_fault_after: self.infeasible_fault_after,
         })
     }
 }
@@ -275,7 +329,12 @@ pub struct TaskErrors {
 pub struct TickOutput {
     /// Joint-velocity command ω, rad/s (zero beyond `dof`).
     pub omega: JointVector,
-    /// Numerical outcome with the KKT residual and iteration count.
+    /// What the command is worth: `tracking`, `unconverged`, `infeasible` (the command
+    /// is then the safe fallback) or `non-finite` (zero).
+    pub status: TickStatus,
+    /// The command's residuals in physical units.
+    pub residuals: Residuals,
+    /// The network's numerical outcome with the KKT residual and iteration count.
     pub report: SolveReport,
     /// Task errors at the tick's input.
     pub errors: TaskErrors,
@@ -320,6 +379,9 @@ pub struct ActiveController {
     sample: SetpointSample,
     /// The network state holds no warm start (after activation or a reset).
     cold: bool,
+    /// The force law's speed along the normal at the last tick, m/s (positive: away from
+    /// the surface).
+    normal_speed: f64,
 }
 
 impl Controller {
@@ -345,6 +407,7 @@ impl Controller {
             orientation_reference: Rotation3::identity(),
             sample: setpoint.sample(input.time),
             cold: true,
+            normal_speed: 0.0,
         };
         active.reactivate(input, setpoint)?;
         Ok(active)
@@ -469,8 +532,25 @@ impl ActiveController {
         if !self.state.omega.iter().all(|x| x.is_finite()) {
             return self.non_finite();
         }
+        let mut omega = self.state.omega;
+        let status = if report.status == SolveStatus::Infeasible {
+            // No command meets every constraint: the network's clipped-dual compromise is an
+            // arbitrary command (controller.md section 11), so it never leaves. The fallback
+            // keeps the tool where it is along the surface and lets the force law retreat.
+            omega = self.fallback(self.normal_speed.max(0.0));
+            self.state.omega = omega;
+            TickStatus::Infeasible
+        } else if report.status == SolveStatus::Saturated {
+            TickStatus::Saturated
+        } else if self.problem.residuals(&omega).within(&self.base.settings.tolerances) {
+            TickStatus::Tracking
+        } else {
+            TickStatus::Unconverged
+        };
         TickOutput {
-            omega: self.state.omega,
+            omega,
+            status,
+            residuals: self.problem.residuals(&omega),
             report,
             errors,
             tau_norm: self.ws.tau.norm(),
@@ -478,11 +558,73 @@ impl ActiveController {
         }
     }
 
+    /// The safe command at `input`: move the tool along the set-point's normal at
+    /// `normal_speed` m/s (positive: away from the surface), with no motion along the
+    /// surface and no rotation, inside the joint box; the reflex's retreat. Sets up the
+    /// tick's problem as [`tick`](Self::tick) does (errors, ‖τ‖) but leaves the network's
+    /// warm start alone. Real-time safe.
+    pub fn safe_command(&mut self, input: &TickInput, normal_speed: f64) -> TickOutput {
+        if check_input(&self.base.model, input).is_err() {
+            return self.non_finite();
+        }
+        let errors = self.pose_problem(input);
+        let omega = self.fallback(normal_speed);
+        TickOutput {
+            omega,
+            status: TickStatus::Infeasible,
+            residuals: self.problem.residuals(&omega),
+            report: SolveReport { status: SolveStatus::Infeasible, residual: 0.0, iterations: 0 },
+            errors,
+            tau_norm: self.ws.tau.norm(),
+            tcp: self.ws.tcp_position(),
+        }
+    }
+
+    /// `ω = J̃ᵀ(J̃J̃ᵀ + δI)⁻¹ṽ` for the task rate ṽ = (n·`normal_speed`, 0): exactly the
+    /// normal motion, none along the surface, no rotation; then scaled as a whole into the
+    /// joint box (the direction is kept), and clipped only where the box excludes rest (a
+    /// joint past its limit, which the box sends back).
+    fn fallback(&self, normal_speed: f64) -> JointVector {
+        let p = &self.problem;
+        let mut rate = TaskVector::zeros();
+        let n = self.sample.normal;
+        for r in 0..p.position_rows {
+            rate[r] = n[r] * normal_speed;
+        }
+        let mut jj: SMatrix<f64, 6, 6> = p.task_jacobian * p.task_jacobian.transpose();
+        for r in 0..6 {
+            jj[(r, r)] += if r < p.task_rows { 1e-9 } else { 1.0 };
+        }
+        let y = jj.cholesky().map_or(TaskVector::zeros(), |ch| ch.solve(&rate));
+        let mut omega = p.task_jacobian.transpose() * y;
+        let mut scale: f64 = 1.0;
+        for i in 0..p.joints {
+            let (lo, hi, w) = (p.omega_min[i], p.omega_max[i], omega[i]);
+            if lo <= 0.0 && hi >= 0.0 {
+                if w > hi {
+                    scale = scale.min(hi / w);
+                } else if w < lo {
+                    scale = scale.min(lo / w);
+                }
+            }
+        }
+        omega *= scale.max(0.0);
+        for i in 0..p.joints {
+            omega[i] = omega[i].max(p.omega_min[i]).min(p.omega_max[i]);
+        }
+        if !omega.iter().all(|x| x.is_finite()) {
+            return JointVector::zeros();
+        }
+        omega
+    }
+
     fn non_finite(&mut self) -> TickOutput {
         self.state = NetworkState::new();
         self.cold = true;
         TickOutput {
             omega: JointVector::zeros(),
+            status: TickStatus::NonFinite,
+            residuals: Residuals { linear: f64::NAN, angular: f64::NAN, joint_rate: f64::NAN, torque_rate: f64::NAN },
             report: SolveReport { status: SolveStatus::NonFinite, residual: f64::NAN, iterations: 0 },
             errors: TaskErrors { position: f64::NAN, force: f64::NAN, orientation: f64::NAN },
             tau_norm: f64::NAN,
@@ -527,6 +669,7 @@ impl ActiveController {
         // impact (controller.md section 3: touch-down needs a bounded approach policy).
         let normal_speed = (sp.normal.dot(&(sp.force_rate - e_force * settings.k)) / settings.stiffness)
             .clamp(-settings.max_normal_speed, settings.max_normal_speed);
+        self.normal_speed = normal_speed;
         let v_pos = sp.velocity + sp.normal * normal_speed - e_pos * settings.k;
         let mut problem = TickProblem::zeros();
         for r in 0..mp {
@@ -578,7 +721,9 @@ impl ActiveController {
             problem.torque_rows.row_mut(i).copy_from(&(row * scale));
             problem.torque_upper[i] = (settings.beta * (limits.torque_max[i] - tau[i]) - tau_rate_ff[i]) * scale;
             problem.torque_lower[i] = (tau_rate_ff[i] - settings.beta * (limits.torque_min[i] - tau[i])) * scale;
+            problem.torque_row_norm[i] = 1.0 / scale;
         }
+        problem.position_rows = mp;
         problem.cost = cost;
         problem.mu = settings.mu;
         problem.joints = n;

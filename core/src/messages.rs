@@ -9,13 +9,12 @@
 //! hold [`MAX_JOINTS`] entries; entries past `dof` are zero.
 
 use crate::model::MAX_JOINTS;
-use crate::network::SolveStatus;
 use crate::setpoint::{ForceProfile, Path, Setpoint};
 use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of every message layout below; bumped on any change.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
 pub const PLANT_HOLDING: u32 = 1;
@@ -23,11 +22,14 @@ pub const PLANT_HOLDING: u32 = 1;
 pub const PLANT_LOCKSTEP: u32 = 2;
 /// [`PlantState::flags`]: the tool touches the surface.
 pub const PLANT_IN_CONTACT: u32 = 4;
+/// [`PlantState::flags`]: [`PlantState::true_force`] holds the true contact force (a
+/// simulator knows it; a real robot's driver never sets this bit).
+pub const PLANT_TRUE_FORCE: u32 = 8;
 
 /// One sample of the plant, published every period by `tactus-sim`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::PlantState.v2")]
+#[type_name("tactus::PlantState.v3")]
 pub struct PlantState {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -69,6 +71,9 @@ pub struct PlantState {
     /// Identifies this run of the simulator (`CLOCK_MONOTONIC` at its start, ns): a new
     /// value means the plant restarted, and `seq` counts from 1 again.
     pub epoch: u64,
+    /// The true contact force the tool applies, N, base frame, when [`PLANT_TRUE_FORCE`]
+    /// is set (a simulator's ground truth for judging the controller; never an input to it).
+    pub true_force: [f64; 3],
 }
 
 impl PlantState {
@@ -94,6 +99,7 @@ impl PlantState {
             hold_events: 0,
             host_stalls: 0,
             epoch: 0,
+            true_force: [0.0; 3],
         }
     }
 }
@@ -101,11 +107,11 @@ impl PlantState {
 /// The daemon's answer to one [`PlantState`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::JointCommand.v2")]
+#[type_name("tactus::JointCommand.v3")]
 pub struct JointCommand {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
-    /// [`status_code`] of the tick that produced it.
+    /// [`TickStatus`] code of the tick that produced it.
     pub status: u32,
     /// Command number, starting at 1.
     pub seq: u64,
@@ -196,6 +202,14 @@ wire_enum! {
         ControllerNonFinite = 2 => "controller-non-finite",
         /// The plant stopped publishing while the daemon was controlling.
         PlantSilent = 3 => "plant-silent",
+        /// The measured pressing force crossed `[limits] max_force`: the reflex retreated
+        /// the tool along the normal and holds it. A new set-point clears it.
+        ForceLimit = 4 => "force-limit",
+        /// A measured contact torque `J_pᵀF` crossed its `[limits] torque`: the same reflex.
+        TorqueLimit = 5 => "torque-limit",
+        /// `infeasible_fault_after` ticks in a row had no command meeting every constraint:
+        /// the same reflex.
+        Infeasible = 6 => "infeasible",
     }
 }
 
@@ -206,22 +220,33 @@ impl Fault {
     }
 }
 
-/// Each [`SolveStatus`] with its wire code and name (0, "none", is "no tick yet").
-const SOLVE_STATUSES: [(SolveStatus, u32, &str); 4] = [
-    (SolveStatus::Converged, 1, "converged"),
-    (SolveStatus::IterationLimit, 2, "iteration-limit"),
-    (SolveStatus::Infeasible, 3, "infeasible"),
-    (SolveStatus::NonFinite, 4, "non-finite"),
-];
-
-/// Wire code of a [`SolveStatus`] (0 is "no tick yet").
-pub fn status_code(s: SolveStatus) -> u32 {
-    SOLVE_STATUSES.iter().find(|(x, _, _)| *x == s).map_or(0, |(_, c, _)| *c)
+wire_enum! {
+    /// What a controller tick's command is worth, judged in physical units
+    /// ([`crate::controller::Residuals`] against `[controller]` tolerances).
+    pub enum TickStatus {
+        /// No controller tick yet (or not controlling).
+        None = 0 => "none",
+        /// The command meets the task rows and every constraint within the tolerances
+        /// (the torque optimum may still be improving: it is a slower, secondary goal).
+        Tracking = 1 => "tracking",
+        /// The step budget ran out with a residual outside the tolerances.
+        Unconverged = 2 => "unconverged",
+        /// No command meets every constraint; the command is the safe fallback (no motion
+        /// along the surface, a retreat along the normal if the force law asks for one).
+        Infeasible = 3 => "infeasible",
+        /// The input or the network's result was not finite; the command is zero.
+        NonFinite = 4 => "non-finite",
+        /// The task asks for more speed than the joint box allows; the command keeps every
+        /// constraint and comes as close to the task as it can.
+        Saturated = 5 => "saturated",
+    }
 }
 
-/// Name of a wire status code.
-pub fn status_name(code: u32) -> &'static str {
-    SOLVE_STATUSES.iter().find(|(_, c, _)| *c == code).map_or("none", |(_, _, n)| *n)
+impl TickStatus {
+    /// Name of a wire code; `none` for a code this build does not know.
+    pub fn name_of(code: u32) -> &'static str {
+        TickStatus::from_code(code).map_or("none", TickStatus::name)
+    }
 }
 
 /// A [`Setpoint`] on the wire: kinds as integers, parameters as floats.
@@ -406,7 +431,7 @@ pub struct Request {
 /// Live figures of the daemon, served by `status` and published as telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Telemetry.v2")]
+#[type_name("tactus::Telemetry.v3")]
 pub struct Telemetry {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -414,7 +439,7 @@ pub struct Telemetry {
     pub mode: u32,
     /// [`Fault`] code.
     pub fault: u32,
-    /// Wire status code of the last tick.
+    /// [`TickStatus`] code of the last tick.
     pub solver_status: u32,
     /// Network steps of the last tick.
     pub iterations: u32,
@@ -468,8 +493,29 @@ pub struct Telemetry {
     pub rt_wake_stalls: u64,
     /// Plant state samples skipped between two ticks (the daemon fell behind).
     pub skipped_states: u64,
-    /// Ticks that did not end converged.
+    /// Controller ticks run (while running, holding or retreating).
+    pub controlled_ticks: u64,
+    /// Controller ticks whose status was `tracking`.
+    pub tracking_ticks: u64,
+    /// Controller ticks whose status was `unconverged`.
     pub unconverged_ticks: u64,
+    /// Controller ticks whose status was `infeasible` (each answered with the fallback).
+    pub infeasible_ticks: u64,
+    /// Controller ticks whose status was `saturated`.
+    pub saturated_ticks: u64,
+    /// Reflexes fired (force or torque limit, a run of infeasible ticks).
+    pub reflexes: u64,
+    /// Last tick: worst task-row error of the position rows, m/s.
+    pub residual_linear: f64,
+    /// Last tick: worst task-row error of the orientation rows, rad/s.
+    pub residual_angular: f64,
+    /// Last tick: worst joint-rate box violation, rad/s.
+    pub violation_joint_rate: f64,
+    /// Last tick: worst torque-rate row violation, N·m/s.
+    pub violation_torque_rate: f64,
+    /// True pressing force along the set-point's normal, N, when the plant knows it
+    /// ([`PLANT_TRUE_FORCE`]); NaN otherwise.
+    pub true_force_n: f64,
     /// Controller compute time of the last tick, ns.
     pub compute_last_ns: u64,
     /// Largest controller compute time, ns.
@@ -555,7 +601,17 @@ impl Telemetry {
             host_stalls: 0,
             rt_wake_stalls: 0,
             skipped_states: 0,
+            controlled_ticks: 0,
+            tracking_ticks: 0,
             unconverged_ticks: 0,
+            infeasible_ticks: 0,
+            saturated_ticks: 0,
+            reflexes: 0,
+            residual_linear: 0.0,
+            residual_angular: 0.0,
+            violation_joint_rate: 0.0,
+            violation_torque_rate: 0.0,
+            true_force_n: f64::NAN,
             compute_last_ns: 0,
             compute_max_ns: 0,
             compute_p50_ns: 0,

@@ -49,6 +49,11 @@ pub struct TickProblem {
     pub torque_lower: JointVector,
     /// Right-hand side of `Ĥω ≤ h_upper`.
     pub torque_upper: JointVector,
+    /// Length of each raw torque-rate row `H_i` (N·m per rad), which turns a violation of a
+    /// normalised row back into N·m/s.
+    pub torque_row_norm: JointVector,
+    /// How many of the task rows are position rows (m/s); the rest are orientation (rad/s).
+    pub position_rows: usize,
     /// Number of real joints `n`; columns beyond it are padding.
     pub joints: usize,
     /// Number of real task rows; rows beyond it are padding.
@@ -71,6 +76,8 @@ impl TickProblem {
             torque_rows: JointMatrix::zeros(),
             torque_lower: JointVector::zeros(),
             torque_upper: JointVector::zeros(),
+            torque_row_norm: JointVector::zeros(),
+            position_rows: 0,
             joints: 0,
             task_rows: 0,
             box_empty: false,
@@ -96,6 +103,56 @@ impl TickProblem {
                 .max(omega[i] - self.omega_max[i]);
         }
         worst.max(0.0)
+    }
+}
+
+/// How far a command is from what the tick asked, in physical units: what "good enough"
+/// means to an operator, where the natural (KKT) residual mixes in multipliers and the
+/// optimality of the torque objective.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Residuals {
+    /// Worst position-row error `|J̃ω − v|`, m/s.
+    pub linear: f64,
+    /// Worst orientation-row error, rad/s (0 without orientation rows).
+    pub angular: f64,
+    /// Worst joint-rate box violation, rad/s.
+    pub joint_rate: f64,
+    /// Worst torque-rate row violation, N·m/s.
+    pub torque_rate: f64,
+}
+
+impl Residuals {
+    /// Every figure at most its tolerance (NaN is never within).
+    pub fn within(&self, tol: &Residuals) -> bool {
+        self.linear <= tol.linear
+            && self.angular <= tol.angular
+            && self.joint_rate <= tol.joint_rate
+            && self.torque_rate <= tol.torque_rate
+    }
+}
+
+impl TickProblem {
+    /// The [`Residuals`] of `omega` for this problem.
+    pub fn residuals(&self, omega: &JointVector) -> Residuals {
+        let r = self.task_jacobian * omega - self.task_rate;
+        let mut out = Residuals::default();
+        for i in 0..self.task_rows {
+            if i < self.position_rows {
+                out.linear = out.linear.max(r[i].abs());
+            } else {
+                out.angular = out.angular.max(r[i].abs());
+            }
+        }
+        let hw = self.torque_rows * omega;
+        for i in 0..self.joints {
+            out.joint_rate = out.joint_rate.max(self.omega_min[i] - omega[i]).max(omega[i] - self.omega_max[i]);
+            let row = (-hw[i] - self.torque_lower[i]).max(hw[i] - self.torque_upper[i]);
+            out.torque_rate = out.torque_rate.max(row * self.torque_row_norm[i]);
+        }
+        if !omega.iter().all(|x| x.is_finite()) {
+            out.linear = f64::NAN;
+        }
+        out
     }
 }
 
@@ -167,9 +224,13 @@ pub enum SolveStatus {
     Converged,
     /// The step budget ran out first; the command is the last iterate (inside the box).
     IterationLimit,
-    /// No command meets every constraint (a multiplier reached its bound, or the box was
-    /// empty); the command is the network's bounded compromise, inside the rate box.
+    /// No command meets every inequality (a torque-rate multiplier reached its bound, or
+    /// the box was empty); the command is the network's bounded compromise, inside the box.
     Infeasible,
+    /// Every inequality holds but the task rows cannot be met inside the box (a task
+    /// multiplier reached its bound: the task asks for more speed than the joints have);
+    /// the command is the closest inside every constraint.
+    Saturated,
     /// The input held NaN or infinity; the command is zero.
     NonFinite,
 }
@@ -181,6 +242,7 @@ impl SolveStatus {
             SolveStatus::Converged => "converged",
             SolveStatus::IterationLimit => "iteration-limit",
             SolveStatus::Infeasible => "infeasible",
+            SolveStatus::Saturated => "saturated",
             SolveStatus::NonFinite => "non-finite",
         }
     }
@@ -316,11 +378,12 @@ pub fn solve(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSe
         }
     }
     let at_bound = |x: f64| x.abs() >= settings.dual_bound * (1.0 - 1e-9);
-    let duals_at_bound = state.lambda_task.iter().any(|&x| at_bound(x))
-        || state.lambda_lower.iter().any(|&x| at_bound(x))
-        || state.lambda_upper.iter().any(|&x| at_bound(x));
-    let status = if problem.box_empty || duals_at_bound {
+    let inequality_at_bound =
+        state.lambda_lower.iter().any(|&x| at_bound(x)) || state.lambda_upper.iter().any(|&x| at_bound(x));
+    let status = if problem.box_empty || inequality_at_bound {
         SolveStatus::Infeasible
+    } else if state.lambda_task.iter().any(|&x| at_bound(x)) {
+        SolveStatus::Saturated
     } else if residual <= settings.tolerance {
         SolveStatus::Converged
     } else {

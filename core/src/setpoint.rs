@@ -147,6 +147,17 @@ pub enum ForceProfile {
     },
 }
 
+impl ForceProfile {
+    /// The largest force the profile ever asks for, N.
+    pub fn peak(&self) -> f64 {
+        match *self {
+            ForceProfile::Constant { newtons } => newtons.abs(),
+            ForceProfile::Ramp { from, to, .. } => from.abs().max(to.abs()),
+            ForceProfile::Sine { mean, amplitude, .. } => mean.abs() + amplitude.abs(),
+        }
+    }
+}
+
 /// A complete set-point: path, force profile, surface normal (for flat surfaces) and the
 /// controller time at which it starts.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]

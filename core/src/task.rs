@@ -15,8 +15,11 @@ use crate::config::{JointLimits, RobotConfig, TaskSpace};
 use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, TickInput};
 use crate::guard::guard_command;
 use crate::latency::host_stalled;
-use crate::messages::{status_code, Fault, JointCommand, Mode, PlantState, PLANT_HOLDING, SCHEMA_VERSION};
-use crate::network::{SolveReport, SolveStatus};
+use crate::controller::{Residuals, TickOutput};
+use crate::messages::{
+    Fault, JointCommand, Mode, PlantState, TickStatus, PLANT_HOLDING, PLANT_TRUE_FORCE, SCHEMA_VERSION,
+};
+use crate::network::SolveReport;
 use crate::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
 use crate::{JointVector, KinematicsWorkspace, MAX_JOINTS};
 use nalgebra::Vector3;
@@ -60,6 +63,8 @@ pub struct ArmSnapshot {
     pub normal: Vector3<f64>,
     /// Pressing force commanded now, N (0 when not controlling).
     pub force_now: f64,
+    /// `[limits] max_force` in force, N: no order may ask for more.
+    pub max_force: f64,
 }
 
 /// What a resolved order asks of the task.
@@ -87,6 +92,14 @@ pub enum OrderRefusal {
     /// A force change with nothing to keep.
     #[error("force change with no active set-point: send a move first")]
     NoSetpoint,
+    /// The force profile asks for more than the reflex allows.
+    #[error("force {peak} N exceeds [limits] max_force {limit} N")]
+    ForceAboveLimit {
+        /// The profile's largest force, N.
+        peak: f64,
+        /// `[limits] max_force`, N.
+        limit: f64,
+    },
     /// The measured state does not allow starting the controller.
     #[error("cannot start the controller: measured {field} is not finite")]
     NonFinite {
@@ -129,6 +142,10 @@ impl OrderKind {
             }
         };
         setpoint.validate(task)?;
+        let peak = setpoint.force.peak();
+        if !(peak <= arm.max_force) {
+            return Err(OrderRefusal::ForceAboveLimit { peak, limit: arm.max_force });
+        }
         Ok(Resolved::Follow { setpoint, hold })
     }
 }
@@ -163,6 +180,8 @@ pub enum TaskEvent {
     GoodState,
     /// `fault_after_bad_ticks` non-finite controller results in a row.
     ControllerNonFinite,
+    /// A reflex fired for this reason (force or torque limit, a run of infeasible ticks).
+    Reflex(Fault),
     /// An order was taken: running, or holding when `hold`.
     OrderTaken {
         /// True for a hold.
@@ -185,6 +204,7 @@ pub fn transition(mode: Mode, fault: Fault, event: TaskEvent) -> (Mode, Fault) {
         (_, _, E::BadStates) => (Faulted, Fault::BadPlantState),
         (Faulted, Fault::BadPlantState, E::GoodState) => (Idle, Fault::None),
         (Running | Holding, _, E::ControllerNonFinite) => (Faulted, Fault::ControllerNonFinite),
+        (Running | Holding, _, E::Reflex(why)) => (Faulted, why),
         (_, _, E::OrderTaken { hold: true }) => (Holding, Fault::None),
         (_, _, E::OrderTaken { hold: false }) => (Running, Fault::None),
         (_, _, E::Stop) => (Idle, Fault::None),
@@ -249,6 +269,12 @@ pub struct TaskStatus {
     pub arm: ArmSnapshot,
     /// The last controller tick's solve (status, residual, steps); `None` before the first.
     pub solve: Option<SolveReport>,
+    /// What the last controller tick's command was worth.
+    pub tick_status: TickStatus,
+    /// The last controller tick's residuals, physical units.
+    pub residuals: Residuals,
+    /// True pressing force along the normal, N, when the plant sends it; NaN otherwise.
+    pub true_force_n: f64,
     /// Tangential position error, m.
     pub pos_err_m: f64,
     /// Pressing force minus commanded, N.
@@ -270,8 +296,20 @@ pub struct TaskStatus {
     /// Periods the host kept this thread away: ticks woken more than half a period after
     /// their state went out, plus one per state slept through.
     pub wake_stalls: u64,
-    /// Controller ticks that did not end converged.
+    /// Controller ticks run (the set-point's, not the reflex's retreat).
+    pub controlled_ticks: u64,
+    /// Of those, ticks whose command was `tracking`.
+    pub tracking_ticks: u64,
+    /// Of those, ticks whose command was `unconverged`.
     pub unconverged_ticks: u64,
+    /// Of those, ticks with no feasible command (answered with the safe fallback).
+    pub infeasible_ticks: u64,
+    /// Of those, ticks whose task asked for more than the joint box allows.
+    pub saturated_ticks: u64,
+    /// Reflexes fired.
+    pub reflexes: u64,
+    /// The reflex is retreating the tool (a force-limit, torque-limit or infeasible fault).
+    pub retreating: bool,
     /// Commands the guard changed.
     pub guard_interventions: u64,
     /// Plant restarts seen.
@@ -311,6 +349,10 @@ pub struct ControlTask {
     last_sent_ns: u64,
     bad_states: u32,
     bad_ticks: u32,
+    /// Infeasible ticks in a row.
+    infeasible_run: u32,
+    /// While the reflex retreats: the distance commanded so far, m.
+    retreat: Option<f64>,
     status: TaskStatus,
 }
 
@@ -336,6 +378,7 @@ impl ControlTask {
             setpoint: seed,
             normal,
             force_now: 0.0,
+            max_force: robot.limits.max_force,
         };
         let status = TaskStatus {
             mode: Mode::Idle,
@@ -347,6 +390,9 @@ impl ControlTask {
             time: 0.0,
             arm,
             solve: None,
+            tick_status: TickStatus::None,
+            residuals: Residuals::default(),
+            true_force_n: f64::NAN,
             pos_err_m: 0.0,
             force_err_n: 0.0,
             ori_err_rad: 0.0,
@@ -357,7 +403,13 @@ impl ControlTask {
             omega: [0.0; MAX_JOINTS],
             skipped_states: 0,
             wake_stalls: 0,
+            controlled_ticks: 0,
+            tracking_ticks: 0,
             unconverged_ticks: 0,
+            infeasible_ticks: 0,
+            saturated_ticks: 0,
+            reflexes: 0,
+            retreating: false,
             guard_interventions: 0,
             plant_restarts: 0,
             refused: 0,
@@ -378,6 +430,8 @@ impl ControlTask {
             last_sent_ns: 0,
             bad_states: 0,
             bad_ticks: 0,
+            infeasible_run: 0,
+            retreat: None,
             status,
         })
     }
@@ -410,6 +464,7 @@ impl ControlTask {
     /// keeping the set-point and the warm start. Real-time safe.
     pub fn retune(&mut self, settings: ControllerSettings, limits: JointLimits, generation: u64) {
         self.controller.retune(settings, limits);
+        self.status.arm.max_force = limits.max_force;
         self.status.config_generation = generation;
     }
 
@@ -524,6 +579,11 @@ impl ControlTask {
         let mut outcome = TickOutcome::NOTHING;
         self.status.state_seq = state.seq;
         self.status.plant = *state;
+        self.status.true_force_n = if state.flags & PLANT_TRUE_FORCE != 0 {
+            -self.status.arm.normal.dot(&Vector3::from(state.true_force))
+        } else {
+            f64::NAN
+        };
         let mut omega = JointVector::zeros();
         match self.input_of(state) {
             None => {
@@ -603,10 +663,19 @@ impl ControlTask {
         arm.force_now = if controlling { setpoint.force_at(time) } else { 0.0 };
     }
 
-    /// Runs the controller when controlling and guards its command into `omega`; returns
-    /// the command before the guard. `tcp` is the TCP at `input` when already computed.
+    /// Runs the controller when controlling (or the reflex's retreat) and guards its
+    /// command into `omega`; returns the command before the guard. `tcp` is the TCP at
+    /// `input` when already computed.
     fn control(&mut self, input: &TickInput, omega: &mut JointVector, tcp: Option<Vector3<f64>>) -> JointVector {
         self.status.time = input.time;
+        if self.status.mode != Mode::Fault {
+            // An order, or a plant restart, ended the fault: the retreat ends with it.
+            self.retreat = None;
+            self.status.retreating = false;
+        }
+        if let Some(retreated) = self.retreat {
+            return self.retreat_tick(input, omega, retreated);
+        }
         if !self.controlling() {
             self.status.force_n = input.force.norm();
             let tcp = tcp.unwrap_or_else(|| self.tcp_at(&input.q));
@@ -616,11 +685,14 @@ impl ControlTask {
         let out = self.controller.tick(input);
         let s = &mut self.status;
         s.solve = Some(out.report);
+        s.tick_status = out.status;
+        s.residuals = out.residuals;
+        s.controlled_ticks += 1;
         let sample = *self.controller.last_sample();
         s.target_pos = sample.position.into();
         s.target_force_n = -sample.normal.dot(&sample.force);
         s.force_n = -sample.normal.dot(&input.force);
-        if out.report.status == SolveStatus::NonFinite {
+        if out.status == TickStatus::NonFinite {
             self.bad_ticks += 1;
             if self.bad_ticks >= self.settings.fault_after_bad_ticks {
                 self.apply(TaskEvent::ControllerNonFinite);
@@ -629,34 +701,95 @@ impl ControlTask {
             return JointVector::zeros();
         }
         self.bad_ticks = 0;
-        *omega = out.omega;
-        // The last check before the command leaves: rate and range limits over the longer
-        // of the nominal and the measured period.
-        let period = self.controller.settings().period.max(self.status.period_ns as f64 * 1e-9);
-        let n = self.controller.model().dof();
-        let s = &mut self.status;
-        if guard_command(omega, &input.q, self.controller.limits(), n, period) > 0 {
-            s.guard_interventions += 1;
+        match out.status {
+            TickStatus::Tracking => s.tracking_ticks += 1,
+            TickStatus::Unconverged => s.unconverged_ticks += 1,
+            TickStatus::Infeasible => s.infeasible_ticks += 1,
+            TickStatus::Saturated => s.saturated_ticks += 1,
+            TickStatus::None | TickStatus::NonFinite => {}
         }
+        self.infeasible_run = if out.status == TickStatus::Infeasible { self.infeasible_run + 1 } else { 0 };
+        self.record_errors(&out);
+        self.place_arm(input.time, out.tcp);
+        // The reflex: checked every tick on the measurement, answered in the same tick.
+        if let Some(why) = self.reflex_cause(input) {
+            self.status.reflexes += 1;
+            self.apply(TaskEvent::Reflex(why));
+            return self.retreat_tick(input, omega, 0.0);
+        }
+        *omega = out.omega;
+        self.guard(omega, input);
+        out.omega
+    }
+
+    /// Why the reflex must fire now, if it must: the measured contact force ‖F‖ above
+    /// `[limits] max_force`, a measured contact torque `J_pᵀF` outside `[limits] torque`, or
+    /// `infeasible_fault_after` infeasible ticks in a row.
+    fn reflex_cause(&self, input: &TickInput) -> Option<Fault> {
+        let limits = self.controller.limits();
+        if !(input.force.norm() <= limits.max_force) {
+            return Some(Fault::ForceLimit);
+        }
+        let tau = &self.controller.kinematics().tau;
+        let n = self.controller.model().dof();
+        if (0..n).any(|i| !(tau[i] >= limits.torque_min[i] && tau[i] <= limits.torque_max[i])) {
+            return Some(Fault::TorqueLimit);
+        }
+        (self.infeasible_run >= self.controller.settings().infeasible_fault_after).then_some(Fault::Infeasible)
+    }
+
+    /// One tick of the reflex: retreat along the normal at `retreat_speed` with no motion
+    /// along the surface, until `retreat_distance` is commanded and ‖F‖ is below a tenth of
+    /// `max_force` (or ten times the distance, whatever the force), then hold still.
+    fn retreat_tick(&mut self, input: &TickInput, omega: &mut JointVector, retreated: f64) -> JointVector {
+        let settings = *self.controller.settings();
+        let out = self.controller.safe_command(input, settings.retreat_speed);
+        let force = input.force.norm();
+        let released = force < 0.1 * self.controller.limits().max_force;
+        let done = (retreated >= settings.retreat_distance && released) || retreated >= 10.0 * settings.retreat_distance;
+        let sample = *self.controller.last_sample();
+        self.status.force_n = -sample.normal.dot(&input.force);
+        self.record_errors(&out);
+        self.place_arm(input.time, out.tcp);
+        if done || out.omega.iter().any(|x| !x.is_finite()) {
+            self.retreat = None;
+            self.status.retreating = false;
+            return JointVector::zeros();
+        }
+        self.retreat = Some(retreated + settings.retreat_speed * settings.period);
+        self.status.retreating = true;
+        *omega = out.omega;
+        self.guard(omega, input);
+        out.omega
+    }
+
+    fn record_errors(&mut self, out: &TickOutput) {
+        let s = &mut self.status;
         s.pos_err_m = out.errors.position;
         s.force_err_n = out.errors.force;
         s.ori_err_rad = out.errors.orientation;
         s.tau_norm = out.tau_norm;
-        if out.report.status != SolveStatus::Converged {
-            s.unconverged_ticks += 1;
+    }
+
+    /// The last check before the command leaves: rate and range limits over the longer of
+    /// the nominal and the measured period.
+    fn guard(&mut self, omega: &mut JointVector, input: &TickInput) {
+        let period = self.controller.settings().period.max(self.status.period_ns as f64 * 1e-9);
+        let n = self.controller.model().dof();
+        if guard_command(omega, &input.q, self.controller.limits(), n, period) > 0 {
+            self.status.guard_interventions += 1;
         }
-        self.place_arm(input.time, out.tcp);
-        out.omega
     }
 
     fn command(&mut self, state: &PlantState, omega: &JointVector) -> JointCommand {
         let solve = self.status.solve.filter(|_| self.controlling());
+        let tick_status = if self.controlling() { self.status.tick_status } else { TickStatus::None };
         let s = &mut self.status;
         s.commands += 1;
         s.omega.copy_from_slice(&omega.as_slice()[..MAX_JOINTS]);
         JointCommand {
             schema: SCHEMA_VERSION,
-            status: solve.map_or(0, |r| status_code(r.status)),
+            status: tick_status.code(),
             seq: s.commands,
             answers_seq: state.seq,
             omega: s.omega,

@@ -160,8 +160,7 @@ mod hostile {
 
 #[test]
 fn every_wire_enum_round_trips_its_codes_and_refuses_unknown_ones() {
-    use tactus_core::messages::{status_code, status_name, Fault, Mode, RequestKind};
-    use tactus_core::network::SolveStatus;
+    use tactus_core::messages::{Fault, Mode, RequestKind, TickStatus};
     fn check<T: Copy + PartialEq + std::fmt::Debug>(
         all: &[T],
         code: fn(T) -> u32,
@@ -184,10 +183,9 @@ fn every_wire_enum_round_trips_its_codes_and_refuses_unknown_ones() {
     check(RequestKind::ALL, RequestKind::code, RequestKind::from_code, RequestKind::name);
     assert_eq!(Fault::None.label(), None);
     assert_eq!(Fault::PlantSilent.label(), Some("plant-silent"));
-    for s in [SolveStatus::Converged, SolveStatus::IterationLimit, SolveStatus::Infeasible, SolveStatus::NonFinite] {
-        assert_ne!(status_code(s), 0, "0 means no tick yet");
-        assert_ne!(status_name(status_code(s)), "none", "{s:?}");
-    }
-    assert_eq!(status_name(0), "none");
-    assert_eq!(status_name(99), "none");
+    check(TickStatus::ALL, TickStatus::code, TickStatus::from_code, TickStatus::name);
+    assert_eq!(TickStatus::None.code(), 0, "0 means no tick yet");
+    assert_eq!(TickStatus::name_of(TickStatus::Tracking.code()), "tracking");
+    assert_eq!(TickStatus::name_of(99), "none");
+    assert_eq!(Fault::ForceLimit.label(), Some("force-limit"));
 }

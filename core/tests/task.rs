@@ -133,6 +133,7 @@ fn arm(controlling: bool, has_setpoint: bool) -> ArmSnapshot {
         setpoint: Setpoint::hold(Vector3::new(0.4, 0.0, 0.05), 5.0, Vector3::z()),
         normal: Vector3::z(),
         force_now: if controlling { 5.0 } else { 0.0 },
+        max_force: 50.0,
     }
 }
 

@@ -2,7 +2,7 @@
 //! here and nowhere else.
 
 use crate::rt::RtStatus;
-use tactus_core::messages::{status_code, Telemetry, SCHEMA_VERSION};
+use tactus_core::messages::{Telemetry, SCHEMA_VERSION};
 
 /// The supervisor's own counters that go on the wire.
 #[derive(Debug, Default, Clone, Copy)]
@@ -22,7 +22,7 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -
         schema: SCHEMA_VERSION,
         mode: t.mode.code(),
         fault: t.fault.code(),
-        solver_status: t.solve.map_or(0, |r| status_code(r.status)),
+        solver_status: t.tick_status.code(),
         iterations: t.solve.map_or(0, |r| r.iterations),
         dof: dof as u32,
         seq: t.commands,
@@ -48,7 +48,17 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -
         host_stalls: plant.host_stalls,
         rt_wake_stalls: t.wake_stalls + rt.compute_stalls,
         skipped_states: t.skipped_states,
+        controlled_ticks: t.controlled_ticks,
+        tracking_ticks: t.tracking_ticks,
         unconverged_ticks: t.unconverged_ticks,
+        infeasible_ticks: t.infeasible_ticks,
+        saturated_ticks: t.saturated_ticks,
+        reflexes: t.reflexes,
+        residual_linear: t.residuals.linear,
+        residual_angular: t.residuals.angular,
+        violation_joint_rate: t.residuals.joint_rate,
+        violation_torque_rate: t.residuals.torque_rate,
+        true_force_n: t.true_force_n,
         compute_last_ns: rt.compute_ns[0],
         compute_p50_ns: rt.compute_ns[1],
         compute_p99_ns: rt.compute_ns[2],

@@ -21,7 +21,7 @@
 use nalgebra::{Rotation3, Vector3};
 use tactus_core::config::TaskSpace;
 use tactus_core::scenario::MAX_PLANT_DELAY;
-use tactus_core::messages::{PlantState, PLANT_IN_CONTACT};
+use tactus_core::messages::{PlantState, PLANT_IN_CONTACT, PLANT_TRUE_FORCE};
 use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
 
 pub use tactus_core::scenario::{PlantSettings, Surface};
@@ -62,6 +62,7 @@ struct Measured {
     q: JointVector,
     qdot: JointVector,
     force: Vector3<f64>,
+    true_force: Vector3<f64>,
     in_contact: bool,
 }
 
@@ -121,7 +122,13 @@ fn contact_geometry(surface: &Surface, tilt: &Rotation3<f64>, offset: f64, p: &V
 impl Plant {
     /// A plant at joint angles `q0` (rad), at rest. A planar `task` senses x and y only.
     pub fn new(model: RobotModel, task: TaskSpace, q0: JointVector, settings: PlantSettings) -> Self {
-        let still = Measured { q: q0, qdot: JointVector::zeros(), force: Vector3::zeros(), in_contact: false };
+        let still = Measured {
+            q: q0,
+            qdot: JointVector::zeros(),
+            force: Vector3::zeros(),
+            true_force: Vector3::zeros(),
+            in_contact: false,
+        };
         let mut p = Plant {
             model,
             task,
@@ -210,13 +217,20 @@ impl Plant {
         let raw = self.measure_force();
         let tau = self.settings.force_filter;
         self.sensor = if tau > 0.0 && dt > 0.0 { raw + (self.sensor - raw) * (-dt / tau).exp() } else { raw };
-        Measured { q: self.q, qdot: self.qdot, force: self.sensor, in_contact: self.in_contact() }
+        Measured {
+            q: self.q,
+            qdot: self.qdot,
+            force: self.sensor,
+            true_force: self.true_force,
+            in_contact: self.in_contact(),
+        }
     }
 
     /// The state sample a plant publishes: θ, θ̇ and the force-sensor reading as measured
     /// `state_delay` periods ago, `seq` and `sim_time` (s) as given, `PLANT_IN_CONTACT` set
-    /// from the true force then. The caller fills in timing, flags of its own and round-trip
-    /// figures.
+    /// from the true force then, and that true force (`PLANT_TRUE_FORCE`: the simulator's
+    /// ground truth, for judging the controller). The caller fills in timing, flags of its
+    /// own and round-trip figures.
     pub fn sample(&mut self, seq: u64, sim_time: f64) -> PlantState {
         let n = self.model.dof();
         let delay = self.settings.state_delay as usize;
@@ -228,6 +242,8 @@ impl Plant {
         state.q[..n].copy_from_slice(&m.q.as_slice()[..n]);
         state.qdot[..n].copy_from_slice(&m.qdot.as_slice()[..n]);
         state.wrench[..3].copy_from_slice(m.force.as_slice());
+        state.true_force = m.true_force.into();
+        state.flags |= PLANT_TRUE_FORCE;
         if m.in_contact {
             state.flags |= PLANT_IN_CONTACT;
         }

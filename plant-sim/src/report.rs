@@ -27,6 +27,12 @@ pub fn json(m: &Metrics, runs: &[Run]) -> serde_json::Value {
         "reduction": reduction(m, runs),
         "max_pos_err_m": m.max_pos_err_m,
         "max_force_err_n": m.max_force_err_n,
+        "max_true_force_err_n": m.max_true_force_err_n,
+        "peak_force_n": m.peak_force_n,
+        "overshoot_n": m.overshoot_n,
+        "touch_to_settle_s": m.touch_to_settle_s,
+        "contact_losses": m.contact_losses,
+        "reflexes": m.reflexes,
         "max_ori_err_rad": m.max_ori_err_rad,
         "limit_violations": m.limit_violations,
         "worst_violation": m.worst_violation.map(|v| serde_json::json!({
@@ -35,7 +41,10 @@ pub fn json(m: &Metrics, runs: &[Run]) -> serde_json::Value {
         "chatter": m.chatter,
         "mean_iterations": m.mean_iterations,
         "max_iterations": m.max_iterations,
+        "tracking_ticks": m.tracking_ticks,
         "unconverged_ticks": m.unconverged_ticks,
+        "infeasible_ticks": m.infeasible_ticks,
+        "saturated_ticks": m.saturated_ticks,
         "guard_interventions": m.guard_interventions,
     })
 }
@@ -97,6 +106,22 @@ pub fn table(scenario: &Scenario, runs: &[Run]) -> String {
         if let Some(o) = m.max_ori_err_rad {
             s += &format!("{:<10} orientation error after settling {:.2e} rad\n", "", o);
         }
+        let ticks = r.trace.len().max(1) as f64;
+        s += &format!(
+            "{:<10} true force: error after settling {:.2e} N (measured {:.2e}), peak {:.3} N (+{:.3} over target), touch to settled {} s, contact lost {}×; reflexes {}; ticks tracking {:.1}%, saturated {:.1}%, unconverged {:.1}%, infeasible {:.1}%\n",
+            "",
+            m.max_true_force_err_n,
+            m.max_force_err_n,
+            m.peak_force_n,
+            m.overshoot_n,
+            opt(m.touch_to_settle_s, 3),
+            m.contact_losses,
+            m.reflexes,
+            100.0 * m.tracking_ticks as f64 / ticks,
+            100.0 * m.saturated_ticks as f64 / ticks,
+            100.0 * m.unconverged_ticks as f64 / ticks,
+            100.0 * m.infeasible_ticks as f64 / ticks,
+        );
     }
     let p = &scenario.paper;
     s += &format!(

@@ -1,12 +1,15 @@
 //! The paper's scenarios run in-process and deterministically: the daemon's control task
 //! against the plant, one tick per plant step. The scenario files themselves are
 //! `tactus_core::scenario`.
+//!
+//! Every figure is judged on what the plant really did (the true force and pose), beside
+//! what the sensor said.
 
 use crate::plant::Plant;
 use nalgebra::Vector3;
 use tactus_core::config::{invalid, ConfigError, TaskSpace};
-use tactus_core::controller::Variant;
-use tactus_core::network::SolveStatus;
+use tactus_core::controller::{Residuals, Variant};
+use tactus_core::messages::{Fault, Mode, TickStatus};
 use tactus_core::task::{ControlTask, Order, OrderKind, OrderOutcome, TaskSettings};
 use tactus_core::JointVector;
 
@@ -27,6 +30,20 @@ pub struct Sample {
     pub true_force: Vector3<f64>,
     /// Measured force pressing along the set-point's normal, `−n·F`, N.
     pub pressing_force: f64,
+    /// True force pressing along the set-point's normal, N.
+    pub true_pressing_force: f64,
+    /// Commanded pressing force, N.
+    pub target_force: f64,
+    /// The true TCP position, m.
+    pub tcp: Vector3<f64>,
+    /// Mode after the tick.
+    pub mode: Mode,
+    /// Fault after the tick.
+    pub fault: Fault,
+    /// The reflex retreats.
+    pub retreating: bool,
+    /// Physical residuals of the command.
+    pub residuals: Residuals,
     /// ‖J_pᵀF‖, N·m.
     pub tau_norm: f64,
     /// Per-joint contact torque, N·m.
@@ -37,8 +54,8 @@ pub struct Sample {
     pub force_err: f64,
     /// Orientation error, rad.
     pub ori_err: f64,
-    /// Solver status.
-    pub status: SolveStatus,
+    /// What the tick's command was worth.
+    pub status: TickStatus,
     /// Network steps.
     pub iterations: u32,
     /// KKT residual.
@@ -77,8 +94,21 @@ pub struct Metrics {
     pub j_tau: f64,
     /// Largest tangential position error after settling, m.
     pub max_pos_err_m: f64,
-    /// Largest pressing-force error after settling, N.
+    /// Largest pressing-force error after settling, as measured, N.
     pub max_force_err_n: f64,
+    /// Largest pressing-force error after settling, of the true force, N.
+    pub max_true_force_err_n: f64,
+    /// Largest true pressing force over the run, N.
+    pub peak_force_n: f64,
+    /// Of that, how far above the commanded force, N (0 when never above).
+    pub overshoot_n: f64,
+    /// From the first touch to the first time the true force stays within 10% of its
+    /// target for 0.5 s, s (None: never settled).
+    pub touch_to_settle_s: Option<f64>,
+    /// Times the tool lost contact after the first touch.
+    pub contact_losses: usize,
+    /// Reflexes fired.
+    pub reflexes: u64,
     /// Largest orientation error after settling, rad (None: planar).
     pub max_ori_err_rad: Option<f64>,
     /// Ticks × joints with a limit broken.
@@ -91,8 +121,14 @@ pub struct Metrics {
     pub mean_iterations: f64,
     /// Largest network steps in a tick.
     pub max_iterations: u32,
-    /// Ticks that ended other than converged.
+    /// Ticks whose command was `tracking`.
+    pub tracking_ticks: usize,
+    /// Ticks whose command was `unconverged`.
     pub unconverged_ticks: usize,
+    /// Ticks with no feasible command (answered with the safe fallback).
+    pub infeasible_ticks: usize,
+    /// Ticks whose task asked for more than the joint box allows.
+    pub saturated_ticks: usize,
     /// Ticks on which the command guard changed the controller's command (0 for the
     /// network, which keeps its box; the JMPI baseline's limit breaks are cut here).
     pub guard_interventions: u64,
@@ -110,62 +146,151 @@ pub struct Run {
 /// Limit tolerance: numerical noise is not a violation.
 const LIMIT_TOL: f64 = 1e-9;
 
-/// Runs `scenario` with `variant`, deterministically: the daemon's own tick
-/// ([`ControlTask::process`], guard included) against the plant, one tick per plant step,
-/// the scenario's set-point given as the first order (placed on the arm as a client's move is).
-pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
-    let mut section = scenario.controller.clone();
-    section.variant = variant;
-    section.period = scenario.period;
-    let settings = section.validate(&scenario.path)?;
-    let robot = &scenario.robot;
-    let refused = |why: String| invalid(&scenario.path, "setpoint", "", why);
-    let mut task = ControlTask::new(robot, settings, TaskSettings::default(), 1).map_err(|e| refused(e.to_string()))?;
-    let mut plant = Plant::new(robot.model.clone(), robot.task, scenario.q0, scenario.plant);
-    let order = Order { generation: 1, kind: OrderKind::Move(scenario.setpoint) };
-    let period_ns = (scenario.period * 1e9).round() as u64;
-    let n = robot.model.dof();
-    let limits = robot.limits;
-    let mut trace = Vec::with_capacity(scenario.ticks());
-    for k in 0..scenario.ticks() {
-        let t = k as f64 * scenario.period;
-        let mut state = plant.sample(k as u64 + 1, t);
+/// The daemon's control task against the plant, one tick per plant step: a scenario's run,
+/// which tests can also drive tick by tick and give orders to.
+#[derive(Debug, Clone)]
+pub struct Runner {
+    task: ControlTask,
+    plant: Plant,
+    order: Order,
+    period: f64,
+    ticks: u64,
+    path: std::path::PathBuf,
+}
+
+impl Runner {
+    /// The task and the plant of `scenario` with `variant`, and the scenario's set-point as
+    /// the first order (placed on the arm as a client's move is).
+    pub fn new(scenario: &Scenario, variant: Variant) -> Result<Self, ConfigError> {
+        let mut section = scenario.controller.clone();
+        section.variant = variant;
+        section.period = scenario.period;
+        let settings = section.validate(&scenario.path)?;
+        let robot = &scenario.robot;
+        let task = ControlTask::new(robot, settings, TaskSettings::default(), 1)
+            .map_err(|e| invalid(&scenario.path, "setpoint", "", e.to_string()))?;
+        Ok(Runner {
+            task,
+            plant: Plant::new(robot.model.clone(), robot.task, scenario.q0, scenario.plant),
+            order: Order { generation: 1, kind: OrderKind::Move(scenario.setpoint) },
+            period: scenario.period,
+            ticks: 0,
+            path: scenario.path.clone(),
+        })
+    }
+
+    /// Gives a new order, taken on the next tick.
+    pub fn order(&mut self, kind: OrderKind) {
+        self.order = Order { generation: self.order.generation + 1, kind };
+    }
+
+    /// The control task.
+    pub fn task(&self) -> &ControlTask {
+        &self.task
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// One tick and one plant step; the sample of the tick. An order refused, or a state not
+    /// answered, is an error naming why.
+    pub fn tick(&mut self) -> Result<Sample, ConfigError> {
+        let refused = |why: String| invalid(&self.path, "setpoint", "", why);
+        let k = self.ticks;
+        self.ticks += 1;
+        let t = k as f64 * self.period;
+        let period_ns = (self.period * 1e9).round() as u64;
+        let mut state = self.plant.sample(k + 1, t);
         state.epoch = 1;
-        state.stamp_ns = (k as u64 + 1) * period_ns;
-        let out = task.process(&state, Some(&order), state.stamp_ns);
+        state.stamp_ns = (k + 1) * period_ns;
+        let out = self.task.process(&state, Some(&self.order), state.stamp_ns);
         if let OrderOutcome::Refused(why) = out.order {
             return Err(refused(why.to_string()));
         }
         let command = out.command.ok_or_else(|| refused("the task did not answer a new state".into()))?;
         let omega = JointVector::from_column_slice(&command.omega);
-        let (status, controller) = (task.status(), task.controller());
+        let (status, controller) = (self.task.status(), self.task.controller());
         let force = Vector3::new(state.wrench[0], state.wrench[1], state.wrench[2]);
         let solve = status.solve.ok_or_else(|| refused("the controller did not run".into()))?;
-        trace.push(Sample {
+        let normal = controller.last_sample().normal;
+        let sample = Sample {
             t,
             q: JointVector::from_column_slice(&state.q),
             omega,
             force,
-            true_force: plant.true_force(),
-            pressing_force: -controller.last_sample().normal.dot(&force),
+            true_force: Vector3::from(state.true_force),
+            pressing_force: -normal.dot(&force),
+            true_pressing_force: -normal.dot(&Vector3::from(state.true_force)),
+            target_force: status.target_force_n,
+            tcp: self.plant.tcp(),
+            mode: status.mode,
+            fault: status.fault,
+            retreating: status.retreating,
+            residuals: status.residuals,
             tau_norm: status.tau_norm,
             tau: controller.kinematics().tau,
             pos_err: status.pos_err_m,
             force_err: status.force_err_n,
             ori_err: status.ori_err_rad,
-            status: solve.status,
+            status: status.tick_status,
             iterations: solve.iterations,
             residual: solve.residual,
-        });
-        plant.step(&omega, scenario.period);
+        };
+        self.plant.step(&omega, self.period);
+        Ok(sample)
     }
+}
+
+/// True force within this share of its target counts as settled.
+const SETTLED_BAND: f64 = 0.1;
+/// ... for this long, s.
+const SETTLED_FOR: f64 = 0.5;
+
+/// Time from the first touch to the first time the true pressing force stays within
+/// [`SETTLED_BAND`] of its target for [`SETTLED_FOR`], s.
+fn touch_to_settle(trace: &[Sample], touch: f64) -> Option<f64> {
+    let mut since: Option<f64> = None;
+    for s in trace.iter().filter(|s| s.t >= touch) {
+        let inside = (s.true_pressing_force - s.target_force).abs() < SETTLED_BAND * s.target_force.abs();
+        match (inside, since) {
+            (true, None) => since = Some(s.t),
+            (true, Some(t0)) if s.t - t0 >= SETTLED_FOR => return Some(t0 - touch),
+            (false, _) => since = None,
+            _ => {}
+        }
+    }
+    None
+}
+
+/// Runs `scenario` with `variant`, deterministically: the daemon's own tick
+/// ([`ControlTask::process`], guard and reflexes included) against the plant, one tick per
+/// plant step. A figure that comes out NaN fails the run.
+pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
+    let mut runner = Runner::new(scenario, variant)?;
+    let n = scenario.robot.model.dof();
+    let limits = scenario.robot.limits;
+    let robot = &scenario.robot;
+    let mut trace = Vec::with_capacity(scenario.ticks());
+    for _ in 0..scenario.ticks() {
+        trace.push(runner.tick()?);
+    }
+    let task = runner.task;
     let guard_interventions = task.status().guard_interventions;
 
     let dt = scenario.period;
     let touch_s = trace.iter().find(|s| s.true_force.norm() > 0.0).map(|s| s.t);
+    let contact_losses = trace
+        .windows(2)
+        .filter(|w| w[0].true_force.norm() > 0.0 && w[1].true_force.norm() == 0.0)
+        .count();
+    let peak = trace.iter().max_by(|a, b| a.true_pressing_force.total_cmp(&b.true_pressing_force));
     let j_tau: f64 = trace.iter().map(|s| s.tau_norm * dt).sum();
     let settled: Vec<&Sample> = trace.iter().filter(|s| s.t >= scenario.settle).collect();
-    let max_of = |f: &dyn Fn(&Sample) -> f64| settled.iter().map(|s| f(s)).fold(0.0, f64::max);
+    let max_of = |f: &dyn Fn(&Sample) -> f64| {
+        settled.iter().map(|s| f(s)).fold(0.0, |a: f64, x| if a.is_nan() || x.is_nan() { f64::NAN } else { a.max(x) })
+    };
     let mut violations = 0;
     let mut worst: Option<Violation> = None;
     for s in &trace {
@@ -203,14 +328,48 @@ pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
         j_tau,
         max_pos_err_m: max_of(&|s| s.pos_err),
         max_force_err_n: max_of(&|s| s.force_err.abs()),
+        max_true_force_err_n: max_of(&|s| (s.true_pressing_force - s.target_force).abs()),
+        peak_force_n: peak.map_or(0.0, |s| s.true_pressing_force),
+        overshoot_n: peak.map_or(0.0, |s| (s.true_pressing_force - s.target_force).max(0.0)),
+        touch_to_settle_s: touch_s.and_then(|t| touch_to_settle(&trace, t)),
+        contact_losses,
+        reflexes: task.status().reflexes,
         max_ori_err_rad: (robot.task == TaskSpace::Spatial).then(|| max_of(&|s| s.ori_err)),
         limit_violations: violations,
         worst_violation: worst,
         chatter: if chatter_count > 0 { chatter_sum / chatter_count as f64 } else { 0.0 },
         mean_iterations: trace.iter().map(|s| s.iterations as f64).sum::<f64>() / trace.len().max(1) as f64,
         max_iterations: trace.iter().map(|s| s.iterations).max().unwrap_or(0),
-        unconverged_ticks: trace.iter().filter(|s| s.status != SolveStatus::Converged).count(),
+        tracking_ticks: trace.iter().filter(|s| s.status == TickStatus::Tracking).count(),
+        unconverged_ticks: trace.iter().filter(|s| s.status == TickStatus::Unconverged).count(),
+        infeasible_ticks: trace.iter().filter(|s| s.status == TickStatus::Infeasible).count(),
+        saturated_ticks: trace.iter().filter(|s| s.status == TickStatus::Saturated).count(),
         guard_interventions,
     };
+    if let Some(name) = metrics.first_nan() {
+        return Err(invalid(&scenario.path, name, "NaN", "a run's figure came out NaN: the run fails"));
+    }
     Ok(Run { metrics, trace })
+}
+
+impl Metrics {
+    /// The name of the first figure that is NaN, if any: a NaN never hides in a maximum.
+    pub fn first_nan(&self) -> Option<&'static str> {
+        let figures = [
+            ("tau_initial", self.tau_initial),
+            ("tau_final", self.tau_final),
+            ("tau_mean", self.tau_mean),
+            ("j_tau", self.j_tau),
+            ("max_pos_err_m", self.max_pos_err_m),
+            ("max_force_err_n", self.max_force_err_n),
+            ("max_true_force_err_n", self.max_true_force_err_n),
+            ("max_ori_err_rad", self.max_ori_err_rad.unwrap_or(0.0)),
+            ("peak_force_n", self.peak_force_n),
+            ("overshoot_n", self.overshoot_n),
+            ("touch_to_settle_s", self.touch_to_settle_s.unwrap_or(0.0)),
+            ("chatter", self.chatter),
+            ("mean_iterations", self.mean_iterations),
+        ];
+        figures.iter().find(|(_, x)| x.is_nan()).map(|(name, _)| *name)
+    }
 }

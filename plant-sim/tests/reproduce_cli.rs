@@ -30,13 +30,26 @@ fn json_has_one_object_per_controller_with_the_documented_keys() {
         "j_tau",
         "max_pos_err_m",
         "max_force_err_n",
+        "max_true_force_err_n",
+        "peak_force_n",
+        "overshoot_n",
+        "touch_to_settle_s",
+        "contact_losses",
+        "reflexes",
         "max_ori_err_rad",
         "limit_violations",
         "worst_violation",
         "chatter",
+        "tracking_ticks",
+        "unconverged_ticks",
+        "infeasible_ticks",
     ] {
         assert!(rows.iter().all(|r| r.get(key).is_some()), "missing {key}");
     }
+    // The paper's planar point presses 10 N: the true force settles, and overshoots little.
+    let rnn = &rows[0];
+    assert!(rnn["touch_to_settle_s"].as_f64().is_some_and(|t| t > 0.0 && t < 2.0), "{rnn}");
+    assert!(rnn["peak_force_n"].as_f64().is_some_and(|f| f > 9.0 && f < 12.0), "{rnn}");
     let names: Vec<&str> = rows.iter().filter_map(|r| r["controller"].as_str()).collect();
     assert_eq!(names, ["rnn", "noopt", "jmpi"]);
 }
@@ -75,9 +88,11 @@ fn set_overrides_controller_settings_and_rejects_bad_values() {
     ]);
     assert_eq!(code, 0, "{err}");
     let rnn: serde_json::Value = serde_json::from_str(out.lines().next().expect("a line")).expect("json");
-    // The paper's reading (one explicit step per tick, r = 0.5, from a cold start) does not track.
-    assert!(rnn["max_force_err_n"].as_f64().unwrap_or(0.0) > 10.0, "{rnn}");
+    // The paper's reading (one explicit step per tick, r = 0.5, from a cold start) does not
+    // track: it would run away (0.9 m, 430 N), and the torque reflex stops it at once.
     assert_eq!(rnn["mean_iterations"].as_f64(), Some(1.0));
+    assert!(rnn["reflexes"].as_u64().is_some_and(|r| r >= 1), "{rnn}");
+    assert!(rnn["tracking_ticks"].as_u64().is_some_and(|t| t < 50), "{rnn}");
     let (code, _, err) = sim(&["reproduce", "--scenario", "planar-point", "--set", "mu=nan"]);
     assert_eq!(code, 1);
     assert!(err.contains("controller.mu"), "{err}");
