@@ -346,9 +346,30 @@ impl Scenario {
         Self::load_with(path, &toml::Table::new())
     }
 
+    /// Loads a scenario with `[controller]` keys overridden by `controller` and `[plant]`
+    /// keys by `plant` (each applied last; an unknown key is an error naming it).
+    pub fn load_overridden(path: &Path, controller: &toml::Table, plant: &toml::Table) -> Result<Self, ConfigError> {
+        for key in plant.keys() {
+            if !fields_of::<PlantSection>().contains(&key.as_str()) {
+                let hint = nearest(key, fields_of::<PlantSection>())
+                    .map_or(String::new(), |n| format!(": did you mean `{n}`?"));
+                return Err(ConfigError::Unknown { errors: vec![format!("unknown [plant] key `{key}` in --plant{hint}")] });
+            }
+        }
+        let mut file = ConfigFile::read(path)?;
+        if let Some(toml::Value::Table(t)) = file.table.get_mut("plant") {
+            t.extend(plant.clone());
+        }
+        Self::from_file(&file, controller)
+    }
+
     /// Loads a scenario with `[controller]` keys overridden by `overrides` (applied last).
     pub fn load_with(path: &Path, overrides: &toml::Table) -> Result<Self, ConfigError> {
-        let scenario_file = ConfigFile::read(path)?;
+        Self::from_file(&ConfigFile::read(path)?, overrides)
+    }
+
+    fn from_file(scenario_file: &ConfigFile, overrides: &toml::Table) -> Result<Self, ConfigError> {
+        let path = scenario_file.path.as_path();
         scenario_file.check_names(SCENARIO_TABLES)?;
         let file: ScenarioFile = scenario_file.whole()?;
         let dir = path.parent().unwrap_or(Path::new("."));

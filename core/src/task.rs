@@ -353,6 +353,10 @@ pub struct ControlTask {
     infeasible_run: u32,
     /// While the reflex retreats: the distance commanded so far, m.
     retreat: Option<f64>,
+    /// The integral of the commands sent since control began, from the measured angles
+    /// then, rad: where a position-controlled arm's servo set-point is. In contact it runs
+    /// ahead of the measured angles, and that deflection is what presses.
+    q_commanded: JointVector,
     status: TaskStatus,
 }
 
@@ -432,6 +436,7 @@ impl ControlTask {
             bad_ticks: 0,
             infeasible_run: 0,
             retreat: None,
+            q_commanded: JointVector::zeros(),
             status,
         })
     }
@@ -599,6 +604,10 @@ impl ControlTask {
             Some(input) => {
                 self.bad_states = 0;
                 self.apply(TaskEvent::GoodState);
+                if !self.controlling() && self.retreat.is_none() {
+                    // Not commanding: the set-point is where the arm is.
+                    self.q_commanded = input.q;
+                }
                 let (taken, tcp) = self.take_order(order, &input);
                 outcome.order = taken;
                 outcome.requested = self.control(&input, &mut omega, tcp);
@@ -607,7 +616,9 @@ impl ControlTask {
         if state.flags & PLANT_HOLDING != 0 {
             // The plant ignores commands while holding; keep the network's warm start honest.
             omega = JointVector::zeros();
+            self.q_commanded = JointVector::from_column_slice(&state.q);
         }
+        self.q_commanded += omega * self.period();
         outcome.command = Some(self.command(state, &omega));
         outcome
     }
@@ -674,9 +685,11 @@ impl ControlTask {
             self.status.retreating = false;
         }
         if let Some(retreated) = self.retreat {
+            self.status.tick_status = TickStatus::None;
             return self.retreat_tick(input, omega, retreated);
         }
         if !self.controlling() {
+            self.status.tick_status = TickStatus::None;
             self.status.force_n = input.force.norm();
             let tcp = tcp.unwrap_or_else(|| self.tcp_at(&input.q));
             self.place_arm(input.time, tcp);
@@ -743,7 +756,17 @@ impl ControlTask {
     /// `max_force` (or ten times the distance, whatever the force), then hold still.
     fn retreat_tick(&mut self, input: &TickInput, omega: &mut JointVector, retreated: f64) -> JointVector {
         let settings = *self.controller.settings();
-        let out = self.controller.safe_command(input, settings.retreat_speed);
+        let mut out = self.controller.safe_command(input, settings.retreat_speed);
+        if retreated == 0.0 {
+            // The reflex's first tick also takes the servo set-point back to the measured
+            // angles: on a position-controlled arm that deflection is the force, and the
+            // retreat alone would take many ticks to undo it.
+            let relax = (input.q - self.q_commanded) / self.period();
+            let limits = self.controller.limits();
+            for i in 0..self.controller.model().dof() {
+                out.omega[i] = (out.omega[i] + relax[i]).clamp(limits.velocity_min[i], limits.velocity_max[i]);
+            }
+        }
         let force = input.force.norm();
         let released = force < 0.1 * self.controller.limits().max_force;
         let done = (retreated >= settings.retreat_distance && released) || retreated >= 10.0 * settings.retreat_distance;
@@ -769,6 +792,15 @@ impl ControlTask {
         s.force_err_n = out.errors.force;
         s.ori_err_rad = out.errors.orientation;
         s.tau_norm = out.tau_norm;
+    }
+
+    /// The plant's period: measured between states, the nominal one before that, s.
+    fn period(&self) -> f64 {
+        if self.status.period_ns > 0 {
+            self.status.period_ns as f64 * 1e-9
+        } else {
+            self.controller.settings().period
+        }
     }
 
     /// The last check before the command leaves: rate and range limits over the longer of

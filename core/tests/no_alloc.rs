@@ -44,7 +44,7 @@ fn kinematics_and_force_hessian_allocate_nothing() {
 }
 
 #[test]
-fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloads_restarts_and_the_guard() {
+fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloads_restarts_reflexes_and_the_guard() {
     // Every method documented real-time safe runs inside the count: process, retune,
     // start, sent, stop.
     use tactus_core::controller::{ControllerSettings, Variant};
@@ -122,7 +122,12 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     seq += 1;
                     ws.compute_pose_and_jacobian(&cfg.model, &q);
                     let depth = -(ws.tcp_position() - tcp).dot(&normal);
-                    let force = if depth > 0.0 { -normal * 1000.0 * depth } else { Vector3::zeros() };
+                    let mut force = if depth > 0.0 { -normal * 1000.0 * depth } else { Vector3::zeros() };
+                    if (1700..1703).contains(&k) {
+                        // An impact: the torque rows go infeasible (the fallback) and the
+                        // force limit fires the reflex, whose retreat runs until the next move.
+                        force = -normal * 200.0;
+                    }
                     let mut state = PlantState::empty();
                     (state.seq, state.epoch, state.dof) = (seq, epoch, dof as u32);
                     state.stamp_ns = k * period_ns + 1;
@@ -148,6 +153,10 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
             let status = task.status();
             assert_eq!(commands, 2400, "{name} {variant:?}: every state answered");
             assert_eq!(status.plant_restarts, 1);
+            assert!(status.reflexes >= 1, "{name} {variant:?}: the reflex ran inside the count");
+            if variant != Variant::Jmpi {
+                assert!(status.infeasible_ticks >= 1, "{name} {variant:?}: the fallback ran inside the count");
+            }
             assert_eq!(status.generation, 2111, "{name} {variant:?}: every order reached the task");
             if variant == Variant::Jmpi {
                 assert!(status.guard_interventions > 0, "{name}: the guard acted on JMPI (its path ran)");

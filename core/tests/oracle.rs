@@ -338,3 +338,53 @@ fn angle_slightly_outside_its_limit_is_driven_back() {
     // ω ≤ α(θmax − θ) = −0.5 rad/s.
     assert!(out.omega[0] <= -0.5 + 1e-9 && out.omega[0] >= -2.0, "{}", out.omega[0]);
 }
+
+/// The torque-violated state of controller.md section 11: the measured force puts the
+/// contact torque far past its limit, the QP is infeasible, and the command must not be the
+/// clipped-dual compromise: no motion of the tool along the surface, none into it.
+fn infeasible_command_stays_off_the_surface(robot: &RobotConfig, q: JointVector, force: Vector3<f64>, normal: Vector3<f64>) {
+    use tactus_core::messages::TickStatus;
+    let ctl = Controller::configure(robot, ControllerSettings::default());
+    let input = TickInput { time: 0.0, q, force };
+    let mut ws = tactus_core::KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(&robot.model, &q);
+    let mut active = ctl.activate(&input, Setpoint::hold(ws.tcp_position(), 5.0, normal)).expect("activates");
+    let mut infeasible = 0;
+    for tick in 0..200 {
+        let out = active.tick(&input);
+        if out.status != TickStatus::Infeasible {
+            continue;
+        }
+        infeasible += 1;
+        let jp = ws.jacobian.fixed_rows::<3>(0).into_owned();
+        let v = jp * out.omega;
+        let along = (v - normal * normal.dot(&v)).norm();
+        assert!(along < 1e-6, "tick {tick}: the fallback moves the tool {along:.2e} m/s along the surface");
+        assert!(normal.dot(&v) >= -1e-9, "tick {tick}: the fallback presses further in: {v:?}");
+        if robot.task.has_orientation() {
+            let w = ws.jacobian.fixed_rows::<3>(3).into_owned() * out.omega;
+            assert!(w.norm() < 1e-6, "tick {tick}: the fallback turns the tool at {w:?}");
+        }
+        for i in 0..robot.model.dof() {
+            assert!(out.omega[i].abs() <= robot.limits.velocity_max[i] + 1e-12);
+        }
+    }
+    assert!(infeasible > 100, "the state is infeasible on most ticks ({infeasible} of 200)");
+}
+
+#[test]
+fn an_infeasible_tick_never_moves_the_tool_along_the_surface_planar4() {
+    let robot = robot("planar4.toml");
+    let mut q = JointVector::zeros();
+    q.rows_mut(0, 4).copy_from_slice(&[1.57, -1.26, -0.52, -0.52]);
+    infeasible_command_stays_off_the_surface(&robot, q, Vector3::new(0.0, -60.0, 0.0), Vector3::y());
+}
+
+#[test]
+fn an_infeasible_tick_never_moves_the_tool_along_the_surface_iiwa7() {
+    let robot = robot("iiwa7.toml");
+    let mut q = JointVector::zeros();
+    q.rows_mut(0, 7).copy_from_slice(&[-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909]);
+    // 1800 N on the table, as the physics engine measured with the paper's controller.
+    infeasible_command_stays_off_the_surface(&robot, q, Vector3::new(0.0, 0.0, -1800.0), Vector3::z());
+}

@@ -89,6 +89,13 @@ fn every_transition_of_the_mode_fault_machine() {
     use TaskEvent as E;
     type Row = ((M, F), E, (M, F));
     let table: &[Row] = &[
+        // A reflex stops the set-point with its reason, only while controlling; a new order
+        // clears it, a restart idles.
+        ((M::Running, F::None), E::Reflex(F::ForceLimit), (M::Fault, F::ForceLimit)),
+        ((M::Holding, F::None), E::Reflex(F::TorqueLimit), (M::Fault, F::TorqueLimit)),
+        ((M::Idle, F::None), E::Reflex(F::ForceLimit), (M::Idle, F::None)),
+        ((M::Fault, F::ForceLimit), E::OrderTaken { hold: false }, (M::Running, F::None)),
+        ((M::Fault, F::Infeasible), E::PlantRestarted, (M::Idle, F::None)),
         // A plant restart stops motion and clears any fault.
         ((M::Running, F::None), E::PlantRestarted, (M::Idle, F::None)),
         ((M::Fault, F::BadPlantState), E::PlantRestarted, (M::Idle, F::None)),
@@ -383,4 +390,91 @@ fn the_guard_cuts_a_command_that_would_leave_the_range_and_counts_it() {
     assert!(!moving(&cmd), "no joint may move off its edge: {:?}", cmd.omega);
     assert!(out.requested.iter().any(|w| w.abs() > 1e-9), "JMPI asked to move: {:?}", out.requested);
     assert_eq!(r.task.status().guard_interventions, 1);
+}
+
+// Reflexes.
+
+/// `s` with the tool pressing `newtons` on the table (the force it applies, base frame).
+fn pressing(mut s: PlantState, newtons: f64) -> PlantState {
+    s.wrench[2] = -newtons;
+    s
+}
+
+#[test]
+fn a_force_above_the_limit_fires_the_reflex_in_the_same_tick_and_a_new_set_point_clears_it() {
+    let mut r = rig();
+    r.press();
+    let max_force = r.task.controller().limits().max_force;
+    let cmd = r.tick(&pressing(state(1, 1), 5.0)).expect("answer");
+    assert_eq!(cmd.mode, Mode::Running.code());
+    let cmd = r.tick(&pressing(state(2, 1), max_force + 1.0)).expect("answer");
+    assert_eq!(r.mode(), (Mode::Fault, Fault::ForceLimit), "the same tick");
+    assert_eq!(r.task.status().reflexes, 1);
+    // The command retreats along the normal, with no motion along the surface or rotation.
+    let model = r.task.controller().model().clone();
+    let mut ws = tactus_core::KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(&model, &JointVector::from_column_slice(&state(1, 1).q));
+    let v = ws.jacobian * JointVector::from_column_slice(&cmd.omega);
+    let speed = r.task.controller().settings().retreat_speed;
+    assert!((v[2] - speed).abs() < 1e-6, "retreats at {speed} m/s: {v:?}");
+    assert!(v[0].abs() < 1e-6 && v[1].abs() < 1e-6, "nothing along the surface: {v:?}");
+    assert!(v.fixed_rows::<3>(3).norm() < 1e-6, "no rotation: {v:?}");
+    // It retreats until it has gone far enough with the force down, then holds still.
+    let mut seq = 3;
+    let mut retreating = 0;
+    loop {
+        let cmd = r.tick(&state(seq, 1)).expect("answer");
+        seq += 1;
+        if !moving(&cmd) {
+            break;
+        }
+        retreating += 1;
+        assert!(seq < 1000, "the retreat ends");
+    }
+    let distance = r.task.controller().settings().retreat_distance;
+    assert!((retreating as f64 + 1.0) * speed * 0.01 >= distance - 1e-9, "{retreating} ticks of retreat");
+    assert!(!moving(&r.tick(&state(seq, 1)).expect("answer")), "held");
+    assert_eq!(r.mode(), (Mode::Fault, Fault::ForceLimit), "still named");
+    r.press();
+    r.tick(&state(seq + 1, 1));
+    assert_eq!(r.mode(), (Mode::Running, Fault::None), "a new set-point clears it");
+}
+
+#[test]
+fn a_contact_torque_past_its_limit_fires_the_reflex_and_a_set_point_above_max_force_is_refused() {
+    let mut r = rig();
+    r.press();
+    r.tick(&pressing(state(1, 1), 5.0));
+    // A sideways push under the force limit with a long lever: the torque limit trips.
+    let mut s = state(2, 1);
+    s.wrench[0] = 40.0;
+    r.tick(&s);
+    assert_eq!(r.mode(), (Mode::Fault, Fault::TorqueLimit));
+    let max_force = r.task.controller().limits().max_force;
+    let tcp = r.tcp();
+    r.order(OrderKind::Move(Setpoint::hold(tcp, max_force * 2.0, Vector3::z())));
+    let out = r.task.process(&state(3, 1), r.order.as_ref(), state(3, 1).stamp_ns);
+    assert!(matches!(out.order, OrderOutcome::Refused(OrderRefusal::ForceAboveLimit { .. })), "{:?}", out.order);
+}
+
+#[test]
+fn a_run_of_infeasible_ticks_is_a_fault_not_a_status_line() {
+    let mut r = rig();
+    r.press();
+    let after = r.task.controller().settings().infeasible_fault_after;
+    // Joint 1 half a radian past its limit: the box is empty on every tick (no rate keeps
+    // both the range and the rate limit), though no force or torque limit is crossed.
+    let beyond = |seq| {
+        let mut s = state(seq, 1);
+        s.q[0] = 2.5;
+        s
+    };
+    for seq in 1..after as u64 {
+        r.tick(&beyond(seq));
+        assert_eq!(r.mode(), (Mode::Running, Fault::None), "tick {seq}: one infeasible tick is answered, not faulted");
+        assert_eq!(r.task.status().tick_status, tactus_core::messages::TickStatus::Infeasible);
+    }
+    r.tick(&beyond(after as u64));
+    assert_eq!(r.mode(), (Mode::Fault, Fault::Infeasible), "{after} in a row");
+    assert_eq!(r.task.status().infeasible_ticks, after as u64);
 }

@@ -65,6 +65,11 @@ enum Command {
         /// `--set 'integrator="euler"'` (TOML value syntax; repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Override a [plant] setting for every scenario, e.g. `--plant servo_stiffness=2e4`
+        /// or `--plant rigid=true` (TOML value syntax; repeatable): the plant wrong the way
+        /// a real one is.
+        #[arg(long = "plant", value_name = "KEY=VALUE")]
+        plant: Vec<String>,
     },
 }
 
@@ -93,17 +98,24 @@ fn scenario_files(name: &str, dir: &Path) -> Result<Vec<PathBuf>, String> {
     }
 }
 
-fn overrides(set: &[String]) -> Result<toml::Table, String> {
+fn overrides(flag: &str, set: &[String]) -> Result<toml::Table, String> {
     let mut table = toml::Table::new();
     for item in set {
-        let parsed: toml::Table = toml::from_str(item).map_err(|e| format!("--set {item}: {e}"))?;
+        let parsed: toml::Table = toml::from_str(item).map_err(|e| format!("--{flag} {item}: {e}"))?;
         table.extend(parsed);
     }
     Ok(table)
 }
 
-fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>, set: &[String]) -> u8 {
-    let overrides = match overrides(set) {
+fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>, set: &[String], plant: &[String]) -> u8 {
+    let plant = match overrides("plant", plant) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return 1;
+        }
+    };
+    let overrides = match overrides("set", set) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("error: {e}");
@@ -118,7 +130,7 @@ fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>, set: &[St
         }
     };
     for file in files {
-        let scenario = match Scenario::load_with(&file, &overrides) {
+        let scenario = match Scenario::load_overridden(&file, &overrides, &plant) {
             Ok(s) => s,
             Err(e) => {
                 eprintln!("error: {e}");
@@ -205,8 +217,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tactus_bus::init_logging();
     let code = match cli.command {
-        Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set }) => {
-            reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set)
+        Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set, plant }) => {
+            reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set, &plant)
         }
         None if cli.check_config.is_some() => check_config(cli.check_config.as_deref().unwrap_or(Path::new(""))),
         None => match &cli.config {

@@ -114,9 +114,9 @@ fn a_rigid_table_stops_the_tool_and_the_servo_deflection_sets_the_force() {
     let expected = 0.4 * 0.01f64.sin() / c;
     assert!((f - expected).abs() < 0.02 * expected, "force {f} N, expected {expected} N");
     // The servo's deflection balances the contact torque: K(θ − θ_set) = J_pᵀw.
-    for i in 0..4 {
+    for (i, lever) in LEVERS.iter().enumerate() {
         let deflection = p.q()[i] - p.q_commanded()[i];
-        assert!((100.0 * deflection - LEVERS[i] * f).abs() < 0.02 * f, "joint {i}: {deflection}");
+        assert!((100.0 * deflection - lever * f).abs() < 0.02 * f, "joint {i}: {deflection}");
     }
     assert!(p.q()[0] > p.q_commanded()[0], "in contact the measured angle parts from the commanded");
 }
