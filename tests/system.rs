@@ -748,3 +748,71 @@ fn check_config_lists_every_unknown_name_with_a_suggestion_and_exits_1() {
         .expect("run");
     assert_eq!(d.status.code(), Some(1), "{}", String::from_utf8_lossy(&d.stderr));
 }
+
+/// iiwa7's config with the plant as a real one is: stiff joint-position servos, a rigid
+/// table 2 cm below the paper's, a noisy biased sensor.
+fn iiwa_on_a_rigid_table(tag: &str) -> Scratch {
+    let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
+    let urdf = root().join("configs/iiwa7.urdf");
+    let (head, daemon) = text.split_once("[daemon]").expect("a [daemon] section");
+    let body = head.replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")));
+    let plant = "rigid = true\nservo_stiffness = 1e6\nservo_bandwidth = 300.0\nsurface_offset = -0.02\nforce_noise = 0.05\nforce_bias = [0.0, 0.0, 0.2]\nseed = 3\n";
+    let path = Scratch::new(tag, "toml");
+    std::fs::write(&path, format!("{body}{plant}\n[daemon]{daemon}")).expect("write config");
+    path
+}
+
+#[test]
+fn touching_down_on_a_rigid_table_fires_the_reflex_names_the_fault_and_a_new_set_point_clears_it() {
+    let _g = serial();
+    let inst = instance("reflex");
+    let cfg = iiwa_on_a_rigid_table("reflex-config");
+    let trace = trace_path("reflex");
+    let c = cfg.to_str().expect("utf-8");
+    let mut sim = Proc::start("tactus-sim", &["--config", c, "--instance", &inst, "--trace", trace.to_str().expect("utf-8")]);
+    let mut daemon = Proc::start("tactusd", &["--config", c, "--instance", &inst]);
+    wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
+    let press = || {
+        let o = tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0258", "--force", "5", "--normal", "0,0,1"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    press();
+    // Today's approach law touches down at 40 mm/s: one period presses far past 50 N.
+    let st = wait_for(&inst, Duration::from_secs(10), |s| s["mode"] == "fault");
+    assert_eq!(st["fault"], "force-limit", "{st}");
+    assert!(u(&st, "reflexes") >= 1, "{st}");
+    // Retreated and held: off the table, still, the fault still named.
+    std::thread::sleep(Duration::from_millis(800));
+    let held = status(&inst).expect("status");
+    assert_eq!((&held["mode"], &held["fault"]), (&"fault".into(), &"force-limit".into()), "{held}");
+    assert!(held["true_force_n"].as_f64().is_some_and(|f| f.abs() < 1e-9), "held off the table: {held}");
+    let o = tactus(&["--instance", &inst, "status"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("fault: force-limit") && text.contains("reflexes 1"), "{text}");
+    // A new set-point clears it.
+    press();
+    let again = wait_for(&inst, Duration::from_secs(5), |s| u(s, "generation") > u(&held, "generation"));
+    assert!(again["mode"] == "running" || u(&again, "reflexes") > u(&held, "reflexes"), "{again}");
+    assert_eq!(sim.stop(), Some(0), "{}", sim.log_text());
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+
+    // What the plant really did: above max(3·Fd, max_force) = 50 N for at most two periods
+    // in a row, and from the reflex on no motion along the table beyond 1 mm.
+    let csv = Csv::read(&trace);
+    let (fx, fy, fz) = (csv.col("fx_n"), csv.col("fy_n"), csv.col("fz_n"));
+    let (x, y, mode) = (csv.col("tcp_x_m"), csv.col("tcp_y_m"), csv.col("mode"));
+    let mut run = 0;
+    let mut longest = 0;
+    for r in &csv.rows {
+        let f = (r[fx] * r[fx] + r[fy] * r[fy] + r[fz] * r[fz]).sqrt();
+        run = if f > 50.0 { run + 1 } else { 0 };
+        longest = longest.max(run);
+    }
+    assert!(longest <= 2, "{longest} periods in a row above 50 N");
+    let faulted = csv.rows.iter().position(|r| r[mode] == 3.0).expect("the plant saw the fault mode");
+    let (x0, y0) = (csv.rows[faulted][x], csv.rows[faulted][y]);
+    for r in csv.rows[faulted..].iter().take_while(|r| r[mode] == 3.0) {
+        let along = ((r[x] - x0).powi(2) + (r[y] - y0).powi(2)).sqrt();
+        assert!(along <= 1e-3, "{along} m along the table after the reflex");
+    }
+}

@@ -487,8 +487,12 @@ tcp_x_m,tcp_y_m,tcp_z_m,target_x_m,target_y_m,target_z_m,solver_status,iteration
 pub struct RunFigures {
     /// Largest position error after settling, m.
     pub max_pos_err_m: f64,
-    /// Largest force error after settling, N.
+    /// Largest force error after settling, as measured, N.
     pub max_force_err_n: f64,
+    /// Largest force error after settling of the true force, N, when the plant reports it.
+    pub max_true_force_err_n: Option<f64>,
+    /// Largest true pressing force seen (at the telemetry rate), N, when reported.
+    pub peak_true_force_n: Option<f64>,
     /// Largest orientation error after settling, rad.
     pub max_ori_err_rad: f64,
     /// ∫‖τ‖dt over the run, N·m·s.
@@ -534,7 +538,15 @@ pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progres
                 figures.j_tau += t.tau_norm * (t.time - prev).max(0.0);
             }
             last_t = Some(t.time);
+            let truth = t.true_force_n.is_finite().then_some(t.true_force_n);
+            if let Some(f) = truth {
+                figures.peak_true_force_n = Some(figures.peak_true_force_n.map_or(f, |p| p.max(f)));
+            }
             if rel >= settle {
+                if let Some(f) = truth {
+                    let e = (f - t.target_force_n).abs();
+                    figures.max_true_force_err_n = Some(figures.max_true_force_err_n.map_or(e, |m| m.max(e)));
+                }
                 figures.max_pos_err_m = figures.max_pos_err_m.max(t.pos_err_m);
                 figures.max_force_err_n = figures.max_force_err_n.max(t.force_err_n.abs());
                 figures.max_ori_err_rad = figures.max_ori_err_rad.max(t.ori_err_rad);

@@ -77,7 +77,12 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
             serde_json::json!({
                 "max_pos_err_m": f.max_pos_err_m,
                 "max_force_err_n": f.max_force_err_n,
+                "max_true_force_err_n": f.max_true_force_err_n,
+                "peak_true_force_n": f.peak_true_force_n,
                 "max_ori_err_rad": f.max_ori_err_rad,
+                "ticks": status["ticks"],
+                "reflexes": status["reflexes"],
+                "fault": status["fault"],
                 "tau_reduction": reduction,
                 "j_tau": f.j_tau,
                 "j_tau_noopt": baseline,
@@ -91,7 +96,23 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
     } else {
         println!("summary ({}; errors after {} s):", scenario.name, scenario.settle);
         println!("  max position error     {:.2e} m", f.max_pos_err_m);
-        println!("  max force error        {:.3} N", f.max_force_err_n);
+        println!("  max force error        {:.3} N measured", f.max_force_err_n);
+        if let (Some(e), Some(p)) = (f.max_true_force_err_n, f.peak_true_force_n) {
+            println!("  true force             error {e:.3} N, peak {p:.3} N (the simulator's, at the telemetry rate)");
+        }
+        let controlled = last.controlled_ticks.max(1) as f64;
+        println!(
+            "  solver                 tracking {:.1}%, saturated {:.1}%, unconverged {:.1}%, infeasible {:.1}% of {} ticks; reflexes {}",
+            100.0 * last.tracking_ticks as f64 / controlled,
+            100.0 * last.saturated_ticks as f64 / controlled,
+            100.0 * last.unconverged_ticks as f64 / controlled,
+            100.0 * last.infeasible_ticks as f64 / controlled,
+            last.controlled_ticks,
+            last.reflexes
+        );
+        if let Some(fault) = tactus_core::messages::Fault::from_code(last.fault).and_then(tactus_core::messages::Fault::label) {
+            println!("  fault                  {fault}");
+        }
         println!("  max orientation error  {:.2e} rad", f.max_ori_err_rad);
         match (reduction, baseline) {
             (Some(r), Some(b)) => {

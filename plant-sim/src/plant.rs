@@ -184,6 +184,12 @@ impl Plant {
         self.true_force
     }
 
+    /// The force sensor's latest reading (noise, bias and filter included; before any
+    /// state delay), N.
+    pub fn sensor_force(&self) -> Vector3<f64> {
+        self.sensor
+    }
+
     /// The real surface's normal into free space at the tool, unit (`None` without one).
     pub fn true_normal(&self) -> Option<Vector3<f64>> {
         let tilt = Rotation3::new(self.settings.surface_tilt);

@@ -190,7 +190,7 @@ impl Trace {
         let f = std::fs::File::create(path).map_err(output)?;
         let mut out = std::io::BufWriter::new(f);
         let mut header =
-            String::from("sim_time_s,seq,answered,mode,status,tau_norm_nm,fx_n,fy_n,fz_n,tcp_x_m,tcp_y_m,tcp_z_m");
+            String::from("sim_time_s,seq,answered,mode,status,tau_norm_nm,fx_n,fy_n,fz_n,tcp_x_m,tcp_y_m,tcp_z_m,measured_fx_n,measured_fy_n,measured_fz_n");
         for i in 0..n {
             header += &format!(",q{i}_rad");
         }
@@ -210,9 +210,10 @@ impl Trace {
         self.ws.compute_pose_and_jacobian(model, plant.q());
         self.ws.compute_force_hessian(model, &plant.true_force());
         let f = plant.true_force();
+        let m = plant.sensor_force();
         let p = self.ws.tcp_position();
         let mut line = format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             task.sim_time(),
             task.seq(),
             end.answered as u8,
@@ -224,7 +225,10 @@ impl Trace {
             f.z,
             p.x,
             p.y,
-            p.z
+            p.z,
+            m.x,
+            m.y,
+            m.z
         );
         for i in 0..n {
             line += &format!(",{}", plant.q()[i]);
