@@ -105,6 +105,10 @@ pub struct ControllerSection {
     pub retreat_speed: f64,
     /// m: how far the reflex retreats (commanded) before it holds, once the force is down.
     pub retreat_distance: f64,
+    /// N: the force below which the retreat counts the contact as released (it retreats
+    /// at most ten times `retreat_distance`, whatever the force: a biased sensor may never
+    /// read below it).
+    pub release_force: f64,
     /// Infeasible ticks in a row that make the `infeasible` fault (each one alone is
     /// answered with the safe fallback).
     pub infeasible_fault_after: u32,
@@ -138,6 +142,7 @@ impl Default for ControllerSection {
             torque_rate_tolerance: 1e-2,
             retreat_speed: 0.05,
             retreat_distance: 0.005,
+            release_force: 1.0,
             infeasible_fault_after: 10,
         }
     }
@@ -178,6 +183,8 @@ pub struct ControllerSettings {
     pub retreat_speed: f64,
     /// Reflex retreat distance, m.
     pub retreat_distance: f64,
+    /// Force below which the retreat counts the contact as released, N.
+    pub release_force: f64,
     /// Infeasible ticks in a row before the `infeasible` fault.
     pub infeasible_fault_after: u32,
 }
@@ -209,6 +216,7 @@ impl ControllerSection {
         positive("torque_rate_tolerance", self.torque_rate_tolerance)?;
         positive("retreat_speed", self.retreat_speed)?;
         positive("retreat_distance", self.retreat_distance)?;
+        positive("release_force", self.release_force)?;
         if self.infeasible_fault_after == 0 {
             return Err(invalid(path, "controller.infeasible_fault_after", 0, "must be at least 1"));
         }
@@ -279,6 +287,7 @@ impl ControllerSection {
             },
             retreat_speed: self.retreat_speed,
             retreat_distance: self.retreat_distance,
+            release_force: self.release_force,
             infeasible_fault_after: self.infeasible_fault_after,
         })
     }

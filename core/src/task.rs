@@ -690,6 +690,7 @@ impl ControlTask {
         }
         if !self.controlling() {
             self.status.tick_status = TickStatus::None;
+            self.status.target_force_n = 0.0;
             self.status.force_n = input.force.norm();
             let tcp = tcp.unwrap_or_else(|| self.tcp_at(&input.q));
             self.place_arm(input.time, tcp);
@@ -752,8 +753,8 @@ impl ControlTask {
     }
 
     /// One tick of the reflex: retreat along the normal at `retreat_speed` with no motion
-    /// along the surface, until `retreat_distance` is commanded and ‖F‖ is below a tenth of
-    /// `max_force` (or ten times the distance, whatever the force), then hold still.
+    /// along the surface, until `retreat_distance` is commanded and ‖F‖ is below
+    /// `release_force` (or ten times the distance, whatever the force), then hold still.
     fn retreat_tick(&mut self, input: &TickInput, omega: &mut JointVector, retreated: f64) -> JointVector {
         let settings = *self.controller.settings();
         let mut out = self.controller.safe_command(input, settings.retreat_speed);
@@ -768,10 +769,11 @@ impl ControlTask {
             }
         }
         let force = input.force.norm();
-        let released = force < 0.1 * self.controller.limits().max_force;
+        let released = force < settings.release_force;
         let done = (retreated >= settings.retreat_distance && released) || retreated >= 10.0 * settings.retreat_distance;
         let sample = *self.controller.last_sample();
         self.status.force_n = -sample.normal.dot(&input.force);
+        self.status.target_force_n = 0.0;
         self.record_errors(&out);
         self.place_arm(input.time, out.tcp);
         if done || out.omega.iter().any(|x| !x.is_finite()) {
