@@ -374,6 +374,13 @@ fn demo_runs_the_circle_through_the_stack_and_reports_its_summary() {
     assert!(f("max_force_err_n") <= 1.0, "{summary}");
     assert!(f("max_ori_err_rad") <= 2e-3, "{summary}");
     assert!(f("tau_reduction") >= 0.10, "{summary}");
+    // Judged by the plant's true force too, and the solver says what its ticks were worth:
+    // tracking on almost all of them at the default budget, no reflex, no fault.
+    assert!(f("max_true_force_err_n") <= 1.0, "{summary}");
+    assert!((f("peak_true_force_n") - 5.0).abs() <= 1.0, "{summary}");
+    assert!(summary["ticks"]["tracking_share"].as_f64().is_some_and(|x| x >= 0.9), "{summary}");
+    assert_eq!(summary["ticks"]["infeasible"].as_u64(), Some(0), "{summary}");
+    assert_eq!((summary["reflexes"].as_u64(), &summary["fault"]), (Some(0), &serde_json::Value::Null), "{summary}");
     for k in ["p50", "p99", "max"] {
         assert!(summary["rtt_us"][k].as_f64().is_some_and(|x| x > 0.0), "rtt_us.{k}: {summary}");
     }

@@ -132,3 +132,25 @@ fn the_command_guard_never_touches_the_networks_commands_but_holds_jmpi_at_the_l
     assert!(jmpi.guard_interventions > 0, "{jmpi:?}");
     assert_eq!(jmpi.limit_violations, 0, "the guard kept JMPI inside the range: {:?}", jmpi.worst_violation);
 }
+
+#[test]
+fn a_nan_figure_fails_the_run_by_name() {
+    let mut m = metrics("planar-point", Variant::Rnn).clone();
+    assert_eq!(m.first_nan(), None, "the paper's run has no NaN figure");
+    m.max_true_force_err_n = f64::NAN;
+    assert_eq!(m.first_nan(), Some("max_true_force_err_n"));
+}
+
+#[test]
+fn every_paper_scenario_tracks_on_95_percent_of_its_ticks_and_is_judged_by_the_true_force() {
+    for s in ["planar-point", "planar-line", "planar-arc", "iiwa-point", "iiwa-circle"] {
+        let m = metrics(s, Variant::Rnn);
+        let ticks = (m.tracking_ticks + m.saturated_ticks + m.unconverged_ticks + m.infeasible_ticks) as f64;
+        assert!(m.tracking_ticks as f64 >= 0.95 * ticks, "{s}: {} of {ticks} ticks tracking", m.tracking_ticks);
+        assert_eq!((m.infeasible_ticks, m.reflexes), (0, 0), "{s}");
+        // A perfect sensor: the true and the measured force error agree.
+        assert!((m.max_true_force_err_n - m.max_force_err_n).abs() < 1e-9, "{s}: {m:?}");
+        assert!(m.touch_to_settle_s.is_some_and(|t| t < 1.5), "{s}: {m:?}");
+        assert_eq!(m.contact_losses, 0, "{s}");
+    }
+}
