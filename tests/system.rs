@@ -776,11 +776,13 @@ fn touching_down_on_a_rigid_table_fires_the_reflex_names_the_fault_and_a_new_set
     let cfg = iiwa_on_a_rigid_table("reflex-config");
     let trace = trace_path("reflex");
     let c = cfg.to_str().expect("utf-8");
-    let mut sim = Proc::start("tactus-sim", &["--config", c, "--instance", &inst, "--trace", trace.to_str().expect("utf-8")]);
+    let mut sim =
+        Proc::start("tactus-sim", &["--config", c, "--instance", &inst, "--trace", trace.to_str().expect("utf-8")]);
     let mut daemon = Proc::start("tactusd", &["--config", c, "--instance", &inst]);
     wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
     let press = || {
-        let o = tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0258", "--force", "5", "--normal", "0,0,1"]);
+        let o =
+            tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0258", "--force", "5", "--normal", "0,0,1"]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     press();

@@ -358,7 +358,10 @@ pub fn status(instance: &str, json: bool) -> u8 {
                     t.reflexes
                 );
                 if t.true_force_n.is_finite() {
-                    println!("plant: true pressing force {:.3} N (the simulator's; measured {:.3} N)", t.true_force_n, t.force_n);
+                    println!(
+                        "plant: true pressing force {:.3} N (the simulator's; measured {:.3} N)",
+                        t.true_force_n, t.force_n
+                    );
                 }
                 println!(
                     "latency: wake p50/p99/max {:.1}/{:.1}/{:.1} µs  compute p50/p99/max {:.1}/{:.1}/{:.1} µs",

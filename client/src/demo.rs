@@ -110,7 +110,9 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
             last.controlled_ticks,
             last.reflexes
         );
-        if let Some(fault) = tactus_core::messages::Fault::from_code(last.fault).and_then(tactus_core::messages::Fault::label) {
+        if let Some(fault) =
+            tactus_core::messages::Fault::from_code(last.fault).and_then(tactus_core::messages::Fault::label)
+        {
             println!("  fault                  {fault}");
         }
         println!("  max orientation error  {:.2e} rad", f.max_ori_err_rad);

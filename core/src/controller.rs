@@ -9,12 +9,12 @@
 
 use crate::config::{invalid, ConfigError, JointLimits, RobotConfig, TaskSpace};
 use crate::kinematics::{JointVector, KinematicsWorkspace};
-use crate::model::{RobotModel, MAX_JOINTS};
 use crate::messages::TickStatus;
+use crate::model::{RobotModel, MAX_JOINTS};
+pub use crate::network::Residuals;
 use crate::network::{
     self, Integrator, NetworkState, SolveReport, SolveSettings, SolveStatus, TaskVector, TickProblem,
 };
-pub use crate::network::Residuals;
 use crate::setpoint::{Setpoint, SetpointError, SetpointSample};
 use nalgebra::{Matrix3, Rotation3, SMatrix, UnitQuaternion, Vector3};
 use serde::Deserialize;

@@ -218,7 +218,12 @@ impl PlantSection {
         }
         let tilt = Vector3::from(self.surface_tilt);
         if tilt.norm() >= std::f64::consts::FRAC_PI_2 {
-            return Err(invalid(path, key("surface_tilt"), format!("{:?}", self.surface_tilt), "must tilt by less than 90°"));
+            return Err(invalid(
+                path,
+                key("surface_tilt"),
+                format!("{:?}", self.surface_tilt),
+                "must tilt by less than 90°",
+            ));
         }
         Ok(PlantSettings {
             surface: self.surface,
@@ -353,7 +358,9 @@ impl Scenario {
             if !fields_of::<PlantSection>().contains(&key.as_str()) {
                 let hint = nearest(key, fields_of::<PlantSection>())
                     .map_or(String::new(), |n| format!(": did you mean `{n}`?"));
-                return Err(ConfigError::Unknown { errors: vec![format!("unknown [plant] key `{key}` in --plant{hint}")] });
+                return Err(ConfigError::Unknown {
+                    errors: vec![format!("unknown [plant] key `{key}` in --plant{hint}")],
+                });
             }
         }
         let mut file = ConfigFile::read(path)?;

@@ -13,9 +13,9 @@
 
 use crate::config::{JointLimits, RobotConfig, TaskSpace};
 use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, TickInput};
+use crate::controller::{Residuals, TickOutput};
 use crate::guard::guard_command;
 use crate::latency::host_stalled;
-use crate::controller::{Residuals, TickOutput};
 use crate::messages::{
     Fault, JointCommand, Mode, PlantState, TickStatus, PLANT_HOLDING, PLANT_TRUE_FORCE, SCHEMA_VERSION,
 };
@@ -770,7 +770,8 @@ impl ControlTask {
         }
         let force = input.force.norm();
         let released = force < settings.release_force;
-        let done = (retreated >= settings.retreat_distance && released) || retreated >= 10.0 * settings.retreat_distance;
+        let done =
+            (retreated >= settings.retreat_distance && released) || retreated >= 10.0 * settings.retreat_distance;
         let sample = *self.controller.last_sample();
         self.status.force_n = -sample.normal.dot(&input.force);
         self.status.target_force_n = 0.0;

@@ -342,7 +342,12 @@ fn angle_slightly_outside_its_limit_is_driven_back() {
 /// The torque-violated state of controller.md section 11: the measured force puts the
 /// contact torque far past its limit, the QP is infeasible, and the command must not be the
 /// clipped-dual compromise: no motion of the tool along the surface, none into it.
-fn infeasible_command_stays_off_the_surface(robot: &RobotConfig, q: JointVector, force: Vector3<f64>, normal: Vector3<f64>) {
+fn infeasible_command_stays_off_the_surface(
+    robot: &RobotConfig,
+    q: JointVector,
+    force: Vector3<f64>,
+    normal: Vector3<f64>,
+) {
     use tactus_core::messages::TickStatus;
     let ctl = Controller::configure(robot, ControllerSettings::default());
     let input = TickInput { time: 0.0, q, force };

@@ -17,7 +17,10 @@ fn main() {
     for k in 0..scenario.ticks() {
         let s = runner.tick().expect("tick");
         if k < 5 {
-            println!("tick {k}: {:?} {:?} iters {} kkt {:.2e} mode {:?} fault {:?}", s.status, s.residuals, s.iterations, s.residual, s.mode, s.fault);
+            println!(
+                "tick {k}: {:?} {:?} iters {} kkt {:.2e} mode {:?} fault {:?}",
+                s.status, s.residuals, s.iterations, s.residual, s.mode, s.fault
+            );
         }
         if s.t >= scenario.settle && s.status != tactus_core::messages::TickStatus::Tracking {
             late.push((s.t, s.status));

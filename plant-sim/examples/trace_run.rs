@@ -25,8 +25,18 @@ fn main() {
         if k % every == 0 {
             println!(
                 "{:.3} {} {} {} {:.3} {:.3} {:.3} {:.5} {:.5} {:.5} {:.4} {}",
-                s.t, s.mode.name(), s.fault.name(), s.retreating, s.true_pressing_force, s.pressing_force,
-                s.target_force, s.tcp.x, s.tcp.y, s.tcp.z, s.omega.norm(), s.status.name()
+                s.t,
+                s.mode.name(),
+                s.fault.name(),
+                s.retreating,
+                s.true_pressing_force,
+                s.pressing_force,
+                s.target_force,
+                s.tcp.x,
+                s.tcp.y,
+                s.tcp.z,
+                s.omega.norm(),
+                s.status.name()
             );
         }
     }

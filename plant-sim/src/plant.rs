@@ -20,8 +20,8 @@
 
 use nalgebra::{Rotation3, Vector3};
 use tactus_core::config::TaskSpace;
-use tactus_core::scenario::MAX_PLANT_DELAY;
 use tactus_core::messages::{PlantState, PLANT_IN_CONTACT, PLANT_TRUE_FORCE};
+use tactus_core::scenario::MAX_PLANT_DELAY;
 use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
 
 pub use tactus_core::scenario::{PlantSettings, Surface};
@@ -98,7 +98,12 @@ pub struct Plant {
 
 /// Where the real surface is against a point: its normal into free space there and the
 /// depth of the point below it (negative above).
-fn contact_geometry(surface: &Surface, tilt: &Rotation3<f64>, offset: f64, p: &Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
+fn contact_geometry(
+    surface: &Surface,
+    tilt: &Rotation3<f64>,
+    offset: f64,
+    p: &Vector3<f64>,
+) -> Option<(Vector3<f64>, f64)> {
     match *surface {
         Surface::None => None,
         Surface::Plane { point, normal } => {

@@ -281,10 +281,8 @@ pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
 
     let dt = scenario.period;
     let touch_s = trace.iter().find(|s| s.true_force.norm() > 0.0).map(|s| s.t);
-    let contact_losses = trace
-        .windows(2)
-        .filter(|w| w[0].true_force.norm() > 0.0 && w[1].true_force.norm() == 0.0)
-        .count();
+    let contact_losses =
+        trace.windows(2).filter(|w| w[0].true_force.norm() > 0.0 && w[1].true_force.norm() == 0.0).count();
     let peak = trace.iter().max_by(|a, b| a.true_pressing_force.total_cmp(&b.true_pressing_force));
     let j_tau: f64 = trace.iter().map(|s| s.tau_norm * dt).sum();
     let settled: Vec<&Sample> = trace.iter().filter(|s| s.t >= scenario.settle).collect();

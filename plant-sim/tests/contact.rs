@@ -37,7 +37,11 @@ fn touch_down(s: &Scenario) -> TouchDown {
     let fd = s.setpoint.force.peak();
     let limit = (3.0 * fd).max(s.robot.limits.max_force);
     let reflex = trace.iter().position(|x| x.mode == Mode::Fault).unwrap_or_else(|| {
-        panic!("{}: no reflex; peak true force {:.1} N", s.name, trace.iter().map(|x| x.true_force.norm()).fold(0.0, f64::max))
+        panic!(
+            "{}: no reflex; peak true force {:.1} N",
+            s.name,
+            trace.iter().map(|x| x.true_force.norm()).fold(0.0, f64::max)
+        )
     });
     // A new set-point clears the fault and runs again.
     runner.order(OrderKind::Move(s.setpoint));
