@@ -181,7 +181,7 @@ fn move_setpoint(cmd: &MoveCommand, status: &Telemetry) -> Result<Setpoint, Stri
         force: ForceProfile::Constant { newtons },
         normal: normal.into(),
         start_time: 0.0,
-        force_start_time: None,
+        force_start_time: None, surface_margin: None,
     })
 }
 

@@ -8,6 +8,7 @@
 //! safe: fixed-size state, no allocation, no panic, and a `Copy` status every tick.
 
 use crate::config::{invalid, ConfigError, JointLimits, RobotConfig, TaskSpace};
+use crate::contact::{ContactEvent, ContactSettings, ContactState, StiffnessMode, TouchDown};
 use crate::kinematics::{JointVector, KinematicsWorkspace};
 use crate::messages::TickStatus;
 use crate::model::{RobotModel, MAX_JOINTS};
@@ -112,6 +113,34 @@ pub struct ControllerSection {
     /// Infeasible ticks in a row that make the `infeasible` fault (each one alone is
     /// answered with the safe fallback).
     pub infeasible_fault_after: u32,
+    /// `guarded` (fast to the set-point's surface margin, slow to the touch, contact
+    /// detected) or `force-law` (the paper's: the force row from the first tick).
+    pub touch_down: TouchDown,
+    /// `learned` (the force row's stiffness estimated online) or `fixed` (`stiffness`).
+    pub stiffness_mode: StiffnessMode,
+    /// N/m: bounds of the learned stiffness.
+    pub stiffness_min: f64,
+    /// N/m.
+    pub stiffness_max: f64,
+    /// Forgetting factor of the stiffness estimate per informative tick, (0, 1].
+    pub stiffness_forgetting: f64,
+    /// m/s: guarded approach speed in free space, down to the margin.
+    pub approach_speed: f64,
+    /// m/s: approach speed inside the margin, and the search speed after a lost contact.
+    pub contact_speed: f64,
+    /// N: pressing force that means contact (released below half of it).
+    pub contact_force: f64,
+    /// m: deepest the tool looks for a surface past the margin or where it lost contact.
+    pub max_search_depth: f64,
+    /// s: low-pass time constant of the measured force (0: none).
+    pub force_filter: f64,
+    /// Free-space readings a tare averages.
+    pub tare_samples: u32,
+    /// N: a free-space reading beyond this refuses to press.
+    pub max_free_force: f64,
+    /// rad/s: bound on the self-motion the torque optimisation may ask for (the cost is
+    /// scaled so that `‖c‖/μ` stays within it); 0 leaves it unbounded.
+    pub max_self_motion: f64,
 }
 
 impl Default for ControllerSection {
@@ -144,6 +173,19 @@ impl Default for ControllerSection {
             retreat_distance: 0.005,
             release_force: 1.0,
             infeasible_fault_after: 10,
+            touch_down: TouchDown::Guarded,
+            stiffness_mode: StiffnessMode::Learned,
+            stiffness_min: 100.0,
+            stiffness_max: 1e7,
+            stiffness_forgetting: 0.95,
+            approach_speed: 0.05,
+            contact_speed: 2e-3,
+            contact_force: 0.5,
+            max_search_depth: 0.02,
+            force_filter: 0.01,
+            tare_samples: 20,
+            max_free_force: 5.0,
+            max_self_motion: 0.0,
         }
     }
 }
@@ -187,6 +229,10 @@ pub struct ControllerSettings {
     pub release_force: f64,
     /// Infeasible ticks in a row before the `infeasible` fault.
     pub infeasible_fault_after: u32,
+    /// Touch-down, contact detection, tare and the stiffness estimate.
+    pub contact: ContactSettings,
+    /// Bound on the optimisation's self-motion, rad/s (infinite: none).
+    pub max_self_motion: f64,
 }
 
 impl ControllerSection {
@@ -217,6 +263,32 @@ impl ControllerSection {
         positive("retreat_speed", self.retreat_speed)?;
         positive("retreat_distance", self.retreat_distance)?;
         positive("release_force", self.release_force)?;
+        positive("stiffness_min", self.stiffness_min)?;
+        positive("approach_speed", self.approach_speed)?;
+        positive("contact_speed", self.contact_speed)?;
+        positive("contact_force", self.contact_force)?;
+        positive("max_search_depth", self.max_search_depth)?;
+        positive("max_free_force", self.max_free_force)?;
+        if !(self.stiffness_max.is_finite() && self.stiffness_max >= self.stiffness_min) {
+            return Err(invalid(path, "controller.stiffness_max", self.stiffness_max, "must be finite and ≥ stiffness_min"));
+        }
+        if !(self.stiffness >= self.stiffness_min && self.stiffness <= self.stiffness_max) {
+            return Err(invalid(path, "controller.stiffness", self.stiffness, "must lie within stiffness_min..stiffness_max (it is the learned stiffness's prior)"));
+        }
+        if !(self.stiffness_forgetting > 0.0 && self.stiffness_forgetting <= 1.0) {
+            return Err(invalid(path, "controller.stiffness_forgetting", self.stiffness_forgetting, "must lie in (0, 1]"));
+        }
+        if self.contact_speed > self.approach_speed {
+            return Err(invalid(path, "controller.contact_speed", self.contact_speed, "must be at most approach_speed"));
+        }
+        for (key, x) in [("force_filter", self.force_filter), ("max_self_motion", self.max_self_motion)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(invalid(path, format!("controller.{key}"), x, "must be finite and ≥ 0"));
+            }
+        }
+        if self.tare_samples == 0 {
+            return Err(invalid(path, "controller.tare_samples", 0, "must be at least 1"));
+        }
         if self.infeasible_fault_after == 0 {
             return Err(invalid(path, "controller.infeasible_fault_after", 0, "must be at least 1"));
         }
@@ -289,6 +361,22 @@ impl ControllerSection {
             retreat_distance: self.retreat_distance,
             release_force: self.release_force,
             infeasible_fault_after: self.infeasible_fault_after,
+            contact: ContactSettings {
+                touch_down: self.touch_down,
+                stiffness_mode: self.stiffness_mode,
+                stiffness: self.stiffness,
+                stiffness_min: self.stiffness_min,
+                stiffness_max: self.stiffness_max,
+                forgetting: self.stiffness_forgetting,
+                approach_speed: self.approach_speed,
+                contact_speed: self.contact_speed,
+                contact_force: self.contact_force,
+                max_search_depth: self.max_search_depth,
+                force_filter: self.force_filter,
+                tare_samples: self.tare_samples,
+                max_free_force: self.max_free_force,
+            },
+            max_self_motion: if self.max_self_motion > 0.0 { self.max_self_motion } else { f64::INFINITY },
         })
     }
 }
@@ -391,6 +479,10 @@ pub struct ActiveController {
     /// The force law's speed along the normal at the last tick, m/s (positive: away from
     /// the surface).
     normal_speed: f64,
+    /// Touch-down, tare, stiffness estimate.
+    contact: ContactState,
+    /// What the contact machine said at the last tick.
+    contact_event: ContactEvent,
 }
 
 impl Controller {
@@ -417,6 +509,8 @@ impl Controller {
             sample: setpoint.sample(input.time),
             cold: true,
             normal_speed: 0.0,
+            contact: ContactState::new(&self.settings.contact),
+            contact_event: ContactEvent::None,
         };
         active.reactivate(input, setpoint)?;
         Ok(active)
@@ -448,13 +542,53 @@ impl ActiveController {
         self.cold = true;
         self.setpoint = setpoint;
         self.sample = setpoint.sample(input.time);
+        self.begin_contact(input.time);
         Ok(())
     }
 
     /// Replaces the set-point; the caller validated it with [`Setpoint::validate`] off the
     /// real-time thread. Real-time safe.
     pub fn set_setpoint(&mut self, setpoint: Setpoint) {
+        let time = setpoint.start_time;
         self.setpoint = setpoint;
+        self.begin_contact(time);
+    }
+
+    /// A new set-point starts its touch-down from the arm as last computed (`self.ws`):
+    /// a press approaches (tared first when the tool is surely in free space, above the
+    /// margin); no force is free.
+    fn begin_contact(&mut self, time: f64) {
+        let sp = self.setpoint.sample(time);
+        let pressing = self.setpoint.force.peak() > 0.0;
+        let height = sp.normal.dot(&(self.ws.tcp_position() - sp.position));
+        let free = self.setpoint.surface_margin.is_some_and(|m| height > m);
+        // A tool already pressing keeps pressing: no new touch-down for a set-point change.
+        let touching = self.contact.phase() == crate::messages::Phase::Contact;
+        if !(touching && pressing) {
+            self.contact.begin(&self.base.settings.contact, pressing, free);
+        }
+    }
+
+    /// Takes a force reading on a tick the controller does not run (idle, faulted): the
+    /// sensor's filter and a tare in progress keep going. Real-time safe.
+    pub fn sense(&mut self, force: &Vector3<f64>) -> ContactEvent {
+        self.contact_event = self.contact.sense(&self.base.settings.contact, force, self.base.settings.period);
+        self.contact_event
+    }
+
+    /// Starts a tare: the next `tare_samples` readings become the bias. Real-time safe.
+    pub fn start_tare(&mut self) {
+        self.contact.start_tare(&self.base.settings.contact);
+    }
+
+    /// The contact machine (phase, learned stiffness, tare).
+    pub fn contact(&self) -> &ContactState {
+        &self.contact
+    }
+
+    /// What the contact machine said at the last tick.
+    pub fn contact_event(&self) -> ContactEvent {
+        self.contact_event
     }
 
     /// Replaces the live-tunable settings (gains, μ, step budget, variant) and the joint
@@ -650,13 +784,31 @@ impl ActiveController {
         let sp = self.setpoint.sample(input.time);
         self.sample = sp;
         self.ws.compute_pose_and_jacobian(model, &input.q);
+        let learned = settings.contact.stiffness_mode == StiffnessMode::Learned;
         // c = Hᵀ J_pᵀ Fd and H = ∂(J_pᵀFd)/∂θ from the commanded force (paper eq. 12–13).
         self.ws.compute_force_hessian(model, &sp.force);
-        let hessian = self.ws.force_hessian;
-        let cost = if settings.variant == Variant::Noopt { JointVector::zeros() } else { self.ws.torque_norm_gradient };
+        let mut cost =
+            if settings.variant == Variant::Noopt { JointVector::zeros() } else { self.ws.torque_norm_gradient };
+        // A bounded self-motion: the unconstrained null-space rate is about ‖c‖/μ.
+        let cost_norm = cost.norm();
+        if settings.mu > 0.0 && cost_norm > settings.mu * settings.max_self_motion {
+            cost *= settings.mu * settings.max_self_motion / cost_norm;
+        }
         let j = self.ws.jacobian;
         let jp = j.fixed_rows::<3>(0).into_owned();
-        let tau_rate_ff = jp.transpose() * sp.force_rate;
+        // The torque-rate rows (eq. 18): the paper's model H·ω + J_pᵀḞd with Fd, or, with a
+        // learned stiffness, the measured contact's: ∂(J_pᵀF)/∂θ·ω for the measured F plus
+        // the rate from moving into the surface, J_pᵀK̂nnᵀJ_p·ω (controller.md section 11),
+        // which exists even when Fd = 0.
+        let (hessian, tau_rate_ff) = if learned {
+            let measured = self.contact.force();
+            self.ws.compute_force_hessian(model, &measured);
+            let n_jp = jp.transpose() * sp.normal;
+            let into = n_jp * n_jp.transpose() * self.contact.stiffness();
+            (self.ws.force_hessian + into, JointVector::zeros())
+        } else {
+            (self.ws.force_hessian, jp.transpose() * sp.force_rate)
+        };
 
         // Task rows (eq. 15–16 corrected, force rows divided by kf; controller.md section 3).
         let nn = sp.normal * sp.normal.transpose();
@@ -671,13 +823,26 @@ impl ActiveController {
         }
         // τ = J_pᵀF of the measured force, in the task's own space (planar: x, y only).
         let tau = jp.transpose() * force;
-        let e_force = nn * (force - sp.force);
         let e_pos = tangent * (p - pd);
         // The force loop's normal speed. Before contact F = 0 and it asks for k·|Fd|/kf
         // towards the surface; bounded, so a large force set-point cannot turn into a fast
         // impact (controller.md section 3: touch-down needs a bounded approach policy).
-        let normal_speed = (sp.normal.dot(&(sp.force_rate - e_force * settings.k)) / settings.stiffness)
-            .clamp(-settings.max_normal_speed, settings.max_normal_speed);
+        self.contact_event = self.contact.sense(&settings.contact, &force, settings.period);
+        let command = self.contact.normal_speed(
+            &settings.contact,
+            &sp.normal,
+            sp.normal.dot(&(p - pd)),
+            self.setpoint.surface_margin,
+            -sp.normal.dot(&sp.force),
+            -sp.normal.dot(&sp.force_rate),
+            settings.k,
+            settings.max_normal_speed,
+            settings.period,
+        );
+        if command.event != ContactEvent::None {
+            self.contact_event = command.event;
+        }
+        let normal_speed = command.speed;
         self.normal_speed = normal_speed;
         let v_pos = sp.velocity + sp.normal * normal_speed - e_pos * settings.k;
         let mut problem = TickProblem::zeros();

@@ -14,6 +14,7 @@
 
 pub mod alloc_counter;
 pub mod config;
+pub mod contact;
 pub mod config_file;
 pub mod kinematics;
 pub mod latency;

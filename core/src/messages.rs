@@ -210,6 +210,11 @@ wire_enum! {
         /// `infeasible_fault_after` ticks in a row had no command meeting every constraint:
         /// the same reflex.
         Infeasible = 6 => "infeasible",
+        /// No surface within `max_search_depth` of where it was expected (or lost): the
+        /// tool holds rather than chase a vanished surface.
+        NoSurface = 7 => "no-surface",
+        /// The tare read force in free space beyond `max_free_force`: pressing refused.
+        SensorLoaded = 8 => "sensor-loaded",
     }
 }
 
@@ -217,6 +222,20 @@ impl Fault {
     /// The fault's name, `None` for no fault (`null` in `status --json`).
     pub fn label(self) -> Option<&'static str> {
         (self != Fault::None).then(|| self.name())
+    }
+}
+
+wire_enum! {
+    /// Where the tool is in meeting the surface ([`crate::contact`]).
+    pub enum Phase {
+        /// No force asked for (or not controlling): no touch-down in progress.
+        Free = 0 => "free",
+        /// Moving towards the surface, not yet touching.
+        Approach = 1 => "approach",
+        /// Touching: the force law runs.
+        Contact = 2 => "contact",
+        /// Contact was lost while pressing: searching along the normal.
+        Lost = 3 => "lost",
     }
 }
 
@@ -252,7 +271,7 @@ impl TickStatus {
 /// A [`Setpoint`] on the wire: kinds as integers, parameters as floats.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::WireSetpoint.v1")]
+#[type_name("tactus::WireSetpoint.v2")]
 pub struct WireSetpoint {
     /// 1 hold, 2 line, 3 oscillate, 4 circle, 5 arc.
     pub path_kind: u32,
@@ -268,6 +287,8 @@ pub struct WireSetpoint {
     pub start_time: f64,
     /// Force profile start time, s; NaN when it is `start_time`.
     pub force_start_time: f64,
+    /// Surface margin, m; NaN when unknown.
+    pub surface_margin: f64,
 }
 
 /// A wire value that does not decode.
@@ -350,6 +371,7 @@ impl WireSetpoint {
             normal: sp.normal,
             start_time: sp.start_time,
             force_start_time: sp.force_start_time.unwrap_or(f64::NAN),
+            surface_margin: sp.surface_margin.unwrap_or(f64::NAN),
         }
     }
 
@@ -395,7 +417,8 @@ impl WireSetpoint {
             code => return Err(DecodeError::UnknownKind { what: "force kind", code }),
         };
         let force_start_time = if self.force_start_time.is_nan() { None } else { Some(self.force_start_time) };
-        Ok(Setpoint { path, force, normal: self.normal, start_time: self.start_time, force_start_time })
+        let surface_margin = if self.surface_margin.is_nan() { None } else { Some(self.surface_margin) };
+        Ok(Setpoint { path, force, normal: self.normal, start_time: self.start_time, force_start_time, surface_margin })
     }
 }
 
@@ -412,6 +435,8 @@ wire_enum! {
         Hold = 4 => "hold",
         /// Stop controlling: zero command, mode idle.
         Stop = 5 => "stop",
+        /// Zero the force sensor in free space.
+        Tare = 6 => "tare",
     }
 }
 
@@ -513,6 +538,18 @@ pub struct Telemetry {
     pub violation_joint_rate: f64,
     /// Last tick: worst torque-rate row violation, N·m/s.
     pub violation_torque_rate: f64,
+    /// [`Phase`] code.
+    pub phase: u64,
+    /// Stiffness the force row uses (learned or fixed), N/m.
+    pub stiffness_n_m: f64,
+    /// Force-sensor bias removed by the last tare, N.
+    pub tare_bias: [f64; 3],
+    /// Tares done.
+    pub tares: u64,
+    /// Tares refused (force in free space beyond `max_free_force`).
+    pub tares_refused: u64,
+    /// Contacts lost while pressing.
+    pub contact_losses: u64,
     /// True pressing force along the set-point's normal, N, when the plant knows it
     /// ([`PLANT_TRUE_FORCE`]); NaN otherwise.
     pub true_force_n: f64,
@@ -611,6 +648,12 @@ impl Telemetry {
             residual_angular: 0.0,
             violation_joint_rate: 0.0,
             violation_torque_rate: 0.0,
+            phase: 0,
+            stiffness_n_m: 0.0,
+            tare_bias: [0.0; 3],
+            tares: 0,
+            tares_refused: 0,
+            contact_losses: 0,
             true_force_n: f64::NAN,
             compute_last_ns: 0,
             compute_max_ns: 0,

@@ -176,6 +176,11 @@ pub struct Setpoint {
     /// `start_time` (a force change during a motion), s.
     #[serde(default)]
     pub force_start_time: Option<f64>,
+    /// Where the surface is, m: the path lies on it, give or take this much along the
+    /// normal. A guarded touch-down moves fast down to this margin above the path and
+    /// slowly within it; `None`: unknown, slowly all the way.
+    #[serde(default)]
+    pub surface_margin: Option<f64>,
 }
 
 /// Set-point evaluated at one instant.
@@ -283,7 +288,7 @@ impl Setpoint {
             force: ForceProfile::Constant { newtons },
             normal: normal.into(),
             start_time: 0.0,
-            force_start_time: None,
+            force_start_time: None, surface_margin: None,
         }
     }
 
@@ -294,6 +299,12 @@ impl Setpoint {
         at_most("start_time", finite("start_time", self.start_time)?.abs(), MAX_TIME, time_rule)?;
         if let Some(t) = self.force_start_time {
             at_most("force_start_time", finite("force_start_time", t)?.abs(), MAX_TIME, time_rule)?;
+        }
+        if let Some(m) = self.surface_margin {
+            at_most("surface_margin", finite("surface_margin", m)?, 1.0, "must lie in [0, 1] m")?;
+            if m < 0.0 {
+                return Err(SetpointError::Invalid { field: "surface_margin", value: m, rule: "must lie in [0, 1] m" });
+            }
         }
         let omega_rule = "must lie within ±MAX_OMEGA (1000 rad/s)";
         finite3("normal", &self.normal)?;

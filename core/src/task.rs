@@ -13,6 +13,7 @@
 
 use crate::config::{JointLimits, RobotConfig, TaskSpace};
 use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, TickInput};
+use crate::contact::ContactEvent;
 use crate::controller::{Residuals, TickOutput};
 use crate::guard::guard_command;
 use crate::latency::host_stalled;
@@ -35,6 +36,9 @@ pub enum OrderKind {
     Hold,
     /// Stop controlling: zero command, mode idle.
     Stop,
+    /// Zero the force sensor: the next `tare_samples` readings become its bias. Refused in
+    /// contact (a tare needs free space).
+    Tare,
 }
 
 /// An order with its generation number (strictly increasing; an older one is stale).
@@ -65,6 +69,8 @@ pub struct ArmSnapshot {
     pub force_now: f64,
     /// `[limits] max_force` in force, N: no order may ask for more.
     pub max_force: f64,
+    /// Touch-down phase.
+    pub phase: crate::messages::Phase,
 }
 
 /// What a resolved order asks of the task.
@@ -81,6 +87,8 @@ pub enum Resolved {
     },
     /// Stop controlling.
     Stop,
+    /// Tare the force sensor.
+    Tare,
 }
 
 /// Why an order was refused.
@@ -89,6 +97,9 @@ pub enum OrderRefusal {
     /// The set-point, placed on the arm, fails validation.
     #[error("set-point: {0}")]
     Setpoint(#[from] SetpointError),
+    /// A tare while the tool touches the surface.
+    #[error("tare refused: the tool is in contact (a tare needs free space)")]
+    TareInContact,
     /// A force change with nothing to keep.
     #[error("force change with no active set-point: send a move first")]
     NoSetpoint,
@@ -118,13 +129,15 @@ impl OrderKind {
         let t = arm.time;
         let (setpoint, hold) = match *self {
             OrderKind::Stop => return Ok(Resolved::Stop),
+            OrderKind::Tare if arm.phase == crate::messages::Phase::Contact => return Err(OrderRefusal::TareInContact),
+            OrderKind::Tare => return Ok(Resolved::Tare),
             OrderKind::Hold => (
                 Setpoint {
                     path: Path::Hold { point: arm.tcp.into() },
                     force: ForceProfile::Constant { newtons: arm.force_now },
                     normal: arm.normal.into(),
                     start_time: t,
-                    force_start_time: None,
+                    force_start_time: None, surface_margin: None,
                 },
                 true,
             ),
@@ -275,6 +288,16 @@ pub struct TaskStatus {
     pub residuals: Residuals,
     /// True pressing force along the normal, N, when the plant sends it; NaN otherwise.
     pub true_force_n: f64,
+    /// The stiffness the force row uses, N/m.
+    pub stiffness: f64,
+    /// The force sensor's bias removed by the last tare, N.
+    pub tare_bias: [f64; 3],
+    /// Contacts lost while pressing.
+    pub contact_losses: u64,
+    /// Tares done.
+    pub tares: u64,
+    /// Tares refused: force in free space beyond `max_free_force`.
+    pub tares_refused: u64,
     /// Tangential position error, m.
     pub pos_err_m: f64,
     /// Pressing force minus commanded, N.
@@ -383,6 +406,7 @@ impl ControlTask {
             normal,
             force_now: 0.0,
             max_force: robot.limits.max_force,
+            phase: crate::messages::Phase::Free,
         };
         let status = TaskStatus {
             mode: Mode::Idle,
@@ -397,6 +421,11 @@ impl ControlTask {
             tick_status: TickStatus::None,
             residuals: Residuals::default(),
             true_force_n: f64::NAN,
+            stiffness: controller.stiffness,
+            tare_bias: [0.0; 3],
+            contact_losses: 0,
+            tares: 0,
+            tares_refused: 0,
             pos_err_m: 0.0,
             force_err_n: 0.0,
             ori_err_rad: 0.0,
@@ -642,6 +671,7 @@ impl ControlTask {
         };
         match resolved {
             Resolved::Stop => self.apply(TaskEvent::Stop),
+            Resolved::Tare => self.controller.start_tare(),
             Resolved::Follow { setpoint, hold } => {
                 if self.controlling() {
                     self.controller.set_setpoint(setpoint);
@@ -672,6 +702,7 @@ impl ControlTask {
         let arm = &mut self.status.arm;
         (arm.time, arm.tcp, arm.controlling, arm.setpoint, arm.normal) = (time, tcp, controlling, setpoint, normal);
         arm.force_now = if controlling { setpoint.force_at(time) } else { 0.0 };
+        arm.phase = if controlling { self.controller.contact().phase() } else { crate::messages::Phase::Free };
     }
 
     /// Runs the controller when controlling (or the reflex's retreat) and guards its
@@ -689,6 +720,8 @@ impl ControlTask {
             return self.retreat_tick(input, omega, retreated);
         }
         if !self.controlling() {
+            self.controller.sense(&input.force);
+            self.note_contact();
             self.status.tick_status = TickStatus::None;
             self.status.target_force_n = 0.0;
             self.status.force_n = input.force.norm();
@@ -725,6 +758,11 @@ impl ControlTask {
         self.infeasible_run = if out.status == TickStatus::Infeasible { self.infeasible_run + 1 } else { 0 };
         self.record_errors(&out);
         self.place_arm(input.time, out.tcp);
+        if let Some(why) = self.note_contact() {
+            // No surface where one should be, or a loaded sensor: hold, never chase it.
+            self.apply(TaskEvent::Reflex(why));
+            return JointVector::zeros();
+        }
         // The reflex: checked every tick on the measurement, answered in the same tick.
         if let Some(why) = self.reflex_cause(input) {
             self.status.reflexes += 1;
@@ -787,6 +825,30 @@ impl ControlTask {
         *omega = out.omega;
         self.guard(omega, input);
         out.omega
+    }
+
+    /// Takes the contact machine's news into the status; the fault it calls for, if any.
+    fn note_contact(&mut self) -> Option<Fault> {
+        let contact = self.controller.contact();
+        let s = &mut self.status;
+        s.stiffness = contact.stiffness();
+        s.tare_bias = contact.bias().into();
+        match self.controller.contact_event() {
+            ContactEvent::Lost => {
+                s.contact_losses += 1;
+                None
+            }
+            ContactEvent::Vanished => Some(Fault::NoSurface),
+            ContactEvent::SensorLoaded => {
+                s.tares_refused += 1;
+                Some(Fault::SensorLoaded)
+            }
+            ContactEvent::Tared => {
+                s.tares += 1;
+                None
+            }
+            _ => None,
+        }
     }
 
     fn record_errors(&mut self, out: &TickOutput) {

@@ -77,7 +77,7 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                 force: ForceProfile::Sine { mean: 5.0, amplitude: 1.0, omega: 2.0, phase: 0.0 },
                 normal: normal.into(),
                 start_time: 0.0,
-                force_start_time: None,
+                force_start_time: None, surface_margin: None,
             };
             let orders = [
                 OrderKind::Move(Setpoint::hold(tcp, 5.0, normal)),

@@ -229,6 +229,7 @@ impl Supervisor {
             RequestKind::Status => return Response::accept(telemetry(status, &counters.wire, self.dof)),
             RequestKind::Stop => OrderKind::Stop,
             RequestKind::Hold => OrderKind::Hold,
+            RequestKind::Tare => OrderKind::Tare,
             RequestKind::Move | RequestKind::Force => match request.setpoint.decode() {
                 Ok(sp) if kind == RequestKind::Move => OrderKind::Move(sp),
                 Ok(sp) => OrderKind::Force(sp.force),

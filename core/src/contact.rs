@@ -1,0 +1,348 @@
+//! Contact as a force controller one would run on a real arm handles it: the force sensor
+//! filtered and tared, touch-down guarded, contact detected with hysteresis, a lost contact
+//! searched for within bounds, and the contact stiffness along the normal learned online.
+//!
+//! The paper has none of this: its force row asks for the normal speed (Ḟd − k·e_F)/kf with
+//! a fixed kf, so the discrete loop gain k·T·K_true/kf diverges past 2 on a surface 25×
+//! stiffer than kf at 100 Hz (controller.md section 11), and touch-down hits at whatever
+//! speed that law asks. Here ([`ContactState::normal_speed`]):
+//! - **approach**: towards the surface at `approach_speed` while the tool is more than the
+//!   set-point's `surface_margin` above where the surface is expected (the path lies on
+//!   it), then at `contact_speed`, never deeper than `max_search_depth` past the margin;
+//! - **contact** when the pressing force (filtered, tared) crosses `contact_force`: the
+//!   force law with the learned stiffness K̂, so the loop gain is k·T·K_true/K̂ ≈ k·T on any
+//!   surface; K̂ starts from the secant of the touch-down (the force over the depth
+//!   commanded since the force first rose) and follows a recursive least-squares fit of
+//!   Δf against the commanded normal displacement, with forgetting, inside its bounds;
+//! - **lost** when the force stays below half of `contact_force` for `LOST_TICKS` ticks:
+//!   the tool searches along the normal at `contact_speed` no deeper than
+//!   `max_search_depth` past where it lost contact, then holds ([`ContactEvent::Vanished`]).
+//!
+//! The tare takes `tare_samples` readings in free space and subtracts their mean from every
+//! later reading; a free-space reading beyond `max_free_force` refuses to press
+//! ([`ContactEvent::SensorLoaded`]). Everything is `Copy` and fixed-size: real-time safe.
+
+use crate::messages::Phase;
+use nalgebra::Vector3;
+
+/// How the tool meets the surface.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TouchDown {
+    /// The paper's: the force law's normal speed from the first tick (bounded by
+    /// `max_normal_speed`), fixed kf. For the reproduction.
+    ForceLaw,
+    /// Fast to the margin, slow to the touch, contact detected, then the force law.
+    Guarded,
+}
+
+/// Where the force row's stiffness comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StiffnessMode {
+    /// The configured `stiffness`, as the paper.
+    Fixed,
+    /// Learned online along the normal, within `stiffness_min`..`stiffness_max`.
+    Learned,
+}
+
+/// Validated contact settings (from `[controller]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactSettings {
+    /// Touch-down policy.
+    pub touch_down: TouchDown,
+    /// Stiffness source.
+    pub stiffness_mode: StiffnessMode,
+    /// The model stiffness kf, N/m: the fixed value, and the learned one's prior.
+    pub stiffness: f64,
+    /// Bounds of the learned stiffness, N/m.
+    pub stiffness_min: f64,
+    /// Upper bound, N/m.
+    pub stiffness_max: f64,
+    /// RLS forgetting factor per informative tick, (0, 1].
+    pub forgetting: f64,
+    /// m/s, free-space approach speed down to the margin.
+    pub approach_speed: f64,
+    /// m/s, approach speed inside the margin (and the search speed after a loss).
+    pub contact_speed: f64,
+    /// N, pressing force that means contact (released below half of it).
+    pub contact_force: f64,
+    /// m, deepest the tool goes looking for a surface past the margin (or past where it
+    /// lost contact).
+    pub max_search_depth: f64,
+    /// s, time constant of the low-pass on the measured force (0: none).
+    pub force_filter: f64,
+    /// Free-space readings averaged by a tare.
+    pub tare_samples: u32,
+    /// N, a free-space reading beyond this refuses to press (the sensor is loaded or
+    /// broken, or the tool already touches).
+    pub max_free_force: f64,
+}
+
+/// What the contact machine says beyond the normal speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ContactEvent {
+    /// Nothing to report.
+    None,
+    /// Contact began this tick.
+    Touched,
+    /// Contact was lost this tick (the search begins).
+    Lost,
+    /// No surface within `max_search_depth`: hold.
+    Vanished,
+    /// The tare found force in free space beyond `max_free_force`: refuse to press.
+    SensorLoaded,
+    /// A tare finished.
+    Tared,
+}
+
+/// Ticks below the release force before contact counts as lost.
+const LOST_TICKS: u32 = 3;
+/// Commanded normal displacement per tick below which a tick teaches the estimator
+/// nothing, m.
+const MIN_EXCITATION: f64 = 1e-7;
+
+/// The contact machine's state: filter, tare, phase, stiffness estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactState {
+    phase: Phase,
+    filtered: Vector3<f64>,
+    primed: bool,
+    bias: Vector3<f64>,
+    tare_sum: Vector3<f64>,
+    /// Readings still to take for a tare in progress (0: none).
+    tare_left: u32,
+    tare_taken: u32,
+    stiffness: f64,
+    /// RLS covariance of the stiffness estimate, (N/m)²/m²·… (scalar).
+    covariance: f64,
+    last_pressing: f64,
+    /// Normal displacement commanded last tick, into the surface, m.
+    last_into: f64,
+    /// Depth commanded into the surface since the force first rose above the noise floor.
+    secant_depth: f64,
+    low_ticks: u32,
+    /// Height above the expected surface where contact was lost, m.
+    lost_at: f64,
+}
+
+/// The normal speed a tick asks for and the stiffness it uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NormalCommand {
+    /// Along the normal (into free space positive), m/s.
+    pub speed: f64,
+    /// Stiffness the force row divides by, N/m.
+    pub stiffness: f64,
+    /// What happened.
+    pub event: ContactEvent,
+}
+
+impl ContactState {
+    /// Free, untared, the stiffness at its prior `settings.stiffness`.
+    pub fn new(settings: &ContactSettings) -> Self {
+        ContactState {
+            phase: Phase::Free,
+            filtered: Vector3::zeros(),
+            primed: false,
+            bias: Vector3::zeros(),
+            tare_sum: Vector3::zeros(),
+            tare_left: 0,
+            tare_taken: 0,
+            stiffness: settings.stiffness,
+            covariance: 1.0,
+            last_pressing: 0.0,
+            last_into: 0.0,
+            secant_depth: 0.0,
+            low_ticks: 0,
+            lost_at: 0.0,
+        }
+    }
+
+    /// The phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The stiffness the force row uses now, N/m.
+    pub fn stiffness(&self) -> f64 {
+        self.stiffness
+    }
+
+    /// The tare's bias, N (zero before the first).
+    pub fn bias(&self) -> Vector3<f64> {
+        self.bias
+    }
+
+    /// True while a tare is taking readings.
+    pub fn taring(&self) -> bool {
+        self.tare_left > 0
+    }
+
+    /// The force reading filtered and tared, N.
+    pub fn force(&self) -> Vector3<f64> {
+        self.filtered - self.bias
+    }
+
+    /// Starts a tare: the next `tare_samples` readings, averaged, become the bias.
+    pub fn start_tare(&mut self, settings: &ContactSettings) {
+        self.tare_left = settings.tare_samples.max(1);
+        self.tare_taken = 0;
+        self.tare_sum = Vector3::zeros();
+    }
+
+    /// A new set-point begins: approach (a press) or free; the estimate keeps what it
+    /// learned, the phase starts over. A guarded press starts with a tare when the tool
+    /// starts above the margin (surely in free space).
+    pub fn begin(&mut self, settings: &ContactSettings, pressing: bool, in_free_space: bool) {
+        self.phase = if pressing { Phase::Approach } else { Phase::Free };
+        self.low_ticks = 0;
+        self.secant_depth = 0.0;
+        if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
+            self.start_tare(settings);
+        }
+    }
+
+    /// Takes one raw reading `raw` (N, base frame) `period` s after the last: the low-pass,
+    /// and a tare in progress. Returns `Tared` or `SensorLoaded` when a tare ends.
+    pub fn sense(&mut self, settings: &ContactSettings, raw: &Vector3<f64>, period: f64) -> ContactEvent {
+        let tau = settings.force_filter;
+        if !self.primed || tau <= 0.0 {
+            self.filtered = *raw;
+            self.primed = true;
+        } else {
+            let a = 1.0 - (-period / tau).exp();
+            self.filtered += (raw - self.filtered) * a;
+        }
+        if self.tare_left == 0 {
+            return ContactEvent::None;
+        }
+        self.tare_sum += raw;
+        self.tare_taken += 1;
+        self.tare_left -= 1;
+        if self.tare_left > 0 {
+            return ContactEvent::None;
+        }
+        let mean = self.tare_sum / self.tare_taken.max(1) as f64;
+        if !(mean.norm() <= settings.max_free_force) {
+            return ContactEvent::SensorLoaded;
+        }
+        // The filter restarts from the tared mean, so the bias leaves no transient.
+        self.bias = mean;
+        self.filtered = mean;
+        ContactEvent::Tared
+    }
+
+    /// The normal speed for this tick. `normal` is the set-point's (into free space),
+    /// `height` the TCP's height above the expected surface along it (m), `margin` the
+    /// set-point's surface margin (m; `None`: unknown), `force_target`/`force_rate` the
+    /// commanded pressing force (N) and its rate (N/s), `k` the force gain (1/s),
+    /// `max_speed` the bound on any normal speed (m/s), `period` (s).
+    #[allow(clippy::too_many_arguments)]
+    pub fn normal_speed(
+        &mut self,
+        settings: &ContactSettings,
+        normal: &Vector3<f64>,
+        height: f64,
+        margin: Option<f64>,
+        force_target: f64,
+        force_rate: f64,
+        k: f64,
+        max_speed: f64,
+        period: f64,
+    ) -> NormalCommand {
+        let pressing = -normal.dot(&self.force());
+        self.learn(settings, pressing);
+        let mut event = ContactEvent::None;
+        // Paper eq. 15–16 corrected (controller.md section 3): (Ḟd − k·e_F)/kf along the
+        // normal; pressing above the target moves the tool away (into free space, positive).
+        let force_law = |kf: f64| ((k * (pressing - force_target) - force_rate) / kf).clamp(-max_speed, max_speed);
+        let guarded = settings.touch_down == TouchDown::Guarded;
+        // Contact is released below half the contact force; the force has "risen" (for the
+        // touch-down secant) above a fifth of it.
+        let floor = 0.5 * settings.contact_force;
+        let risen = 0.2 * settings.contact_force;
+        let speed = match self.phase {
+            _ if !guarded => force_law(self.stiffness),
+            Phase::Free => force_law(self.stiffness),
+            Phase::Approach | Phase::Lost if pressing >= settings.contact_force => {
+                self.phase = Phase::Contact;
+                self.low_ticks = 0;
+                event = ContactEvent::Touched;
+                if settings.stiffness_mode == StiffnessMode::Learned && self.secant_depth > 0.0 {
+                    // The secant of the touch-down: the force over the depth commanded since
+                    // it first rose. It over-estimates when the arm lags (safe: slower).
+                    self.stiffness =
+                        (pressing / self.secant_depth).clamp(settings.stiffness_min, settings.stiffness_max);
+                    self.covariance = 1.0;
+                }
+                force_law(self.stiffness)
+            }
+            Phase::Approach => {
+                if pressing > risen {
+                    self.secant_depth += self.last_into;
+                }
+                let limit = margin.unwrap_or(0.0) + settings.max_search_depth;
+                match margin {
+                    _ if height < -limit => {
+                        event = ContactEvent::Vanished;
+                        0.0
+                    }
+                    // Fast down to the margin, never past it within one tick.
+                    Some(m) if height > m => {
+                        -settings.approach_speed.min((height - m) / period).max(settings.contact_speed)
+                    }
+                    _ => -settings.contact_speed,
+                }
+            }
+            Phase::Contact => {
+                self.low_ticks = if pressing < floor { self.low_ticks + 1 } else { 0 };
+                if self.low_ticks >= LOST_TICKS {
+                    self.phase = Phase::Lost;
+                    self.lost_at = height;
+                    self.secant_depth = 0.0;
+                    event = ContactEvent::Lost;
+                    -settings.contact_speed
+                } else {
+                    force_law(self.stiffness)
+                }
+            }
+            Phase::Lost => {
+                if pressing > risen {
+                    self.secant_depth += self.last_into;
+                }
+                if height < self.lost_at - settings.max_search_depth {
+                    event = ContactEvent::Vanished;
+                    0.0
+                } else {
+                    -settings.contact_speed
+                }
+            }
+        };
+        self.last_into = (-speed * period).max(-1.0);
+        self.last_pressing = pressing;
+        NormalCommand { speed, stiffness: self.stiffness, event }
+    }
+
+    /// One recursive least-squares step of Δf = K·Δx, Δx the depth commanded last tick, while
+    /// in contact and moving enough to be informative.
+    fn learn(&mut self, settings: &ContactSettings, pressing: f64) {
+        if settings.stiffness_mode != StiffnessMode::Learned || self.phase != Phase::Contact {
+            return;
+        }
+        let dx = self.last_into;
+        if dx.abs() < MIN_EXCITATION || pressing <= 0.0 || self.last_pressing <= 0.0 {
+            return;
+        }
+        let df = pressing - self.last_pressing;
+        // Normalised regressor: the covariance stays O(1) whatever the scale of Δx.
+        let x = dx / MIN_EXCITATION;
+        let y = df / MIN_EXCITATION;
+        let lambda = settings.forgetting;
+        let gain = self.covariance * x / (lambda + x * x * self.covariance);
+        let estimate = self.stiffness + gain * (y - self.stiffness * x);
+        self.covariance = ((self.covariance - gain * x * self.covariance) / lambda).clamp(1e-12, 1e6);
+        if estimate.is_finite() {
+            self.stiffness = estimate.clamp(settings.stiffness_min, settings.stiffness_max);
+        }
+    }
+}
