@@ -138,9 +138,6 @@ pub struct ControllerSection {
     pub tare_samples: u32,
     /// N: a free-space reading beyond this refuses to press.
     pub max_free_force: f64,
-    /// rad/s: bound on the self-motion the torque optimisation may ask for (the cost is
-    /// scaled so that `‖c‖/μ` stays within it); 0 leaves it unbounded.
-    pub max_self_motion: f64,
 }
 
 impl Default for ControllerSection {
@@ -185,7 +182,6 @@ impl Default for ControllerSection {
             force_filter: 0.01,
             tare_samples: 20,
             max_free_force: 5.0,
-            max_self_motion: 0.0,
         }
     }
 }
@@ -231,8 +227,6 @@ pub struct ControllerSettings {
     pub infeasible_fault_after: u32,
     /// Touch-down, contact detection, tare and the stiffness estimate.
     pub contact: ContactSettings,
-    /// Bound on the optimisation's self-motion, rad/s (infinite: none).
-    pub max_self_motion: f64,
 }
 
 impl ControllerSection {
@@ -281,10 +275,8 @@ impl ControllerSection {
         if self.contact_speed > self.approach_speed {
             return Err(invalid(path, "controller.contact_speed", self.contact_speed, "must be at most approach_speed"));
         }
-        for (key, x) in [("force_filter", self.force_filter), ("max_self_motion", self.max_self_motion)] {
-            if !(x.is_finite() && x >= 0.0) {
-                return Err(invalid(path, format!("controller.{key}"), x, "must be finite and ≥ 0"));
-            }
+        if !(self.force_filter.is_finite() && self.force_filter >= 0.0) {
+            return Err(invalid(path, "controller.force_filter", self.force_filter, "must be finite and ≥ 0"));
         }
         if self.tare_samples == 0 {
             return Err(invalid(path, "controller.tare_samples", 0, "must be at least 1"));
@@ -376,7 +368,6 @@ impl ControllerSection {
                 tare_samples: self.tare_samples,
                 max_free_force: self.max_free_force,
             },
-            max_self_motion: if self.max_self_motion > 0.0 { self.max_self_motion } else { f64::INFINITY },
         })
     }
 }
@@ -787,13 +778,7 @@ impl ActiveController {
         let learned = settings.contact.stiffness_mode == StiffnessMode::Learned;
         // c = Hᵀ J_pᵀ Fd and H = ∂(J_pᵀFd)/∂θ from the commanded force (paper eq. 12–13).
         self.ws.compute_force_hessian(model, &sp.force);
-        let mut cost =
-            if settings.variant == Variant::Noopt { JointVector::zeros() } else { self.ws.torque_norm_gradient };
-        // A bounded self-motion: the unconstrained null-space rate is about ‖c‖/μ.
-        let cost_norm = cost.norm();
-        if settings.mu > 0.0 && cost_norm > settings.mu * settings.max_self_motion {
-            cost *= settings.mu * settings.max_self_motion / cost_norm;
-        }
+        let cost = if settings.variant == Variant::Noopt { JointVector::zeros() } else { self.ws.torque_norm_gradient };
         let j = self.ws.jacobian;
         let jp = j.fixed_rows::<3>(0).into_owned();
         // The torque-rate rows (eq. 18): the paper's model H·ω + J_pᵀḞd with Fd, or, with a
