@@ -236,16 +236,21 @@ fn planar_arm_at_1_khz_presses_its_force_through_the_stack() {
     let mut sim = Proc::start("tactus-sim", &["--config", "configs/planar4.toml", "--instance", &inst, "--lockstep"]);
     let mut daemon = Proc::start("tactusd", &["--config", "configs/planar4.toml", "--instance", &inst]);
     wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
-    let o = tactus(&["--instance", &inst, "move", "point", "0.3,0", "--force", "8", "--normal", "0,1"]);
+    // The surface is known to within 1 cm: fast down to that margin, then slowly.
+    let o = tactus(&[
+        "--instance", &inst, "move", "point", "0.3,0", "--force", "8", "--normal", "0,1", "--surface-margin", "0.01",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // A force change on the planar arm keeps the arm's own normal (the client sends only
     // the force profile).
     let o = tactus(&["--instance", &inst, "force", "set", "10"]);
     assert!(o.status.success(), "force set on a planar arm: {}", String::from_utf8_lossy(&o.stderr));
-    // Plant time runs as fast as the loop in lockstep: measure 5 s from when the move runs.
+    // Plant time runs as fast as the loop in lockstep: measure 12 s from when the move runs
+    // (the last centimetre at the guarded contact speed takes 5 s).
     let started = wait_for(&inst, Duration::from_secs(10), |s| s["mode"] == "running");
     let t0 = started["time_s"].as_f64().expect("time");
-    let st = wait_for(&inst, Duration::from_secs(30), |s| s["time_s"].as_f64().unwrap_or(0.0) > t0 + 5.0);
+    let st = wait_for(&inst, Duration::from_secs(60), |s| s["time_s"].as_f64().unwrap_or(0.0) > t0 + 12.0);
+    assert_eq!(st["phase"], "contact", "{st}");
     assert!((st["force_n"].as_f64().unwrap_or(0.0) - 10.0).abs() < 0.01, "{st}");
     assert_eq!(st["target"]["force_n"].as_f64(), Some(10.0), "{st}");
     assert!(st["tau_norm"].as_f64().unwrap_or(9.0) <= 3.85, "optimised posture: {st}");
@@ -756,13 +761,17 @@ fn check_config_lists_every_unknown_name_with_a_suggestion_and_exits_1() {
     assert_eq!(d.status.code(), Some(1), "{}", String::from_utf8_lossy(&d.stderr));
 }
 
-/// iiwa7's config with the plant as a real one is: stiff joint-position servos, a rigid
-/// table 2 cm below the paper's, a noisy biased sensor.
+/// iiwa7's config with the plant as a real one is (stiff joint-position servos, a rigid
+/// table 2 cm below the paper's, a noisy biased sensor) and the paper's touch-down.
 fn iiwa_on_a_rigid_table(tag: &str) -> Scratch {
     let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
     let urdf = root().join("configs/iiwa7.urdf");
     let (head, daemon) = text.split_once("[daemon]").expect("a [daemon] section");
-    let body = head.replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")));
+    // Today's approach law (the paper's force law from the first tick): the reflex is what
+    // stands between it and the table.
+    let body = head
+        .replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")))
+        .replace("touch_down = \"guarded\"", "touch_down = \"force-law\"");
     let plant = "rigid = true\nservo_stiffness = 1e6\nservo_bandwidth = 300.0\nsurface_offset = -0.02\nforce_noise = 0.05\nforce_bias = [0.0, 0.0, 0.2]\nseed = 3\n";
     let path = Scratch::new(tag, "toml");
     std::fs::write(&path, format!("{body}{plant}\n[daemon]{daemon}")).expect("write config");

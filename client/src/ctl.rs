@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use tactus_core::messages::{Fault, Mode, RequestKind, Response, Telemetry, TickStatus};
+use tactus_core::messages::{Fault, Mode, Phase, RequestKind, Response, Telemetry, TickStatus};
 use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
 
 /// `tactus move ...`
@@ -80,6 +80,11 @@ pub struct MoveOptions {
     /// Surface normal nx,ny[,nz] into free space (default: keep the current one).
     #[arg(long, allow_hyphen_values = true)]
     normal: Option<String>,
+    /// m: the surface lies on the path give or take this much along the normal; a guarded
+    /// touch-down moves fast down to this margin, then slowly (default: unknown, slowly
+    /// all the way).
+    #[arg(long, value_name = "M")]
+    surface_margin: Option<f64>,
 }
 
 fn vec3(option: &str, text: &str) -> Result<Vector3<f64>, String> {
@@ -181,7 +186,8 @@ fn move_setpoint(cmd: &MoveCommand, status: &Telemetry) -> Result<Setpoint, Stri
         force: ForceProfile::Constant { newtons },
         normal: normal.into(),
         start_time: 0.0,
-        force_start_time: None, surface_margin: None,
+        force_start_time: None,
+        surface_margin: common.surface_margin,
     })
 }
 
@@ -228,6 +234,39 @@ pub fn simple(instance: &str, kind: RequestKind) -> u8 {
     report(l.request(kind, None), if kind == RequestKind::Hold { "hold" } else { "stop" })
 }
 
+/// `tactus tare`: asks for a tare and waits (up to 5 s) for it to end, done or refused.
+pub fn tare(instance: &str) -> u8 {
+    let l = match link(instance) {
+        Ok(l) => l,
+        Err(c) => return c,
+    };
+    let before = match l.status() {
+        Ok(t) => t,
+        Err(e) => return unreachable(e),
+    };
+    match l.request(RequestKind::Tare, None) {
+        Ok(r) if r.accepted == 1 => {}
+        other => return report(other, "tare"),
+    }
+    let deadline = Instant::now() + std::time::Duration::from_secs(5);
+    while Instant::now() < deadline {
+        match l.status() {
+            Ok(t) if t.tares > before.tares => {
+                println!("tared: bias {:.3}, {:.3}, {:.3} N removed", t.tare_bias[0], t.tare_bias[1], t.tare_bias[2]);
+                return exit::OK;
+            }
+            Ok(t) if t.tares_refused > before.tares_refused => {
+                eprintln!("tare refused: the sensor reads force in free space beyond max_free_force (loaded, or touching)");
+                return exit::REJECTED;
+            }
+            Ok(_) => std::thread::sleep(std::time::Duration::from_millis(10)),
+            Err(e) => return unreachable(e),
+        }
+    }
+    eprintln!("tare: no result within 5 s (is the plant publishing?)");
+    exit::REJECTED
+}
+
 /// `status --json` object.
 pub fn status_json(t: &Telemetry) -> serde_json::Value {
     let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
@@ -269,6 +308,10 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
             "saturated_share": share(t.saturated_ticks, t.controlled_ticks),
         },
         "reflexes": t.reflexes,
+        "phase": Phase::from_code(t.phase as u32).map_or("free", Phase::name),
+        "stiffness_n_m": t.stiffness_n_m,
+        "tare": { "bias_n": t.tare_bias, "done": t.tares, "refused": t.tares_refused },
+        "contact_losses": t.contact_losses,
         "rtt_us": { "p50": us(t.rtt_p50_ns), "p99": us(t.rtt_p99_ns), "max": us(t.rtt_max_ns) },
         "misses": t.late + t.missing,
         "late": t.late,
@@ -313,8 +356,10 @@ fn percent(part: u64, whole: u64) -> String {
 
 fn status_line(t: &Telemetry) -> String {
     let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
+    let phase = Phase::from_code(t.phase as u32).map_or("free", Phase::name);
     format!(
-        "{mode:<8} t {:>7.2} s  pos err {:>9.2e} m  force {:>6.2} N (target {:>5.2})  ‖τ‖ {:>5.3} N·m  {} ({} steps)  rtt p50/p99/max {:.0}/{:.0}/{:.0} µs  misses {}",
+        "{mode:<8} {phase:<8} K̂ {:.3e} N/m  t {:>7.2} s  pos err {:>9.2e} m  force {:>6.2} N (target {:>5.2})  ‖τ‖ {:>5.3} N·m  {} ({} steps)  rtt p50/p99/max {:.0}/{:.0}/{:.0} µs  misses {}",
+        t.stiffness_n_m,
         t.time,
         t.pos_err_m,
         t.force_n,

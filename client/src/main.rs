@@ -1,4 +1,5 @@
 //! `tactus`: the thin command-line client of the Tactus control stack.
+#![recursion_limit = "256"]
 
 mod ctl;
 mod demo;
@@ -73,6 +74,9 @@ enum Command {
     Hold,
     /// Stop controlling: zero command, mode idle.
     Stop,
+    /// Zero the force sensor: averages its next readings in free space and subtracts them
+    /// from every later one; refused in contact. Waits for the result.
+    Tare,
     /// Run a scenario file of configs/scenarios/ on the running daemon.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
@@ -167,6 +171,7 @@ fn main() -> ExitCode {
         Command::Force(ForceCommand::Set { newtons, ramp }) => ctl::force_set(inst, newtons, ramp),
         Command::Hold => ctl::simple(inst, tactus_core::messages::RequestKind::Hold),
         Command::Stop => ctl::simple(inst, tactus_core::messages::RequestKind::Stop),
+        Command::Tare => ctl::tare(inst),
         Command::Scenario(ScenarioCommand::Run { file, json }) => ctl::scenario_run(inst, &file, json),
         Command::Record { file, duration } => ctl::record(inst, &file, duration),
         Command::Soak { config, scenario, duration, rate, json, report } => {

@@ -124,6 +124,10 @@ pub struct ContactState {
     low_ticks: u32,
     /// Height above the expected surface where contact was lost, m.
     lost_at: f64,
+    /// The height the approach or search should be at now, m (`NaN`: not yet started):
+    /// the speed closes the loop on it, so the tool holds its line along the normal even
+    /// while the arm swings (a velocity alone drifts with the step's curvature).
+    height_ref: f64,
 }
 
 /// The normal speed a tick asks for and the stiffness it uses.
@@ -155,6 +159,7 @@ impl ContactState {
             secant_depth: 0.0,
             low_ticks: 0,
             lost_at: 0.0,
+            height_ref: f64::NAN,
         }
     }
 
@@ -197,6 +202,7 @@ impl ContactState {
         self.phase = if pressing { Phase::Approach } else { Phase::Free };
         self.low_ticks = 0;
         self.secant_depth = 0.0;
+        self.height_ref = f64::NAN;
         if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
             self.start_tare(settings);
         }
@@ -267,6 +273,7 @@ impl ContactState {
             Phase::Approach | Phase::Lost if pressing >= settings.contact_force => {
                 self.phase = Phase::Contact;
                 self.low_ticks = 0;
+                self.height_ref = f64::NAN;
                 event = ContactEvent::Touched;
                 if settings.stiffness_mode == StiffnessMode::Learned && self.secant_depth > 0.0 {
                     // The secant of the touch-down: the force over the depth commanded since
@@ -282,7 +289,7 @@ impl ContactState {
                     self.secant_depth += self.last_into;
                 }
                 let limit = margin.unwrap_or(0.0) + settings.max_search_depth;
-                match margin {
+                let feed = match margin {
                     _ if height < -limit => {
                         event = ContactEvent::Vanished;
                         0.0
@@ -292,7 +299,8 @@ impl ContactState {
                         -settings.approach_speed.min((height - m) / period).max(settings.contact_speed)
                     }
                     _ => -settings.contact_speed,
-                }
+                };
+                self.follow_height(feed, height, k, max_speed, period)
             }
             Phase::Contact => {
                 self.low_ticks = if pressing < floor { self.low_ticks + 1 } else { 0 };
@@ -300,6 +308,7 @@ impl ContactState {
                     self.phase = Phase::Lost;
                     self.lost_at = height;
                     self.secant_depth = 0.0;
+                    self.height_ref = f64::NAN;
                     event = ContactEvent::Lost;
                     -settings.contact_speed
                 } else {
@@ -314,13 +323,23 @@ impl ContactState {
                     event = ContactEvent::Vanished;
                     0.0
                 } else {
-                    -settings.contact_speed
+                    self.follow_height(-settings.contact_speed, height, k, max_speed, period)
                 }
             }
         };
         self.last_into = (-speed * period).max(-1.0);
         self.last_pressing = pressing;
         NormalCommand { speed, stiffness: self.stiffness, event }
+    }
+
+    /// The speed that moves the height reference at `feed` m/s and closes the loop on it
+    /// with gain `k`.
+    fn follow_height(&mut self, feed: f64, height: f64, k: f64, max_speed: f64, period: f64) -> f64 {
+        if !self.height_ref.is_finite() {
+            self.height_ref = height;
+        }
+        self.height_ref += feed * period;
+        (feed + k * (self.height_ref - height)).clamp(-max_speed, max_speed)
     }
 
     /// One recursive least-squares step of Δf = K·Δx, Δx the depth commanded last tick, while

@@ -79,6 +79,9 @@ pub struct ControllerSection {
     pub max_normal_speed: f64,
     /// Network integrator.
     pub integrator: IntegratorKind,
+    /// Most extra network steps a tick may take when its command misses the tracking
+    /// tolerances after `max_iterations` (0: none, the paper's fixed budget).
+    pub catch_up_iterations: u32,
     /// Most network steps per tick.
     pub max_iterations: u32,
     /// Most network steps on the first tick after activation or a reset, when there is no
@@ -153,6 +156,7 @@ impl Default for ControllerSection {
             stiffness: 1000.0,
             max_normal_speed: 0.1,
             integrator: IntegratorKind::Extragradient,
+            catch_up_iterations: 0,
             max_iterations: 20,
             cold_start_iterations: 2000,
             tolerance: 1e-8,
@@ -211,6 +215,8 @@ pub struct ControllerSettings {
     pub solve: SolveSettings,
     /// Step budget of a tick without warm start (≥ `solve.max_iterations`).
     pub cold_start_iterations: u32,
+    /// Extra steps for a tick outside the tracking tolerances.
+    pub catch_up_iterations: u32,
     /// κ of JMPI.
     pub jmpi_gain: f64,
     /// Nominal tick period, s.
@@ -341,6 +347,7 @@ impl ControllerSection {
                 dual_bound: self.dual_bound,
             },
             cold_start_iterations: self.cold_start_iterations.max(self.max_iterations),
+            catch_up_iterations: self.catch_up_iterations.min(1_000_000),
             jmpi_gain: self.jmpi_gain,
             period: self.period,
             tolerances: Residuals {
@@ -658,7 +665,22 @@ impl ActiveController {
                 if self.cold {
                     solve.max_iterations = self.base.settings.cold_start_iterations;
                 }
-                network::solve(&self.problem, &mut self.state, &solve)
+                let mut report = network::solve(&self.problem, &mut self.state, &solve);
+                // Catching up: a tick whose command misses the physical tolerances (a fast
+                // change of the optimum, a posture swing) gets up to `catch_up_iterations`
+                // more steps, checked in rounds of the normal budget.
+                let tolerances = self.base.settings.tolerances;
+                let mut extra = self.base.settings.catch_up_iterations;
+                while extra > 0
+                    && matches!(report.status, SolveStatus::IterationLimit)
+                    && !self.problem.residuals(&self.state.omega).within(&tolerances)
+                {
+                    let round = solve.max_iterations.min(extra);
+                    extra -= round;
+                    let more = network::solve(&self.problem, &mut self.state, &SolveSettings { max_iterations: round, ..solve });
+                    report = SolveReport { iterations: report.iterations + more.iterations, ..more };
+                }
+                report
             }
             Variant::Jmpi => self.jmpi(),
         };

@@ -19,12 +19,12 @@ fn main() {
     }
     let scenario = Scenario::load_overridden(std::path::Path::new(&args[0]), &set, &plant).expect("scenario");
     let mut runner = Runner::new(&scenario, Variant::Rnn).expect("runner");
-    println!("t_s mode fault retreating true_n measured_n target_n tcp_x tcp_y tcp_z omega_norm status");
+    println!("t_s mode fault retreating true_n measured_n target_n tcp_x tcp_y tcp_z omega_norm status phase stiffness v_z");
     for k in 0..scenario.ticks() {
         let s = runner.tick().expect("tick");
         if k % every == 0 {
             println!(
-                "{:.3} {} {} {} {:.3} {:.3} {:.3} {:.5} {:.5} {:.5} {:.4} {}",
+                "{:.3} {} {} {} {:.3} {:.3} {:.3} {:.5} {:.5} {:.5} {:.4} {} {} {:.3e} {:.2e}",
                 s.t,
                 s.mode.name(),
                 s.fault.name(),
@@ -36,7 +36,10 @@ fn main() {
                 s.tcp.y,
                 s.tcp.z,
                 s.omega.norm(),
-                s.status.name()
+                s.status.name(),
+                runner.task().controller().contact().phase().name(),
+                runner.task().controller().contact().stiffness(),
+                runner.task().controller().problem().task_rate[2]
             );
         }
     }
