@@ -79,8 +79,17 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
     assert_eq!(window.len(), 1500);
     let j_tau: f64 = window.iter().map(|r| r[tau] * 0.01).sum();
     let tau_final = window.last().map(|r| r[tau]).unwrap_or(0.0);
-    let scenario =
-        tactus_plant::scenario::Scenario::load(&root().join("configs/scenarios/iiwa-circle.toml")).expect("scenario");
+    // The in-process run with the daemon's own controller settings (its config's
+    // [controller], which guards the touch-down and learns the stiffness) over the scenario's.
+    let daemon_config: toml::Table =
+        toml::from_str(&std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("config")).expect("toml");
+    let controller = daemon_config["controller"].as_table().expect("[controller]").clone();
+    let scenario = tactus_plant::scenario::Scenario::load_overridden(
+        &root().join("configs/scenarios/iiwa-circle.toml"),
+        &controller,
+        &toml::Table::new(),
+    )
+    .expect("scenario");
     let reference_run = tactus_plant::scenario::run(&scenario, Variant::Rnn).expect("in-process run");
     // The same task ran in both: the daemon's commands are the in-process run's, tick by
     // tick (up to the rounding of controller time, which starts at another value there).
