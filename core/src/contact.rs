@@ -267,6 +267,10 @@ impl ContactState {
         // touch-down secant) above a fifth of it.
         let floor = 0.5 * settings.contact_force;
         let risen = 0.2 * settings.contact_force;
+        if matches!(self.phase, Phase::Approach | Phase::Lost) && pressing > risen {
+            // The depth commanded since the force first rose: the touch-down secant's base.
+            self.secant_depth += self.last_into;
+        }
         let speed = match self.phase {
             _ if !guarded => force_law(self.stiffness),
             Phase::Free => force_law(self.stiffness),
@@ -285,9 +289,6 @@ impl ContactState {
                 force_law(self.stiffness)
             }
             Phase::Approach => {
-                if pressing > risen {
-                    self.secant_depth += self.last_into;
-                }
                 let limit = margin.unwrap_or(0.0) + settings.max_search_depth;
                 let feed = match margin {
                     _ if height < -limit => {
@@ -316,9 +317,6 @@ impl ContactState {
                 }
             }
             Phase::Lost => {
-                if pressing > risen {
-                    self.secant_depth += self.last_into;
-                }
                 if height < self.lost_at - settings.max_search_depth {
                     event = ContactEvent::Vanished;
                     0.0
@@ -338,8 +336,9 @@ impl ContactState {
         if !self.height_ref.is_finite() {
             self.height_ref = height;
         }
+        let speed = (feed + k * (self.height_ref - height)).clamp(-max_speed, max_speed);
         self.height_ref += feed * period;
-        (feed + k * (self.height_ref - height)).clamp(-max_speed, max_speed)
+        speed
     }
 
     /// One recursive least-squares step of Δf = K·Δx, Δx the depth commanded last tick, while

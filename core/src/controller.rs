@@ -180,7 +180,7 @@ impl Default for ControllerSection {
             stiffness_max: 1e7,
             stiffness_forgetting: 0.95,
             approach_speed: 0.05,
-            contact_speed: 2e-3,
+            contact_speed: 8e-4,
             contact_force: 0.5,
             max_search_depth: 0.02,
             force_filter: 0.01,

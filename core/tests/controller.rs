@@ -109,14 +109,22 @@ fn non_finite_tick_gives_a_zero_command_and_recovers() {
 }
 
 /// Default settings with a network budget large enough to converge every tick.
+/// The paper's controller: the force law from the first tick, kf fixed, no sensor filter.
+fn paper() -> ControllerSettings {
+    use tactus_core::contact::{StiffnessMode, TouchDown};
+    let section = ControllerSection {
+        touch_down: TouchDown::ForceLaw,
+        stiffness_mode: StiffnessMode::Fixed,
+        force_filter: 0.0,
+        ..ControllerSection::default()
+    };
+    section.validate(std::path::Path::new("<paper>")).expect("valid")
+}
+
 fn converging_settings() -> ControllerSettings {
     ControllerSettings {
-        solve: tactus_core::network::SolveSettings {
-            max_iterations: 100_000,
-            tolerance: 1e-12,
-            ..ControllerSettings::default().solve
-        },
-        ..ControllerSettings::default()
+        solve: tactus_core::network::SolveSettings { max_iterations: 100_000, tolerance: 1e-12, ..paper().solve },
+        ..paper()
     }
 }
 
@@ -150,7 +158,7 @@ fn a_large_force_set_point_approaches_no_faster_than_max_normal_speed() {
 
 #[test]
 fn first_tick_after_activation_or_reset_converges_then_ticks_keep_their_budget() {
-    let settings = ControllerSettings::default();
+    let settings = paper();
     assert!(settings.cold_start_iterations > settings.solve.max_iterations);
     let ctl = planar_controller(settings);
     let sp = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y());
