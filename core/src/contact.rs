@@ -77,6 +77,9 @@ pub struct ContactSettings {
     /// N, a free-space reading beyond this refuses to press (the sensor is loaded or
     /// broken, or the tool already touches).
     pub max_free_force: f64,
+    /// s, how long the tool holds still at the touch before pressing: the arm's servo (and
+    /// any delay) catches up, so the touch-down secant sees the settled force.
+    pub contact_dwell: f64,
 }
 
 /// What the contact machine says beyond the normal speed.
@@ -124,6 +127,8 @@ pub struct ContactState {
     low_ticks: u32,
     /// Height above the expected surface where contact was lost, m.
     lost_at: f64,
+    /// Dwell time left at the touch, s.
+    dwell_left: f64,
     /// The height the approach or search should be at now, m (`NaN`: not yet started):
     /// the speed closes the loop on it, so the tool holds its line along the normal even
     /// while the arm swings (a velocity alone drifts with the step's curvature).
@@ -159,6 +164,7 @@ impl ContactState {
             secant_depth: 0.0,
             low_ticks: 0,
             lost_at: 0.0,
+            dwell_left: 0.0,
             height_ref: f64::NAN,
         }
     }
@@ -278,15 +284,26 @@ impl ContactState {
                 self.phase = Phase::Contact;
                 self.low_ticks = 0;
                 self.height_ref = f64::NAN;
+                self.dwell_left = settings.contact_dwell;
                 event = ContactEvent::Touched;
-                if settings.stiffness_mode == StiffnessMode::Learned && self.secant_depth > 0.0 {
-                    // The secant of the touch-down: the force over the depth commanded since
-                    // it first rose. It over-estimates when the arm lags (safe: slower).
-                    self.stiffness =
-                        (pressing / self.secant_depth).clamp(settings.stiffness_min, settings.stiffness_max);
-                    self.covariance = 1.0;
+                if self.dwell_left > 0.0 {
+                    self.follow_height(0.0, height, k, max_speed, period)
+                } else {
+                    self.learn_secant(settings, pressing);
+                    force_law(self.stiffness)
                 }
-                force_law(self.stiffness)
+            }
+            Phase::Contact if self.dwell_left > 0.0 => {
+                // Holding still at the touch; at its end the secant of the settled force
+                // over the depth commanded since the force rose.
+                self.dwell_left -= period;
+                if self.dwell_left > 0.0 {
+                    self.follow_height(0.0, height, k, max_speed, period)
+                } else {
+                    self.learn_secant(settings, pressing);
+                    self.height_ref = f64::NAN;
+                    force_law(self.stiffness)
+                }
             }
             Phase::Approach => {
                 let limit = margin.unwrap_or(0.0) + settings.max_search_depth;
@@ -341,10 +358,18 @@ impl ContactState {
         speed
     }
 
+    /// The touch-down secant: the force over the depth commanded since it first rose.
+    fn learn_secant(&mut self, settings: &ContactSettings, pressing: f64) {
+        if settings.stiffness_mode == StiffnessMode::Learned && self.secant_depth > 0.0 && pressing > 0.0 {
+            self.stiffness = (pressing / self.secant_depth).clamp(settings.stiffness_min, settings.stiffness_max);
+            self.covariance = 1.0;
+        }
+    }
+
     /// One recursive least-squares step of Δf = K·Δx, Δx the depth commanded last tick, while
     /// in contact and moving enough to be informative.
     fn learn(&mut self, settings: &ContactSettings, pressing: f64) {
-        if settings.stiffness_mode != StiffnessMode::Learned || self.phase != Phase::Contact {
+        if settings.stiffness_mode != StiffnessMode::Learned || self.phase != Phase::Contact || self.dwell_left > 0.0 {
             return;
         }
         let dx = self.last_into;

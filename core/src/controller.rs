@@ -141,6 +141,9 @@ pub struct ControllerSection {
     pub tare_samples: u32,
     /// N: a free-space reading beyond this refuses to press.
     pub max_free_force: f64,
+    /// s: the tool holds still this long at the touch before pressing (the servo catches
+    /// up; the touch-down secant sees the settled force).
+    pub contact_dwell: f64,
 }
 
 impl Default for ControllerSection {
@@ -186,6 +189,7 @@ impl Default for ControllerSection {
             force_filter: 0.01,
             tare_samples: 20,
             max_free_force: 5.0,
+            contact_dwell: 0.05,
         }
     }
 }
@@ -281,6 +285,9 @@ impl ControllerSection {
         if self.contact_speed > self.approach_speed {
             return Err(invalid(path, "controller.contact_speed", self.contact_speed, "must be at most approach_speed"));
         }
+        if !(self.contact_dwell.is_finite() && (0.0..=1.0).contains(&self.contact_dwell)) {
+            return Err(invalid(path, "controller.contact_dwell", self.contact_dwell, "must lie in [0, 1] s"));
+        }
         if !(self.force_filter.is_finite() && self.force_filter >= 0.0) {
             return Err(invalid(path, "controller.force_filter", self.force_filter, "must be finite and ≥ 0"));
         }
@@ -374,6 +381,7 @@ impl ControllerSection {
                 force_filter: self.force_filter,
                 tare_samples: self.tare_samples,
                 max_free_force: self.max_free_force,
+                contact_dwell: self.contact_dwell,
             },
         })
     }

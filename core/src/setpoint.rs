@@ -147,6 +147,26 @@ pub enum ForceProfile {
     },
 }
 
+impl Path {
+    /// The same path moved by `d`, m.
+    pub fn shifted(&self, d: Vector3<f64>) -> Path {
+        let add = |p: [f64; 3]| -> [f64; 3] { (Vector3::from(p) + d).into() };
+        match *self {
+            Path::Hold { point } => Path::Hold { point: add(point) },
+            Path::Line { from, to, duration } => Path::Line { from: add(from), to: add(to), duration },
+            Path::Oscillate { centre, axis, amplitude, omega, phase } => {
+                Path::Oscillate { centre: add(centre), axis, amplitude, omega, phase }
+            }
+            Path::Circle { centre, radius, omega, phase, u, v } => {
+                Path::Circle { centre: add(centre), radius, omega, phase, u, v }
+            }
+            Path::Arc { centre, radius, start, end, duration, outside, u, v } => {
+                Path::Arc { centre: add(centre), radius, start, end, duration, outside, u, v }
+            }
+        }
+    }
+}
+
 impl ForceProfile {
     /// The largest force the profile ever asks for, N.
     pub fn peak(&self) -> f64 {

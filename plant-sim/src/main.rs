@@ -45,6 +45,17 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the robustness matrix: the daemon's controller (guarded touch-down, learned
+    /// stiffness) on the paper's points, circle and line from 2 cm above, against plants
+    /// with stiff servos and every way a real surface is wrong; figures of the true force.
+    Robustness {
+        /// Directory holding the scenario files.
+        #[arg(long, default_value = "configs/scenarios")]
+        scenarios_dir: PathBuf,
+        /// Print one JSON object per cell, one per line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Run the paper's scenarios in-process and deterministically with rnn, noopt and jmpi,
     /// and print the figures beside the paper's.
     Reproduce {
@@ -217,6 +228,24 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tactus_bus::init_logging();
     let code = match cli.command {
+        Some(Command::Robustness { scenarios_dir, json }) => {
+            match tactus_plant::robustness::matrix(&scenarios_dir) {
+                Ok(cells) => {
+                    if json {
+                        for c in &cells {
+                            println!("{}", serde_json::to_string(c).unwrap_or_default());
+                        }
+                    } else {
+                        print!("{}", tactus_plant::robustness::table(&cells));
+                    }
+                    0
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    1
+                }
+            }
+        }
         Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set, plant }) => {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set, &plant)
         }
