@@ -247,7 +247,17 @@ fn planar_arm_at_1_khz_presses_its_force_through_the_stack() {
     wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
     // The surface is known to within 1 cm: fast down to that margin, then slowly.
     let o = tactus(&[
-        "--instance", &inst, "move", "point", "0.3,0", "--force", "8", "--normal", "0,1", "--surface-margin", "0.01",
+        "--instance",
+        &inst,
+        "move",
+        "point",
+        "0.3,0",
+        "--force",
+        "8",
+        "--normal",
+        "0,1",
+        "--surface-margin",
+        "0.01",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // A force change on the planar arm keeps the arm's own normal (the client sends only

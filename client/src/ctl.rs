@@ -256,7 +256,9 @@ pub fn tare(instance: &str) -> u8 {
                 return exit::OK;
             }
             Ok(t) if t.tares_refused > before.tares_refused => {
-                eprintln!("tare refused: the sensor reads force in free space beyond max_free_force (loaded, or touching)");
+                eprintln!(
+                    "tare refused: the sensor reads force in free space beyond max_free_force (loaded, or touching)"
+                );
                 return exit::REJECTED;
             }
             Ok(_) => std::thread::sleep(std::time::Duration::from_millis(10)),

@@ -65,7 +65,8 @@ pub struct ContactSettings {
     pub approach_speed: f64,
     /// m/s, approach speed inside the margin (and the search speed after a loss).
     pub contact_speed: f64,
-    /// N, pressing force that means contact (released below half of it).
+    /// N, pressing force that means contact, at most half the commanded force (released
+    /// below half of it).
     pub contact_force: f64,
     /// m, deepest the tool goes looking for a surface past the margin (or past where it
     /// lost contact).
@@ -129,6 +130,9 @@ pub struct ContactState {
     lost_at: f64,
     /// Dwell time left at the touch, s.
     dwell_left: f64,
+    /// The force crossed `contact_force` last tick: the tool holds still and waits for a
+    /// second reading to confirm (a noise spike in free space is not a touch).
+    pending: bool,
     /// The height the approach or search should be at now, m (`NaN`: not yet started):
     /// the speed closes the loop on it, so the tool holds its line along the normal even
     /// while the arm swings (a velocity alone drifts with the step's curvature).
@@ -165,6 +169,7 @@ impl ContactState {
             low_ticks: 0,
             lost_at: 0.0,
             dwell_left: 0.0,
+            pending: false,
             height_ref: f64::NAN,
         }
     }
@@ -209,6 +214,7 @@ impl ContactState {
         self.low_ticks = 0;
         self.secant_depth = 0.0;
         self.height_ref = f64::NAN;
+        self.pending = false;
         if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
             self.start_tare(settings);
         }
@@ -263,7 +269,7 @@ impl ContactState {
         period: f64,
     ) -> NormalCommand {
         let pressing = -normal.dot(&self.force());
-        self.learn(settings, pressing);
+        self.learn(settings, pressing, period);
         let mut event = ContactEvent::None;
         // Paper eq. 15–16 corrected (controller.md section 3): (Ḟd − k·e_F)/kf along the
         // normal; pressing above the target moves the tool away (into free space, positive).
@@ -271,8 +277,10 @@ impl ContactState {
         let guarded = settings.touch_down == TouchDown::Guarded;
         // Contact is released below half the contact force; the force has "risen" (for the
         // touch-down secant) above a fifth of it.
-        let floor = 0.5 * settings.contact_force;
-        let risen = 0.2 * settings.contact_force;
+        // The contact force, at most half the commanded one (a light press must be seen).
+        let threshold = settings.contact_force.min(0.5 * force_target.abs()).max(1e-3);
+        let floor = 0.5 * threshold;
+        let risen = 0.2 * threshold;
         if matches!(self.phase, Phase::Approach | Phase::Lost) && pressing > risen {
             // The depth commanded since the force first rose: the touch-down secant's base.
             self.secant_depth += self.last_into;
@@ -280,7 +288,14 @@ impl ContactState {
         let speed = match self.phase {
             _ if !guarded => force_law(self.stiffness),
             Phase::Free => force_law(self.stiffness),
-            Phase::Approach | Phase::Lost if pressing >= settings.contact_force => {
+            // A first reading above the contact force: hold still and look again.
+            Phase::Approach | Phase::Lost if pressing >= threshold && !self.pending => {
+                self.pending = self.tare_left == 0;
+                self.follow_height(0.0, height, k, max_speed, period)
+            }
+            // No touch is believed while a tare is still taking its readings.
+            Phase::Approach | Phase::Lost if pressing >= threshold && self.tare_left == 0 => {
+                self.pending = false;
                 self.phase = Phase::Contact;
                 self.low_ticks = 0;
                 self.height_ref = f64::NAN;
@@ -306,6 +321,7 @@ impl ContactState {
                 }
             }
             Phase::Approach => {
+                self.pending = false;
                 let limit = margin.unwrap_or(0.0) + settings.max_search_depth;
                 let feed = match margin {
                     _ if height < -limit => {
@@ -334,6 +350,7 @@ impl ContactState {
                 }
             }
             Phase::Lost => {
+                self.pending = false;
                 if height < self.lost_at - settings.max_search_depth {
                     event = ContactEvent::Vanished;
                     0.0
@@ -368,12 +385,18 @@ impl ContactState {
 
     /// One recursive least-squares step of Δf = K·Δx, Δx the depth commanded last tick, while
     /// in contact and moving enough to be informative.
-    fn learn(&mut self, settings: &ContactSettings, pressing: f64) {
+    fn learn(&mut self, settings: &ContactSettings, pressing: f64, period: f64) {
         if settings.stiffness_mode != StiffnessMode::Learned || self.phase != Phase::Contact || self.dwell_left > 0.0 {
             return;
         }
         let dx = self.last_into;
-        if dx.abs() < MIN_EXCITATION || pressing <= 0.0 || self.last_pressing <= 0.0 {
+        // Informative only while the commanded motion dominates what the force does: at
+        // least half the contact speed along the normal (the tool's tangential motion and the
+        // step's curvature move it along the normal too, uncommanded, at a fraction of that).
+        if dx.abs() < (0.5 * settings.contact_speed * period).max(MIN_EXCITATION)
+            || pressing <= 0.0
+            || self.last_pressing <= 0.0
+        {
             return;
         }
         let df = pressing - self.last_pressing;

@@ -184,7 +184,7 @@ impl Default for ControllerSection {
             stiffness_forgetting: 0.95,
             approach_speed: 0.05,
             contact_speed: 8e-4,
-            contact_force: 0.5,
+            contact_force: 1.0,
             max_search_depth: 0.02,
             force_filter: 0.01,
             tare_samples: 20,
@@ -274,16 +274,36 @@ impl ControllerSection {
         positive("max_search_depth", self.max_search_depth)?;
         positive("max_free_force", self.max_free_force)?;
         if !(self.stiffness_max.is_finite() && self.stiffness_max >= self.stiffness_min) {
-            return Err(invalid(path, "controller.stiffness_max", self.stiffness_max, "must be finite and ≥ stiffness_min"));
+            return Err(invalid(
+                path,
+                "controller.stiffness_max",
+                self.stiffness_max,
+                "must be finite and ≥ stiffness_min",
+            ));
         }
         if !(self.stiffness >= self.stiffness_min && self.stiffness <= self.stiffness_max) {
-            return Err(invalid(path, "controller.stiffness", self.stiffness, "must lie within stiffness_min..stiffness_max (it is the learned stiffness's prior)"));
+            return Err(invalid(
+                path,
+                "controller.stiffness",
+                self.stiffness,
+                "must lie within stiffness_min..stiffness_max (it is the learned stiffness's prior)",
+            ));
         }
         if !(self.stiffness_forgetting > 0.0 && self.stiffness_forgetting <= 1.0) {
-            return Err(invalid(path, "controller.stiffness_forgetting", self.stiffness_forgetting, "must lie in (0, 1]"));
+            return Err(invalid(
+                path,
+                "controller.stiffness_forgetting",
+                self.stiffness_forgetting,
+                "must lie in (0, 1]",
+            ));
         }
         if self.contact_speed > self.approach_speed {
-            return Err(invalid(path, "controller.contact_speed", self.contact_speed, "must be at most approach_speed"));
+            return Err(invalid(
+                path,
+                "controller.contact_speed",
+                self.contact_speed,
+                "must be at most approach_speed",
+            ));
         }
         if !(self.contact_dwell.is_finite() && (0.0..=1.0).contains(&self.contact_dwell)) {
             return Err(invalid(path, "controller.contact_dwell", self.contact_dwell, "must lie in [0, 1] s"));
@@ -685,7 +705,11 @@ impl ActiveController {
                 {
                     let round = solve.max_iterations.min(extra);
                     extra -= round;
-                    let more = network::solve(&self.problem, &mut self.state, &SolveSettings { max_iterations: round, ..solve });
+                    let more = network::solve(
+                        &self.problem,
+                        &mut self.state,
+                        &SolveSettings { max_iterations: round, ..solve },
+                    );
                     report = SolveReport { iterations: report.iterations + more.iterations, ..more };
                 }
                 report

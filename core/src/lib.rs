@@ -14,8 +14,8 @@
 
 pub mod alloc_counter;
 pub mod config;
-pub mod contact;
 pub mod config_file;
+pub mod contact;
 pub mod kinematics;
 pub mod latency;
 pub mod model;

@@ -308,7 +308,8 @@ impl Setpoint {
             force: ForceProfile::Constant { newtons },
             normal: normal.into(),
             start_time: 0.0,
-            force_start_time: None, surface_margin: None,
+            force_start_time: None,
+            surface_margin: None,
         }
     }
 

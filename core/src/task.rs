@@ -12,8 +12,8 @@
 //! daemon's edge.
 
 use crate::config::{JointLimits, RobotConfig, TaskSpace};
-use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, TickInput};
 use crate::contact::ContactEvent;
+use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, TickInput};
 use crate::controller::{Residuals, TickOutput};
 use crate::guard::guard_command;
 use crate::latency::host_stalled;
@@ -137,7 +137,8 @@ impl OrderKind {
                     force: ForceProfile::Constant { newtons: arm.force_now },
                     normal: arm.normal.into(),
                     start_time: t,
-                    force_start_time: None, surface_margin: None,
+                    force_start_time: None,
+                    surface_margin: None,
                 },
                 true,
             ),

@@ -27,7 +27,14 @@ impl Line {
     }
 }
 
-fn run(c: &mut ContactState, s: &ContactSettings, line: &mut Line, fd: f64, period: f64, ticks: usize) -> Vec<(f64, ContactEvent, f64)> {
+fn run(
+    c: &mut ContactState,
+    s: &ContactSettings,
+    line: &mut Line,
+    fd: f64,
+    period: f64,
+    ticks: usize,
+) -> Vec<(f64, ContactEvent, f64)> {
     let mut out = Vec::new();
     for _ in 0..ticks {
         let f = line.force();
@@ -79,7 +86,8 @@ fn the_approach_is_fast_to_the_margin_then_slow_and_never_deeper_than_the_search
 #[test]
 fn on_any_stiffness_the_touch_down_is_gentle_and_the_learned_loop_settles() {
     let s = settings();
-    for (period, k) in [(0.01, 300.0), (0.01, 1e3), (0.01, 1e4), (0.01, 1e5), (0.01, 1e6), (0.001, 1e6), (0.001, 300.0)] {
+    for (period, k) in [(0.01, 300.0), (0.01, 1e3), (0.01, 1e4), (0.01, 1e5), (0.01, 1e6), (0.001, 1e6), (0.001, 300.0)]
+    {
         let mut c = ContactState::new(&s);
         c.begin(&s, true, true);
         let mut line = Line { height: 0.02, surface: 0.0, stiffness: k };

@@ -10,8 +10,14 @@ fn every_set_point_kind_survives_the_wire() {
     for path in common::setpoints::every_path() {
         for force in common::setpoints::every_force() {
             for (force_start_time, surface_margin) in [(None, None), (Some(3.5), Some(0.01))] {
-                let sp =
-                    Setpoint { path, force, normal: [0.0, 0.0, 1.0], start_time: 1.25, force_start_time, surface_margin };
+                let sp = Setpoint {
+                    path,
+                    force,
+                    normal: [0.0, 0.0, 1.0],
+                    start_time: 1.25,
+                    force_start_time,
+                    surface_margin,
+                };
                 assert_eq!(WireSetpoint::encode(&sp).decode(), Ok(sp));
             }
         }
@@ -112,7 +118,14 @@ mod hostile {
         let (mut cases, mut still_valid) = (0, 0);
         for path in super::common::setpoints::every_path() {
             for force in super::common::setpoints::every_force() {
-                let sp = Setpoint { path, force, normal: [0.0, 0.0, 1.0], start_time: 2.0, force_start_time: None, surface_margin: None };
+                let sp = Setpoint {
+                    path,
+                    force,
+                    normal: [0.0, 0.0, 1.0],
+                    start_time: 2.0,
+                    force_start_time: None,
+                    surface_margin: None,
+                };
                 let base = WireSetpoint::encode(&sp);
                 for slot in 0..33 {
                     for x in HOSTILE {

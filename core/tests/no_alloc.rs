@@ -77,15 +77,17 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                 force: ForceProfile::Sine { mean: 5.0, amplitude: 1.0, omega: 2.0, phase: 0.0 },
                 normal: normal.into(),
                 start_time: 0.0,
-                force_start_time: None, surface_margin: None,
+                force_start_time: None,
+                surface_margin: None,
             };
             let orders = [
                 OrderKind::Move(Setpoint::hold(tcp, 5.0, normal)),
                 OrderKind::Move(circle),
                 OrderKind::Force(ForceProfile::Ramp { from: 0.0, to: 8.0, duration: 0.5 }),
+                OrderKind::Tare,
                 OrderKind::Hold,
-                OrderKind::Stop,
                 OrderKind::Move(Setpoint::hold(tcp, 5.0, normal)),
+                OrderKind::Stop,
             ];
             // What a reload hands the real-time thread: other gains, tighter rate limits;
             // for JMPI, which ignores the box, ranges that close on the arm so the guard acts.
@@ -134,6 +136,11 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     state.sim_time = k as f64 * period;
                     state.q[..dof].copy_from_slice(&q.as_slice()[..dof]);
                     state.wrench[..3].copy_from_slice(force.as_slice());
+                    if (1600..1603).contains(&k) {
+                        // Joint 1 beyond its range by more than the rate allows: an empty box,
+                        // an infeasible tick, answered with the fallback.
+                        state.q[0] = 2.5;
+                    }
                     if (1500..1503).contains(&k) {
                         state.q[0] = f64::NAN; // the malformed-state path must not allocate either
                     }

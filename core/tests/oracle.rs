@@ -72,7 +72,8 @@ fn random_problem(robot: &RobotConfig, settings: ControllerSettings, rng: &mut R
         force: force_profile,
         normal: normal.into(),
         start_time: 0.0,
-        force_start_time: None, surface_margin: None,
+        force_start_time: None,
+        surface_margin: None,
     };
     sp.validate(robot.task).expect("valid set-point");
     active.set_setpoint(sp);

@@ -10,7 +10,14 @@ fn all_kinds() -> Vec<Setpoint> {
     let mut out = vec![];
     for p in common::setpoints::every_path() {
         for f in common::setpoints::every_force() {
-            out.push(Setpoint { path: p, force: f, normal: [0.0, 1.0, 0.0], start_time: 0.7, force_start_time: None, surface_margin: None });
+            out.push(Setpoint {
+                path: p,
+                force: f,
+                normal: [0.0, 1.0, 0.0],
+                start_time: 0.7,
+                force_start_time: None,
+                surface_margin: None,
+            });
         }
     }
     out
@@ -60,7 +67,8 @@ fn arc_normal_follows_the_radius_at_the_commanded_point() {
         force: ForceProfile::Constant { newtons: 10.0 },
         normal: [0.0; 3],
         start_time: 0.0,
-        force_start_time: None, surface_margin: None,
+        force_start_time: None,
+        surface_margin: None,
     };
     sp.validate(TaskSpace::Planar).expect("valid");
     for t in [0.0, 5.0, 7.5, 15.0, 20.0] {
@@ -82,7 +90,8 @@ fn line_starts_and_ends_at_rest() {
         force: ForceProfile::Constant { newtons: 1.0 },
         normal: [0.0, 1.0, 0.0],
         start_time: 1.0,
-        force_start_time: None, surface_margin: None,
+        force_start_time: None,
+        surface_margin: None,
     };
     assert_eq!(sp.sample(0.5).position, Vector3::new(0.2, 0.0, 0.0));
     assert_eq!(sp.sample(1.0).velocity, Vector3::zeros());

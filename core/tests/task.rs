@@ -152,7 +152,8 @@ fn a_move_starts_at_the_tcp_now_and_a_ramp_at_the_current_force() {
         force: ForceProfile::Ramp { from: 0.0, to: 8.0, duration: 1.0 },
         normal: [0.0, 0.0, 1.0],
         start_time: 0.0,
-        force_start_time: None, surface_margin: None,
+        force_start_time: None,
+        surface_margin: None,
     };
     let Resolved::Follow { setpoint, hold } =
         OrderKind::Move(line).resolve(&arm(true, true), TaskSpace::Spatial).expect("valid")

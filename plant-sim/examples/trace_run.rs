@@ -19,7 +19,9 @@ fn main() {
     }
     let scenario = Scenario::load_overridden(std::path::Path::new(&args[0]), &set, &plant).expect("scenario");
     let mut runner = Runner::new(&scenario, Variant::Rnn).expect("runner");
-    println!("t_s mode fault retreating true_n measured_n target_n tcp_x tcp_y tcp_z omega_norm status phase stiffness v_z");
+    println!(
+        "t_s mode fault retreating true_n measured_n target_n tcp_x tcp_y tcp_z omega_norm status phase stiffness v_z"
+    );
     for k in 0..scenario.ticks() {
         let s = runner.tick().expect("tick");
         if k % every == 0 {

@@ -228,24 +228,22 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tactus_bus::init_logging();
     let code = match cli.command {
-        Some(Command::Robustness { scenarios_dir, json }) => {
-            match tactus_plant::robustness::matrix(&scenarios_dir) {
-                Ok(cells) => {
-                    if json {
-                        for c in &cells {
-                            println!("{}", serde_json::to_string(c).unwrap_or_default());
-                        }
-                    } else {
-                        print!("{}", tactus_plant::robustness::table(&cells));
+        Some(Command::Robustness { scenarios_dir, json }) => match tactus_plant::robustness::matrix(&scenarios_dir) {
+            Ok(cells) => {
+                if json {
+                    for c in &cells {
+                        println!("{}", serde_json::to_string(c).unwrap_or_default());
                     }
-                    0
+                } else {
+                    print!("{}", tactus_plant::robustness::table(&cells));
                 }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    1
-                }
+                0
             }
-        }
+            Err(e) => {
+                eprintln!("error: {e}");
+                1
+            }
+        },
         Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set, plant }) => {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set, &plant)
         }

@@ -50,11 +50,14 @@ pub struct CellFigures {
     pub cell: String,
     /// First true contact, s.
     pub touch_s: Option<f64>,
+    /// Contact detected by the controller (the measured force crossed `contact_force`), s;
+    /// the settled figures count from 1.5 s after it.
+    pub detected_s: Option<f64>,
     /// Largest true pressing force, N.
     pub peak_n: f64,
     /// Of that, above the commanded force, % of Fd.
     pub overshoot_pct: f64,
-    /// Largest |F − Fd| from 1.5 s after the touch, N.
+    /// Largest |F − Fd| from 1.5 s after the contact was detected, N.
     pub max_force_err_n: f64,
     /// RMS of F − Fd over the same window, N.
     pub rms_force_err_n: f64,
@@ -62,7 +65,7 @@ pub struct CellFigures {
     pub max_pos_err_m: f64,
     /// Mean |Δω| per tick and joint over the window, rad/s.
     pub chatter: f64,
-    /// From the touch until |F − Fd| < 10% for 0.5 s, s.
+    /// From the detected contact until |F − Fd| < 10% for 0.5 s, s.
     pub touch_to_settle_s: Option<f64>,
     /// Ticks × joints with an angle, rate or contact-torque limit broken.
     pub limit_violations: usize,
@@ -98,18 +101,23 @@ pub fn scenario(dir: &std::path::Path, name: &str, cell: &str) -> Result<Scenari
 pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
     let mut runner = Runner::new(s, Variant::Rnn)?;
     let mut trace: Vec<Sample> = Vec::with_capacity(s.ticks());
-    for _ in 0..s.ticks() {
+    let mut detected = None;
+    for k in 0..s.ticks() {
         trace.push(runner.tick()?);
+        if detected.is_none() && runner.task().controller().contact().phase() == tactus_core::messages::Phase::Contact {
+            detected = Some(k);
+        }
     }
     let fd = s.setpoint.force.peak();
     let touch = trace.iter().position(|x| x.true_force.norm() > 0.0);
     let peak = trace.iter().map(|x| x.true_pressing_force).fold(0.0, f64::max);
-    let window: Vec<&Sample> = match touch {
+    let window: Vec<&Sample> = match detected {
         Some(i) => trace.iter().filter(|x| x.t >= trace[i].t + AFTER_TOUCH).collect(),
         None => Vec::new(),
     };
     let errs: Vec<f64> = window.iter().map(|x| x.true_pressing_force - fd).collect();
-    let max_abs = |v: &mut dyn Iterator<Item = f64>| v.fold(0.0, |a: f64, x| if x.is_nan() { f64::NAN } else { a.max(x.abs()) });
+    let max_abs =
+        |v: &mut dyn Iterator<Item = f64>| v.fold(0.0, |a: f64, x| if x.is_nan() { f64::NAN } else { a.max(x.abs()) });
     let n = s.robot.model.dof();
     let mut chatter = 0.0;
     for w in window.windows(2) {
@@ -127,7 +135,7 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
             violations += broken as usize;
         }
     }
-    let settle = touch.and_then(|i| {
+    let settle = detected.and_then(|i| {
         let mut since: Option<f64> = None;
         for x in &trace[i..] {
             let inside = (x.true_pressing_force - fd).abs() < 0.1 * fd;
@@ -144,6 +152,7 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
         scenario: s.name.clone(),
         cell: cell.to_owned(),
         touch_s: touch.map(|i| trace[i].t),
+        detected_s: detected.map(|i| trace[i].t),
         peak_n: peak,
         overshoot_pct: 100.0 * (peak - fd).max(0.0) / fd,
         max_force_err_n: if window.is_empty() { f64::NAN } else { max_abs(&mut errs.iter().copied()) },
@@ -181,15 +190,29 @@ fn opt(x: Option<f64>) -> String {
 /// The matrix as a table, one row per cell.
 pub fn table(cells: &[CellFigures]) -> String {
     let mut s = format!(
-        "{:<13} {:<28} {:>7} {:>8} {:>7} {:>9} {:>9} {:>9} {:>8} {:>7} {:>5} {:>7} {:>10}\n",
-        "scenario", "plant", "touch s", "peak N", "over %", "max err N", "rms N", "pos m", "chatter", "settle", "viol", "reflex", "K̂ N/m"
+        "{:<13} {:<28} {:>7} {:>8} {:>8} {:>7} {:>9} {:>9} {:>9} {:>8} {:>7} {:>5} {:>7} {:>10}\n",
+        "scenario",
+        "plant",
+        "touch s",
+        "detect s",
+        "peak N",
+        "over %",
+        "max err N",
+        "rms N",
+        "pos m",
+        "chatter",
+        "settle",
+        "viol",
+        "reflex",
+        "K̂ N/m"
     );
     for c in cells {
         s += &format!(
-            "{:<13} {:<28} {:>7} {:>8.2} {:>7.0} {:>9.3} {:>9.3} {:>9.2e} {:>8.1e} {:>7} {:>5} {:>7} {:>10.3e}\n",
+            "{:<13} {:<28} {:>7} {:>8} {:>8.2} {:>7.0} {:>9.3} {:>9.3} {:>9.2e} {:>8.1e} {:>7} {:>5} {:>7} {:>10.3e}\n",
             c.scenario,
             c.cell,
             opt(c.touch_s),
+            opt(c.detected_s),
             c.peak_n,
             c.overshoot_pct,
             c.max_force_err_n,
