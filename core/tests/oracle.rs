@@ -166,7 +166,7 @@ fn robot(name: &str) -> RobotConfig {
 
 fn run_random(name: &str, seed: u64, wanted: usize, mu: f64, max_iterations: u32) -> Tally {
     let robot = robot(name);
-    let settings = ControllerSettings { mu, ..ControllerSettings::default() };
+    let settings = ControllerSettings { mu, ..common::paper_settings() };
     let mut rng = Rng(seed);
     let mut tally =
         Tally { compared: 0, infeasible: 0, skipped: 0, torque_active: 0, worst_objective: 0.0, worst_violation: 0.0 };
@@ -209,7 +209,7 @@ fn paper_network_mu_zero_matches_oracle_on_a_smaller_set() {
 /// uses most, so the torque-rate row must be active at the new optimum.
 fn torque_active_states(name: &str, seed: u64, wanted: usize) {
     let base = robot(name);
-    let settings = ControllerSettings::default();
+    let settings = common::paper_settings();
     let mut rng = Rng(seed);
     let mut tally =
         Tally { compared: 0, infeasible: 0, skipped: 0, torque_active: 0, worst_objective: 0.0, worst_violation: 0.0 };

@@ -15,3 +15,18 @@ pub fn robot(name: &str) -> RobotConfig {
 }
 pub mod qp_oracle;
 pub mod setpoints;
+
+/// The paper's controller settings: the force law from the first tick, kf fixed, no sensor
+/// filter (the torque-rate rows of eq. 18 as printed, with Fd).
+#[allow(dead_code)]
+pub fn paper_settings() -> tactus_core::controller::ControllerSettings {
+    use tactus_core::contact::{StiffnessMode, TouchDown};
+    use tactus_core::controller::ControllerSection;
+    let section = ControllerSection {
+        touch_down: TouchDown::ForceLaw,
+        stiffness_mode: StiffnessMode::Fixed,
+        force_filter: 0.0,
+        ..ControllerSection::default()
+    };
+    section.validate(std::path::Path::new("<paper>")).expect("valid")
+}
