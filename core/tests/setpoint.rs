@@ -208,7 +208,13 @@ fn enormous_rates_and_times_are_refused_by_name() {
     sp.force_start_time = None;
     assert_eq!(field(&sp), "surface_margin");
     sp.surface_margin = Some(f64::NAN);
-    assert_eq!(field(&sp), "surface_margin");
+    assert!(
+        matches!(
+            sp.validate(tactus_core::config::TaskSpace::Spatial),
+            Err(SetpointError::NonFinite { field: "surface_margin", .. })
+        ),
+        "a NaN margin is refused by name"
+    );
     sp.surface_margin = Some(0.01);
     assert_eq!(field(&sp), "force.omega");
     sp.force = ForceProfile::Constant { newtons: 5.0 };
