@@ -779,12 +779,42 @@ impl ActiveController {
         for r in 0..p.position_rows {
             rate[r] = n[r] * normal_speed;
         }
-        let mut jj: SMatrix<f64, 6, 6> = p.task_jacobian * p.task_jacobian.transpose();
-        for r in 0..6 {
-            jj[(r, r)] += if r < p.task_rows { 1e-9 } else { 1.0 };
+        // Joints the box stops are held at their bound and the rest take over the task rate
+        // (a few rounds of clamping and redistribution: a uniform scaling alone stalls the
+        // whole retreat when one joint sits at a limit).
+        let mut fixed = [false; MAX_JOINTS];
+        let mut omega = JointVector::zeros();
+        for _ in 0..MAX_JOINTS.min(4) {
+            let mut free = p.task_jacobian;
+            for i in 0..MAX_JOINTS {
+                if fixed[i] {
+                    free.column_mut(i).fill(0.0);
+                }
+            }
+            let mut jj: SMatrix<f64, 6, 6> = free * free.transpose();
+            for r in 0..6 {
+                jj[(r, r)] += if r < p.task_rows { 1e-9 } else { 1.0 };
+            }
+            let target = rate - p.task_jacobian * omega;
+            let y = jj.cholesky().map_or(TaskVector::zeros(), |ch| ch.solve(&target));
+            let step = free.transpose() * y;
+            let mut clamped = false;
+            for i in 0..p.joints {
+                if fixed[i] {
+                    continue;
+                }
+                let w = omega[i] + step[i];
+                let bounded = w.max(p.omega_min[i]).min(p.omega_max[i]);
+                if bounded != w {
+                    fixed[i] = true;
+                    clamped = true;
+                }
+                omega[i] = bounded;
+            }
+            if !clamped {
+                break;
+            }
         }
-        let y = jj.cholesky().map_or(TaskVector::zeros(), |ch| ch.solve(&rate));
-        let mut omega = p.task_jacobian.transpose() * y;
         let mut scale: f64 = 1.0;
         for i in 0..p.joints {
             let (lo, hi, w) = (p.omega_min[i], p.omega_max[i], omega[i]);

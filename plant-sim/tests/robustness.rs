@@ -65,3 +65,29 @@ fn the_learned_stiffness_is_the_surfaces_on_a_still_point() {
         assert!((c.stiffness_n_m - k).abs() <= 0.5 * k, "{c:?}");
     }
 }
+
+#[test]
+fn a_force_past_the_torque_limit_ends_in_the_torque_reflex_and_a_real_retreat() {
+    use tactus_core::controller::Variant;
+    use tactus_core::messages::Fault;
+    use tactus_core::setpoint::ForceProfile;
+    use tactus_plant::scenario::Runner;
+    // 40 N on the planar point asks joint 1 for about 12 N·m of contact torque, past its
+    // 10 N·m. The torque rows slow the press near the limit but one step still crosses it
+    // (not yet the "stops at the limit"); the reflex must then really retreat even
+    // with a joint at the edge of its box (a uniform scaling of the retreat stalled there,
+    // holding 34 N).
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    let mut s = tactus_plant::robustness::scenario(&dir, "planar-point", "stiffness = 1e5").expect("scenario");
+    s.setpoint.force = ForceProfile::Constant { newtons: 40.0 };
+    let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
+    let trace: Vec<_> = (0..s.ticks()).map(|_| runner.tick().expect("tick")).collect();
+    let fired = trace.iter().position(|x| x.fault == Fault::TorqueLimit).expect("the torque reflex fired");
+    let worst = trace[..fired].iter().map(|x| x.tau.amax()).fold(0.0, f64::max);
+    assert!(worst <= 1.05 * s.robot.limits.torque_max[0], "the rows held it near the limit: {worst}");
+    let later = (1.0 / s.period) as usize;
+    let after = &trace[(fired + later).min(trace.len() - 1)];
+    assert!(after.true_force.norm() < 1.0, "retreated off the surface a second later: {after:?}");
+    let along = (after.tcp.x - trace[fired].tcp.x).abs();
+    assert!(along <= 1e-3, "no motion along the surface: {along}");
+}
