@@ -786,8 +786,8 @@ impl ActiveController {
         let mut omega = JointVector::zeros();
         for _ in 0..MAX_JOINTS.min(4) {
             let mut free = p.task_jacobian;
-            for i in 0..MAX_JOINTS {
-                if fixed[i] {
+            for (i, &held) in fixed.iter().enumerate() {
+                if held {
                     free.column_mut(i).fill(0.0);
                 }
             }
