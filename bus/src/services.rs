@@ -145,6 +145,20 @@ fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
 /// (a crashed simulator or daemon would otherwise block re-creating its blackboard).
 /// Signal handling stays with the caller.
 pub fn node(name: &str) -> Result<Node<Ipc>, NodeError> {
+    node_with(name, iceoryx2::config::Config::global_config())
+}
+
+/// A node whose waits on another process's service creation last at most
+/// `creation_timeout` (iceoryx2's default is 1 s): for a real-time loop that looks for a
+/// service another process creates, and must not stall a second when that process dies
+/// in the middle of creating it.
+pub fn node_with_creation_timeout(name: &str, creation_timeout: std::time::Duration) -> Result<Node<Ipc>, NodeError> {
+    let mut config = iceoryx2::config::Config::global_config().clone();
+    config.global.creation_timeout = creation_timeout;
+    node_with(name, &config)
+}
+
+fn node_with(name: &str, config: &iceoryx2::config::Config) -> Result<Node<Ipc>, NodeError> {
     // iceoryx2 logs its own notices to stdout; keep only its errors (IOX2_LOG_LEVEL overrides).
     set_log_level_from_env_or(LogLevel::Error);
     remove_dead_nodes();
@@ -152,6 +166,7 @@ pub fn node(name: &str) -> Result<Node<Ipc>, NodeError> {
         NodeName::new(name).map_err(|e| NodeError::InvalidName { name: name.to_owned(), detail: format!("{e:?}") })?;
     NodeBuilder::new()
         .name(&node_name)
+        .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
         .map_err(|e| NodeError::Create { name: name.to_owned(), detail: format!("{e:?}") })

@@ -263,7 +263,7 @@ pub struct Outputs<'a> {
 /// Runs the simulator until SIGINT/SIGTERM, writing `outputs`.
 pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>) -> Result<(), SimError> {
     let names = ServiceNames::for_instance(instance)?;
-    let Ports { node, listener, notifier, state_board, _events } = Ports::open(instance, &names)?;
+    let Ports { node: _node, board_node, listener, notifier, state_board, _events } = Ports::open(instance, &names)?;
     set_real_time_priority();
     let robot = &cfg.robot;
     let mut task = PlantTask::new(cfg, lockstep, bus::monotonic_ns());
@@ -284,7 +284,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         // The daemon creates the command board; look for it every 100 ms until it appears.
         if command_port.is_none() && published >= next_board_try {
             next_board_try = published + 100_000_000;
-            command_port = open_command_board(&node, &names.command_board);
+            command_port = open_command_board(&board_node, &names.command_board);
         }
         let answered = if lockstep {
             wait_in_lockstep(&mut task, &listener, &notifier, &mut command_port)
@@ -362,6 +362,11 @@ fn write_latency_report(path: &Path, task: &PlantTask, rate_hz: f64, lockstep: b
 /// The plant's own ports, made before the main loop.
 struct Ports {
     node: iceoryx2::node::Node<bus::Ipc>,
+    /// Opens the daemon's command board: iceoryx2 waits up to its creation timeout on a
+    /// service in creation, 1 s by default, which stalled the plant's clock for a second
+    /// when a daemon died while creating its board (`tests/waits.rs`, 50 kills). With 1 ms
+    /// one look costs at most iceoryx2's 25 ms wait tick, and only in that case.
+    board_node: iceoryx2::node::Node<bus::Ipc>,
     listener: iceoryx2::port::listener::Listener<bus::Ipc>,
     notifier: iceoryx2::port::notifier::Notifier<bus::Ipc>,
     state_board: bus::WrittenBoard<PlantState>,
@@ -371,6 +376,8 @@ struct Ports {
 impl Ports {
     fn open(instance: &str, names: &ServiceNames) -> Result<Ports, SimError> {
         let node = bus::node(&format!("tactus-sim-{instance}"))?;
+        let board_node =
+            bus::node_with_creation_timeout(&format!("tactus-sim-{instance}-boards"), Duration::from_millis(1))?;
         // Ports before the board: the daemon waits for the board, so when it connects, our
         // listener and notifier already exist and its first notification needs no new
         // connection (which would allocate on its real-time thread).
@@ -387,7 +394,7 @@ impl Ports {
             Duration::from_secs(10),
             &bus::termination_requested,
         )?;
-        Ok(Ports { node, listener, notifier, state_board, _events: (command_event, state_event) })
+        Ok(Ports { node, board_node, listener, notifier, state_board, _events: (command_event, state_event) })
     }
 }
 
