@@ -108,19 +108,12 @@ fn non_finite_tick_gives_a_zero_command_and_recovers() {
     assert!(again.omega.iter().all(|x| x.is_finite()));
 }
 
-/// Default settings with a network budget large enough to converge every tick.
-/// The paper's controller: the force law from the first tick, kf fixed, no sensor filter.
+/// The paper's controller ([`common::paper_settings`]).
 fn paper() -> ControllerSettings {
-    use tactus_core::contact::{StiffnessMode, TouchDown};
-    let section = ControllerSection {
-        touch_down: TouchDown::ForceLaw,
-        stiffness_mode: StiffnessMode::Fixed,
-        force_filter: 0.0,
-        ..ControllerSection::default()
-    };
-    section.validate(std::path::Path::new("<paper>")).expect("valid")
+    common::paper_settings()
 }
 
+/// The paper's settings with a network budget large enough to converge every tick.
 fn converging_settings() -> ControllerSettings {
     ControllerSettings {
         solve: tactus_core::network::SolveSettings { max_iterations: 100_000, tolerance: 1e-12, ..paper().solve },

@@ -72,6 +72,8 @@ pub struct Plant {
     model: RobotModel,
     task: TaskSpace,
     settings: PlantSettings,
+    /// The real surface's tilt against the nominal one (from `settings`, once).
+    tilt: Rotation3<f64>,
     /// Kinematics at the arm's actual pose `q`.
     ws: KinematicsWorkspace,
     /// Scratch kinematics for the contact solve.
@@ -138,6 +140,7 @@ impl Plant {
             model,
             task,
             settings,
+            tilt: Rotation3::new(settings.surface_tilt),
             ws: KinematicsWorkspace::new(),
             solve_ws: KinematicsWorkspace::new(),
             q: q0,
@@ -197,8 +200,7 @@ impl Plant {
 
     /// The real surface's normal into free space at the tool, unit (`None` without one).
     pub fn true_normal(&self) -> Option<Vector3<f64>> {
-        let tilt = Rotation3::new(self.settings.surface_tilt);
-        contact_geometry(&self.settings.surface, &tilt, self.settings.surface_offset, &self.tcp()).map(|(n, _)| n)
+        contact_geometry(&self.settings.surface, &self.tilt, self.settings.surface_offset, &self.tcp()).map(|(n, _)| n)
     }
 
     /// True while the tool touches the surface.
@@ -304,7 +306,7 @@ impl Plant {
     /// The contact force at the arm's free pose, and the servo's deflection by it.
     fn update_contact(&mut self, dt: f64) {
         let s = self.settings;
-        let tilt = Rotation3::new(s.surface_tilt);
+        let tilt = self.tilt;
         let servo = s.servo_stiffness;
         let passes = if servo > 0.0 { CONTACT_PASSES } else { 1 };
         let mut wrench = Vector3::zeros();

@@ -7,7 +7,7 @@
 //! (`surface_margin`), on an arm under stiff joint-position servos: one plant factor varied
 //! at a time from a base of 1e4 N/m (10× the model) with no delay, noise, lag or friction.
 
-use crate::scenario::{Runner, Sample};
+use crate::scenario::{limit_violations, touch_to_settle, Runner, Sample};
 use tactus_core::config::ConfigError;
 use tactus_core::controller::Variant;
 use tactus_core::messages::Mode;
@@ -123,31 +123,8 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
     for w in window.windows(2) {
         chatter += (w[1].omega - w[0].omega).rows(0, n).abs().sum() / n as f64;
     }
-    let limits = &s.robot.limits;
-    let mut violations = 0;
-    for x in &trace {
-        for i in 0..n {
-            let broken = x.q[i] < limits.position_min[i] - 1e-9
-                || x.q[i] > limits.position_max[i] + 1e-9
-                || x.omega[i].abs() > limits.velocity_max[i] + 1e-9
-                || x.tau[i] < limits.torque_min[i] - 1e-9
-                || x.tau[i] > limits.torque_max[i] + 1e-9;
-            violations += broken as usize;
-        }
-    }
-    let settle = detected.and_then(|i| {
-        let mut since: Option<f64> = None;
-        for x in &trace[i..] {
-            let inside = (x.true_pressing_force - fd).abs() < 0.1 * fd;
-            match (inside, since) {
-                (true, None) => since = Some(x.t),
-                (true, Some(t0)) if x.t - t0 >= 0.5 => return Some(t0 - trace[i].t),
-                (false, _) => since = None,
-                _ => {}
-            }
-        }
-        None
-    });
+    let (violations, _) = limit_violations(&trace, &s.robot.limits, n);
+    let settle = detected.and_then(|i| touch_to_settle(&trace, trace[i].t));
     Ok(CellFigures {
         scenario: s.name.clone(),
         cell: cell.to_owned(),

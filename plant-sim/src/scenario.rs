@@ -250,7 +250,7 @@ const SETTLED_FOR: f64 = 0.5;
 
 /// Time from the first touch to the first time the true pressing force stays within
 /// [`SETTLED_BAND`] of its target for [`SETTLED_FOR`], s.
-fn touch_to_settle(trace: &[Sample], touch: f64) -> Option<f64> {
+pub(crate) fn touch_to_settle(trace: &[Sample], touch: f64) -> Option<f64> {
     let mut since: Option<f64> = None;
     for s in trace.iter().filter(|s| s.t >= touch) {
         let inside = (s.true_pressing_force - s.target_force).abs() < SETTLED_BAND * s.target_force.abs();
@@ -262,6 +262,37 @@ fn touch_to_settle(trace: &[Sample], touch: f64) -> Option<f64> {
         }
     }
     None
+}
+
+/// Ticks × joints of `trace` with an angle, rate or contact-torque limit broken, and the
+/// worst break.
+pub(crate) fn limit_violations(
+    trace: &[Sample],
+    limits: &tactus_core::config::JointLimits,
+    n: usize,
+) -> (usize, Option<Violation>) {
+    let mut violations = 0;
+    let mut worst: Option<Violation> = None;
+    for s in trace {
+        for i in 0..n {
+            let checks = [
+                ("angle", (limits.position_min[i] - s.q[i]).max(s.q[i] - limits.position_max[i])),
+                ("velocity", (limits.velocity_min[i] - s.omega[i]).max(s.omega[i] - limits.velocity_max[i])),
+                ("torque", (limits.torque_min[i] - s.tau[i]).max(s.tau[i] - limits.torque_max[i])),
+            ];
+            let mut broken = false;
+            for (kind, excess) in checks {
+                if excess > LIMIT_TOL {
+                    broken = true;
+                    if worst.is_none_or(|w| excess > w.excess) {
+                        worst = Some(Violation { joint: i, kind, excess, t: s.t });
+                    }
+                }
+            }
+            violations += broken as usize;
+        }
+    }
+    (violations, worst)
 }
 
 /// Runs `scenario` with `variant`, deterministically: the daemon's own tick
@@ -289,25 +320,7 @@ pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
     let max_of = |f: &dyn Fn(&Sample) -> f64| {
         settled.iter().map(|s| f(s)).fold(0.0, |a: f64, x| if a.is_nan() || x.is_nan() { f64::NAN } else { a.max(x) })
     };
-    let mut violations = 0;
-    let mut worst: Option<Violation> = None;
-    for s in &trace {
-        for i in 0..n {
-            let checks = [
-                ("angle", (limits.position_min[i] - s.q[i]).max(s.q[i] - limits.position_max[i])),
-                ("velocity", (limits.velocity_min[i] - s.omega[i]).max(s.omega[i] - limits.velocity_max[i])),
-                ("torque", (limits.torque_min[i] - s.tau[i]).max(s.tau[i] - limits.torque_max[i])),
-            ];
-            for (kind, excess) in checks {
-                if excess > LIMIT_TOL {
-                    violations += 1;
-                    if worst.is_none_or(|w| excess > w.excess) {
-                        worst = Some(Violation { joint: i, kind, excess, t: s.t });
-                    }
-                }
-            }
-        }
-    }
+    let (violations, worst) = limit_violations(&trace, &limits, n);
     let mut chatter_sum = 0.0;
     let mut chatter_count = 0usize;
     for w in trace.windows(2) {
