@@ -116,6 +116,23 @@ pub struct ControllerSection {
     /// Infeasible ticks in a row that make the `infeasible` fault (each one alone is
     /// answered with the safe fallback).
     pub infeasible_fault_after: u32,
+    /// Take the period's second-order motion off the position rows: a joint rate held for
+    /// a period T moves the tool by J·ω·T plus the arm's curvature term (½T²·ωᵀ∇²p·ω and
+    /// higher), which the paper's velocity-level rows ignore. Predicted from the last
+    /// command by forward kinematics; on a stiff surface its normal part (µm per tick on
+    /// the circle) is force the loop would otherwise have to remove (false: the paper's).
+    pub step_feedforward: bool,
+    /// After the network's steps, make the task rows exact where the box and the torque
+    /// rows at their bounds allow ([`network::polish`]): what the network leaves of the
+    /// row error while the optimum moves fast (mm/s in a posture swing) a stiff surface
+    /// turns into force (false: the paper's network alone).
+    pub polish: bool,
+    /// rad/s: the fastest the arm may move in the task's null space (the torque
+    /// optimisation's self-motion; [`network::bound_self_motion`]). Position servos follow a
+    /// fast posture swing with a lag that cuts its corners, which presses the tool into the
+    /// surface by about ½τ²·ωᵀ∇²(n·p)ω (µm at 1 rad/s, N on a stiff surface); 0: unbounded,
+    /// the paper's.
+    pub max_self_motion_rate: f64,
     /// `guarded` (fast to the set-point's surface margin, slow to the touch, contact
     /// detected) or `force-law` (the paper's: the force row from the first tick).
     pub touch_down: TouchDown,
@@ -177,6 +194,9 @@ impl Default for ControllerSection {
             retreat_distance: 0.005,
             release_force: 1.0,
             infeasible_fault_after: 10,
+            step_feedforward: true,
+            polish: true,
+            max_self_motion_rate: 0.5,
             touch_down: TouchDown::Guarded,
             stiffness_mode: StiffnessMode::Learned,
             stiffness_min: 100.0,
@@ -235,6 +255,12 @@ pub struct ControllerSettings {
     pub release_force: f64,
     /// Infeasible ticks in a row before the `infeasible` fault.
     pub infeasible_fault_after: u32,
+    /// The position rows take off the period's second-order motion of the last command.
+    pub step_feedforward: bool,
+    /// The task rows are made exact after the network where the constraints allow.
+    pub polish: bool,
+    /// Bound on the torque optimisation's null-space rate, rad/s (0: none).
+    pub max_self_motion_rate: f64,
     /// Touch-down, contact detection, tare and the stiffness estimate.
     pub contact: ContactSettings,
 }
@@ -273,6 +299,14 @@ impl ControllerSection {
         positive("contact_force", self.contact_force)?;
         positive("max_search_depth", self.max_search_depth)?;
         positive("max_free_force", self.max_free_force)?;
+        if !(self.max_self_motion_rate.is_finite() && self.max_self_motion_rate >= 0.0) {
+            return Err(invalid(
+                path,
+                "controller.max_self_motion_rate",
+                self.max_self_motion_rate,
+                "must be finite and ≥ 0 (0: unbounded)",
+            ));
+        }
         if !(self.stiffness_max.is_finite() && self.stiffness_max >= self.stiffness_min) {
             return Err(invalid(
                 path,
@@ -387,6 +421,9 @@ impl ControllerSection {
             retreat_distance: self.retreat_distance,
             release_force: self.release_force,
             infeasible_fault_after: self.infeasible_fault_after,
+            step_feedforward: self.step_feedforward,
+            polish: self.polish,
+            max_self_motion_rate: self.max_self_motion_rate,
             contact: ContactSettings {
                 touch_down: self.touch_down,
                 stiffness_mode: self.stiffness_mode,
@@ -505,11 +542,18 @@ pub struct ActiveController {
     /// The force law's speed along the normal at the last tick, m/s (positive: away from
     /// the surface).
     normal_speed: f64,
+    /// The command of the last tick (zero after activation or a reset), rad/s: the
+    /// step feed-forward's prediction of the next period's motion.
+    last_omega: JointVector,
     /// Touch-down, tare, stiffness estimate.
     contact: ContactState,
     /// What the contact machine said at the last tick.
     contact_event: ContactEvent,
 }
+
+/// m/s (rad/s): task-row error below which [`network::polish`] leaves the command alone;
+/// on a 1e6 N/m surface it is 1 N/s of force.
+const POLISH_TOLERANCE: f64 = 1e-6;
 
 impl Controller {
     /// Builds a controller for `robot` with `settings`. May allocate.
@@ -535,6 +579,7 @@ impl Controller {
             sample: setpoint.sample(input.time),
             cold: true,
             normal_speed: 0.0,
+            last_omega: JointVector::zeros(),
             contact: ContactState::new(&self.settings.contact),
             contact_event: ContactEvent::None,
         };
@@ -566,6 +611,7 @@ impl ActiveController {
         self.orientation_reference = self.ws.tcp.rotation;
         self.state = NetworkState::new();
         self.cold = true;
+        self.last_omega = JointVector::zeros();
         self.setpoint = setpoint;
         self.sample = setpoint.sample(input.time);
         self.begin_contact(input.time);
@@ -712,6 +758,20 @@ impl ActiveController {
                     );
                     report = SolveReport { iterations: report.iterations + more.iterations, ..more };
                 }
+                if self.base.settings.polish
+                    && !matches!(report.status, SolveStatus::Infeasible | SolveStatus::NonFinite)
+                {
+                    network::polish(&self.problem, &mut self.state.omega, &self.sample.normal, POLISH_TOLERANCE);
+                }
+                if self.base.settings.max_self_motion_rate > 0.0
+                    && !matches!(report.status, SolveStatus::Infeasible | SolveStatus::NonFinite)
+                {
+                    network::bound_self_motion(
+                        &self.problem,
+                        &mut self.state.omega,
+                        self.base.settings.max_self_motion_rate,
+                    );
+                }
                 report
             }
             Variant::Jmpi => self.jmpi(),
@@ -735,6 +795,7 @@ impl ActiveController {
         } else {
             TickStatus::Unconverged
         };
+        self.last_omega = omega;
         TickOutput {
             omega,
             status,
@@ -757,6 +818,7 @@ impl ActiveController {
         }
         let errors = self.pose_problem(input);
         let omega = self.fallback(normal_speed);
+        self.last_omega = omega;
         TickOutput {
             omega,
             status: TickStatus::Infeasible,
@@ -839,6 +901,7 @@ impl ActiveController {
     fn non_finite(&mut self) -> TickOutput {
         self.state = NetworkState::new();
         self.cold = true;
+        self.last_omega = JointVector::zeros();
         TickOutput {
             omega: JointVector::zeros(),
             status: TickStatus::NonFinite,
@@ -913,7 +976,19 @@ impl ActiveController {
         }
         let normal_speed = command.speed;
         self.normal_speed = normal_speed;
-        let v_pos = sp.velocity + sp.normal * normal_speed - e_pos * settings.k;
+        let mut v_pos = sp.velocity + sp.normal * normal_speed - e_pos * settings.k;
+        if settings.step_feedforward {
+            // The last command held for a period moves the tool by p(θ + ωT) − p(θ); the rows
+            // ask J·ω·T of it, so the rest (the curvature) is taken off their rate.
+            let t = settings.period;
+            let ahead = input.q + self.last_omega * t;
+            let moved = KinematicsWorkspace::tcp_position_at(model, &ahead) - self.ws.tcp_position();
+            let mut drift = (moved - jp * self.last_omega * t) / t;
+            if *task == TaskSpace::Planar {
+                drift.z = 0.0;
+            }
+            v_pos -= drift;
+        }
         let mut problem = TickProblem::zeros();
         for r in 0..mp {
             problem.task_jacobian.row_mut(r).copy_from(&j.row(r));

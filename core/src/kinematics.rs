@@ -104,6 +104,27 @@ impl KinematicsWorkspace {
         }
     }
 
+    /// The TCP position `p(q)` in the base frame, m, without touching the workspace: the
+    /// forward kinematics alone (no Jacobian), for a look-ahead pose.
+    ///
+    /// Real-time safe: no allocation.
+    pub fn tcp_position_at(model: &RobotModel, q: &JointVector) -> Vector3<f64> {
+        let mut frame = IsometryMatrix3::<f64>::identity();
+        for (i, joint) in model.joints().iter().enumerate() {
+            frame *= joint.origin;
+            frame *= match joint.kind {
+                JointKind::Prismatic => IsometryMatrix3::from_parts(
+                    Translation3::from(joint.axis.into_inner() * q[i]),
+                    Rotation3::identity(),
+                ),
+                _ => {
+                    IsometryMatrix3::from_parts(Translation3::identity(), Rotation3::from_axis_angle(&joint.axis, q[i]))
+                }
+            };
+        }
+        (frame * model.tip).translation.vector
+    }
+
     /// For a constant force `force` (N, base frame) at the TCP computes `τ = J_pᵀF`, the
     /// closed-form `H = ∂(J_pᵀF)/∂θ` and the gradient `Hᵀτ`. Uses the pose and Jacobian
     /// of the last [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian).

@@ -93,8 +93,14 @@ impl TickProblem {
     /// Largest violation of any constraint at `omega` (0 when feasible).
     pub fn max_violation(&self, omega: &JointVector) -> f64 {
         let eq = (self.task_jacobian * omega - self.task_rate).amax();
+        eq.max(self.inequality_violation(omega))
+    }
+
+    /// Largest violation of the box or a (normalised) torque-rate row at `omega` (0 when
+    /// they hold).
+    pub fn inequality_violation(&self, omega: &JointVector) -> f64 {
         let hw = self.torque_rows * omega;
-        let mut worst = eq;
+        let mut worst: f64 = 0.0;
         for i in 0..omega.len() {
             worst = worst
                 .max(-hw[i] - self.torque_lower[i])
@@ -390,4 +396,192 @@ pub fn solve(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSe
         SolveStatus::IterationLimit
     };
     SolveReport { status, residual, iterations }
+}
+
+/// Rows [`polish`] weighs: the task rows, the normal row, one torque row per joint.
+const MAX_POLISH_ROWS: usize = MAX_TASK_ROWS + 1 + crate::model::MAX_JOINTS;
+
+/// How much more [`polish`] weighs an error along the contact normal than one along the
+/// surface: when the box leaves too few joints for every row, the tool leaves its path
+/// before it presses harder (on a stiff surface a row error along the normal is force).
+pub const NORMAL_ROW_WEIGHT: f64 = 30.0;
+
+/// What [`polish`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Polish {
+    /// The task rows were already within `tolerance`.
+    NotNeeded,
+    /// The command moved to the polished one.
+    Applied,
+    /// No correction helped within the box and the torque rows: the command is unchanged.
+    Refused,
+}
+
+/// Makes the task rows exact where the constraints allow, after the network's steps (the
+/// idea of OSQP's solution polishing). A step of the network removes a fraction of the row
+/// error; while the optimum moves fast (a posture swing) a few mm/s remain, which on a stiff
+/// surface is force (1e4 N/m × 2 mm/s = 20 N/s).
+///
+/// The correction is the least-squares Δω of the task rows, the row along `normal` (unit,
+/// base frame; the position rows' contact normal, zero for none) weighted
+/// [`NORMAL_ROW_WEIGHT`]; a joint the correction pushes out of its box is held at the bound
+/// and a torque-rate row it pushes past its bound is held there, and the correction is
+/// computed again with those (an active set, at most a few rounds). It is kept only if it
+/// lowers the weighted row error and breaks no inequality the network's command kept.
+/// `tolerance`: m/s (or rad/s) of row error below which nothing is done.
+///
+/// Real-time safe: fixed-size, no allocation, no panic.
+pub fn polish(
+    problem: &TickProblem,
+    omega: &mut JointVector,
+    normal: &nalgebra::Vector3<f64>,
+    tolerance: f64,
+) -> Polish {
+    use crate::model::MAX_JOINTS;
+    let p = problem;
+    let n = p.joints;
+    let mut normal_row = JointVector::zeros();
+    for r in 0..p.position_rows.min(3) {
+        normal_row += p.task_jacobian.row(r).transpose() * normal[r];
+    }
+    let weighted_error = |w: &JointVector| -> f64 {
+        let r = p.task_rate - p.task_jacobian * w;
+        let mut along = 0.0;
+        for k in 0..p.position_rows.min(3) {
+            along += normal[k] * r[k];
+        }
+        r.rows(0, p.task_rows).norm_squared() + (NORMAL_ROW_WEIGHT * along).powi(2)
+    };
+    let worst = (p.task_rate - p.task_jacobian * *omega).rows(0, p.task_rows).amax();
+    if !(worst > tolerance) {
+        return if worst.is_nan() { Polish::Refused } else { Polish::NotNeeded };
+    }
+    let before = weighted_error(omega);
+    let allowed = p.inequality_violation(omega) + 1e-12;
+    let mut fixed = [false; MAX_JOINTS];
+    let mut held = [false; MAX_JOINTS];
+    for f in fixed.iter_mut().skip(n) {
+        *f = true;
+    }
+    let mut w = *omega;
+    let mut done = false;
+    for _ in 0..2 * MAX_JOINTS {
+        let rate_error = p.task_rate - p.task_jacobian * w;
+        let hw = p.torque_rows * w;
+        let mut a = SMatrix::<f64, MAX_POLISH_ROWS, MAX_JOINTS>::zeros();
+        let mut b = SVector::<f64, MAX_POLISH_ROWS>::zeros();
+        for r in 0..p.task_rows {
+            a.row_mut(r).copy_from(&p.task_jacobian.row(r));
+            b[r] = rate_error[r];
+        }
+        let along: f64 = (0..p.position_rows.min(3)).map(|k| normal[k] * rate_error[k]).sum();
+        a.row_mut(MAX_TASK_ROWS).copy_from(&(normal_row.transpose() * NORMAL_ROW_WEIGHT));
+        b[MAX_TASK_ROWS] = NORMAL_ROW_WEIGHT * along;
+        // Held torque rows weigh more than any task row: they are constraints.
+        for i in 0..n {
+            if held[i] {
+                let r = MAX_TASK_ROWS + 1 + i;
+                let to_bound = if hw[i] > p.torque_upper[i] {
+                    p.torque_upper[i] - hw[i]
+                } else if -hw[i] > p.torque_lower[i] {
+                    -p.torque_lower[i] - hw[i]
+                } else {
+                    0.0
+                };
+                a.row_mut(r).copy_from(&(p.torque_rows.row(i) * 1e3));
+                b[r] = 1e3 * to_bound;
+            }
+        }
+        for (j, &f) in fixed.iter().enumerate() {
+            if f {
+                a.column_mut(j).fill(0.0);
+            }
+        }
+        let mut m = a.transpose() * a;
+        for j in 0..MAX_JOINTS {
+            m[(j, j)] += if fixed[j] { 1.0 } else { 1e-9 };
+        }
+        let Some(ch) = m.cholesky() else {
+            return Polish::Refused;
+        };
+        let step = ch.solve(&(a.transpose() * b));
+        if !step.iter().all(|x| x.is_finite()) {
+            return Polish::Refused;
+        }
+        let candidate = w + step;
+        let mut changed = false;
+        for i in 0..n {
+            if fixed[i] {
+                continue;
+            }
+            if candidate[i] > p.omega_max[i] || candidate[i] < p.omega_min[i] {
+                fixed[i] = true;
+                changed = true;
+            }
+        }
+        let hc = p.torque_rows * candidate;
+        for i in 0..n {
+            if !held[i] && (hc[i] > p.torque_upper[i] + 1e-12 || -hc[i] > p.torque_lower[i] + 1e-12) {
+                held[i] = true;
+                changed = true;
+            }
+        }
+        // Joints newly held keep their value clamped into the box; the others take the step.
+        for i in 0..n {
+            w[i] = candidate[i].max(p.omega_min[i]).min(p.omega_max[i]);
+        }
+        if !changed {
+            done = true;
+            break;
+        }
+    }
+    if done && weighted_error(&w) < before && p.inequality_violation(&w) <= allowed {
+        *omega = w;
+        Polish::Applied
+    } else {
+        Polish::Refused
+    }
+}
+
+/// Slows the command's motion in the task's null space to at most `max_rate` (rad/s, the
+/// norm of that part), keeping the task rows as they are: `ω = ω_task + s·ω_null` with
+/// `ω_task = J̃ᵀ(J̃J̃ᵀ)⁻¹J̃ω`, the smallest `s ≥ max_rate/‖ω_null‖` that breaks no box or
+/// torque-rate bound further than `omega` does (each is linear in `s` and holds at `s = 1`
+/// as well as it holds for `omega`). Returns the `s` used (1: unchanged).
+///
+/// Real-time safe: fixed-size, no allocation, no panic.
+pub fn bound_self_motion(problem: &TickProblem, omega: &mut JointVector, max_rate: f64) -> f64 {
+    let p = problem;
+    let jt = p.task_jacobian;
+    let mut jj: SMatrix<f64, MAX_TASK_ROWS, MAX_TASK_ROWS> = jt * jt.transpose();
+    for r in 0..MAX_TASK_ROWS {
+        jj[(r, r)] += if r < p.task_rows { 1e-12 } else { 1.0 };
+    }
+    let Some(ch) = jj.cholesky() else {
+        return 1.0;
+    };
+    let task_part: JointVector = jt.transpose() * ch.solve(&(jt * *omega));
+    let null = *omega - task_part;
+    let norm = null.norm();
+    if !(norm > max_rate) || !task_part.iter().all(|x| x.is_finite()) {
+        return 1.0;
+    }
+    let mut s = max_rate / norm;
+    // value(s) = a + b·s ≤ bound, with the bound relaxed to what s = 1 already has.
+    let mut keep = |a: f64, b: f64, bound: f64| {
+        let bound = bound.max(a + b);
+        if b < 0.0 {
+            s = s.max((bound - a) / b);
+        }
+    };
+    let (ht, hn) = (p.torque_rows * task_part, p.torque_rows * null);
+    for i in 0..p.joints {
+        keep(task_part[i], null[i], p.omega_max[i]);
+        keep(-task_part[i], -null[i], -p.omega_min[i]);
+        keep(ht[i], hn[i], p.torque_upper[i]);
+        keep(-ht[i], -hn[i], p.torque_lower[i]);
+    }
+    let s = s.min(1.0);
+    *omega = task_part + null * s;
+    s
 }

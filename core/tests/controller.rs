@@ -40,6 +40,7 @@ fn settings_reject_nan_negative_and_overshooting_euler_steps() {
         (ControllerSection { alpha: f64::NAN, ..Default::default() }, "controller.alpha"),
         (ControllerSection { k: -1.0, ..Default::default() }, "controller.k"),
         (ControllerSection { mu: -0.1, ..Default::default() }, "controller.mu"),
+        (ControllerSection { max_self_motion_rate: -1.0, ..Default::default() }, "controller.max_self_motion_rate"),
         (ControllerSection { stiffness: 0.0, ..Default::default() }, "controller.stiffness"),
         (ControllerSection { max_iterations: 0, ..Default::default() }, "controller.max_iterations"),
         (ControllerSection { period: 2.0, ..Default::default() }, "controller.period"),

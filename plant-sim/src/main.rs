@@ -55,6 +55,12 @@ enum Command {
         /// Print one JSON object per cell, one per line.
         #[arg(long)]
         json: bool,
+        /// Run only these scenarios (repeatable; default: all four).
+        #[arg(long = "scenario")]
+        scenarios: Vec<String>,
+        /// Run only the cells whose name contains this text (e.g. `rigid`, `delay`).
+        #[arg(long)]
+        cell: Option<String>,
     },
     /// Run the paper's scenarios in-process and deterministically with rnn, noopt and jmpi,
     /// and print the figures beside the paper's.
@@ -228,22 +234,24 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tactus_bus::init_logging();
     let code = match cli.command {
-        Some(Command::Robustness { scenarios_dir, json }) => match tactus_plant::robustness::matrix(&scenarios_dir) {
-            Ok(cells) => {
-                if json {
-                    for c in &cells {
-                        println!("{}", serde_json::to_string(c).unwrap_or_default());
+        Some(Command::Robustness { scenarios_dir, json, scenarios, cell }) => {
+            match tactus_plant::robustness::matrix(&scenarios_dir, &scenarios, cell.as_deref()) {
+                Ok(cells) => {
+                    if json {
+                        for c in &cells {
+                            println!("{}", serde_json::to_string(c).unwrap_or_default());
+                        }
+                    } else {
+                        print!("{}", tactus_plant::robustness::table(&cells));
                     }
-                } else {
-                    print!("{}", tactus_plant::robustness::table(&cells));
+                    0
                 }
-                0
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    1
+                }
             }
-            Err(e) => {
-                eprintln!("error: {e}");
-                1
-            }
-        },
+        }
         Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set, plant }) => {
             reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set, &plant)
         }

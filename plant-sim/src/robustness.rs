@@ -148,11 +148,20 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
     })
 }
 
-/// Every cell of every scenario of `dir`.
-pub fn matrix(dir: &std::path::Path) -> Result<Vec<CellFigures>, ConfigError> {
+/// The cells of `dir`'s matrix: of the scenarios named in `only` (all four when empty),
+/// the cells whose name contains `cell` (all when `None`).
+pub fn matrix(dir: &std::path::Path, only: &[String], cell: Option<&str>) -> Result<Vec<CellFigures>, ConfigError> {
+    if let Some(unknown) = only.iter().find(|n| !SCENARIOS.contains(&n.as_str())) {
+        return Err(tactus_core::config::invalid(
+            dir,
+            "--scenario",
+            unknown,
+            format!("is not in the matrix (one of {})", SCENARIOS.join(", ")),
+        ));
+    }
     let mut out = Vec::new();
-    for name in SCENARIOS {
-        for (cell, keys) in CELLS {
+    for name in SCENARIOS.into_iter().filter(|n| only.is_empty() || only.iter().any(|o| o == n)) {
+        for (cell, keys) in CELLS.into_iter().filter(|(c, _)| cell.is_none_or(|x| c.contains(x))) {
             let s = scenario(dir, name, keys)?;
             out.push(run_cell(&s, cell)?);
         }

@@ -8,7 +8,8 @@ use tactus_plant::robustness::{matrix, CellFigures, CELLS, SCENARIOS};
 fn cells() -> &'static Vec<CellFigures> {
     static CELLS_RUN: OnceLock<Vec<CellFigures>> = OnceLock::new();
     CELLS_RUN.get_or_init(|| {
-        matrix(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios")).expect("the matrix runs")
+        matrix(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios"), &[], None)
+            .expect("the matrix runs")
     })
 }
 

@@ -26,6 +26,9 @@ pub fn paper_settings() -> tactus_core::controller::ControllerSettings {
         touch_down: TouchDown::ForceLaw,
         stiffness_mode: StiffnessMode::Fixed,
         force_filter: 0.0,
+        step_feedforward: false,
+        polish: false,
+        max_self_motion_rate: 0.0,
         ..ControllerSection::default()
     };
     section.validate(std::path::Path::new("<paper>")).expect("valid")
