@@ -105,6 +105,11 @@ const LOST_TICKS: u32 = 3;
 /// Commanded normal displacement per tick below which a tick teaches the estimator
 /// nothing, m.
 const MIN_EXCITATION: f64 = 1e-7;
+/// Ticks the stiffness estimate compares over: the force change across the window against
+/// the depth commanded across it. A delay of d periods between a command and the force it
+/// makes (transport, a filter, the servo) misattributes d/W of the pairing; one tick's
+/// pair with d = 1 is all misattribution (the force has not moved yet: K̂ → 0).
+const ESTIMATE_WINDOW: usize = 8;
 
 /// The contact machine's state: filter, tare, phase, stiffness estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -120,9 +125,16 @@ pub struct ContactState {
     stiffness: f64,
     /// RLS covariance of the stiffness estimate, (N/m)²/m²·… (scalar).
     covariance: f64,
-    last_pressing: f64,
     /// Normal displacement commanded last tick, into the surface, m.
     last_into: f64,
+    /// Depth commanded into the surface since the estimate's window began, m.
+    commanded_depth: f64,
+    /// The last `ESTIMATE_WINDOW + 1` pressing forces (N) and commanded depths (m), a ring.
+    window_force: [f64; ESTIMATE_WINDOW + 1],
+    window_depth: [f64; ESTIMATE_WINDOW + 1],
+    /// Readings in the window (0 when it starts over), and where the next one goes.
+    window_len: usize,
+    window_at: usize,
     /// Depth commanded into the surface since the force first rose above the noise floor.
     secant_depth: f64,
     low_ticks: u32,
@@ -163,8 +175,12 @@ impl ContactState {
             tare_taken: 0,
             stiffness: settings.stiffness,
             covariance: 1.0,
-            last_pressing: 0.0,
             last_into: 0.0,
+            commanded_depth: 0.0,
+            window_force: [0.0; ESTIMATE_WINDOW + 1],
+            window_depth: [0.0; ESTIMATE_WINDOW + 1],
+            window_len: 0,
+            window_at: 0,
             secant_depth: 0.0,
             low_ticks: 0,
             lost_at: 0.0,
@@ -360,7 +376,6 @@ impl ContactState {
             }
         };
         self.last_into = (-speed * period).max(-1.0);
-        self.last_pressing = pressing;
         NormalCommand { speed, stiffness: self.stiffness, event }
     }
 
@@ -383,26 +398,41 @@ impl ContactState {
         }
     }
 
-    /// One recursive least-squares step of Δf = K·Δx, Δx the depth commanded last tick, while
-    /// in contact and moving enough to be informative.
+    /// One recursive least-squares step of Δf = K·Δx over the last `ESTIMATE_WINDOW`
+    /// ticks (Δx the depth commanded across them), while in contact and moving enough to
+    /// be informative.
     fn learn(&mut self, settings: &ContactSettings, pressing: f64, period: f64) {
         if settings.stiffness_mode != StiffnessMode::Learned || self.phase != Phase::Contact || self.dwell_left > 0.0 {
+            self.window_len = 0;
             return;
         }
-        let dx = self.last_into;
+        if self.window_len > 0 {
+            self.commanded_depth += self.last_into;
+        } else {
+            self.commanded_depth = 0.0;
+        }
+        let oldest = (self.window_at + 1) % (ESTIMATE_WINDOW + 1);
+        let (f_then, x_then) = (self.window_force[oldest], self.window_depth[oldest]);
+        self.window_force[self.window_at] = pressing;
+        self.window_depth[self.window_at] = self.commanded_depth;
+        self.window_at = oldest;
+        self.window_len = (self.window_len + 1).min(ESTIMATE_WINDOW + 1);
+        if self.window_len <= ESTIMATE_WINDOW {
+            return;
+        }
+        let dx = self.commanded_depth - x_then;
+        let w = ESTIMATE_WINDOW as f64;
         // Informative only while the commanded motion dominates what the force does: at
         // least half the contact speed along the normal (the tool's tangential motion and the
         // step's curvature move it along the normal too, uncommanded, at a fraction of that).
-        if dx.abs() < (0.5 * settings.contact_speed * period).max(MIN_EXCITATION)
-            || pressing <= 0.0
-            || self.last_pressing <= 0.0
+        if dx.abs() < w * (0.5 * settings.contact_speed * period).max(MIN_EXCITATION) || pressing <= 0.0 || f_then <= 0.0
         {
             return;
         }
-        let df = pressing - self.last_pressing;
+        let df = pressing - f_then;
         // Normalised regressor: the covariance stays O(1) whatever the scale of Δx.
-        let x = dx / MIN_EXCITATION;
-        let y = df / MIN_EXCITATION;
+        let x = dx / (w * MIN_EXCITATION);
+        let y = df / (w * MIN_EXCITATION);
         let lambda = settings.forgetting;
         let gain = self.covariance * x / (lambda + x * x * self.covariance);
         let estimate = self.stiffness + gain * (y - self.stiffness * x);
