@@ -105,6 +105,8 @@ const LOST_TICKS: u32 = 3;
 /// Commanded normal displacement per tick below which a tick teaches the estimator
 /// nothing, m.
 const MIN_EXCITATION: f64 = 1e-7;
+/// The learned stiffness falls at most e-fold in this long, s.
+const STIFFNESS_FALL_TIME: f64 = 0.05;
 /// Ticks the stiffness estimate compares over: the force change across the window against
 /// the depth commanded across it. A delay of d periods between a command and the force it
 /// makes (transport, a filter, the servo) misattributes d/W of the pairing; one tick's
@@ -326,12 +328,21 @@ impl ContactState {
             }
             Phase::Contact if self.dwell_left > 0.0 => {
                 // Holding still at the touch; at its end the secant of the settled force
-                // over the depth commanded since the force rose.
+                // over the depth commanded since the force rose. A force that falls away
+                // meanwhile is a lost contact like any other (its secant would be noise).
                 self.dwell_left -= period;
-                if self.dwell_left > 0.0 {
+                self.low_ticks = if pressing < floor { self.low_ticks + 1 } else { 0 };
+                if self.low_ticks >= LOST_TICKS {
+                    self.lose_contact(height);
+                    self.dwell_left = 0.0;
+                    event = ContactEvent::Lost;
+                    -settings.contact_speed
+                } else if self.dwell_left > 0.0 {
                     self.follow_height(0.0, height, k, max_speed, period)
                 } else {
-                    self.learn_secant(settings, pressing);
+                    if pressing >= threshold {
+                        self.learn_secant(settings, pressing);
+                    }
                     self.height_ref = f64::NAN;
                     force_law(self.stiffness)
                 }
@@ -355,10 +366,7 @@ impl ContactState {
             Phase::Contact => {
                 self.low_ticks = if pressing < floor { self.low_ticks + 1 } else { 0 };
                 if self.low_ticks >= LOST_TICKS {
-                    self.phase = Phase::Lost;
-                    self.lost_at = height;
-                    self.secant_depth = 0.0;
-                    self.height_ref = f64::NAN;
+                    self.lose_contact(height);
                     event = ContactEvent::Lost;
                     -settings.contact_speed
                 } else {
@@ -377,6 +385,14 @@ impl ContactState {
         };
         self.last_into = (-speed * period).max(-1.0);
         NormalCommand { speed, stiffness: self.stiffness, event }
+    }
+
+    /// Contact is lost at `height`: the search begins there.
+    fn lose_contact(&mut self, height: f64) {
+        self.phase = Phase::Lost;
+        self.lost_at = height;
+        self.secant_depth = 0.0;
+        self.height_ref = f64::NAN;
     }
 
     /// The speed that moves the height reference at `feed` m/s and closes the loop on it
@@ -425,7 +441,9 @@ impl ContactState {
         // Informative only while the commanded motion dominates what the force does: at
         // least half the contact speed along the normal (the tool's tangential motion and the
         // step's curvature move it along the normal too, uncommanded, at a fraction of that).
-        if dx.abs() < w * (0.5 * settings.contact_speed * period).max(MIN_EXCITATION) || pressing <= 0.0 || f_then <= 0.0
+        if dx.abs() < w * (0.5 * settings.contact_speed * period).max(MIN_EXCITATION)
+            || pressing <= 0.0
+            || f_then <= 0.0
         {
             return;
         }
@@ -438,7 +456,11 @@ impl ContactState {
         let estimate = self.stiffness + gain * (y - self.stiffness * x);
         self.covariance = ((self.covariance - gain * x * self.covariance) / lambda).clamp(1e-12, 1e6);
         if estimate.is_finite() {
-            self.stiffness = estimate.clamp(settings.stiffness_min, settings.stiffness_max);
+            // Falling at most e-fold in STIFFNESS_FALL_TIME: an estimate too low is the
+            // dangerous side (the force law's gain k·K/K̂ grows with it), so one bad window
+            // cannot collapse it; rising is never limited.
+            let floor = self.stiffness * (-period / STIFFNESS_FALL_TIME).exp();
+            self.stiffness = estimate.max(floor).clamp(settings.stiffness_min, settings.stiffness_max);
         }
     }
 }

@@ -133,6 +133,11 @@ pub struct ControllerSection {
     /// surface by about ½τ²·ωᵀ∇²(n·p)ω (µm at 1 rad/s, N on a stiff surface); 0: unbounded,
     /// the paper's.
     pub max_self_motion_rate: f64,
+    /// rad: the joint box aims this far inside each angle limit (eq. 17's α(θlim − θ) with
+    /// θlim moved in), so the servos' deflection under the contact force, which the
+    /// set-point does not see, does not carry a joint held at its limit past it (0: the
+    /// paper's).
+    pub limit_margin: f64,
     /// `guarded` (fast to the set-point's surface margin, slow to the touch, contact
     /// detected) or `force-law` (the paper's: the force row from the first tick).
     pub touch_down: TouchDown,
@@ -197,6 +202,7 @@ impl Default for ControllerSection {
             step_feedforward: true,
             polish: true,
             max_self_motion_rate: 0.5,
+            limit_margin: 1e-4,
             touch_down: TouchDown::Guarded,
             stiffness_mode: StiffnessMode::Learned,
             stiffness_min: 100.0,
@@ -261,6 +267,8 @@ pub struct ControllerSettings {
     pub polish: bool,
     /// Bound on the torque optimisation's null-space rate, rad/s (0: none).
     pub max_self_motion_rate: f64,
+    /// How far inside each angle limit the box aims, rad.
+    pub limit_margin: f64,
     /// Touch-down, contact detection, tare and the stiffness estimate.
     pub contact: ContactSettings,
 }
@@ -299,6 +307,9 @@ impl ControllerSection {
         positive("contact_force", self.contact_force)?;
         positive("max_search_depth", self.max_search_depth)?;
         positive("max_free_force", self.max_free_force)?;
+        if !(self.limit_margin.is_finite() && (0.0..=0.1).contains(&self.limit_margin)) {
+            return Err(invalid(path, "controller.limit_margin", self.limit_margin, "must lie in [0, 0.1] rad"));
+        }
         if !(self.max_self_motion_rate.is_finite() && self.max_self_motion_rate >= 0.0) {
             return Err(invalid(
                 path,
@@ -424,6 +435,7 @@ impl ControllerSection {
             step_feedforward: self.step_feedforward,
             polish: self.polish,
             max_self_motion_rate: self.max_self_motion_rate,
+            limit_margin: self.limit_margin,
             contact: ContactSettings {
                 touch_down: self.touch_down,
                 stiffness_mode: self.stiffness_mode,
@@ -1008,8 +1020,9 @@ impl ActiveController {
 
         // Joint angle and rate box (eq. 17).
         for i in 0..n {
-            let to_min = settings.alpha * (limits.position_min[i] - input.q[i]);
-            let to_max = settings.alpha * (limits.position_max[i] - input.q[i]);
+            let margin = settings.limit_margin.min(0.25 * (limits.position_max[i] - limits.position_min[i]));
+            let to_min = settings.alpha * (limits.position_min[i] + margin - input.q[i]);
+            let to_max = settings.alpha * (limits.position_max[i] - margin - input.q[i]);
             let lo = to_min.max(limits.velocity_min[i]);
             let hi = to_max.min(limits.velocity_max[i]);
             if lo <= hi {

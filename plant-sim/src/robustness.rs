@@ -69,6 +69,8 @@ pub struct CellFigures {
     pub touch_to_settle_s: Option<f64>,
     /// Ticks × joints with an angle, rate or contact-torque limit broken.
     pub limit_violations: usize,
+    /// The worst of them (joint, `angle`/`velocity`/`torque`, excess in the limit's unit, s).
+    pub worst_violation: Option<crate::scenario::Violation>,
     /// Reflexes fired.
     pub reflexes: u64,
     /// Ticks in a fault.
@@ -123,7 +125,7 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
     for w in window.windows(2) {
         chatter += (w[1].omega - w[0].omega).rows(0, n).abs().sum() / n as f64;
     }
-    let (violations, _) = limit_violations(&trace, &s.robot.limits, n);
+    let (violations, worst_violation) = limit_violations(&trace, &s.robot.limits, n);
     let settle = detected.and_then(|i| touch_to_settle(&trace, trace[i].t));
     Ok(CellFigures {
         scenario: s.name.clone(),
@@ -142,6 +144,7 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
         chatter: if window.len() > 1 { chatter / (window.len() - 1) as f64 } else { f64::NAN },
         touch_to_settle_s: settle,
         limit_violations: violations,
+        worst_violation,
         reflexes: runner.task().status().reflexes,
         fault_ticks: trace.iter().filter(|x| x.mode == Mode::Fault).count(),
         stiffness_n_m: runner.task().controller().contact().stiffness(),

@@ -63,7 +63,7 @@ pub struct Sample {
 }
 
 /// A limit broken during a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Violation {
     /// Joint index, 0-based.
     pub joint: usize,

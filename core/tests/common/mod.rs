@@ -29,6 +29,7 @@ pub fn paper_settings() -> tactus_core::controller::ControllerSettings {
         step_feedforward: false,
         polish: false,
         max_self_motion_rate: 0.0,
+        limit_margin: 0.0,
         ..ControllerSection::default()
     };
     section.validate(std::path::Path::new("<paper>")).expect("valid")
