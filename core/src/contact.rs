@@ -81,6 +81,11 @@ pub struct ContactSettings {
     /// s, how long the tool holds still at the touch before pressing: the arm's servo (and
     /// any delay) catches up, so the touch-down secant sees the settled force.
     pub contact_dwell: f64,
+    /// 1/s², integral gain of the force loop in contact: the paper's law is proportional
+    /// only, so a steady uncommanded drift along the normal d (m/s: position servos lagging
+    /// a moving arm, a tilted surface, friction) leaves an error K·d/k; the integral removes
+    /// it (k_i ≤ k²/4 keeps the loop free of overshoot; 0: none, the paper's).
+    pub force_integral_gain: f64,
 }
 
 /// What the contact machine says beyond the normal speed.
@@ -144,6 +149,8 @@ pub struct ContactState {
     lost_at: f64,
     /// Dwell time left at the touch, s.
     dwell_left: f64,
+    /// ∫(pressing − target) dt since pressing began, N·s (the force loop's integral).
+    force_integral: f64,
     /// The force crossed `contact_force` last tick: the tool holds still and waits for a
     /// second reading to confirm (a noise spike in free space is not a touch).
     pending: bool,
@@ -187,6 +194,7 @@ impl ContactState {
             low_ticks: 0,
             lost_at: 0.0,
             dwell_left: 0.0,
+            force_integral: 0.0,
             pending: false,
             height_ref: f64::NAN,
         }
@@ -291,7 +299,25 @@ impl ContactState {
         let mut event = ContactEvent::None;
         // Paper eq. 15–16 corrected (controller.md section 3): (Ḟd − k·e_F)/kf along the
         // normal; pressing above the target moves the tool away (into free space, positive).
-        let force_law = |kf: f64| ((k * (pressing - force_target) - force_rate) / kf).clamp(-max_speed, max_speed);
+        let error = pressing - force_target;
+        let ki = settings.force_integral_gain;
+        let pressing_now =
+            self.phase == Phase::Contact && self.dwell_left <= 0.0 && settings.touch_down == TouchDown::Guarded;
+        if pressing_now && ki > 0.0 {
+            // Integrating only near the target (conditional integration): the ramp from the
+            // touch to the target is the proportional part's, and integrating it would
+            // overshoot; a steady drift's error is small and is the integral's. Anti-windup:
+            // its part never asks more than the proportional part of a whole target's error.
+            let band = (0.2 * force_target.abs()).max(settings.contact_force);
+            if error.abs() < band {
+                let bound = k * force_target.abs().max(settings.contact_force) / ki;
+                self.force_integral = (self.force_integral + error * period).clamp(-bound, bound);
+            }
+        } else {
+            self.force_integral = 0.0;
+        }
+        let integral = ki * self.force_integral;
+        let force_law = |kf: f64| ((k * error + integral - force_rate) / kf).clamp(-max_speed, max_speed);
         let guarded = settings.touch_down == TouchDown::Guarded;
         // Contact is released below half the contact force; the force has "risen" (for the
         // touch-down secant) above a fifth of it.

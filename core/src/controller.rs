@@ -166,6 +166,9 @@ pub struct ControllerSection {
     /// s: the tool holds still this long at the touch before pressing (the servo catches
     /// up; the touch-down secant sees the settled force).
     pub contact_dwell: f64,
+    /// 1/s²: integral gain of the force loop in contact (0: proportional only, the
+    /// paper's); at most k²/4.
+    pub force_integral_gain: f64,
 }
 
 impl Default for ControllerSection {
@@ -216,6 +219,7 @@ impl Default for ControllerSection {
             tare_samples: 20,
             max_free_force: 5.0,
             contact_dwell: 0.05,
+            force_integral_gain: 16.0,
         }
     }
 }
@@ -307,6 +311,17 @@ impl ControllerSection {
         positive("contact_force", self.contact_force)?;
         positive("max_search_depth", self.max_search_depth)?;
         positive("max_free_force", self.max_free_force)?;
+        if !(self.force_integral_gain.is_finite()
+            && self.force_integral_gain >= 0.0
+            && self.force_integral_gain <= 0.25 * self.k * self.k)
+        {
+            return Err(invalid(
+                path,
+                "controller.force_integral_gain",
+                self.force_integral_gain,
+                format!("must lie in [0, k²/4 = {}] 1/s² (more overshoots the force)", 0.25 * self.k * self.k),
+            ));
+        }
         if !(self.limit_margin.is_finite() && (0.0..=0.1).contains(&self.limit_margin)) {
             return Err(invalid(path, "controller.limit_margin", self.limit_margin, "must lie in [0, 0.1] rad"));
         }
@@ -451,6 +466,7 @@ impl ControllerSection {
                 tare_samples: self.tare_samples,
                 max_free_force: self.max_free_force,
                 contact_dwell: self.contact_dwell,
+                force_integral_gain: self.force_integral_gain,
             },
         })
     }
@@ -948,7 +964,10 @@ impl ActiveController {
             let measured = self.contact.force();
             self.ws.compute_force_hessian(model, &measured);
             let n_jp = jp.transpose() * sp.normal;
-            let into = n_jp * n_jp.transpose() * self.contact.stiffness();
+            // Only a surface in contact turns motion into torque: searching for a lost one
+            // with the stiffness learned on it would forbid the search itself.
+            let touching = self.contact.phase() == crate::messages::Phase::Contact;
+            let into = n_jp * n_jp.transpose() * if touching { self.contact.stiffness() } else { 0.0 };
             (self.ws.force_hessian + into, JointVector::zeros())
         } else {
             (self.ws.force_hessian, jp.transpose() * sp.force_rate)
