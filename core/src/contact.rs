@@ -126,6 +126,10 @@ pub struct ContactState {
     primed: bool,
     bias: Vector3<f64>,
     tare_sum: Vector3<f64>,
+    /// Σ‖reading‖² of the tare in progress, N².
+    tare_sum_squares: f64,
+    /// The sensor's noise as the last tare saw it: the readings' RMS spread, N.
+    noise: f64,
     /// Readings still to take for a tare in progress (0: none).
     tare_left: u32,
     tare_taken: u32,
@@ -144,6 +148,15 @@ pub struct ContactState {
     window_at: usize,
     /// Depth commanded into the surface since the force first rose above the noise floor.
     secant_depth: f64,
+    /// The pressing force when that count began, N: the secant's other end (`NaN`: not
+    /// counting).
+    secant_force: f64,
+    /// The force step of the tick the count began on over the depth commanded in it, N/m:
+    /// a lower bound of the stiffness (the tool may have touched late in that tick), the
+    /// touch-down's estimate when the force jumps past the contact force in one tick.
+    secant_floor: f64,
+    /// The pressing force of the last tick, N.
+    last_pressing: f64,
     low_ticks: u32,
     /// Height above the expected surface where contact was lost, m.
     lost_at: f64,
@@ -180,6 +193,8 @@ impl ContactState {
             primed: false,
             bias: Vector3::zeros(),
             tare_sum: Vector3::zeros(),
+            tare_sum_squares: 0.0,
+            noise: 0.0,
             tare_left: 0,
             tare_taken: 0,
             stiffness: settings.stiffness,
@@ -191,6 +206,9 @@ impl ContactState {
             window_len: 0,
             window_at: 0,
             secant_depth: 0.0,
+            secant_force: f64::NAN,
+            secant_floor: f64::NAN,
+            last_pressing: 0.0,
             low_ticks: 0,
             lost_at: 0.0,
             dwell_left: 0.0,
@@ -230,6 +248,7 @@ impl ContactState {
         self.tare_left = settings.tare_samples.max(1);
         self.tare_taken = 0;
         self.tare_sum = Vector3::zeros();
+        self.tare_sum_squares = 0.0;
     }
 
     /// A new set-point begins: approach (a press) or free; the estimate keeps what it
@@ -239,6 +258,7 @@ impl ContactState {
         self.phase = if pressing { Phase::Approach } else { Phase::Free };
         self.low_ticks = 0;
         self.secant_depth = 0.0;
+        self.secant_force = f64::NAN;
         self.height_ref = f64::NAN;
         self.pending = false;
         if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
@@ -261,17 +281,20 @@ impl ContactState {
             return ContactEvent::None;
         }
         self.tare_sum += raw;
+        self.tare_sum_squares += raw.norm_squared();
         self.tare_taken += 1;
         self.tare_left -= 1;
         if self.tare_left > 0 {
             return ContactEvent::None;
         }
-        let mean = self.tare_sum / self.tare_taken.max(1) as f64;
+        let taken = self.tare_taken.max(1) as f64;
+        let mean = self.tare_sum / taken;
         if !(mean.norm() <= settings.max_free_force) {
             return ContactEvent::SensorLoaded;
         }
         // The filter restarts from the tared mean, so the bias leaves no transient.
         self.bias = mean;
+        self.noise = (self.tare_sum_squares / taken - mean.norm_squared()).max(0.0).sqrt();
         self.filtered = mean;
         ContactEvent::Tared
     }
@@ -324,10 +347,26 @@ impl ContactState {
         // The contact force, at most half the commanded one (a light press must be seen).
         let threshold = settings.contact_force.min(0.5 * force_target.abs()).max(1e-3);
         let floor = 0.5 * threshold;
-        let risen = 0.2 * threshold;
-        if matches!(self.phase, Phase::Approach | Phase::Lost) && pressing > risen {
-            // The depth commanded since the force first rose: the touch-down secant's base.
-            self.secant_depth += self.last_into;
+        // Risen means above the noise too (twice the spread the tare saw): the depth counted
+        // from a noise excursion is free-space motion, and the secant it gives is too soft
+        // (the force law's gain k·K/K̂ then slams the tool in).
+        let risen = (0.2 * threshold).max(2.0 * self.noise);
+        if matches!(self.phase, Phase::Approach | Phase::Lost) {
+            if pressing > risen {
+                // The depth commanded since the force rose: the touch-down secant's base. The
+                // tick it rose on only marks the start (its depth made that force).
+                if self.secant_force.is_nan() {
+                    self.secant_force = pressing;
+                    self.secant_depth = 0.0;
+                    self.secant_floor =
+                        if self.last_into > 0.0 { (pressing - self.last_pressing) / self.last_into } else { f64::NAN };
+                } else {
+                    self.secant_depth += self.last_into;
+                }
+            } else {
+                self.secant_depth = 0.0;
+                self.secant_force = f64::NAN;
+            }
         }
         let speed = match self.phase {
             _ if !guarded => force_law(self.stiffness),
@@ -410,6 +449,7 @@ impl ContactState {
             }
         };
         self.last_into = (-speed * period).max(-1.0);
+        self.last_pressing = pressing;
         NormalCommand { speed, stiffness: self.stiffness, event }
     }
 
@@ -418,6 +458,7 @@ impl ContactState {
         self.phase = Phase::Lost;
         self.lost_at = height;
         self.secant_depth = 0.0;
+        self.secant_force = f64::NAN;
         self.height_ref = f64::NAN;
     }
 
@@ -434,8 +475,16 @@ impl ContactState {
 
     /// The touch-down secant: the force over the depth commanded since it first rose.
     fn learn_secant(&mut self, settings: &ContactSettings, pressing: f64) {
-        if settings.stiffness_mode == StiffnessMode::Learned && self.secant_depth > 0.0 && pressing > 0.0 {
-            self.stiffness = (pressing / self.secant_depth).clamp(settings.stiffness_min, settings.stiffness_max);
+        // Between the force where the count began and the settled one: a spring's secant
+        // whatever the force was when it began (above the noise, it may be well above zero).
+        let rise = pressing - self.secant_force;
+        let estimate = if self.secant_depth > 0.0 && rise > 2.0 * self.noise && rise > 0.0 {
+            rise / self.secant_depth
+        } else {
+            self.secant_floor
+        };
+        if settings.stiffness_mode == StiffnessMode::Learned && estimate.is_finite() && estimate > 0.0 {
+            self.stiffness = estimate.clamp(settings.stiffness_min, settings.stiffness_max);
             self.covariance = 1.0;
         }
     }
