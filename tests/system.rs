@@ -32,8 +32,12 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
     let trace = trace_path("lockstep");
     let (mut sim, mut daemon) = start_stack(&inst, &trace, true);
 
+    let taken_at = u(&status(&inst).expect("status"), "seq");
     let out = tactus(&["--instance", &inst, "scenario", "run", "configs/scenarios/iiwa-circle.toml", "--json"]);
     assert!(out.status.success(), "scenario run: {}", String::from_utf8_lossy(&out.stderr));
+    // Nothing else reaches the daemon in the 1,500 ticks compared below (in lockstep they
+    // pass in tens of ms, about as long as starting the next client takes).
+    wait_for(&inst, Duration::from_secs(30), |s| u(s, "seq") >= taken_at + 1_700);
     // Set-point changes spread over the run (one every 1,500 ticks or more), to at least
     // 10,000 ticks: the counting allocator sees every kind of order taken mid-run.
     for args in [
@@ -90,12 +94,19 @@ fn lockstep_circle_through_ipc_matches_the_in_process_reproduction_and_allocates
         &toml::Table::new(),
     )
     .expect("scenario");
+    // Started at the tick the daemon took the scenario on, so the clocks agree to the bit.
+    let first_seq = csv.rows[i0][csv.col("seq")] as u64;
+    let mut runner = tactus_plant::scenario::Runner::new(&scenario, Variant::Rnn)
+        .expect("in-process run")
+        .starting_at_tick(first_seq - 1);
+    let reference_trace: Vec<_> = (0..1500).map(|_| runner.tick().expect("in-process tick")).collect();
+    assert_eq!(reference_trace[0].t, t0, "the in-process clock starts where the daemon's did");
     let reference_run = tactus_plant::scenario::run(&scenario, Variant::Rnn).expect("in-process run");
     // The same task ran in both: the daemon's commands are the in-process run's, tick by
-    // tick (up to the rounding of controller time, which starts at another value there).
+    // tick (the trace's decimal digits are all that may differ).
     let omega: Vec<usize> = (0..7).map(|i| csv.col(&format!("omega{i}_rad_s"))).collect();
     let mut worst = 0.0f64;
-    for (k, (row, sample)) in window.iter().zip(&reference_run.trace).enumerate() {
+    for (k, (row, sample)) in window.iter().zip(&reference_trace).enumerate() {
         for (i, &c) in omega.iter().enumerate() {
             let d = (row[c] - sample.omega[i]).abs();
             assert!(d <= 1e-9, "tick {k} joint {i}: daemon {} vs in-process {} rad/s", row[c], sample.omega[i]);

@@ -138,6 +138,9 @@ pub struct ControllerSection {
     /// set-point does not see, does not carry a joint held at its limit past it (0: the
     /// paper's).
     pub limit_margin: f64,
+    /// `commanded` (the servos' set-point when the plant reports it) or `measured`: the
+    /// joint angles each tick's rows are linearised about.
+    pub joint_reference: JointReference,
     /// `guarded` (fast to the set-point's surface margin, slow to the touch, contact
     /// detected) or `force-law` (the paper's: the force row from the first tick).
     pub touch_down: TouchDown,
@@ -206,6 +209,7 @@ impl Default for ControllerSection {
             polish: true,
             max_self_motion_rate: 0.5,
             limit_margin: 1e-4,
+            joint_reference: JointReference::Commanded,
             touch_down: TouchDown::Guarded,
             stiffness_mode: StiffnessMode::Learned,
             stiffness_min: 100.0,
@@ -222,6 +226,19 @@ impl Default for ControllerSection {
             force_integral_gain: 16.0,
         }
     }
+}
+
+/// Which joint angles a tick linearises about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum JointReference {
+    /// The position servos' set-point when the plant reports it
+    /// ([`crate::messages::PLANT_COMMANDED_Q`]), else the measured angles: the command
+    /// moves the set-point, and the measured angles follow it with the servos' lag, which
+    /// on a moving arm drifts the tool along the normal.
+    Commanded,
+    /// The measured angles, always (the paper's).
+    Measured,
 }
 
 /// Validated controller settings.
@@ -273,6 +290,8 @@ pub struct ControllerSettings {
     pub max_self_motion_rate: f64,
     /// How far inside each angle limit the box aims, rad.
     pub limit_margin: f64,
+    /// The joint angles the rows are linearised about.
+    pub joint_reference: JointReference,
     /// Touch-down, contact detection, tare and the stiffness estimate.
     pub contact: ContactSettings,
 }
@@ -451,6 +470,7 @@ impl ControllerSection {
             polish: self.polish,
             max_self_motion_rate: self.max_self_motion_rate,
             limit_margin: self.limit_margin,
+            joint_reference: self.joint_reference,
             contact: ContactSettings {
                 touch_down: self.touch_down,
                 stiffness_mode: self.stiffness_mode,
@@ -495,7 +515,8 @@ impl ControllerSection {
 pub struct TickInput {
     /// Controller time, s (monotonic).
     pub time: f64,
-    /// Measured joint angles θ, rad.
+    /// Joint angles θ the tick linearises about, rad: measured, or the servos' set-point
+    /// (see [`JointReference`]).
     pub q: JointVector,
     /// Measured contact force `F` the tool applies, N, base frame.
     pub force: Vector3<f64>,

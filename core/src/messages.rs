@@ -14,7 +14,7 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of every message layout below; bumped on any change.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
 pub const PLANT_HOLDING: u32 = 1;
@@ -25,11 +25,14 @@ pub const PLANT_IN_CONTACT: u32 = 4;
 /// [`PlantState::flags`]: [`PlantState::true_force`] holds the true contact force (a
 /// simulator knows it; a real robot's driver never sets this bit).
 pub const PLANT_TRUE_FORCE: u32 = 8;
+/// [`PlantState::flags`]: [`PlantState::q_commanded`] holds the joint position servos'
+/// set-point (KUKA FRI reports it beside the measured angles as the commanded position).
+pub const PLANT_COMMANDED_Q: u32 = 16;
 
 /// One sample of the plant, published every period by `tactus-sim`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::PlantState.v3")]
+#[type_name("tactus::PlantState.v4")]
 pub struct PlantState {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -74,6 +77,11 @@ pub struct PlantState {
     /// The true contact force the tool applies, N, base frame, when [`PLANT_TRUE_FORCE`]
     /// is set (a simulator's ground truth for judging the controller; never an input to it).
     pub true_force: [f64; 3],
+    /// The set-point of the joint position servos, rad, when [`PLANT_COMMANDED_Q`] is set:
+    /// the integral of the commands, which the measured angles follow with the servos' lag.
+    /// The command moves this, so the controller linearises about it (a moving arm's lag
+    /// otherwise drifts the tool along the normal: µm, which a stiff surface makes N).
+    pub q_commanded: [f64; MAX_JOINTS],
 }
 
 impl PlantState {
@@ -100,6 +108,7 @@ impl PlantState {
             host_stalls: 0,
             epoch: 0,
             true_force: [0.0; 3],
+            q_commanded: [0.0; MAX_JOINTS],
         }
     }
 }
@@ -107,7 +116,7 @@ impl PlantState {
 /// The daemon's answer to one [`PlantState`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::JointCommand.v3")]
+#[type_name("tactus::JointCommand.v4")]
 pub struct JointCommand {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -456,7 +465,7 @@ pub struct Request {
 /// Live figures of the daemon, served by `status` and published as telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Telemetry.v3")]
+#[type_name("tactus::Telemetry.v4")]
 pub struct Telemetry {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,

@@ -13,12 +13,13 @@
 
 use crate::config::{JointLimits, RobotConfig, TaskSpace};
 use crate::contact::ContactEvent;
-use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, TickInput};
+use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, JointReference, TickInput};
 use crate::controller::{Residuals, TickOutput};
 use crate::guard::guard_command;
 use crate::latency::host_stalled;
 use crate::messages::{
-    Fault, JointCommand, Mode, PlantState, TickStatus, PLANT_HOLDING, PLANT_TRUE_FORCE, SCHEMA_VERSION,
+    Fault, JointCommand, Mode, PlantState, TickStatus, PLANT_COMMANDED_Q, PLANT_HOLDING, PLANT_TRUE_FORCE,
+    SCHEMA_VERSION,
 };
 use crate::network::SolveReport;
 use crate::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
@@ -545,7 +546,9 @@ impl ControlTask {
             return None;
         }
         let mut q = JointVector::zeros();
-        q.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&state.q);
+        let commanded = state.flags & PLANT_COMMANDED_Q != 0
+            && self.controller.settings().joint_reference == JointReference::Commanded;
+        q.as_mut_slice()[..MAX_JOINTS].copy_from_slice(if commanded { &state.q_commanded } else { &state.q });
         let force = Vector3::new(state.wrench[0], state.wrench[1], state.wrench[2]);
         let finite =
             state.sim_time.is_finite() && q.iter().all(|x| x.is_finite()) && force.iter().all(|x| x.is_finite());
@@ -636,7 +639,7 @@ impl ControlTask {
                 self.apply(TaskEvent::GoodState);
                 if !self.controlling() && self.retreat.is_none() {
                     // Not commanding: the set-point is where the arm is.
-                    self.q_commanded = input.q;
+                    self.q_commanded = JointVector::from_column_slice(&state.q);
                 }
                 let (taken, tcp) = self.take_order(order, &input);
                 outcome.order = taken;
@@ -801,7 +804,13 @@ impl ControlTask {
             // The reflex's first tick also takes the servo set-point back to the measured
             // angles: on a position-controlled arm that deflection is the force, and the
             // retreat alone would take many ticks to undo it.
-            let relax = (input.q - self.q_commanded) / self.period();
+            let plant = &self.status.plant;
+            let set_point = if plant.flags & PLANT_COMMANDED_Q != 0 {
+                JointVector::from_column_slice(&plant.q_commanded)
+            } else {
+                self.q_commanded
+            };
+            let relax = (JointVector::from_column_slice(&plant.q) - set_point) / self.period();
             let limits = self.controller.limits();
             for i in 0..self.controller.model().dof() {
                 out.omega[i] = (out.omega[i] + relax[i]).clamp(limits.velocity_min[i], limits.velocity_max[i]);

@@ -20,7 +20,7 @@
 
 use nalgebra::{Rotation3, Vector3};
 use tactus_core::config::TaskSpace;
-use tactus_core::messages::{PlantState, PLANT_IN_CONTACT, PLANT_TRUE_FORCE};
+use tactus_core::messages::{PlantState, PLANT_COMMANDED_Q, PLANT_IN_CONTACT, PLANT_TRUE_FORCE};
 use tactus_core::scenario::MAX_PLANT_DELAY;
 use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
 
@@ -60,6 +60,8 @@ const RING: usize = MAX_PLANT_DELAY as usize + 1;
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Measured {
     q: JointVector,
+    /// The servos' set-point.
+    q_set: JointVector,
     qdot: JointVector,
     force: Vector3<f64>,
     true_force: Vector3<f64>,
@@ -131,6 +133,7 @@ impl Plant {
     pub fn new(model: RobotModel, task: TaskSpace, q0: JointVector, settings: PlantSettings) -> Self {
         let still = Measured {
             q: q0,
+            q_set: q0,
             qdot: JointVector::zeros(),
             force: Vector3::zeros(),
             true_force: Vector3::zeros(),
@@ -232,6 +235,7 @@ impl Plant {
         self.sensor = if tau > 0.0 && dt > 0.0 { raw + (self.sensor - raw) * (-dt / tau).exp() } else { raw };
         Measured {
             q: self.q,
+            q_set: self.q_set,
             qdot: self.qdot,
             force: self.sensor,
             true_force: self.true_force,
@@ -242,7 +246,8 @@ impl Plant {
     /// The state sample a plant publishes: θ, θ̇ and the force-sensor reading as measured
     /// `state_delay` periods ago, `seq` and `sim_time` (s) as given, `PLANT_IN_CONTACT` set
     /// from the true force then, and that true force (`PLANT_TRUE_FORCE`: the simulator's
-    /// ground truth, for judging the controller). The caller fills in timing, flags of its
+    /// ground truth, for judging the controller), the servos' set-point then
+    /// (`PLANT_COMMANDED_Q`). The caller fills in timing, flags of its
     /// own and round-trip figures.
     pub fn sample(&mut self, seq: u64, sim_time: f64) -> PlantState {
         let n = self.model.dof();
@@ -257,6 +262,8 @@ impl Plant {
         state.wrench[..3].copy_from_slice(m.force.as_slice());
         state.true_force = m.true_force.into();
         state.flags |= PLANT_TRUE_FORCE;
+        state.q_commanded[..n].copy_from_slice(&m.q_set.as_slice()[..n]);
+        state.flags |= PLANT_COMMANDED_Q;
         if m.in_contact {
             state.flags |= PLANT_IN_CONTACT;
         }

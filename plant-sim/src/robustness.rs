@@ -61,7 +61,7 @@ pub struct CellFigures {
     pub max_force_err_n: f64,
     /// RMS of F − Fd over the same window, N.
     pub rms_force_err_n: f64,
-    /// Largest tangential position error over the same window, m.
+    /// Largest tangential position error of the true TCP over the same window, m.
     pub max_pos_err_m: f64,
     /// Mean |Δω| per tick and joint over the window, rad/s.
     pub chatter: f64,
@@ -140,7 +140,7 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
         } else {
             (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt()
         },
-        max_pos_err_m: if window.is_empty() { f64::NAN } else { max_abs(&mut window.iter().map(|x| x.pos_err)) },
+        max_pos_err_m: if window.is_empty() { f64::NAN } else { max_abs(&mut window.iter().map(|x| x.true_pos_err)) },
         chatter: if window.len() > 1 { chatter / (window.len() - 1) as f64 } else { f64::NAN },
         touch_to_settle_s: settle,
         limit_violations: violations,

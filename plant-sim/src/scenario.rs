@@ -50,6 +50,9 @@ pub struct Sample {
     pub tau: JointVector,
     /// Tangential position error, m.
     pub pos_err: f64,
+    /// The same of the plant's true TCP (the simulator's pose, not the controller's view),
+    /// m.
+    pub true_pos_err: f64,
     /// Pressing-force error, N.
     pub force_err: f64,
     /// Orientation error, rad.
@@ -155,7 +158,12 @@ pub struct Runner {
     order: Order,
     period: f64,
     ticks: u64,
+    /// Plant time, s: accumulated one period per tick, as `tactus-sim` does (so a run
+    /// started at the same tick is the same to the last bit).
+    time: f64,
     path: std::path::PathBuf,
+    /// Planar task: position errors in the x–y plane.
+    scenario_planar: bool,
 }
 
 impl Runner {
@@ -175,8 +183,20 @@ impl Runner {
             order: Order { generation: 1, kind: OrderKind::Move(scenario.setpoint) },
             period: scenario.period,
             ticks: 0,
+            time: 0.0,
             path: scenario.path.clone(),
+            scenario_planar: robot.task == tactus_core::config::TaskSpace::Planar,
         })
+    }
+
+    /// The same run with its clock started `ticks` periods late, as `tactus-sim`'s is when
+    /// the daemon takes the scenario after that many periods of holding still.
+    pub fn starting_at_tick(mut self, ticks: u64) -> Self {
+        for _ in 0..ticks {
+            self.time += self.period;
+        }
+        self.ticks = ticks;
+        self
     }
 
     /// Gives a new order, taken on the next tick.
@@ -200,7 +220,8 @@ impl Runner {
         let refused = |why: String| invalid(&self.path, "setpoint", "", why);
         let k = self.ticks;
         self.ticks += 1;
-        let t = k as f64 * self.period;
+        let t = self.time;
+        self.time += self.period;
         let period_ns = (self.period * 1e9).round() as u64;
         let mut state = self.plant.sample(k + 1, t);
         state.epoch = 1;
@@ -214,7 +235,13 @@ impl Runner {
         let (status, controller) = (self.task.status(), self.task.controller());
         let force = Vector3::new(state.wrench[0], state.wrench[1], state.wrench[2]);
         let solve = status.solve.ok_or_else(|| refused("the controller did not run".into()))?;
-        let normal = controller.last_sample().normal;
+        let sp = *controller.last_sample();
+        let normal = sp.normal;
+        let along = self.plant.tcp() - sp.position;
+        let mut tangential = along - normal * normal.dot(&along);
+        if self.scenario_planar {
+            tangential.z = 0.0;
+        }
         let sample = Sample {
             t,
             q: JointVector::from_column_slice(&state.q),
@@ -232,6 +259,7 @@ impl Runner {
             tau_norm: status.tau_norm,
             tau: controller.kinematics().tau,
             pos_err: status.pos_err_m,
+            true_pos_err: tangential.norm(),
             force_err: status.force_err_n,
             ori_err: status.ori_err_rad,
             status: status.tick_status,

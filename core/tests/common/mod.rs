@@ -31,6 +31,7 @@ pub fn paper_settings() -> tactus_core::controller::ControllerSettings {
         max_self_motion_rate: 0.0,
         limit_margin: 0.0,
         force_integral_gain: 0.0,
+        joint_reference: tactus_core::controller::JointReference::Measured,
         ..ControllerSection::default()
     };
     section.validate(std::path::Path::new("<paper>")).expect("valid")
