@@ -207,7 +207,7 @@ impl Default for ControllerSection {
             infeasible_fault_after: 10,
             step_feedforward: true,
             polish: true,
-            max_self_motion_rate: 0.5,
+            max_self_motion_rate: 0.75,
             limit_margin: 1e-4,
             joint_reference: JointReference::Commanded,
             touch_down: TouchDown::Guarded,

@@ -78,6 +78,27 @@ fn iiwa_circle_tracks_position_force_and_orientation_after_settling() {
 }
 
 #[test]
+fn iiwa_circle_start_stays_on_its_path_while_the_posture_swings() {
+    // From 0.3 s after the start (the force settled), through the posture swing of the first
+    // second that the paper's network alone pays for with 2.0 mm, 4.1 mrad and 1.3 N.
+    let s = scenario("iiwa-circle");
+    let r = run(&s, Variant::Rnn).expect("runs");
+    let from = r.trace.iter().filter(|x| x.t >= 0.3);
+    let worst = from.fold((0.0f64, 0.0f64, 0.0f64), |(p, o, f), x| {
+        (p.max(x.true_pos_err), o.max(x.ori_err), f.max((x.true_pressing_force - x.target_force).abs()))
+    });
+    assert!(worst.0 <= 1e-3 && worst.1 <= 2e-3 && worst.2 <= 1.0, "position m, orientation rad, force N: {worst:?}");
+    // The same run with the paper's network alone breaks those bounds: the test sees the swing.
+    let mut paper = s.clone();
+    paper.controller.polish = false;
+    paper.controller.step_feedforward = false;
+    paper.controller.max_self_motion_rate = 0.0;
+    let r = run(&paper, Variant::Rnn).expect("runs");
+    let swing = r.trace.iter().filter(|x| x.t >= 0.3).map(|x| x.true_pos_err).fold(0.0, f64::max);
+    assert!(swing > 1e-3, "the paper's network left its path by only {swing} m");
+}
+
+#[test]
 fn runs_are_deterministic() {
     let s = scenario("iiwa-point");
     let a = run(&s, Variant::Rnn).expect("runs");
