@@ -164,6 +164,8 @@ pub struct ContactState {
     dwell_left: f64,
     /// ∫(pressing − target) dt since pressing began, N·s (the force loop's integral).
     force_integral: f64,
+    /// What this tick added to it, N·s.
+    integral_step: f64,
     /// The force crossed `contact_force` last tick: the tool holds still and waits for a
     /// second reading to confirm (a noise spike in free space is not a touch).
     pending: bool,
@@ -213,6 +215,7 @@ impl ContactState {
             lost_at: 0.0,
             dwell_left: 0.0,
             force_integral: 0.0,
+            integral_step: 0.0,
             pending: false,
             height_ref: f64::NAN,
         }
@@ -332,12 +335,16 @@ impl ContactState {
             // overshoot; a steady drift's error is small and is the integral's. Anti-windup:
             // its part never asks more than the proportional part of a whole target's error.
             let band = (0.2 * force_target.abs()).max(settings.contact_force);
+            self.integral_step = 0.0;
             if error.abs() < band {
                 let bound = k * force_target.abs().max(settings.contact_force) / ki;
+                let before = self.force_integral;
                 self.force_integral = (self.force_integral + error * period).clamp(-bound, bound);
+                self.integral_step = self.force_integral - before;
             }
         } else {
             self.force_integral = 0.0;
+            self.integral_step = 0.0;
         }
         let integral = ki * self.force_integral;
         let force_law = |kf: f64| ((k * error + integral - force_rate) / kf).clamp(-max_speed, max_speed);
@@ -451,6 +458,25 @@ impl ContactState {
         self.last_into = (-speed * period).max(-1.0);
         self.last_pressing = pressing;
         NormalCommand { speed, stiffness: self.stiffness, event }
+    }
+
+    /// The tick's command moved the tool along the normal `shortfall` m/s faster (away from
+    /// the surface) than [`normal_speed`](Self::normal_speed) asked: a limit held the press
+    /// back. The estimates pair the force with the motion the arm was commanded, not the
+    /// one the force law wished for (that pairing made the stiffness collapse under a
+    /// torque limit, and the force law then asked for its full speed).
+    pub fn executed(&mut self, shortfall: f64, period: f64) {
+        if shortfall.is_finite() {
+            self.last_into -= shortfall * period;
+        }
+    }
+
+    /// Takes back what this tick added to the force loop's integral: the tick's command did
+    /// not do what the rows asked (a torque or joint limit held the press back), and
+    /// integrating an error the arm may not remove only winds the integral up.
+    pub fn hold_integral(&mut self) {
+        self.force_integral -= self.integral_step;
+        self.integral_step = 0.0;
     }
 
     /// Contact is lost at `height`: the search begins there.

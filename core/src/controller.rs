@@ -138,6 +138,10 @@ pub struct ControllerSection {
     /// set-point does not see, does not carry a joint held at its limit past it (0: the
     /// paper's).
     pub limit_margin: f64,
+    /// Fraction of each contact-torque limit the torque-rate rows keep in reserve: they aim
+    /// at (1 − margin)·τlim, so a press the limit forbids stops there instead of crossing
+    /// it by a rounding and tripping the torque reflex, which stays at τlim (0: the paper's).
+    pub torque_margin: f64,
     /// `commanded` (the servos' set-point when the plant reports it) or `measured`: the
     /// joint angles each tick's rows are linearised about.
     pub joint_reference: JointReference,
@@ -209,6 +213,7 @@ impl Default for ControllerSection {
             polish: true,
             max_self_motion_rate: 0.75,
             limit_margin: 1e-4,
+            torque_margin: 0.02,
             joint_reference: JointReference::Commanded,
             touch_down: TouchDown::Guarded,
             stiffness_mode: StiffnessMode::Learned,
@@ -290,6 +295,8 @@ pub struct ControllerSettings {
     pub max_self_motion_rate: f64,
     /// How far inside each angle limit the box aims, rad.
     pub limit_margin: f64,
+    /// Fraction of each torque limit the torque-rate rows keep in reserve.
+    pub torque_margin: f64,
     /// The joint angles the rows are linearised about.
     pub joint_reference: JointReference,
     /// Touch-down, contact detection, tare and the stiffness estimate.
@@ -340,6 +347,9 @@ impl ControllerSection {
                 self.force_integral_gain,
                 format!("must lie in [0, k²/4 = {}] 1/s² (more overshoots the force)", 0.25 * self.k * self.k),
             ));
+        }
+        if !(self.torque_margin.is_finite() && (0.0..0.5).contains(&self.torque_margin)) {
+            return Err(invalid(path, "controller.torque_margin", self.torque_margin, "must lie in [0, 0.5)"));
         }
         if !(self.limit_margin.is_finite() && (0.0..=0.1).contains(&self.limit_margin)) {
             return Err(invalid(path, "controller.limit_margin", self.limit_margin, "must lie in [0, 0.1] rad"));
@@ -470,6 +480,7 @@ impl ControllerSection {
             polish: self.polish,
             max_self_motion_rate: self.max_self_motion_rate,
             limit_margin: self.limit_margin,
+            torque_margin: self.torque_margin,
             joint_reference: self.joint_reference,
             contact: ContactSettings {
                 touch_down: self.touch_down,
@@ -598,6 +609,8 @@ pub struct ActiveController {
     contact: ContactState,
     /// What the contact machine said at the last tick.
     contact_event: ContactEvent,
+    /// The last tick pressed less than commanded: the contact-torque limits allow no more.
+    torque_limited: bool,
 }
 
 /// m/s (rad/s): task-row error below which [`network::polish`] leaves the command alone;
@@ -631,6 +644,7 @@ impl Controller {
             last_omega: JointVector::zeros(),
             contact: ContactState::new(&self.settings.contact),
             contact_event: ContactEvent::None,
+            torque_limited: false,
         };
         active.reactivate(input, setpoint)?;
         Ok(active)
@@ -705,6 +719,12 @@ impl ActiveController {
     /// The contact machine (phase, learned stiffness, tare).
     pub fn contact(&self) -> &ContactState {
         &self.contact
+    }
+
+    /// True when the last tick pressed less than commanded because the contact-torque
+    /// limits (less the rows' margin) allow no more along the normal.
+    pub fn torque_limited(&self) -> bool {
+        self.torque_limited
     }
 
     /// What the contact machine said at the last tick.
@@ -844,6 +864,13 @@ impl ActiveController {
         } else {
             TickStatus::Unconverged
         };
+        if status != TickStatus::Tracking {
+            self.contact.hold_integral();
+            let r = self.problem.task_jacobian * omega - self.problem.task_rate;
+            let n = self.sample.normal;
+            let along: f64 = (0..self.problem.position_rows.min(3)).map(|k| n[k] * r[k]).sum();
+            self.contact.executed(along, self.base.settings.period);
+        }
         self.last_omega = omega;
         TickOutput {
             omega,
@@ -1012,13 +1039,36 @@ impl ActiveController {
         // towards the surface; bounded, so a large force set-point cannot turn into a fast
         // impact (controller.md section 3: touch-down needs a bounded approach policy).
         self.contact_event = self.contact.sense(&settings.contact, &force, settings.period);
+        // The pressing force the contact-torque limits allow, with the margin the torque rows
+        // keep: τ = J_pᵀF = −f·J_pᵀn along the normal, so each joint bounds f. A press past it
+        // aims there instead (the rows alone then trade the force row against the torque
+        // rows, and the network's compromise crept over the limit into the reflex).
+        let mut force_target = -sp.normal.dot(&sp.force);
+        let mut force_rate = -sp.normal.dot(&sp.force_rate);
+        if settings.torque_margin > 0.0 {
+            let keep = 1.0 - settings.torque_margin;
+            let per_newton = jp.transpose() * sp.normal;
+            let mut allowed = f64::INFINITY;
+            for i in 0..n {
+                let lever = -per_newton[i];
+                let limit = if lever > 0.0 { limits.torque_max[i] } else { -limits.torque_min[i] };
+                if lever.abs() > 1e-9 {
+                    allowed = allowed.min(keep * limit / lever.abs());
+                }
+            }
+            if force_target > allowed {
+                force_target = allowed.max(0.0);
+                force_rate = 0.0;
+            }
+        }
+        self.torque_limited = force_target < -sp.normal.dot(&sp.force);
         let command = self.contact.normal_speed(
             &settings.contact,
             &sp.normal,
             sp.normal.dot(&(p - pd)),
             self.setpoint.surface_margin,
-            -sp.normal.dot(&sp.force),
-            -sp.normal.dot(&sp.force_rate),
+            force_target,
+            force_rate,
             settings.k,
             settings.max_normal_speed,
             settings.period,
@@ -1090,8 +1140,9 @@ impl ActiveController {
             let len = row.norm();
             let scale = if len > 1e-12 { 1.0 / len } else { 1.0 };
             problem.torque_rows.row_mut(i).copy_from(&(row * scale));
-            problem.torque_upper[i] = (settings.beta * (limits.torque_max[i] - tau[i]) - tau_rate_ff[i]) * scale;
-            problem.torque_lower[i] = (tau_rate_ff[i] - settings.beta * (limits.torque_min[i] - tau[i])) * scale;
+            let keep = 1.0 - settings.torque_margin;
+            problem.torque_upper[i] = (settings.beta * (keep * limits.torque_max[i] - tau[i]) - tau_rate_ff[i]) * scale;
+            problem.torque_lower[i] = (tau_rate_ff[i] - settings.beta * (keep * limits.torque_min[i] - tau[i])) * scale;
             problem.torque_row_norm[i] = 1.0 / scale;
         }
         problem.position_rows = mp;

@@ -426,8 +426,9 @@ pub enum Polish {
 /// base frame; the position rows' contact normal, zero for none) weighted
 /// [`NORMAL_ROW_WEIGHT`]; a joint the correction pushes out of its box is held at the bound
 /// and a torque-rate row it pushes past its bound is held there, and the correction is
-/// computed again with those (an active set, at most a few rounds). It is kept only if it
-/// lowers the weighted row error and breaks no inequality the network's command kept.
+/// computed again with those (an active set, at most a few rounds). It is kept if it lowers
+/// the inequalities' violation, or lowers the weighted row error and breaks no inequality
+/// the network's command kept.
 /// `tolerance`: m/s (or rad/s) of row error below which nothing is done.
 ///
 /// Real-time safe: fixed-size, no allocation, no panic.
@@ -498,8 +499,11 @@ pub fn polish(
             }
         }
         let mut m = a.transpose() * a;
+        // Regularised relative to the rows' scale (held torque rows weigh 1e3): a fixed
+        // 1e-9 vanished in rounding and rank-deficient sets failed the factorisation.
+        let ridge = 1e-12 * m.trace() + 1e-12;
         for j in 0..MAX_JOINTS {
-            m[(j, j)] += if fixed[j] { 1.0 } else { 1e-9 };
+            m[(j, j)] += if fixed[j] { 1.0 } else { ridge };
         }
         let Some(ch) = m.cholesky() else {
             return Polish::Refused;
@@ -535,7 +539,12 @@ pub fn polish(
             break;
         }
     }
-    if done && weighted_error(&w) < before && p.inequality_violation(&w) <= allowed {
+    // Constraints first: a correction that lowers their violation is kept even when the
+    // rows give for it (a press the torque limit forbids gives way along the normal);
+    // otherwise it must lower the rows' error without breaking a constraint further.
+    let violation = p.inequality_violation(&w);
+    let better = violation < allowed - 2e-12 || (violation <= allowed && weighted_error(&w) < before);
+    if done && better {
         *omega = w;
         Polish::Applied
     } else {

@@ -204,6 +204,11 @@ impl Runner {
         self.order = Order { generation: self.order.generation + 1, kind };
     }
 
+    /// The control task, to retune it between ticks as a reload does.
+    pub fn task_mut(&mut self) -> &mut ControlTask {
+        &mut self.task
+    }
+
     /// The control task.
     pub fn task(&self) -> &ControlTask {
         &self.task

@@ -68,24 +68,62 @@ fn the_learned_stiffness_is_the_surfaces_on_a_still_point() {
 }
 
 #[test]
-fn a_force_past_the_torque_limit_ends_in_the_torque_reflex_and_a_real_retreat() {
+fn a_force_past_the_torque_limit_stops_at_the_limit_on_a_stiff_surface() {
+    use tactus_core::controller::Variant;
+    use tactus_core::setpoint::ForceProfile;
+    use tactus_plant::scenario::Runner;
+    // 40 N on the planar point asks joint 1 for about 12 N·m of contact torque, past its
+    // 10 N·m: the press stops where the limits allow (less the rows' 2% margin), no reflex.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    for cell in ["stiffness = 1e4", "stiffness = 1e5", "stiffness = 1e6", "rigid = true"] {
+        let mut s = tactus_plant::robustness::scenario(&dir, "planar-point", cell).expect("scenario");
+        s.setpoint.force = ForceProfile::Constant { newtons: 40.0 };
+        let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
+        let trace: Vec<_> = (0..s.ticks()).map(|_| runner.tick().expect("tick")).collect();
+        let limit = s.robot.limits.torque_max[0];
+        let worst = trace.iter().map(|x| x.tau.amax()).fold(0.0, f64::max);
+        assert!(worst <= limit, "{cell}: |τ| reached {worst} N·m, limit {limit}");
+        assert_eq!(runner.task().status().reflexes, 0, "{cell}");
+        assert!(runner.task().controller().torque_limited(), "{cell}: the press is reported torque-limited");
+        // It presses as hard as the limit allows, not less: within 5% of the limit at the end.
+        let last = trace.last().expect("ticks");
+        assert!(
+            last.tau.amax() >= 0.93 * limit,
+            "{cell}: ended at {} N·m, {} N",
+            last.tau.amax(),
+            last.true_pressing_force
+        );
+        assert!(last.true_pressing_force < 40.0, "{cell}");
+    }
+}
+
+#[test]
+fn a_torque_limit_lowered_under_a_press_fires_the_reflex_and_the_arm_really_retreats() {
     use tactus_core::controller::Variant;
     use tactus_core::messages::Fault;
     use tactus_core::setpoint::ForceProfile;
     use tactus_plant::scenario::Runner;
-    // 40 N on the planar point asks joint 1 for about 12 N·m of contact torque, past its
-    // 10 N·m. The torque rows slow the press near the limit but one step still crosses it
-    // (not yet the "stops at the limit"); the reflex must then really retreat even
-    // with a joint at the edge of its box (a uniform scaling of the retreat stalled there,
-    // holding 34 N).
+    // 25 N on the planar point (about 7.5 N·m on joint 1), then a reload lowers the torque
+    // limit to 6 N·m: the reflex fires at once and must really retreat, along the normal only
+    // (a uniform scaling of the retreat once stalled with a joint at the edge of its box).
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
     let mut s = tactus_plant::robustness::scenario(&dir, "planar-point", "stiffness = 1e5").expect("scenario");
-    s.setpoint.force = ForceProfile::Constant { newtons: 40.0 };
+    s.setpoint.force = ForceProfile::Constant { newtons: 25.0 };
     let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
-    let trace: Vec<_> = (0..s.ticks()).map(|_| runner.tick().expect("tick")).collect();
+    let settle = (20.0 / s.period) as usize;
+    let mut trace: Vec<_> = (0..settle).map(|_| runner.tick().expect("tick")).collect();
+    let pressed = trace.last().expect("ticks").tau.amax();
+    assert!(pressed > 6.5 && runner.task().status().reflexes == 0, "pressing at {pressed} N·m");
+    let settings = *runner.task().controller().settings();
+    let mut limits = *runner.task().controller().limits();
+    for i in 0..s.robot.model.dof() {
+        limits.torque_max[i] = 6.0;
+        limits.torque_min[i] = -6.0;
+    }
+    runner.task_mut().retune(settings, limits, 2);
+    trace.extend((0..(3.0 / s.period) as usize).map(|_| runner.tick().expect("tick")));
     let fired = trace.iter().position(|x| x.fault == Fault::TorqueLimit).expect("the torque reflex fired");
-    let worst = trace[..fired].iter().map(|x| x.tau.amax()).fold(0.0, f64::max);
-    assert!(worst <= 1.05 * s.robot.limits.torque_max[0], "the rows held it near the limit: {worst}");
+    assert!(fired <= settle + 1, "fired at tick {fired}, the limit was lowered at {settle}");
     let later = (1.0 / s.period) as usize;
     let after = &trace[(fired + later).min(trace.len() - 1)];
     assert!(after.true_force.norm() < 1.0, "retreated off the surface a second later: {after:?}");
