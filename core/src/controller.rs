@@ -827,20 +827,6 @@ impl ActiveController {
                     );
                     report = SolveReport { iterations: report.iterations + more.iterations, ..more };
                 }
-                if self.base.settings.polish
-                    && !matches!(report.status, SolveStatus::Infeasible | SolveStatus::NonFinite)
-                {
-                    network::polish(&self.problem, &mut self.state.omega, &self.sample.normal, POLISH_TOLERANCE);
-                }
-                if self.base.settings.max_self_motion_rate > 0.0
-                    && !matches!(report.status, SolveStatus::Infeasible | SolveStatus::NonFinite)
-                {
-                    network::bound_self_motion(
-                        &self.problem,
-                        &mut self.state.omega,
-                        self.base.settings.max_self_motion_rate,
-                    );
-                }
                 report
             }
             Variant::Jmpi => self.jmpi(),
@@ -850,6 +836,18 @@ impl ActiveController {
             return self.non_finite();
         }
         let mut omega = self.state.omega;
+        // Post-processing of the network's command; the network keeps its own state as the
+        // next tick's warm start (fed back, a bounded command is a state the network did
+        // not reach and it spends the next tick's steps, and the catch-up's, undoing it).
+        let network = matches!(self.base.settings.variant, Variant::Rnn | Variant::Noopt);
+        if network && !matches!(report.status, SolveStatus::Infeasible | SolveStatus::NonFinite) {
+            if self.base.settings.polish {
+                network::polish(&self.problem, &mut omega, &self.sample.normal, POLISH_TOLERANCE);
+            }
+            if self.base.settings.max_self_motion_rate > 0.0 {
+                network::bound_self_motion(&self.problem, &mut omega, self.base.settings.max_self_motion_rate);
+            }
+        }
         let status = if report.status == SolveStatus::Infeasible {
             // No command meets every constraint: the network's clipped-dual compromise is an
             // arbitrary command (controller.md section 11), so it never leaves. The fallback

@@ -85,10 +85,11 @@ fn a_force_past_the_torque_limit_stops_at_the_limit_on_a_stiff_surface() {
         assert!(worst <= limit, "{cell}: |τ| reached {worst} N·m, limit {limit}");
         assert_eq!(runner.task().status().reflexes, 0, "{cell}");
         assert!(runner.task().controller().torque_limited(), "{cell}: the press is reported torque-limited");
-        // It presses as hard as the limit allows, not less: within 5% of the limit at the end.
+        // It presses about as hard as the limit allows, not much less: within 10% of it at the
+        // end (the torque rows slow the approach to (1 − margin)·τlim as it nears).
         let last = trace.last().expect("ticks");
         assert!(
-            last.tau.amax() >= 0.93 * limit,
+            last.tau.amax() >= 0.9 * limit,
             "{cell}: ended at {} N·m, {} N",
             last.tau.amax(),
             last.true_pressing_force
