@@ -134,3 +134,111 @@ fn the_paper_mode_asks_for_the_force_law_from_the_first_tick() {
     let cmd = c.normal_speed(&s, &N, 0.02, None, 5.0, 0.0, 8.0, 0.1, 0.01);
     assert!((cmd.speed + 8.0 * 5.0 / s.stiffness).abs() < 1e-12, "{cmd:?}");
 }
+
+/// `run` against a sensor that reports the force `delay` ticks late and adds `noise` N
+/// (deterministic, uniform in ±√3·noise: standard deviation `noise`), the surface drifting
+/// `drift` m/s along the normal.
+#[allow(clippy::too_many_arguments)]
+fn run_imperfect(
+    c: &mut ContactState,
+    s: &ContactSettings,
+    line: &mut Line,
+    fd: f64,
+    period: f64,
+    ticks: usize,
+    delay: usize,
+    noise: f64,
+    drift: f64,
+) -> Vec<f64> {
+    let mut seen = std::collections::VecDeque::from(vec![Vector3::zeros(); delay + 1]);
+    let mut seed = 0x2545_F491_4F6C_DD1Du64;
+    let mut out = Vec::new();
+    for _ in 0..ticks {
+        seen.push_back(line.force());
+        let mut f = seen.pop_front().expect("delay line");
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        f.z += noise * 3f64.sqrt() * (2.0 * (seed >> 11) as f64 / (1u64 << 53) as f64 - 1.0);
+        c.sense(s, &f, period);
+        let cmd = c.normal_speed(s, &N, line.height, Some(0.01), fd, 0.0, 8.0, 0.1, period);
+        line.height += cmd.speed * period;
+        line.surface += drift * period;
+        out.push(-N.dot(&line.force()));
+    }
+    out
+}
+
+#[test]
+fn a_sensor_one_or_two_periods_late_still_teaches_the_stiffness() {
+    // One tick's force change against the last command is all misattribution under a
+    // one-period delay (the force has not moved yet): the estimate fell to its floor and the
+    // force law slammed the tool in. Over the eight-tick window it stays the surface's.
+    let s = settings();
+    for delay in [1, 2] {
+        for k in [1e3, 1e4, 1e5] {
+            let mut c = ContactState::new(&s);
+            c.begin(&s, true, true);
+            let mut line = Line { height: 0.012, surface: 0.0, stiffness: k };
+            let trace = run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 2500, delay, 0.0, 0.0);
+            let peak = trace.iter().copied().fold(0.0, f64::max);
+            // Never the soft (dangerous) side; the delayed force makes the secant read stiffer
+            // than the surface on the stiffest one (3× at 1e5 N/m with one period, 4× with two:
+            // a slower loop, not a harder press).
+            let learned = c.stiffness();
+            assert!(learned >= 0.7 * k && learned <= 5.0 * k, "delay {delay}, k {k}: learned {learned}");
+            assert!(peak <= 7.5, "delay {delay}, k {k}: peak {peak} N");
+            assert!((trace.last().expect("ticks") - 5.0).abs() <= 0.05, "delay {delay}, k {k}");
+        }
+    }
+}
+
+#[test]
+fn a_noisy_sensor_does_not_start_the_touch_down_secant_in_free_space() {
+    // 0.3 N of noise crossed the secant's start threshold in free space: the depth counted
+    // from there gave a stiffness 100× too soft. The tare measures the noise; the secant
+    // starts above twice it and spans two forces.
+    let s = ContactSettings { force_filter: 0.01, ..settings() };
+    for k in [1e3, 1e4, 1e5] {
+        let mut c = ContactState::new(&s);
+        c.begin(&s, true, true);
+        let mut line = Line { height: 0.012, surface: 0.0, stiffness: k };
+        let trace = run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 2500, 0, 0.3, 0.0);
+        let peak = trace.iter().copied().fold(0.0, f64::max);
+        // Never the soft (dangerous) side; on the softest surface the noise makes the
+        // two-force secant read stiff (5× at 1e3 N/m): slower, not harder.
+        let learned = c.stiffness();
+        assert!(learned >= 0.5 * k && learned <= 6.0 * k, "k {k}: learned {learned}");
+        assert!(peak <= 7.5, "k {k}: peak {peak} N");
+        let last = &trace[trace.len() - 200..];
+        let mean = last.iter().sum::<f64>() / last.len() as f64;
+        assert!((mean - 5.0).abs() <= 0.1, "k {k}: settled at {mean} N");
+    }
+}
+
+#[test]
+fn the_integral_removes_the_error_a_drifting_surface_leaves_the_proportional_law() {
+    // A surface receding at 1 mm/s: the proportional law alone lags it by K·d/k.
+    let k = 1e4;
+    let (drift, gain) = (-1e-3, 8.0);
+    let mut errors = Vec::new();
+    for ki in [0.0, 16.0] {
+        // The stiffness fixed at the surface's: the integral alone is judged (a receding
+        // surface also teaches the estimator a softer stiffness, which lowers the lag).
+        let s = ContactSettings {
+            force_integral_gain: ki,
+            stiffness_mode: StiffnessMode::Fixed,
+            stiffness: k,
+            ..settings()
+        };
+        let mut c = ContactState::new(&s);
+        c.begin(&s, true, true);
+        let mut line = Line { height: 0.012, surface: 0.0, stiffness: k };
+        run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 2000, 0, 0.0, 0.0);
+        let trace = run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 1000, 0, 0.0, drift);
+        errors.push((trace.last().expect("ticks") - 5.0).abs());
+    }
+    let expected = k * drift.abs() / gain;
+    assert!((errors[0] - expected).abs() <= 0.1 * expected, "proportional: {} vs K·d/k = {expected}", errors[0]);
+    assert!(errors[1] <= 0.02 * expected, "with the integral: {}", errors[1]);
+}

@@ -480,3 +480,41 @@ fn a_run_of_infeasible_ticks_is_a_fault_not_a_status_line() {
     assert_eq!(r.mode(), (Mode::Fault, Fault::Infeasible), "{after} in a row");
     assert_eq!(r.task.status().infeasible_ticks, after as u64);
 }
+
+#[test]
+fn the_rows_are_linearised_about_the_servo_set_point_when_the_plant_reports_it() {
+    use tactus_core::messages::PLANT_COMMANDED_Q;
+    // The measured angles lag the servos' set-point; the command moves the set-point, so the
+    // tick's kinematics are taken there when the plant says where it is, else measured.
+    let lagging: Vec<f64> = THETA0.iter().enumerate().map(|(i, q)| q + 0.01 * (i as f64 + 1.0)).collect();
+    for (flag, expect) in [(true, &lagging[..]), (false, &THETA0[..])] {
+        let mut r = rig();
+        r.press();
+        let mut s = state(1, 1);
+        s.q_commanded[..7].copy_from_slice(&lagging);
+        if flag {
+            s.flags |= PLANT_COMMANDED_Q;
+        }
+        r.tick(&s).expect("answered");
+        let q = r.task.controller().kinematics().q;
+        for i in 0..7 {
+            assert_eq!(q[i], expect[i], "flag {flag}, joint {i}");
+        }
+    }
+    // The measured angles' way is the paper's, and a setting keeps it.
+    let (robot, controller) = config();
+    let measured =
+        ControllerSettings { joint_reference: tactus_core::controller::JointReference::Measured, ..controller };
+    let mut r = Rig {
+        task: ControlTask::new(&robot, measured, TaskSettings::default(), 42).expect("task"),
+        order: None,
+        generation: 0,
+        settings: TaskSettings::default(),
+    };
+    r.press();
+    let mut s = state(1, 1);
+    s.q_commanded[..7].copy_from_slice(&lagging);
+    s.flags |= PLANT_COMMANDED_Q;
+    r.tick(&s).expect("answered");
+    assert_eq!(r.task.controller().kinematics().q[0], THETA0[0]);
+}
