@@ -131,3 +131,78 @@ fn a_torque_limit_lowered_under_a_press_fires_the_reflex_and_the_arm_really_retr
     let along = (after.tcp.x - trace[fired].tcp.x).abs();
     assert!(along <= 1e-3, "no motion along the surface: {along}");
 }
+
+/// The targets for one cell (true force after settling): the reasons it misses
+/// them, empty when it meets them all.
+fn misses(c: &CellFigures) -> Vec<String> {
+    let fd = match c.scenario.as_str() {
+        "planar-point" => 10.0,
+        "planar-line" => 1.0,
+        _ => 5.0,
+    };
+    let mut why = Vec::new();
+    if c.reflexes > 0 {
+        why.push("reflex".to_string());
+    }
+    if c.peak_n > 3.0 * fd {
+        why.push(format!("peak {:.1} N above 3×Fd", c.peak_n));
+    }
+    let rms_bound = if c.cell.contains("noise") { 0.5 } else { 0.3 };
+    if !(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= rms_bound) {
+        why.push(format!("error {:.2} N, RMS {:.2} N", c.max_force_err_n, c.rms_force_err_n));
+    }
+    if !c.touch_to_settle_s.is_some_and(|t| t <= 1.5) {
+        why.push(format!("settled in {:?} s", c.touch_to_settle_s));
+    }
+    if !c.cell.contains("rigid") {
+        let bound = match (c.cell.contains("1e6"), c.scenario.starts_with("planar")) {
+            (true, true) => 100.0,
+            (true, false) => 200.0,
+            _ => 50.0,
+        };
+        if c.overshoot_pct > bound {
+            why.push(format!("overshoot {:.0}%", c.overshoot_pct));
+        }
+    }
+    if c.limit_violations > 0 {
+        why.push(format!("limits broken {:?}", c.worst_violation));
+    }
+    if !(c.chatter <= 1e-2) {
+        why.push(format!("chatter {}", c.chatter));
+    }
+    if c.scenario == "iiwa-circle" {
+        let bound = if c.cell.contains("friction") { 3e-3 } else { 1e-3 };
+        if !(c.max_pos_err_m <= bound) {
+            why.push(format!("off the circle by {:.2e} m", c.max_pos_err_m));
+        }
+    }
+    why
+}
+
+#[test]
+fn every_cell_but_the_known_misses_meets_every_target() {
+    // The misses the README lists, and why; any other cell missing a target is a regression,
+    // and a listed cell that comes to meet them all should leave the list.
+    let known = [
+        ("iiwa-circle", "rigid"),
+        ("iiwa-circle", "delay 2 periods"),
+        ("iiwa-circle", "surface 5 mm off, tilted 3°"),
+        ("planar-line", "1e6 N/m (1000×)"),
+        ("planar-line", "rigid"),
+        ("planar-line", "velocity lag 20 ms"),
+    ];
+    let mut unexpected = Vec::new();
+    for c in cells() {
+        let why = misses(c);
+        let listed = known.contains(&(c.scenario.as_str(), c.cell.as_str()));
+        if why.is_empty() == listed {
+            unexpected.push(format!(
+                "{} / {}: {}",
+                c.scenario,
+                c.cell,
+                if listed { "meets every target now".into() } else { why.join("; ") }
+            ));
+        }
+    }
+    assert!(unexpected.is_empty(), "{}", unexpected.join("\n"));
+}
