@@ -65,6 +65,24 @@ pub fn wait_until(listener: &iceoryx2::port::listener::Listener<Ipc>, deadline_n
     }
 }
 
+/// Polls `listener` without blocking until a notification or `CLOCK_MONOTONIC` reaches
+/// `deadline_ns`: a bounded spin that trades CPU for a wake-up without a context switch.
+/// On a CPU it shares with the notifier, the notifier must have the higher SCHED_FIFO
+/// priority, or the spin keeps it from running until the deadline.
+pub fn spin_until(listener: &iceoryx2::port::listener::Listener<Ipc>, deadline_ns: u64) -> Wake {
+    loop {
+        if let Ok(k) = listener.try_wait(|_| {}) {
+            if k > 0 {
+                return Wake::Notified;
+            }
+        }
+        if monotonic_ns() >= deadline_ns {
+            return Wake::Deadline;
+        }
+        std::hint::spin_loop();
+    }
+}
+
 /// `CLOCK_MONOTONIC` in ns, the clock every message's stamp uses.
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };

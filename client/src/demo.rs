@@ -11,7 +11,8 @@ use std::path::Path;
 use tactus_core::controller::Variant;
 
 /// Runs the demo; `config` is the robot config, `scenario` the scenario file.
-pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool) -> u8 {
+/// `unplaced` leaves both children's real-time loops where the scheduler puts them.
+pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool, unplaced: bool) -> u8 {
     tactus_bus::install_termination_handlers();
     let scenario = match tactus_core::scenario::Scenario::load(scenario_file) {
         Ok(s) => s,
@@ -20,7 +21,8 @@ pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool) -> u
             return exit::CONFIG;
         }
     };
-    let (mut children, link) = match Children::start_stack(config, instance, &[]) {
+    let placement: &[&str] = if unplaced { &crate::stack::UNPLACED } else { &[] };
+    let (mut children, link) = match Children::start_stack(config, instance, placement, placement) {
         Ok(c) => c,
         Err(code) => return code,
     };

@@ -8,12 +8,22 @@ use tactus_core::setpoint::Setpoint;
 /// How long a request waits for its answer.
 pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(2);
 
+/// How long a request waits for a daemon to appear on an instance that has none, before
+/// it fails with [`LinkError::NoDaemon`].
+pub const NO_DAEMON_GRACE: Duration = Duration::from_millis(100);
+
 /// Why a request got no answer.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
     /// Bus set-up failed.
     #[error("{0}")]
     Bus(String),
+    /// No daemon serves the instance at all (no server port on its request service).
+    #[error("no tactusd serves instance `{instance}`: none is running there (start one with `tactusd --config FILE --instance {instance}`)")]
+    NoDaemon {
+        /// Instance.
+        instance: String,
+    },
     /// No daemon answered in time.
     #[error("no answer from tactusd on instance `{instance}` within {timeout:?}: is it running?")]
     Timeout {
@@ -29,6 +39,7 @@ pub struct Link {
     instance: String,
     node: iceoryx2::node::Node<Ipc>,
     client: iceoryx2::port::client::Client<Ipc, Request, (), Response, ()>,
+    control: bus::Control,
     names: ServiceNames,
 }
 
@@ -46,7 +57,14 @@ impl Link {
             .map_err(|e| LinkError::Bus(e.to_string()))?;
         let control = bus::control(&node, &names).map_err(|e| LinkError::Bus(e.to_string()))?;
         let client = control.client_builder().create().map_err(|e| LinkError::Bus(format!("request client: {e:?}")))?;
-        Ok(Link { instance: instance.to_owned(), node, client, names })
+        Ok(Link { instance: instance.to_owned(), node, client, control, names })
+    }
+
+    /// True while some daemon's server port is on the request service (a daemon that died
+    /// without cleaning up stays counted until `bus::remove_dead_nodes` clears it).
+    fn daemon_present(&self) -> bool {
+        use iceoryx2::service::port_factory::PortFactory;
+        self.control.dynamic_config().number_of_servers() > 0
     }
 
     /// Sends one request and waits for its answer.
@@ -57,6 +75,18 @@ impl Link {
         );
         let request = Request { schema: SCHEMA_VERSION, kind: kind.code(), setpoint };
         let start = Instant::now();
+        // No server at all: fail fast rather than after the whole timeout. Dead nodes are
+        // cleared first (a killed daemon's port would count), and a daemon has
+        // NO_DAEMON_GRACE to appear (one starting right now).
+        if !self.daemon_present() {
+            bus::remove_dead_nodes();
+            while !self.daemon_present() {
+                if start.elapsed() >= NO_DAEMON_GRACE {
+                    return Err(LinkError::NoDaemon { instance: self.instance.clone() });
+                }
+                let _ = self.node.wait(Duration::from_millis(5));
+            }
+        }
         // A server that appeared a moment ago may not be connected yet: resend until one
         // received the request, but never twice to a server that has it (a move taken twice
         // would restart its trajectory).

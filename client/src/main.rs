@@ -113,6 +113,20 @@ enum Command {
         /// Also write the JSON report to this file.
         #[arg(long)]
         report: Option<PathBuf>,
+        /// Leave the plant's loop and tactus-rt where the scheduler puts them (`--cpus
+        /// any` to both) instead of their configs' placement (one CPU for both).
+        #[arg(long)]
+        unplaced: bool,
+        /// Run N ordinary CPU hogs (SCHED_OTHER, unpinned) for the whole soak.
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        load: usize,
+        /// Length of the echo-floor run after the real one, s (default: the soak's
+        /// duration, at most 30 s): the same plant against `tactusd --echo`.
+        #[arg(long, value_name = "SECONDS")]
+        floor_duration: Option<f64>,
+        /// Skip the echo-floor run (the report's floor figures are then null).
+        #[arg(long, conflicts_with = "floor_duration")]
+        no_floor: bool,
     },
     /// Start tactus-sim and tactusd, run the iiwa circle, print a summary, shut down.
     ///
@@ -127,6 +141,10 @@ enum Command {
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
+        /// Leave the plant's loop and tactus-rt where the scheduler puts them (`--cpus
+        /// any` to both) instead of their configs' placement (one CPU for both).
+        #[arg(long)]
+        unplaced: bool,
     },
 }
 
@@ -174,7 +192,7 @@ fn main() -> ExitCode {
         Command::Tare => ctl::tare(inst),
         Command::Scenario(ScenarioCommand::Run { file, json }) => ctl::scenario_run(inst, &file, json),
         Command::Record { file, duration } => ctl::record(inst, &file, duration),
-        Command::Soak { config, scenario, duration, rate, json, report } => {
+        Command::Soak { config, scenario, duration, rate, json, report, unplaced, load, floor_duration, no_floor } => {
             let own = format!("soak-{}", std::process::id());
             let instance = if inst == "default" { own.as_str() } else { inst };
             soak::run(&soak::SoakArgs {
@@ -185,11 +203,14 @@ fn main() -> ExitCode {
                 rate,
                 json,
                 report: report.as_deref(),
+                unplaced,
+                load,
+                floor_duration: if no_floor { Some(0.0) } else { floor_duration },
             })
         }
-        Command::Demo { config, scenario, json } => {
+        Command::Demo { config, scenario, json, unplaced } => {
             let own = format!("demo-{}", std::process::id());
-            demo::run(&config, &scenario, if inst == "default" { &own } else { inst }, json)
+            demo::run(&config, &scenario, if inst == "default" { &own } else { inst }, json, unplaced)
         }
     };
     ExitCode::from(code)

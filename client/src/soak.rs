@@ -1,18 +1,29 @@
 //! `tactus soak`: run the stack for a while under a moving set-point and report how the
-//! real-time loop held up.
+//! real-time loop held up, against what this host allows.
 //!
 //! Starts `tactus-sim` (asked for a latency report at exit) and `tactusd` as children,
 //! sends a scenario's set-point and follows it for `--duration` seconds, then stops both and
-//! combines the plant's round-trip distribution with the daemon's own counters. The soak
-//! passes when the real-time thread allocated nothing, blocked only in its wait, every
-//! missed command is explained by a measured stall of the daemon (the plant's own stalls
-//! are counted apart), and the daemon ends running without a fault.
+//! combines the plant's round-trip distribution with the daemon's own counters. Meanwhile a
+//! timer-only thread at the plant's priority and place measures the host's own wake-up
+//! lateness (`host_late_share`). Then, back to back, the same plant runs against `tactusd
+//! --echo`, which answers each state with a zero command through the same iceoryx2 path
+//! without the controller: its round trip is the floor (`floor_rtt_us`), and the report
+//! gives the overhead over it. `--load N` runs N CPU hogs throughout. The soak passes when
+//! the real-time thread allocated nothing, blocked only in its wait, every missed command
+//! is explained by a measured stall of the daemon (the plant's own stalls are counted
+//! apart), and the daemon ends running without a fault.
 
 use crate::ctl::follow;
 use crate::exit;
+use crate::link::Link;
 use crate::stack::Children;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tactus_bus::realtime::{LatenessProbe, ProbeReport};
 use tactus_core::messages::{Fault, Mode, Telemetry};
+use tactus_core::placement::CpuPlacement;
 
 /// What to soak.
 #[derive(Debug)]
@@ -31,6 +42,75 @@ pub struct SoakArgs<'a> {
     pub json: bool,
     /// Also write the JSON object here.
     pub report: Option<&'a Path>,
+    /// Both children unplaced (`--cpus any`) instead of their configs' placement.
+    pub unplaced: bool,
+    /// CPU hogs to run meanwhile.
+    pub load: usize,
+    /// Length of the echo-floor run, s (`None`: the duration, at most 30 s; 0: none).
+    pub floor_duration: Option<f64>,
+}
+
+/// The plant's loop as the config places it: `[sim] rate_hz`, `priority`, `cpus` (the
+/// probe runs at that priority and place). Read leniently: tactus-sim itself validates.
+#[derive(Debug, serde::Deserialize)]
+struct SimPlace {
+    #[serde(default = "default_rate")]
+    rate_hz: f64,
+    #[serde(default = "default_priority")]
+    priority: i32,
+    #[serde(default)]
+    cpus: CpuPlacement,
+}
+
+fn default_rate() -> f64 {
+    100.0
+}
+fn default_priority() -> i32 {
+    tactus_core::placement::DEFAULT_SIM_PRIORITY
+}
+
+fn sim_place(config: &Path) -> Result<SimPlace, String> {
+    let file = tactus_core::config_file::ConfigFile::read(config).map_err(|e| e.to_string())?;
+    match file.table.get("sim") {
+        Some(v) => v.clone().try_into().map_err(|e| format!("{}: [sim]: {e}", config.display())),
+        None => Err(format!("{}: has no [sim] section", config.display())),
+    }
+}
+
+/// N threads that spin until dropped: "loaded" in one flag.
+struct Load {
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Load {
+    fn start(n: usize) -> Load {
+        let stop = Arc::new(AtomicBool::new(false));
+        let threads = (0..n)
+            .filter_map(|i| {
+                let stop = stop.clone();
+                std::thread::Builder::new()
+                    .name(format!("soak-load-{i}"))
+                    .spawn(move || {
+                        let mut x = 0u64;
+                        while !stop.load(Ordering::Relaxed) {
+                            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                        }
+                    })
+                    .ok()
+            })
+            .collect();
+        Load { stop, threads }
+    }
+}
+
+impl Drop for Load {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
 }
 
 /// Runs the soak; exit code 0 when it passes, [`exit::SOAK_FAILED`] when it does not.
@@ -46,6 +126,15 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
             return exit::BAD_VALUE;
         }
     }
+    if a.load > 64 {
+        eprintln!("error: --load {}: at most 64 hogs", a.load);
+        return exit::BAD_VALUE;
+    }
+    let floor_s = a.floor_duration.unwrap_or(a.duration.min(30.0));
+    if !(floor_s.is_finite() && (0.0..=1e6).contains(&floor_s)) {
+        eprintln!("error: --floor-duration {floor_s}: must lie in [0, 1e6] s");
+        return exit::BAD_VALUE;
+    }
     let scenario = match tactus_core::scenario::Scenario::load(a.scenario) {
         Ok(s) => s,
         Err(e) => {
@@ -53,41 +142,51 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
             return exit::CONFIG;
         }
     };
-    let plant_report = std::env::temp_dir().join(format!("tactus-{}-latency.json", a.instance));
-    let _ = std::fs::remove_file(&plant_report);
-    let report_arg = plant_report.to_string_lossy().into_owned();
-    let rate_arg = a.rate.map(|r| r.to_string());
-    let mut sim_args = vec!["--latency-report", report_arg.as_str()];
-    if let Some(r) = &rate_arg {
-        sim_args.extend(["--rate", r.as_str()]);
-    }
-    let (mut children, link) = match Children::start_stack(a.config, a.instance, &sim_args) {
-        Ok(c) => c,
-        Err(code) => return code,
-    };
-    if !a.json {
-        eprintln!("soak: {} on instance {} for {} s", scenario.description, a.instance, a.duration);
-    }
-    let settle = scenario.settle.min(a.duration);
-    let figures = match follow(&link, &scenario.setpoint, a.duration, settle, !a.json) {
-        Ok(f) => f,
-        Err(code) => return children.stop_after(code),
-    };
-    let last = link.status().ok().or(figures.last).unwrap_or_else(Telemetry::empty);
-    children.shutdown();
-    let plant: serde_json::Value = match std::fs::read_to_string(&plant_report)
-        .map_err(|e| e.to_string())
-        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
-    {
-        Ok(v) => v,
+    let place = match sim_place(a.config) {
+        Ok(p) => p,
         Err(e) => {
-            eprintln!("error: tactus-sim's latency report {}: {e}", plant_report.display());
+            eprintln!("error: {e}");
+            return exit::CONFIG;
+        }
+    };
+    let rate = a.rate.unwrap_or(place.rate_hz);
+    let _load = Load::start(a.load);
+    if !a.json {
+        let placed = if a.unplaced { "unplaced".to_owned() } else { format!("plant cpus = {}", place.cpus) };
+        eprintln!(
+            "soak: {} on instance {} for {} s ({placed}, load {}), then the echo floor for {floor_s} s",
+            scenario.description, a.instance, a.duration, a.load
+        );
+    }
+    let probe_place = if a.unplaced { CpuPlacement::Any } else { place.cpus.clone() };
+    let probe = match LatenessProbe::start((1e9 / rate) as u64, place.priority, probe_place) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
             return exit::UNREACHABLE;
         }
     };
-    let _ = std::fs::remove_file(&plant_report);
+    let settle = scenario.settle.min(a.duration);
+    let real = run_stack(a, a.instance, &[], |link| {
+        let figures = follow(link, &scenario.setpoint, a.duration, settle, !a.json)?;
+        Ok(link.status().ok().or(figures.last).unwrap_or_else(Telemetry::empty))
+    });
+    let host = probe.finish();
+    let (plant, last) = match real {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
+    let floor = if floor_s > 0.0 {
+        let instance = format!("{}-floor", a.instance);
+        match run_stack(a, &instance, &["--echo"], |_| idle_for(floor_s)) {
+            Ok((plant, ())) => Some(plant),
+            Err(code) => return code,
+        }
+    } else {
+        None
+    };
     let problems = verdict(&last);
-    let summary = summary_json(a, &plant, &last, &problems);
+    let summary = summary_json(a, &plant, floor.as_ref(), &host, &last, &problems);
     if let Some(path) = a.report {
         if let Err(e) = std::fs::write(path, format!("{summary}\n")) {
             eprintln!("error: cannot write {}: {e}", path.display());
@@ -104,6 +203,60 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
     } else {
         exit::SOAK_FAILED
     }
+}
+
+/// Waits `seconds`, or until a termination request.
+fn idle_for(seconds: f64) -> Result<(), u8> {
+    let end = Instant::now() + Duration::from_secs_f64(seconds);
+    while Instant::now() < end {
+        if tactus_bus::termination_requested() {
+            return Err(exit::INTERRUPTED);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(())
+}
+
+/// Starts the stack on `instance` (the daemon with `daemon_args`), runs `body`, stops it
+/// and returns the plant's latency report with `body`'s result.
+fn run_stack<T>(
+    a: &SoakArgs<'_>,
+    instance: &str,
+    daemon_args: &[&str],
+    body: impl FnOnce(&Link) -> Result<T, u8>,
+) -> Result<(serde_json::Value, T), u8> {
+    let plant_report = std::env::temp_dir().join(format!("tactus-{instance}-latency.json"));
+    let _ = std::fs::remove_file(&plant_report);
+    let report_arg = plant_report.to_string_lossy().into_owned();
+    let rate_arg = a.rate.map(|r| r.to_string());
+    let mut sim_args = vec!["--latency-report", report_arg.as_str()];
+    if let Some(r) = &rate_arg {
+        sim_args.extend(["--rate", r.as_str()]);
+    }
+    let mut daemon = daemon_args.to_vec();
+    if a.unplaced {
+        sim_args.extend(crate::stack::UNPLACED);
+        daemon.extend(crate::stack::UNPLACED);
+    }
+    let (mut children, link) = Children::start_stack(a.config, instance, &sim_args, &daemon)?;
+    let out = match body(&link) {
+        Ok(out) => out,
+        Err(code) => return Err(children.stop_after(code)),
+    };
+    drop(link);
+    children.shutdown();
+    let plant: serde_json::Value = match std::fs::read_to_string(&plant_report)
+        .map_err(|e| e.to_string())
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+    {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: tactus-sim's latency report {}: {e}", plant_report.display());
+            return Err(exit::UNREACHABLE);
+        }
+    };
+    let _ = std::fs::remove_file(&plant_report);
+    Ok((plant, out))
 }
 
 /// Why the soak fails; empty when it passes.
@@ -130,18 +283,47 @@ fn verdict(t: &Telemetry) -> Vec<String> {
     problems
 }
 
-fn summary_json(a: &SoakArgs<'_>, plant: &serde_json::Value, t: &Telemetry, problems: &[String]) -> serde_json::Value {
+fn summary_json(
+    a: &SoakArgs<'_>,
+    plant: &serde_json::Value,
+    floor: Option<&serde_json::Value>,
+    host: &ProbeReport,
+    t: &Telemetry,
+    problems: &[String],
+) -> serde_json::Value {
     let path = |p: &Path| p.display().to_string();
+    let us = |ns: u64| ns as f64 / 1e3;
+    let states = plant["states"].as_f64().unwrap_or(0.0);
+    let misses = (t.late + t.missing) as f64;
+    let floor_rtt = floor.map_or(serde_json::Value::Null, |f| f["rtt_us"].clone());
+    let overhead = |q: &str| match (plant["rtt_us"][q].as_f64(), floor_rtt[q].as_f64()) {
+        (Some(r), Some(f)) => serde_json::json!(r - f),
+        _ => serde_json::Value::Null,
+    };
     let mut out = serde_json::json!({
         "config": path(a.config),
         "scenario": path(a.scenario),
         "duration_s": a.duration,
         "rate_hz": plant["rate_hz"],
+        "placement": if a.unplaced { "unplaced" } else { "config" },
+        "load": a.load,
         "states": plant["states"],
         "answered": plant["answered"],
         // The plant's own distribution, to p99.99, and its stall count at exit.
         "rtt_us": plant["rtt_us"],
         "host_stalls": plant["host_stalls"],
+        // The same plant against `tactusd --echo`, back to back: what any answer costs here.
+        "floor_rtt_us": floor_rtt,
+        "floor_states": floor.map_or(serde_json::Value::Null, |f| f["states"].clone()),
+        "overhead_us": { "p50": overhead("p50"), "p99": overhead("p99"), "p999": overhead("p999") },
+        // A timer-only thread at the plant's priority and place, during the real run.
+        "host_late_share": host.late_share(),
+        "host_wakeups": host.wakeups,
+        "host_lateness_us": {
+            "p50": us(host.late_ns[0]), "p99": us(host.late_ns[1]), "p999": us(host.late_ns[2]), "max": us(host.late_ns[3]),
+        },
+        "host_probe_warnings": host.warnings,
+        "miss_share": if states > 0.0 { misses / states } else { 0.0 },
         "pass": problems.is_empty(),
         "problems": problems,
     });
@@ -173,21 +355,40 @@ fn print_table(s: &serde_json::Value) {
     let f = |v: &serde_json::Value| v.as_f64().map_or("-".to_owned(), |x| format!("{x:.1}"));
     let q = |v: &serde_json::Value, keys: &[&str]| keys.iter().map(|k| f(&v[*k])).collect::<Vec<_>>().join(" / ");
     println!(
-        "soak: {} s at {} Hz, {} states, {} answered",
+        "soak: {} s at {} Hz, {} states, {} answered; placement {}, load {}",
         s["duration_s"],
         f(&s["rate_hz"]),
         s["states"],
-        s["answered"]
+        s["answered"],
+        s["placement"].as_str().unwrap_or("-"),
+        s["load"]
     );
     println!(
         "  round trip (plant)   p50/p90/p99/p99.9/p99.99/max {} µs",
         q(&s["rtt_us"], &["p50", "p90", "p99", "p999", "p9999", "max"])
     );
+    println!(
+        "  echo floor (plant)   p50/p90/p99/p99.9/p99.99/max {} µs ({} states); overhead p50/p99/p99.9 {} µs",
+        q(&s["floor_rtt_us"], &["p50", "p90", "p99", "p999", "p9999", "max"]),
+        s["floor_states"],
+        q(&s["overhead_us"], &["p50", "p99", "p999"])
+    );
+    println!(
+        "  host (timer probe)   {:.4}% of {} wake-ups over a period late; lateness p50/p99/p99.9/max {} µs",
+        100.0 * s["host_late_share"].as_f64().unwrap_or(0.0),
+        s["host_wakeups"],
+        q(&s["host_lateness_us"], &["p50", "p99", "p999", "max"])
+    );
     println!("  wake (tactus-rt)     p50/p99/max {} µs", q(&s["wake_us"], &["p50", "p99", "max"]));
     println!("  compute (tactus-rt)  p50/p99/max {} µs", q(&s["compute_us"], &["p50", "p99", "max"]));
     println!(
-        "  misses               {} (late {}, missing {}); host stalls: plant {}, daemon {}",
-        s["misses"], s["late"], s["missing"], s["host_stalls"], s["rt_wake_stalls"]
+        "  misses               {} (late {}, missing {}; {:.4}% of states); host stalls: plant {}, daemon {}",
+        s["misses"],
+        s["late"],
+        s["missing"],
+        100.0 * s["miss_share"].as_f64().unwrap_or(0.0),
+        s["host_stalls"],
+        s["rt_wake_stalls"]
     );
     println!(
         "  tactus-rt            {} allocations, {} waits, gave up the CPU {} times; {} unconverged ticks, {} states skipped",

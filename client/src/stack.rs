@@ -8,6 +8,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The arguments that leave a child's real-time loop wherever the scheduler puts it.
+pub const UNPLACED: [&str; 2] = ["--cpus", "any"];
+
 /// A child with the file its stderr goes to.
 struct Running {
     name: String,
@@ -107,15 +110,23 @@ impl Children {
         code
     }
 
-    /// Starts `tactus-sim` (with `sim_args` added) and `tactusd` on `config` and
-    /// `instance`, and waits up to 15 s until the daemon sees the plant. On failure the
-    /// reason is printed (with the failed child's log) and an exit code returned.
-    pub fn start_stack(config: &Path, instance: &str, sim_args: &[&str]) -> Result<(Children, Link), u8> {
+    /// Starts `tactus-sim` (with `sim_args` added) and `tactusd` (with `daemon_args`) on
+    /// `config` and `instance`, and waits up to 15 s until the daemon sees the plant. On
+    /// failure the reason is printed (with the failed child's log) and an exit code
+    /// returned.
+    pub fn start_stack(
+        config: &Path,
+        instance: &str,
+        sim_args: &[&str],
+        daemon_args: &[&str],
+    ) -> Result<(Children, Link), u8> {
         let mut children = Children(Vec::new());
         let cfg = config.to_string_lossy().into_owned();
         let mut sim = vec!["--config", cfg.as_str(), "--instance", instance];
         sim.extend_from_slice(sim_args);
-        for (name, args) in [("tactus-sim", sim), ("tactusd", vec!["--config", cfg.as_str(), "--instance", instance])] {
+        let mut daemon = vec!["--config", cfg.as_str(), "--instance", instance];
+        daemon.extend_from_slice(daemon_args);
+        for (name, args) in [("tactus-sim", sim), ("tactusd", daemon)] {
             if let Err(e) = spawn(&mut children, name, instance, &args) {
                 eprintln!("error: {e}");
                 return Err(exit::UNREACHABLE);

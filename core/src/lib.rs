@@ -19,6 +19,7 @@ pub mod contact;
 pub mod kinematics;
 pub mod latency;
 pub mod model;
+pub mod placement;
 
 pub use kinematics::{Jacobian, JointMatrix, JointVector, KinematicsWorkspace};
 pub use model::{JointKind, ModelError, RobotModel, MAX_JOINTS};

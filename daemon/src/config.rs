@@ -1,6 +1,7 @@
 //! The daemon's part of a robot config: the `[daemon]` section, validated once.
 
 use serde::Deserialize;
+use tactus_core::placement::CpuPlacement;
 
 use tactus_core::config::{invalid, ConfigError};
 use tactus_core::config_file::{fields_of, ConfigFile, Fields};
@@ -32,8 +33,17 @@ pub struct DaemonSection {
     pub priority: i32,
     /// `warn` or `enforce` when SCHED_FIFO, affinity or mlockall are refused.
     pub policy: RtPolicy,
-    /// CPUs `tactus-rt` may run on (empty: any).
-    pub cpus: Vec<usize>,
+    /// Where `tactus-rt` runs: `"last"` (the highest CPU the process may use, where the
+    /// plant's `[sim] cpus = "last"` meets it), `"any"` (or `[]`), or CPU numbers.
+    pub cpus: CpuPlacement,
+    /// PM-QoS request held on `/dev/cpu_dma_latency` while the daemon runs, µs: the CPUs
+    /// stay out of idle states slower to leave (`-1`: no request). Only effective where
+    /// the kernel has a cpuidle driver with such states.
+    pub cpu_dma_latency_us: i32,
+    /// Poll for the plant's state from this long before it is due until this long after,
+    /// µs, instead of sleeping through (0: sleep; costs up to twice this of CPU a period).
+    /// Needs `[sim] priority` above `priority` where both share a CPU.
+    pub spin_us: u32,
     /// Telemetry rate, Hz.
     pub telemetry_hz: f64,
     /// Stack the real-time thread touches at start, KiB.
@@ -47,9 +57,11 @@ pub struct DaemonSection {
 impl Default for DaemonSection {
     fn default() -> Self {
         DaemonSection {
-            priority: 80,
+            priority: tactus_core::placement::DEFAULT_DAEMON_PRIORITY,
             policy: RtPolicy::Warn,
-            cpus: Vec::new(),
+            cpus: CpuPlacement::Last,
+            cpu_dma_latency_us: -1,
+            spin_us: 0,
             telemetry_hz: 50.0,
             stack_prefault_kib: 256,
             fault_after_bad_ticks: 5,
@@ -72,6 +84,10 @@ impl DaemonSection {
         if !(1..=99).contains(&d.priority) {
             return Err(invalid(path, "daemon.priority", d.priority, "SCHED_FIFO priorities are 1 to 99"));
         }
+        tactus_core::placement::check_priority_order(file)?;
+        if d.spin_us > 100_000 {
+            return Err(invalid(path, "daemon.spin_us", d.spin_us, "at most 100000 µs (and under half the plant's period)"));
+        }
         if !(d.telemetry_hz.is_finite() && d.telemetry_hz > 0.0 && d.telemetry_hz <= 1000.0) {
             return Err(invalid(path, "daemon.telemetry_hz", d.telemetry_hz, "must lie in (0, 1000] Hz"));
         }
@@ -85,9 +101,14 @@ impl DaemonSection {
             return Err(invalid(path, "daemon.plant_silent_ms", 0, "must be at least 1"));
         }
         // CPUs the kernel lacks are refused when the thread starts (see `policy`); numbers a
-        // cpu_set_t cannot hold are wrong anywhere.
-        if let Some(&c) = d.cpus.iter().find(|&&c| c >= libc::CPU_SETSIZE as usize) {
-            return Err(invalid(path, "daemon.cpus", c, format!("CPU numbers are below {}", libc::CPU_SETSIZE)));
+        // cpu_set_t cannot hold are refused when the value is read.
+        if !(-1..=10_000_000).contains(&d.cpu_dma_latency_us) {
+            return Err(invalid(
+                path,
+                "daemon.cpu_dma_latency_us",
+                d.cpu_dma_latency_us,
+                "µs from 0 to 10000000, or -1 for no request",
+            ));
         }
         Ok(d)
     }
@@ -107,6 +128,8 @@ mod tests {
     fn absent_section_gives_defaults_and_shipped_configs_validate() {
         let d = load("[robot]\nx = 1\n").expect("defaults");
         assert_eq!(d.priority, 80);
+        assert_eq!(d.cpus, CpuPlacement::Last);
+        assert_eq!((d.cpu_dma_latency_us, d.spin_us), (-1, 0));
         for name in ["iiwa7.toml", "planar4.toml"] {
             let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs").join(name);
             DaemonSection::load(&p).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -119,7 +142,11 @@ mod tests {
             ("[daemon]\npriority = 0\n", "daemon.priority"),
             ("[daemon]\ntelemetry_hz = nan\n", "daemon.telemetry_hz"),
             ("[daemon]\nfault_after_bad_ticks = 0\n", "daemon.fault_after_bad_ticks"),
-            ("[daemon]\ncpus = [5000]\n", "daemon.cpus"),
+            ("[daemon]\ncpu_dma_latency_us = -2\n", "daemon.cpu_dma_latency_us"),
+            ("[daemon]\nspin_us = 200000\n", "daemon.spin_us"),
+            // Sharing a file (and by default a CPU), the plant must preempt the daemon.
+            ("[sim]\npriority = 80\n[daemon]\npriority = 80\n", "sim.priority"),
+            ("[sim]\nx = 1\n[daemon]\npriority = 95\n", "sim.priority"),
         ] {
             match load(body) {
                 Err(ConfigError::Invalid { field: f, .. }) => assert_eq!(f, field),
@@ -145,5 +172,10 @@ mod tests {
             "{text:?}"
         );
         assert!(matches!(load("[daemon]\npolicy = \"maybe\"\n"), Err(ConfigError::Syntax { .. })));
+        // A CPU a cpu_set_t cannot hold is refused with the value.
+        match load("[daemon]\ncpus = [5000]\n") {
+            Err(ConfigError::Syntax { message, .. }) => assert!(message.contains("5000"), "{message}"),
+            other => panic!("{other:?}"),
+        }
     }
 }

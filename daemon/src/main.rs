@@ -51,6 +51,15 @@ struct Args {
     /// Instance name, part of every service name.
     #[arg(long, default_value = "default")]
     instance: String,
+    /// Where tactus-rt runs, overriding `[daemon] cpus`: `last`, `any`, or CPU numbers
+    /// (`1`, `0,2`). `tactus demo --unplaced` and `soak --unplaced` pass `any`.
+    #[arg(long, value_name = "PLACEMENT")]
+    cpus: Option<tactus_core::placement::CpuPlacement>,
+    /// Measurement mode: answer every plant state with a zero command through the same
+    /// iceoryx2 path, without running the controller (the echo floor of `tactus soak`).
+    /// The arm is held still; set-points are accepted but not acted on.
+    #[arg(long)]
+    echo: bool,
 }
 
 fn main() -> ExitCode {
@@ -98,7 +107,12 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     for w in &config.robot.warnings {
         tracing::warn!("{w}");
     }
-    let (robot, settings, daemon) = (&config.robot, config.settings, config.daemon.clone());
+    let (robot, settings, mut daemon) = (&config.robot, config.settings, config.daemon.clone());
+    // A command-line placement applies to this run only: the file stays what a reload
+    // compares with.
+    if let Some(cpus) = &args.cpus {
+        daemon.cpus = cpus.clone();
+    }
     let names = ServiceNames::for_instance(&args.instance).map_err(|e| (exit::CONFIG, e.to_string()))?;
 
     // Lock every page now and later so the loop never page-faults.
@@ -110,6 +124,22 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         }
         tracing::warn!("{e}; running with pageable memory");
     }
+
+    // PM-QoS: held (the file open) for as long as the daemon runs.
+    let _cpu_dma_latency = match u32::try_from(daemon.cpu_dma_latency_us) {
+        Ok(us) => match tactus_bus::realtime::CpuDmaLatency::hold(us) {
+            Ok(held) => {
+                tracing::info!(us, "holding the PM-QoS CPU wake-up latency request");
+                Some(held)
+            }
+            Err(e) if daemon.policy == config::RtPolicy::Enforce => return Err((exit::REALTIME, e)),
+            Err(e) => {
+                tracing::warn!("{e}; running without the PM-QoS request");
+                None
+            }
+        },
+        Err(_) => None,
+    };
 
     // Set-up may allocate: the task is built once; the loop only re-seeds it.
     let task_settings = TaskSettings {
@@ -130,6 +160,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     let stop = Arc::new(AtomicBool::new(false));
     let rt_stop = stop.clone();
     let heartbeat = Arc::new(AtomicU64::new(0));
+    let live = Arc::new(rt::RtLive::default());
     let rt_exited = Arc::new(AtomicBool::new(false));
     let setup = rt::RtSetup {
         names: names.clone(),
@@ -140,9 +171,14 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         retunes: retune_rx,
         status: status_tx,
         stop: stop.clone(),
+        live: live.clone(),
         heartbeat: heartbeat.clone(),
         exited: rt_exited.clone(),
+        echo: args.echo,
     };
+    if args.echo {
+        tracing::warn!("echo mode: every state is answered with a zero command, the controller does not run");
+    }
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let rt_thread = std::thread::Builder::new()
         .name("tactus-rt".into())
@@ -194,6 +230,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         dof: robot.model.dof(),
         stop,
         heartbeat,
+        live,
         manager,
         rt_exited,
         config_path: config_path.to_owned(),

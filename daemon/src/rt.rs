@@ -25,7 +25,8 @@ use tactus_core::task::{ControlTask, Order, TaskStatus};
 pub struct RtFigures {
     /// Wake latency (state published → read here): median, 99th percentile, max, ns.
     pub wake_ns: [u64; 3],
-    /// Compute time (state read → command notified): last, median, 99th, max, ns.
+    /// Compute time (state read → command on the board, before its notification): last,
+    /// median, 99th, max, ns.
     pub compute_ns: [u64; 4],
     /// Ticks that took more than half a period (the host stopped the thread mid-tick).
     pub compute_stalls: u64,
@@ -35,10 +36,79 @@ pub struct RtFigures {
     pub reconnect_allocations: u64,
     /// Waits made.
     pub waits: u64,
-    /// Voluntary context switches since the loop began.
-    pub voluntary_switches: u64,
     /// Times the plant's board was released after a silence and looked for afresh.
     pub plant_reconnects: u64,
+}
+
+/// The real-time thread's live counters the supervisor reads itself, so the tick does not
+/// pay for them: its thread id and wait count, and where the kernel's count of its
+/// voluntary switches stood when each connection's loop began and ended. The tick stores
+/// one relaxed atomic per wait; the supervisor reads the kernel's count from
+/// `/proc/self/task/<tid>/status` (8 µs, on its own thread) instead of the tick calling
+/// `getrusage` (0.17 µs, measured by `cargo run --release -p tactus-bus --example
+/// tick_costs`) after every command, where on a shared CPU it delays the plant.
+#[derive(Debug, Default)]
+pub struct RtLive {
+    /// Kernel thread id of tactus-rt (0 until set-up ran).
+    pub tid: AtomicU64,
+    /// Waits begun (stored before each wait blocks).
+    pub waits: AtomicU64,
+    /// Odd while a connection's loop begins or ends (the fields below change).
+    pub generation: AtomicU64,
+    /// True while a connection's loop runs.
+    pub in_loop: AtomicBool,
+    /// Kernel count less this at any moment in a loop = the switches in loops so far.
+    pub switch_offset: AtomicU64,
+    /// Switches in loops up to the end of the last one.
+    pub loop_switches: AtomicU64,
+}
+
+impl RtLive {
+    /// The voluntary switches tactus-rt made inside its loops and the waits it began,
+    /// read in that order (so every switch in a wait is matched by the wait's count);
+    /// `None` while a loop begins or ends, or when the kernel's count cannot be read.
+    pub fn read(&self) -> Option<(u64, u64)> {
+        let generation = self.generation.load(Ordering::Acquire);
+        if generation % 2 == 1 {
+            return None;
+        }
+        let tid = self.tid.load(Ordering::Acquire);
+        let switches = if self.in_loop.load(Ordering::Acquire) {
+            thread_voluntary_switches(tid)?.saturating_sub(self.switch_offset.load(Ordering::Acquire))
+        } else {
+            self.loop_switches.load(Ordering::Acquire)
+        };
+        let waits = self.waits.load(Ordering::Acquire);
+        (self.generation.load(Ordering::Acquire) == generation).then_some((switches, waits))
+    }
+
+    /// A loop begins: from here the kernel's count less the offset is the loop total.
+    fn begin(&self) {
+        self.generation.fetch_add(1, Ordering::AcqRel);
+        let now = voluntary_switches();
+        self.switch_offset.store(now.saturating_sub(self.loop_switches.load(Ordering::Acquire)), Ordering::Release);
+        self.in_loop.store(true, Ordering::Release);
+        self.generation.fetch_add(1, Ordering::AcqRel);
+    }
+
+    /// A loop ends: its total is frozen until the next begins.
+    fn end(&self) {
+        self.generation.fetch_add(1, Ordering::AcqRel);
+        let total = voluntary_switches().saturating_sub(self.switch_offset.load(Ordering::Acquire));
+        self.loop_switches.store(total, Ordering::Release);
+        self.in_loop.store(false, Ordering::Release);
+        self.generation.fetch_add(1, Ordering::AcqRel);
+    }
+}
+
+/// The kernel's count of thread `tid`'s voluntary switches (this process's), from
+/// `/proc/self/task/<tid>/status`. Allocates: never on the real-time thread.
+pub fn thread_voluntary_switches(tid: u64) -> Option<u64> {
+    if tid == 0 {
+        return None;
+    }
+    let text = std::fs::read_to_string(format!("/proc/self/task/{tid}/status")).ok()?;
+    text.lines().find_map(|l| l.strip_prefix("voluntary_ctxt_switches:")).and_then(|v| v.trim().parse().ok())
 }
 
 /// What `tactus-rt` hands the supervisor after every tick.
@@ -68,11 +138,16 @@ pub struct RtSetup {
     pub status: triple::Writer<RtStatus>,
     /// Set by the supervisor to end the loop.
     pub stop: Arc<AtomicBool>,
+    /// Counters the supervisor reads itself.
+    pub live: Arc<RtLive>,
     /// Advanced on every pass of the loop and of set-up retries (the supervisor feeds the
     /// service manager's watchdog only while it moves). A relaxed atomic add: no lock.
     pub heartbeat: Arc<AtomicU64>,
     /// Set when [`run`] returns or unwinds, for whatever reason.
     pub exited: Arc<AtomicBool>,
+    /// `tactusd --echo`: answer every state with a zero command through the same ports
+    /// and book-keeping, without the task (the latency floor `tactus soak` measures).
+    pub echo: bool,
 }
 
 /// Sets its flag when dropped: at the end of [`run`], also on a panic.
@@ -125,20 +200,13 @@ fn apply_scheduling(daemon: &DaemonSection) -> Result<Vec<String>, RtSetupError>
         ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
     ) {
         problems.push(format!("SCHED_FIFO priority {} refused: {e:?}", daemon.priority));
+        // Running as SCHED_OTHER, the thread's sleeps would get the default 50 µs of slack.
+        let _ = bus::realtime::set_timer_slack_ns(1);
     }
-    if !daemon.cpus.is_empty() {
-        // SAFETY: cpu_set_t is plain data; CPU_SET indexes within its fixed size (checked
-        // at config validation: cpu < 1024); sched_setaffinity(0) targets this thread.
-        let rc = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            for &c in &daemon.cpus {
-                libc::CPU_SET(c, &mut set);
-            }
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-        };
-        if rc != 0 {
-            problems.push(format!("CPU affinity {:?} refused: {}", daemon.cpus, std::io::Error::last_os_error()));
-        }
+    match bus::realtime::place_current_thread(&daemon.cpus) {
+        Ok(Some(cpus)) => tracing::info!(?cpus, placement = %daemon.cpus, "tactus-rt placed"),
+        Ok(None) => tracing::info!("tactus-rt unplaced (cpus = \"any\")"),
+        Err(e) => problems.push(e),
     }
     prefault_stack(daemon.stack_prefault_kib);
     Ok(problems)
@@ -200,6 +268,7 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, RtSet
             return;
         }
         lp.end_connection();
+        s.live.end();
         // The plant went silent. Release its board: if it died, its board (whose entry a
         // dead writer keeps marked taken) must go away before a restarted plant can create
         // a fresh one. Then clear what the dead left behind and wait for a plant again.
@@ -215,6 +284,9 @@ type SetUp = (iceoryx2::node::Node<bus::Ipc>, bus::WrittenBoard<JointCommand>, V
 
 /// Scheduling, affinity, stack, the node and the command board (may allocate, may fail).
 fn set_up(s: &RtSetup, stopping: &dyn Fn() -> bool) -> Result<SetUp, RtSetupError> {
+    // SAFETY: gettid has no preconditions.
+    let tid = unsafe { libc::gettid() };
+    s.live.tid.store(u64::try_from(tid).unwrap_or(0), Ordering::Release);
     let warnings = apply_scheduling(&s.daemon)?;
     if s.daemon.policy == RtPolicy::Enforce && !warnings.is_empty() {
         return Err(RtSetupError::Enforced(warnings));
@@ -288,11 +360,12 @@ fn serve(
     let first: PlantState = *ports.state_entry.get();
     s.task.start(&first, bus::monotonic_ns());
     lp.begin_connection();
+    s.live.begin();
     while !stopping() {
         // The one blocking call: the plant's state event, or 20 ms to check `stop`.
-        lp.figures.waits += 1;
-        let _ = bus::wait_until(&ports.listener, bus::monotonic_ns() + WAIT_NS);
+        lp.wait(&ports.listener, s.daemon.spin_us, &s.live);
         let state: PlantState = *ports.state_entry.get();
+        lp.saw(&state);
         if !tick(s, lp, ports, command_board, &state) {
             return;
         }
@@ -317,6 +390,9 @@ fn tick(
     if let Some(order) = s.orders.take_fresh() {
         lp.order = Some(order);
     }
+    if s.echo {
+        return echo(s, lp, ports, command_board, state, now);
+    }
     let restarts = s.task.status().plant_restarts;
     let outcome = s.task.process(state, lp.order.as_ref(), now);
     let Some(cmd) = outcome.command else {
@@ -326,6 +402,9 @@ fn tick(
         return !s.task.plant_lost(now);
     };
     command_board.entry.update_with_copy(cmd);
+    // Compute ends with the command on the board: on a CPU shared with the (higher
+    // priority) plant, the notification hands it the CPU, and its handling is not ours.
+    let written = bus::monotonic_ns();
     let _ = ports.notifier.notify();
     if s.task.status().plant_restarts != restarts {
         // The first notification to a restarted plant connects to its new listener
@@ -335,7 +414,40 @@ fn tick(
     let sent = bus::monotonic_ns();
     s.task.sent(sent);
     // The command is out: the statistics' occasional quantile scan delays nothing.
-    lp.record(now.saturating_sub(state.stamp_ns), sent.saturating_sub(now), s.task.status().period_ns);
+    lp.record(now.saturating_sub(state.stamp_ns), written.saturating_sub(now), s.task.status().period_ns);
+    lp.publish(s);
+    true
+}
+
+/// `--echo`'s tick: a zero command answering `state`, written, notified and recorded as a
+/// real tick is, without the task; false when the plant has been silent too long.
+fn echo(
+    s: &mut RtSetup,
+    lp: &mut Loop,
+    ports: &PlantPorts,
+    command_board: &bus::WrittenBoard<JointCommand>,
+    state: &PlantState,
+    now: u64,
+) -> bool {
+    if state.seq == lp.echoed_seq {
+        // Woken by the 20 ms timeout: nothing new to answer.
+        return now.saturating_sub(lp.echoed_ns) <= s.daemon.plant_silent_ms * 1_000_000;
+    }
+    lp.echoed_seq = state.seq;
+    lp.echoed_ns = now;
+    let period_ns = state.stamp_ns.saturating_sub(std::mem::replace(&mut lp.echoed_stamp_ns, state.stamp_ns));
+    lp.echo_commands += 1;
+    let cmd = JointCommand {
+        seq: lp.echo_commands,
+        answers_seq: state.seq,
+        mode: tactus_core::messages::Mode::Idle.code(),
+        epoch: lp.echo_epoch,
+        ..JointCommand::empty()
+    };
+    command_board.entry.update_with_copy(cmd);
+    let written = bus::monotonic_ns();
+    let _ = ports.notifier.notify();
+    lp.record(now.saturating_sub(state.stamp_ns), written.saturating_sub(now), period_ns);
     lp.publish(s);
     true
 }
@@ -367,11 +479,19 @@ struct Loop {
     wake: LatencyStats,
     compute: LatencyStats,
     figures: RtFigures,
-    /// Allocations and switches at the start of this connection, less those of earlier ones.
+    /// Allocations at the start of this connection, less those of earlier ones.
     base_allocations: u64,
-    base_switches: u64,
     earlier_allocations: u64,
-    earlier_switches: u64,
+    /// The newest state's number and stamp, and the plant's period learnt from them.
+    last_seq: u64,
+    last_stamp_ns: u64,
+    state_period_ns: u64,
+    /// `--echo`: the last state answered, when, the commands sent, this run's epoch.
+    echoed_seq: u64,
+    echoed_ns: u64,
+    echoed_stamp_ns: u64,
+    echo_commands: u64,
+    echo_epoch: u64,
 }
 
 impl Loop {
@@ -382,20 +502,57 @@ impl Loop {
             compute: LatencyStats::new(),
             figures: RtFigures::default(),
             base_allocations: 0,
-            base_switches: 0,
             earlier_allocations: 0,
-            earlier_switches: 0,
+            last_seq: 0,
+            last_stamp_ns: 0,
+            state_period_ns: 0,
+            echoed_seq: 0,
+            echoed_ns: bus::monotonic_ns(),
+            echoed_stamp_ns: 0,
+            echo_commands: 0,
+            echo_epoch: bus::monotonic_ns(),
         }
     }
 
+    /// The one wait: for the plant's state event, or 20 ms to check `stop`. With `spin_us`
+    /// and a known period it blocks until `spin_us` before the next state is due, then
+    /// polls until `spin_us` after (never longer), then blocks again.
+    /// Every blocking call is counted in `waits` (here and in `live`) before it blocks.
+    fn wait(&mut self, listener: &iceoryx2::port::listener::Listener<bus::Ipc>, spin_us: u32, live: &RtLive) {
+        let block = |figures: &mut RtFigures, deadline: u64| {
+            figures.waits += 1;
+            live.waits.store(figures.waits, Ordering::Release);
+            bus::wait_until(listener, deadline)
+        };
+        let spin = u64::from(spin_us) * 1000;
+        if spin > 0 && self.state_period_ns > 2 * spin {
+            let due = self.last_stamp_ns + self.state_period_ns;
+            let now = bus::monotonic_ns();
+            if now + spin < due && block(&mut self.figures, due - spin) != bus::Wake::Deadline {
+                return;
+            }
+            if bus::spin_until(listener, due + spin) == bus::Wake::Notified {
+                return;
+            }
+        }
+        let _ = block(&mut self.figures, bus::monotonic_ns() + WAIT_NS);
+    }
+
+    /// Learns the plant's period from consecutive states (for the spin).
+    fn saw(&mut self, state: &PlantState) {
+        if state.seq == self.last_seq + 1 && self.last_stamp_ns > 0 {
+            self.state_period_ns = state.stamp_ns.saturating_sub(self.last_stamp_ns);
+        }
+        (self.last_seq, self.last_stamp_ns) = (state.seq, state.stamp_ns);
+    }
+
     fn begin_connection(&mut self) {
+        self.echoed_ns = bus::monotonic_ns();
         self.base_allocations = thread_allocations();
-        self.base_switches = voluntary_switches();
     }
 
     fn end_connection(&mut self) {
         self.earlier_allocations = self.figures.allocations;
-        self.earlier_switches = self.figures.voluntary_switches;
         self.figures.plant_reconnects += 1;
     }
 
@@ -419,7 +576,11 @@ impl Loop {
     fn publish(&mut self, s: &mut RtSetup) {
         let f = &mut self.figures;
         f.allocations = self.earlier_allocations + thread_allocations() - self.base_allocations;
-        f.voluntary_switches = self.earlier_switches + voluntary_switches().saturating_sub(self.base_switches);
-        s.status.write(RtStatus { task: *s.task.status(), rt: *f });
+        let mut task = *s.task.status();
+        if s.echo {
+            // The task does not run: the states answered are the echo's.
+            task.state_seq = self.echoed_seq;
+        }
+        s.status.write(RtStatus { task, rt: *f });
     }
 }

@@ -16,6 +16,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tactus_bus as bus;
 use tactus_core::config::TaskSpace;
+
+/// How often the supervisor reads the kernel's count of tactus-rt's voluntary switches.
+const SWITCH_READ_EVERY: Duration = Duration::from_millis(20);
 use tactus_core::messages::{Fault, Mode, Request, RequestKind, Response, ServiceNames, SCHEMA_VERSION};
 use tactus_core::task::{Order, OrderKind};
 
@@ -39,6 +42,8 @@ pub struct Supervisor {
     pub stop: Arc<AtomicBool>,
     /// Advanced by the real-time thread on every pass of its loop and of its set-up retries.
     pub heartbeat: Arc<AtomicU64>,
+    /// tactus-rt's counters read here, off its tick.
+    pub live: Arc<crate::rt::RtLive>,
     /// The service manager (systemd), if one started us.
     pub manager: ServiceManager,
     /// Set when the real-time thread has ended (it logs why).
@@ -101,12 +106,20 @@ impl Supervisor {
         let watchdog = self.manager.watchdog_interval();
         let mut next_watchdog = Instant::now();
         let mut heartbeat_seen = self.heartbeat.load(Ordering::Relaxed);
+        let mut next_switch_read = Instant::now();
         while !bus::termination_requested() {
             if self.rt_exited.load(Ordering::SeqCst) {
                 self.manager.stopping();
                 return Err(SupervisorError::RealTimeEnded);
             }
             let rt_status = self.status.latest();
+            if Instant::now() >= next_switch_read {
+                // The kernel's count costs a file read: at most every SWITCH_READ_EVERY.
+                next_switch_read = Instant::now() + SWITCH_READ_EVERY;
+                if let Some((switches, waits)) = self.live.read() {
+                    (counters.wire.rt_voluntary_switches, counters.wire.rt_waits) = (switches, waits);
+                }
+            }
             let latest = telemetry(&rt_status, &counters.wire, self.dof);
             if bus::take_reload_request() {
                 self.reload(&mut counters);

@@ -13,6 +13,11 @@ pub struct SupervisorCounters {
     pub rejected: u64,
     /// Reloads rejected.
     pub reloads_rejected: u64,
+    /// tactus-rt's voluntary switches in its loops and the waits it began, read together
+    /// by the supervisor ([`crate::rt::RtLive::read`]).
+    pub rt_voluntary_switches: u64,
+    /// See `rt_voluntary_switches`.
+    pub rt_waits: u64,
 }
 
 /// The telemetry of `status` with the supervisor's `counters`, for `dof` joints.
@@ -77,8 +82,8 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -
         rt_allocations: rt.allocations,
         rt_refused: t.refused,
         generation: t.generation,
-        rt_waits: rt.waits,
-        rt_voluntary_switches: rt.voluntary_switches,
+        rt_waits: counters.rt_waits,
+        rt_voluntary_switches: counters.rt_voluntary_switches,
         plant_restarts: t.plant_restarts,
         plant_reconnects: rt.plant_reconnects,
         rt_reconnect_allocations: rt.reconnect_allocations,

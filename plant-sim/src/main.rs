@@ -34,6 +34,11 @@ struct Cli {
     /// State rate, Hz (overrides [sim] rate_hz).
     #[arg(long)]
     rate: Option<f64>,
+    /// Where the plant's loop runs, overriding `[sim] cpus`: `last`, `any`, or CPU numbers
+    /// (`1`, `0,2`).
+    #[arg(long, value_name = "PLACEMENT")]
+    cpus: Option<tactus_core::placement::CpuPlacement>,
+
     /// Write one CSV row per plant step to this file.
     #[arg(long)]
     trace: Option<PathBuf>,
@@ -189,11 +194,17 @@ fn plant_process(
     instance: &str,
     lockstep: bool,
     rate: Option<f64>,
+    placement: Option<&tactus_core::placement::CpuPlacement>,
     outputs: tactus_plant::process::Outputs<'_>,
 ) -> u8 {
     tactus_bus::install_termination_handlers();
     let cfg = match tactus_plant::process::SimConfig::load(config, rate) {
-        Ok(c) => c,
+        Ok(mut c) => {
+            if let Some(cpus) = placement {
+                c.cpus = cpus.clone();
+            }
+            c
+        }
         Err(e) => {
             tracing::error!("{e}");
             return 1;
@@ -262,7 +273,7 @@ fn main() -> ExitCode {
                     trace: cli.trace.as_deref(),
                     latency_report: cli.latency_report.as_deref(),
                 };
-                plant_process(config, &cli.instance, cli.lockstep, cli.rate, outputs)
+                plant_process(config, &cli.instance, cli.lockstep, cli.rate, cli.cpus.as_ref(), outputs)
             }
             None => {
                 eprintln!("error: give --config FILE to run the plant, or a subcommand (see --help)");

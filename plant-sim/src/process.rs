@@ -27,6 +27,7 @@ pub const SIM_FILE: [(&str, Option<Fields>); 5] = [
     ("daemon", None),
 ];
 use tactus_core::latency::host_stalled;
+use tactus_core::placement::CpuPlacement;
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
 use tactus_core::JointVector;
 
@@ -43,6 +44,13 @@ pub struct SimSection {
     /// Periods without a command before the simulator holds the arm.
     #[serde(default = "default_hold")]
     pub hold_after_missed: u32,
+    /// SCHED_FIFO priority of the plant's loop, 1..=99, above `[daemon] priority`.
+    #[serde(default = "default_priority")]
+    pub priority: i32,
+    /// Where the plant's loop runs: `"last"` (the highest CPU the process may use, where
+    /// `[daemon] cpus = "last"` puts `tactus-rt`), `"any"` (or `[]`), or CPU numbers.
+    #[serde(default)]
+    pub cpus: CpuPlacement,
     /// Surface, stiffness, sensor noise and bias, lag, seed.
     #[serde(flatten)]
     pub plant: PlantSection,
@@ -53,7 +61,7 @@ pub struct SimSection {
 fn sim_fields() -> &'static [&'static str] {
     static FIELDS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
     FIELDS.get_or_init(|| {
-        let mut all = vec!["rate_hz", "q0", "hold_after_missed"];
+        let mut all = vec!["rate_hz", "q0", "hold_after_missed", "priority", "cpus"];
         all.extend_from_slice(fields_of::<PlantSection>());
         all
     })
@@ -65,6 +73,12 @@ fn default_rate() -> f64 {
 fn default_hold() -> u32 {
     10
 }
+fn default_priority() -> i32 {
+    DEFAULT_PRIORITY
+}
+/// The plant loop's SCHED_FIFO priority when `[sim]` sets none (see
+/// [`tactus_core::placement::DEFAULT_SIM_PRIORITY`]: above `tactus-rt`'s).
+pub const DEFAULT_PRIORITY: i32 = tactus_core::placement::DEFAULT_SIM_PRIORITY;
 /// Surface stiffness when `[sim]` sets none, N/m.
 const DEFAULT_STIFFNESS: f64 = 1000.0;
 
@@ -81,6 +95,10 @@ pub struct SimConfig {
     pub hold_after_missed: u32,
     /// Plant settings.
     pub plant: PlantSettings,
+    /// SCHED_FIFO priority of the loop.
+    pub priority: i32,
+    /// Where the loop runs.
+    pub cpus: CpuPlacement,
 }
 
 impl SimConfig {
@@ -125,10 +143,23 @@ impl SimConfig {
         if s.hold_after_missed == 0 {
             return Err(invalid(path, "sim.hold_after_missed", 0, "must be at least 1"));
         }
+        if !(1..=99).contains(&s.priority) {
+            return Err(invalid(path, "sim.priority", s.priority, "SCHED_FIFO priorities are 1 to 99"));
+        }
+        tactus_core::placement::check_priority_order(file)?;
+
         let plant = s.plant.settings(path, "sim", DEFAULT_STIFFNESS)?;
         let mut q0 = JointVector::zeros();
         q0.rows_mut(0, n).copy_from_slice(&s.q0);
-        Ok(Some(SimConfig { robot, period: 1.0 / rate, q0, hold_after_missed: s.hold_after_missed, plant }))
+        Ok(Some(SimConfig {
+            robot,
+            period: 1.0 / rate,
+            q0,
+            hold_after_missed: s.hold_after_missed,
+            plant,
+            priority: s.priority,
+            cpus: s.cpus,
+        }))
     }
 }
 
@@ -264,7 +295,7 @@ pub struct Outputs<'a> {
 pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>) -> Result<(), SimError> {
     let names = ServiceNames::for_instance(instance)?;
     let Ports { node: _node, board_node, listener, notifier, state_board, _events } = Ports::open(instance, &names)?;
-    set_real_time_priority();
+    set_real_time_priority(cfg);
     let robot = &cfg.robot;
     let mut task = PlantTask::new(cfg, lockstep, bus::monotonic_ns());
     let period_ns = (cfg.period * 1e9).round() as u64;
@@ -413,19 +444,22 @@ fn open_command_board(node: &iceoryx2::node::Node<bus::Ipc>, name: &str) -> Opti
     Some((board, reader, entry))
 }
 
-/// A robot controller keeps its clock even when the host is busy: best-effort real-time
-/// priority (below the daemon's) and locked memory.
-fn set_real_time_priority() {
-    // SAFETY: sched_param is plain data; sched_setscheduler(0) and mlockall only change
-    // this process's scheduling and paging.
-    unsafe {
-        let param = libc::sched_param { sched_priority: 70 };
-        if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
-            tracing::warn!("SCHED_FIFO refused ({}): the plant clock may jitter", std::io::Error::last_os_error());
-        }
-        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
-            tracing::warn!("mlockall refused: {}", std::io::Error::last_os_error());
-        }
+/// A robot controller keeps its clock even when the host is busy: real-time priority
+/// (below the daemon's), its CPU, locked memory. Each refusal is a warning: the plant
+/// runs anyway, with a clock that may jitter.
+fn set_real_time_priority(cfg: &SimConfig) {
+    if let Err(e) = bus::realtime::set_fifo(cfg.priority) {
+        tracing::warn!("{e}: the plant clock may jitter");
+        let _ = bus::realtime::set_timer_slack_ns(1);
+    }
+    match bus::realtime::place_current_thread(&cfg.cpus) {
+        Ok(Some(cpus)) => tracing::info!(?cpus, placement = %cfg.cpus, "plant loop placed"),
+        Ok(None) => tracing::info!("plant loop unplaced (cpus = \"any\")"),
+        Err(e) => tracing::warn!("{e}: the plant runs where the scheduler puts it"),
+    }
+    // SAFETY: mlockall only changes this process's paging.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        tracing::warn!("mlockall refused: {}", std::io::Error::last_os_error());
     }
 }
 

@@ -1,0 +1,223 @@
+//! What a real-time thread asks of the kernel: its CPUs, SCHED_FIFO, the CPU wake-up
+//! latency it tolerates (PM-QoS), timer slack, and a probe of the host's own lateness.
+//! All of it at set-up: nothing here is called on a tick.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use tactus_core::latency::LatencyStats;
+use tactus_core::placement::{CpuPlacement, CPU_SETSIZE};
+
+/// The CPUs the calling thread may run on (its affinity mask), ascending; empty when the
+/// kernel does not say.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: cpu_set_t is plain data the kernel writes; sched_getaffinity(0) reads the
+    // calling thread's mask.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..CPU_SETSIZE).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+    }
+}
+
+/// Puts the calling thread on the CPUs `placement` names among those it may run on and
+/// returns them (`Ok(None)`: `any`, left where it is). An error names the placement and
+/// the reason; the thread's mask is then unchanged.
+pub fn place_current_thread(placement: &CpuPlacement) -> Result<Option<Vec<usize>>, String> {
+    let allowed = allowed_cpus();
+    let Some(cpus) = placement.resolve(&allowed) else { return Ok(None) };
+    if cpus.is_empty() {
+        return Err(format!("cpus = {placement}: none of them is among the CPUs this process may use {allowed:?}"));
+    }
+    // SAFETY: cpu_set_t is plain data; every index is below CPU_SETSIZE (checked when the
+    // placement was built, or taken from the kernel's own mask); sched_setaffinity(0)
+    // targets the calling thread.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for &c in &cpus {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc != 0 {
+        return Err(format!("cpus = {placement} ({cpus:?}) refused: {}", std::io::Error::last_os_error()));
+    }
+    Ok(Some(cpus))
+}
+
+/// SCHED_FIFO at `priority` (1..=99) for the calling thread.
+pub fn set_fifo(priority: i32) -> Result<(), String> {
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: sched_param is plain data; pid 0 is the calling thread.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+        return Err(format!("SCHED_FIFO priority {priority} refused: {}", std::io::Error::last_os_error()));
+    }
+    Ok(())
+}
+
+/// Timer slack of the calling thread, ns (the kernel may add this much to a sleep of a
+/// SCHED_OTHER thread to batch wake-ups; SCHED_FIFO threads have none). 1 is the least.
+pub fn set_timer_slack_ns(ns: u64) -> Result<(), String> {
+    // SAFETY: prctl(PR_SET_TIMERSLACK) takes one integer and changes only this thread.
+    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) } != 0 {
+        return Err(format!("timer slack {ns} ns refused: {}", std::io::Error::last_os_error()));
+    }
+    Ok(())
+}
+
+/// A PM-QoS request on `/dev/cpu_dma_latency`: while held, the kernel keeps every CPU out
+/// of idle states slower to leave than the value (as cyclictest does). Released when
+/// dropped (closing the file withdraws the request).
+#[derive(Debug)]
+pub struct CpuDmaLatency {
+    _file: std::fs::File,
+    /// The value held, µs.
+    pub us: u32,
+}
+
+impl CpuDmaLatency {
+    /// Where the request is made.
+    pub const PATH: &'static str = "/dev/cpu_dma_latency";
+
+    /// Holds the request at `us` µs until dropped.
+    pub fn hold(us: u32) -> Result<Self, String> {
+        use std::io::Write;
+        let fail = |e: std::io::Error| format!("{} = {us} µs: {e}", Self::PATH);
+        let mut file = std::fs::OpenOptions::new().write(true).open(Self::PATH).map_err(fail)?;
+        // The interface takes a binary 32-bit value.
+        file.write_all(&(us as i32).to_ne_bytes()).map_err(fail)?;
+        Ok(CpuDmaLatency { _file: file, us })
+    }
+}
+
+/// The host's own wake-up lateness, measured by a thread that does nothing but sleep to
+/// absolute deadlines: what the host does to any program at that priority and place.
+#[derive(Debug)]
+pub struct LatenessProbe {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<ProbeReport>>,
+}
+
+/// What a [`LatenessProbe`] measured.
+#[derive(Debug, Clone, Default)]
+pub struct ProbeReport {
+    /// Wake-ups made.
+    pub wakeups: u64,
+    /// Wake-ups later than one period.
+    pub late: u64,
+    /// Lateness p50, p99, p99.9, max, ns.
+    pub late_ns: [u64; 4],
+    /// Set-up problems tolerated (SCHED_FIFO or placement refused).
+    pub warnings: Vec<String>,
+}
+
+impl ProbeReport {
+    /// Share of wake-ups later than one period (0 with none made).
+    pub fn late_share(&self) -> f64 {
+        if self.wakeups == 0 {
+            0.0
+        } else {
+            self.late as f64 / self.wakeups as f64
+        }
+    }
+}
+
+impl LatenessProbe {
+    /// Starts the probe: every `period_ns`, offset by half a period from the clock's whole
+    /// periods (so it does not wake together with a loop on the same period), at SCHED_FIFO
+    /// `priority` on `placement`.
+    pub fn start(period_ns: u64, priority: i32, placement: CpuPlacement) -> Result<Self, String> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("lateness-probe".into())
+            .spawn(move || {
+                let mut report = ProbeReport::default();
+                if let Err(e) = set_fifo(priority) {
+                    report.warnings.push(e);
+                }
+                if let Err(e) = place_current_thread(&placement) {
+                    report.warnings.push(e);
+                }
+                let mut stats = LatencyStats::new();
+                let period = period_ns.max(1);
+                let now = crate::monotonic_ns();
+                let mut deadline = (now / period + 1) * period + period / 2;
+                while !flag.load(Ordering::Relaxed) {
+                    crate::sleep_until_ns(deadline);
+                    let late = crate::monotonic_ns().saturating_sub(deadline);
+                    stats.record(late);
+                    report.wakeups += 1;
+                    if late > period {
+                        report.late += 1;
+                    }
+                    deadline += period;
+                    // Periods slept through are not wake-ups: skip them, as the plant does.
+                    let now = crate::monotonic_ns();
+                    if now > deadline {
+                        deadline += (now - deadline) / period * period + period;
+                    }
+                }
+                report.late_ns = [stats.quantile(0.5), stats.quantile(0.99), stats.quantile(0.999), stats.max];
+                report
+            })
+            .map_err(|e| format!("cannot start the lateness probe: {e}"))?;
+        Ok(LatenessProbe { stop, thread: Some(thread) })
+    }
+
+    /// Stops the probe and returns what it measured.
+    pub fn finish(mut self) -> ProbeReport {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.take().and_then(|t| t.join().ok()).unwrap_or_default()
+    }
+}
+
+impl Drop for LatenessProbe {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_thread_placed_last_runs_on_the_highest_allowed_cpu_and_an_absent_cpu_is_refused() {
+        let allowed = allowed_cpus();
+        assert!(!allowed.is_empty());
+        let placed = std::thread::spawn(|| {
+            let placed = place_current_thread(&CpuPlacement::Last);
+            (placed, allowed_cpus())
+        })
+        .join()
+        .expect("thread");
+        let last = *allowed.iter().max().expect("one cpu");
+        assert_eq!(placed.0, Ok(Some(vec![last])));
+        assert_eq!(placed.1, vec![last], "the thread's own mask is now that CPU");
+        let absent = CpuPlacement::Cpus(vec![CPU_SETSIZE - 1]);
+        let e = std::thread::spawn(move || place_current_thread(&absent)).join().expect("thread");
+        assert!(e.as_ref().is_err_and(|e| e.contains("1023") && e.contains("none of them")), "{e:?}");
+        assert_eq!(place_current_thread(&CpuPlacement::Any), Ok(None));
+    }
+
+    #[test]
+    fn the_probe_counts_its_wake_ups_and_calls_late_what_comes_after_a_period() {
+        let probe = LatenessProbe::start(1_000_000, 1, CpuPlacement::Any).expect("probe");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        let r = probe.finish();
+        // ~100 wake-ups in 100 ms at 1 kHz (whatever scheduling the test host gives).
+        assert!((20..=110).contains(&r.wakeups), "{r:?}");
+        assert!(r.late <= r.wakeups && r.late_ns[0] <= r.late_ns[3], "{r:?}");
+        // A 1 µs period no wake-up can meet: a system call and a timer take longer, so
+        // (nearly) every wake-up is late.
+        let probe = LatenessProbe::start(1_000, 1, CpuPlacement::Any).expect("probe");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        let r = probe.finish();
+        assert!(r.wakeups > 10 && r.late_share() > 0.5, "{r:?}");
+    }
+}
