@@ -703,7 +703,18 @@ fn sighup_reloads_live_settings_between_ticks_and_rejects_fixed_ones_without_sto
 fn a_short_soak_at_1_khz_reports_the_latency_distribution_and_passes() {
     let _g = serial();
     let report = std::env::temp_dir().join(format!("tactus-soak-{}.json", std::process::id()));
-    let out = tactus(&["soak", "--duration", "3", "--json", "--report", report.to_str().expect("utf-8")]);
+    let out = tactus(&[
+        "soak",
+        "--duration",
+        "3",
+        "--floor-duration",
+        "2",
+        "--load",
+        "1",
+        "--json",
+        "--report",
+        report.to_str().expect("utf-8"),
+    ]);
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     let s: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));
     assert_eq!(out.status.code(), Some(0), "soak failed: {s}");
@@ -717,10 +728,115 @@ fn a_short_soak_at_1_khz_reports_the_latency_distribution_and_passes() {
         .collect();
     assert!(rtt[0] > 0.0 && rtt.windows(2).all(|w| w[0] <= w[1]), "quantiles in order: {rtt:?}");
     assert_eq!(s["rt_allocations"].as_u64(), Some(0), "{s}");
+    // The echo floor: the same plant against `tactusd --echo` for 2 s, which answered it.
+    let floor_states = s["floor_states"].as_u64().unwrap_or(0);
+    assert!((1000..=2600).contains(&floor_states), "{s}");
+    assert!(s["floor_answered"].as_u64().unwrap_or(0) >= floor_states / 2, "{s}");
+    for q in ["p50", "p99", "p999"] {
+        let (r, f, o) = (s["rtt_us"][q].as_f64(), s["floor_rtt_us"][q].as_f64(), s["overhead_us"][q].as_f64());
+        let (r, f, o) = (r.expect("rtt"), f.unwrap_or_else(|| panic!("floor_rtt_us.{q}: {s}")), o.expect("overhead"));
+        assert!(f > 0.0 && (o - (r - f)).abs() < 1e-9, "{q}: overhead is rtt - floor: {s}");
+    }
+    // The host probe woke about once a period of the 3 s run; the load is said.
+    let wakeups = s["host_wakeups"].as_u64().unwrap_or(0);
+    assert!((1500..=3300).contains(&wakeups), "{s}");
+    let share = s["host_late_share"].as_f64().expect("host_late_share");
+    assert!((0.0..=1.0).contains(&share), "{s}");
+    assert_eq!((s["load"].as_u64(), s["placement"].as_str()), (Some(1), Some("config")), "{s}");
     let written: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).expect("report file")).expect("json");
     assert_eq!(written, s, "--report writes the same object");
     let _ = std::fs::remove_file(&report);
+}
+
+/// The CPUs thread `tid` of process `pid` may run on (`Cpus_allowed_list`), its name, and
+/// its SCHED_FIFO priority (0 when it is not SCHED_FIFO).
+fn thread_placement(pid: u32, tid: u32) -> (String, String, i32) {
+    let dir = format!("/proc/{pid}/task/{tid}");
+    let status = std::fs::read_to_string(format!("{dir}/status")).unwrap_or_default();
+    let allowed = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .map(|v| v.trim().to_owned())
+        .unwrap_or_default();
+    let comm = std::fs::read_to_string(format!("{dir}/comm")).unwrap_or_default().trim().to_owned();
+    // SAFETY: plain data written by the kernel for an existing thread id.
+    let fifo = unsafe {
+        let mut p: libc::sched_param = std::mem::zeroed();
+        let policy = libc::sched_getscheduler(tid as libc::pid_t);
+        libc::sched_getparam(tid as libc::pid_t, &mut p);
+        if policy == libc::SCHED_FIFO {
+            p.sched_priority
+        } else {
+            0
+        }
+    };
+    (allowed, comm, fifo)
+}
+
+/// Every thread of `pid`: (allowed CPUs, name, FIFO priority).
+fn threads_of(pid: u32) -> Vec<(String, String, i32)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+        if let Some(tid) = e.file_name().to_str().and_then(|t| t.parse().ok()) {
+            out.push(thread_placement(pid, tid));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_plant_loop_and_tactus_rt_share_the_last_cpu_by_default_with_the_plant_above_and_spread_when_unplaced() {
+    let _g = serial();
+    // SAFETY: plain data written by the kernel for this thread.
+    let allowed: Vec<usize> = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set);
+        (0..1024).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+    };
+    let last = allowed.iter().max().expect("a CPU").to_string();
+    for unplaced in [false, true] {
+        let inst = instance(if unplaced { "unplaced" } else { "placed" });
+        let mut extra: Vec<&str> = vec!["--config", "configs/planar4.toml", "--instance", &inst];
+        if unplaced {
+            extra.extend(["--cpus", "any"]);
+        }
+        let mut sim = Proc::start("tactus-sim", &extra);
+        let mut daemon = Proc::start("tactusd", &extra);
+        wait_for(&inst, Duration::from_secs(15), |st| st["state_seq"].as_u64().unwrap_or(0) > 0);
+        let sim_pid = sim.pid().expect("tactus-sim runs");
+        let (sim_cpus, _, sim_prio) = thread_placement(sim_pid, sim_pid);
+        let rt = threads_of(daemon.pid().expect("tactusd runs"))
+            .into_iter()
+            .find(|(_, comm, _)| comm == "tactus-rt")
+            .expect("a tactus-rt thread");
+        if unplaced {
+            // Left to the scheduler: the plant's loop and tactus-rt keep the whole mask.
+            assert_eq!(sim_cpus, thread_placement(std::process::id(), std::process::id()).0, "tactus-sim");
+            assert_eq!(rt.0, sim_cpus, "tactus-rt");
+        } else {
+            assert_eq!((sim_cpus.as_str(), rt.0.as_str()), (last.as_str(), last.as_str()), "both on CPU {last}");
+        }
+        // Where SCHED_FIFO is granted (as root), the plant's clock is above the controller.
+        if sim_prio > 0 || rt.2 > 0 {
+            assert_eq!((sim_prio, rt.2), (90, 80), "priorities of the plant's loop and tactus-rt");
+        }
+        assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+        sim.stop();
+    }
+}
+
+#[test]
+fn a_client_with_no_daemon_on_its_instance_fails_at_once_with_exit_5_and_the_reason() {
+    let inst = instance("nobody");
+    let start = std::time::Instant::now();
+    let out = tactus(&["--instance", &inst, "status"]);
+    let took = start.elapsed();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(5), "{err}");
+    assert!(err.contains(&format!("no tactusd serves instance `{inst}`")), "{err}");
+    // Without the check it waited for the whole 2 s request timeout.
+    assert!(took < Duration::from_secs(1), "took {took:?}");
 }
 
 #[test]

@@ -51,6 +51,9 @@ fn main() {
     println!("getrusage(RUSAGE_THREAD)         {getrusage:8.1} ns");
     println!("read /proc/thread-self/status    {proc_status:8.1} ns");
     println!("clock_gettime(CLOCK_MONOTONIC)   {clock:8.1} ns");
-    println!("LatencyStats::record             {record:8.1} ns (a quantile scan every {} records)", tactus_core::latency::REFRESH_EVERY);
+    println!(
+        "LatencyStats::record             {record:8.1} ns (a quantile scan every {} records)",
+        tactus_core::latency::REFRESH_EVERY
+    );
     println!("copy of 1.5 KiB (status hand-over) {copy:6.1} ns");
 }

@@ -315,6 +315,7 @@ fn summary_json(
         // The same plant against `tactusd --echo`, back to back: what any answer costs here.
         "floor_rtt_us": floor_rtt,
         "floor_states": floor.map_or(serde_json::Value::Null, |f| f["states"].clone()),
+        "floor_answered": floor.map_or(serde_json::Value::Null, |f| f["answered"].clone()),
         "overhead_us": { "p50": overhead("p50"), "p99": overhead("p99"), "p999": overhead("p999") },
         // A timer-only thread at the plant's priority and place, during the real run.
         "host_late_share": host.late_share(),

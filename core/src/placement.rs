@@ -24,7 +24,11 @@ pub const DEFAULT_SIM_PRIORITY: i32 = 90;
 /// for a key that is absent. A file without `[sim]` (a real robot) is not checked.
 pub fn check_priority_order(file: &crate::config_file::ConfigFile) -> Result<(), crate::config::ConfigError> {
     let priority = |section: &str, default: i32| {
-        file.table.get(section).and_then(|t| t.get("priority")).and_then(toml::Value::as_integer).unwrap_or(i64::from(default))
+        file.table
+            .get(section)
+            .and_then(|t| t.get("priority"))
+            .and_then(toml::Value::as_integer)
+            .unwrap_or(i64::from(default))
     };
     if !file.table.contains_key("sim") {
         return Ok(());

@@ -86,7 +86,12 @@ impl DaemonSection {
         }
         tactus_core::placement::check_priority_order(file)?;
         if d.spin_us > 100_000 {
-            return Err(invalid(path, "daemon.spin_us", d.spin_us, "at most 100000 µs (and under half the plant's period)"));
+            return Err(invalid(
+                path,
+                "daemon.spin_us",
+                d.spin_us,
+                "at most 100000 µs (and under half the plant's period)",
+            ));
         }
         if !(d.telemetry_hz.is_finite() && d.telemetry_hz > 0.0 && d.telemetry_hz <= 1000.0) {
             return Err(invalid(path, "daemon.telemetry_hz", d.telemetry_hz, "must lie in (0, 1000] Hz"));

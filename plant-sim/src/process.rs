@@ -27,8 +27,8 @@ pub const SIM_FILE: [(&str, Option<Fields>); 5] = [
     ("daemon", None),
 ];
 use tactus_core::latency::host_stalled;
-use tactus_core::placement::CpuPlacement;
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
+use tactus_core::placement::CpuPlacement;
 use tactus_core::JointVector;
 
 /// `[sim]` section of a robot config: the simulator's own keys, and the plant's keys of a
