@@ -246,7 +246,8 @@ fn rejected_requests_name_the_reason_and_an_absent_daemon_is_reported() {
     assert_eq!(daemon.stop(), Some(0));
     let gone = tactus(&["--instance", &instance("nobody"), "status"]);
     assert_eq!(gone.status.code(), Some(5));
-    assert!(String::from_utf8_lossy(&gone.stderr).contains("no answer"), "{}", String::from_utf8_lossy(&gone.stderr));
+    let why = String::from_utf8_lossy(&gone.stderr);
+    assert!(why.contains("no tactusd serves instance"), "{why}");
 }
 
 #[test]
@@ -566,14 +567,15 @@ fn refused_real_time_settings_exit_under_enforce_and_warn_under_warn() {
     assert_eq!(d.stop(), Some(4), "exit code 4: real-time settings refused under enforce");
     // Where mlockall is refused too (an unprivileged user), that refusal comes first.
     let log = d.log_text();
-    assert!(log.contains("CPU affinity [1000] refused") || log.contains("mlockall refused"), "{log}");
+    let affinity_refused = |log: &str| log.contains("cpus = 1000") && log.contains("none of them is among the CPUs");
+    assert!(affinity_refused(&log) || log.contains("mlockall refused"), "{log}");
 
     let warn = iiwa_config_with_daemon("warn", "policy = \"warn\"\ncpus = [1000]");
     let inst = instance("warn");
     let mut sim = Proc::start("tactus-sim", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
     let mut d = Proc::start("tactusd", &["--config", warn.to_str().expect("utf-8"), "--instance", &inst]);
     wait_for(&inst, Duration::from_secs(15), |s| u(s, "state_seq") > 0);
-    assert!(d.log_text().contains("CPU affinity [1000] refused"), "{}", d.log_text());
+    assert!(affinity_refused(&d.log_text()), "{}", d.log_text());
     assert_eq!(d.stop(), Some(0));
     assert_eq!(sim.stop(), Some(0));
 }
@@ -737,9 +739,10 @@ fn a_short_soak_at_1_khz_reports_the_latency_distribution_and_passes() {
         let (r, f, o) = (r.expect("rtt"), f.unwrap_or_else(|| panic!("floor_rtt_us.{q}: {s}")), o.expect("overhead"));
         assert!(f > 0.0 && (o - (r - f)).abs() < 1e-9, "{q}: overhead is rtt - floor: {s}");
     }
-    // The host probe woke about once a period of the 3 s run; the load is said.
+    // The host probe woke about once a period of the 3 s run (and of the stack's start and
+    // stop around it); the load is said.
     let wakeups = s["host_wakeups"].as_u64().unwrap_or(0);
-    assert!((1500..=3300).contains(&wakeups), "{s}");
+    assert!((1500..=10_000).contains(&wakeups), "{s}");
     let share = s["host_late_share"].as_f64().expect("host_late_share");
     assert!((0.0..=1.0).contains(&share), "{s}");
     assert_eq!((s["load"].as_u64(), s["placement"].as_str()), (Some(1), Some("config")), "{s}");
