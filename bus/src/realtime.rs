@@ -21,6 +21,72 @@ pub fn allowed_cpus() -> Vec<usize> {
     }
 }
 
+/// The CPUs thread `tid` (of any process) may run on, ascending; empty when unknown.
+pub fn thread_cpus(tid: u64) -> Vec<usize> {
+    let Ok(tid) = libc::pid_t::try_from(tid) else { return Vec::new() };
+    // SAFETY: as in `allowed_cpus`, for the thread `tid`.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..CPU_SETSIZE).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+    }
+}
+
+/// A thread at SCHED_IDLE that spins on one CPU, so that CPU never idles (never halts;
+/// on a VM, the host never takes the virtual CPU away between two ticks): the kernel's
+/// `idle=poll`, for one CPU. It runs only when nothing else wants the CPU, and costs all
+/// of the CPU's idle time. Stopped when dropped.
+#[derive(Debug)]
+pub struct IdlePoller {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl IdlePoller {
+    /// Starts the poller on `cpu`.
+    pub fn start(cpu: usize) -> Result<Self, String> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("tactus-idle".into())
+            .spawn(move || {
+                let param = libc::sched_param { sched_priority: 0 };
+                // SAFETY: plain data; pid 0 is the calling thread.
+                let idle = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } == 0;
+                let placed = place_current_thread(&CpuPlacement::Cpus(vec![cpu]));
+                let ready = match (idle, placed) {
+                    (true, Ok(_)) => Ok(()),
+                    (false, _) => Err(format!("SCHED_IDLE refused: {}", std::io::Error::last_os_error())),
+                    (_, Err(e)) => Err(e),
+                };
+                let ok = ready.is_ok();
+                let _ = tx.send(ready);
+                while ok && !flag.load(Ordering::Relaxed) {
+                    std::hint::spin_loop();
+                }
+            })
+            .map_err(|e| format!("cannot start the idle poller: {e}"))?;
+        let poller = IdlePoller { stop, thread: Some(thread) };
+        match rx.recv() {
+            Ok(Ok(())) => Ok(poller),
+            Ok(Err(e)) => Err(e),
+            Err(_) => Err("the idle poller ended during set-up".into()),
+        }
+    }
+}
+
+impl Drop for IdlePoller {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 /// Puts the calling thread on the CPUs `placement` names among those it may run on and
 /// returns them (`Ok(None)`: `any`, left where it is). An error names the placement and
 /// the reason; the thread's mask is then unchanged.
@@ -203,6 +269,26 @@ mod tests {
         let e = std::thread::spawn(move || place_current_thread(&absent)).join().expect("thread");
         assert!(e.as_ref().is_err_and(|e| e.contains("1023") && e.contains("none of them")), "{e:?}");
         assert_eq!(place_current_thread(&CpuPlacement::Any), Ok(None));
+    }
+
+    #[test]
+    fn the_idle_poller_runs_at_sched_idle_on_its_cpu_and_stops_when_dropped() {
+        let cpu = *allowed_cpus().iter().max().expect("a CPU");
+        let poller = IdlePoller::start(cpu).expect("idle poller");
+        let tid = {
+            // The poller's thread is the one named tactus-idle in this process.
+            let tasks = std::fs::read_dir("/proc/self/task").expect("tasks");
+            tasks
+                .flatten()
+                .find(|e| std::fs::read_to_string(e.path().join("comm")).is_ok_and(|c| c.trim() == "tactus-idle"))
+                .and_then(|e| e.file_name().to_str().and_then(|t| t.parse::<u64>().ok()))
+                .expect("a tactus-idle thread")
+        };
+        assert_eq!(thread_cpus(tid), vec![cpu]);
+        // SAFETY: a thread id of this process, alive while `poller` is.
+        assert_eq!(unsafe { libc::sched_getscheduler(tid as libc::pid_t) }, libc::SCHED_IDLE);
+        drop(poller);
+        assert!(!std::path::Path::new(&format!("/proc/self/task/{tid}")).exists(), "the thread ended");
     }
 
     #[test]

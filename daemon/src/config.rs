@@ -44,6 +44,10 @@ pub struct DaemonSection {
     /// µs, instead of sleeping through (0: sleep; costs up to twice this of CPU a period).
     /// Needs `[sim] priority` above `priority` where both share a CPU.
     pub spin_us: u32,
+    /// Keep tactus-rt's CPU from idling between ticks with a SCHED_IDLE spinning thread on
+    /// it (the kernel's `idle=poll` for that CPU): wake-ups as at 1 kHz, for all of that
+    /// CPU's idle time. Needs tactus-rt placed on one CPU.
+    pub idle_poll: bool,
     /// Telemetry rate, Hz.
     pub telemetry_hz: f64,
     /// Stack the real-time thread touches at start, KiB.
@@ -62,6 +66,7 @@ impl Default for DaemonSection {
             cpus: CpuPlacement::Last,
             cpu_dma_latency_us: -1,
             spin_us: 0,
+            idle_poll: false,
             telemetry_hz: 50.0,
             stack_prefault_kib: 256,
             fault_after_bad_ticks: 5,

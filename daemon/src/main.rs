@@ -216,6 +216,30 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         }
         Err(_) => return Err((exit::BUS, "tactus-rt ended during set-up".into())),
     }
+    // The idle poller, on tactus-rt's CPU as placed (it lives as long as the daemon).
+    let _idle_poller = if daemon.idle_poll {
+        match tactus_bus::realtime::thread_cpus(live.tid.load(std::sync::atomic::Ordering::Acquire)).as_slice() {
+            [cpu] => match tactus_bus::realtime::IdlePoller::start(*cpu) {
+                Ok(p) => {
+                    tracing::info!(cpu, "idle poller keeps tactus-rt's CPU from idling");
+                    Some(p)
+                }
+                Err(e) => {
+                    tracing::warn!("idle_poll: {e}; running without it");
+                    None
+                }
+            },
+            cpus => {
+                tracing::warn!(
+                    ?cpus,
+                    "idle_poll needs tactus-rt on one CPU (cpus = \"last\" or one number): running without it"
+                );
+                None
+            }
+        }
+    } else {
+        None
+    };
     tracing::info!(
         instance = %args.instance, robot = %robot.model.name, variant = settings.variant.name(),
         "tactusd running"
