@@ -831,7 +831,8 @@ fn the_plant_loop_and_tactus_rt_share_the_last_cpu_by_default_with_the_plant_abo
 
 #[test]
 fn a_client_with_no_daemon_on_its_instance_fails_at_once_with_exit_5_and_the_reason() {
-    let inst = instance("nobody");
+    let _g = serial();
+    let inst = instance("nobody-fast");
     let start = std::time::Instant::now();
     let out = tactus(&["--instance", &inst, "status"]);
     let took = start.elapsed();

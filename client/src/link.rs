@@ -75,11 +75,10 @@ impl Link {
         );
         let request = Request { schema: SCHEMA_VERSION, kind: kind.code(), setpoint };
         let start = Instant::now();
-        // No server at all: fail fast rather than after the whole timeout. Dead nodes are
-        // cleared first (a killed daemon's port would count), and a daemon has
-        // NO_DAEMON_GRACE to appear (one starting right now).
+        // No server at all: fail fast rather than after the whole timeout; a daemon has
+        // NO_DAEMON_GRACE to appear (one starting right now). (A killed daemon's port stays
+        // counted until some process clears dead nodes: then the timeout below applies.)
         if !self.daemon_present() {
-            bus::remove_dead_nodes();
             while !self.daemon_present() {
                 if start.elapsed() >= NO_DAEMON_GRACE {
                     return Err(LinkError::NoDaemon { instance: self.instance.clone() });

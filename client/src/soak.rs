@@ -177,7 +177,8 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
         Err(code) => return code,
     };
     let floor = if floor_s > 0.0 {
-        let instance = format!("{}-floor", a.instance);
+        // Its own instance (names are at most 40 characters: the user's, shortened).
+        let instance = format!("{}-fl", &a.instance[..a.instance.len().min(37)]);
         match run_stack(a, &instance, &["--echo"], |_| idle_for(floor_s)) {
             Ok((plant, ())) => Some(plant),
             Err(code) => return code,

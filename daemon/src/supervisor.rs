@@ -17,6 +17,10 @@ use std::time::{Duration, Instant};
 use tactus_bus as bus;
 use tactus_core::config::TaskSpace;
 
+/// Longest a request waits for tactus-rt to take the order accepted before it (a tick at
+/// 100 Hz is 10 ms).
+const ORDER_TAKE_WAIT: Duration = Duration::from_millis(50);
+
 /// How often the supervisor reads the kernel's count of tactus-rt's voluntary switches.
 const SWITCH_READ_EVERY: Duration = Duration::from_millis(20);
 use tactus_core::messages::{Fault, Mode, Request, RequestKind, Response, ServiceNames, SCHEMA_VERSION};
@@ -157,6 +161,7 @@ impl Supervisor {
                 match server.receive() {
                     Ok(Some(active)) => {
                         let request = *active.payload();
+                        let rt_status = self.taken(rt_status, counters.generation);
                         let response = self.handle(&request, &rt_status, &mut counters);
                         if active.send_copy(response).is_err() {
                             tracing::warn!("a client left before its answer");
@@ -211,6 +216,19 @@ impl Supervisor {
             }
         }
         self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
+    }
+
+    /// The newest status once tactus-rt has taken order `generation` (or after
+    /// ORDER_TAKE_WAIT, with a plant that does not tick): a request that follows an accepted
+    /// one is resolved on the arm that order made (a `force` right after a `move` refers to
+    /// the move), not on the arm before it.
+    fn taken(&mut self, mut status: RtStatus, generation: u64) -> RtStatus {
+        let start = Instant::now();
+        while status.task.generation < generation && start.elapsed() < ORDER_TAKE_WAIT {
+            std::thread::sleep(Duration::from_micros(200));
+            status = self.status.latest();
+        }
+        status
     }
 
     /// Validates and answers one request with the task's own [`OrderKind::resolve`] on the
