@@ -1,0 +1,478 @@
+"""The Tactus client: requests to ``tactusd`` and its telemetry, over iceoryx2.
+
+Units are SI throughout (m, rad, s, N, N·m); positions, normals and forces are in the
+robot's base frame. The daemon validates every set-point (the client only refuses what
+cannot be encoded: a wrong length, a wrong type, a value that is not finite); a refusal
+by the daemon raises :class:`Rejected` with its reason, and nothing moves.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import time
+from dataclasses import dataclass, field, fields
+from typing import Any, Dict, Iterator, List, Optional, Sequence
+
+import iceoryx2 as iox2
+
+from . import _wire as wire
+
+#: How long a request waits for its answer, s (as the CLI).
+REQUEST_TIMEOUT = 2.0
+#: How long a request waits for a daemon to appear on an instance that has none, s.
+NO_DAEMON_GRACE = 0.1
+
+
+class TactusError(Exception):
+    """Base of the client's errors."""
+
+
+class Rejected(TactusError):
+    """The daemon refused the request; ``reason`` says why (as the CLI prints it)."""
+
+    def __init__(self, reason: str, status: "Status"):
+        super().__init__(reason)
+        self.reason = reason
+        self.status = status
+
+
+class NoDaemon(TactusError):
+    """No daemon serves the instance, or none answered in time."""
+
+
+Vector = Sequence[float]
+
+
+def _vec3(name: str, value: Any) -> List[float]:
+    """x,y or x,y,z as three finite floats (z = 0 when two are given)."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise TypeError(f"{name} must be a sequence of 2 or 3 numbers, not {type(value).__name__}")
+    if len(value) not in (2, 3):
+        raise ValueError(f"{name} has {len(value)} values; give x,y or x,y,z")
+    out = []
+    for i, x in enumerate(value):
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise TypeError(f"{name}[{i}] must be a number, not {type(x).__name__}")
+        if not math.isfinite(x):
+            raise ValueError(f"{name}[{i}] = {x}: not finite")
+        out.append(float(x))
+    return out + [0.0] * (3 - len(out))
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"{name} must be a number, not {type(value).__name__}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} = {value}: not finite")
+    return float(value)
+
+
+def _us(ns: int) -> float:
+    return ns / 1e3
+
+
+def _share(part: int, whole: int) -> Optional[float]:
+    return part / whole if whole > 0 else None
+
+
+@dataclass
+class Status:
+    """The daemon's status: the fields of ``tactus status --json``, with the same names and
+    units (``pos_err_m`` m, ``force_n`` N, ``tau_norm`` N·m, ``q`` rad, ``omega`` rad/s,
+    ``rtt_us`` µs, ...). Nested groups (``target``, ``solver``, ``ticks``, ``tare``,
+    ``rtt_us``, ``compute_us``, ``wake_us``) are dicts, as in the JSON."""
+
+    mode: str
+    fault: Optional[str]
+    seq: int
+    state_seq: int
+    time_s: float
+    pos_err_m: float
+    force_n: float
+    force_err_n: float
+    ori_err_rad: float
+    tau_norm: float
+    tcp: List[float]
+    target: Dict[str, Any]
+    true_force_n: float
+    solver: Dict[str, Any]
+    ticks: Dict[str, Any]
+    reflexes: int
+    phase: str
+    stiffness_n_m: float
+    tare: Dict[str, Any]
+    contact_losses: int
+    rtt_us: Dict[str, float]
+    misses: int
+    late: int
+    missing: int
+    host_stalls: int
+    rt_wake_stalls: int
+    skipped_states: int
+    unconverged_ticks: int
+    compute_us: Dict[str, float]
+    wake_us: Dict[str, float]
+    rt_allocations: int
+    rt_waits: int
+    rt_voluntary_switches: int
+    plant_restarts: int
+    plant_reconnects: int
+    guard_interventions: int
+    config_generation: int
+    reloads_rejected: int
+    rt_reconnect_allocations: int
+    accepted: int
+    rejected: int
+    generation: int
+    q: List[float]
+    omega: List[float]
+    #: Seconds since the epoch when this sample was read (not in the JSON).
+    received_at: float = field(default=0.0, compare=False)
+
+    @classmethod
+    def from_telemetry(cls, t: Any) -> "Status":
+        """Decodes one ``Telemetry`` message as ``ctl::status_json`` does."""
+        names = wire.ENUMS
+        fault = names["Fault"].get(t.fault)
+        dof = int(t.dof)
+        return cls(
+            mode=names["Mode"].get(t.mode, "unknown"),
+            fault=None if fault in (None, "none") else fault,
+            seq=t.seq,
+            state_seq=t.state_seq,
+            time_s=t.time,
+            pos_err_m=t.pos_err_m,
+            force_n=t.force_n,
+            force_err_n=t.force_err_n,
+            ori_err_rad=t.ori_err_rad,
+            tau_norm=t.tau_norm,
+            tcp=list(t.tcp),
+            target={"position": list(t.target_pos), "force_n": t.target_force_n, "normal": list(t.normal)},
+            true_force_n=t.true_force_n,
+            solver={
+                "status": names["TickStatus"].get(t.solver_status, "none"),
+                "iterations": t.iterations,
+                "residual": t.residual,
+                "residuals": {
+                    "linear_m_s": t.residual_linear,
+                    "angular_rad_s": t.residual_angular,
+                    "joint_rate_rad_s": t.violation_joint_rate,
+                    "torque_rate_nm_s": t.violation_torque_rate,
+                },
+            },
+            ticks={
+                "controlled": t.controlled_ticks,
+                "tracking": t.tracking_ticks,
+                "unconverged": t.unconverged_ticks,
+                "infeasible": t.infeasible_ticks,
+                "saturated": t.saturated_ticks,
+                "tracking_share": _share(t.tracking_ticks, t.controlled_ticks),
+                "unconverged_share": _share(t.unconverged_ticks, t.controlled_ticks),
+                "infeasible_share": _share(t.infeasible_ticks, t.controlled_ticks),
+                "saturated_share": _share(t.saturated_ticks, t.controlled_ticks),
+            },
+            reflexes=t.reflexes,
+            phase=names["Phase"].get(int(t.phase), "free"),
+            stiffness_n_m=t.stiffness_n_m,
+            tare={"bias_n": list(t.tare_bias), "done": t.tares, "refused": t.tares_refused},
+            contact_losses=t.contact_losses,
+            rtt_us={"p50": _us(t.rtt_p50_ns), "p99": _us(t.rtt_p99_ns), "max": _us(t.rtt_max_ns)},
+            misses=t.late + t.missing,
+            late=t.late,
+            missing=t.missing,
+            host_stalls=t.host_stalls,
+            rt_wake_stalls=t.rt_wake_stalls,
+            skipped_states=t.skipped_states,
+            unconverged_ticks=t.unconverged_ticks,
+            compute_us={
+                "last": _us(t.compute_last_ns),
+                "p50": _us(t.compute_p50_ns),
+                "p99": _us(t.compute_p99_ns),
+                "max": _us(t.compute_max_ns),
+            },
+            wake_us={"p50": _us(t.wake_p50_ns), "p99": _us(t.wake_p99_ns), "max": _us(t.wake_max_ns)},
+            rt_allocations=t.rt_allocations,
+            rt_waits=t.rt_waits,
+            rt_voluntary_switches=t.rt_voluntary_switches,
+            plant_restarts=t.plant_restarts,
+            plant_reconnects=t.plant_reconnects,
+            guard_interventions=t.guard_interventions,
+            config_generation=t.config_generation,
+            reloads_rejected=t.reloads_rejected,
+            rt_reconnect_allocations=t.rt_reconnect_allocations,
+            accepted=t.accepted,
+            rejected=t.rejected,
+            generation=t.generation,
+            q=list(t.q)[:dof],
+            omega=list(t.omega)[:dof],
+            received_at=time.time(),
+        )
+
+    def as_dict(self) -> Dict[str, Any]:
+        """The object ``tactus status --json`` prints."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "received_at"}
+
+
+def _encode(path_kind: str, path: Sequence[float], force: Sequence[float], force_kind: str, normal: Sequence[float],
+            surface_margin: Optional[float]) -> Any:
+    """A ``WireSetpoint`` (``core::messages::WireSetpoint::encode``'s order)."""
+    sp = wire.WireSetpoint()
+    sp.path_kind = {"hold": 1, "line": 2, "oscillate": 3, "circle": 4, "arc": 5}[path_kind]
+    sp.force_kind = {"constant": 1, "ramp": 2, "sine": 3}[force_kind]
+    for i, x in enumerate(path):
+        sp.path[i] = x
+    for i, x in enumerate(force):
+        sp.force[i] = x
+    for i, x in enumerate(normal):
+        sp.normal[i] = x
+    sp.start_time = 0.0
+    sp.force_start_time = math.nan
+    sp.surface_margin = math.nan if surface_margin is None else surface_margin
+    return sp
+
+
+class Tactus:
+    """A connection to the daemon of ``instance`` (``tactusd --instance NAME``).
+
+    Every command returns the daemon's :class:`Status` at acceptance, or raises
+    :class:`Rejected` (with the daemon's reason) or :class:`NoDaemon`.
+    """
+
+    def __init__(self, instance: str = "default", timeout: float = REQUEST_TIMEOUT):
+        self.instance = instance
+        self.timeout = timeout
+        iox2.set_log_level(iox2.LogLevel.Error)
+        self._node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+        # Opened with the same settings as every Tactus process (bus/src/services.rs).
+        self._control = (
+            self._node.service_builder(iox2.ServiceName.new(wire.service_name("control", instance)))
+            .request_response(wire.Request, wire.Response)
+            .max_servers(1)
+            .max_clients(16)
+            .max_nodes(24)
+            .max_active_requests_per_client(2)
+            .max_response_buffer_size(2)
+            .open_or_create()
+        )
+        self._client = self._control.client_builder().create()
+        self._telemetry = None
+
+    # -- requests -------------------------------------------------------------------------
+
+    def _daemon_present(self) -> bool:
+        return self._control.dynamic_config.number_of_servers > 0
+
+    def _request(self, kind: str, setpoint: Any = None) -> "Status":
+        request = wire.Request()
+        request.schema = wire.SCHEMA_VERSION
+        request.kind = wire.CODES["RequestKind"][kind]
+        if setpoint is None:
+            setpoint = _encode("hold", [0.0, 0.0, 0.0], [0.0], "constant", [0.0, 0.0, 1.0], None)
+        request.setpoint = setpoint
+        start = time.monotonic()
+        if not self._daemon_present():
+            while not self._daemon_present():
+                if time.monotonic() - start >= NO_DAEMON_GRACE:
+                    raise NoDaemon(
+                        f"no tactusd serves instance `{self.instance}`: none is running there "
+                        f"(start one with `tactusd --config FILE --instance {self.instance}`)"
+                    )
+                time.sleep(0.005)
+        # As the CLI: resend to a server that is not connected yet, never twice to one that
+        # has the request (a move taken twice would restart its trajectory).
+        while time.monotonic() - start < self.timeout:
+            pending = self._client.send_copy(request)
+            delivered = pending.number_of_server_connections > 0
+            resend_at = start + self.timeout if delivered else time.monotonic() + 0.25
+            while time.monotonic() < resend_at:
+                response = pending.receive()
+                if response is not None:
+                    return self._answer(response.payload().contents)
+                time.sleep(0.001)
+        raise NoDaemon(f"no answer from tactusd on instance `{self.instance}` within {self.timeout} s: is it running?")
+
+    @staticmethod
+    def _answer(r: Any) -> "Status":
+        status = Status.from_telemetry(r.telemetry)
+        if r.accepted != 1:
+            reason = bytes(r.reason).split(b"\0", 1)[0].decode("utf-8", "replace")
+            raise Rejected(reason, status)
+        return status
+
+    def status(self) -> Status:
+        """The daemon's status now."""
+        return self._request("status")
+
+    def _setpoint(self, path_kind: str, path: List[float], force: Optional[float], normal: Optional[Vector],
+                  surface_margin: Optional[float]) -> Any:
+        now = None
+        if normal is None or force is None:
+            now = self.status()
+        if normal is None:
+            n = now.target["normal"]
+            if math.sqrt(sum(x * x for x in n)) < 0.5:
+                raise ValueError("no active set-point to take the surface normal from: give normal=")
+            n3 = list(n)
+        else:
+            n3 = _vec3("normal", normal)
+        newtons = max(now.target["force_n"], 0.0) if force is None else _number("force", force)
+        margin = None if surface_margin is None else _number("surface_margin", surface_margin)
+        return _encode(path_kind, path, [newtons], "constant", n3, margin)
+
+    def move_point(self, target: Vector, force: Optional[float] = None, normal: Optional[Vector] = None,
+                   surface_margin: Optional[float] = None) -> Status:
+        """Hold the TCP at ``target`` (x,y[,z], m), pressing ``force`` N along ``normal``
+        (the surface normal into free space; default: keep the current ones).
+        ``surface_margin`` (m): the surface lies on the path give or take this much."""
+        return self._request("move", self._setpoint("hold", _vec3("target", target), force, normal, surface_margin))
+
+    def move_line(self, target: Vector, duration: float, force: Optional[float] = None,
+                  normal: Optional[Vector] = None, surface_margin: Optional[float] = None) -> Status:
+        """Straight line from where the TCP is to ``target`` (m) in ``duration`` s,
+        minimum-jerk timed."""
+        tcp = self.status().tcp
+        path = list(tcp) + _vec3("target", target) + [_number("duration", duration)]
+        return self._request("move", self._setpoint("line", path, force, normal, surface_margin))
+
+    def move_circle(self, centre: Vector, radius: float, omega: float, force: Optional[float] = None,
+                    normal: Optional[Vector] = None, surface_margin: Optional[float] = None) -> Status:
+        """Circle of ``radius`` m about ``centre`` in the base x-y plane at ``omega``
+        rad/s, starting at its point nearest the TCP."""
+        path = _vec3("centre", centre) + [_number("radius", radius), _number("omega", omega), 0.0]
+        path += [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        return self._request("move", self._setpoint("circle", path, force, normal, surface_margin))
+
+    def move_arc(self, centre: Vector, radius: float, start: float, end: float, duration: float,
+                 inside: bool = False, force: Optional[float] = None, normal: Optional[Vector] = None,
+                 surface_margin: Optional[float] = None) -> Status:
+        """Along a cylinder of axis z through ``centre`` from angle ``start`` to ``end``
+        (rad) in ``duration`` s; the normal follows the radius (``inside``: free space
+        is inside the cylinder)."""
+        if not isinstance(inside, bool):
+            raise TypeError(f"inside must be a bool, not {type(inside).__name__}")
+        path = _vec3("centre", centre) + [
+            _number("radius", radius),
+            _number("start", start),
+            _number("end", end),
+            _number("duration", duration),
+            0.0 if inside else 1.0,
+        ]
+        path += [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        return self._request("move", self._setpoint("arc", path, force, normal, surface_margin))
+
+    def force(self, newtons: float, ramp: Optional[float] = None) -> Status:
+        """Press with ``newtons`` N along the current normal, ramping over ``ramp`` s."""
+        n = _number("newtons", newtons)
+        if ramp is None:
+            sp = _encode("hold", [0.0, 0.0, 0.0], [n], "constant", [0.0, 0.0, 1.0], None)
+        else:
+            sp = _encode("hold", [0.0, 0.0, 0.0], [0.0, n, _number("ramp", ramp)], "ramp", [0.0, 0.0, 1.0], None)
+        return self._request("force", sp)
+
+    def hold(self) -> Status:
+        """Hold the TCP where it is, with the current force."""
+        return self._request("hold")
+
+    def stop(self) -> Status:
+        """Stop controlling: zero command, mode idle."""
+        return self._request("stop")
+
+    def tare(self, timeout: float = 5.0) -> List[float]:
+        """Zero the force sensor in free space; returns the bias removed (N). Raises
+        :class:`Rejected` when refused (the sensor reads force: loaded, or touching)."""
+        before = self.status()
+        self._request("tare")
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            now = self.status()
+            if now.tare["done"] > before.tare["done"]:
+                return now.tare["bias_n"]
+            if now.tare["refused"] > before.tare["refused"]:
+                raise Rejected("tare refused: the sensor reads force in free space beyond max_free_force", now)
+            time.sleep(0.01)
+        raise NoDaemon(f"tare: no result within {timeout} s (is the plant publishing?)")
+
+    # -- telemetry ------------------------------------------------------------------------
+
+    def _subscriber(self) -> Any:
+        if self._telemetry is None:
+            service = (
+                self._node.service_builder(iox2.ServiceName.new(wire.service_name("telemetry", self.instance)))
+                .publish_subscribe(wire.Telemetry)
+                .max_publishers(1)
+                .max_subscribers(16)
+                .max_nodes(24)
+                .history_size(1)
+                .subscriber_max_buffer_size(64)
+                .enable_safe_overflow(True)
+                .open_or_create()
+            )
+            self._telemetry = (service, service.subscriber_builder().create())
+        return self._telemetry[1]
+
+    def stream(self, timeout: float = 2.0, duration: Optional[float] = None) -> Iterator[Status]:
+        """Telemetry samples from now on as they come (``[daemon] telemetry_hz``).
+        Ends after ``duration`` s (if given); raises :class:`NoDaemon` when none arrives for
+        ``timeout`` s. A restarted daemon's samples continue the same stream."""
+        sub = self._subscriber()
+        # From now on: samples buffered since an earlier stream are old.
+        while sub.receive() is not None:
+            pass
+        start = last = time.monotonic()
+        while duration is None or time.monotonic() - start < duration:
+            sample = sub.receive()
+            if sample is not None:
+                last = time.monotonic()
+                yield Status.from_telemetry(sample.payload().contents)
+                continue
+            if time.monotonic() - last > timeout:
+                raise NoDaemon(f"no telemetry from instance `{self.instance}` for {timeout} s")
+            time.sleep(0.002)
+
+    def record(self, duration: float, timeout: float = 2.0) -> List[Status]:
+        """Every telemetry sample of the next ``duration`` s."""
+        return list(self.stream(timeout=timeout, duration=duration))
+
+
+#: Scalar fields of :class:`Status` that :func:`to_numpy` and :func:`to_pandas` take
+#: (plus ``tcp_x``..``tcp_z`` and ``q0``.. ``qN``).
+COLUMNS = ("time_s", "seq", "pos_err_m", "force_n", "force_err_n", "ori_err_rad", "tau_norm", "true_force_n",
+           "stiffness_n_m")
+
+
+def _rows(samples: Sequence[Status]) -> Dict[str, List[float]]:
+    cols: Dict[str, List[float]] = {c: [] for c in COLUMNS}
+    for c in ("tcp_x", "tcp_y", "tcp_z", "target_force_n"):
+        cols[c] = []
+    dof = len(samples[0].q) if samples else 0
+    for i in range(dof):
+        cols[f"q{i}"] = []
+    for s in samples:
+        for c in COLUMNS:
+            cols[c].append(float(getattr(s, c)))
+        for i, c in enumerate(("tcp_x", "tcp_y", "tcp_z")):
+            cols[c].append(s.tcp[i])
+        cols["target_force_n"].append(s.target["force_n"])
+        for i in range(dof):
+            cols[f"q{i}"].append(s.q[i])
+    return cols
+
+
+def to_numpy(samples: Sequence[Status]) -> Dict[str, Any]:
+    """The samples as one numpy array per column (needs numpy)."""
+    import numpy as np
+
+    return {k: np.asarray(v) for k, v in _rows(samples).items()}
+
+
+def to_pandas(samples: Sequence[Status]) -> Any:
+    """The samples as a pandas DataFrame, one row per sample (needs pandas)."""
+    import pandas as pd
+
+    return pd.DataFrame(_rows(samples))
+
+
+def as_ctypes_bytes(message: Any) -> bytes:
+    """The raw bytes of a message (for tests and debugging)."""
+    return ctypes.string_at(ctypes.addressof(message), ctypes.sizeof(message))
