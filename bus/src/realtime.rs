@@ -288,7 +288,13 @@ mod tests {
         // SAFETY: a thread id of this process, alive while `poller` is.
         assert_eq!(unsafe { libc::sched_getscheduler(tid as libc::pid_t) }, libc::SCHED_IDLE);
         drop(poller);
-        assert!(!std::path::Path::new(&format!("/proc/self/task/{tid}")).exists(), "the thread ended");
+        // Joined; the kernel lets go of the task entry a moment after the join returns.
+        let task = format!("/proc/self/task/{tid}");
+        let start = std::time::Instant::now();
+        while std::path::Path::new(&task).exists() && start.elapsed() < std::time::Duration::from_secs(2) {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert!(!std::path::Path::new(&task).exists(), "the thread ended");
     }
 
     #[test]

@@ -138,6 +138,16 @@ pub struct ControllerSection {
     /// set-point does not see, does not carry a joint held at its limit past it (0: the
     /// paper's).
     pub limit_margin: f64,
+    /// Weight of a push away from a joint's angle limit once the joint is within
+    /// `limit_avoidance_band` of it, added to the objective's linear term c (eq. 12) and so
+    /// acting in the task's null space only: c_i ± w·(depth into the band)/band, in c's
+    /// units. The torque optimisation left alone drives the iiwa's joint 6 into its 2 rad
+    /// limit after 15 s of the circle, where the six other joints could not hold the task:
+    /// the tool left its path by up to 5.6 mm and a quarter of the ticks went unconverged
+    /// (0: none, the paper's).
+    pub limit_avoidance_gain: f64,
+    /// rad: how far from each angle limit the push begins.
+    pub limit_avoidance_band: f64,
     /// Fraction of each contact-torque limit the torque-rate rows keep in reserve: they aim
     /// at (1 − margin)·τlim, so a press the limit forbids stops there instead of crossing
     /// it by a rounding and tripping the torque reflex, which stays at τlim (0: the paper's).
@@ -213,6 +223,8 @@ impl Default for ControllerSection {
             polish: true,
             max_self_motion_rate: 0.75,
             limit_margin: 1e-4,
+            limit_avoidance_gain: 2.0,
+            limit_avoidance_band: 0.6,
             torque_margin: 0.02,
             joint_reference: JointReference::Commanded,
             touch_down: TouchDown::Guarded,
@@ -295,6 +307,10 @@ pub struct ControllerSettings {
     pub max_self_motion_rate: f64,
     /// How far inside each angle limit the box aims, rad.
     pub limit_margin: f64,
+    /// Weight of the push away from an angle limit inside the band (0: none).
+    pub limit_avoidance_gain: f64,
+    /// Width of that band, rad.
+    pub limit_avoidance_band: f64,
     /// Fraction of each torque limit the torque-rate rows keep in reserve.
     pub torque_margin: f64,
     /// The joint angles the rows are linearised about.
@@ -353,6 +369,25 @@ impl ControllerSection {
         }
         if !(self.limit_margin.is_finite() && (0.0..=0.1).contains(&self.limit_margin)) {
             return Err(invalid(path, "controller.limit_margin", self.limit_margin, "must lie in [0, 0.1] rad"));
+        }
+        if !(self.limit_avoidance_gain.is_finite() && self.limit_avoidance_gain >= 0.0) {
+            return Err(invalid(
+                path,
+                "controller.limit_avoidance_gain",
+                self.limit_avoidance_gain,
+                "must be finite and ≥ 0 (0: none)",
+            ));
+        }
+        if !(self.limit_avoidance_band.is_finite()
+            && self.limit_avoidance_band > 0.0
+            && self.limit_avoidance_band <= 1.0)
+        {
+            return Err(invalid(
+                path,
+                "controller.limit_avoidance_band",
+                self.limit_avoidance_band,
+                "must lie in (0, 1] rad",
+            ));
         }
         if !(self.max_self_motion_rate.is_finite() && self.max_self_motion_rate >= 0.0) {
             return Err(invalid(
@@ -480,6 +515,8 @@ impl ControllerSection {
             polish: self.polish,
             max_self_motion_rate: self.max_self_motion_rate,
             limit_margin: self.limit_margin,
+            limit_avoidance_gain: self.limit_avoidance_gain,
+            limit_avoidance_band: self.limit_avoidance_band,
             torque_margin: self.torque_margin,
             joint_reference: self.joint_reference,
             contact: ContactSettings {
@@ -1145,6 +1182,20 @@ impl ActiveController {
         }
         problem.position_rows = mp;
         problem.cost = cost;
+        if settings.variant != Variant::Noopt && settings.limit_avoidance_gain > 0.0 {
+            // Away from the angle limits inside the band: a term of the objective, so only
+            // the null-space motion (the torque optimisation's) gives way to it.
+            let (w, band) = (settings.limit_avoidance_gain, settings.limit_avoidance_band);
+            for i in 0..n {
+                let near_max = input.q[i] - (limits.position_max[i] - band);
+                let near_min = limits.position_min[i] + band - input.q[i];
+                if near_max > 0.0 {
+                    problem.cost[i] += w * near_max / band;
+                } else if near_min > 0.0 {
+                    problem.cost[i] -= w * near_min / band;
+                }
+            }
+        }
         problem.mu = settings.mu;
         problem.joints = n;
         problem.task_rows = mp + if task.has_orientation() { 3 } else { 0 };

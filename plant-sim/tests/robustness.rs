@@ -189,7 +189,6 @@ fn every_cell_but_the_known_misses_meets_every_target() {
         ("iiwa-circle", "surface 5 mm off, tilted 3°"),
         ("planar-line", "1e6 N/m (1000×)"),
         ("planar-line", "rigid"),
-        ("planar-line", "velocity lag 20 ms"),
     ];
     let mut unexpected = Vec::new();
     for c in cells() {

@@ -30,6 +30,7 @@ pub fn paper_settings() -> tactus_core::controller::ControllerSettings {
         polish: false,
         max_self_motion_rate: 0.0,
         limit_margin: 0.0,
+        limit_avoidance_gain: 0.0,
         torque_margin: 0.0,
         force_integral_gain: 0.0,
         joint_reference: tactus_core::controller::JointReference::Measured,
