@@ -2,12 +2,15 @@
 //! second by second: network steps (mean, max), tick status counts, tick time, the joint
 //! nearest its angle limit, the true position error and the mean ‖τ‖:
 //! `cargo run --release -p tactus-plant --example long_circle -- ['KEY = VALUE' ...]`
-//! (controller keys, e.g. `'limit_avoidance_gain = 0.0'` to see the joint reach its limit).
+//! (controller keys, e.g. `'limit_avoidance_gain = 0.0'` to see the joint reach its limit;
+//! `SCENARIO=iiwa-point` for the point instead of the circle).
 use tactus_core::controller::Variant;
 use tactus_plant::scenario::Runner;
 
 fn main() {
-    let path = std::path::Path::new("configs/scenarios/iiwa-circle.toml");
+    let scenario = std::env::var("SCENARIO").unwrap_or_else(|_| "iiwa-circle".into());
+    let path = std::path::PathBuf::from(format!("configs/scenarios/{scenario}.toml"));
+    let path = path.as_path();
     let robot_text = std::fs::read_to_string("configs/iiwa7.toml").expect("configs/iiwa7.toml");
     let robot: toml::Table = toml::from_str(&robot_text).expect("TOML");
     let mut controller = robot.get("controller").and_then(|c| c.as_table()).cloned().expect("[controller]");
