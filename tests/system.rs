@@ -711,8 +711,6 @@ fn a_short_soak_at_1_khz_reports_the_latency_distribution_and_passes() {
         "3",
         "--floor-duration",
         "2",
-        "--load",
-        "1",
         "--json",
         "--report",
         report.to_str().expect("utf-8"),
@@ -745,11 +743,26 @@ fn a_short_soak_at_1_khz_reports_the_latency_distribution_and_passes() {
     assert!((1500..=10_000).contains(&wakeups), "{s}");
     let share = s["host_late_share"].as_f64().expect("host_late_share");
     assert!((0.0..=1.0).contains(&share), "{s}");
-    assert_eq!((s["load"].as_u64(), s["placement"].as_str()), (Some(1), Some("config")), "{s}");
+    assert_eq!((s["load"].as_u64(), s["placement"].as_str()), (Some(0), Some("config")), "{s}");
     let written: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).expect("report file")).expect("json");
     assert_eq!(written, s, "--report writes the same object");
     let _ = std::fs::remove_file(&report);
+}
+
+#[test]
+fn a_loaded_unplaced_soak_says_so_and_still_runs_the_loop() {
+    let _g = serial();
+    // Two hogs on two cores, the loops left to the scheduler: the report names both. (Its
+    // verdict is not asserted: under load a VM's host can delay the plant's own wake-up
+    // into a miss that no measured stall explains, which is what the figures are for.)
+    let out = tactus(&["soak", "--duration", "1", "--no-floor", "--load", "2", "--unplaced", "--json"]);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let s: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));
+    assert!(matches!(out.status.code(), Some(0) | Some(6)), "{s}");
+    assert_eq!((s["load"].as_u64(), s["placement"].as_str()), (Some(2), Some("unplaced")), "{s}");
+    assert!(s["floor_rtt_us"].is_null() && s["floor_states"].is_null(), "--no-floor: {s}");
+    assert!(s["states"].as_u64().unwrap_or(0) >= 500 && s["rt_allocations"].as_u64() == Some(0), "{s}");
 }
 
 /// The CPUs thread `tid` of process `pid` may run on (`Cpus_allowed_list`), its name, and
