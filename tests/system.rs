@@ -804,12 +804,7 @@ fn threads_of(pid: u32) -> Vec<(String, String, i32)> {
 #[test]
 fn the_plant_loop_and_tactus_rt_share_the_last_cpu_by_default_with_the_plant_above_and_spread_when_unplaced() {
     let _g = serial();
-    // SAFETY: plain data written by the kernel for this thread.
-    let allowed: Vec<usize> = unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set);
-        (0..1024).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
-    };
+    let allowed = tactus_bus::realtime::allowed_cpus();
     let last = allowed.iter().max().expect("a CPU").to_string();
     for unplaced in [false, true] {
         let inst = instance(if unplaced { "unplaced" } else { "placed" });

@@ -1,7 +1,7 @@
 //! What the book-keeping around a tick costs: `getrusage(RUSAGE_THREAD)` (the voluntary
 //! switch count), reading `/proc/thread-self/status` (where the supervisor reads it
 //! instead), `clock_gettime`, one record into an HDR histogram, and a copy of a status of
-//! the size tactus-rt hands the supervisor each tick. Run on the CPU and priority of
+//! the size tactus-rt hands the supervisor each tick (a `TaskStatus`). Run on the CPU and priority of
 //! tactus-rt for the figures that matter:
 //! `cargo run --release -p tactus-bus --example tick_costs`.
 
@@ -41,9 +41,10 @@ fn main() {
         x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         stats.record(20_000 + (x >> 50));
     });
-    // The size of tactusd's RtStatus (TaskStatus + RtFigures) is about 1.5 KiB.
-    let src = vec![1u8; 1536];
-    let mut dst = vec![0u8; 1536];
+    // The bulk of tactusd's RtStatus hand-over: a TaskStatus (RtFigures adds ~100 bytes).
+    let size = std::mem::size_of::<tactus_core::task::TaskStatus>();
+    let src = vec![1u8; size];
+    let mut dst = vec![0u8; size];
     let copy = per_call_ns(1_000_000, || {
         dst.copy_from_slice(std::hint::black_box(&src));
         std::hint::black_box(&dst);
@@ -55,5 +56,5 @@ fn main() {
         "LatencyStats::record             {record:8.1} ns (a quantile scan every {} records)",
         tactus_core::latency::REFRESH_EVERY
     );
-    println!("copy of 1.5 KiB (status hand-over) {copy:6.1} ns");
+    println!("copy of {size} bytes (status)     {copy:8.1} ns");
 }

@@ -12,32 +12,7 @@ use tactus_core::network::{self, Integrator, NetworkState, SolveSettings, SolveS
 use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
 use tactus_core::JointVector;
 
-/// SplitMix64, so every state is reproducible from the seed.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-    fn unit(&mut self, planar: bool) -> Vector3<f64> {
-        loop {
-            let v = Vector3::new(
-                self.range(-1.0, 1.0),
-                self.range(-1.0, 1.0),
-                if planar { 0.0 } else { self.range(-1.0, 1.0) },
-            );
-            if v.norm() > 0.2 && v.norm() <= 1.0 {
-                return v.normalize();
-            }
-        }
-    }
-}
+use common::Rng;
 
 /// A random controller state: angles within the limits (some on a bound), a measured
 /// force, a set-point near the TCP with a force ramp or sine, an orientation error.

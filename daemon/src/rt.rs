@@ -252,7 +252,7 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, RtSet
             return;
         }
     };
-    let mut lp = Loop::new();
+    let mut lp = Loop::new(s.daemon.spin_us);
     while !stopping() {
         // Set-up (may allocate): the plant's board, which appears when tactus-sim starts.
         let ports = match PlantPorts::open(&node, &s.names, &stopping) {
@@ -363,7 +363,7 @@ fn serve(
     s.live.begin();
     while !stopping() {
         // The one blocking call: the plant's state event, or 20 ms to check `stop`.
-        lp.wait(&ports.listener, s.daemon.spin_us, &s.live);
+        lp.wait(&ports.listener, &s.live);
         let state: PlantState = *ports.state_entry.get();
         lp.saw(&state);
         if !tick(s, lp, ports, command_board, &state) {
@@ -401,11 +401,7 @@ fn tick(
         }
         return !s.task.plant_lost(now);
     };
-    command_board.entry.update_with_copy(cmd);
-    // Compute ends with the command on the board: on a CPU shared with the (higher
-    // priority) plant, the notification hands it the CPU, and its handling is not ours.
-    let written = bus::monotonic_ns();
-    let _ = ports.notifier.notify();
+    let written = send(command_board, ports, cmd);
     if s.task.status().plant_restarts != restarts {
         // The first notification to a restarted plant connects to its new listener
         // (iceoryx2 allocates for it): a set-up cost, counted apart from the steady state.
@@ -417,6 +413,16 @@ fn tick(
     lp.record(now.saturating_sub(state.stamp_ns), written.saturating_sub(now), s.task.status().period_ns);
     lp.publish(s);
     true
+}
+
+/// Writes `cmd` to the board and notifies the plant; returns when it was on the board.
+/// Compute ends there: on a CPU shared with the (higher priority) plant, the notification
+/// hands it the CPU, and its handling is not ours.
+fn send(command_board: &bus::WrittenBoard<JointCommand>, ports: &PlantPorts, cmd: JointCommand) -> u64 {
+    command_board.entry.update_with_copy(cmd);
+    let written = bus::monotonic_ns();
+    let _ = ports.notifier.notify();
+    written
 }
 
 /// `--echo`'s tick: a zero command answering `state`, written, notified and recorded as a
@@ -435,7 +441,6 @@ fn echo(
     }
     lp.echoed_seq = state.seq;
     lp.echoed_ns = now;
-    let period_ns = state.stamp_ns.saturating_sub(std::mem::replace(&mut lp.echoed_stamp_ns, state.stamp_ns));
     lp.echo_commands += 1;
     let cmd = JointCommand {
         seq: lp.echo_commands,
@@ -444,10 +449,8 @@ fn echo(
         epoch: lp.echo_epoch,
         ..JointCommand::empty()
     };
-    command_board.entry.update_with_copy(cmd);
-    let written = bus::monotonic_ns();
-    let _ = ports.notifier.notify();
-    lp.record(now.saturating_sub(state.stamp_ns), written.saturating_sub(now), period_ns);
+    let written = send(command_board, ports, cmd);
+    lp.record(now.saturating_sub(state.stamp_ns), written.saturating_sub(now), lp.state_period_ns);
     lp.publish(s);
     true
 }
@@ -482,6 +485,8 @@ struct Loop {
     /// Allocations at the start of this connection, less those of earlier ones.
     base_allocations: u64,
     earlier_allocations: u64,
+    /// `[daemon] spin_us` in ns, fixed at set-up.
+    spin_ns: u64,
     /// The newest state's number and stamp, and the plant's period learnt from them.
     last_seq: u64,
     last_stamp_ns: u64,
@@ -489,14 +494,14 @@ struct Loop {
     /// `--echo`: the last state answered, when, the commands sent, this run's epoch.
     echoed_seq: u64,
     echoed_ns: u64,
-    echoed_stamp_ns: u64,
     echo_commands: u64,
     echo_epoch: u64,
 }
 
 impl Loop {
-    fn new() -> Self {
+    fn new(spin_us: u32) -> Self {
         Loop {
+            spin_ns: u64::from(spin_us) * 1000,
             order: None,
             wake: LatencyStats::new(),
             compute: LatencyStats::new(),
@@ -508,7 +513,6 @@ impl Loop {
             state_period_ns: 0,
             echoed_seq: 0,
             echoed_ns: bus::monotonic_ns(),
-            echoed_stamp_ns: 0,
             echo_commands: 0,
             echo_epoch: bus::monotonic_ns(),
         }
@@ -518,13 +522,13 @@ impl Loop {
     /// and a known period it blocks until `spin_us` before the next state is due, then
     /// polls until `spin_us` after (never longer), then blocks again.
     /// Every blocking call is counted in `waits` (here and in `live`) before it blocks.
-    fn wait(&mut self, listener: &iceoryx2::port::listener::Listener<bus::Ipc>, spin_us: u32, live: &RtLive) {
+    fn wait(&mut self, listener: &iceoryx2::port::listener::Listener<bus::Ipc>, live: &RtLive) {
         let block = |figures: &mut RtFigures, deadline: u64| {
             figures.waits += 1;
             live.waits.store(figures.waits, Ordering::Release);
             bus::wait_until(listener, deadline)
         };
-        let spin = u64::from(spin_us) * 1000;
+        let spin = self.spin_ns;
         if spin > 0 && self.state_period_ns > 2 * spin {
             let due = self.last_stamp_ns + self.state_period_ns;
             let now = bus::monotonic_ns();

@@ -1,6 +1,7 @@
 //! Helpers shared by the core integration tests.
 #![allow(dead_code)]
 
+use nalgebra::Vector3;
 use std::path::PathBuf;
 use tactus_core::config::RobotConfig;
 
@@ -37,4 +38,34 @@ pub fn paper_settings() -> tactus_core::controller::ControllerSettings {
         ..ControllerSection::default()
     };
     section.validate(std::path::Path::new("<paper>")).expect("valid")
+}
+
+/// SplitMix64, so every state is reproducible from the seed.
+#[allow(dead_code)]
+pub struct Rng(pub u64);
+#[allow(dead_code)]
+impl Rng {
+    pub fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+    /// A random unit vector (in the x-y plane when `planar`).
+    pub fn unit(&mut self, planar: bool) -> Vector3<f64> {
+        loop {
+            let v = Vector3::new(
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+                if planar { 0.0 } else { self.range(-1.0, 1.0) },
+            );
+            if v.norm() > 0.2 && v.norm() <= 1.0 {
+                return v.normalize();
+            }
+        }
+    }
 }
