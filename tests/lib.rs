@@ -12,18 +12,45 @@ pub fn root() -> PathBuf {
 }
 
 /// Builds `tactusd`, `tactus-sim` and `tactus` in release once per test run and returns
-/// the directory holding them.
+/// the directory holding them (see [`fault_bin_dir`] for the fault-injection builds).
 pub fn bin_dir() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
+    &builds().0
+}
+
+/// The directory holding `tactusd` and `tactus-sim` built with their `fault-injection`
+/// feature (they read `[faults]`; the shipped builds refuse it), made beside the shipped
+/// ones by the same build step.
+pub fn fault_bin_dir() -> &'static Path {
+    &builds().1
+}
+
+fn builds() -> &'static (PathBuf, PathBuf) {
+    static DIRS: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
+    DIRS.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .current_dir(root())
-            .args(["build", "--release", "-p", "tactus-daemon", "-p", "tactus-plant", "-p", "tactus-client", "--bins"])
-            .status()
-            .expect("run cargo build");
-        assert!(status.success(), "building the binaries failed");
-        root().join("target/release")
+        let build = |extra: &[&str]| {
+            let status = Command::new(&cargo)
+                .current_dir(root())
+                .args(["build", "--release", "-p", "tactus-daemon", "-p", "tactus-plant"])
+                .args(extra)
+                .arg("--bins")
+                .status()
+                .expect("run cargo build");
+            assert!(status.success(), "building the binaries failed ({extra:?})");
+        };
+        let release = root().join("target/release");
+        let faulty = release.join("fault-injection");
+        // The fault-injection builds first, copied aside; then the shipped ones, which
+        // cargo puts back in target/release (both stay cached, so later runs only copy).
+        build(&["--features", "tactus-daemon/fault-injection,tactus-plant/fault-injection"]);
+        std::fs::create_dir_all(&faulty).expect("create the fault-injection directory");
+        for name in ["tactusd", "tactus-sim"] {
+            let tmp = faulty.join(format!(".{name}.{}.tmp", std::process::id()));
+            std::fs::copy(release.join(name), &tmp).expect("copy a fault-injection binary");
+            std::fs::rename(&tmp, faulty.join(name)).expect("place a fault-injection binary");
+        }
+        build(&["-p", "tactus-client"]);
+        (release, faulty)
     })
 }
 
@@ -88,11 +115,21 @@ impl Proc {
 
     /// Starts binary `name` with `args` and extra environment variables.
     pub fn start_with_env(name: &str, args: &[&str], env: &[(&str, &str)]) -> Proc {
+        Proc::start_in(bin_dir(), name, args, env)
+    }
+
+    /// Starts the fault-injection build of `name` (see [`fault_bin_dir`]).
+    pub fn start_faulty(name: &str, args: &[&str], env: &[(&str, &str)]) -> Proc {
+        Proc::start_in(fault_bin_dir(), name, args, env)
+    }
+
+    /// Starts binary `name` from `dir`.
+    pub fn start_in(dir: &Path, name: &str, args: &[&str], env: &[(&str, &str)]) -> Proc {
         static STARTED: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
         let n = STARTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let log = std::env::temp_dir().join(format!("tactus-test-{name}-{}-{n}.log", std::process::id()));
         let file = std::fs::File::create(&log).expect("log file");
-        let child = Command::new(bin_dir().join(name))
+        let child = Command::new(dir.join(name))
             .current_dir(root())
             .args(args)
             .envs(env.iter().copied())

@@ -992,3 +992,50 @@ fn touching_down_on_a_rigid_table_fires_the_reflex_names_the_fault_and_a_new_set
         assert!(along <= 1e-3, "{along} m along the table after the reflex");
     }
 }
+
+#[test]
+fn a_soak_with_eight_clients_and_four_subscribers_loses_no_request_and_adds_no_miss() {
+    let _g = serial();
+    let out = tactus(&["soak", "--duration", "3", "--floor-duration", "1", "--clients", "8", "--json"]);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let s: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));
+    assert_eq!(out.status.code(), Some(0), "soak failed: {s}");
+    let c = &s["clients"];
+    assert_eq!((u(c, "clients"), u(c, "subscribers")), (8, 4), "{c}");
+    // As fast as answers come: thousands of requests in 3 s, each answered.
+    assert!(u(c, "requests") > 1000, "{c}");
+    assert_eq!((u(c, "lost"), u(c, "rejected_without_reason")), (0, 0), "{c}");
+    // Every set-point a client was told was accepted is one the daemon counted, and
+    // tactus-rt took no more than those (none applied twice).
+    assert_eq!(u(c, "daemon_accepted"), u(c, "setpoints_accepted"), "{c}");
+    assert!(u(c, "rt_taken") <= u(c, "daemon_accepted") && u(c, "rt_taken") > 0, "{c}");
+    // Telemetry kept its 50 Hz for each subscriber while the requests came.
+    assert!(u(c, "telemetry_samples") as f64 >= 0.8 * 4.0 * 50.0 * 3.0, "{c}");
+    // The loop: the run with clients misses no more than its own stalls explain (the
+    // verdict), and here none at all beyond the run without them.
+    assert!(u(c, "misses") <= u(&s, "misses") + u(c, "rt_wake_stalls"), "{s}");
+    assert_eq!(u(c, "rt_allocations"), 0, "{c}");
+}
+
+#[test]
+fn the_request_queue_is_bounded_and_a_client_past_it_is_told_so() {
+    let _g = serial();
+    let inst = instance("full");
+    let mut sim = Proc::start("tactus-sim", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    let mut daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    wait_for(&inst, Duration::from_secs(15), |s| u(s, "state_seq") > 0);
+    // Every client place taken by this process.
+    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let node = tactus_bus::node(&format!("crowd-{inst}")).expect("node");
+    let control = tactus_bus::control(&node, &names).expect("request service");
+    let clients: Vec<_> = (0..tactus_bus::MAX_CLIENTS).map_while(|_| control.client_builder().create().ok()).collect();
+    assert_eq!(clients.len(), tactus_bus::MAX_CLIENTS, "the bound is the service's");
+    let o = tactus(&["--instance", &inst, "status"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(5), "{err}");
+    assert!(err.contains("serves at most 16 clients at once and all are taken"), "{err}");
+    drop(clients);
+    assert!(status(&inst).is_some(), "a place is free again");
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+    assert_eq!(sim.stop(), Some(0));
+}

@@ -345,14 +345,24 @@ pub fn event(node: &Node<Ipc>, name: &str) -> Result<Event, ServiceError> {
 /// Request-response port factory for client requests.
 pub type Control = request_response::PortFactory<Ipc, Request, (), Response, ()>;
 
+/// Clients the request service serves at once (each with at most
+/// [`MAX_REQUESTS_IN_FLIGHT`]): the supervisor's queue is bounded by their product.
+pub const MAX_CLIENTS: usize = 16;
+
+/// Requests one client may have unanswered at once.
+pub const MAX_REQUESTS_IN_FLIGHT: usize = 2;
+
+/// Telemetry subscribers at once.
+pub const MAX_SUBSCRIBERS: usize = 16;
+
 /// Opens or creates the client request service.
 pub fn control(node: &Node<Ipc>, names: &ServiceNames) -> Result<Control, ServiceError> {
     node.service_builder(&service_name(&names.control)?)
         .request_response::<Request, Response>()
         .max_servers(1)
-        .max_clients(16)
+        .max_clients(MAX_CLIENTS)
         .max_nodes(24)
-        .max_active_requests_per_client(2)
+        .max_active_requests_per_client(MAX_REQUESTS_IN_FLIGHT)
         .max_response_buffer_size(2)
         .open_or_create()
         .map_err(|e| open_err("request-response", &names.control, e))
@@ -366,7 +376,7 @@ pub fn telemetry(node: &Node<Ipc>, names: &ServiceNames) -> Result<TelemetryServ
     node.service_builder(&service_name(&names.telemetry)?)
         .publish_subscribe::<Telemetry>()
         .max_publishers(1)
-        .max_subscribers(16)
+        .max_subscribers(MAX_SUBSCRIBERS)
         .max_nodes(24)
         .history_size(1)
         .subscriber_max_buffer_size(64)

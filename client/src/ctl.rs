@@ -338,6 +338,9 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "config_generation": t.config_generation,
         "reloads_rejected": t.reloads_rejected,
         "rt_reconnect_allocations": t.rt_reconnect_allocations,
+        "refused_states": t.refused_states,
+        "non_finite_ticks": t.non_finite_ticks,
+        "fault_injection": t.fault_injection != 0,
         "accepted": t.accepted,
         "rejected": t.rejected,
         "generation": t.generation,
@@ -556,11 +559,23 @@ pub struct RunFigures {
 /// Sends `setpoint` and follows the run for `duration` s, printing a progress line;
 /// errors count from `settle` s on. Returns the figures, or an exit code.
 pub fn follow(l: &Link, setpoint: &Setpoint, duration: f64, settle: f64, progress: bool) -> Result<RunFigures, u8> {
+    follow_then(l, setpoint, duration, settle, progress, || {})
+}
+
+/// [`follow`], calling `accepted` once the daemon has accepted the set-point.
+pub fn follow_then(
+    l: &Link,
+    setpoint: &Setpoint,
+    duration: f64,
+    settle: f64,
+    progress: bool,
+    accepted: impl FnOnce(),
+) -> Result<RunFigures, u8> {
     let stream = stream(l)?;
     // Count from the first sample in which the daemon runs this set-point.
     let generation_before = l.status().map(|t| t.generation).map_err(unreachable)?;
     match l.request(RequestKind::Move, Some(setpoint)) {
-        Ok(r) if r.accepted == 1 => {}
+        Ok(r) if r.accepted == 1 => accepted(),
         Ok(r) => {
             eprintln!("rejected: {}", r.reason_text());
             return Err(exit::REJECTED);

@@ -24,6 +24,20 @@ pub enum LinkError {
         /// Instance.
         instance: String,
     },
+    /// The request service serves as many clients as it can (its queue is bounded).
+    #[error("instance `{instance}` serves at most {max} clients at once and all are taken: try again when one leaves")]
+    Full {
+        /// Instance.
+        instance: String,
+        /// The bound.
+        max: usize,
+    },
+    /// This client already has as many requests unanswered as the service allows.
+    #[error("at most {max} requests of one client may be unanswered at once")]
+    TooManyInFlight {
+        /// The bound.
+        max: usize,
+    },
     /// No daemon answered in time.
     #[error("no answer from tactusd on instance `{instance}` within {timeout:?}: is it running?")]
     Timeout {
@@ -56,7 +70,12 @@ impl Link {
         let node = bus::node(&format!("tactus-client-{instance}-{}", std::process::id()))
             .map_err(|e| LinkError::Bus(e.to_string()))?;
         let control = bus::control(&node, &names).map_err(|e| LinkError::Bus(e.to_string()))?;
-        let client = control.client_builder().create().map_err(|e| LinkError::Bus(format!("request client: {e:?}")))?;
+        let client = control.client_builder().create().map_err(|e| match e {
+            iceoryx2::service::port_factory::client::ClientCreateError::ExceedsMaxSupportedClients => {
+                LinkError::Full { instance: instance.to_owned(), max: bus::MAX_CLIENTS }
+            }
+            e => LinkError::Bus(format!("request client: {e:?}")),
+        })?;
         Ok(Link { instance: instance.to_owned(), node, client, control, names })
     }
 
@@ -90,7 +109,12 @@ impl Link {
         // received the request, but never twice to a server that has it (a move taken twice
         // would restart its trajectory).
         while start.elapsed() < REQUEST_TIMEOUT {
-            let pending = self.client.send_copy(request).map_err(|e| LinkError::Bus(format!("send request: {e:?}")))?;
+            let pending = self.client.send_copy(request).map_err(|e| match e {
+                iceoryx2::port::client::RequestSendError::ExceedsMaxActiveRequests => {
+                    LinkError::TooManyInFlight { max: bus::MAX_REQUESTS_IN_FLIGHT }
+                }
+                e => LinkError::Bus(format!("send request: {e:?}")),
+            })?;
             let delivered = pending.number_of_server_connections() > 0;
             let resend_at =
                 if delivered { start + REQUEST_TIMEOUT } else { Instant::now() + Duration::from_millis(250) };

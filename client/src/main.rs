@@ -1,6 +1,7 @@
 //! `tactus`: the thin command-line client of the Tactus control stack.
 #![recursion_limit = "256"]
 
+mod crowd;
 mod ctl;
 mod demo;
 mod link;
@@ -127,6 +128,11 @@ enum Command {
         /// Skip the echo-floor run (the report's floor figures are then null).
         #[arg(long, conflicts_with = "floor_duration")]
         no_floor: bool,
+        /// Also run the stack with N request clients (each sending set-points and status
+        /// requests as fast as answers come) and N/2 telemetry subscribers beside it, for
+        /// the same duration, and report that run beside the one without them.
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        clients: usize,
     },
     /// Start tactus-sim and tactusd, run the iiwa circle, print a summary, shut down.
     ///
@@ -192,7 +198,19 @@ fn main() -> ExitCode {
         Command::Tare => ctl::tare(inst),
         Command::Scenario(ScenarioCommand::Run { file, json }) => ctl::scenario_run(inst, &file, json),
         Command::Record { file, duration } => ctl::record(inst, &file, duration),
-        Command::Soak { config, scenario, duration, rate, json, report, unplaced, load, floor_duration, no_floor } => {
+        Command::Soak {
+            config,
+            scenario,
+            duration,
+            rate,
+            json,
+            report,
+            unplaced,
+            load,
+            floor_duration,
+            no_floor,
+            clients,
+        } => {
             let own = format!("soak-{}", std::process::id());
             let instance = if inst == "default" { own.as_str() } else { inst };
             soak::run(&soak::SoakArgs {
@@ -206,6 +224,7 @@ fn main() -> ExitCode {
                 unplaced,
                 load,
                 floor_duration: if no_floor { Some(0.0) } else { floor_duration },
+                clients,
             })
         }
         Command::Demo { config, scenario, json, unplaced } => {

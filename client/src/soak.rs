@@ -48,6 +48,18 @@ pub struct SoakArgs<'a> {
     pub load: usize,
     /// Length of the echo-floor run, s (`None`: the duration, at most 30 s; 0: none).
     pub floor_duration: Option<f64>,
+    /// Request clients beside the loop in a third run (`--clients N`, with N/2 telemetry
+    /// subscribers; 0: no such run).
+    pub clients: usize,
+}
+
+/// The run with clients: the daemon's last status, what the crowd saw, and how many
+/// set-points the daemon accepted and `tactus-rt` took meanwhile.
+struct CrowdRun {
+    last: Telemetry,
+    crowd: crate::crowd::CrowdReport,
+    accepted: u64,
+    taken: u64,
 }
 
 /// The plant's loop as the config places it: `[sim] rate_hz`, `priority`, `cpus` (the
@@ -130,6 +142,16 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
         eprintln!("error: --load {}: at most 64 hogs", a.load);
         return exit::BAD_VALUE;
     }
+    // The soak's own link and the children take some of the request service's clients.
+    let max_clients = tactus_bus::MAX_CLIENTS - 4;
+    if a.clients > max_clients {
+        eprintln!(
+            "error: --clients {}: at most {max_clients} (the request service serves {} clients at once)",
+            a.clients,
+            tactus_bus::MAX_CLIENTS
+        );
+        return exit::BAD_VALUE;
+    }
     let floor_s = a.floor_duration.unwrap_or(a.duration.min(30.0));
     if !(floor_s.is_finite() && (0.0..=1e6).contains(&floor_s)) {
         eprintln!("error: --floor-duration {floor_s}: must lie in [0, 1e6] s");
@@ -176,6 +198,33 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
         Ok(r) => r,
         Err(code) => return code,
     };
+    let crowded = if a.clients > 0 {
+        let instance = format!("{}-cr", &a.instance[..a.instance.len().min(37)]);
+        let newtons = scenario.setpoint.force.peak();
+        let run = run_stack(a, &instance, &[], |link| {
+            let before = link.status().map_err(|e| {
+                eprintln!("error: {e}");
+                exit::UNREACHABLE
+            })?;
+            // The crowd comes once the set-point runs (follow sends it, then watches).
+            let crowd = std::cell::RefCell::new(None);
+            let figures = crate::ctl::follow_then(link, &scenario.setpoint, a.duration, settle, !a.json, || {
+                *crowd.borrow_mut() = Some(crate::crowd::Crowd::start(&instance, a.clients, a.clients / 2, newtons));
+            })?;
+            let crowd = crowd.into_inner().map(crate::crowd::Crowd::finish).unwrap_or_default();
+            let last = link.status().ok().or(figures.last).unwrap_or_else(Telemetry::empty);
+            // The soak's own move is one of the set-points accepted and taken.
+            let (accepted, taken) =
+                (last.accepted - before.accepted - 1, last.generation.saturating_sub(before.generation + 1));
+            Ok(CrowdRun { last, crowd, accepted, taken })
+        });
+        match run {
+            Ok(r) => Some(r),
+            Err(code) => return code,
+        }
+    } else {
+        None
+    };
     let floor = if floor_s > 0.0 {
         // Its own instance (names are at most 40 characters: the user's, shortened).
         let instance = format!("{}-fl", &a.instance[..a.instance.len().min(37)]);
@@ -186,8 +235,14 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
     } else {
         None
     };
-    let problems = verdict(&last);
-    let summary = summary_json(a, &plant, floor.as_ref(), &host, &last, &problems);
+    let mut problems = verdict(&last);
+    if let Some((_, run)) = &crowded {
+        problems.extend(crowd_verdict(run));
+    }
+    let mut summary = summary_json(a, &plant, floor.as_ref(), &host, &last, &problems);
+    if let Some((crowd_plant, run)) = &crowded {
+        summary["clients"] = crowd_json(crowd_plant, run);
+    }
     if let Some(path) = a.report {
         if let Err(e) = std::fs::write(path, format!("{summary}\n")) {
             eprintln!("error: cannot write {}: {e}", path.display());
@@ -258,6 +313,67 @@ fn run_stack<T>(
     };
     let _ = std::fs::remove_file(&plant_report);
     Ok((plant, out))
+}
+
+/// Why the run with clients fails the soak: its own real-time problems, and any request
+/// lost, refused without a reason, applied twice, or any client that could not run.
+fn crowd_verdict(run: &CrowdRun) -> Vec<String> {
+    let mut problems: Vec<String> = verdict(&run.last).into_iter().map(|p| format!("with clients: {p}")).collect();
+    let (t, c) = (&run.crowd.tally, &run.crowd);
+    if t.lost > 0 {
+        problems.push(format!("with clients: {} of {} requests got no answer", t.lost, t.sent));
+    }
+    if t.rejected_without_reason > 0 {
+        problems.push(format!("with clients: {} refusals without a reason", t.rejected_without_reason));
+    }
+    if run.accepted != t.accepted_setpoints {
+        problems.push(format!(
+            "with clients: the daemon accepted {} set-points, its clients were told {}",
+            run.accepted, t.accepted_setpoints
+        ));
+    }
+    if run.taken > run.accepted {
+        problems.push(format!("with clients: tactus-rt took {} set-points of {} accepted", run.taken, run.accepted));
+    }
+    if c.telemetry_out_of_order > 0 {
+        problems.push(format!("with clients: {} telemetry samples out of order", c.telemetry_out_of_order));
+    }
+    for f in &c.failures {
+        problems.push(format!("with clients: a client could not run: {f}"));
+    }
+    problems
+}
+
+/// The run with clients, beside the run without them.
+fn crowd_json(plant: &serde_json::Value, run: &CrowdRun) -> serde_json::Value {
+    let (t, c, last) = (&run.crowd.tally, &run.crowd, &run.last);
+    let status = crate::ctl::status_json(last);
+    serde_json::json!({
+        "clients": c.clients,
+        "subscribers": c.subscribers,
+        "requests": t.sent,
+        "setpoints_accepted": t.accepted_setpoints,
+        "statuses": t.statuses,
+        "rejected": t.rejected,
+        "rejected_without_reason": t.rejected_without_reason,
+        "lost": t.lost,
+        "refused_by_bus": t.refused_by_bus,
+        "daemon_accepted": run.accepted,
+        "rt_taken": run.taken,
+        "telemetry_samples": c.telemetry_samples,
+        "failures": c.failures,
+        "states": plant["states"],
+        "answered": plant["answered"],
+        "rtt_us": plant["rtt_us"],
+        "host_stalls": plant["host_stalls"],
+        "misses": status["misses"],
+        "late": status["late"],
+        "missing": status["missing"],
+        "rt_wake_stalls": status["rt_wake_stalls"],
+        "compute_us": status["compute_us"],
+        "rt_allocations": status["rt_allocations"],
+        "true_force_n": status["true_force_n"],
+    })
 }
 
 /// Why the soak fails; empty when it passes.
@@ -396,6 +512,24 @@ fn print_table(s: &serde_json::Value) {
         "  tactus-rt            {} allocations, {} waits, gave up the CPU {} times; {} unconverged ticks, {} states skipped",
         s["rt_allocations"], s["rt_waits"], s["rt_voluntary_switches"], s["unconverged_ticks"], s["skipped_states"]
     );
+    let c = &s["clients"];
+    if c.is_object() {
+        println!(
+            "  with {} clients + {} subscribers: round trip p50/p99/p99.9/max {} µs, misses {} (daemon stalls {}); {} requests: {} set-points accepted ({} taken), {} statuses, {} refused with a reason, {} lost; {} telemetry samples",
+            c["clients"],
+            c["subscribers"],
+            q(&c["rtt_us"], &["p50", "p99", "p999", "max"]),
+            c["misses"],
+            c["rt_wake_stalls"],
+            c["requests"],
+            c["setpoints_accepted"],
+            c["rt_taken"],
+            c["statuses"],
+            c["rejected"],
+            c["lost"],
+            c["telemetry_samples"]
+        );
+    }
     match s["problems"].as_array() {
         Some(p) if !p.is_empty() => {
             println!("  FAIL");

@@ -14,7 +14,7 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of every message layout below; bumped on any change.
-pub const SCHEMA_VERSION: u32 = 4;
+pub const SCHEMA_VERSION: u32 = 5;
 
 /// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
 pub const PLANT_HOLDING: u32 = 1;
@@ -465,7 +465,7 @@ pub struct Request {
 /// Live figures of the daemon, served by `status` and published as telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Telemetry.v4")]
+#[type_name("tactus::Telemetry.v5")]
 pub struct Telemetry {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -608,10 +608,16 @@ pub struct Telemetry {
     pub config_generation: u64,
     /// Config reloads rejected (a fixed setting changed, or the file is invalid).
     pub reloads_rejected: u64,
+    /// Plant states refused as malformed (wrong schema or joint count, anything
+    /// non-finite, a simulated time that did not advance), each answered with a zero
+    /// command.
+    pub refused_states: u64,
+    /// Controller results refused as non-finite, each answered with a zero command.
+    pub non_finite_ticks: u64,
     /// Plant flags of the last state.
     pub plant_flags: u32,
-    /// Padding.
-    pub reserved: u32,
+    /// 1 when the daemon runs a `[faults]` plan (a fault-injection test build), else 0.
+    pub fault_injection: u32,
 }
 
 impl Telemetry {
@@ -684,8 +690,10 @@ impl Telemetry {
             guard_interventions: 0,
             config_generation: 0,
             reloads_rejected: 0,
+            refused_states: 0,
+            non_finite_ticks: 0,
             plant_flags: 0,
-            reserved: 0,
+            fault_injection: 0,
         }
     }
 }
@@ -696,7 +704,7 @@ pub const REASON_LEN: usize = 160;
 /// The daemon's answer to a [`Request`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Response.v1")]
+#[type_name("tactus::Response.v2")]
 pub struct Response {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,

@@ -341,6 +341,12 @@ pub struct TaskStatus {
     pub plant_restarts: u64,
     /// Orders refused when placed on the arm.
     pub refused: u64,
+    /// Plant states refused as malformed (wrong schema or joint count, anything
+    /// non-finite, a simulated time that did not advance), each answered with a zero
+    /// command: the arm never moves on one.
+    pub refused_states: u64,
+    /// Controller results refused as non-finite, each answered with a zero command.
+    pub non_finite_ticks: u64,
     /// Reloads applied.
     pub config_generation: u64,
     /// Plant period measured between consecutive states, ns (0: not yet).
@@ -374,6 +380,10 @@ pub struct ControlTask {
     last_sent_ns: u64,
     bad_states: u32,
     bad_ticks: u32,
+    /// Simulated time of the last well-formed state, s (a state must come later).
+    last_good_time: f64,
+    /// Controller ticks still to return NaN (fault injection only).
+    poisoned_ticks: u64,
     /// Infeasible ticks in a row.
     infeasible_run: u32,
     /// While the reflex retreats: the distance commanded so far, m.
@@ -448,6 +458,8 @@ impl ControlTask {
             guard_interventions: 0,
             plant_restarts: 0,
             refused: 0,
+            refused_states: 0,
+            non_finite_ticks: 0,
             config_generation: 0,
             period_ns: 0,
         };
@@ -465,6 +477,8 @@ impl ControlTask {
             last_sent_ns: 0,
             bad_states: 0,
             bad_ticks: 0,
+            last_good_time: f64::NEG_INFINITY,
+            poisoned_ticks: 0,
             infeasible_run: 0,
             retreat: None,
             q_commanded: JointVector::zeros(),
@@ -489,6 +503,13 @@ impl ControlTask {
     /// Real-time safe.
     pub fn sent(&mut self, now_ns: u64) {
         self.last_sent_ns = now_ns;
+    }
+
+    /// Fault injection: the network's result is NaN for the next `ticks` controller ticks
+    /// (`[faults] nan_at_tick`). Real-time safe.
+    #[cfg(feature = "fault-injection")]
+    pub fn inject_non_finite(&mut self, ticks: u64) {
+        self.poisoned_ticks = ticks;
     }
 
     /// Stops controlling: the next command is zero, mode idle. Real-time safe.
@@ -550,8 +571,12 @@ impl ControlTask {
             && self.controller.settings().joint_reference == JointReference::Commanded;
         q.as_mut_slice()[..MAX_JOINTS].copy_from_slice(if commanded { &state.q_commanded } else { &state.q });
         let force = Vector3::new(state.wrench[0], state.wrench[1], state.wrench[2]);
-        let finite =
-            state.sim_time.is_finite() && q.iter().all(|x| x.is_finite()) && force.iter().all(|x| x.is_finite());
+        // The measured angles must be finite even when the commanded ones are the input: a
+        // sensor that reads NaN is a broken plant, whatever the servo's set-point says.
+        let finite = state.sim_time.is_finite()
+            && q.iter().all(|x| x.is_finite())
+            && state.q[..n].iter().all(|x| x.is_finite())
+            && force.iter().all(|x| x.is_finite());
         finite.then_some(TickInput { time: state.sim_time, q, force })
     }
 
@@ -577,6 +602,7 @@ impl ControlTask {
                 self.status.plant_restarts += 1;
                 self.apply(TaskEvent::PlantRestarted);
                 (self.last_seq, self.last_stamp_ns, self.status.period_ns) = (0, 0, 0);
+                self.last_good_time = f64::NEG_INFINITY;
             }
             self.plant_epoch = state.epoch;
         }
@@ -623,8 +649,12 @@ impl ControlTask {
             f64::NAN
         };
         let mut omega = JointVector::zeros();
-        match self.input_of(state) {
+        // A plant whose clock stands still (or runs back) while its states keep coming is
+        // broken: its samples are refused like malformed ones.
+        let input = self.input_of(state).filter(|i| i.time > self.last_good_time);
+        match input {
             None => {
+                self.status.refused_states += 1;
                 self.bad_states += 1;
                 if self.bad_states >= self.settings.fault_after_bad_ticks {
                     self.apply(TaskEvent::BadStates);
@@ -636,6 +666,7 @@ impl ControlTask {
             }
             Some(input) => {
                 self.bad_states = 0;
+                self.last_good_time = input.time;
                 self.apply(TaskEvent::GoodState);
                 if !self.controlling() && self.retreat.is_none() {
                     // Not commanding: the set-point is where the arm is.
@@ -733,7 +764,13 @@ impl ControlTask {
             self.place_arm(input.time, tcp);
             return JointVector::zeros();
         }
-        let out = self.controller.tick(input);
+        let mut out = self.controller.tick(input);
+        if self.poisoned_ticks > 0 {
+            // Injected (`[faults] nan_at_tick`): the network's result is NaN.
+            self.poisoned_ticks -= 1;
+            out.omega.fill(f64::NAN);
+            out.status = TickStatus::NonFinite;
+        }
         let s = &mut self.status;
         s.solve = Some(out.report);
         s.tick_status = out.status;
@@ -744,6 +781,7 @@ impl ControlTask {
         s.target_force_n = -sample.normal.dot(&sample.force);
         s.force_n = -sample.normal.dot(&input.force);
         if out.status == TickStatus::NonFinite {
+            s.non_finite_ticks += 1;
             self.bad_ticks += 1;
             if self.bad_ticks >= self.settings.fault_after_bad_ticks {
                 self.apply(TaskEvent::ControllerNonFinite);

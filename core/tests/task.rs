@@ -280,6 +280,56 @@ fn malformed_plant_states_fault_after_the_configured_count_and_never_resume_moti
 }
 
 #[test]
+fn a_nan_measured_angle_is_refused_even_when_the_servo_set_point_is_the_input() {
+    use tactus_core::messages::PLANT_COMMANDED_Q;
+    let mut r = rig();
+    r.press();
+    let servo = |seq: u64| {
+        let mut s = state(seq, 1);
+        s.q_commanded[..7].copy_from_slice(&THETA0);
+        s.flags |= PLANT_COMMANDED_Q;
+        s
+    };
+    assert!(moving(&r.tick(&servo(1)).expect("answer")));
+    let mut bad = servo(2);
+    bad.q[2] = f64::NAN;
+    let cmd = r.tick(&bad).expect("answered");
+    assert!(!moving(&cmd), "a NaN measured angle moved the arm: {:?}", cmd.omega);
+    assert_eq!(r.task.status().refused_states, 1);
+    assert!(moving(&r.tick(&servo(3)).expect("answer")), "one bad sample is no fault");
+}
+
+#[test]
+fn a_plant_clock_that_stands_still_or_runs_back_is_refused_and_a_run_of_it_faults() {
+    let mut r = rig();
+    r.press();
+    assert!(moving(&r.tick(&state(1, 1)).expect("answer")));
+    let at = |seq: u64, time: f64| {
+        let mut s = state(seq, 1);
+        s.sim_time = time;
+        s
+    };
+    // New states (seq 2, 3) whose simulated time repeats or goes back: refused, zero.
+    for (seq, time) in [(2, 0.01), (3, 0.005)] {
+        let cmd = r.tick(&at(seq, time)).expect("answered");
+        assert!(!moving(&cmd), "state {seq} at {time} s moved the arm");
+    }
+    assert_eq!((r.task.status().refused_states, r.mode().0), (2, Mode::Running));
+    // The clock runs on: motion resumes.
+    assert!(moving(&r.tick(&at(4, 0.04)).expect("answer")));
+    // A frozen clock for fault_after_bad_ticks states is the bad-plant-state fault.
+    for seq in 5..5 + u64::from(r.settings.fault_after_bad_ticks) {
+        r.tick(&at(seq, 0.04)).expect("answered");
+    }
+    assert_eq!(r.mode(), (Mode::Fault, Fault::BadPlantState));
+    assert_eq!(r.task.status().refused_states, 2 + u64::from(r.settings.fault_after_bad_ticks));
+    // A restarted plant's clock starts again from 0, and is taken.
+    let cmd = r.tick(&state(1, 2)).expect("answered");
+    assert_eq!(cmd.mode, Mode::Idle.code());
+    assert_eq!(r.task.status().refused_states, 2 + u64::from(r.settings.fault_after_bad_ticks));
+}
+
+#[test]
 fn an_order_on_a_malformed_state_waits_for_a_good_one() {
     let mut r = rig();
     r.press();

@@ -7,13 +7,18 @@ use tactus_core::config::{invalid, ConfigError};
 use tactus_core::config_file::{fields_of, ConfigFile, Fields};
 
 /// The sections of a robot config tactusd reads, with their fields; `[sim]` is tactus-sim's.
-pub const DAEMON_FILE: [(&str, Option<Fields>); 5] = [
+pub const DAEMON_FILE: [(&str, Option<Fields>); 6] = [
     tactus_core::config::ROBOT_TABLES[0],
     tactus_core::config::ROBOT_TABLES[1],
     tactus_core::config::ROBOT_TABLES[2],
     ("daemon", Some(fields_of::<DaemonSection>)),
     ("sim", None),
+    (tactus_core::faults::SECTION, Some(fields_of::<tactus_core::faults::FaultPlan>)),
 ];
+
+/// True in builds with the `fault-injection` feature (test builds): only they read
+/// `[faults]`.
+pub const FAULT_INJECTION: bool = cfg!(feature = "fault-injection");
 
 /// What to do when the OS refuses real-time scheduling or memory locking.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -56,6 +61,11 @@ pub struct DaemonSection {
     pub fault_after_bad_ticks: u32,
     /// No plant state for this long while controlling is a fault, ms.
     pub plant_silent_ms: u64,
+    /// tactusd exits (code 6) when `tactus-rt` has made no progress for this long, ms
+    /// (a hung real-time thread: the plant holds the arm, the service manager restarts
+    /// the daemon); 0: never, leave it to the service manager's watchdog. The loop passes
+    /// at least every 20 ms while it runs.
+    pub rt_hang_exit_ms: u64,
 }
 
 impl Default for DaemonSection {
@@ -71,6 +81,7 @@ impl Default for DaemonSection {
             stack_prefault_kib: 256,
             fault_after_bad_ticks: 5,
             plant_silent_ms: 500,
+            rt_hang_exit_ms: 2000,
         }
     }
 }
@@ -109,6 +120,14 @@ impl DaemonSection {
         }
         if d.plant_silent_ms == 0 {
             return Err(invalid(path, "daemon.plant_silent_ms", 0, "must be at least 1"));
+        }
+        if d.rt_hang_exit_ms != 0 && !(100..=3_600_000).contains(&d.rt_hang_exit_ms) {
+            return Err(invalid(
+                path,
+                "daemon.rt_hang_exit_ms",
+                d.rt_hang_exit_ms,
+                "0 (never) or 100 to 3600000 ms (the loop passes every 20 ms at most)",
+            ));
         }
         // CPUs the kernel lacks are refused when the thread starts (see `policy`); numbers a
         // cpu_set_t cannot hold are refused when the value is read.
@@ -154,6 +173,7 @@ mod tests {
             ("[daemon]\nfault_after_bad_ticks = 0\n", "daemon.fault_after_bad_ticks"),
             ("[daemon]\ncpu_dma_latency_us = -2\n", "daemon.cpu_dma_latency_us"),
             ("[daemon]\nspin_us = 200000\n", "daemon.spin_us"),
+            ("[daemon]\nrt_hang_exit_ms = 50\n", "daemon.rt_hang_exit_ms"),
             // Sharing a file (and by default a CPU), the plant must preempt the daemon.
             ("[sim]\npriority = 80\n[daemon]\npriority = 80\n", "sim.priority"),
             ("[sim]\nx = 1\n[daemon]\npriority = 95\n", "sim.priority"),

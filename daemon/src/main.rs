@@ -31,6 +31,7 @@ mod exit {
     pub const BUS: u8 = 3;
     pub const REALTIME: u8 = 4;
     pub const RT_ENDED: u8 = 5;
+    pub const RT_HUNG: u8 = 6;
 }
 
 #[derive(Debug, Parser)]
@@ -38,7 +39,7 @@ mod exit {
     name = "tactusd",
     version,
     about = "Tactus real-time position-force control daemon",
-    after_help = "Exit codes: 0 clean shutdown (SIGINT/SIGTERM); 1 config error; 2 malformed command line; 3 iceoryx2 set-up failed; 4 real-time scheduling refused under policy = \"enforce\"; 5 the real-time thread ended unexpectedly (reason logged)."
+    after_help = "Exit codes: 0 clean shutdown (SIGINT/SIGTERM); 1 config error; 2 malformed command line; 3 iceoryx2 set-up failed; 4 real-time scheduling refused under policy = \"enforce\"; 5 the real-time thread ended unexpectedly (reason logged); 6 the real-time thread made no progress for [daemon] rt_hang_exit_ms (it hung)."
 )]
 struct Args {
     /// Robot, controller and daemon config (TOML), e.g. configs/iiwa7.toml.
@@ -175,7 +176,11 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         heartbeat: heartbeat.clone(),
         exited: rt_exited.clone(),
         echo: args.echo,
+        faults: config.faults.unwrap_or_default(),
     };
+    if let Some(summary) = config.faults.and_then(|f| f.daemon_summary()) {
+        tracing::warn!("fault injection (a test build): {summary}");
+    }
     if args.echo {
         tracing::warn!("echo mode: every state is answered with a zero command, the controller does not run");
     }
@@ -256,20 +261,35 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         heartbeat,
         live,
         manager,
-        rt_exited,
+        rt_exited: rt_exited.clone(),
         config_path: config_path.to_owned(),
         config: config.clone(),
         retunes: retune_tx,
     };
+    let rt_exited_at_end = rt_exited;
     let result = supervisor.run();
     // However the supervisor ended (a signal, or a set-up failure of its own services),
-    // tactus-rt must stop too: joining it without telling it would wait for ever.
+    // tactus-rt must stop too: joining it without telling it would wait for ever. A hung
+    // one is not joined: the process ends around it.
     rt_stop.store(true, std::sync::atomic::Ordering::SeqCst);
-    let _ = rt_thread.join();
+    let hung = matches!(result, Err(supervisor::SupervisorError::RealTimeHung { .. }));
+    let joined = std::time::Instant::now();
+    while !hung && !rt_exited_at_end.load(std::sync::atomic::Ordering::SeqCst) {
+        // It sees `stop` within its 20 ms wait; one that does not in 2 s is stuck.
+        if joined.elapsed() > std::time::Duration::from_secs(2) {
+            tracing::error!("tactus-rt did not stop within 2 s of being told: exiting around it");
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    if rt_exited_at_end.load(std::sync::atomic::Ordering::SeqCst) {
+        let _ = rt_thread.join();
+    }
     tracing::info!("tactusd stopped");
     match result {
         Ok(()) => Ok(()),
         Err(e @ supervisor::SupervisorError::RealTimeEnded) => Err((exit::RT_ENDED, e.to_string())),
+        Err(e @ supervisor::SupervisorError::RealTimeHung { .. }) => Err((exit::RT_HUNG, e.to_string())),
         // A SIGTERM that interrupted the supervisor's set-up is a requested stop.
         Err(e) if tactus_bus::termination_requested() => {
             tracing::info!("set-up interrupted by the termination request: {e}");

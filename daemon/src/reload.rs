@@ -12,6 +12,7 @@ use std::path::Path;
 use tactus_core::config::{JointLimits, RobotConfig};
 use tactus_core::config_file::ConfigFile;
 use tactus_core::controller::{ControllerSection, ControllerSettings};
+use tactus_core::faults::FaultPlan;
 
 /// Everything tactusd reads from its config file, validated.
 #[derive(Debug, Clone)]
@@ -22,6 +23,8 @@ pub struct DaemonConfig {
     pub settings: ControllerSettings,
     /// `[daemon]`.
     pub daemon: DaemonSection,
+    /// `[faults]` (fault-injection builds only; fixed after start).
+    pub faults: Option<FaultPlan>,
     /// The file's text, to report what a reload changes.
     text: String,
 }
@@ -47,13 +50,20 @@ impl DaemonConfig {
     /// then each section's first broken rule.
     pub fn check(path: &Path) -> Result<Self, Vec<String>> {
         let file = ConfigFile::read(path).map_err(|e| vec![e.to_string()])?;
+        Self::from_file(file)
+    }
+
+    /// Validates a file already read.
+    fn from_file(file: ConfigFile) -> Result<Self, Vec<String>> {
+        let path = file.path.as_path();
         let mut errors = file.errors(&DAEMON_FILE);
         let robot = RobotConfig::from_file(&file).map_err(|e| errors.note(e));
         let settings = ControllerSection::from_file(&file).and_then(|s| s.validate(path)).map_err(|e| errors.note(e));
         let daemon = DaemonSection::from_file(&file).map_err(|e| errors.note(e));
-        match (robot, settings, daemon) {
-            (Ok(robot), Ok(settings), Ok(daemon)) if errors.is_empty() => {
-                Ok(DaemonConfig { robot, settings, daemon, text: file.text })
+        let faults = FaultPlan::from_file(&file, "tactusd", crate::config::FAULT_INJECTION).map_err(|e| errors.note(e));
+        match (robot, settings, daemon, faults) {
+            (Ok(robot), Ok(settings), Ok(daemon), Ok(faults)) if errors.is_empty() => {
+                Ok(DaemonConfig { robot, settings, daemon, faults, text: file.text })
             }
             _ => Err(errors.into_vec().iter().map(ToString::to_string).collect()),
         }
@@ -63,7 +73,17 @@ impl DaemonConfig {
     /// the new config and one line per changed live-tunable value (`section.key: old → new`);
     /// an error says which fixed setting changed or why the file is invalid.
     pub fn reload(&self, path: &Path) -> Result<(DaemonConfig, Vec<String>), String> {
-        let new = DaemonConfig::load(path)?;
+        let file = read_settled(path)?;
+        // A file cut short (written in place, read half-way) can still be valid TOML whose
+        // missing keys would take their defaults: a mix of new and default settings. Every
+        // section of the running file must be there.
+        let running: toml::Table = self.text.parse().unwrap_or_default();
+        if let Some(missing) = running.keys().find(|k| !file.table.contains_key(*k)) {
+            return Err(format!(
+                "the file has no [{missing}], which the running config has (half-written?): the running settings stay"
+            ));
+        }
+        let new = DaemonConfig::from_file(file).map_err(|errors| errors.join("\n"))?;
         if new.robot.model != self.robot.model || new.robot.task != self.robot.task {
             return Err("[robot] (the URDF, its links or the task rows) is fixed after start: restart tactusd".into());
         }
@@ -76,9 +96,32 @@ impl DaemonConfig {
         if new.daemon != self.daemon {
             return Err("[daemon] is fixed after start: restart tactusd".into());
         }
+        if new.faults != self.faults {
+            return Err("[faults] is fixed after start: restart tactusd".into());
+        }
         let changes = changed_keys(&self.text, &new.text, &["controller", "limits"]);
         Ok((new, changes))
     }
+}
+
+/// How long a config file must stay unchanged before a reload takes it.
+const SETTLE: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// Reads `path` until two reads `SETTLE` apart agree (a file being written in place is
+/// not taken half-way), at most 10 times; then parses it.
+fn read_settled(path: &Path) -> Result<ConfigFile, String> {
+    let read = || tactus_core::config::read_text(path).map_err(|e| e.to_string());
+    let mut text = read()?;
+    for _ in 0..10 {
+        std::thread::sleep(SETTLE);
+        let again = read()?;
+        if again == text {
+            let table = tactus_core::config::parse_toml(path, &text).map_err(|e| e.to_string())?;
+            return Ok(ConfigFile { path: path.to_owned(), text, table });
+        }
+        text = again;
+    }
+    Err(format!("{} kept changing for 0.5 s (being written?): the running settings stay", path.display()))
 }
 
 /// `section.key: old → new` for every key of `sections` whose written value differs

@@ -61,6 +61,8 @@ pub struct RtLive {
     pub switch_offset: AtomicU64,
     /// Switches in loops up to the end of the last one.
     pub loop_switches: AtomicU64,
+    /// When an injected hang began (`[faults] hang_at_tick`), `CLOCK_MONOTONIC` ns; 0: none.
+    pub injected_hang_ns: AtomicU64,
 }
 
 impl RtLive {
@@ -148,6 +150,9 @@ pub struct RtSetup {
     /// `tactusd --echo`: answer every state with a zero command through the same ports
     /// and book-keeping, without the task (the latency floor `tactus soak` measures).
     pub echo: bool,
+    /// `[faults]`: what to inject (all zero: nothing; only fault-injection builds read it).
+    #[cfg_attr(not(feature = "fault-injection"), allow(dead_code))]
+    pub faults: tactus_core::faults::FaultPlan,
 }
 
 /// Sets its flag when dropped: at the end of [`run`], also on a panic.
@@ -394,6 +399,7 @@ fn tick(
         return echo(s, lp, ports, command_board, state, now);
     }
     let restarts = s.task.status().plant_restarts;
+    inject::before_tick(s, lp);
     let outcome = s.task.process(state, lp.order.as_ref(), now);
     let Some(cmd) = outcome.command else {
         if outcome.changed {
@@ -401,7 +407,11 @@ fn tick(
         }
         return !s.task.plant_lost(now);
     };
-    let written = send(command_board, ports, cmd);
+    lp.answered += 1;
+    let written = match inject::before_send(s, lp) {
+        inject::Send::Now => send(command_board, ports, cmd),
+        inject::Send::Dropped => bus::monotonic_ns(),
+    };
     if s.task.status().plant_restarts != restarts {
         // The first notification to a restarted plant connects to its new listener
         // (iceoryx2 allocates for it): a set-up cost, counted apart from the steady state.
@@ -413,6 +423,69 @@ fn tick(
     lp.record(now.saturating_sub(state.stamp_ns), written.saturating_sub(now), s.task.status().period_ns);
     lp.publish(s);
     true
+}
+
+/// Faults on purpose (`[faults]`): compiled only into fault-injection builds; the others
+/// send every command at once and inject nothing.
+mod inject {
+    use super::{Loop, RtSetup};
+
+    /// What becomes of this tick's command.
+    pub(super) enum Send {
+        /// Out now (after any injected delay).
+        Now,
+        /// Not sent (`drop_every`).
+        #[cfg_attr(not(feature = "fault-injection"), allow(dead_code))]
+        Dropped,
+    }
+
+    /// Before the task runs: arms the network's NaN (`nan_at_tick`).
+    #[cfg(feature = "fault-injection")]
+    pub(super) fn before_tick(s: &mut RtSetup, lp: &mut Loop) {
+        let plan = s.faults;
+        if plan.nan_at_tick > 0 && !lp.nan_armed && s.task.status().controlled_ticks + 1 >= plan.nan_at_tick {
+            lp.nan_armed = true;
+            s.task.inject_non_finite(plan.nan_ticks);
+        }
+    }
+
+    /// After the task, before the command goes out (tick `lp.answered`): a hang, a slow
+    /// tick, a delayed or dropped command. The hang blocks (it is the fault); the rest
+    /// spin.
+    #[cfg(feature = "fault-injection")]
+    pub(super) fn before_send(s: &mut RtSetup, lp: &mut Loop) -> Send {
+        use tactus_core::faults::FaultPlan;
+        let (plan, n) = (s.faults, lp.answered);
+        if plan.hang_at_tick == n {
+            s.live.injected_hang_ns.store(tactus_bus::monotonic_ns(), std::sync::atomic::Ordering::Release);
+            std::thread::sleep(std::time::Duration::from_millis(plan.hang_ms));
+        }
+        let mut spin_us = plan.slow_tick_us;
+        if FaultPlan::nth(plan.delay_every, n) {
+            spin_us += plan.delay_us;
+        }
+        if spin_us > 0 {
+            let until = tactus_bus::monotonic_ns() + spin_us * 1000;
+            while tactus_bus::monotonic_ns() < until {
+                std::hint::spin_loop();
+            }
+        }
+        if FaultPlan::nth(plan.drop_every, n) {
+            Send::Dropped
+        } else {
+            Send::Now
+        }
+    }
+
+    #[cfg(not(feature = "fault-injection"))]
+    #[inline(always)]
+    pub(super) fn before_tick(_: &mut RtSetup, _: &mut Loop) {}
+
+    #[cfg(not(feature = "fault-injection"))]
+    #[inline(always)]
+    pub(super) fn before_send(_: &mut RtSetup, _: &mut Loop) -> Send {
+        Send::Now
+    }
 }
 
 /// Writes `cmd` to the board and notifies the plant; returns when it was on the board.
@@ -496,6 +569,12 @@ struct Loop {
     echoed_ns: u64,
     echo_commands: u64,
     echo_epoch: u64,
+    /// States answered with a command since the thread started (fault injection counts
+    /// its ticks in these).
+    answered: u64,
+    /// The injected NaN has been armed.
+    #[cfg_attr(not(feature = "fault-injection"), allow(dead_code))]
+    nan_armed: bool,
 }
 
 impl Loop {
@@ -515,6 +594,8 @@ impl Loop {
             echoed_ns: bus::monotonic_ns(),
             echo_commands: 0,
             echo_epoch: bus::monotonic_ns(),
+            answered: 0,
+            nan_armed: false,
         }
     }
 

@@ -21,6 +21,14 @@ use tactus_core::config::TaskSpace;
 /// 100 Hz is 10 ms).
 const ORDER_TAKE_WAIT: Duration = Duration::from_millis(50);
 
+/// tactus-rt passes its loop at least every 20 ms while it runs; the service manager's
+/// watchdog is fed only while its last pass is younger than this.
+const HEARTBEAT_FRESH: Duration = Duration::from_millis(100);
+
+/// Longest the supervisor serves requests before it looks after telemetry, the watchdog
+/// and signals again.
+const REQUEST_PASS: Duration = Duration::from_millis(5);
+
 /// How often the supervisor reads the kernel's count of tactus-rt's voluntary switches.
 const SWITCH_READ_EVERY: Duration = Duration::from_millis(20);
 use tactus_core::messages::{Fault, Mode, Request, RequestKind, Response, ServiceNames, SCHEMA_VERSION};
@@ -75,6 +83,12 @@ pub enum SupervisorError {
     /// The real-time thread ended while the daemon was meant to run.
     #[error("tactus-rt ended unexpectedly (its reason is logged above): stopping so the service manager can restart tactusd")]
     RealTimeEnded,
+    /// The real-time thread made no progress for `[daemon] rt_hang_exit_ms`.
+    #[error("tactus-rt made no progress for {ms} ms (hung): exiting so the service manager can restart tactusd; the plant holds the arm")]
+    RealTimeHung {
+        /// How long it had been silent, ms.
+        ms: u64,
+    },
 }
 
 /// Counters the supervisor keeps.
@@ -103,6 +117,7 @@ impl Supervisor {
         let period = Duration::from_secs_f64(1.0 / self.telemetry_hz);
         let mut next_telemetry = Instant::now();
         let mut counters = Counters::default();
+        counters.wire.fault_injection = self.config.faults.is_some();
         let mut last_logged = (Mode::Idle.code(), Fault::None.code());
         let mut plant_restarts_logged = 0;
         tracing::info!(instance = %self.instance, "supervisor serving requests");
@@ -110,6 +125,9 @@ impl Supervisor {
         let watchdog = self.manager.watchdog_interval();
         let mut next_watchdog = Instant::now();
         let mut heartbeat_seen = self.heartbeat.load(Ordering::Relaxed);
+        let mut heartbeat_at = Instant::now();
+        let hang_exit = Duration::from_millis(self.config.daemon.rt_hang_exit_ms);
+        let mut hang_logged = 0;
         let mut next_switch_read = Instant::now();
         while !bus::termination_requested() {
             if self.rt_exited.load(Ordering::SeqCst) {
@@ -139,15 +157,28 @@ impl Supervisor {
                 let fault = Fault::from_code(latest.fault).and_then(Fault::label).unwrap_or("none");
                 self.manager.status(&format!("serving instance {}; mode {mode}; fault {fault}", self.instance));
             }
+            let heartbeat = self.heartbeat.load(Ordering::Relaxed);
+            if heartbeat != heartbeat_seen {
+                (heartbeat_seen, heartbeat_at) = (heartbeat, Instant::now());
+            }
+            let injected_hang = self.live.injected_hang_ns.load(Ordering::Acquire);
+            if injected_hang != hang_logged {
+                hang_logged = injected_hang;
+                tracing::warn!(at_ns = injected_hang, "fault injection: tactus-rt hangs now");
+                self.manager.status(&format!("serving instance {}; injected hang of tactus-rt", self.instance));
+            }
             if let Some(interval) = watchdog {
                 // Confirm liveness only while the real-time thread makes progress: a hung
                 // tactus-rt lets the manager's watchdog expire and restart the daemon.
-                let heartbeat = self.heartbeat.load(Ordering::Relaxed);
-                if Instant::now() >= next_watchdog && heartbeat != heartbeat_seen {
+                if Instant::now() >= next_watchdog && heartbeat_at.elapsed() < HEARTBEAT_FRESH {
                     self.manager.watchdog();
-                    heartbeat_seen = heartbeat;
                     next_watchdog = Instant::now() + interval;
                 }
+            }
+            if !hang_exit.is_zero() && heartbeat_at.elapsed() >= hang_exit {
+                let ms = heartbeat_at.elapsed().as_millis() as u64;
+                self.manager.stopping();
+                return Err(SupervisorError::RealTimeHung { ms });
             }
             if latest.plant_restarts != plant_restarts_logged {
                 tracing::warn!(
@@ -157,11 +188,19 @@ impl Supervisor {
                 );
                 plant_restarts_logged = latest.plant_restarts;
             }
-            loop {
+            // Bounded per pass, in number and time: clients sending as fast as answers come
+            // must not starve telemetry, the watchdog or a SIGTERM (they did: 8 clients kept
+            // this loop busy for good). What waits stays in the service's bounded queue.
+            let pass = Instant::now();
+            for _ in 0..bus::MAX_CLIENTS * bus::MAX_REQUESTS_IN_FLIGHT {
+                if pass.elapsed() >= REQUEST_PASS {
+                    break;
+                }
                 match server.receive() {
                     Ok(Some(active)) => {
                         let request = *active.payload();
-                        let rt_status = self.taken(rt_status, counters.generation);
+                        let now = self.status.latest();
+                        let rt_status = self.taken(now, counters.generation);
                         let response = self.handle(&request, &rt_status, &mut counters);
                         if active.send_copy(response).is_err() {
                             tracing::warn!("a client left before its answer");

@@ -18,6 +18,8 @@ pub struct SupervisorCounters {
     pub rt_voluntary_switches: u64,
     /// See `rt_voluntary_switches`.
     pub rt_waits: u64,
+    /// A `[faults]` plan is in force.
+    pub fault_injection: bool,
 }
 
 /// The telemetry of `status` with the supervisor's `counters`, for `dof` joints.
@@ -90,7 +92,9 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -
         guard_interventions: t.guard_interventions,
         config_generation: t.config_generation,
         reloads_rejected: counters.reloads_rejected,
+        refused_states: t.refused_states,
+        non_finite_ticks: t.non_finite_ticks,
         plant_flags: plant.flags,
-        reserved: 0,
+        fault_injection: u32::from(counters.fault_injection),
     }
 }

@@ -15,17 +15,23 @@ use std::time::Duration;
 use tactus_bus::{self as bus, ENTRY};
 use tactus_core::config::{invalid, ConfigError, RobotConfig};
 use tactus_core::config_file::{fields_of, ConfigFile, Fields};
+use tactus_core::faults::{Corruption, FaultPlan};
 use tactus_core::scenario::{PlantSection, PlantSettings};
 
 /// The sections of a robot config tactus-sim reads, with their fields; `[daemon]` is
 /// tactusd's.
-pub const SIM_FILE: [(&str, Option<Fields>); 5] = [
+pub const SIM_FILE: [(&str, Option<Fields>); 6] = [
     tactus_core::config::ROBOT_TABLES[0],
     tactus_core::config::ROBOT_TABLES[1],
     tactus_core::config::ROBOT_TABLES[2],
     ("sim", Some(sim_fields)),
     ("daemon", None),
+    (tactus_core::faults::SECTION, Some(fields_of::<FaultPlan>)),
 ];
+
+/// True in builds with the `fault-injection` feature (test builds): only they read
+/// `[faults]`.
+pub const FAULT_INJECTION: bool = cfg!(feature = "fault-injection");
 use tactus_core::latency::host_stalled;
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
 use tactus_core::placement::CpuPlacement;
@@ -99,6 +105,8 @@ pub struct SimConfig {
     pub priority: i32,
     /// Where the loop runs.
     pub cpus: CpuPlacement,
+    /// Faults to inject (`[faults]`, fault-injection builds only).
+    pub faults: Option<FaultPlan>,
 }
 
 impl SimConfig {
@@ -114,8 +122,9 @@ impl SimConfig {
         let mut errors = file.errors(&SIM_FILE);
         let robot = RobotConfig::from_file(&file).map_err(|e| errors.note(e));
         let sim = Self::from_sections(&file, robot.as_ref().ok(), rate_hz).map_err(|e| errors.note(e));
-        match (robot, sim) {
-            (Ok(_), Ok(Some(cfg))) if errors.is_empty() => Ok(cfg),
+        let faults = FaultPlan::from_file(&file, "tactus-sim", FAULT_INJECTION).map_err(|e| errors.note(e));
+        match (robot, sim, faults) {
+            (Ok(_), Ok(Some(cfg)), Ok(faults)) if errors.is_empty() => Ok(SimConfig { faults, ..cfg }),
             _ => Err(errors.into_vec()),
         }
     }
@@ -159,6 +168,7 @@ impl SimConfig {
             plant,
             priority: s.priority,
             cpus: s.cpus,
+            faults: None,
         }))
     }
 }
@@ -307,10 +317,17 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
     let mut next_board_try = 0u64;
     let mut deadline = bus::monotonic_ns() + period_ns;
     tracing::info!(instance, rate_hz = 1.0 / cfg.period, lockstep, robot = %robot.model.name, "simulator running");
+    let mut injected = Injected { plan: cfg.faults.unwrap_or_default(), ..Injected::default() };
+    if let Some(summary) = injected.plan.plant_summary() {
+        tracing::warn!("fault injection: {summary}");
+    }
+    let n = robot.model.dof();
 
     while !bus::termination_requested() {
         let published = bus::monotonic_ns();
-        state_board.entry.update_with_copy(task.state(published));
+        let mut state = task.state(published);
+        injected.apply(&mut state);
+        state_board.entry.update_with_copy(state);
         let _ = notifier.notify();
         // The daemon creates the command board; look for it every 100 ms until it appears.
         if command_port.is_none() && published >= next_board_try {
@@ -328,6 +345,9 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         if lockstep && !answered {
             task.repeat_period();
             continue;
+        }
+        if answered {
+            injected.answered(&task.last_command().omega[..n]);
         }
         let end = task.end_period();
         if end.hold_released {
@@ -355,14 +375,28 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         rtt_max_ns = rtt.max,
         "simulator stopped"
     );
+    if injected.plan != FaultPlan::default() {
+        tracing::info!(
+            corrupted = injected.corrupted,
+            frozen = injected.frozen,
+            moved_on_injected = injected.moved,
+            "fault injection: states spoilt, and answers that moved the arm on one"
+        );
+    }
     match outputs.latency_report {
-        Some(path) => write_latency_report(path, &task, 1.0 / cfg.period, lockstep),
+        Some(path) => write_latency_report(path, &task, 1.0 / cfg.period, lockstep, &injected),
         None => Ok(()),
     }
 }
 
 /// The round-trip distribution and the counters at exit, as one JSON object.
-fn write_latency_report(path: &Path, task: &PlantTask, rate_hz: f64, lockstep: bool) -> Result<(), SimError> {
+fn write_latency_report(
+    path: &Path,
+    task: &PlantTask,
+    rate_hz: f64,
+    lockstep: bool,
+    injected: &Injected,
+) -> Result<(), SimError> {
     let (rtt, c) = (task.rtt(), task.counters());
     let us = |ns: u64| ns as f64 / 1e3;
     let report = serde_json::json!({
@@ -382,12 +416,60 @@ fn write_latency_report(path: &Path, task: &PlantTask, rate_hz: f64, lockstep: b
         "missing": c.missing,
         "host_stalls": c.host_stalls,
         "hold_events": c.hold_events,
+        "injected": {
+            "corrupted": injected.corrupted,
+            "frozen": injected.frozen,
+            "moved_on_injected": injected.moved,
+        },
     });
     std::fs::write(path, format!("{report}\n")).map_err(|source| SimError::Output {
         what: "latency report",
         path: path.to_owned(),
         source,
     })
+}
+
+/// `[faults]` applied to the states this plant publishes, and what became of them.
+#[derive(Debug, Default)]
+struct Injected {
+    plan: FaultPlan,
+    /// The simulated time of the last state with a running clock, s.
+    last_time: f64,
+    /// States sent corrupt.
+    corrupted: u64,
+    /// States sent with the frozen clock.
+    frozen: u64,
+    /// This period's state is one of those.
+    spoilt: bool,
+    /// Spoilt states answered by a command that moves the arm (the daemon must refuse
+    /// them: this stays 0).
+    moved: u64,
+}
+
+impl Injected {
+    /// Spoils `state` if the plan says so.
+    fn apply(&mut self, state: &mut PlantState) {
+        self.spoilt = false;
+        if self.plan.frozen(state.seq) {
+            state.sim_time = self.last_time;
+            self.frozen += 1;
+            self.spoilt = true;
+        } else {
+            self.last_time = state.sim_time;
+        }
+        if FaultPlan::nth(self.plan.corrupt_every, state.seq) {
+            self.corrupted += 1;
+            Corruption::nth(self.corrupted).apply(state);
+            self.spoilt = true;
+        }
+    }
+
+    /// This period's state was answered with `omega`.
+    fn answered(&mut self, omega: &[f64]) {
+        if self.spoilt && omega.iter().any(|w| *w != 0.0) {
+            self.moved += 1;
+        }
+    }
 }
 
 /// The plant's own ports, made before the main loop.

@@ -122,6 +122,9 @@ class Status:
     config_generation: int
     reloads_rejected: int
     rt_reconnect_allocations: int
+    refused_states: int
+    non_finite_ticks: int
+    fault_injection: bool
     accepted: int
     rejected: int
     generation: int
@@ -201,6 +204,9 @@ class Status:
             config_generation=t.config_generation,
             reloads_rejected=t.reloads_rejected,
             rt_reconnect_allocations=t.rt_reconnect_allocations,
+            refused_states=t.refused_states,
+            non_finite_ticks=t.non_finite_ticks,
+            fault_injection=bool(t.fault_injection),
             accepted=t.accepted,
             rejected=t.rejected,
             generation=t.generation,
