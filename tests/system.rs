@@ -1039,3 +1039,118 @@ fn the_request_queue_is_bounded_and_a_client_past_it_is_told_so() {
     assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
     assert_eq!(sim.stop(), Some(0));
 }
+
+/// Starts tactusd alone on `inst` and waits for it to end by itself; its exit code and log.
+fn daemon_alone_until_it_ends(inst: &str) -> (Option<i32>, String) {
+    let mut daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", inst]);
+    let start = std::time::Instant::now();
+    while daemon.running() && start.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!daemon.running(), "tactusd kept running beside a foreign service: {}", daemon.log_text());
+    (daemon.stop(), daemon.log_text())
+}
+
+#[test]
+fn services_made_by_another_program_or_held_by_one_are_refused_by_name() {
+    let _g = serial();
+    use iceoryx2::prelude::ServiceName;
+    // The request service with other message types.
+    let inst = instance("foreign-requests");
+    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let node = tactus_bus::node(&format!("impostor-{inst}")).expect("node");
+    let name = ServiceName::new(&names.control).expect("name");
+    let _requests = node.service_builder(&name).request_response::<u64, u64>().create().expect("impostor");
+    let (code, log) = daemon_alone_until_it_ends(&inst);
+    assert_eq!(code, Some(3), "{log}");
+    assert!(log.contains("was made by another program with other message types"), "{log}");
+
+    // Telemetry with another sample type.
+    let inst = instance("foreign-telemetry");
+    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let name = ServiceName::new(&names.telemetry).expect("name");
+    let _telemetry = node.service_builder(&name).publish_subscribe::<[u8; 16]>().create().expect("impostor");
+    let (code, log) = daemon_alone_until_it_ends(&inst);
+    assert_eq!(code, Some(3), "{log}");
+    assert!(log.contains("was made by another program with other message types"), "{log}");
+
+    // The right telemetry service, but its one publisher is someone else's.
+    let inst = instance("second-publisher");
+    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let telemetry = tactus_bus::telemetry(&node, &names).expect("telemetry service");
+    let _publisher = telemetry.publisher_builder().create().expect("impostor publisher");
+    let (code, log) = daemon_alone_until_it_ends(&inst);
+    assert_eq!(code, Some(3), "{log}");
+    assert!(log.contains("telemetry publisher") && log.contains("another live process holds it"), "{log}");
+
+    // The command board with another entry type.
+    let inst = instance("foreign-command-board");
+    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let board = tactus_bus::take_board(&node, &names.command_board, 7u64, Duration::from_secs(2), &|| false)
+        .expect("impostor board");
+    // Kept open by a reader, without its writer: the daemon may write it, if it can.
+    let _board = tactus_bus::open_board_retrying(&node, &names.command_board, Duration::from_secs(2), &|| false)
+        .expect("impostor board kept open");
+    drop(board);
+    let (code, log) = daemon_alone_until_it_ends(&inst);
+    assert!(code == Some(3) || code == Some(5), "{log}");
+    assert!(log.contains("has no JointCommand entry: another program made it"), "{log}");
+}
+
+#[test]
+fn garbage_on_the_command_board_is_refused_counted_and_moves_nothing() {
+    let _g = serial();
+    let inst = instance("garbage-commands");
+    let trace = trace_path("garbage-commands");
+    let report = Scratch::new("garbage-commands-report", "json");
+    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let node = tactus_bus::node(&format!("impostor-{inst}")).expect("node");
+    // An impostor writes the command board (the right type, garbage inside) before the
+    // plant comes: another schema, then NaN rates, a new number each time.
+    let board = tactus_bus::take_board(
+        &node,
+        &names.command_board,
+        tactus_core::messages::JointCommand::empty(),
+        Duration::from_secs(2),
+        &|| false,
+    )
+    .expect("impostor board");
+    let mut sim = Proc::start(
+        "tactus-sim",
+        &[
+            "--config",
+            "configs/iiwa7.toml",
+            "--instance",
+            &inst,
+            "--trace",
+            trace.to_str().expect("utf-8"),
+            "--latency-report",
+            report.to_str().expect("utf-8"),
+        ],
+    );
+    let start = std::time::Instant::now();
+    let mut seq = 0;
+    while start.elapsed() < Duration::from_secs(3) {
+        seq += 1;
+        let mut cmd = tactus_core::messages::JointCommand::empty();
+        (cmd.seq, cmd.answers_seq, cmd.epoch) = (seq, seq, 4242);
+        cmd.omega[..7].copy_from_slice(&[0.5; 7]);
+        if seq % 2 == 0 {
+            cmd.schema += 1;
+        } else {
+            cmd.omega[3] = f64::NAN;
+        }
+        board.entry.update_with_copy(cmd);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(sim.stop(), Some(0), "{}", sim.log_text());
+    assert!(sim.log_text().contains("refused a command from the daemon's board"), "{}", sim.log_text());
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&*report).expect("report")).expect("report JSON");
+    assert!(u(&r, "refused_commands") >= 100, "{r}");
+    assert_eq!(u(&r, "answered"), 0, "a refused command is no answer: {r}");
+    let csv = Csv::read(&trace);
+    let omega: Vec<usize> = (0..7).map(|i| csv.col(&format!("omega{i}_rad_s"))).collect();
+    let moved = csv.rows.iter().filter(|row| omega.iter().any(|&c| row[c] != 0.0)).count();
+    assert_eq!(moved, 0, "the plant applied garbage in {moved} periods");
+}

@@ -52,7 +52,20 @@ pub enum ServiceError {
         /// iceoryx2's reason.
         detail: String,
     },
-    /// It exists with other settings, or could not be created.
+    /// Another program made it with other message types or settings: not a Tactus of
+    /// this build. Nothing of it is trusted.
+    #[error("{kind} service `{name}` was made by another program with other message types or settings ({detail}): not a Tactus of this build (messages schema {schema}); stop that program or use another instance")]
+    Foreign {
+        /// `event`, `request-response` or `publish-subscribe`.
+        kind: &'static str,
+        /// The name.
+        name: String,
+        /// iceoryx2's reason.
+        detail: String,
+        /// This build's [`tactus_core::messages::SCHEMA_VERSION`].
+        schema: u32,
+    },
+    /// It could not be opened or created.
     #[error("{kind} service `{name}` cannot be opened or created: {detail}")]
     Open {
         /// `event`, `request-response` or `publish-subscribe`.
@@ -113,7 +126,19 @@ pub struct PortError {
 
 /// `map_err` helper: a [`PortError`] for `what` from iceoryx2's error.
 pub fn port_error<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> PortError {
-    move |e| PortError { what, detail: format!("{e:?}") }
+    move |e| {
+        let detail = format!("{e:?}");
+        // Single-place ports (the one request server, the one telemetry publisher) that
+        // another live process holds.
+        let detail = if detail.contains("ExceedsMaxSupported") {
+            format!(
+                "{detail}: another live process holds it (is a second tactusd or tactus-sim running on this instance?)"
+            )
+        } else {
+            detail
+        };
+        PortError { what, detail }
+    }
 }
 
 /// Any bus set-up failure, for callers that only pass it on.
@@ -134,7 +159,13 @@ pub enum BusError {
 }
 
 fn open_err(kind: &'static str, name: &str, e: impl std::fmt::Debug) -> ServiceError {
-    ServiceError::Open { kind, name: name.to_owned(), detail: format!("{e:?}") }
+    let detail = format!("{e:?}");
+    // iceoryx2 names every mismatch of types, pattern or settings `Incompatible...`.
+    if detail.contains("Incompatible") {
+        let schema = tactus_core::messages::SCHEMA_VERSION;
+        return ServiceError::Foreign { kind, name: name.to_owned(), detail, schema };
+    }
+    ServiceError::Open { kind, name: name.to_owned(), detail }
 }
 
 fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
@@ -287,7 +318,13 @@ fn try_take_board<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         // a reader holds it; our readers release a silent writer's board, so wait for that
         // (this attempt's handles are dropped first, or they would keep the service alive).
         EntryHandleMutError::HandleAlreadyExists => Attempt::Retry(BoardError::HeldByDeadWriter { name: name.clone() }),
-        other => Attempt::Fatal(BoardError::Port { name: name.clone(), detail: format!("entry: {other:?}") }),
+        EntryHandleMutError::EntryDoesNotExist => Attempt::Fatal(BoardError::Port {
+            name: name.clone(),
+            detail: format!(
+                "has no {} entry: another program made it (not a Tactus of this build); stop it or use another instance",
+                std::any::type_name::<T>().rsplit("::").next().unwrap_or("expected")
+            ),
+        }),
     })?;
     Ok(WrittenBoard { entry, _writer: writer, _board: board })
 }

@@ -373,6 +373,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         rtt_p50_ns = rtt.p50,
         rtt_p99_ns = rtt.p99,
         rtt_max_ns = rtt.max,
+        refused_commands = c.refused_commands,
         "simulator stopped"
     );
     if injected.plan != FaultPlan::default() {
@@ -416,6 +417,7 @@ fn write_latency_report(
         "missing": c.missing,
         "host_stalls": c.host_stalls,
         "hold_events": c.hold_events,
+        "refused_commands": c.refused_commands,
         "injected": {
             "corrupted": injected.corrupted,
             "frozen": injected.frozen,
@@ -550,6 +552,16 @@ fn take_command(task: &mut PlantTask, port: &Option<CommandPort>) -> bool {
     let Some((_, _, entry)) = port else { return false };
     let cmd: JointCommand = *entry.get();
     let received = task.receive(&cmd, bus::monotonic_ns());
+    if received.receipt == Receipt::Refused {
+        let refused = task.counters().refused_commands;
+        if refused == 1 || refused % 1000 == 0 {
+            tracing::warn!(
+                refused,
+                schema = cmd.schema,
+                "refused a command from the daemon's board: another schema or a non-finite rate (the arm stands still)"
+            );
+        }
+    }
     if received.daemon_restarted {
         tracing::info!(seq = task.seq(), "a restarted tactusd answers");
     }

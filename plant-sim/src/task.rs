@@ -24,6 +24,9 @@ pub enum Receipt {
     Late,
     /// A new command for no state of ours (ahead, or from before a restart of ours).
     Other,
+    /// A command that is not one: another schema, or a non-finite rate. Counted, never
+    /// applied (the arm stands still that period) and no answer.
+    Refused,
 }
 
 /// The answer to [`PlantTask::receive`].
@@ -61,6 +64,8 @@ pub struct PlantCounters {
     pub hold_events: u64,
     /// Late or missing answers in periods where this process itself woke late.
     pub host_stalls: u64,
+    /// Commands refused: another schema, or a non-finite rate (garbage on the board).
+    pub refused_commands: u64,
 }
 
 /// The simulated robot controller. See the module docs.
@@ -82,6 +87,8 @@ pub struct PlantTask {
     silent_periods: u32,
     holding: bool,
     daemon_epoch: u64,
+    /// The last refused command's (epoch, seq): each is counted once.
+    last_refused: (u64, u64),
     last_command_seq: u64,
     last_command: JointCommand,
     omega: JointVector,
@@ -108,6 +115,7 @@ impl PlantTask {
             silent_periods: 0,
             holding: false,
             daemon_epoch: 0,
+            last_refused: (0, 0),
             last_command_seq: 0,
             last_command: JointCommand::empty(),
             omega: JointVector::zeros(),
@@ -145,6 +153,17 @@ impl PlantTask {
         if cmd.seq == 0 {
             return out;
         }
+        let n = self.n;
+        if cmd.schema != SCHEMA_VERSION || !cmd.omega[..n].iter().all(|x| x.is_finite()) {
+            // Not a command of ours: nothing in it (its epoch, its numbers) is trusted.
+            if (cmd.epoch, cmd.seq) != self.last_refused {
+                self.last_refused = (cmd.epoch, cmd.seq);
+                self.counters.refused_commands += 1;
+                self.omega = JointVector::zeros();
+                out.receipt = Receipt::Refused;
+            }
+            return out;
+        }
         if cmd.epoch != self.daemon_epoch {
             // Another daemon run: its commands count from 1 again.
             out.daemon_restarted = self.daemon_epoch != 0;
@@ -156,11 +175,7 @@ impl PlantTask {
         }
         self.last_command_seq = cmd.seq;
         self.last_command = *cmd;
-        let n = self.n;
-        self.omega = JointVector::zeros();
-        if cmd.schema == SCHEMA_VERSION && cmd.omega[..n].iter().all(|x| x.is_finite()) {
-            self.omega.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&cmd.omega);
-        }
+        self.omega.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&cmd.omega);
         out.receipt = if cmd.answers_seq == self.seq {
             self.rtt.record(now_ns.saturating_sub(self.published_ns));
             self.answered = true;

@@ -120,13 +120,22 @@ fn a_hostile_command_moves_nothing() {
     let mut t = task(false);
     let mut nan = command(5, 1, 1);
     nan.omega[2] = f64::NAN;
-    let (_, end) = period(&mut t, 0, Some(nan));
-    assert!(end.answered);
+    let (r, end) = period(&mut t, 0, Some(nan));
+    assert_eq!(r, Some(Receipt::Refused));
+    assert!(!end.answered, "a refused command is no answer");
     assert_eq!(end.applied, JointVector::zeros(), "NaN in a command: zero motion");
     let mut foreign = command(5, 2, 2);
     foreign.schema = SCHEMA_VERSION + 1;
-    let (_, end) = period(&mut t, PERIOD_NS, Some(foreign));
+    foreign.epoch = 999; // garbage: not taken for a daemon restart either
+    let (r, end) = period(&mut t, PERIOD_NS, Some(foreign));
+    assert_eq!(r, Some(Receipt::Refused));
     assert_eq!(end.applied, JointVector::zeros(), "another schema: zero motion");
+    // Each refused once, however often it is seen; a good command is taken again.
+    assert_eq!(t.receive(&foreign, 2 * PERIOD_NS - 10).receipt, Receipt::Nothing);
+    assert_eq!(t.counters().refused_commands, 2);
+    let (r, end) = period(&mut t, 2 * PERIOD_NS, Some(command(5, 3, 3)));
+    assert_eq!(r, Some(Receipt::Answer));
+    assert_ne!(end.applied, JointVector::zeros());
 }
 
 #[test]
