@@ -1154,3 +1154,181 @@ fn garbage_on_the_command_board_is_refused_counted_and_moves_nothing() {
     let moved = csv.rows.iter().filter(|row| omega.iter().any(|&c| row[c] != 0.0)).count();
     assert_eq!(moved, 0, "the plant applied garbage in {moved} periods");
 }
+
+/// Users and a group made for one test, removed when dropped.
+struct Accounts {
+    group: String,
+    users: Vec<String>,
+}
+
+impl Accounts {
+    fn run(cmd: &str, args: &[&str]) {
+        let o = std::process::Command::new(cmd).args(args).output().unwrap_or_else(|e| panic!("{cmd}: {e}"));
+        assert!(o.status.success(), "{cmd} {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+}
+
+impl Drop for Accounts {
+    fn drop(&mut self) {
+        for u in &self.users {
+            let _ = std::process::Command::new("userdel").arg(u).output();
+        }
+        let _ = std::process::Command::new("groupdel").arg(&self.group).output();
+    }
+}
+
+#[test]
+fn an_operator_in_the_daemons_group_commands_the_arm_and_one_outside_it_is_told_the_group() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: making users and a group needs root (CI runs as root)");
+        return;
+    }
+    let _g = serial();
+    let pid = std::process::id();
+    let (group, member, outsider) = (format!("tx-g{pid}"), format!("tx-in{pid}"), format!("tx-out{pid}"));
+    let accounts = Accounts { group: group.clone(), users: vec![member.clone(), outsider.clone()] };
+    Accounts::run("groupadd", &[&group]);
+    Accounts::run("useradd", &["-M", "-N", "-s", "/usr/sbin/nologin", "-G", &group, &member]);
+    Accounts::run("useradd", &["-M", "-N", "-s", "/usr/sbin/nologin", &outsider]);
+    // A place both users can reach: the client binary, a scenario, the runtime directory
+    // and a directory the member may write its recording to.
+    let place = std::env::temp_dir().join(format!("tactus-operators-{pid}"));
+    let _ = std::fs::remove_dir_all(&place);
+    std::fs::create_dir_all(place.join("out")).expect("place");
+    use std::os::unix::fs::PermissionsExt;
+    for d in [&place, &place.join("out")] {
+        std::fs::set_permissions(d, std::fs::Permissions::from_mode(0o755)).expect("mode");
+    }
+    Accounts::run("chown", &[&member, place.join("out").to_str().expect("utf-8")]);
+    let client = place.join("tactus");
+    std::fs::copy(bin_dir().join("tactus"), &client).expect("copy the client");
+    // The scenario names its robot config (`../iiwa7.toml`), which names its URDF.
+    std::fs::create_dir_all(place.join("scenarios")).expect("scenarios");
+    std::fs::set_permissions(place.join("scenarios"), std::fs::Permissions::from_mode(0o755)).expect("mode");
+    for (from, to) in [
+        ("configs/scenarios/iiwa-point.toml", "scenarios/point.toml"),
+        ("configs/iiwa7.toml", "iiwa7.toml"),
+        ("configs/iiwa7.urdf", "iiwa7.urdf"),
+    ] {
+        std::fs::copy(root().join(from), place.join(to)).unwrap_or_else(|e| panic!("{from}: {e}"));
+    }
+    let runtime = place.join("run");
+    let runtime_env = ("TACTUS_RUNTIME_DIR", runtime.to_str().expect("utf-8"));
+
+    let inst = instance("operators");
+    let cfg = iiwa_config_with_daemon("operators", &format!("group = {group:?}"));
+    let c = cfg.to_str().expect("utf-8");
+    let mut sim = Proc::start("tactus-sim", &["--config", c, "--instance", &inst]);
+    let mut daemon = Proc::start_with_env("tactusd", &["--config", c, "--instance", &inst], &[runtime_env]);
+    wait_for(&inst, Duration::from_secs(15), |s| u(s, "state_seq") > 0);
+    // The directory is root:group 0750, the socket 0660: others nothing.
+    let socket = runtime.join(&inst).join("control.sock");
+    let t = std::time::Instant::now();
+    while !socket.exists() && t.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    use std::os::unix::fs::MetadataExt;
+    let dir = std::fs::metadata(runtime.join(&inst)).expect("the instance's directory");
+    let sock = std::fs::metadata(&socket).expect("the socket");
+    assert_eq!((dir.mode() & 0o777, sock.mode() & 0o777), (0o750, 0o660));
+    let gid = tactus_bus::access::group_id(&group).expect("gid");
+    assert_eq!((dir.uid(), dir.gid(), sock.gid()), (0, gid, gid));
+
+    let as_user = |user: &str, args: &[&str]| {
+        std::process::Command::new("runuser")
+            .args(["-u", user, "--", "env", &format!("TACTUS_RUNTIME_DIR={}", runtime.display())])
+            .arg(&client)
+            .args(["--instance", &inst])
+            .args(args)
+            .current_dir(&place)
+            .output()
+            .expect("runuser")
+    };
+    let ok = |args: &[&str]| {
+        let o = as_user(&member, args);
+        assert!(
+            o.status.success(),
+            "{member} {args:?}: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    // Every subcommand that talks to a daemon, as the member.
+    let st: serde_json::Value = serde_json::from_str(ok(&["status", "--json"]).trim()).expect("status JSON");
+    assert!(u(&st, "state_seq") > 0, "{st}");
+    ok(&["tare"]);
+    ok(&["move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]);
+    let running = wait_for(&inst, Duration::from_secs(5), |s| s["mode"] == "running");
+    ok(&["force", "set", "6"]);
+    let pressing = wait_for(&inst, Duration::from_secs(10), |s| {
+        s["time_s"].as_f64().unwrap_or(0.0) > running["time_s"].as_f64().unwrap_or(0.0) + 3.0
+    });
+    assert!((pressing["true_force_n"].as_f64().unwrap_or(0.0) - 6.0).abs() < 1.0, "{pressing}");
+    let watched = ok(&["watch", "--duration", "1"]);
+    assert!(!watched.trim().is_empty(), "watch printed nothing");
+    ok(&["record", "out/run.csv", "--duration", "1"]);
+    let rows = Csv::read(&place.join("out/run.csv")).rows.len();
+    assert!(rows >= 30, "{rows} rows in 1 s at 50 Hz");
+    ok(&["hold"]);
+    ok(&["stop"]);
+    ok(&["scenario", "run", "scenarios/point.toml"]);
+    // The member's requests were validated like anyone's: a bad one is refused with its
+    // reason (exit 4), the daemon runs on.
+    let o = as_user(&member, &["force", "set", "500"]);
+    assert_eq!(o.status.code(), Some(4), "{}", String::from_utf8_lossy(&o.stderr));
+    // The outsider: exit 5, the group named.
+    let o = as_user(&outsider, &["status"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(5), "{err}");
+    assert!(err.contains(&format!("served to group `{group}` only")), "{err}");
+    let o = as_user(&outsider, &["move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]);
+    assert_eq!(o.status.code(), Some(5), "{}", String::from_utf8_lossy(&o.stderr));
+    // The Python client, as each user: the system's python3 with the package and the
+    // iceoryx2 bindings from the test venv (tests/python.rs makes it) copied where both
+    // users can read them (the venv's own interpreter lives in root's home).
+    let python = std::path::PathBuf::from("/usr/bin/python3");
+    let site = root().join("target/python-venv/lib/python3.11/site-packages");
+    std::fs::create_dir_all(place.join("site")).expect("site");
+    for package in ["iceoryx2", "flatbuffers"].map(|p| site.join(p)).iter().filter(|p| p.exists()) {
+        Accounts::run("cp", &["-r", package.to_str().expect("utf-8"), place.join("site").to_str().expect("utf-8")]);
+    }
+    Accounts::run("chmod", &["-R", "a+rX", place.join("site").to_str().expect("utf-8")]);
+    let py = |user: &str, code: &str| {
+        std::process::Command::new("runuser")
+            .args(["-u", user, "--", "env", &format!("TACTUS_RUNTIME_DIR={}", runtime.display())])
+            .arg(format!("PYTHONPATH={}:{}", place.join("python").display(), place.join("site").display()))
+            .arg(&python)
+            .args(["-c", code])
+            .current_dir(&place)
+            .output()
+            .expect("runuser python")
+    };
+    Accounts::run("cp", &["-r", root().join("python").to_str().expect("utf-8"), place.to_str().expect("utf-8")]);
+    Accounts::run("chmod", &["-R", "a+rX", place.join("python").to_str().expect("utf-8")]);
+    let usable = python.exists() && py(&member, "import iceoryx2").status.success();
+    if usable {
+        let code = format!(
+            "import tactus\nt = tactus.Tactus({inst:?})\nassert t.status().state_seq > 0\nt.force(5.0)\nprint(len(t.record(0.5)))"
+        );
+        let o = py(&member, &code);
+        assert!(o.status.success(), "python as {member}: {}", String::from_utf8_lossy(&o.stderr));
+        let samples: usize = String::from_utf8_lossy(&o.stdout).trim().parse().expect("a count");
+        assert!(samples >= 10, "{samples} samples in 0.5 s");
+        let code = format!(
+            "import tactus\ntry:\n    tactus.Tactus({inst:?}).status()\nexcept tactus.NotInGroup as e:\n    print(e)\n    raise SystemExit(5)"
+        );
+        let o = py(&outsider, &code);
+        assert_eq!(o.status.code(), Some(5), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("group `{group}` only")));
+    } else {
+        eprintln!("the Python part skipped: no python3 with the venv's iceoryx2 bindings that {member} may run");
+    }
+    assert!(daemon.running());
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+    assert!(!socket.exists(), "the socket goes with the daemon");
+    assert_eq!(sim.stop(), Some(0));
+    drop(accounts);
+    let _ = std::fs::remove_dir_all(&place);
+}

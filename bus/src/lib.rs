@@ -4,9 +4,12 @@
 //! `tactus-core`: the services of an instance opened identically by every process
 //! ([`services`]), the monotonic clock and the bounded waits ([`clock`]), termination and
 //! reload signals ([`signals`]), log set-up ([`logging`]) and what a real-time thread asks of
-//! the kernel ([`realtime`]: CPUs, SCHED_FIFO, PM-QoS, a probe of the host's lateness). One error enum per kind of
+//! the kernel ([`realtime`]: CPUs, SCHED_FIFO, PM-QoS, a probe of the host's lateness), and
+//! the control socket that serves a configured group of operators who are not root
+//! ([`access`]). One error enum per kind of
 //! operation ([`NodeError`], [`ServiceError`], [`BoardError`]), as iceoryx2 does.
 
+pub mod access;
 pub mod clock;
 pub mod logging;
 pub mod realtime;

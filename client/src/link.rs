@@ -1,6 +1,7 @@
 //! The client's link to one daemon instance: requests with a timeout, telemetry stream.
 
 use std::time::{Duration, Instant};
+use tactus_bus::access::{SocketClient, SocketError};
 use tactus_bus::{self as bus, Ipc};
 use tactus_core::messages::{Request, RequestKind, Response, ServiceNames, Telemetry, WireSetpoint, SCHEMA_VERSION};
 use tactus_core::setpoint::Setpoint;
@@ -38,6 +39,9 @@ pub enum LinkError {
         /// The bound.
         max: usize,
     },
+    /// The control socket refused or failed (not in the instance's group, say).
+    #[error("{0}")]
+    Socket(SocketError),
     /// No daemon answered in time.
     #[error("no answer from tactusd on instance `{instance}` within {timeout:?}: is it running?")]
     Timeout {
@@ -48,13 +52,21 @@ pub enum LinkError {
     },
 }
 
-/// A client connection.
+/// A client connection: the instance's iceoryx2 request service, or (for a user who is
+/// not root) its group's control socket ([`tactus_bus::access`]).
 pub struct Link {
     instance: String,
-    node: iceoryx2::node::Node<Ipc>,
-    client: iceoryx2::port::client::Client<Ipc, Request, (), Response, ()>,
-    control: bus::Control,
-    names: ServiceNames,
+    via: Via,
+}
+
+enum Via {
+    Bus {
+        node: iceoryx2::node::Node<Ipc>,
+        client: iceoryx2::port::client::Client<Ipc, Request, (), Response, ()>,
+        control: bus::Control,
+        names: ServiceNames,
+    },
+    Socket(std::cell::RefCell<SocketClient>),
 }
 
 impl std::fmt::Debug for Link {
@@ -63,12 +75,35 @@ impl std::fmt::Debug for Link {
     }
 }
 
+/// True when this process runs as root (it may use every iceoryx2 file of root's).
+fn is_root() -> bool {
+    // SAFETY: geteuid has no preconditions.
+    unsafe { libc::geteuid() == 0 }
+}
+
 impl Link {
-    /// Opens the request service of `instance`.
+    /// Opens the request service of `instance`; a user who is not root uses the
+    /// instance's control socket when it has one.
     pub fn open(instance: &str) -> Result<Self, LinkError> {
         let names = ServiceNames::for_instance(instance).map_err(|e| LinkError::Bus(e.to_string()))?;
-        let node = bus::node(&format!("tactus-client-{instance}-{}", std::process::id()))
-            .map_err(|e| LinkError::Bus(e.to_string()))?;
+        if !is_root() {
+            match SocketClient::connect(instance) {
+                Ok(Some(c)) => {
+                    return Ok(Link { instance: instance.to_owned(), via: Via::Socket(std::cell::RefCell::new(c)) })
+                }
+                Ok(None) => {}
+                Err(e) => return Err(LinkError::Socket(e)),
+            }
+        }
+        let node = bus::node(&format!("tactus-client-{instance}-{}", std::process::id())).map_err(|e| {
+            if is_root() {
+                LinkError::Bus(e.to_string())
+            } else {
+                LinkError::Bus(format!(
+                    "{e} (iceoryx2's files are its owner's alone: if root runs tactusd here, ask for its [daemon] group)"
+                ))
+            }
+        })?;
         let control = bus::control(&node, &names).map_err(|e| LinkError::Bus(e.to_string()))?;
         let client = control.client_builder().create().map_err(|e| match e {
             iceoryx2::service::port_factory::client::ClientCreateError::ExceedsMaxSupportedClients => {
@@ -76,14 +111,7 @@ impl Link {
             }
             e => LinkError::Bus(format!("request client: {e:?}")),
         })?;
-        Ok(Link { instance: instance.to_owned(), node, client, control, names })
-    }
-
-    /// True while some daemon's server port is on the request service (a daemon that died
-    /// without cleaning up stays counted until `bus::remove_dead_nodes` clears it).
-    fn daemon_present(&self) -> bool {
-        use iceoryx2::service::port_factory::PortFactory;
-        self.control.dynamic_config().number_of_servers() > 0
+        Ok(Link { instance: instance.to_owned(), via: Via::Bus { node, client, control, names } })
     }
 
     /// Sends one request and waits for its answer.
@@ -93,23 +121,40 @@ impl Link {
             WireSetpoint::encode,
         );
         let request = Request { schema: SCHEMA_VERSION, kind: kind.code(), setpoint };
+        let (node, client, control) = match &self.via {
+            Via::Bus { node, client, control, .. } => (node, client, control),
+            Via::Socket(socket) => {
+                return socket.borrow_mut().request(&request, REQUEST_TIMEOUT).map_err(|e| match e {
+                    SocketError::Timeout { .. } => {
+                        LinkError::Timeout { instance: self.instance.clone(), timeout: REQUEST_TIMEOUT }
+                    }
+                    e => LinkError::Socket(e),
+                })
+            }
+        };
+        let daemon_present = || {
+            // True while some daemon's server port is on the request service (a daemon
+            // that died without cleaning up stays counted until `bus::remove_dead_nodes`).
+            use iceoryx2::service::port_factory::PortFactory;
+            control.dynamic_config().number_of_servers() > 0
+        };
         let start = Instant::now();
         // No server at all: fail fast rather than after the whole timeout; a daemon has
         // NO_DAEMON_GRACE to appear (one starting right now). (A killed daemon's port stays
         // counted until some process clears dead nodes: then the timeout below applies.)
-        if !self.daemon_present() {
-            while !self.daemon_present() {
+        if !daemon_present() {
+            while !daemon_present() {
                 if start.elapsed() >= NO_DAEMON_GRACE {
                     return Err(LinkError::NoDaemon { instance: self.instance.clone() });
                 }
-                let _ = self.node.wait(Duration::from_millis(5));
+                let _ = node.wait(Duration::from_millis(5));
             }
         }
         // A server that appeared a moment ago may not be connected yet: resend until one
         // received the request, but never twice to a server that has it (a move taken twice
         // would restart its trajectory).
         while start.elapsed() < REQUEST_TIMEOUT {
-            let pending = self.client.send_copy(request).map_err(|e| match e {
+            let pending = client.send_copy(request).map_err(|e| match e {
                 iceoryx2::port::client::RequestSendError::ExceedsMaxActiveRequests => {
                     LinkError::TooManyInFlight { max: bus::MAX_REQUESTS_IN_FLIGHT }
                 }
@@ -122,7 +167,7 @@ impl Link {
                 if let Ok(Some(response)) = pending.receive() {
                     return Ok(*response.payload());
                 }
-                let _ = self.node.wait(Duration::from_millis(1));
+                let _ = node.wait(Duration::from_millis(1));
             }
         }
         Err(LinkError::Timeout { instance: self.instance.clone(), timeout: REQUEST_TIMEOUT })
@@ -133,26 +178,57 @@ impl Link {
         Ok(self.request(RequestKind::Status, None)?.telemetry)
     }
 
-    /// A telemetry subscriber.
+    /// A telemetry subscriber (over the control socket: a status request at 50 Hz on a
+    /// connection of its own).
     pub fn telemetry(&self) -> Result<TelemetryStream, LinkError> {
-        let service = bus::telemetry(&self.node, &self.names).map_err(|e| LinkError::Bus(e.to_string()))?;
+        let (node, names) = match &self.via {
+            Via::Bus { node, names, .. } => (node, names),
+            Via::Socket(_) => {
+                let link = Link::open(&self.instance)?;
+                return Ok(TelemetryStream::Polled {
+                    link: Box::new(link),
+                    next: std::cell::Cell::new(Instant::now()),
+                });
+            }
+        };
+        let service = bus::telemetry(node, names).map_err(|e| LinkError::Bus(e.to_string()))?;
         let subscriber = service
             .subscriber_builder()
             .create()
             .map_err(|e| LinkError::Bus(format!("telemetry subscriber: {e:?}")))?;
-        Ok(TelemetryStream { subscriber, _service: service })
+        Ok(TelemetryStream::Subscribed { subscriber, _service: service })
     }
 
     /// Sleeps on the node (returns early on a signal the node sees).
     pub fn wait(&self, d: Duration) {
-        let _ = self.node.wait(d);
+        match &self.via {
+            Via::Bus { node, .. } => {
+                let _ = node.wait(d);
+            }
+            Via::Socket(_) => std::thread::sleep(d),
+        }
     }
 }
 
+/// How often a telemetry stream over the control socket asks for the status.
+const POLLED_TELEMETRY: Duration = Duration::from_millis(20);
+
 /// Decimated telemetry samples.
-pub struct TelemetryStream {
-    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, Telemetry, ()>,
-    _service: bus::TelemetryService,
+pub enum TelemetryStream {
+    /// The iceoryx2 telemetry service.
+    Subscribed {
+        /// Its subscriber.
+        subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, Telemetry, ()>,
+        /// The service, kept open.
+        _service: bus::TelemetryService,
+    },
+    /// Status requests over the control socket, every [`POLLED_TELEMETRY`].
+    Polled {
+        /// A link of its own.
+        link: Box<Link>,
+        /// When the next is due.
+        next: std::cell::Cell<Instant>,
+    },
 }
 
 impl std::fmt::Debug for TelemetryStream {
@@ -164,8 +240,21 @@ impl std::fmt::Debug for TelemetryStream {
 impl TelemetryStream {
     /// Every sample received since the last call, oldest first.
     pub fn drain(&self, out: &mut Vec<Telemetry>) {
-        while let Ok(Some(s)) = self.subscriber.receive() {
-            out.push(*s.payload());
+        match self {
+            TelemetryStream::Subscribed { subscriber, .. } => {
+                while let Ok(Some(s)) = subscriber.receive() {
+                    out.push(*s.payload());
+                }
+            }
+            TelemetryStream::Polled { link, next } => {
+                let now = Instant::now();
+                if now >= next.get() {
+                    next.set((next.get() + POLLED_TELEMETRY).max(now));
+                    if let Ok(t) = link.status() {
+                        out.push(t);
+                    }
+                }
+            }
         }
     }
 }

@@ -66,6 +66,10 @@ pub struct DaemonSection {
     /// the daemon); 0: never, leave it to the service manager's watchdog. The loop passes
     /// at least every 20 ms while it runs.
     pub rt_hang_exit_ms: u64,
+    /// The group whose members may command the arm without being root: tactusd serves
+    /// them a control socket (`/run/tactus/<instance>/control.sock`, the directory 0750 and
+    /// the socket 0660, `root:<group>`, others nothing). Absent: root only.
+    pub group: Option<String>,
 }
 
 impl Default for DaemonSection {
@@ -82,6 +86,7 @@ impl Default for DaemonSection {
             fault_after_bad_ticks: 5,
             plant_silent_ms: 500,
             rt_hang_exit_ms: 2000,
+            group: None,
         }
     }
 }
@@ -120,6 +125,11 @@ impl DaemonSection {
         }
         if d.plant_silent_ms == 0 {
             return Err(invalid(path, "daemon.plant_silent_ms", 0, "must be at least 1"));
+        }
+        if let Some(group) = &d.group {
+            if let Err(e) = tactus_bus::access::group_id(group) {
+                return Err(invalid(path, "daemon.group", format!("{group:?}"), e));
+            }
         }
         if d.rt_hang_exit_ms != 0 && !(100..=3_600_000).contains(&d.rt_hang_exit_ms) {
             return Err(invalid(
@@ -174,6 +184,7 @@ mod tests {
             ("[daemon]\ncpu_dma_latency_us = -2\n", "daemon.cpu_dma_latency_us"),
             ("[daemon]\nspin_us = 200000\n", "daemon.spin_us"),
             ("[daemon]\nrt_hang_exit_ms = 50\n", "daemon.rt_hang_exit_ms"),
+            ("[daemon]\ngroup = \"no-such-group-of-tactus\"\n", "daemon.group"),
             // Sharing a file (and by default a CPU), the plant must preempt the daemon.
             ("[sim]\npriority = 80\n[daemon]\npriority = 80\n", "sim.priority"),
             ("[sim]\nx = 1\n[daemon]\npriority = 95\n", "sim.priority"),

@@ -245,6 +245,17 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     } else {
         None
     };
+    let socket = match &daemon.group {
+        Some(group) => match tactus_bus::access::ControlSocket::bind(&args.instance, group) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                stop.store(true, std::sync::atomic::Ordering::SeqCst);
+                let _ = rt_thread.join();
+                return Err((exit::BUS, e));
+            }
+        },
+        None => None,
+    };
     tracing::info!(
         instance = %args.instance, robot = %robot.model.name, variant = settings.variant.name(),
         "tactusd running"
@@ -265,6 +276,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         config_path: config_path.to_owned(),
         config: config.clone(),
         retunes: retune_tx,
+        socket,
     };
     let rt_exited_at_end = rt_exited;
     let result = supervisor.run();

@@ -66,6 +66,8 @@ pub struct Supervisor {
     pub config: DaemonConfig,
     /// Live-tunable settings to the real-time thread.
     pub retunes: triple::Writer<Retune>,
+    /// The control socket of `[daemon] group`, if one is configured.
+    pub socket: Option<bus::access::ControlSocket>,
 }
 
 impl std::fmt::Debug for Supervisor {
@@ -120,6 +122,10 @@ impl Supervisor {
         counters.wire.fault_injection = self.config.faults.is_some();
         let mut last_logged = (Mode::Idle.code(), Fault::None.code());
         let mut plant_restarts_logged = 0;
+        let mut socket = self.socket.take();
+        if let Some(s) = &socket {
+            tracing::info!(path = %s.path().display(), group = s.group(), "serving group members on the control socket");
+        }
         tracing::info!(instance = %self.instance, "supervisor serving requests");
         self.manager.ready(&format!("serving instance {}; mode idle", self.instance));
         let watchdog = self.manager.watchdog_interval();
@@ -212,6 +218,14 @@ impl Supervisor {
                         break;
                     }
                 }
+            }
+            if let Some(socket) = &mut socket {
+                // The group's operators: the same requests, the same answers.
+                socket.serve(|request| {
+                    let now = self.status.latest();
+                    let rt_status = self.taken(now, counters.generation);
+                    self.handle(request, &rt_status, &mut counters)
+                });
             }
             if Instant::now() >= next_telemetry {
                 next_telemetry += period;

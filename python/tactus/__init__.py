@@ -12,12 +12,13 @@ command line, with the same messages (``core/src/messages.rs``, described in
 """
 
 from ._wire import LayoutError, SCHEMA_VERSION
-from .client import COLUMNS, NoDaemon, Rejected, Status, Tactus, TactusError, to_numpy, to_pandas
+from .client import COLUMNS, NoDaemon, NotInGroup, Rejected, Status, Tactus, TactusError, to_numpy, to_pandas
 
 __all__ = [
     "COLUMNS",
     "LayoutError",
     "NoDaemon",
+    "NotInGroup",
     "Rejected",
     "SCHEMA_VERSION",
     "Status",

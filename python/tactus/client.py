@@ -1,4 +1,6 @@
-"""The Tactus client: requests to ``tactusd`` and its telemetry, over iceoryx2.
+"""The Tactus client: requests to ``tactusd`` and its telemetry, over iceoryx2, or, for a
+user who is not root, over the control socket of the daemon's ``[daemon] group``
+(``/run/tactus/<instance>/control.sock``, ``$TACTUS_RUNTIME_DIR``): the same messages.
 
 Units are SI throughout (m, rad, s, N, N·m); positions, normals and forces are in the
 robot's base frame. The daemon validates every set-point (the client only refuses what
@@ -9,7 +11,10 @@ by the daemon raises :class:`Rejected` with its reason, and nothing moves.
 from __future__ import annotations
 
 import ctypes
+import grp
 import math
+import os
+import socket
 import time
 from dataclasses import dataclass, field, fields
 from typing import Any, Dict, Iterator, List, Optional, Sequence
@@ -35,6 +40,44 @@ class Rejected(TactusError):
         super().__init__(reason)
         self.reason = reason
         self.status = status
+
+
+class NotInGroup(TactusError):
+    """The instance is served to a group this user is not in."""
+
+
+def _control_socket(instance: str) -> str:
+    return os.path.join(os.environ.get("TACTUS_RUNTIME_DIR", "/run/tactus"), instance, "control.sock")
+
+
+def _connect_socket(instance: str, timeout: float) -> Optional[socket.socket]:
+    """The instance's control socket for a user who is not root, or ``None`` (no group
+    is configured there, or this is root, who uses iceoryx2)."""
+    path = _control_socket(instance)
+    if os.geteuid() == 0:
+        return None
+    try:
+        gid = os.stat(os.path.dirname(path)).st_gid
+    except OSError:
+        return None
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    sock.settimeout(timeout)
+    try:
+        sock.connect(path)
+    except PermissionError:
+        sock.close()
+        try:
+            group = grp.getgrgid(gid).gr_name
+        except KeyError:
+            group = f"gid {gid}"
+        raise NotInGroup(
+            f"instance `{instance}` is served to group `{group}` only ({path}): this user is not in it "
+            f"(ask for `usermod -aG {group} $USER`, then log in again)"
+        ) from None
+    except OSError:
+        sock.close()
+        return None
+    return sock
 
 
 class NoDaemon(TactusError):
@@ -248,6 +291,11 @@ class Tactus:
     def __init__(self, instance: str = "default", timeout: float = REQUEST_TIMEOUT):
         self.instance = instance
         self.timeout = timeout
+        self._telemetry = None
+        # Not root: the group's control socket, when the instance has one.
+        self._socket = _connect_socket(instance, timeout)
+        if self._socket is not None:
+            return
         iox2.set_log_level(iox2.LogLevel.Error)
         self._node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
         # Opened with the same settings as every Tactus process (bus/src/services.rs).
@@ -262,7 +310,6 @@ class Tactus:
             .open_or_create()
         )
         self._client = self._control.client_builder().create()
-        self._telemetry = None
 
     # -- requests -------------------------------------------------------------------------
 
@@ -276,6 +323,8 @@ class Tactus:
         if setpoint is None:
             setpoint = _encode("hold", [0.0, 0.0, 0.0], [0.0], "constant", [0.0, 0.0, 1.0], None)
         request.setpoint = setpoint
+        if self._socket is not None:
+            return self._answer(self._socket_request(request))
         start = time.monotonic()
         if not self._daemon_present():
             while not self._daemon_present():
@@ -297,6 +346,21 @@ class Tactus:
                     return self._answer(response.payload().contents)
                 time.sleep(0.001)
         raise NoDaemon(f"no answer from tactusd on instance `{self.instance}` within {self.timeout} s: is it running?")
+
+    def _socket_request(self, request: Any) -> Any:
+        """One request over the control socket: its bytes out, the answer's bytes back."""
+        size = ctypes.sizeof(wire.Response)
+        try:
+            self._socket.sendall(bytes(request))
+            data = b""
+            while len(data) < size:
+                chunk = self._socket.recv(size - len(data))
+                if not chunk:
+                    raise NoDaemon(f"instance `{self.instance}`: the daemon closed the control socket")
+                data += chunk
+        except socket.timeout:
+            raise NoDaemon(f"no answer from tactusd on instance `{self.instance}` within {self.timeout} s") from None
+        return wire.Response.from_buffer_copy(data)
 
     @staticmethod
     def _answer(r: Any) -> "Status":
@@ -421,6 +485,13 @@ class Tactus:
         """Telemetry samples from now on as they come (``[daemon] telemetry_hz``).
         Ends after ``duration`` s (if given); raises :class:`NoDaemon` when none arrives for
         ``timeout`` s. A restarted daemon's samples continue the same stream."""
+        if self._socket is not None:
+            # Over the control socket: the status at the telemetry rate.
+            start = time.monotonic()
+            while duration is None or time.monotonic() - start < duration:
+                yield self.status()
+                time.sleep(0.02)
+            return
         sub = self._subscriber()
         # From now on: samples buffered since an earlier stream are old.
         while sub.receive() is not None:
