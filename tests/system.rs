@@ -1171,6 +1171,18 @@ impl Accounts {
 impl Drop for Accounts {
     fn drop(&mut self) {
         for u in &self.users {
+            // What a user's own iceoryx2 domain left (tactus_bus::domain), then the user.
+            let id = std::process::Command::new("id").args(["-u", u]).output();
+            if let Some(uid) = id.ok().and_then(|o| String::from_utf8(o.stdout).ok()) {
+                let uid = uid.trim();
+                let _ = std::fs::remove_dir_all(format!("/tmp/iceoryx2-u{uid}"));
+                let prefix = format!("iox2u{uid}_");
+                for entry in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
+                    if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                        let _ = std::fs::remove_file(entry.path());
+                    }
+                }
+            }
             let _ = std::process::Command::new("userdel").arg(u).output();
         }
         let _ = std::process::Command::new("groupdel").arg(&self.group).output();
@@ -1203,13 +1215,22 @@ fn an_operator_in_the_daemons_group_commands_the_arm_and_one_outside_it_is_told_
     Accounts::run("chown", &[&member, place.join("out").to_str().expect("utf-8")]);
     let client = place.join("tactus");
     std::fs::copy(bin_dir().join("tactus"), &client).expect("copy the client");
-    // The scenario names its robot config (`../iiwa7.toml`), which names its URDF.
-    std::fs::create_dir_all(place.join("scenarios")).expect("scenarios");
-    std::fs::set_permissions(place.join("scenarios"), std::fs::Permissions::from_mode(0o755)).expect("mode");
+    // The scenario names its robot config (`../iiwa7.toml`), which names its URDF; the
+    // soak's defaults are configs/planar4.toml and configs/scenarios/planar-line.toml.
+    for d in ["scenarios", "configs", "configs/scenarios"] {
+        std::fs::create_dir_all(place.join(d)).expect("a directory");
+        std::fs::set_permissions(place.join(d), std::fs::Permissions::from_mode(0o755)).expect("mode");
+    }
+    for bin in ["tactusd", "tactus-sim"] {
+        std::fs::copy(bin_dir().join(bin), place.join(bin)).expect("copy a binary");
+    }
     for (from, to) in [
         ("configs/scenarios/iiwa-point.toml", "scenarios/point.toml"),
         ("configs/iiwa7.toml", "iiwa7.toml"),
         ("configs/iiwa7.urdf", "iiwa7.urdf"),
+        ("configs/planar4.toml", "configs/planar4.toml"),
+        ("configs/planar4.urdf", "configs/planar4.urdf"),
+        ("configs/scenarios/planar-line.toml", "configs/scenarios/planar-line.toml"),
     ] {
         std::fs::copy(root().join(from), place.join(to)).unwrap_or_else(|e| panic!("{from}: {e}"));
     }
@@ -1278,6 +1299,16 @@ fn an_operator_in_the_daemons_group_commands_the_arm_and_one_outside_it_is_told_
     // reason (exit 4), the daemon runs on.
     let o = as_user(&member, &["force", "set", "500"]);
     assert_eq!(o.status.code(), Some(4), "{}", String::from_utf8_lossy(&o.stderr));
+    // A stack of the member's own (soak, demo) lives in the member's own iceoryx2 domain
+    // (root's files are root's alone), and `model` needs no daemon.
+    let o = as_user(&member, &["soak", "--duration", "2", "--floor-duration", "1", "--json"]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let report: serde_json::Value = serde_json::from_str(text.trim())
+        .unwrap_or_else(|e| panic!("{e}: {text}{}", String::from_utf8_lossy(&o.stderr)));
+    // Its verdict is the host's business (no SCHED_FIFO for this user): that it ran is ours.
+    assert!(matches!(o.status.code(), Some(0 | 6)) && u(&report, "states") > 1000, "{report}");
+    assert_eq!(u(&report, "rt_allocations"), 0, "{report}");
+    ok(&["model", "check", "iiwa7.toml"]);
     // The outsider: exit 5, the group named.
     let o = as_user(&outsider, &["status"]);
     let err = String::from_utf8_lossy(&o.stderr);

@@ -176,7 +176,31 @@ fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
 /// (a crashed simulator or daemon would otherwise block re-creating its blackboard).
 /// Signal handling stays with the caller.
 pub fn node(name: &str) -> Result<Node<Ipc>, NodeError> {
-    node_with(name, iceoryx2::config::Config::global_config())
+    node_with(name, domain())
+}
+
+/// The iceoryx2 settings every Tactus process uses: iceoryx2's own for root; for any other
+/// user a domain of that user's (root path `/tmp/iceoryx2-u<uid>/`, file prefix
+/// `iox2u<uid>_`), since iceoryx2 0.10's files are their owner's alone and a user's stack
+/// (a `tactus demo`, a soak) cannot live in root's. Root's daemon serves other users
+/// through its group's control socket ([`crate::access`]).
+pub fn domain() -> &'static iceoryx2::config::Config {
+    static DOMAIN: std::sync::OnceLock<iceoryx2::config::Config> = std::sync::OnceLock::new();
+    DOMAIN.get_or_init(|| {
+        let mut config = iceoryx2::config::Config::global_config().clone();
+        // SAFETY: geteuid has no preconditions.
+        let uid = unsafe { libc::geteuid() };
+        if uid != 0 {
+            use iceoryx2::prelude::*;
+            let root = format!("/tmp/iceoryx2-u{uid}/");
+            let prefix = format!("iox2u{uid}_");
+            if let (Ok(root), Ok(prefix)) = (Path::new(root.as_bytes()), FileName::new(prefix.as_bytes())) {
+                config.global.set_root_path(&root);
+                config.global.prefix = prefix;
+            }
+        }
+        config
+    })
 }
 
 /// A node whose waits on another process's service creation last at most
@@ -184,7 +208,7 @@ pub fn node(name: &str) -> Result<Node<Ipc>, NodeError> {
 /// service another process creates, and must not stall a second when that process dies
 /// in the middle of creating it.
 pub fn node_with_creation_timeout(name: &str, creation_timeout: std::time::Duration) -> Result<Node<Ipc>, NodeError> {
-    let mut config = iceoryx2::config::Config::global_config().clone();
+    let mut config = domain().clone();
     config.global.creation_timeout = creation_timeout;
     node_with(name, &config)
 }
@@ -206,7 +230,7 @@ fn node_with(name: &str, config: &iceoryx2::config::Config) -> Result<Node<Ipc>,
 /// Removes what dead processes left registered in shared memory (their nodes, ports and
 /// their share of every service), so a service only they held goes away. May allocate.
 pub fn remove_dead_nodes() {
-    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+    let _ = Node::<Ipc>::list(domain(), |state| {
         if let NodeState::Dead(view) = state {
             let _ = view.try_remove_stale_resources();
         }

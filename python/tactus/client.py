@@ -297,7 +297,15 @@ class Tactus:
         if self._socket is not None:
             return
         iox2.set_log_level(iox2.LogLevel.Error)
-        self._node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+        builder = iox2.NodeBuilder.new()
+        if os.geteuid() != 0:
+            # As every Tactus process of a user who is not root (bus::domain): that user's
+            # own iceoryx2 domain, since iceoryx2's files are their owner's alone.
+            config = iox2.config.default()
+            config.global_cfg.root_path = iox2.Path.new(f"/tmp/iceoryx2-u{os.geteuid()}/")
+            config.global_cfg.prefix = iox2.FileName.new(f"iox2u{os.geteuid()}_")
+            builder = builder.config(config)
+        self._node = builder.create(iox2.ServiceType.Ipc)
         # Opened with the same settings as every Tactus process (bus/src/services.rs).
         self._control = (
             self._node.service_builder(iox2.ServiceName.new(wire.service_name("control", instance)))
