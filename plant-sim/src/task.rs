@@ -89,6 +89,10 @@ pub struct PlantTask {
     daemon_epoch: u64,
     /// The last refused command's (epoch, seq): each is counted once.
     last_refused: (u64, u64),
+    /// This daemon run has answered a state in its period at least once: misses count
+    /// from then on (a daemon that connects late in a period answers that state after it
+    /// ended, which is no miss of its loop).
+    daemon_on_time: bool,
     last_command_seq: u64,
     last_command: JointCommand,
     omega: JointVector,
@@ -116,6 +120,7 @@ impl PlantTask {
             holding: false,
             daemon_epoch: 0,
             last_refused: (0, 0),
+            daemon_on_time: false,
             last_command_seq: 0,
             last_command: JointCommand::empty(),
             omega: JointVector::zeros(),
@@ -169,6 +174,7 @@ impl PlantTask {
             out.daemon_restarted = self.daemon_epoch != 0;
             self.daemon_epoch = cmd.epoch;
             self.last_command_seq = 0;
+            self.daemon_on_time = false;
         }
         if cmd.seq == self.last_command_seq {
             return out;
@@ -179,9 +185,12 @@ impl PlantTask {
         out.receipt = if cmd.answers_seq == self.seq {
             self.rtt.record(now_ns.saturating_sub(self.published_ns));
             self.answered = true;
+            self.daemon_on_time = true;
             Receipt::Answer
         } else if cmd.answers_seq < self.seq {
-            self.count_miss(|c| &mut c.late);
+            if self.daemon_on_time {
+                self.count_miss(|c| &mut c.late);
+            }
             Receipt::Late
         } else {
             Receipt::Other
@@ -216,7 +225,9 @@ impl PlantTask {
             self.silent_periods = 0;
             hold_released = std::mem::take(&mut self.holding);
         } else if self.last_command_seq > 0 {
-            self.count_miss(|c| &mut c.missing);
+            if self.daemon_on_time {
+                self.count_miss(|c| &mut c.missing);
+            }
             self.silent_periods += 1;
             if self.silent_periods >= self.hold_after_missed && !self.holding {
                 self.holding = true;
