@@ -89,10 +89,10 @@ pub struct PlantTask {
     daemon_epoch: u64,
     /// The last refused command's (epoch, seq): each is counted once.
     last_refused: (u64, u64),
-    /// This daemon run has answered a state in its period at least once: misses count
-    /// from then on (a daemon that connects late in a period answers that state after it
-    /// ended, which is no miss of its loop).
-    daemon_on_time: bool,
+    /// The next new command is the first of a daemon run: if it is late, that is no miss
+    /// of its loop (a daemon that connects late in a period answers that state after the
+    /// period ended).
+    first_of_run: bool,
     last_command_seq: u64,
     last_command: JointCommand,
     omega: JointVector,
@@ -120,7 +120,7 @@ impl PlantTask {
             holding: false,
             daemon_epoch: 0,
             last_refused: (0, 0),
-            daemon_on_time: false,
+            first_of_run: true,
             last_command_seq: 0,
             last_command: JointCommand::empty(),
             omega: JointVector::zeros(),
@@ -174,21 +174,21 @@ impl PlantTask {
             out.daemon_restarted = self.daemon_epoch != 0;
             self.daemon_epoch = cmd.epoch;
             self.last_command_seq = 0;
-            self.daemon_on_time = false;
+            self.first_of_run = true;
         }
         if cmd.seq == self.last_command_seq {
             return out;
         }
         self.last_command_seq = cmd.seq;
         self.last_command = *cmd;
+        let first_of_run = std::mem::take(&mut self.first_of_run);
         self.omega.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&cmd.omega);
         out.receipt = if cmd.answers_seq == self.seq {
             self.rtt.record(now_ns.saturating_sub(self.published_ns));
             self.answered = true;
-            self.daemon_on_time = true;
             Receipt::Answer
         } else if cmd.answers_seq < self.seq {
-            if self.daemon_on_time {
+            if !first_of_run {
                 self.count_miss(|c| &mut c.late);
             }
             Receipt::Late
@@ -225,9 +225,7 @@ impl PlantTask {
             self.silent_periods = 0;
             hold_released = std::mem::take(&mut self.holding);
         } else if self.last_command_seq > 0 {
-            if self.daemon_on_time {
-                self.count_miss(|c| &mut c.missing);
-            }
+            self.count_miss(|c| &mut c.missing);
             self.silent_periods += 1;
             if self.silent_periods >= self.hold_after_missed && !self.holding {
                 self.holding = true;

@@ -105,22 +105,24 @@ fn a_late_command_is_counted_late_unless_the_host_stalled_us() {
 }
 
 #[test]
-fn a_daemon_that_connects_late_in_a_period_is_not_missed_until_it_answered_in_time() {
+fn the_first_command_of_a_daemon_run_is_no_miss_when_late_and_every_later_one_is() {
     let mut t = task(false);
     period(&mut t, 0, None);
-    // Its first command answers state 1 after that period ended: no miss of its loop.
+    // It connected late in period 1: its first command answers state 1 after that period
+    // ended, no miss of its loop.
     let (r, end) = period(&mut t, PERIOD_NS, Some(command(5, 1, 1)));
     assert_eq!(r, Some(Receipt::Late));
     assert!(!end.answered);
+    assert_eq!(t.counters().late, 0);
+    // From then on every silent period and every late answer counts (a daemon that is
+    // never in time is missed every period).
     period(&mut t, 2 * PERIOD_NS, None);
-    assert_eq!((t.counters().late, t.counters().missing), (0, 0));
-    // Once it has answered in time, a late answer and a silent period count.
-    period(&mut t, 3 * PERIOD_NS, Some(command(5, 2, 4)));
-    let (r, _) = period(&mut t, 4 * PERIOD_NS, Some(command(5, 3, 4)));
+    let (r, _) = period(&mut t, 3 * PERIOD_NS, Some(command(5, 2, 3)));
     assert_eq!(r, Some(Receipt::Late));
-    assert_eq!((t.counters().late, t.counters().missing), (1, 1));
-    // A restarted daemon starts over.
-    let (r, _) = period(&mut t, 5 * PERIOD_NS, Some(command(9, 1, 5)));
+    assert_eq!(t.counters().late, 1);
+    assert_eq!(t.counters().missing, 3, "the three periods after it connected, none answered in time");
+    // A restarted daemon's first command is excused again.
+    let (r, _) = period(&mut t, 4 * PERIOD_NS, Some(command(9, 1, 4)));
     assert_eq!(r, Some(Receipt::Late));
     assert_eq!(t.counters().late, 1);
 }
