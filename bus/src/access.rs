@@ -17,18 +17,17 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use tactus_core::messages::{Request, Response};
 
-/// Where instances keep their control sockets unless `$TACTUS_RUNTIME_DIR` says otherwise
-/// (systemd's `RuntimeDirectory=tactus`).
-pub const DEFAULT_RUNTIME_DIR: &str = "/run/tactus";
+pub use tactus_core::messages::places::DEFAULT_RUNTIME_DIR;
+use tactus_core::messages::places::{CONTROL_SOCKET_FILE, RUNTIME_DIR_ENV};
 
 /// The runtime directory in force.
 pub fn runtime_dir() -> PathBuf {
-    std::env::var_os("TACTUS_RUNTIME_DIR").map_or_else(|| PathBuf::from(DEFAULT_RUNTIME_DIR), PathBuf::from)
+    std::env::var_os(RUNTIME_DIR_ENV).map_or_else(|| PathBuf::from(DEFAULT_RUNTIME_DIR), PathBuf::from)
 }
 
 /// The control socket of `instance` (a validated instance name).
 pub fn control_socket(instance: &str) -> PathBuf {
-    runtime_dir().join(instance).join("control.sock")
+    runtime_dir().join(instance).join(CONTROL_SOCKET_FILE)
 }
 
 /// The group id of group `name`.
@@ -137,8 +136,8 @@ impl ControlSocket {
     }
 
     /// Accepts what connects, reads what came, and answers every whole request with
-    /// `answer`; returns the requests answered. Never blocks (a client that does not read
-    /// its answers is dropped).
+    /// `answer`; returns the requests answered. Waits only on a client that does not read
+    /// its answers, at most 100 ms per answer (then it is dropped); nothing else blocks.
     pub fn serve(&mut self, mut answer: impl FnMut(&Request) -> Response) -> usize {
         while let Ok((stream, _)) = self.listener.accept() {
             if self.connections.len() >= MAX_SOCKET_CLIENTS || stream.set_nonblocking(true).is_err() {

@@ -192,8 +192,9 @@ pub fn domain() -> &'static iceoryx2::config::Config {
         let uid = unsafe { libc::geteuid() };
         if uid != 0 {
             use iceoryx2::prelude::*;
-            let root = format!("/tmp/iceoryx2-u{uid}/");
-            let prefix = format!("iox2u{uid}_");
+            use tactus_core::messages::places::{USER_DOMAIN_PREFIX, USER_DOMAIN_ROOT};
+            let root = USER_DOMAIN_ROOT.replace("UID", &uid.to_string());
+            let prefix = USER_DOMAIN_PREFIX.replace("UID", &uid.to_string());
             if let (Ok(root), Ok(prefix)) = (Path::new(root.as_bytes()), FileName::new(prefix.as_bytes())) {
                 config.global.set_root_path(&root);
                 config.global.prefix = prefix;
@@ -403,18 +404,15 @@ pub fn event(node: &Node<Ipc>, name: &str) -> Result<Event, ServiceError> {
         .map_err(|e| open_err("event", name, e))
 }
 
+use tactus_core::messages::service_settings;
+
 /// Request-response port factory for client requests.
 pub type Control = request_response::PortFactory<Ipc, Request, (), Response, ()>;
 
-/// Clients the request service serves at once (each with at most
-/// [`MAX_REQUESTS_IN_FLIGHT`]): the supervisor's queue is bounded by their product.
-pub const MAX_CLIENTS: usize = 16;
-
-/// Requests one client may have unanswered at once.
-pub const MAX_REQUESTS_IN_FLIGHT: usize = 2;
-
-/// Telemetry subscribers at once.
-pub const MAX_SUBSCRIBERS: usize = 16;
+pub use tactus_core::messages::service_settings::{
+    CONTROL_MAX_CLIENTS as MAX_CLIENTS, CONTROL_MAX_REQUESTS_IN_FLIGHT as MAX_REQUESTS_IN_FLIGHT,
+    TELEMETRY_MAX_SUBSCRIBERS as MAX_SUBSCRIBERS,
+};
 
 /// Opens or creates the client request service.
 pub fn control(node: &Node<Ipc>, names: &ServiceNames) -> Result<Control, ServiceError> {
@@ -422,9 +420,9 @@ pub fn control(node: &Node<Ipc>, names: &ServiceNames) -> Result<Control, Servic
         .request_response::<Request, Response>()
         .max_servers(1)
         .max_clients(MAX_CLIENTS)
-        .max_nodes(24)
+        .max_nodes(service_settings::CONTROL_MAX_NODES)
         .max_active_requests_per_client(MAX_REQUESTS_IN_FLIGHT)
-        .max_response_buffer_size(2)
+        .max_response_buffer_size(service_settings::CONTROL_RESPONSE_BUFFER)
         .open_or_create()
         .map_err(|e| open_err("request-response", &names.control, e))
 }
@@ -438,9 +436,9 @@ pub fn telemetry(node: &Node<Ipc>, names: &ServiceNames) -> Result<TelemetryServ
         .publish_subscribe::<Telemetry>()
         .max_publishers(1)
         .max_subscribers(MAX_SUBSCRIBERS)
-        .max_nodes(24)
-        .history_size(1)
-        .subscriber_max_buffer_size(64)
+        .max_nodes(service_settings::TELEMETRY_MAX_NODES)
+        .history_size(service_settings::TELEMETRY_HISTORY)
+        .subscriber_max_buffer_size(service_settings::TELEMETRY_BUFFER)
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| open_err("publish-subscribe", &names.telemetry, e))

@@ -66,8 +66,9 @@ pub struct CrowdReport {
 /// The crowd while it runs.
 pub struct Crowd {
     stop: Arc<AtomicBool>,
-    clients: Vec<JoinHandle<Result<ClientTally, String>>>,
-    subscribers: Vec<JoinHandle<Result<(u64, u64), String>>>,
+    /// Each thread, or why it could not start.
+    clients: Vec<Result<JoinHandle<Result<ClientTally, String>>, String>>,
+    subscribers: Vec<Result<JoinHandle<Result<(u64, u64), String>>, String>>,
 }
 
 impl std::fmt::Debug for Crowd {
@@ -91,7 +92,7 @@ impl Crowd {
                 std::thread::Builder::new()
                     .name(format!("soak-client-{i}"))
                     .spawn(move || request_client(&instance, &setpoint, &stop))
-                    .expect("spawn a client thread")
+                    .map_err(|e| format!("cannot start a client thread: {e}"))
             })
             .collect();
         let subscribers = (0..subscribers)
@@ -100,7 +101,7 @@ impl Crowd {
                 std::thread::Builder::new()
                     .name(format!("soak-subscriber-{i}"))
                     .spawn(move || subscriber(&instance, &stop))
-                    .expect("spawn a subscriber thread")
+                    .map_err(|e| format!("cannot start a subscriber thread: {e}"))
             })
             .collect();
         Crowd { stop, clients, subscribers }
@@ -112,6 +113,13 @@ impl Crowd {
         let mut report =
             CrowdReport { clients: self.clients.len(), subscribers: self.subscribers.len(), ..CrowdReport::default() };
         for c in self.clients {
+            let c = match c {
+                Ok(c) => c,
+                Err(e) => {
+                    report.failures.push(e);
+                    continue;
+                }
+            };
             match c.join() {
                 Ok(Ok(t)) => report.tally.add(&t),
                 Ok(Err(e)) => report.failures.push(e),
@@ -119,6 +127,13 @@ impl Crowd {
             }
         }
         for s in self.subscribers {
+            let s = match s {
+                Ok(s) => s,
+                Err(e) => {
+                    report.failures.push(e);
+                    continue;
+                }
+            };
             match s.join() {
                 Ok(Ok((samples, out_of_order))) => {
                     report.telemetry_samples += samples;

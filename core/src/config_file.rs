@@ -32,7 +32,11 @@ pub type Schema<'a> = &'a [(&'static str, Option<Fields>)];
 impl ConfigFile {
     /// Reads and parses `path`. Syntax errors carry the line and column.
     pub fn read(path: &Path) -> Result<Self, ConfigError> {
-        let text = crate::config::read_text(path)?;
+        Self::parse(path, crate::config::read_text(path)?)
+    }
+
+    /// Parses `text`, read from `path` already (errors name `path`).
+    pub fn parse(path: &Path, text: String) -> Result<Self, ConfigError> {
         let table: toml::Table = crate::config::parse_toml(path, &text)?;
         Ok(ConfigFile { path: path.to_owned(), text, table })
     }

@@ -762,6 +762,45 @@ pub struct ServiceNames {
 #[error("instance name `{0}` must be 1 to 40 characters of a-z, A-Z, 0-9, '-' and '_'")]
 pub struct InstanceNameError(pub String);
 
+/// How every process opens an instance's request service and telemetry: iceoryx2 refuses
+/// to open a service with other settings, so these are the one definition (the Python
+/// client reads them from `python/tactus/wire.json`, generated from here).
+pub mod service_settings {
+    /// Request service: clients served at once (the supervisor's queue is bounded by this
+    /// times [`CONTROL_MAX_REQUESTS_IN_FLIGHT`]).
+    pub const CONTROL_MAX_CLIENTS: usize = 16;
+    /// Request service: requests one client may have unanswered at once.
+    pub const CONTROL_MAX_REQUESTS_IN_FLIGHT: usize = 2;
+    /// Request service: answers buffered per request.
+    pub const CONTROL_RESPONSE_BUFFER: usize = 2;
+    /// Request service: nodes that may open it.
+    pub const CONTROL_MAX_NODES: usize = 24;
+    /// Telemetry: subscribers at once.
+    pub const TELEMETRY_MAX_SUBSCRIBERS: usize = 16;
+    /// Telemetry: nodes that may open it.
+    pub const TELEMETRY_MAX_NODES: usize = 24;
+    /// Telemetry: samples a new subscriber gets from before it came.
+    pub const TELEMETRY_HISTORY: usize = 1;
+    /// Telemetry: samples a subscriber buffers (the oldest go first).
+    pub const TELEMETRY_BUFFER: usize = 64;
+}
+
+/// Where things of an instance live outside iceoryx2's default domain: the group's control
+/// socket and a non-root user's own iceoryx2 domain. One definition, as
+/// [`service_settings`].
+pub mod places {
+    /// Overrides [`DEFAULT_RUNTIME_DIR`].
+    pub const RUNTIME_DIR_ENV: &str = "TACTUS_RUNTIME_DIR";
+    /// Where instances keep their control sockets (systemd's `RuntimeDirectory=tactus`).
+    pub const DEFAULT_RUNTIME_DIR: &str = "/run/tactus";
+    /// The control socket's file in `<runtime dir>/<instance>/`.
+    pub const CONTROL_SOCKET_FILE: &str = "control.sock";
+    /// A non-root user's iceoryx2 root path, `UID` replaced by the user's id.
+    pub const USER_DOMAIN_ROOT: &str = "/tmp/iceoryx2-uUID/";
+    /// A non-root user's iceoryx2 file prefix, `UID` replaced by the user's id.
+    pub const USER_DOMAIN_PREFIX: &str = "iox2uUID_";
+}
+
 impl ServiceNames {
     /// The services of instance `instance`.
     pub fn for_instance(instance: &str) -> Result<Self, InstanceNameError> {

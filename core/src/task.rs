@@ -382,8 +382,9 @@ pub struct ControlTask {
     bad_ticks: u32,
     /// Simulated time of the last well-formed state, s (a state must come later).
     last_good_time: f64,
-    /// Controller ticks still to return NaN (fault injection only).
-    poisoned_ticks: u64,
+    /// Controller ticks (numbered from 1 since start) whose result is NaN: fault injection
+    /// only, set at set-up; empty otherwise.
+    poisoned_ticks: std::ops::Range<u64>,
     /// Infeasible ticks in a row.
     infeasible_run: u32,
     /// While the reflex retreats: the distance commanded so far, m.
@@ -478,7 +479,7 @@ impl ControlTask {
             bad_states: 0,
             bad_ticks: 0,
             last_good_time: f64::NEG_INFINITY,
-            poisoned_ticks: 0,
+            poisoned_ticks: 0..0,
             infeasible_run: 0,
             retreat: None,
             q_commanded: JointVector::zeros(),
@@ -505,11 +506,11 @@ impl ControlTask {
         self.last_sent_ns = now_ns;
     }
 
-    /// Fault injection: the network's result is NaN for the next `ticks` controller ticks
-    /// (`[faults] nan_at_tick`). Real-time safe.
+    /// Fault injection, at set-up (`[faults] nan_at_tick`, `nan_ticks`): the network's
+    /// result is NaN on controller ticks `from` to `from + ticks - 1` (numbered from 1).
     #[cfg(feature = "fault-injection")]
-    pub fn inject_non_finite(&mut self, ticks: u64) {
-        self.poisoned_ticks = ticks;
+    pub fn inject_non_finite(&mut self, from: u64, ticks: u64) {
+        self.poisoned_ticks = from..from.saturating_add(ticks);
     }
 
     /// Stops controlling: the next command is zero, mode idle. Real-time safe.
@@ -575,7 +576,7 @@ impl ControlTask {
         // sensor that reads NaN is a broken plant, whatever the servo's set-point says.
         let finite = state.sim_time.is_finite()
             && q.iter().all(|x| x.is_finite())
-            && state.q[..n].iter().all(|x| x.is_finite())
+            && (!commanded || state.q[..n].iter().all(|x| x.is_finite()))
             && force.iter().all(|x| x.is_finite());
         finite.then_some(TickInput { time: state.sim_time, q, force })
     }
@@ -765,9 +766,8 @@ impl ControlTask {
             return JointVector::zeros();
         }
         let mut out = self.controller.tick(input);
-        if self.poisoned_ticks > 0 {
+        if self.poisoned_ticks.contains(&(self.status.controlled_ticks + 1)) {
             // Injected (`[faults] nan_at_tick`): the network's result is NaN.
-            self.poisoned_ticks -= 1;
             out.omega.fill(f64::NAN);
             out.status = TickStatus::NonFinite;
         }

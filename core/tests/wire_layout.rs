@@ -14,8 +14,8 @@
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use tactus_core::messages::{
-    Fault, JointCommand, Mode, Phase, PlantState, Request, RequestKind, Response, ServiceNames, Telemetry, TickStatus,
-    WireSetpoint, REASON_LEN, SCHEMA_VERSION,
+    places, service_settings, Fault, JointCommand, Mode, Phase, PlantState, Request, RequestKind, Response,
+    ServiceNames, Telemetry, TickStatus, WireSetpoint, REASON_LEN, SCHEMA_VERSION,
 };
 use tactus_core::MAX_JOINTS;
 
@@ -152,6 +152,27 @@ fn description() -> Value {
             "command_event": names.command_event,
             "control": names.control,
             "telemetry": names.telemetry,
+        },
+        "service_settings": {
+            "control": {
+                "max_clients": service_settings::CONTROL_MAX_CLIENTS,
+                "max_active_requests_per_client": service_settings::CONTROL_MAX_REQUESTS_IN_FLIGHT,
+                "max_response_buffer_size": service_settings::CONTROL_RESPONSE_BUFFER,
+                "max_nodes": service_settings::CONTROL_MAX_NODES,
+            },
+            "telemetry": {
+                "max_subscribers": service_settings::TELEMETRY_MAX_SUBSCRIBERS,
+                "max_nodes": service_settings::TELEMETRY_MAX_NODES,
+                "history_size": service_settings::TELEMETRY_HISTORY,
+                "subscriber_max_buffer_size": service_settings::TELEMETRY_BUFFER,
+            },
+        },
+        "places": {
+            "runtime_dir_env": places::RUNTIME_DIR_ENV,
+            "default_runtime_dir": places::DEFAULT_RUNTIME_DIR,
+            "control_socket_file": places::CONTROL_SOCKET_FILE,
+            "user_domain_root": places::USER_DOMAIN_ROOT,
+            "user_domain_prefix": places::USER_DOMAIN_PREFIX,
         },
         "messages": messages,
         "enums": enums(),

@@ -149,6 +149,15 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     };
     let task = ControlTask::new(robot, settings, task_settings, tactus_bus::monotonic_ns())
         .map_err(|e| (exit::CONFIG, e.to_string()))?;
+    // The network's injected NaN is part of the task from set-up on; the tick only counts.
+    #[cfg(feature = "fault-injection")]
+    let task = {
+        let mut task = task;
+        if let Some(plan) = config.faults.filter(|p| p.nan_at_tick > 0) {
+            task.inject_non_finite(plan.nan_at_tick, plan.nan_ticks);
+        }
+        task
+    };
     let initial_status = rt::RtStatus { task: *task.status(), rt: rt::RtFigures::default() };
     let (order_tx, order_rx) = triple::channel(Order { generation: 0, kind: OrderKind::Stop });
     let (status_tx, status_rx) = triple::channel(initial_status);
@@ -272,30 +281,27 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         heartbeat,
         live,
         manager,
-        rt_exited: rt_exited.clone(),
+        rt_exited,
         config_path: config_path.to_owned(),
         config: config.clone(),
         retunes: retune_tx,
         socket,
     };
-    let rt_exited_at_end = rt_exited;
     let result = supervisor.run();
     // However the supervisor ended (a signal, or a set-up failure of its own services),
     // tactus-rt must stop too: joining it without telling it would wait for ever. A hung
     // one is not joined: the process ends around it.
     rt_stop.store(true, std::sync::atomic::Ordering::SeqCst);
     let hung = matches!(result, Err(supervisor::SupervisorError::RealTimeHung { .. }));
-    let joined = std::time::Instant::now();
-    while !hung && !rt_exited_at_end.load(std::sync::atomic::Ordering::SeqCst) {
-        // It sees `stop` within its 20 ms wait; one that does not in 2 s is stuck.
-        if joined.elapsed() > std::time::Duration::from_secs(2) {
-            tracing::error!("tactus-rt did not stop within 2 s of being told: exiting around it");
-            break;
-        }
+    let told = std::time::Instant::now();
+    // It sees `stop` within its 20 ms wait; one that does not in 2 s is stuck.
+    while !hung && !rt_thread.is_finished() && told.elapsed() < std::time::Duration::from_secs(2) {
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
-    if rt_exited_at_end.load(std::sync::atomic::Ordering::SeqCst) {
+    if rt_thread.is_finished() {
         let _ = rt_thread.join();
+    } else if !hung {
+        tracing::error!("tactus-rt did not stop within 2 s of being told: exiting around it");
     }
     tracing::info!("tactusd stopped");
     match result {

@@ -116,8 +116,7 @@ fn read_settled(path: &Path) -> Result<ConfigFile, String> {
         std::thread::sleep(SETTLE);
         let again = read()?;
         if again == text {
-            let table = tactus_core::config::parse_toml(path, &text).map_err(|e| e.to_string())?;
-            return Ok(ConfigFile { path: path.to_owned(), text, table });
+            return ConfigFile::parse(path, text).map_err(|e| e.to_string());
         }
         text = again;
     }

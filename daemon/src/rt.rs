@@ -399,7 +399,6 @@ fn tick(
         return echo(s, lp, ports, command_board, state, now);
     }
     let restarts = s.task.status().plant_restarts;
-    inject::before_tick(s, lp);
     let outcome = s.task.process(state, lp.order.as_ref(), now);
     let Some(cmd) = outcome.command else {
         if outcome.changed {
@@ -407,8 +406,7 @@ fn tick(
         }
         return !s.task.plant_lost(now);
     };
-    lp.answered += 1;
-    let written = match inject::before_send(s, lp) {
+    let written = match inject::before_send(s) {
         inject::Send::Now => send(command_board, ports, cmd),
         inject::Send::Dropped => bus::monotonic_ns(),
     };
@@ -428,7 +426,7 @@ fn tick(
 /// Faults on purpose (`[faults]`): compiled only into fault-injection builds; the others
 /// send every command at once and inject nothing.
 mod inject {
-    use super::{Loop, RtSetup};
+    use super::RtSetup;
 
     /// What becomes of this tick's command.
     pub(super) enum Send {
@@ -439,23 +437,13 @@ mod inject {
         Dropped,
     }
 
-    /// Before the task runs: arms the network's NaN (`nan_at_tick`).
+    /// After the task, before the command goes out (the `n`th, counted by the task): a
+    /// hang, a slow tick, a delayed or dropped command. The hang blocks (it is the fault);
+    /// the rest spin.
     #[cfg(feature = "fault-injection")]
-    pub(super) fn before_tick(s: &mut RtSetup, lp: &mut Loop) {
-        let plan = s.faults;
-        if plan.nan_at_tick > 0 && !lp.nan_armed && s.task.status().controlled_ticks + 1 >= plan.nan_at_tick {
-            lp.nan_armed = true;
-            s.task.inject_non_finite(plan.nan_ticks);
-        }
-    }
-
-    /// After the task, before the command goes out (tick `lp.answered`): a hang, a slow
-    /// tick, a delayed or dropped command. The hang blocks (it is the fault); the rest
-    /// spin.
-    #[cfg(feature = "fault-injection")]
-    pub(super) fn before_send(s: &mut RtSetup, lp: &mut Loop) -> Send {
+    pub(super) fn before_send(s: &RtSetup) -> Send {
         use tactus_core::faults::FaultPlan;
-        let (plan, n) = (s.faults, lp.answered);
+        let (plan, n) = (s.faults, s.task.status().commands);
         if plan.hang_at_tick == n {
             s.live.injected_hang_ns.store(tactus_bus::monotonic_ns(), std::sync::atomic::Ordering::Release);
             std::thread::sleep(std::time::Duration::from_millis(plan.hang_ms));
@@ -479,11 +467,7 @@ mod inject {
 
     #[cfg(not(feature = "fault-injection"))]
     #[inline(always)]
-    pub(super) fn before_tick(_: &mut RtSetup, _: &mut Loop) {}
-
-    #[cfg(not(feature = "fault-injection"))]
-    #[inline(always)]
-    pub(super) fn before_send(_: &mut RtSetup, _: &mut Loop) -> Send {
+    pub(super) fn before_send(_: &RtSetup) -> Send {
         Send::Now
     }
 }
@@ -569,12 +553,6 @@ struct Loop {
     echoed_ns: u64,
     echo_commands: u64,
     echo_epoch: u64,
-    /// States answered with a command since the thread started (fault injection counts
-    /// its ticks in these).
-    answered: u64,
-    /// The injected NaN has been armed.
-    #[cfg_attr(not(feature = "fault-injection"), allow(dead_code))]
-    nan_armed: bool,
 }
 
 impl Loop {
@@ -594,8 +572,6 @@ impl Loop {
             echoed_ns: bus::monotonic_ns(),
             echo_commands: 0,
             echo_epoch: bus::monotonic_ns(),
-            answered: 0,
-            nan_armed: false,
         }
     }
 

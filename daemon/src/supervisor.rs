@@ -205,9 +205,7 @@ impl Supervisor {
                 match server.receive() {
                     Ok(Some(active)) => {
                         let request = *active.payload();
-                        let now = self.status.latest();
-                        let rt_status = self.taken(now, counters.generation);
-                        let response = self.handle(&request, &rt_status, &mut counters);
+                        let response = self.answer(&request, &mut counters);
                         if active.send_copy(response).is_err() {
                             tracing::warn!("a client left before its answer");
                         }
@@ -221,11 +219,7 @@ impl Supervisor {
             }
             if let Some(socket) = &mut socket {
                 // The group's operators: the same requests, the same answers.
-                socket.serve(|request| {
-                    let now = self.status.latest();
-                    let rt_status = self.taken(now, counters.generation);
-                    self.handle(request, &rt_status, &mut counters)
-                });
+                socket.serve(|request| self.answer(request, &mut counters));
             }
             if Instant::now() >= next_telemetry {
                 next_telemetry += period;
@@ -271,11 +265,19 @@ impl Supervisor {
         self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
     }
 
+    /// One request's answer, from either transport (iceoryx2 or the group's socket), on
+    /// the arm the last accepted order made.
+    fn answer(&mut self, request: &Request, counters: &mut Counters) -> Response {
+        let rt_status = self.taken(counters.generation);
+        self.handle(request, &rt_status, counters)
+    }
+
     /// The newest status once tactus-rt has taken order `generation` (or after
     /// ORDER_TAKE_WAIT, with a plant that does not tick): a request that follows an accepted
     /// one is resolved on the arm that order made (a `force` right after a `move` refers to
     /// the move), not on the arm before it.
-    fn taken(&mut self, mut status: RtStatus, generation: u64) -> RtStatus {
+    fn taken(&mut self, generation: u64) -> RtStatus {
+        let mut status = self.status.latest();
         let start = Instant::now();
         while status.task.generation < generation && start.elapsed() < ORDER_TAKE_WAIT {
             std::thread::sleep(Duration::from_micros(200));

@@ -92,6 +92,12 @@ Telemetry = MESSAGES["Telemetry"]
 Response = MESSAGES["Response"]
 
 
+#: How every process opens the request service and telemetry (core's ``service_settings``).
+SERVICE_SETTINGS: Dict[str, Dict[str, int]] = DESCRIPTION["service_settings"]
+#: The control socket's place and a non-root user's iceoryx2 domain (core's ``places``).
+PLACES: Dict[str, str] = DESCRIPTION["places"]
+
+
 def service_name(key: str, instance: str) -> str:
     """The iceoryx2 service name ``key`` (e.g. ``control``) of ``instance``."""
     return DESCRIPTION["services"][key].replace("INSTANCE", instance)

@@ -47,7 +47,9 @@ class NotInGroup(TactusError):
 
 
 def _control_socket(instance: str) -> str:
-    return os.path.join(os.environ.get("TACTUS_RUNTIME_DIR", "/run/tactus"), instance, "control.sock")
+    places = wire.PLACES
+    runtime = os.environ.get(places["runtime_dir_env"], places["default_runtime_dir"])
+    return os.path.join(runtime, instance, places["control_socket_file"])
 
 
 def _connect_socket(instance: str, timeout: float) -> Optional[socket.socket]:
@@ -301,20 +303,22 @@ class Tactus:
         if os.geteuid() != 0:
             # As every Tactus process of a user who is not root (bus::domain): that user's
             # own iceoryx2 domain, since iceoryx2's files are their owner's alone.
+            uid = str(os.geteuid())
             config = iox2.config.default()
-            config.global_cfg.root_path = iox2.Path.new(f"/tmp/iceoryx2-u{os.geteuid()}/")
-            config.global_cfg.prefix = iox2.FileName.new(f"iox2u{os.geteuid()}_")
+            config.global_cfg.root_path = iox2.Path.new(wire.PLACES["user_domain_root"].replace("UID", uid))
+            config.global_cfg.prefix = iox2.FileName.new(wire.PLACES["user_domain_prefix"].replace("UID", uid))
             builder = builder.config(config)
         self._node = builder.create(iox2.ServiceType.Ipc)
-        # Opened with the same settings as every Tactus process (bus/src/services.rs).
+        # Opened with the same settings as every Tactus process (core's service_settings).
+        c = wire.SERVICE_SETTINGS["control"]
         self._control = (
             self._node.service_builder(iox2.ServiceName.new(wire.service_name("control", instance)))
             .request_response(wire.Request, wire.Response)
             .max_servers(1)
-            .max_clients(16)
-            .max_nodes(24)
-            .max_active_requests_per_client(2)
-            .max_response_buffer_size(2)
+            .max_clients(c["max_clients"])
+            .max_nodes(c["max_nodes"])
+            .max_active_requests_per_client(c["max_active_requests_per_client"])
+            .max_response_buffer_size(c["max_response_buffer_size"])
             .open_or_create()
         )
         self._client = self._control.client_builder().create()
@@ -475,14 +479,15 @@ class Tactus:
 
     def _subscriber(self) -> Any:
         if self._telemetry is None:
+            t = wire.SERVICE_SETTINGS["telemetry"]
             service = (
                 self._node.service_builder(iox2.ServiceName.new(wire.service_name("telemetry", self.instance)))
                 .publish_subscribe(wire.Telemetry)
                 .max_publishers(1)
-                .max_subscribers(16)
-                .max_nodes(24)
-                .history_size(1)
-                .subscriber_max_buffer_size(64)
+                .max_subscribers(t["max_subscribers"])
+                .max_nodes(t["max_nodes"])
+                .history_size(t["history_size"])
+                .subscriber_max_buffer_size(t["subscriber_max_buffer_size"])
                 .enable_safe_overflow(True)
                 .open_or_create()
             )
