@@ -133,7 +133,8 @@ impl Rng {
 }
 
 /// 50 daemons, each stopped (SIGTERM) or killed (SIGKILL) at a random moment of its life
-/// (during set-up, taking the board over, commanding): after each, the plant goes on
+/// (during set-up, taking the board over, commanding; every other pair once it commands,
+/// so a slow host still has the commanding phase hit): after each, the plant goes on
 /// publishing and holds the arm still; at the end it still ends promptly on SIGTERM.
 fn the_plant_publishes_and_holds_through_50_daemon_kills(config: &str, period: Duration, tag: &str, max_ms: u64) {
     let _g = serial();
@@ -146,7 +147,17 @@ fn the_plant_publishes_and_holds_through_50_daemon_kills(config: &str, period: D
     let mut commanded_at_kill = 0;
     for i in 0..50 {
         let mut d = daemon(config, &inst);
-        let delay = Duration::from_millis(rng.below(max_ms));
+        // Half of them at any moment of their life (set-up, taking the board over, or
+        // commanding, as the host's speed has it); the other half once they command, so
+        // the commanding phase is hit however slowly a daemon comes up on this host.
+        let delay = if i % 4 < 2 {
+            Duration::from_millis(rng.below(max_ms))
+        } else {
+            probe.wait_for(Duration::from_secs(20), &format!("daemon {i} commands"), |s| {
+                s.flags & PLANT_HOLDING == 0 && s.rtt_last_ns > 0
+            });
+            Duration::from_millis(rng.below(max_ms / 4))
+        };
         std::thread::sleep(delay);
         let before = probe.state();
         let commanded = before.flags & PLANT_HOLDING == 0 && before.rtt_last_ns > 0;
