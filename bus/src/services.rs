@@ -13,7 +13,7 @@
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{blackboard, event, publish_subscribe, request_response};
 use std::time::{Duration, Instant};
-use tactus_core::messages::{Request, Response, ServiceNames, Telemetry};
+use tactus_core::messages::{AcceptedOrder, Request, Response, ServiceNames, Telemetry, TickRecord};
 
 /// The iceoryx2 service flavour: inter-process, shared memory.
 pub type Ipc = ipc::Service;
@@ -442,4 +442,59 @@ pub fn telemetry(node: &Node<Ipc>, names: &ServiceNames) -> Result<TelemetryServ
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| open_err("publish-subscribe", &names.telemetry, e))
+}
+
+/// Publish-subscribe port factory for the per-tick trace.
+pub type TraceService = publish_subscribe::PortFactory<Ipc, TickRecord, ()>;
+
+/// Opens or creates the per-tick trace service (one publisher: the supervisor; a record
+/// per tick; a subscriber that falls [`service_settings::TRACE_BUFFER`] behind loses the
+/// oldest and sees the gap in [`TickRecord::seq`]).
+pub fn trace(node: &Node<Ipc>, names: &ServiceNames) -> Result<TraceService, ServiceError> {
+    node.service_builder(&service_name(&names.trace)?)
+        .publish_subscribe::<TickRecord>()
+        .max_publishers(1)
+        .max_subscribers(service_settings::TRACE_MAX_SUBSCRIBERS)
+        .max_nodes(service_settings::TELEMETRY_MAX_NODES)
+        .history_size(0)
+        .subscriber_max_buffer_size(service_settings::TRACE_BUFFER)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_err("publish-subscribe", &names.trace, e))
+}
+
+/// Publish-subscribe port factory for accepted orders.
+pub type OrdersService = publish_subscribe::PortFactory<Ipc, AcceptedOrder, ()>;
+
+/// Opens or creates the accepted-orders service (the newest
+/// [`service_settings::ORDERS_HISTORY`] reach a subscriber that comes later).
+pub fn orders(node: &Node<Ipc>, names: &ServiceNames) -> Result<OrdersService, ServiceError> {
+    node.service_builder(&service_name(&names.orders)?)
+        .publish_subscribe::<AcceptedOrder>()
+        .max_publishers(1)
+        .max_subscribers(service_settings::TRACE_MAX_SUBSCRIBERS)
+        .max_nodes(service_settings::TELEMETRY_MAX_NODES)
+        .history_size(service_settings::ORDERS_HISTORY)
+        .subscriber_max_buffer_size(service_settings::ORDERS_BUFFER)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_err("publish-subscribe", &names.orders, e))
+}
+
+/// Publish-subscribe port factory for the daemon's description (JSON bytes).
+pub type DescriptionService = publish_subscribe::PortFactory<Ipc, [u8], ()>;
+
+/// Opens or creates the description service: the newest description reaches every
+/// subscriber, also one that comes later.
+pub fn description(node: &Node<Ipc>, names: &ServiceNames) -> Result<DescriptionService, ServiceError> {
+    node.service_builder(&service_name(&names.description)?)
+        .publish_subscribe::<[u8]>()
+        .max_publishers(1)
+        .max_subscribers(service_settings::TRACE_MAX_SUBSCRIBERS)
+        .max_nodes(service_settings::TELEMETRY_MAX_NODES)
+        .history_size(1)
+        .subscriber_max_buffer_size(2)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_err("publish-subscribe", &names.description, e))
 }

@@ -340,6 +340,8 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "rt_reconnect_allocations": t.rt_reconnect_allocations,
         "refused_states": t.refused_states,
         "non_finite_ticks": t.non_finite_ticks,
+        "trace_dropped": t.trace_dropped,
+        "trace_published": t.trace_published,
         "fault_injection": t.fault_injection != 0,
         "accepted": t.accepted,
         "rejected": t.rejected,
@@ -423,7 +425,7 @@ pub fn status(instance: &str, json: bool) -> u8 {
                     us(t.compute_max_ns)
                 );
                 println!(
-                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  rt waits {} (blocked {} times)  reloads {} ({} rejected)  plant restarts {}",
+                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  rt waits {} (blocked {} times)  reloads {} ({} rejected)  plant restarts {}  trace {} published, {} dropped",
                     t.accepted,
                     t.rejected,
                     t.unconverged_ticks,
@@ -433,7 +435,9 @@ pub fn status(instance: &str, json: bool) -> u8 {
                     t.rt_voluntary_switches,
                     t.config_generation,
                     t.reloads_rejected,
-                    t.plant_restarts
+                    t.plant_restarts,
+                    t.trace_published,
+                    t.trace_dropped
                 );
             }
             exit::OK

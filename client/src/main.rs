@@ -6,6 +6,7 @@ mod ctl;
 mod demo;
 mod link;
 mod model_cmd;
+mod scope_cmd;
 mod soak;
 mod stack;
 
@@ -81,13 +82,42 @@ enum Command {
     /// Run a scenario file of configs/scenarios/ on the running daemon.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
-    /// Record telemetry to CSV, one row per sample.
+    /// Record a run: `FILE.mcap` holds every tick (1 kHz at 1 kHz), the telemetry, the
+    /// accepted set-points, the URDF and the config in force, for Foxglove and any MCAP
+    /// reader; any other name gets telemetry as CSV, one row per sample.
     Record {
-        /// Output file.
+        /// Output file (`.mcap`: the full recording; otherwise CSV). Never overwritten.
         file: PathBuf,
         /// Stop after this many seconds (default: until Ctrl-C).
         #[arg(long)]
         duration: Option<f64>,
+        /// MCAP: rate of the 3D channels (`/tf`, `/tcp`, `/target`, `/scene`), Hz.
+        #[arg(long, default_value_t = 100.0)]
+        visual_hz: f64,
+    },
+    /// Serve the run live over the Foxglove WebSocket protocol (read-only): the arm, the
+    /// surface, the force arrows, every tick's figures.
+    View {
+        /// Address to bind (the view is read-only, yet keep it on localhost unless trusted).
+        #[arg(long, default_value = "127.0.0.1")]
+        host: String,
+        /// Port (0: any free one, printed).
+        #[arg(long, default_value_t = 8765)]
+        port: u16,
+        /// Rate of the 3D channels, Hz.
+        #[arg(long, default_value_t = 50.0)]
+        visual_hz: f64,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Draw a recording's channels to DIR/<name>.png (force, errors, ‖τ‖, joints against
+    /// their limits, per-tick compute).
+    Plot {
+        /// An MCAP file `tactus record` or `tactus-sim reproduce --mcap` wrote.
+        file: PathBuf,
+        /// Output directory.
+        dir: PathBuf,
     },
     /// Start tactus-sim and tactusd, run a moving set-point for a while, report the latency.
     ///
@@ -197,7 +227,15 @@ fn main() -> ExitCode {
         Command::Stop => ctl::simple(inst, tactus_core::messages::RequestKind::Stop),
         Command::Tare => ctl::tare(inst),
         Command::Scenario(ScenarioCommand::Run { file, json }) => ctl::scenario_run(inst, &file, json),
-        Command::Record { file, duration } => ctl::record(inst, &file, duration),
+        Command::Record { file, duration, visual_hz } => {
+            if file.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap")) {
+                scope_cmd::record(inst, &file, duration, visual_hz)
+            } else {
+                ctl::record(inst, &file, duration)
+            }
+        }
+        Command::View { host, port, visual_hz, duration } => scope_cmd::view(inst, &host, port, visual_hz, duration),
+        Command::Plot { file, dir } => scope_cmd::plot(&file, &dir),
         Command::Soak {
             config,
             scenario,

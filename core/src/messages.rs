@@ -14,7 +14,7 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of every message layout below; bumped on any change.
-pub const SCHEMA_VERSION: u32 = 5;
+pub const SCHEMA_VERSION: u32 = 6;
 
 /// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
 pub const PLANT_HOLDING: u32 = 1;
@@ -465,7 +465,7 @@ pub struct Request {
 /// Live figures of the daemon, served by `status` and published as telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Telemetry.v5")]
+#[type_name("tactus::Telemetry.v6")]
 pub struct Telemetry {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -614,6 +614,11 @@ pub struct Telemetry {
     pub refused_states: u64,
     /// Controller results refused as non-finite, each answered with a zero command.
     pub non_finite_ticks: u64,
+    /// Per-tick records `tactus-rt` could not put in its trace ring (full: the supervisor
+    /// fell behind); each is lost to recordings, never to the loop.
+    pub trace_dropped: u64,
+    /// Per-tick records the supervisor published on the trace service.
+    pub trace_published: u64,
     /// Plant flags of the last state.
     pub plant_flags: u32,
     /// 1 when the daemon runs a `[faults]` plan (a fault-injection test build), else 0.
@@ -692,10 +697,155 @@ impl Telemetry {
             reloads_rejected: 0,
             refused_states: 0,
             non_finite_ticks: 0,
+            trace_dropped: 0,
+            trace_published: 0,
             plant_flags: 0,
             fault_injection: 0,
         }
     }
+}
+
+/// One tick of `tactus-rt`, every tick, for recordings and live views: what the loop read,
+/// what it commanded and how it went. Written into a wait-free ring on the real-time thread,
+/// published by the supervisor on the trace service ([`ServiceNames::trace`]). Base frame;
+/// joint arrays hold `dof` entries.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::TickRecord.v1")]
+pub struct TickRecord {
+    /// [`SCHEMA_VERSION`].
+    pub schema: u32,
+    /// Number of joints.
+    pub dof: u32,
+    /// [`Mode`] code after the tick.
+    pub mode: u32,
+    /// [`Fault`] code after the tick.
+    pub fault: u32,
+    /// [`Phase`] code after the tick.
+    pub phase: u32,
+    /// [`TickStatus`] code of the tick's solve.
+    pub solver_status: u32,
+    /// Network steps of the tick.
+    pub iterations: u32,
+    /// Plant flags of the state answered.
+    pub plant_flags: u32,
+    /// Command number (the daemon's `seq`): consecutive, from 1, one per command made.
+    pub seq: u64,
+    /// The plant state this tick answered.
+    pub state_seq: u64,
+    /// `CLOCK_MONOTONIC` when the plant published that state, ns.
+    pub stamp_ns: u64,
+    /// Plant time of that state, s.
+    pub sim_time: f64,
+    /// Controller time, s.
+    pub time: f64,
+    /// Measured joint angles θ, rad.
+    pub q: [f64; MAX_JOINTS],
+    /// Measured joint velocities θ̇, rad/s.
+    pub qdot: [f64; MAX_JOINTS],
+    /// Joint-velocity command ω, rad/s.
+    pub omega: [f64; MAX_JOINTS],
+    /// Measured wrench at the TCP (tared): force the tool applies, N, then torque, N·m.
+    pub wrench: [f64; 6],
+    /// True contact force, N, when the plant knows it (`plant_flags` has [`PLANT_TRUE_FORCE`]).
+    pub true_force: [f64; 3],
+    /// TCP position, m.
+    pub tcp: [f64; 3],
+    /// Commanded TCP position, m.
+    pub target_pos: [f64; 3],
+    /// Surface normal in force (zero before the first set-point).
+    pub normal: [f64; 3],
+    /// Tangential position error, m.
+    pub pos_err_m: f64,
+    /// Orientation error, rad.
+    pub ori_err_rad: f64,
+    /// Measured pressing force along the normal, N.
+    pub force_n: f64,
+    /// Pressing force minus commanded, N.
+    pub force_err_n: f64,
+    /// Commanded pressing force, N.
+    pub target_force_n: f64,
+    /// True pressing force along the normal, N; NaN when unknown.
+    pub true_force_n: f64,
+    /// ‖J_pᵀF‖, N·m.
+    pub tau_norm: f64,
+    /// KKT residual of the solve.
+    pub residual: f64,
+    /// Stiffness the force row uses, N/m.
+    pub stiffness_n_m: f64,
+    /// Set-point generation in force.
+    pub generation: u64,
+    /// State published → read by `tactus-rt`, ns.
+    pub wake_ns: u64,
+    /// State read → command on the board, ns.
+    pub compute_ns: u64,
+}
+
+impl TickRecord {
+    /// All zero (NaN true force).
+    pub const fn empty() -> Self {
+        TickRecord {
+            schema: SCHEMA_VERSION,
+            dof: 0,
+            mode: 0,
+            fault: 0,
+            phase: 0,
+            solver_status: 0,
+            iterations: 0,
+            plant_flags: 0,
+            seq: 0,
+            state_seq: 0,
+            stamp_ns: 0,
+            sim_time: 0.0,
+            time: 0.0,
+            q: [0.0; MAX_JOINTS],
+            qdot: [0.0; MAX_JOINTS],
+            omega: [0.0; MAX_JOINTS],
+            wrench: [0.0; 6],
+            true_force: [0.0; 3],
+            tcp: [0.0; 3],
+            target_pos: [0.0; 3],
+            normal: [0.0; 3],
+            pos_err_m: 0.0,
+            ori_err_rad: 0.0,
+            force_n: 0.0,
+            force_err_n: 0.0,
+            target_force_n: 0.0,
+            true_force_n: f64::NAN,
+            tau_norm: 0.0,
+            residual: 0.0,
+            stiffness_n_m: 0.0,
+            generation: 0,
+            wake_ns: 0,
+            compute_ns: 0,
+        }
+    }
+}
+
+/// A set-point the daemon accepted, as requested and as resolved on the arm, published by
+/// the supervisor on [`ServiceNames::orders`] for recordings.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::AcceptedOrder.v1")]
+pub struct AcceptedOrder {
+    /// [`SCHEMA_VERSION`].
+    pub schema: u32,
+    /// [`RequestKind`] code.
+    pub kind: u32,
+    /// The order's generation.
+    pub generation: u64,
+    /// Controller time of the arm it was resolved on, s.
+    pub time: f64,
+    /// `CLOCK_MONOTONIC` at acceptance, ns.
+    pub stamp_ns: u64,
+    /// 1 when `requested` holds a set-point (move, force), else 0.
+    pub has_requested: u32,
+    /// 1 when `resolved` holds a set-point (move, force, hold), else 0.
+    pub has_resolved: u32,
+    /// The set-point as the client sent it.
+    pub requested: WireSetpoint,
+    /// The set-point placed on the arm (re-based on the TCP, ramp from the current force).
+    pub resolved: WireSetpoint,
 }
 
 /// Longest rejection reason carried, bytes (UTF-8, zero-padded).
@@ -704,7 +854,7 @@ pub const REASON_LEN: usize = 160;
 /// The daemon's answer to a [`Request`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Response.v2")]
+#[type_name("tactus::Response.v3")]
 pub struct Response {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -755,6 +905,13 @@ pub struct ServiceNames {
     pub control: String,
     /// Publish-subscribe: decimated [`Telemetry`].
     pub telemetry: String,
+    /// Publish-subscribe: every tick's [`TickRecord`].
+    pub trace: String,
+    /// Publish-subscribe: each [`AcceptedOrder`].
+    pub orders: String,
+    /// Publish-subscribe of bytes: the daemon's description (JSON: the config file in
+    /// force, the robot's URDF text, its base and tip links), newest kept for late joiners.
+    pub description: String,
 }
 
 /// Why an instance name was rejected.
@@ -783,6 +940,18 @@ pub mod service_settings {
     pub const TELEMETRY_HISTORY: usize = 1;
     /// Telemetry: samples a subscriber buffers (the oldest go first).
     pub const TELEMETRY_BUFFER: usize = 64;
+    /// Trace: subscribers at once (recorders, live views).
+    pub const TRACE_MAX_SUBSCRIBERS: usize = 8;
+    /// Trace: records a subscriber buffers (4 s at 1 kHz; a recorder that falls further
+    /// behind loses the oldest and sees the gap in `seq`).
+    pub const TRACE_BUFFER: usize = 4096;
+    /// Accepted orders: kept for a subscriber that comes later, and buffered.
+    pub const ORDERS_HISTORY: usize = 16;
+    /// Accepted orders: buffered per subscriber.
+    pub const ORDERS_BUFFER: usize = 256;
+    /// Description: the largest JSON text, bytes (a URDF of a 7-joint arm with inertias is
+    /// ~20 KB; larger ones are cut and say so).
+    pub const DESCRIPTION_MAX_BYTES: usize = 256 * 1024;
 }
 
 /// Where things of an instance live outside iceoryx2's default domain: the group's control
@@ -818,6 +987,9 @@ impl ServiceNames {
             command_event: n("control/command-ready"),
             control: n("control/requests"),
             telemetry: n("control/telemetry"),
+            trace: n("control/trace"),
+            orders: n("control/orders"),
+            description: n("control/description"),
         })
     }
 }
@@ -830,4 +1002,6 @@ const _: fn() = || {
     zero_copy_send::<Request>();
     zero_copy_send::<Response>();
     zero_copy_send::<Telemetry>();
+    zero_copy_send::<TickRecord>();
+    zero_copy_send::<AcceptedOrder>();
 };

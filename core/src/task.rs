@@ -18,7 +18,7 @@ use crate::controller::{Residuals, TickOutput};
 use crate::guard::guard_command;
 use crate::latency::host_stalled;
 use crate::messages::{
-    Fault, JointCommand, Mode, PlantState, TickStatus, PLANT_COMMANDED_Q, PLANT_HOLDING, PLANT_TRUE_FORCE,
+    Fault, JointCommand, Mode, PlantState, TickRecord, TickStatus, PLANT_COMMANDED_Q, PLANT_HOLDING, PLANT_TRUE_FORCE,
     SCHEMA_VERSION,
 };
 use crate::network::SolveReport;
@@ -351,6 +351,54 @@ pub struct TaskStatus {
     pub config_generation: u64,
     /// Plant period measured between consecutive states, ns (0: not yet).
     pub period_ns: u64,
+}
+
+impl TaskStatus {
+    /// This tick as a [`TickRecord`] for the trace, with the real-time thread's wake
+    /// latency and compute time (ns). The wrench's force is tared (the bias the task
+    /// removes), as the controller saw it. Real-time safe: a copy.
+    pub fn trace_record(&self, wake_ns: u64, compute_ns: u64) -> TickRecord {
+        let p = &self.plant;
+        let mut wrench = p.wrench;
+        for (w, b) in wrench.iter_mut().zip(self.tare_bias) {
+            *w -= b;
+        }
+        TickRecord {
+            schema: crate::messages::SCHEMA_VERSION,
+            dof: self.plant.dof,
+            mode: self.mode.code(),
+            fault: self.fault.code(),
+            phase: self.arm.phase.code(),
+            solver_status: self.tick_status.code(),
+            iterations: self.solve.map_or(0, |r| r.iterations),
+            plant_flags: p.flags,
+            seq: self.commands,
+            state_seq: self.state_seq,
+            stamp_ns: p.stamp_ns,
+            sim_time: p.sim_time,
+            time: self.time,
+            q: p.q,
+            qdot: p.qdot,
+            omega: self.omega,
+            wrench,
+            true_force: p.true_force,
+            tcp: self.arm.tcp.into(),
+            target_pos: self.target_pos,
+            normal: self.arm.normal.into(),
+            pos_err_m: self.pos_err_m,
+            ori_err_rad: self.ori_err_rad,
+            force_n: self.force_n,
+            force_err_n: self.force_err_n,
+            target_force_n: self.target_force_n,
+            true_force_n: self.true_force_n,
+            tau_norm: self.tau_norm,
+            residual: self.solve.map_or(0.0, |r| r.residual),
+            stiffness_n_m: self.stiffness,
+            generation: self.generation,
+            wake_ns,
+            compute_ns,
+        }
+    }
 }
 
 /// Why the task could not be built.

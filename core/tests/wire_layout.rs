@@ -14,8 +14,8 @@
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use tactus_core::messages::{
-    places, service_settings, Fault, JointCommand, Mode, Phase, PlantState, Request, RequestKind, Response,
-    ServiceNames, Telemetry, TickStatus, WireSetpoint, REASON_LEN, SCHEMA_VERSION,
+    places, service_settings, AcceptedOrder, Fault, JointCommand, Mode, Phase, PlantState, Request, RequestKind,
+    Response, ServiceNames, Telemetry, TickRecord, TickStatus, WireSetpoint, REASON_LEN, SCHEMA_VERSION,
 };
 use tactus_core::MAX_JOINTS;
 
@@ -100,6 +100,8 @@ fn compiled() -> BTreeMap<&'static str, (usize, usize)> {
         ("Request", of::<Request>()),
         ("Telemetry", of::<Telemetry>()),
         ("Response", of::<Response>()),
+        ("TickRecord", of::<TickRecord>()),
+        ("AcceptedOrder", of::<AcceptedOrder>()),
     ])
 }
 

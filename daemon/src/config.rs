@@ -70,6 +70,10 @@ pub struct DaemonSection {
     /// them a control socket (`/run/tactus/<instance>/control.sock`, the directory 0750 and
     /// the socket 0660, `root:<group>`, others nothing). Absent: root only.
     pub group: Option<String>,
+    /// Per-tick records `tactus-rt` can hold for the supervisor to publish on the trace
+    /// service (4096: 4 s at 1 kHz; the supervisor drains every few ms). A full ring drops
+    /// the newest record and counts it (`trace_dropped`), never waits; 0: no trace.
+    pub trace_ring: usize,
 }
 
 impl Default for DaemonSection {
@@ -87,6 +91,7 @@ impl Default for DaemonSection {
             plant_silent_ms: 500,
             rt_hang_exit_ms: 2000,
             group: None,
+            trace_ring: 4096,
         }
     }
 }
@@ -139,6 +144,14 @@ impl DaemonSection {
                 "0 (never) or 100 to 3600000 ms (the loop passes every 20 ms at most)",
             ));
         }
+        if d.trace_ring != 0 && !(16..=1 << 20).contains(&d.trace_ring) {
+            return Err(invalid(
+                path,
+                "daemon.trace_ring",
+                d.trace_ring,
+                "0 (no trace) or 16 to 1048576 records (a record is ~600 bytes)",
+            ));
+        }
         // CPUs the kernel lacks are refused when the thread starts (see `policy`); numbers a
         // cpu_set_t cannot hold are refused when the value is read.
         if !(-1..=10_000_000).contains(&d.cpu_dma_latency_us) {
@@ -184,6 +197,7 @@ mod tests {
             ("[daemon]\ncpu_dma_latency_us = -2\n", "daemon.cpu_dma_latency_us"),
             ("[daemon]\nspin_us = 200000\n", "daemon.spin_us"),
             ("[daemon]\nrt_hang_exit_ms = 50\n", "daemon.rt_hang_exit_ms"),
+            ("[daemon]\ntrace_ring = 8\n", "daemon.trace_ring"),
             ("[daemon]\ngroup = \"no-such-group-of-tactus\"\n", "daemon.group"),
             // Sharing a file (and by default a CPU), the plant must preempt the daemon.
             ("[sim]\npriority = 80\n[daemon]\npriority = 80\n", "sim.priority"),

@@ -172,6 +172,14 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     let heartbeat = Arc::new(AtomicU64::new(0));
     let live = Arc::new(rt::RtLive::default());
     let rt_exited = Arc::new(AtomicBool::new(false));
+    // The per-tick trace: tactus-rt pushes, the supervisor drains (wait-free both ways).
+    let (trace_tx, trace_rx) = match daemon.trace_ring {
+        0 => (None, None),
+        n => {
+            let (tx, rx) = rtrb::RingBuffer::new(n);
+            (Some(tx), Some(rx))
+        }
+    };
     let setup = rt::RtSetup {
         names: names.clone(),
         instance: args.instance.clone(),
@@ -186,6 +194,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         exited: rt_exited.clone(),
         echo: args.echo,
         faults: config.faults.unwrap_or_default(),
+        trace: trace_tx,
     };
     if let Some(summary) = config.faults.and_then(|f| f.daemon_summary()) {
         tracing::warn!("fault injection (a test build): {summary}");
@@ -286,6 +295,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         config: config.clone(),
         retunes: retune_tx,
         socket,
+        trace: trace_rx,
     };
     let result = supervisor.run();
     // However the supervisor ended (a signal, or a set-up failure of its own services),

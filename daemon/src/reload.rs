@@ -41,6 +41,11 @@ pub struct Retune {
 }
 
 impl DaemonConfig {
+    /// The config file's text in force.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
     /// Reads and validates `path`: `[robot]`, `[limits]`, `[controller]`, `[daemon]`.
     pub fn load(path: &Path) -> Result<Self, String> {
         Self::check(path).map_err(|errors| errors.join("\n"))

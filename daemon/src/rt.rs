@@ -17,7 +17,7 @@ use std::time::Duration;
 use tactus_bus::{self as bus, ENTRY};
 use tactus_core::alloc_counter::thread_allocations;
 use tactus_core::latency::LatencyStats;
-use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
+use tactus_core::messages::{JointCommand, PlantState, ServiceNames, TickRecord};
 use tactus_core::task::{ControlTask, Order, TaskStatus};
 
 /// The real-time thread's own figures, beside the task's.
@@ -38,6 +38,8 @@ pub struct RtFigures {
     pub waits: u64,
     /// Times the plant's board was released after a silence and looked for afresh.
     pub plant_reconnects: u64,
+    /// Per-tick records the trace ring had no room for.
+    pub trace_dropped: u64,
 }
 
 /// The real-time thread's live counters the supervisor reads itself, so the tick does not
@@ -153,6 +155,9 @@ pub struct RtSetup {
     /// `[faults]`: what to inject (all zero: nothing; only fault-injection builds read it).
     #[cfg_attr(not(feature = "fault-injection"), allow(dead_code))]
     pub faults: tactus_core::faults::FaultPlan,
+    /// The trace ring's producer end (`[daemon] trace_ring`; `None`: no trace): one
+    /// [`TickRecord`] per command, pushed wait-free, dropped and counted when full.
+    pub trace: Option<rtrb::Producer<TickRecord>>,
 }
 
 /// Sets its flag when dropped: at the end of [`run`], also on a panic.
@@ -418,7 +423,15 @@ fn tick(
     let sent = bus::monotonic_ns();
     s.task.sent(sent);
     // The command is out: the statistics' occasional quantile scan delays nothing.
-    lp.record(now.saturating_sub(state.stamp_ns), written.saturating_sub(now), s.task.status().period_ns);
+    let (wake_ns, compute_ns) = (now.saturating_sub(state.stamp_ns), written.saturating_sub(now));
+    lp.record(wake_ns, compute_ns, s.task.status().period_ns);
+    if let Some(trace) = &mut s.trace {
+        // A copy into preallocated slots; a full ring (the supervisor fell behind) loses
+        // the record, counted, and never the tick.
+        if trace.push(s.task.status().trace_record(wake_ns, compute_ns)).is_err() {
+            lp.figures.trace_dropped += 1;
+        }
+    }
     lp.publish(s);
     true
 }

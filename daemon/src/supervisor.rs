@@ -29,10 +29,16 @@ const HEARTBEAT_FRESH: Duration = Duration::from_millis(100);
 /// and signals again.
 const REQUEST_PASS: Duration = Duration::from_millis(5);
 
+/// How often the supervisor connects new subscribers of its rarely sending publishers.
+const CONNECTION_UPDATE_EVERY: Duration = Duration::from_millis(20);
+
 /// How often the supervisor reads the kernel's count of tactus-rt's voluntary switches.
 const SWITCH_READ_EVERY: Duration = Duration::from_millis(20);
-use tactus_core::messages::{Fault, Mode, Request, RequestKind, Response, ServiceNames, SCHEMA_VERSION};
-use tactus_core::task::{Order, OrderKind};
+use tactus_core::messages::{
+    service_settings, AcceptedOrder, Fault, Mode, Request, RequestKind, Response, ServiceNames, TickRecord,
+    WireSetpoint, SCHEMA_VERSION,
+};
+use tactus_core::task::{Order, OrderKind, Resolved};
 
 /// What the supervisor needs.
 pub struct Supervisor {
@@ -68,6 +74,101 @@ pub struct Supervisor {
     pub retunes: triple::Writer<Retune>,
     /// The control socket of `[daemon] group`, if one is configured.
     pub socket: Option<bus::access::ControlSocket>,
+    /// The trace ring's consumer end (`None`: `trace_ring = 0`).
+    pub trace: Option<rtrb::Consumer<TickRecord>>,
+}
+
+/// The supervisor's publishers beside telemetry: the trace, accepted orders, the
+/// description.
+struct Publishers {
+    trace: iceoryx2::port::publisher::Publisher<bus::Ipc, TickRecord, ()>,
+    orders: iceoryx2::port::publisher::Publisher<bus::Ipc, AcceptedOrder, ()>,
+    description: iceoryx2::port::publisher::Publisher<bus::Ipc, [u8], ()>,
+    // Services outlive their ports.
+    _services: (bus::TraceService, bus::OrdersService, bus::DescriptionService),
+}
+
+impl Publishers {
+    fn create(node: &iceoryx2::node::Node<bus::Ipc>, names: &ServiceNames) -> Result<Self, SupervisorError> {
+        let bus_err = |e: bus::ServiceError| SupervisorError::Bus(e.into());
+        let port_err = |what: &'static str| move |e| SupervisorError::Bus(bus::port_error(what)(e).into());
+        let trace_service = bus::trace(node, names).map_err(bus_err)?;
+        let orders_service = bus::orders(node, names).map_err(bus_err)?;
+        let description_service = bus::description(node, names).map_err(bus_err)?;
+        Ok(Publishers {
+            trace: trace_service.publisher_builder().create().map_err(port_err("trace publisher"))?,
+            orders: orders_service.publisher_builder().create().map_err(port_err("orders publisher"))?,
+            description: description_service
+                .publisher_builder()
+                .initial_max_slice_len(service_settings::DESCRIPTION_MAX_BYTES)
+                .create()
+                .map_err(port_err("description publisher"))?,
+            _services: (trace_service, orders_service, description_service),
+        })
+    }
+
+    /// Connects subscribers that came since the last call and hands them the history
+    /// (the description, the recent orders): iceoryx2 delivers it only when the publisher
+    /// updates its connections, which a publisher that rarely sends would not do.
+    fn connect_late_subscribers(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let _ = self.description.update_connections();
+        let _ = self.orders.update_connections();
+    }
+
+    /// Publishes what the ring holds (at most its size, so a pass stays bounded); the
+    /// number published.
+    fn drain_trace(&self, ring: &mut rtrb::Consumer<TickRecord>) -> u64 {
+        let mut published = 0;
+        for _ in 0..ring.buffer().capacity() {
+            let Ok(record) = ring.pop() else { break };
+            match self.trace.send_copy(record) {
+                Ok(_) => published += 1,
+                Err(e) => {
+                    tracing::warn!("publishing the trace failed: {e:?}");
+                    break;
+                }
+            }
+        }
+        published
+    }
+
+    /// Publishes the description of `config` (newest kept for late subscribers).
+    fn describe(&self, instance: &str, config: &DaemonConfig, generation: u64) {
+        let urdf_path = &config.robot.urdf_path;
+        let urdf = std::fs::read_to_string(urdf_path).unwrap_or_else(|e| {
+            tracing::warn!(path = %urdf_path.display(), "the URDF cannot be read for the description: {e}");
+            String::new()
+        });
+        let text = serde_json::json!({
+            "schema": SCHEMA_VERSION,
+            "instance": instance,
+            "config_generation": generation,
+            "config": config.text(),
+            "urdf_path": urdf_path.display().to_string(),
+            "urdf": urdf,
+            "base_link": config.robot.model.base_link,
+            "tip_link": config.robot.model.tip_link,
+            "dof": config.robot.model.dof(),
+            "period_s": config.settings.period,
+        })
+        .to_string();
+        if text.len() > service_settings::DESCRIPTION_MAX_BYTES {
+            tracing::warn!(
+                bytes = text.len(),
+                limit = service_settings::DESCRIPTION_MAX_BYTES,
+                "the description (config and URDF) is too large to publish: recordings will lack them"
+            );
+            return;
+        }
+        let sent = self.description.loan_slice(text.len()).map(|mut sample| {
+            sample.payload_mut().copy_from_slice(text.as_bytes());
+            sample.send()
+        });
+        if !matches!(sent, Ok(Ok(_))) {
+            tracing::warn!("publishing the description failed");
+        }
+    }
 }
 
 impl std::fmt::Debug for Supervisor {
@@ -116,6 +217,10 @@ impl Supervisor {
             .publisher_builder()
             .create()
             .map_err(|e| SupervisorError::Bus(bus::port_error("telemetry publisher")(e).into()))?;
+        let publishers = Publishers::create(&node, &self.names)?;
+        publishers.describe(&self.instance, &self.config, 0);
+        let mut trace = self.trace.take();
+        let mut next_connection_update = Instant::now();
         let period = Duration::from_secs_f64(1.0 / self.telemetry_hz);
         let mut next_telemetry = Instant::now();
         let mut counters = Counters::default();
@@ -149,8 +254,15 @@ impl Supervisor {
                 }
             }
             let latest = telemetry(&rt_status, &counters.wire, self.dof);
-            if bus::take_reload_request() {
-                self.reload(&mut counters);
+            if bus::take_reload_request() && self.reload(&mut counters) {
+                publishers.describe(&self.instance, &self.config, counters.reloads);
+            }
+            if let Some(ring) = &mut trace {
+                counters.wire.trace_published += publishers.drain_trace(ring);
+            }
+            if Instant::now() >= next_connection_update {
+                next_connection_update = Instant::now() + CONNECTION_UPDATE_EVERY;
+                publishers.connect_late_subscribers();
             }
             // The real-time thread cannot log; its mode and fault changes are logged here.
             if (latest.mode, latest.fault) != last_logged {
@@ -205,7 +317,7 @@ impl Supervisor {
                 match server.receive() {
                     Ok(Some(active)) => {
                         let request = *active.payload();
-                        let response = self.answer(&request, &mut counters);
+                        let response = self.answer(&request, &mut counters, &publishers);
                         if active.send_copy(response).is_err() {
                             tracing::warn!("a client left before its answer");
                         }
@@ -219,7 +331,7 @@ impl Supervisor {
             }
             if let Some(socket) = &mut socket {
                 // The group's operators: the same requests, the same answers.
-                socket.serve(|request| self.answer(request, &mut counters));
+                socket.serve(|request| self.answer(request, &mut counters, &publishers));
             }
             if Instant::now() >= next_telemetry {
                 next_telemetry += period;
@@ -240,7 +352,8 @@ impl Supervisor {
 
     /// SIGHUP: read and validate the config file again; hand its live-tunable part to the
     /// real-time thread, or keep the running settings and say why not.
-    fn reload(&mut self, counters: &mut Counters) {
+    /// True when the new config is in force.
+    fn reload(&mut self, counters: &mut Counters) -> bool {
         self.manager.reloading();
         match self.config.reload(&self.config_path) {
             Ok((new, changes)) => {
@@ -256,20 +369,29 @@ impl Supervisor {
                 let summary = if changes.is_empty() { "nothing changed".to_owned() } else { changes.join(", ") };
                 tracing::info!(generation = counters.reloads, "config reloaded: {summary}");
                 self.config = new;
+                self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
+                true
             }
             Err(e) => {
                 counters.wire.reloads_rejected += 1;
                 tracing::warn!("config reload rejected, the running settings stay: {e}");
+                self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
+                false
             }
         }
-        self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
     }
 
     /// One request's answer, from either transport (iceoryx2 or the group's socket), on
     /// the arm the last accepted order made.
-    fn answer(&mut self, request: &Request, counters: &mut Counters) -> Response {
+    fn answer(&mut self, request: &Request, counters: &mut Counters, publishers: &Publishers) -> Response {
         let rt_status = self.taken(counters.generation);
-        self.handle(request, &rt_status, counters)
+        let (response, accepted) = self.handle(request, &rt_status, counters);
+        if let Some(order) = accepted {
+            if let Err(e) = publishers.orders.send_copy(order) {
+                tracing::warn!("publishing an accepted order failed: {e:?}");
+            }
+        }
+        response
     }
 
     /// The newest status once tactus-rt has taken order `generation` (or after
@@ -289,12 +411,18 @@ impl Supervisor {
     /// Validates and answers one request with the task's own [`OrderKind::resolve`] on the
     /// arm the real-time thread last reported, so an accepted order is one the task takes
     /// (unless the arm moves in between; such refusals are counted as `rt_refused`).
-    /// Every request gets an answer.
-    fn handle(&mut self, request: &Request, status: &RtStatus, counters: &mut Counters) -> Response {
+    /// Every request gets an answer; an accepted order comes with it, as requested and
+    /// as resolved, for the orders service.
+    fn handle(
+        &mut self,
+        request: &Request,
+        status: &RtStatus,
+        counters: &mut Counters,
+    ) -> (Response, Option<AcceptedOrder>) {
         let reject = |counters: &mut Counters, reason: String| {
             counters.wire.rejected += 1;
             tracing::info!(%reason, "request rejected");
-            Response::reject(&reason, telemetry(status, &counters.wire, self.dof))
+            (Response::reject(&reason, telemetry(status, &counters.wire, self.dof)), None)
         };
         if request.schema != SCHEMA_VERSION {
             return reject(
@@ -312,7 +440,7 @@ impl Supervisor {
             );
         }
         let order = match kind {
-            RequestKind::Status => return Response::accept(telemetry(status, &counters.wire, self.dof)),
+            RequestKind::Status => return (Response::accept(telemetry(status, &counters.wire, self.dof)), None),
             RequestKind::Stop => OrderKind::Stop,
             RequestKind::Hold => OrderKind::Hold,
             RequestKind::Tare => OrderKind::Tare,
@@ -322,12 +450,29 @@ impl Supervisor {
                 Err(e) => return reject(counters, format!("set-point: {e}")),
             },
         };
-        if let Err(e) = order.resolve(&status.task.arm, self.task) {
-            return reject(counters, e.to_string());
-        }
+        let resolved = match order.resolve(&status.task.arm, self.task) {
+            Ok(resolved) => resolved,
+            Err(e) => return reject(counters, e.to_string()),
+        };
         counters.generation += 1;
         self.orders.write(Order { generation: counters.generation, kind: order });
         counters.wire.accepted += 1;
-        Response::accept(telemetry(status, &counters.wire, self.dof))
+        let resolved_setpoint = match resolved {
+            Resolved::Follow { setpoint, .. } => Some(WireSetpoint::encode(&setpoint)),
+            Resolved::Stop | Resolved::Tare => None,
+        };
+        let has_requested = matches!(kind, RequestKind::Move | RequestKind::Force);
+        let accepted = AcceptedOrder {
+            schema: SCHEMA_VERSION,
+            kind: kind.code(),
+            generation: counters.generation,
+            time: status.task.arm.time,
+            stamp_ns: bus::monotonic_ns(),
+            has_requested: u32::from(has_requested),
+            has_resolved: u32::from(resolved_setpoint.is_some()),
+            requested: request.setpoint,
+            resolved: resolved_setpoint.unwrap_or(request.setpoint),
+        };
+        (Response::accept(telemetry(status, &counters.wire, self.dof)), Some(accepted))
     }
 }

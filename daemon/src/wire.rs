@@ -20,6 +20,8 @@ pub struct SupervisorCounters {
     pub rt_waits: u64,
     /// A `[faults]` plan is in force.
     pub fault_injection: bool,
+    /// Per-tick records published on the trace service.
+    pub trace_published: u64,
 }
 
 /// The telemetry of `status` with the supervisor's `counters`, for `dof` joints.
@@ -94,6 +96,8 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -
         reloads_rejected: counters.reloads_rejected,
         refused_states: t.refused_states,
         non_finite_ticks: t.non_finite_ticks,
+        trace_dropped: rt.trace_dropped,
+        trace_published: counters.trace_published,
         plant_flags: plant.flags,
         fault_injection: u32::from(counters.fault_injection),
     }

@@ -140,18 +140,6 @@ pub fn table(scenario: &Scenario, runs: &[Run]) -> String {
     s
 }
 
-const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-
-/// Registers the bundled font once; plotters' ab_glyph back end needs no system fonts.
-fn register_font() -> Result<(), String> {
-    static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    ONCE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-            .map_err(|_| "the bundled DejaVuSans.ttf is not a valid font".to_string())
-    })
-    .clone()
-}
-
 fn colour(v: Variant) -> RGBColor {
     match v {
         Variant::Rnn => RGBColor(0, 90, 200),
@@ -160,83 +148,7 @@ fn colour(v: Variant) -> RGBColor {
     }
 }
 
-const JOINT_COLOURS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
-
-type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
-/// Named, coloured line: label, colour, (t, y) points.
-type Series = (String, RGBColor, Vec<(f64, f64)>);
-
-fn panel(
-    area: &Area,
-    title: &str,
-    y_label: &str,
-    duration: f64,
-    series: &[Series],
-    hlines: &[f64],
-) -> Result<(), String> {
-    let err = |e: &dyn std::fmt::Display| e.to_string();
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (_, _, pts) in series {
-        for &(_, y) in pts {
-            if y.is_finite() {
-                lo = lo.min(y);
-                hi = hi.max(y);
-            }
-        }
-    }
-    for &h in hlines {
-        lo = lo.min(h);
-        hi = hi.max(h);
-    }
-    if !(lo.is_finite() && hi.is_finite()) {
-        (lo, hi) = (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.05).max(1e-9);
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 18))
-        .margin(8)
-        .x_label_area_size(30)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..duration, (lo - pad)..(hi + pad))
-        .map_err(|e| err(&e))?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .y_desc(y_label)
-        .label_style(("sans-serif", 12))
-        .draw()
-        .map_err(|e| err(&e))?;
-    for &h in hlines {
-        chart
-            .draw_series(LineSeries::new(vec![(0.0, h), (duration, h)], BLACK.mix(0.6).stroke_width(1)))
-            .map_err(|e| err(&e))?;
-    }
-    for (name, c, pts) in series {
-        let c = *c;
-        chart
-            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
-            .map_err(|e| err(&e))?
-            .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 12))
-        .draw()
-        .map_err(|e| err(&e))?;
-    Ok(())
-}
+use tactus_scope::plot::{panel, register_font, Series, JOINT_COLOURS};
 
 /// Writes `DIR/<scenario>.png`: position error, contact force, ‖τ‖ per controller, and
 /// joint angles (against their limits) and velocities of the network and of JMPI.

@@ -169,6 +169,8 @@ class Status:
     rt_reconnect_allocations: int
     refused_states: int
     non_finite_ticks: int
+    trace_dropped: int
+    trace_published: int
     fault_injection: bool
     accepted: int
     rejected: int
@@ -251,6 +253,8 @@ class Status:
             rt_reconnect_allocations=t.rt_reconnect_allocations,
             refused_states=t.refused_states,
             non_finite_ticks=t.non_finite_ticks,
+            trace_dropped=t.trace_dropped,
+            trace_published=t.trace_published,
             fault_injection=bool(t.fault_injection),
             accepted=t.accepted,
             rejected=t.rejected,

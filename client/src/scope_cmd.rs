@@ -1,0 +1,311 @@
+//! `tactus record run.mcap`, `tactus view` and `tactus plot`: every tick of the trace
+//! service, the telemetry, the accepted orders and the daemon's description, through the
+//! channels of `tactus-scope` into an MCAP file or a Foxglove WebSocket server. Both only
+//! subscribe: nothing here is on the real-time path.
+
+use crate::exit;
+use iceoryx2::port::subscriber::Subscriber;
+use std::path::Path;
+use std::time::{Duration, Instant};
+use tactus_bus::{self as bus, Ipc};
+use tactus_core::messages::{AcceptedOrder, ServiceNames, Telemetry, TickRecord};
+use tactus_scope::{Channels, Recording};
+
+/// One thing the daemon published.
+enum Event {
+    Tick(TickRecord),
+    Telemetry(Telemetry),
+    Order(AcceptedOrder),
+    Description(String),
+}
+
+/// The daemon's outward services, subscribed.
+struct Source {
+    trace: Subscriber<Ipc, TickRecord, ()>,
+    telemetry: Subscriber<Ipc, Telemetry, ()>,
+    orders: Subscriber<Ipc, AcceptedOrder, ()>,
+    description: Subscriber<Ipc, [u8], ()>,
+    _services: (bus::TraceService, bus::TelemetryService, bus::OrdersService, bus::DescriptionService),
+    node: iceoryx2::node::Node<Ipc>,
+}
+
+impl Source {
+    fn open(instance: &str) -> Result<Self, String> {
+        let names = ServiceNames::for_instance(instance).map_err(|e| e.to_string())?;
+        let node = bus::node(&format!("tactus-scope-{instance}-{}", std::process::id())).map_err(|e| {
+            format!("{e} (recording every tick needs the daemon's iceoryx2 domain: run as the user that runs tactusd)")
+        })?;
+        let e = |e: bus::ServiceError| e.to_string();
+        let trace_s = bus::trace(&node, &names).map_err(e)?;
+        let telemetry_s = bus::telemetry(&node, &names).map_err(e)?;
+        let orders_s = bus::orders(&node, &names).map_err(e)?;
+        let description_s = bus::description(&node, &names).map_err(e)?;
+        Ok(Source {
+            trace: sub("trace", trace_s.subscriber_builder().create())?,
+            telemetry: sub("telemetry", telemetry_s.subscriber_builder().create())?,
+            orders: sub("orders", orders_s.subscriber_builder().create())?,
+            description: sub("description", description_s.subscriber_builder().create())?,
+            _services: (trace_s, telemetry_s, orders_s, description_s),
+            node,
+        })
+    }
+}
+
+fn sub<S>(what: &str, r: Result<S, iceoryx2::port::subscriber::SubscriberCreateError>) -> Result<S, String> {
+    r.map_err(|e| format!("{what} subscriber: {e:?} (too many recorders and views at once?)"))
+}
+
+impl Source {
+    /// Everything received since the last call, the description first.
+    fn poll(&self, mut f: impl FnMut(Event)) {
+        while let Ok(Some(s)) = self.description.receive() {
+            f(Event::Description(String::from_utf8_lossy(s.payload()).into_owned()));
+        }
+        while let Ok(Some(s)) = self.orders.receive() {
+            f(Event::Order(*s.payload()));
+        }
+        while let Ok(Some(s)) = self.trace.receive() {
+            f(Event::Tick(*s.payload()));
+        }
+        while let Ok(Some(s)) = self.telemetry.receive() {
+            f(Event::Telemetry(*s.payload()));
+        }
+    }
+}
+
+/// `CLOCK_MONOTONIC` ns → Unix ns, by the offset between the clocks now.
+struct UnixClock {
+    offset: i128,
+}
+
+impl UnixClock {
+    fn now() -> Self {
+        let unix = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        UnixClock { offset: unix as i128 - i128::from(bus::monotonic_ns()) }
+    }
+
+    fn unix(&self, monotonic_ns: u64) -> u64 {
+        (i128::from(monotonic_ns) + self.offset).max(0) as u64
+    }
+
+    fn unix_now(&self) -> u64 {
+        self.unix(bus::monotonic_ns())
+    }
+}
+
+/// Counts of one recording or view.
+#[derive(Debug, Default)]
+struct Tally {
+    ticks: u64,
+    first_seq: u64,
+    last_seq: u64,
+    /// Records missing between two received (a subscriber that fell behind).
+    gaps: u64,
+    /// Times the command numbers started again (the daemon restarted).
+    restarts: u64,
+    telemetry: u64,
+    orders: u64,
+    descriptions: u64,
+    last_telemetry: Option<Telemetry>,
+}
+
+impl Tally {
+    fn tick(&mut self, r: &TickRecord) {
+        if self.ticks == 0 {
+            self.first_seq = r.seq;
+        } else if r.seq > self.last_seq + 1 {
+            self.gaps += r.seq - self.last_seq - 1;
+        } else if r.seq <= self.last_seq {
+            self.restarts += 1;
+        }
+        self.last_seq = r.seq;
+        self.ticks += 1;
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let t = self.last_telemetry.as_ref();
+        serde_json::json!({
+            "ticks": self.ticks,
+            "first_seq": self.first_seq,
+            "last_seq": self.last_seq,
+            "gaps": self.gaps,
+            "restarts": self.restarts,
+            "telemetry": self.telemetry,
+            "orders": self.orders,
+            "descriptions": self.descriptions,
+            "daemon_trace_dropped": t.map(|t| t.trace_dropped),
+            "daemon_trace_published": t.map(|t| t.trace_published),
+        })
+    }
+}
+
+/// How long a recorder waits for the daemon's description before it gives up.
+const DESCRIPTION_WAIT: Duration = Duration::from_secs(3);
+
+/// Between two polls: the trace buffers 4 s at 1 kHz, this drains it 500 times a second.
+const POLL: Duration = Duration::from_millis(2);
+
+/// `tactus record FILE.mcap [--duration S]`.
+pub fn record(instance: &str, file: &Path, duration: Option<f64>, visual_hz: f64) -> u8 {
+    if file.exists() {
+        eprintln!("error: {} exists; recordings are never overwritten", file.display());
+        return exit::BAD_VALUE;
+    }
+    let source = match Source::open(instance) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::UNREACHABLE;
+        }
+    };
+    let mut recording = match Recording::create(file, visual_hz) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot create {}: {e}", file.display());
+            return exit::BAD_VALUE;
+        }
+    };
+    tactus_bus::install_termination_handlers();
+    let clock = UnixClock::now();
+    let mut tally = Tally::default();
+    let mut failure = None;
+    let start = Instant::now();
+    eprintln!("recording instance {instance} to {} (Ctrl-C ends it)", file.display());
+    while !tactus_bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
+        source.poll(|event| match event {
+            Event::Description(text) => match recording.describe(&text, clock.unix_now()) {
+                Ok(_) => tally.descriptions += 1,
+                Err(e) => failure = Some(format!("the daemon's description: {e}")),
+            },
+            Event::Tick(r) => {
+                tally.tick(&r);
+                recording.channels.tick(&r, clock.unix(r.stamp_ns));
+            }
+            Event::Telemetry(t) => {
+                tally.telemetry += 1;
+                recording.channels.telemetry(&t, clock.unix_now());
+                tally.last_telemetry = Some(t);
+            }
+            Event::Order(o) => {
+                tally.orders += 1;
+                recording.channels.order(&o, clock.unix(o.stamp_ns));
+            }
+        });
+        if let Some(e) = failure.take() {
+            eprintln!("error: {e}");
+            return exit::BAD_VALUE;
+        }
+        if tally.descriptions == 0 && start.elapsed() > DESCRIPTION_WAIT {
+            eprintln!(
+                "error: no tactusd describes instance `{instance}` (waited {} s): is it running, and of this version?",
+                DESCRIPTION_WAIT.as_secs()
+            );
+            drop(recording);
+            let _ = std::fs::remove_file(file);
+            return exit::UNREACHABLE;
+        }
+        let _ = source.node.wait(POLL);
+    }
+    if let Err(e) = recording.close() {
+        eprintln!("error: finishing {}: {e}", file.display());
+        return exit::BAD_VALUE;
+    }
+    println!("{}", serde_json::json!({ "file": file.display().to_string(), "recorded": tally.json() }));
+    exit::OK
+}
+
+/// `tactus plot FILE.mcap DIR`.
+pub fn plot(file: &Path, dir: &Path) -> u8 {
+    match tactus_scope::plot::plot_recording(file, dir) {
+        Ok(summary) => {
+            println!("{} ({} ticks over {:.2} s)", summary.file.display(), summary.ticks, summary.duration);
+            exit::OK
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            exit::BAD_VALUE
+        }
+    }
+}
+
+/// How often the live view sends the description again, for clients that came later.
+const DESCRIBE_EVERY: Duration = Duration::from_secs(1);
+
+/// `tactus view [--port P] [--host H]`: the same channels, live, over the Foxglove
+/// WebSocket protocol; read-only.
+pub fn view(instance: &str, host: &str, port: u16, visual_hz: f64, duration: Option<f64>) -> u8 {
+    let source = match Source::open(instance) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::UNREACHABLE;
+        }
+    };
+    let ctx = tactus_scope::foxglove::Context::new();
+    let mut channels = match Channels::new(&ctx, visual_hz) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return exit::BAD_VALUE;
+        }
+    };
+    let server = match tactus_scope::foxglove::WebSocketServer::new()
+        .name(format!("tactus {instance}"))
+        .bind(host, port)
+        .context(&ctx)
+        .start_blocking()
+    {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: cannot serve the view on {host}:{port}: {e}");
+            return exit::BAD_VALUE;
+        }
+    };
+    tactus_bus::install_termination_handlers();
+    eprintln!(
+        "serving instance {instance} on ws://{host}:{} (Foxglove: Open connection → Foxglove WebSocket; Ctrl-C ends it)",
+        server.port()
+    );
+    let clock = UnixClock::now();
+    let mut tally = Tally::default();
+    let mut described_at = Instant::now();
+    let start = Instant::now();
+    while !tactus_bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
+        source.poll(|event| match event {
+            Event::Description(text) => match channels.describe(&text, clock.unix_now()) {
+                Ok(_) => {
+                    tally.descriptions += 1;
+                    described_at = Instant::now();
+                }
+                Err(e) => tracing_free_warn(&format!("the daemon's description: {e}")),
+            },
+            Event::Tick(r) => {
+                tally.tick(&r);
+                channels.tick(&r, clock.unix(r.stamp_ns));
+            }
+            Event::Telemetry(t) => {
+                tally.telemetry += 1;
+                channels.telemetry(&t, clock.unix_now());
+                tally.last_telemetry = Some(t);
+            }
+            Event::Order(o) => {
+                tally.orders += 1;
+                channels.order(&o, clock.unix(o.stamp_ns));
+            }
+        });
+        if described_at.elapsed() >= DESCRIBE_EVERY {
+            described_at = Instant::now();
+            if let Some(text) = channels.described().map(str::to_owned) {
+                let _ = channels.describe(&text, clock.unix_now());
+            }
+        }
+        let _ = source.node.wait(POLL);
+    }
+    server.stop().wait_blocking();
+    println!("{}", serde_json::json!({ "served": tally.json() }));
+    exit::OK
+}
+
+fn tracing_free_warn(message: &str) {
+    eprintln!("warning: {message}");
+}
