@@ -105,6 +105,7 @@ pub struct Proc {
     name: String,
     child: Option<Child>,
     log: PathBuf,
+    out: PathBuf,
 }
 
 impl Proc {
@@ -128,17 +129,19 @@ impl Proc {
         static STARTED: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
         let n = STARTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let log = std::env::temp_dir().join(format!("tactus-test-{name}-{}-{n}.log", std::process::id()));
+        let out = log.with_extension("out");
         let file = std::fs::File::create(&log).expect("log file");
+        let out_file = std::fs::File::create(&out).expect("stdout file");
         let child = Command::new(dir.join(name))
             .current_dir(root())
             .args(args)
             .envs(env.iter().copied())
             .stdin(Stdio::null())
-            .stdout(Stdio::null())
+            .stdout(out_file)
             .stderr(file)
             .spawn()
             .unwrap_or_else(|e| panic!("start {name}: {e}"));
-        Proc { name: name.into(), child: Some(child), log }
+        Proc { name: name.into(), child: Some(child), log, out }
     }
 
     /// Sends SIGTERM and waits up to 10 s; returns the exit code.
@@ -200,6 +203,11 @@ impl Proc {
     pub fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
+
+    /// Its stdout so far.
+    pub fn stdout_text(&self) -> String {
+        std::fs::read_to_string(&self.out).unwrap_or_default()
+    }
 }
 
 impl Drop for Proc {
@@ -207,6 +215,7 @@ impl Drop for Proc {
         if !std::thread::panicking() {
             // A passing test needs no log; a failing one keeps it.
             let _ = std::fs::remove_file(&self.log);
+            let _ = std::fs::remove_file(&self.out);
         }
         if let Some(mut c) = self.child.take() {
             // SAFETY: kill(2) on our own child.
