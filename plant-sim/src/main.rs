@@ -3,8 +3,9 @@
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use tactus_core::controller::Variant;
 use tactus_plant::report;
-use tactus_plant::scenario::{run, Run, Scenario};
+use tactus_plant::scenario::{run, run_traced, Run, Scenario};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -83,6 +84,11 @@ enum Command {
         /// Write one PNG per scenario into this directory.
         #[arg(long)]
         plots: Option<PathBuf>,
+        /// Write every scenario and controller run as DIR/<scenario>-<controller>.mcap: the
+        /// same channels as `tactus record` (every tick, the URDF, the scenario), stamped
+        /// with simulated time from the Unix epoch, so the files are the same every run.
+        #[arg(long, value_name = "DIR")]
+        mcap: Option<PathBuf>,
         /// Override a [controller] setting for every run, e.g. `--set mu=0` or
         /// `--set 'integrator="euler"'` (TOML value syntax; repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -129,7 +135,71 @@ fn overrides(flag: &str, set: &[String]) -> Result<toml::Table, String> {
     Ok(table)
 }
 
-fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>, set: &[String], plant: &[String]) -> u8 {
+/// Where `reproduce` writes besides its table.
+struct ReproduceOutputs<'a> {
+    plots: Option<&'a Path>,
+    mcap: Option<&'a Path>,
+}
+
+/// The description `tactus record` gets from a daemon, for a scenario's run.
+fn scenario_description(scenario: &Scenario) -> String {
+    let robot = &scenario.robot;
+    let read = |p: &Path| std::fs::read_to_string(p).unwrap_or_default();
+    serde_json::json!({
+        "schema": tactus_core::messages::SCHEMA_VERSION,
+        "instance": format!("reproduce:{}", scenario.name),
+        "config_generation": 0,
+        "config": read(&scenario.path),
+        "urdf_path": robot.urdf_path.display().to_string(),
+        "urdf": read(&robot.urdf_path),
+        "base_link": robot.model.base_link,
+        "tip_link": robot.model.tip_link,
+        "dof": robot.model.dof(),
+        "period_s": scenario.period,
+    })
+    .to_string()
+}
+
+/// Runs `scenario` with `variant`, recording every tick into `dir/<scenario>-<variant>.mcap`.
+fn run_recorded(scenario: &Scenario, variant: Variant, dir: &Path) -> Result<Run, String> {
+    use tactus_core::messages::{AcceptedOrder, RequestKind, WireSetpoint};
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let file = dir.join(format!("{}-{}.mcap", scenario.name, variant.name()));
+    // A reproduction's outputs are made afresh each run, as its plots are.
+    let _ = std::fs::remove_file(&file);
+    let mut recording =
+        tactus_scope::Recording::create(&file, 100.0).map_err(|e| format!("{}: {e}", file.display()))?;
+    recording.describe(&scenario_description(scenario), 0).map_err(|e| format!("{}: {e}", file.display()))?;
+    let period_ns = (scenario.period * 1e9).round() as u64;
+    let setpoint = WireSetpoint::encode(&scenario.setpoint);
+    let mut first = true;
+    let run = run_traced(scenario, variant, &mut |r| {
+        if first {
+            first = false;
+            recording.channels.order(
+                &AcceptedOrder {
+                    schema: tactus_core::messages::SCHEMA_VERSION,
+                    kind: RequestKind::Move.code(),
+                    generation: 1,
+                    time: 0.0,
+                    stamp_ns: 0,
+                    has_requested: 1,
+                    has_resolved: 0,
+                    requested: setpoint,
+                    resolved: setpoint,
+                },
+                0,
+            );
+        }
+        recording.channels.tick(r, r.state_seq * period_ns);
+    })
+    .map_err(|e| e.to_string())?;
+    recording.close().map_err(|e| format!("{}: {e}", file.display()))?;
+    eprintln!("wrote {}", file.display());
+    Ok(run)
+}
+
+fn reproduce(name: &str, dir: &Path, json: bool, outputs: ReproduceOutputs, set: &[String], plant: &[String]) -> u8 {
     let plant = match overrides("plant", plant) {
         Ok(t) => t,
         Err(e) => {
@@ -161,7 +231,11 @@ fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>, set: &[St
         };
         let mut runs: Vec<Run> = Vec::new();
         for &v in &scenario.controllers {
-            match run(&scenario, v) {
+            let result = match outputs.mcap {
+                Some(mcap_dir) => run_recorded(&scenario, v, mcap_dir),
+                None => run(&scenario, v).map_err(|e| e.to_string()),
+            };
+            match result {
                 Ok(r) => runs.push(r),
                 Err(e) => {
                     eprintln!("error: {e}");
@@ -176,7 +250,7 @@ fn reproduce(name: &str, dir: &Path, json: bool, plots: Option<&Path>, set: &[St
         } else {
             print!("{}", report::table(&scenario, &runs));
         }
-        if let Some(dir) = plots {
+        if let Some(dir) = outputs.plots {
             match report::plot(&scenario, &runs, dir) {
                 Ok(path) => eprintln!("wrote {}", path.display()),
                 Err(e) => {
@@ -263,8 +337,9 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Some(Command::Reproduce { scenario, scenarios_dir, json, plots, set, plant }) => {
-            reproduce(&scenario, &scenarios_dir, json, plots.as_deref(), &set, &plant)
+        Some(Command::Reproduce { scenario, scenarios_dir, json, plots, mcap, set, plant }) => {
+            let outputs = ReproduceOutputs { plots: plots.as_deref(), mcap: mcap.as_deref() };
+            reproduce(&scenario, &scenarios_dir, json, outputs, &set, &plant)
         }
         None if cli.check_config.is_some() => check_config(cli.check_config.as_deref().unwrap_or(Path::new(""))),
         None => match &cli.config {

@@ -332,6 +332,16 @@ pub(crate) fn limit_violations(
 /// ([`ControlTask::process`], guard and reflexes included) against the plant, one tick per
 /// plant step. A figure that comes out NaN fails the run.
 pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
+    run_traced(scenario, variant, &mut |_| {})
+}
+
+/// [`run`], handing every tick's [`TickRecord`] to `on_tick` as `tactus-rt` hands it to
+/// the trace (its wake and compute times zero: simulated time has none).
+pub fn run_traced(
+    scenario: &Scenario,
+    variant: Variant,
+    on_tick: &mut dyn FnMut(&tactus_core::messages::TickRecord),
+) -> Result<Run, ConfigError> {
     let mut runner = Runner::new(scenario, variant)?;
     let n = scenario.robot.model.dof();
     let limits = scenario.robot.limits;
@@ -339,6 +349,7 @@ pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
     let mut trace = Vec::with_capacity(scenario.ticks());
     for _ in 0..scenario.ticks() {
         trace.push(runner.tick()?);
+        on_tick(&runner.task.status().trace_record(0, 0));
     }
     let task = runner.task;
     let guard_interventions = task.status().guard_interventions;

@@ -118,3 +118,33 @@ fn output_into_a_closed_pipe_ends_quietly_without_a_panic() {
     assert!(!err.contains("panicked"), "{err}");
     assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "ended by the closed pipe: {:?}", out.status);
 }
+
+/// `reproduce --mcap DIR` writes each controller's run with every tick, the same file
+/// every time (simulated time), whose ticks tell the figures the JSON reports.
+#[test]
+fn mcap_files_hold_every_tick_of_each_run_and_are_reproducible() {
+    let dir = std::env::temp_dir().join(format!("tactus-mcap-{}", std::process::id()));
+    let d = dir.to_str().expect("utf8");
+    let (code, out, err) = sim(&["reproduce", "--scenario", "planar-point", "--json", "--mcap", d]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<serde_json::Value> = out.lines().map(|l| serde_json::from_str(l).expect("json line")).collect();
+    let first = std::fs::read(dir.join("planar-point-rnn.mcap")).expect("rnn's file");
+    for (row, name) in rows.iter().zip(["rnn", "noopt", "jmpi"]) {
+        let file = dir.join(format!("planar-point-{name}.mcap"));
+        let contents = tactus_scope::read::read_file(&file).expect("reads");
+        let ticks = contents.json(tactus_scope::topics::TICK).expect("ticks decode");
+        // 3 s at 1 kHz, numbered 1..=3000.
+        assert_eq!(ticks.len(), 3000, "{name}");
+        assert!(ticks.iter().zip(1..).all(|(t, n)| t["seq"] == n), "{name}: tick numbers");
+        // The file's own true force gives the JSON's peak.
+        let peak = ticks.iter().filter_map(|t| t["true_force_n"].as_f64()).fold(f64::MIN, f64::max);
+        let reported = row["peak_force_n"].as_f64().expect("peak");
+        assert!((peak - reported).abs() < 1e-9, "{name}: file peak {peak} vs reported {reported}");
+        assert_eq!(contents.json(tactus_scope::topics::ORDER).expect("order").len(), 1);
+        assert!(contents.attachments.iter().any(|(n, _, _)| n == "planar4.urdf"), "{name}");
+    }
+    let (code, _, err) = sim(&["reproduce", "--scenario", "planar-point", "--mcap", d]);
+    assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read(dir.join("planar-point-rnn.mcap")).expect("again") == first, "the same bytes again");
+    let _ = std::fs::remove_dir_all(&dir);
+}
