@@ -9,6 +9,8 @@ mod model_cmd;
 mod scope_cmd;
 mod soak;
 mod stack;
+mod viewer;
+mod watchers;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -163,6 +165,11 @@ enum Command {
         /// the same duration, and report that run beside the one without them.
         #[arg(long, value_name = "N", default_value_t = 0)]
         clients: usize,
+        /// Also run the stack with `tactus view` serving a connected Foxglove protocol
+        /// client and `tactus record` writing every tick, for the same duration, and report
+        /// that run beside the one without them.
+        #[arg(long)]
+        view: bool,
     },
     /// Start tactus-sim and tactusd, run the iiwa circle, print a summary, shut down.
     ///
@@ -248,6 +255,7 @@ fn main() -> ExitCode {
             floor_duration,
             no_floor,
             clients,
+            view,
         } => {
             let own = format!("soak-{}", std::process::id());
             let instance = if inst == "default" { own.as_str() } else { inst };
@@ -263,6 +271,7 @@ fn main() -> ExitCode {
                 load,
                 floor_duration: if no_floor { Some(0.0) } else { floor_duration },
                 clients,
+                view,
             })
         }
         Command::Demo { config, scenario, json, unplaced } => {

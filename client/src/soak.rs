@@ -51,6 +51,15 @@ pub struct SoakArgs<'a> {
     /// Request clients beside the loop in a third run (`--clients N`, with N/2 telemetry
     /// subscribers; 0: no such run).
     pub clients: usize,
+    /// Also run the stack with `tactus view` serving a connected protocol client and
+    /// `tactus record` writing every tick (`--view`).
+    pub view: bool,
+}
+
+/// The run with the view and a recorder: the daemon's last status and what they got.
+struct ViewRun {
+    last: Telemetry,
+    watchers: crate::watchers::WatchReport,
 }
 
 /// The run with clients: the daemon's last status, what the crowd saw, and how many
@@ -225,6 +234,29 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
     } else {
         None
     };
+    let viewed = if a.view {
+        let instance = format!("{}-vw", &a.instance[..a.instance.len().min(37)]);
+        let run = run_stack(a, &instance, &[], |link| {
+            // The view and the recorder come once the set-point runs.
+            let watchers = std::cell::RefCell::new(None);
+            let figures = crate::ctl::follow_then(link, &scenario.setpoint, a.duration, settle, !a.json, || {
+                *watchers.borrow_mut() = Some(crate::watchers::Watchers::start(&instance));
+            })?;
+            let watchers = match watchers.into_inner() {
+                Some(Ok(w)) => w.finish(),
+                Some(Err(e)) => crate::watchers::WatchReport::failed(e),
+                None => crate::watchers::WatchReport::failed("the set-point never ran".into()),
+            };
+            let last = link.status().ok().or(figures.last).unwrap_or_else(Telemetry::empty);
+            Ok(ViewRun { last, watchers })
+        });
+        match run {
+            Ok(r) => Some(r),
+            Err(code) => return code,
+        }
+    } else {
+        None
+    };
     let floor = if floor_s > 0.0 {
         // Its own instance (names are at most 40 characters: the user's, shortened).
         let instance = format!("{}-fl", &a.instance[..a.instance.len().min(37)]);
@@ -239,9 +271,15 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
     if let Some((_, run)) = &crowded {
         problems.extend(crowd_verdict(run));
     }
+    if let Some((_, run)) = &viewed {
+        problems.extend(view_verdict(run));
+    }
     let mut summary = summary_json(a, &plant, floor.as_ref(), &host, &last, &problems);
     if let Some((crowd_plant, run)) = &crowded {
         summary["clients"] = crowd_json(crowd_plant, run);
+    }
+    if let Some((view_plant, run)) = &viewed {
+        summary["view"] = view_json(view_plant, run);
     }
     if let Some(path) = a.report {
         if let Err(e) = std::fs::write(path, format!("{summary}\n")) {
@@ -342,6 +380,53 @@ fn crowd_verdict(run: &CrowdRun) -> Vec<String> {
         problems.push(format!("with clients: a client could not run: {f}"));
     }
     problems
+}
+
+/// Why the run with the view fails the soak: its real-time problems, a recording with a
+/// gap or none, a viewer that got nothing.
+fn view_verdict(run: &ViewRun) -> Vec<String> {
+    let mut problems: Vec<String> = verdict(&run.last).into_iter().map(|p| format!("with the view: {p}")).collect();
+    let w = &run.watchers;
+    problems.extend(w.failures.iter().map(|f| format!("with the view: {f}")));
+    if w.recorded_gaps > 0 {
+        problems.push(format!("with the view: the recording misses {} ticks", w.recorded_gaps));
+    }
+    if run.last.trace_dropped > 0 {
+        problems.push(format!("with the view: tactus-rt dropped {} trace records", run.last.trace_dropped));
+    }
+    if w.recorded_ticks == 0 {
+        problems.push("with the view: the recording holds no tick".into());
+    }
+    if w.viewer.messages == 0 {
+        problems.push("with the view: its client received nothing".into());
+    }
+    problems
+}
+
+/// The run with the view and a recorder, beside the run without them.
+fn view_json(plant: &serde_json::Value, run: &ViewRun) -> serde_json::Value {
+    let (w, status) = (&run.watchers, crate::ctl::status_json(&run.last));
+    serde_json::json!({
+        "recorded_ticks": w.recorded_ticks,
+        "recorded_gaps": w.recorded_gaps,
+        "recording_bytes": w.recording_bytes,
+        "trace_dropped": run.last.trace_dropped,
+        "viewer_channels": w.viewer.channels,
+        "viewer_messages": w.viewer.messages,
+        "viewer_bytes": w.viewer.bytes,
+        "failures": w.failures,
+        "states": plant["states"],
+        "answered": plant["answered"],
+        "rtt_us": plant["rtt_us"],
+        "host_stalls": plant["host_stalls"],
+        "misses": status["misses"],
+        "late": status["late"],
+        "missing": status["missing"],
+        "rt_wake_stalls": status["rt_wake_stalls"],
+        "compute_us": status["compute_us"],
+        "rt_allocations": status["rt_allocations"],
+        "true_force_n": status["true_force_n"],
+    })
 }
 
 /// The run with clients, beside the run without them.
@@ -528,6 +613,21 @@ fn print_table(s: &serde_json::Value) {
             c["rejected"],
             c["lost"],
             c["telemetry_samples"]
+        );
+    }
+    let v = &s["view"];
+    if v.is_object() {
+        println!(
+            "  with the view + a recorder: round trip p50/p99/p99.9/max {} µs, misses {} (daemon stalls {}); recorded {} ticks ({} missing, {:.1} MB), the view's client got {} messages ({:.1} MB) on {} channels",
+            q(&v["rtt_us"], &["p50", "p99", "p999", "max"]),
+            v["misses"],
+            v["rt_wake_stalls"],
+            v["recorded_ticks"],
+            v["recorded_gaps"],
+            v["recording_bytes"].as_f64().unwrap_or(0.0) / 1e6,
+            v["viewer_messages"],
+            v["viewer_bytes"].as_f64().unwrap_or(0.0) / 1e6,
+            v["viewer_channels"]
         );
     }
     match s["problems"].as_array() {
