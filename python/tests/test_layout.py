@@ -11,7 +11,8 @@ from tactus import _wire as wire
 def test_every_message_has_the_rust_size_alignment_and_offsets_and_its_pinned_name():
     d = wire.DESCRIPTION
     assert {m["name"] for m in d["messages"]} == {
-        "PlantState", "JointCommand", "WireSetpoint", "Request", "Telemetry", "Response"
+        "PlantState", "JointCommand", "WireSetpoint", "Request", "Telemetry", "Response",
+        "TickRecord", "AcceptedOrder",
     }
     for m in d["messages"]:
         cls = wire.MESSAGES[m["name"]]
@@ -21,6 +22,8 @@ def test_every_message_has_the_rust_size_alignment_and_offsets_and_its_pinned_na
     # The response carries a whole telemetry and the request a whole set-point.
     assert wire.Response.telemetry.size == ctypes.sizeof(wire.Telemetry)
     assert wire.Request.setpoint.size == ctypes.sizeof(wire.WireSetpoint)
+    # An accepted order carries two whole set-points.
+    assert wire.MESSAGES["AcceptedOrder"].resolved.size == ctypes.sizeof(wire.WireSetpoint)
 
 
 def _perturbed(edit):

@@ -272,7 +272,10 @@ fn arrow(at: &Vector3<f64>, force: &Vector3<f64>, rgba: (f64, f64, f64)) -> Opti
 }
 
 /// Points of the commanded path kept for the scene's line.
-const PATH_POINTS: usize = 2000;
+const PATH_POINTS: usize = 1000;
+
+/// A new point of the path's line once the target has moved this far from the last, m.
+const PATH_STEP_M: f64 = 0.002;
 
 /// The channels of one run on one Foxglove context.
 pub struct Channels {
@@ -400,7 +403,8 @@ impl Channels {
             self.last_state = Some(state);
         }
         let target = Vector3::from(r.target_pos);
-        if self.path.back() != Some(&r.target_pos) && target.norm() > 0.0 {
+        let moved = self.path.back().is_none_or(|p| (Vector3::from(*p) - target).norm() >= PATH_STEP_M);
+        if moved && target.norm() > 0.0 {
             if self.path.len() == PATH_POINTS {
                 self.path.pop_front();
             }
