@@ -139,6 +139,20 @@ impl Tally {
     }
 }
 
+/// Moves this process (and the threads it starts later: the view's server, the writer)
+/// off the last CPU, where `tactus-sim` and `tactus-rt` run by default (`cpus = "last"`):
+/// JSON encoding a thousand ticks a second must not queue behind, or ahead of, the loop.
+/// Nothing to do on one CPU.
+fn keep_off_the_realtime_cpu() {
+    let cpus = tactus_bus::realtime::allowed_cpus();
+    if cpus.len() > 1 {
+        let others = tactus_core::placement::CpuPlacement::Cpus(cpus[..cpus.len() - 1].to_vec());
+        if let Err(e) = tactus_bus::realtime::place_current_thread(&others) {
+            eprintln!("warning: cannot keep off the real-time CPU: {e}");
+        }
+    }
+}
+
 /// How long a recorder waits for the daemon's description before it gives up.
 const DESCRIPTION_WAIT: Duration = Duration::from_secs(3);
 
@@ -147,6 +161,7 @@ const POLL: Duration = Duration::from_millis(2);
 
 /// `tactus record FILE.mcap [--duration S]`.
 pub fn record(instance: &str, file: &Path, duration: Option<f64>, visual_hz: f64) -> u8 {
+    keep_off_the_realtime_cpu();
     if file.exists() {
         eprintln!("error: {} exists; recordings are never overwritten", file.display());
         return exit::BAD_VALUE;
@@ -234,6 +249,7 @@ const DESCRIBE_EVERY: Duration = Duration::from_secs(1);
 /// `tactus view [--port P] [--host H]`: the same channels, live, over the Foxglove
 /// WebSocket protocol; read-only.
 pub fn view(instance: &str, host: &str, port: u16, visual_hz: f64, duration: Option<f64>) -> u8 {
+    keep_off_the_realtime_cpu();
     let source = match Source::open(instance) {
         Ok(s) => s,
         Err(e) => {

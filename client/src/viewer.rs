@@ -40,6 +40,13 @@ impl Viewer {
         let thread = std::thread::Builder::new()
             .name("soak-viewer".into())
             .spawn(move || {
+                // The soak's view client is load beside the loop, not part of it: keep it
+                // where `tactus view` keeps itself.
+                let cpus = tactus_bus::realtime::allowed_cpus();
+                if cpus.len() > 1 {
+                    let others = tactus_core::placement::CpuPlacement::Cpus(cpus[..cpus.len() - 1].to_vec());
+                    let _ = tactus_bus::realtime::place_current_thread(&others);
+                }
                 let mut report = ViewerReport::default();
                 if let Err(e) = view(port, &flag, &mut report) {
                     report.failure = Some(e);
