@@ -940,8 +940,12 @@ pub mod service_settings {
     pub const TELEMETRY_HISTORY: usize = 1;
     /// Telemetry: samples a subscriber buffers (the oldest go first).
     pub const TELEMETRY_BUFFER: usize = 64;
-    /// Trace: subscribers at once (recorders, live views).
+    /// Trace: subscribers at once (recorders, live views, scripts).
     pub const TRACE_MAX_SUBSCRIBERS: usize = 8;
+    /// Trace: nodes that may open it.
+    pub const TRACE_MAX_NODES: usize = 24;
+    /// Trace: records a new subscriber gets from before it came (none: it starts now).
+    pub const TRACE_HISTORY: usize = 0;
     /// Trace: records a subscriber buffers (4 s at 1 kHz; a recorder that falls further
     /// behind loses the oldest and sees the gap in `seq`).
     pub const TRACE_BUFFER: usize = 4096;

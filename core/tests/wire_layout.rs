@@ -154,6 +154,7 @@ fn description() -> Value {
             "command_event": names.command_event,
             "control": names.control,
             "telemetry": names.telemetry,
+            "trace": names.trace,
         },
         "service_settings": {
             "control": {
@@ -167,6 +168,12 @@ fn description() -> Value {
                 "max_nodes": service_settings::TELEMETRY_MAX_NODES,
                 "history_size": service_settings::TELEMETRY_HISTORY,
                 "subscriber_max_buffer_size": service_settings::TELEMETRY_BUFFER,
+            },
+            "trace": {
+                "max_subscribers": service_settings::TRACE_MAX_SUBSCRIBERS,
+                "max_nodes": service_settings::TRACE_MAX_NODES,
+                "history_size": service_settings::TRACE_HISTORY,
+                "subscriber_max_buffer_size": service_settings::TRACE_BUFFER,
             },
         },
         "places": {

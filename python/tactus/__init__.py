@@ -12,7 +12,9 @@ command line, with the same messages (``core/src/messages.rs``, described in
 """
 
 from ._wire import LayoutError, SCHEMA_VERSION
-from .client import COLUMNS, NoDaemon, NotInGroup, Rejected, Status, Tactus, TactusError, to_numpy, to_pandas
+from .client import (
+    COLUMNS, NoDaemon, NotInGroup, Rejected, Status, Tactus, TactusError, Tick, ticks_to_pandas, to_numpy, to_pandas,
+)
 
 __all__ = [
     "COLUMNS",
@@ -24,6 +26,8 @@ __all__ = [
     "Status",
     "Tactus",
     "TactusError",
+    "Tick",
+    "ticks_to_pandas",
     "to_numpy",
     "to_pandas",
 ]

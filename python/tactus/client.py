@@ -298,6 +298,7 @@ class Tactus:
         self.instance = instance
         self.timeout = timeout
         self._telemetry = None
+        self._trace = None
         # Not root: the group's control socket, when the instance has one.
         self._socket = _connect_socket(instance, timeout)
         if self._socket is not None:
@@ -481,21 +482,26 @@ class Tactus:
 
     # -- telemetry ------------------------------------------------------------------------
 
+    def _subscribe(self, key: str, message: Any) -> Any:
+        """The service ``key`` (``telemetry``, ``trace``) opened with core's settings, and a
+        subscriber of it."""
+        t = wire.SERVICE_SETTINGS[key]
+        service = (
+            self._node.service_builder(iox2.ServiceName.new(wire.service_name(key, self.instance)))
+            .publish_subscribe(message)
+            .max_publishers(1)
+            .max_subscribers(t["max_subscribers"])
+            .max_nodes(t["max_nodes"])
+            .history_size(t["history_size"])
+            .subscriber_max_buffer_size(t["subscriber_max_buffer_size"])
+            .enable_safe_overflow(True)
+            .open_or_create()
+        )
+        return (service, service.subscriber_builder().create())
+
     def _subscriber(self) -> Any:
         if self._telemetry is None:
-            t = wire.SERVICE_SETTINGS["telemetry"]
-            service = (
-                self._node.service_builder(iox2.ServiceName.new(wire.service_name("telemetry", self.instance)))
-                .publish_subscribe(wire.Telemetry)
-                .max_publishers(1)
-                .max_subscribers(t["max_subscribers"])
-                .max_nodes(t["max_nodes"])
-                .history_size(t["history_size"])
-                .subscriber_max_buffer_size(t["subscriber_max_buffer_size"])
-                .enable_safe_overflow(True)
-                .open_or_create()
-            )
-            self._telemetry = (service, service.subscriber_builder().create())
+            self._telemetry = self._subscribe("telemetry", wire.Telemetry)
         return self._telemetry[1]
 
     def stream(self, timeout: float = 2.0, duration: Optional[float] = None) -> Iterator[Status]:
@@ -528,11 +534,124 @@ class Tactus:
         """Every telemetry sample of the next ``duration`` s."""
         return list(self.stream(timeout=timeout, duration=duration))
 
+    # -- every tick -----------------------------------------------------------------------
+
+    def _trace_subscriber(self) -> Any:
+        if self._trace is None:
+            self._trace = self._subscribe("trace", wire.MESSAGES["TickRecord"])
+        return self._trace[1]
+
+    def ticks(self, duration: Optional[float] = None, timeout: float = 2.0) -> Iterator[Tick]:
+        """Every tick of ``tactus-rt`` from now on (the trace service: 1,000 a second at
+        1 kHz, the same records ``tactus record`` writes), as :class:`Tick`. Ends after
+        ``duration`` s (if given); raises :class:`NoDaemon` when none arrives for
+        ``timeout`` s. A subscriber that falls 4 s behind loses the oldest: ``seq`` shows
+        the gap. Needs the daemon's iceoryx2 domain (not the group's socket)."""
+        if self._socket is not None:
+            raise TactusError("every tick needs the daemon's iceoryx2 domain: run as the user that runs tactusd")
+        sub = self._trace_subscriber()
+        start = last = time.monotonic()
+        while duration is None or time.monotonic() - start < duration:
+            sample = sub.receive()
+            if sample is not None:
+                last = time.monotonic()
+                yield Tick.from_record(sample.payload().contents)
+                continue
+            if time.monotonic() - last > timeout:
+                raise NoDaemon(f"no ticks from instance `{self.instance}` for {timeout} s")
+            time.sleep(0.001)
+
 
 #: Scalar fields of :class:`Status` that :func:`to_numpy` and :func:`to_pandas` take
 #: (plus ``tcp_x``..``tcp_z`` and ``q0``.. ``qN``).
 COLUMNS = ("time_s", "seq", "pos_err_m", "force_n", "force_err_n", "ori_err_rad", "tau_norm", "true_force_n",
            "stiffness_n_m")
+
+
+@dataclass(frozen=True)
+class Tick:
+    """One tick of ``tactus-rt`` (core's ``TickRecord``): base frame; s, rad, rad/s, m, N,
+    N·m, µs. Joint lists hold ``dof`` entries."""
+
+    seq: int
+    state_seq: int
+    time_s: float
+    sim_time_s: float
+    mode: str
+    fault: Optional[str]
+    phase: str
+    solver_status: str
+    iterations: int
+    q: List[float]
+    qdot: List[float]
+    omega: List[float]
+    wrench: List[float]
+    tcp: List[float]
+    target_pos: List[float]
+    pos_err_m: float
+    ori_err_rad: float
+    force_n: float
+    force_err_n: float
+    target_force_n: float
+    true_force_n: Optional[float]
+    tau_norm: float
+    residual: float
+    stiffness_n_m: float
+    generation: int
+    wake_us: float
+    compute_us: float
+
+    @classmethod
+    def from_record(cls, r: Any) -> "Tick":
+        dof = r.dof
+        names = wire.ENUMS
+        fault = names["Fault"].get(r.fault, "unknown")
+        return cls(
+            seq=r.seq,
+            state_seq=r.state_seq,
+            time_s=r.time,
+            sim_time_s=r.sim_time,
+            mode=names["Mode"].get(r.mode, "unknown"),
+            fault=None if fault == "none" else fault,
+            phase=names["Phase"].get(r.phase, "unknown"),
+            solver_status=names["TickStatus"].get(r.solver_status, "none"),
+            iterations=r.iterations,
+            q=list(r.q)[:dof],
+            qdot=list(r.qdot)[:dof],
+            omega=list(r.omega)[:dof],
+            wrench=list(r.wrench),
+            tcp=list(r.tcp),
+            target_pos=list(r.target_pos),
+            pos_err_m=r.pos_err_m,
+            ori_err_rad=r.ori_err_rad,
+            force_n=r.force_n,
+            force_err_n=r.force_err_n,
+            target_force_n=r.target_force_n,
+            true_force_n=r.true_force_n if math.isfinite(r.true_force_n) else None,
+            tau_norm=r.tau_norm,
+            residual=r.residual,
+            stiffness_n_m=r.stiffness_n_m,
+            generation=r.generation,
+            wake_us=_us(r.wake_ns),
+            compute_us=_us(r.compute_ns),
+        )
+
+
+def ticks_to_pandas(ticks: Sequence[Tick]) -> Any:
+    """Ticks as a pandas DataFrame, one row per tick; joint and vector fields split into
+    columns (``q0``.., ``tcp_x``..) (needs pandas)."""
+    import pandas as pd
+
+    rows = []
+    for t in ticks:
+        row = {k: v for k, v in t.__dict__.items() if not isinstance(v, list)}
+        for name in ("q", "qdot", "omega"):
+            row.update({f"{name}{i}": x for i, x in enumerate(getattr(t, name))})
+        for name in ("tcp", "target_pos"):
+            row.update({f"{name}_{a}": x for a, x in zip("xyz", getattr(t, name))})
+        row.update({f"wrench{i}": x for i, x in enumerate(t.wrench)})
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def _rows(samples: Sequence[Status]) -> Dict[str, List[float]]:

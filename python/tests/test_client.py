@@ -9,7 +9,7 @@ import time
 import pytest
 
 from conftest import BIN, REPO, instance_name
-from tactus import NoDaemon, Rejected, Tactus, to_numpy, to_pandas
+from tactus import NoDaemon, Rejected, Tactus, ticks_to_pandas, to_numpy, to_pandas
 
 TABLE_POINT = [0.56, -0.068, 0.0458]
 UP = [0.0, 0.0, 1.0]
@@ -187,3 +187,25 @@ def test_a_python_client_polling_at_100_hz_and_streaming_adds_no_miss(planar):
     # Every miss while the client ran is explained by a stall of the host, as in a soak,
     # or was there without the client too.
     assert busy[0] <= quiet[0] + busy[1], (quiet, busy)
+
+
+def test_every_tick_reaches_python_in_order_and_into_pandas(planar):
+    arm = Tactus(planar.instance)
+    planar.wait_connected(arm)
+    arm.move_point([0.3, 0.0, 0.0], force=5.0, normal=[0.0, 1.0, 0.0], surface_margin=0.005)
+    before = arm.status()
+    ticks = list(arm.ticks(duration=1.0))
+    after = arm.status()
+    # 1 kHz: about a thousand ticks in the second, numbered without a gap.
+    assert len(ticks) >= 900, len(ticks)
+    assert all(b.seq == a.seq + 1 for a, b in zip(ticks, ticks[1:]))
+    # They are the daemon's own: within what it made meanwhile, none dropped.
+    assert before.seq <= ticks[0].seq and ticks[-1].seq <= after.seq
+    assert after.trace_dropped == 0
+    t = ticks[-1]
+    assert t.mode == "running" and len(t.q) == 4 and len(t.omega) == 4 and t.target_force_n == 5.0
+    assert t.true_force_n is not None and t.compute_us > 0.0
+    pd = pytest.importorskip("pandas")
+    frame = ticks_to_pandas(ticks)
+    assert isinstance(frame, pd.DataFrame) and len(frame) == len(ticks)
+    assert list(frame["seq"]) == [x.seq for x in ticks] and "q3" in frame and "tcp_y" in frame
