@@ -200,6 +200,52 @@ fn a_slow_tick_is_counted_as_a_miss_and_never_stops_the_daemon() {
     assert_eq!(sim.stop(), Some(0), "{}", sim.log_text());
 }
 
+/// A supervisor kept off the CPU for 600 ms (100 Hz: 60 ticks) with a trace ring of 16:
+/// `tactus-rt` runs on without a miss or an allocation, the ring drops what it cannot
+/// hold and counts it, every record is either published or counted as dropped, and a
+/// recorder that was listening misses exactly the dropped ones.
+#[test]
+fn a_stalled_supervisor_costs_the_trace_records_it_cannot_hold_and_never_a_tick() {
+    let _g = serial();
+    let inst = instance("faults-stall");
+    let config = iiwa_with_faults("stall", "trace_ring = 16", "supervisor_stall_at_s = 4\nsupervisor_stall_ms = 600");
+    let report_path = Scratch::new("faults-stall-report", "json");
+    let (mut sim, mut daemon) = start(&inst, &config, &report_path, &[]);
+    let file = Scratch::new("faults-stall", "mcap");
+    let _ = std::fs::remove_file(&file);
+    let mut recorder = Proc::start("tactus", &["--instance", &inst, "record", file.to_str().expect("utf-8")]);
+    let start_at = Instant::now();
+    while !recorder.log_text().contains("recording instance") {
+        assert!(start_at.elapsed() < Duration::from_secs(10), "{}", recorder.log_text());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let before = status(&inst).expect("status");
+    assert_eq!(u(&before, "trace_dropped"), 0, "{before}");
+    let stalled = wait_for(&inst, Duration::from_secs(15), |s| u(s, "trace_dropped") > 0);
+    std::thread::sleep(Duration::from_secs(1));
+    let after_stall = status(&inst).expect("status");
+    assert!(daemon.log_text().contains("the supervisor stalls now"), "{}", daemon.log_text());
+    // The loop never noticed: no miss, no allocation, the counts of a stall of 60 ticks.
+    assert_eq!(u(&after_stall, "misses"), u(&before, "misses"), "{before} → {after_stall}");
+    assert_eq!(u(&after_stall, "rt_allocations"), 0);
+    let dropped = u(&after_stall, "trace_dropped");
+    assert!((30..=60).contains(&dropped), "600 ms at 100 Hz into a ring of 16 dropped {dropped}: {stalled}");
+    assert_eq!(sim.stop(), Some(0), "{}", sim.log_text());
+    std::thread::sleep(Duration::from_millis(500));
+    let end = status(&inst).expect("status");
+    assert_eq!(u(&end, "trace_dropped"), dropped, "no drop after the stall: {end}");
+    assert_eq!(u(&end, "trace_published") + dropped, u(&end, "seq"), "published + dropped = ticks: {end}");
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(recorder.stop(), Some(0), "{}", recorder.log_text());
+    let summary: serde_json::Value = recorder
+        .stdout_text()
+        .lines()
+        .find_map(|l| serde_json::from_str(l).ok())
+        .unwrap_or_else(|| panic!("no summary: {}", recorder.log_text()));
+    assert_eq!(summary["recorded"]["gaps"], dropped, "the recording misses exactly the dropped records: {summary}");
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+}
+
 #[test]
 fn dropped_and_delayed_commands_are_counted_by_the_plant_and_the_arm_keeps_pressing() {
     let _g = serial();

@@ -39,6 +39,13 @@ pub struct FaultPlan {
     pub nan_at_tick: u64,
     /// How many ticks return NaN.
     pub nan_ticks: u64,
+    // --- tactusd's supervisor, in seconds since it began serving.
+    /// At this many seconds the supervisor stops for `supervisor_stall_ms` (the host
+    /// keeping the daemon's non-real-time side off the CPU; 0: never). `tactus-rt` runs on
+    /// and fills its trace ring.
+    pub supervisor_stall_at_s: u64,
+    /// How long the supervisor's stall lasts, ms.
+    pub supervisor_stall_ms: u64,
     // --- tactus-sim, counted in states it published.
     /// Every Nth state sample goes out corrupt (0: none), cycling through a NaN joint
     /// angle, an infinite force, a wrong joint count and a wrong schema.
@@ -107,6 +114,7 @@ impl FaultPlan {
             ("hang_at_tick", plan.hang_at_tick, "hang_ms", plan.hang_ms),
             ("delay_every", plan.delay_every, "delay_us", plan.delay_us),
             ("nan_at_tick", plan.nan_at_tick, "nan_ticks", plan.nan_ticks),
+            ("supervisor_stall_at_s", plan.supervisor_stall_at_s, "supervisor_stall_ms", plan.supervisor_stall_ms),
             ("freeze_at_state", plan.freeze_at_state, "freeze_states", plan.freeze_states),
         ];
         for (when, w, what, v) in paired {
@@ -122,6 +130,7 @@ impl FaultPlan {
         }
         let bounded = [
             ("hang_ms", plan.hang_ms, 600_000, "ms"),
+            ("supervisor_stall_ms", plan.supervisor_stall_ms, 60_000, "ms"),
             ("slow_tick_us", plan.slow_tick_us, 1_000_000, "µs"),
             ("delay_us", plan.delay_us, 1_000_000, "µs"),
         ];
@@ -155,6 +164,12 @@ impl FaultPlan {
         }
         if self.nan_at_tick > 0 {
             parts.push(format!("NaN from the network for {} ticks from tick {}", self.nan_ticks, self.nan_at_tick));
+        }
+        if self.supervisor_stall_at_s > 0 {
+            parts.push(format!(
+                "the supervisor stalls {} ms at {} s",
+                self.supervisor_stall_ms, self.supervisor_stall_at_s
+            ));
         }
         (!parts.is_empty()).then(|| parts.join(", "))
     }
@@ -200,6 +215,7 @@ mod tests {
             ("hang_ms = 5", "faults.hang_ms"),
             ("delay_every = 3", "faults.delay_every"),
             ("nan_ticks = 3", "faults.nan_ticks"),
+            ("supervisor_stall_ms = 3", "faults.supervisor_stall_ms"),
             ("freeze_at_state = 3", "faults.freeze_at_state"),
             ("slow_tick_us = 2000000", "faults.slow_tick_us"),
             ("hang_at_tick = 1\nhang_ms = 700000", "faults.hang_ms"),

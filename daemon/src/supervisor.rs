@@ -78,6 +78,51 @@ pub struct Supervisor {
     pub trace: Option<rtrb::Consumer<TickRecord>>,
 }
 
+/// Faults on purpose for the supervisor (`[faults] supervisor_stall_*`): compiled only into
+/// fault-injection builds.
+mod inject {
+    /// A one-time stall of the supervisor's loop.
+    #[derive(Debug)]
+    pub(super) struct SupervisorStall {
+        #[cfg(feature = "fault-injection")]
+        at: Option<(std::time::Instant, std::time::Duration)>,
+    }
+
+    impl SupervisorStall {
+        #[cfg(feature = "fault-injection")]
+        pub(super) fn new(plan: Option<tactus_core::faults::FaultPlan>) -> Self {
+            let at = plan.filter(|p| p.supervisor_stall_at_s > 0).map(|p| {
+                (
+                    std::time::Instant::now() + std::time::Duration::from_secs(p.supervisor_stall_at_s),
+                    std::time::Duration::from_millis(p.supervisor_stall_ms),
+                )
+            });
+            SupervisorStall { at }
+        }
+
+        #[cfg(not(feature = "fault-injection"))]
+        pub(super) fn new(_: Option<tactus_core::faults::FaultPlan>) -> Self {
+            SupervisorStall {}
+        }
+
+        /// Stalls once, when the time has come.
+        #[cfg(feature = "fault-injection")]
+        pub(super) fn maybe(&mut self) {
+            if let Some((when, how_long)) = self.at {
+                if std::time::Instant::now() >= when {
+                    self.at = None;
+                    tracing::warn!(ms = how_long.as_millis() as u64, "fault injection: the supervisor stalls now");
+                    std::thread::sleep(how_long);
+                }
+            }
+        }
+
+        #[cfg(not(feature = "fault-injection"))]
+        #[inline(always)]
+        pub(super) fn maybe(&mut self) {}
+    }
+}
+
 /// The supervisor's publishers beside telemetry: the trace, accepted orders, the
 /// description.
 struct Publishers {
@@ -221,6 +266,7 @@ impl Supervisor {
         publishers.describe(&self.instance, &self.config, 0);
         let mut trace = self.trace.take();
         let mut next_connection_update = Instant::now();
+        let mut stall = inject::SupervisorStall::new(self.config.faults);
         let period = Duration::from_secs_f64(1.0 / self.telemetry_hz);
         let mut next_telemetry = Instant::now();
         let mut counters = Counters::default();
@@ -257,6 +303,7 @@ impl Supervisor {
             if bus::take_reload_request() && self.reload(&mut counters) {
                 publishers.describe(&self.instance, &self.config, counters.reloads);
             }
+            stall.maybe();
             if let Some(ring) = &mut trace {
                 counters.wire.trace_published += publishers.drain_trace(ring);
             }
