@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use tactus_core::controller::Variant;
+use tactus_core::messages::TickRecord;
 use tactus_plant::report;
 use tactus_plant::scenario::{run, run_traced, Run, Scenario};
 
@@ -160,43 +161,45 @@ fn scenario_description(scenario: &Scenario) -> String {
     .to_string()
 }
 
-/// Runs `scenario` with `variant`, recording every tick into `dir/<scenario>-<variant>.mcap`.
-fn run_recorded(scenario: &Scenario, variant: Variant, dir: &Path) -> Result<Run, String> {
+/// Writes `dir/<scenario>-<variant>.mcap` for each run: its own ticks through every channel,
+/// and the other controllers' ticks of the same scenario on `/tactus/compare/<variant>/tick`
+/// (so one file plots ‖τ‖ with and without optimisation).
+fn write_recordings(scenario: &Scenario, runs: &[(Variant, Vec<TickRecord>)], dir: &Path) -> Result<(), String> {
     use tactus_core::messages::{AcceptedOrder, RequestKind, WireSetpoint};
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let file = dir.join(format!("{}-{}.mcap", scenario.name, variant.name()));
-    // A reproduction's outputs are made afresh each run, as its plots are.
-    let _ = std::fs::remove_file(&file);
-    let mut recording =
-        tactus_scope::Recording::create(&file, 100.0).map_err(|e| format!("{}: {e}", file.display()))?;
-    recording.describe(&scenario_description(scenario), 0).map_err(|e| format!("{}: {e}", file.display()))?;
     let period_ns = (scenario.period * 1e9).round() as u64;
     let setpoint = WireSetpoint::encode(&scenario.setpoint);
-    let mut first = true;
-    let run = run_traced(scenario, variant, &mut |r| {
-        if first {
-            first = false;
-            recording.channels.order(
-                &AcceptedOrder {
-                    schema: tactus_core::messages::SCHEMA_VERSION,
-                    kind: RequestKind::Move.code(),
-                    generation: 1,
-                    time: 0.0,
-                    stamp_ns: 0,
-                    has_requested: 1,
-                    has_resolved: 0,
-                    requested: setpoint,
-                    resolved: setpoint,
-                },
-                0,
-            );
+    for (variant, records) in runs {
+        let file = dir.join(format!("{}-{}.mcap", scenario.name, variant.name()));
+        let named = |e: tactus_scope::ScopeError| format!("{}: {e}", file.display());
+        // A reproduction's outputs are made afresh each run, as its plots are.
+        let _ = std::fs::remove_file(&file);
+        let mut recording = tactus_scope::Recording::create(&file, 100.0).map_err(named)?;
+        recording.describe(&scenario_description(scenario), 0).map_err(named)?;
+        let order = AcceptedOrder {
+            schema: tactus_core::messages::SCHEMA_VERSION,
+            kind: RequestKind::Move.code(),
+            generation: 1,
+            time: 0.0,
+            stamp_ns: 0,
+            has_requested: 1,
+            has_resolved: 0,
+            requested: setpoint,
+            resolved: setpoint,
+        };
+        recording.channels.order(&order, 0);
+        for r in records {
+            recording.channels.tick(r, r.state_seq * period_ns);
         }
-        recording.channels.tick(r, r.state_seq * period_ns);
-    })
-    .map_err(|e| e.to_string())?;
-    recording.close().map_err(|e| format!("{}: {e}", file.display()))?;
-    eprintln!("wrote {}", file.display());
-    Ok(run)
+        for (other, other_records) in runs.iter().filter(|(v, _)| v != variant) {
+            for r in other_records {
+                recording.channels.compare_tick(other.name(), r, r.state_seq * period_ns).map_err(named)?;
+            }
+        }
+        recording.close().map_err(named)?;
+        eprintln!("wrote {}", file.display());
+    }
+    Ok(())
 }
 
 fn reproduce(name: &str, dir: &Path, json: bool, outputs: ReproduceOutputs, set: &[String], plant: &[String]) -> u8 {
@@ -230,10 +233,12 @@ fn reproduce(name: &str, dir: &Path, json: bool, outputs: ReproduceOutputs, set:
             }
         };
         let mut runs: Vec<Run> = Vec::new();
+        let mut recorded: Vec<(Variant, Vec<TickRecord>)> = Vec::new();
         for &v in &scenario.controllers {
+            let mut records = Vec::new();
             let result = match outputs.mcap {
-                Some(mcap_dir) => run_recorded(&scenario, v, mcap_dir),
-                None => run(&scenario, v).map_err(|e| e.to_string()),
+                Some(_) => run_traced(&scenario, v, &mut |r| records.push(*r)),
+                None => run(&scenario, v),
             };
             match result {
                 Ok(r) => runs.push(r),
@@ -241,6 +246,13 @@ fn reproduce(name: &str, dir: &Path, json: bool, outputs: ReproduceOutputs, set:
                     eprintln!("error: {e}");
                     return 1;
                 }
+            }
+            recorded.push((v, records));
+        }
+        if let Some(mcap_dir) = outputs.mcap {
+            if let Err(e) = write_recordings(&scenario, &recorded, mcap_dir) {
+                eprintln!("error: {e}");
+                return 4;
             }
         }
         if json {

@@ -141,6 +141,14 @@ fn mcap_files_hold_every_tick_of_each_run_and_are_reproducible() {
         let reported = row["peak_force_n"].as_f64().expect("peak");
         assert!((peak - reported).abs() < 1e-9, "{name}: file peak {peak} vs reported {reported}");
         assert_eq!(contents.json(tactus_scope::topics::ORDER).expect("order").len(), 1);
+        // The other controllers' ticks beside its own: ‖τ‖ with and without optimisation.
+        for (other_row, other) in rows.iter().zip(["rnn", "noopt", "jmpi"]).filter(|(_, o)| *o != name) {
+            let theirs = contents.json(&tactus_scope::topics::compare(other)).expect("compared ticks");
+            assert_eq!(theirs.len(), 3000, "{name} file, {other}'s ticks");
+            let last_tau = theirs.last().and_then(|t| t["tau_norm"].as_f64()).expect("tau");
+            let reported = other_row["tau_final"].as_f64().expect("tau_final");
+            assert!((last_tau - reported).abs() < 1e-9, "{other}: {last_tau} vs {reported}");
+        }
         assert!(contents.attachments.iter().any(|(n, _, _)| n == "planar4.urdf"), "{name}");
     }
     let (code, _, err) = sim(&["reproduce", "--scenario", "planar-point", "--mcap", d]);

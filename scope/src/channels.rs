@@ -12,6 +12,7 @@
 //! | `/tcp`, `/target` | `foxglove.PoseInFrame` (protobuf) | `visual_hz` |
 //! | `/scene` | `foxglove.SceneUpdate` (protobuf): force arrows, surface, path | `visual_hz` |
 //! | `/log` | `foxglove.Log` (protobuf) | on each mode, fault and phase change |
+//! | `/tactus/compare/<controller>/tick` | `tactus.Tick` (JSON schema) | a reproduction's other controllers, every tick |
 //!
 //! Units as on the wire: s, rad, rad/s, m, N, N·m; vectors in the robot's base link's
 //! frame (the `frame_id` of poses and scene entities). Log times are Unix ns: the caller
@@ -56,6 +57,11 @@ pub mod topics {
     pub const SCENE: &str = "/scene";
     /// Mode, fault and phase changes.
     pub const LOG: &str = "/log";
+    /// Another controller's ticks of the same scenario (a reproduction's file):
+    /// `/tactus/compare/<controller>/tick`.
+    pub fn compare(controller: &str) -> String {
+        format!("/tactus/compare/{controller}/tick")
+    }
 }
 
 /// The daemon's description as published on its description service (JSON).
@@ -296,6 +302,9 @@ pub struct Channels {
     path: VecDeque<[f64; 3]>,
     /// What was described last (the live view sends it again to clients that come later).
     described: Option<String>,
+    /// Other controllers' tick channels, by name, made on first use.
+    compared: Vec<(String, Arc<RawChannel>)>,
+    ctx: Arc<Context>,
     /// Ticks logged.
     pub ticks: u64,
 }
@@ -351,6 +360,8 @@ impl Channels {
             last_state: None,
             path: VecDeque::new(),
             described: None,
+            compared: Vec::new(),
+            ctx: ctx.clone(),
             ticks: 0,
         })
     }
@@ -490,6 +501,21 @@ impl Channels {
             ..Default::default()
         };
         self.scene.log_with_meta(&SceneUpdate { deletions: Vec::new(), entities: vec![entity] }, meta);
+    }
+
+    /// Logs another controller's tick of the same scenario on
+    /// [`topics::compare`]`(controller)` (the `tactus.Tick` schema).
+    pub fn compare_tick(&mut self, controller: &str, r: &TickRecord, log_time: u64) -> Result<(), ScopeError> {
+        let channel = match self.compared.iter().find(|(name, _)| name == controller) {
+            Some((_, c)) => c.clone(),
+            None => {
+                let c = json_channel(&self.ctx, &topics::compare(controller), "tactus.Tick", tick_schema())?;
+                self.compared.push((controller.to_owned(), c.clone()));
+                c
+            }
+        };
+        channel.log_with_meta(tick_json(r).to_string().as_bytes(), PartialMetadata::with_log_time(log_time));
+        Ok(())
     }
 
     /// Logs a telemetry sample.

@@ -189,7 +189,23 @@ pub fn plot_recording(mcap: &Path, dir: &Path) -> Result<PlotSummary, String> {
             &[series("pos err", blue, &|v| num(v, "pos_err_m"))],
             &[],
         )?;
-        panel(&areas[2], "‖τ‖ = ‖J_pᵀF‖", "N·m", duration, &[series("‖τ‖", blue, &|v| num(v, "tau_norm"))], &[])?;
+        // A reproduction's file holds the other controllers' ticks too: ‖τ‖ with and
+        // without optimisation in one panel.
+        let mut taus = vec![series("‖τ‖", blue, &|v| num(v, "tau_norm"))];
+        let mut others: Vec<String> = contents
+            .messages
+            .iter()
+            .filter_map(|m| m.topic.strip_prefix("/tactus/compare/").and_then(|r| r.strip_suffix("/tick")))
+            .map(str::to_owned)
+            .collect();
+        others.sort();
+        others.dedup();
+        for (k, name) in others.iter().enumerate() {
+            let theirs = contents.json(&crate::channels::topics::compare(name))?;
+            let pts = theirs.iter().step_by(stride).map(|v| (t(v), num(v, "tau_norm"))).filter(|p| p.1.is_finite());
+            taus.push((format!("‖τ‖ {name}"), [red, green][k % 2], pts.collect()));
+        }
+        panel(&areas[2], "‖τ‖ = ‖J_pᵀF‖", "N·m", duration, &taus, &[])?;
         panel(
             &areas[3],
             "orientation error",

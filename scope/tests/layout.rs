@@ -53,8 +53,10 @@ fn the_shipped_layout_names_only_existing_channels_and_fields() {
             continue;
         }
         let (topic, path) = value.split_once('.').unwrap_or((value, ""));
-        assert!(known.contains(&topic), "{key} = {value}: no such channel");
-        if topic == topics::TICK && !path.is_empty() {
+        let compared = topic.strip_prefix("/tactus/compare/").and_then(|r| r.strip_suffix("/tick"));
+        let is_tick = topic == topics::TICK || compared.is_some_and(|c| topics::compare(c) == topic);
+        assert!(known.contains(&topic) || is_tick, "{key} = {value}: no such channel");
+        if is_tick && !path.is_empty() {
             let field = path.split('[').next().expect("a field");
             assert!(fields.get(field).is_some(), "{value}: the tick has no field {field}");
             if let Some(i) = path.split('[').nth(1).and_then(|r| r.trim_end_matches(']').parse::<usize>().ok()) {
