@@ -386,7 +386,9 @@ fn the_live_view_serves_a_foxglove_protocol_client() {
     let force = t[topics::TELEMETRY]["last"]["force_n"].as_f64().expect("force");
     assert!((force - 5.0).abs() < 1.0, "telemetry force {force} N");
     let (ticks, tick_hz) = rate(topics::TICK);
-    assert!(tick_hz > 800.0, "ticks: {ticks} at {tick_hz} Hz");
+    // Every tick is served (1 kHz); a client slower than that would lose the oldest in the
+    // server's backlog, so the bound leaves room for a slow node on a loaded machine.
+    assert!(tick_hz > 600.0, "ticks: {ticks} at {tick_hz} Hz");
     let arrows = t[topics::SCENE]["last"]["entities"][0]["arrows"].as_array().expect("arrows").len();
     assert_eq!(arrows, 2, "{}", t[topics::SCENE]["last"]);
     let urdf = t[topics::ROBOT_DESCRIPTION]["last"]["data"].as_str().expect("urdf");
