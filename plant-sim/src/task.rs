@@ -51,6 +51,10 @@ pub struct PeriodEnd {
     pub hold_released: bool,
     /// Periods in a row without an answer.
     pub silent_periods: u32,
+    /// A daemon that sent a command then sent none for `hold_after_missed` periods: its
+    /// command board is to be released (it may have died, and a dead writer's board blocks
+    /// the next daemon), also when the arm was held already. Once per silence.
+    pub went_silent: bool,
 }
 
 /// Counters the plant publishes in every state.
@@ -95,6 +99,10 @@ pub struct PlantTask {
     first_of_run: bool,
     last_command_seq: u64,
     last_command: JointCommand,
+    /// A new command (of any kind) arrived this period.
+    commanded: bool,
+    /// Periods since the last new command, counted once one came after the last silence.
+    periods_without_command: Option<u32>,
     omega: JointVector,
     rtt: LatencyStats,
     counters: PlantCounters,
@@ -123,6 +131,8 @@ impl PlantTask {
             first_of_run: true,
             last_command_seq: 0,
             last_command: JointCommand::empty(),
+            commanded: false,
+            periods_without_command: None,
             omega: JointVector::zeros(),
             rtt: LatencyStats::new(),
             counters: PlantCounters::default(),
@@ -133,6 +143,7 @@ impl PlantTask {
     pub fn state(&mut self, now_ns: u64) -> PlantState {
         self.seq += 1;
         self.answered = false;
+        self.commanded = false;
         self.published_ns = now_ns;
         let mut state = self.plant.sample(self.seq, self.sim_time);
         state.schema = SCHEMA_VERSION;
@@ -181,6 +192,7 @@ impl PlantTask {
         }
         self.last_command_seq = cmd.seq;
         self.last_command = *cmd;
+        self.commanded = true;
         let first_of_run = std::mem::take(&mut self.first_of_run);
         self.omega.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&cmd.omega);
         out.receipt = if cmd.answers_seq == self.seq {
@@ -233,8 +245,29 @@ impl PlantTask {
                 hold_started = true;
             }
         }
+        // Silence counted from the last command of any kind, not the last answer: a daemon
+        // whose only command came late (its first, while the arm was held) and which then
+        // died must still have its board released (found: the next daemon waited for it
+        // for good, in the 50-kills test).
+        let mut went_silent = false;
+        self.periods_without_command = match (self.commanded, self.periods_without_command) {
+            (true, _) => Some(0),
+            (false, Some(k)) if k + 1 >= self.hold_after_missed => {
+                went_silent = true;
+                None
+            }
+            (false, Some(k)) => Some(k + 1),
+            (false, None) => None,
+        };
         let applied = if self.holding { JointVector::zeros() } else { self.omega };
-        PeriodEnd { answered: self.answered, applied, hold_started, hold_released, silent_periods: self.silent_periods }
+        PeriodEnd {
+            answered: self.answered,
+            applied,
+            hold_started,
+            hold_released,
+            silent_periods: self.silent_periods,
+            went_silent,
+        }
     }
 
     /// Moves the arm by one period with `applied` (from [`end_period`](Self::end_period)).

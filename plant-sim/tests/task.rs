@@ -229,3 +229,26 @@ fn the_plant_task_allocates_nothing_after_new() {
     assert_eq!(n, 0, "{n} allocations in 3,000 periods");
     assert!(t.counters().hold_events >= 20 && t.counters().late > 0, "every path ran: {:?}", t.counters());
 }
+
+/// A daemon whose only command comes late while the arm is held (its first), and which
+/// then dies, still leaves the plant releasing its board once the silence is long enough:
+/// the arm was held already, so no new hold starts, yet the next daemon needs the board.
+#[test]
+fn a_daemon_that_sends_one_late_command_while_held_and_dies_is_released_again() {
+    let mut t = task(false);
+    period(&mut t, 0, Some(command(5, 1, 1)));
+    let silences: Vec<bool> = (1..=20u64).map(|k| period(&mut t, k * PERIOD_NS, None).1.went_silent).collect();
+    assert_eq!(silences.iter().filter(|s| **s).count(), 1, "one release for the first silence");
+    assert!(silences[19] && t.holding(), "released when the hold began");
+    // A new daemon run: its first command answers an old state (late), while held.
+    let (receipt, end) = period(&mut t, 30 * PERIOD_NS, Some(command(6, 1, 3)));
+    assert_eq!(receipt, Some(Receipt::Late));
+    assert!(!end.hold_released && t.holding(), "a late command releases no hold");
+    // It dies: after hold_after_missed periods with nothing new, the board goes again.
+    let ends: Vec<_> = (31..=50u64).map(|k| period(&mut t, k * PERIOD_NS, None).1).collect();
+    assert!(ends.iter().all(|e| !e.hold_started), "the arm was held all along");
+    let released: Vec<usize> = ends.iter().enumerate().filter(|(_, e)| e.went_silent).map(|(i, _)| i).collect();
+    assert_eq!(released, vec![19], "released once, after 20 periods without a command");
+    // Nothing new keeps coming: no more releases.
+    assert!((51..=100u64).all(|k| !period(&mut t, k * PERIOD_NS, None).1.went_silent));
+}
