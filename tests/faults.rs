@@ -214,11 +214,7 @@ fn a_stalled_supervisor_costs_the_trace_records_it_cannot_hold_and_never_a_tick(
     let file = Scratch::new("faults-stall", "mcap");
     let _ = std::fs::remove_file(&file);
     let mut recorder = Proc::start("tactus", &["--instance", &inst, "record", file.to_str().expect("utf-8")]);
-    let start_at = Instant::now();
-    while !recorder.log_text().contains("recording instance") {
-        assert!(start_at.elapsed() < Duration::from_secs(10), "{}", recorder.log_text());
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    recorder.wait_for_log("recording instance", Duration::from_secs(10));
     let before = status(&inst).expect("status");
     assert_eq!(u(&before, "trace_dropped"), 0, "{before}");
     let stalled = wait_for(&inst, Duration::from_secs(15), |s| u(s, "trace_dropped") > 0);
@@ -237,11 +233,7 @@ fn a_stalled_supervisor_costs_the_trace_records_it_cannot_hold_and_never_a_tick(
     assert_eq!(u(&end, "trace_published") + dropped, u(&end, "seq"), "published + dropped = ticks: {end}");
     std::thread::sleep(Duration::from_millis(300));
     assert_eq!(recorder.stop(), Some(0), "{}", recorder.log_text());
-    let summary: serde_json::Value = recorder
-        .stdout_text()
-        .lines()
-        .find_map(|l| serde_json::from_str(l).ok())
-        .unwrap_or_else(|| panic!("no summary: {}", recorder.log_text()));
+    let summary = recorder.stdout_json();
     assert_eq!(summary["recorded"]["gaps"], dropped, "the recording misses exactly the dropped records: {summary}");
     assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
 }

@@ -208,6 +208,28 @@ impl Proc {
     pub fn stdout_text(&self) -> String {
         std::fs::read_to_string(&self.out).unwrap_or_default()
     }
+
+    /// Waits up to `timeout` for its stderr to hold `needle`; the text after the first
+    /// `needle`. Fails the test, with the log, when it does not come.
+    pub fn wait_for_log(&self, needle: &str, timeout: Duration) -> String {
+        let start = Instant::now();
+        loop {
+            let log = self.log_text();
+            if let Some((_, after)) = log.split_once(needle) {
+                return after.to_owned();
+            }
+            assert!(start.elapsed() < timeout, "{}: no `{needle}` within {timeout:?}; log:\n{log}", self.name);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// The first line of its stdout that is JSON (a summary printed at exit).
+    pub fn stdout_json(&self) -> serde_json::Value {
+        self.stdout_text()
+            .lines()
+            .find_map(|l| serde_json::from_str(l).ok())
+            .unwrap_or_else(|| panic!("{}: no JSON on stdout: {} {}", self.name, self.stdout_text(), self.log_text()))
+    }
 }
 
 impl Drop for Proc {

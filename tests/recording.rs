@@ -95,11 +95,7 @@ fn a_30_s_run_at_1_khz_is_recorded_tick_for_tick() {
     let daemon = Proc::start("tactusd", &["--config", c, "--instance", &inst]);
     let f = file.to_str().expect("utf-8");
     let mut recorder = Proc::start("tactus", &["--instance", &inst, "record", f]);
-    let start = Instant::now();
-    while !recorder.log_text().contains("recording instance") {
-        assert!(start.elapsed() < Duration::from_secs(10), "the recorder did not start: {}", recorder.log_text());
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    recorder.wait_for_log("recording instance", Duration::from_secs(10));
     let mut sim = Proc::start("tactus-sim", &["--config", c, "--instance", &inst]);
     wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
     let o = tactus(&[
@@ -133,11 +129,7 @@ fn a_30_s_run_at_1_khz_is_recorded_tick_for_tick() {
     // The recorder drains what is buffered, then finishes the file on SIGINT.
     std::thread::sleep(Duration::from_millis(300));
     assert_eq!(recorder.stop(), Some(0), "{}", recorder.log_text());
-    let summary: serde_json::Value = recorder
-        .stdout_text()
-        .lines()
-        .find_map(|l| serde_json::from_str(l).ok())
-        .unwrap_or_else(|| panic!("no summary: {} {}", recorder.stdout_text(), recorder.log_text()));
+    let summary = recorder.stdout_json();
     assert_eq!(summary["recorded"]["gaps"], 0, "{summary}");
     drop(daemon);
 
@@ -312,15 +304,8 @@ fn the_live_view_serves_a_foxglove_protocol_client() {
     let _daemon = Proc::start("tactusd", &["--config", c, "--instance", &inst]);
     wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
     let mut view = Proc::start("tactus", &["--instance", &inst, "view", "--port", "0"]);
-    let start = Instant::now();
-    let port = loop {
-        let log = view.log_text();
-        if let Some(p) = log.split("ws://127.0.0.1:").nth(1).and_then(|r| r.split_whitespace().next()) {
-            break p.to_owned();
-        }
-        assert!(start.elapsed() < Duration::from_secs(10), "the view did not start: {log}");
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let listening = view.wait_for_log("ws://127.0.0.1:", Duration::from_secs(10));
+    let port = listening.split_whitespace().next().expect("the view's port").to_owned();
     let o = tactus(&[
         "--instance",
         &inst,

@@ -139,11 +139,33 @@ impl Tally {
     }
 }
 
-/// Moves this process (and the threads it starts later: the view's server, the writer)
-/// off the last CPU, where `tactus-sim` and `tactus-rt` run by default (`cpus = "last"`):
+/// Logs a tick, telemetry or order through `channels` and counts it; hands back a
+/// description's text, which the recording and the view each log their own way.
+fn route(event: Event, channels: &mut Channels, tally: &mut Tally, clock: &UnixClock) -> Option<String> {
+    match event {
+        Event::Description(text) => return Some(text),
+        Event::Tick(r) => {
+            tally.tick(&r);
+            channels.tick(&r, clock.unix(r.stamp_ns));
+        }
+        Event::Telemetry(t) => {
+            tally.telemetry += 1;
+            channels.telemetry(&t, clock.unix_now());
+            tally.last_telemetry = Some(t);
+        }
+        Event::Order(o) => {
+            tally.orders += 1;
+            channels.order(&o, clock.unix(o.stamp_ns));
+        }
+    }
+    None
+}
+
+/// Moves the calling thread (and the threads it starts later: the view's server, the
+/// writer) off the last CPU, where `tactus-sim` and `tactus-rt` run by default (`cpus = "last"`):
 /// JSON encoding a thousand ticks a second must not queue behind, or ahead of, the loop.
 /// Nothing to do on one CPU.
-fn keep_off_the_realtime_cpu() {
+pub(crate) fn keep_off_the_realtime_cpu() {
     let cpus = tactus_bus::realtime::allowed_cpus();
     if cpus.len() > 1 {
         let others = tactus_core::placement::CpuPlacement::Cpus(cpus[..cpus.len() - 1].to_vec());
@@ -187,23 +209,12 @@ pub fn record(instance: &str, file: &Path, duration: Option<f64>, visual_hz: f64
     let start = Instant::now();
     eprintln!("recording instance {instance} to {} (Ctrl-C ends it)", file.display());
     while !tactus_bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
-        source.poll(|event| match event {
-            Event::Description(text) => match recording.describe(&text, clock.unix_now()) {
-                Ok(_) => tally.descriptions += 1,
-                Err(e) => failure = Some(format!("the daemon's description: {e}")),
-            },
-            Event::Tick(r) => {
-                tally.tick(&r);
-                recording.channels.tick(&r, clock.unix(r.stamp_ns));
-            }
-            Event::Telemetry(t) => {
-                tally.telemetry += 1;
-                recording.channels.telemetry(&t, clock.unix_now());
-                tally.last_telemetry = Some(t);
-            }
-            Event::Order(o) => {
-                tally.orders += 1;
-                recording.channels.order(&o, clock.unix(o.stamp_ns));
+        source.poll(|event| {
+            if let Some(text) = route(event, &mut recording.channels, &mut tally, &clock) {
+                match recording.describe(&text, clock.unix_now()) {
+                    Ok(_) => tally.descriptions += 1,
+                    Err(e) => failure = Some(format!("the daemon's description: {e}")),
+                }
             }
         });
         if let Some(e) = failure.take() {
@@ -287,41 +298,24 @@ pub fn view(instance: &str, host: &str, port: u16, visual_hz: f64, duration: Opt
     let mut described_at = Instant::now();
     let start = Instant::now();
     while !tactus_bus::termination_requested() && duration.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
-        source.poll(|event| match event {
-            Event::Description(text) => match channels.describe(&text, clock.unix_now()) {
-                Ok(_) => {
-                    tally.descriptions += 1;
-                    described_at = Instant::now();
+        source.poll(|event| {
+            if let Some(text) = route(event, &mut channels, &mut tally, &clock) {
+                match channels.describe(&text, clock.unix_now()) {
+                    Ok(_) => {
+                        tally.descriptions += 1;
+                        described_at = Instant::now();
+                    }
+                    Err(e) => eprintln!("warning: the daemon's description: {e}"),
                 }
-                Err(e) => tracing_free_warn(&format!("the daemon's description: {e}")),
-            },
-            Event::Tick(r) => {
-                tally.tick(&r);
-                channels.tick(&r, clock.unix(r.stamp_ns));
-            }
-            Event::Telemetry(t) => {
-                tally.telemetry += 1;
-                channels.telemetry(&t, clock.unix_now());
-                tally.last_telemetry = Some(t);
-            }
-            Event::Order(o) => {
-                tally.orders += 1;
-                channels.order(&o, clock.unix(o.stamp_ns));
             }
         });
         if described_at.elapsed() >= DESCRIBE_EVERY {
             described_at = Instant::now();
-            if let Some(text) = channels.described().map(str::to_owned) {
-                let _ = channels.describe(&text, clock.unix_now());
-            }
+            channels.describe_again(clock.unix_now());
         }
         let _ = source.node.wait(POLL);
     }
     server.stop().wait_blocking();
     println!("{}", serde_json::json!({ "served": tally.json() }));
     exit::OK
-}
-
-fn tracing_free_warn(message: &str) {
-    eprintln!("warning: {message}");
 }

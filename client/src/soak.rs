@@ -405,8 +405,8 @@ fn view_verdict(run: &ViewRun) -> Vec<String> {
 
 /// The run with the view and a recorder, beside the run without them.
 fn view_json(plant: &serde_json::Value, run: &ViewRun) -> serde_json::Value {
-    let (w, status) = (&run.watchers, crate::ctl::status_json(&run.last));
-    serde_json::json!({
+    let w = &run.watchers;
+    let out = serde_json::json!({
         "recorded_ticks": w.recorded_ticks,
         "recorded_gaps": w.recorded_gaps,
         "recording_bytes": w.recording_bytes,
@@ -415,25 +415,27 @@ fn view_json(plant: &serde_json::Value, run: &ViewRun) -> serde_json::Value {
         "viewer_messages": w.viewer.messages,
         "viewer_bytes": w.viewer.bytes,
         "failures": w.failures,
-        "states": plant["states"],
-        "answered": plant["answered"],
-        "rtt_us": plant["rtt_us"],
-        "host_stalls": plant["host_stalls"],
-        "misses": status["misses"],
-        "late": status["late"],
-        "missing": status["missing"],
-        "rt_wake_stalls": status["rt_wake_stalls"],
-        "compute_us": status["compute_us"],
-        "rt_allocations": status["rt_allocations"],
-        "true_force_n": status["true_force_n"],
-    })
+    });
+    with_run_figures(out, plant, &run.last)
+}
+
+/// `out` with the figures every extra run reports beside the first one's: the plant's
+/// states, round trip and stalls, and the daemon's misses, compute and allocations.
+fn with_run_figures(mut out: serde_json::Value, plant: &serde_json::Value, last: &Telemetry) -> serde_json::Value {
+    let status = crate::ctl::status_json(last);
+    for key in ["states", "answered", "rtt_us", "host_stalls"] {
+        out[key] = plant[key].clone();
+    }
+    for key in ["misses", "late", "missing", "rt_wake_stalls", "compute_us", "rt_allocations", "true_force_n"] {
+        out[key] = status[key].clone();
+    }
+    out
 }
 
 /// The run with clients, beside the run without them.
 fn crowd_json(plant: &serde_json::Value, run: &CrowdRun) -> serde_json::Value {
     let (t, c, last) = (&run.crowd.tally, &run.crowd, &run.last);
-    let status = crate::ctl::status_json(last);
-    serde_json::json!({
+    let out = serde_json::json!({
         "clients": c.clients,
         "subscribers": c.subscribers,
         "requests": t.sent,
@@ -447,18 +449,8 @@ fn crowd_json(plant: &serde_json::Value, run: &CrowdRun) -> serde_json::Value {
         "rt_taken": run.taken,
         "telemetry_samples": c.telemetry_samples,
         "failures": c.failures,
-        "states": plant["states"],
-        "answered": plant["answered"],
-        "rtt_us": plant["rtt_us"],
-        "host_stalls": plant["host_stalls"],
-        "misses": status["misses"],
-        "late": status["late"],
-        "missing": status["missing"],
-        "rt_wake_stalls": status["rt_wake_stalls"],
-        "compute_us": status["compute_us"],
-        "rt_allocations": status["rt_allocations"],
-        "true_force_n": status["true_force_n"],
-    })
+    });
+    with_run_figures(out, plant, last)
 }
 
 /// Why the soak fails; empty when it passes.

@@ -42,11 +42,7 @@ impl Viewer {
             .spawn(move || {
                 // The soak's view client is load beside the loop, not part of it: keep it
                 // where `tactus view` keeps itself.
-                let cpus = tactus_bus::realtime::allowed_cpus();
-                if cpus.len() > 1 {
-                    let others = tactus_core::placement::CpuPlacement::Cpus(cpus[..cpus.len() - 1].to_vec());
-                    let _ = tactus_bus::realtime::place_current_thread(&others);
-                }
+                crate::scope_cmd::keep_off_the_realtime_cpu();
                 let mut report = ViewerReport::default();
                 if let Err(e) = view(port, &flag, &mut report) {
                     report.failure = Some(e);

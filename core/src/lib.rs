@@ -16,6 +16,7 @@ pub mod alloc_counter;
 pub mod config;
 pub mod config_file;
 pub mod contact;
+pub mod description;
 pub mod faults;
 pub mod kinematics;
 pub mod latency;

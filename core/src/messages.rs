@@ -949,10 +949,16 @@ pub mod service_settings {
     /// Trace: records a subscriber buffers (4 s at 1 kHz; a recorder that falls further
     /// behind loses the oldest and sees the gap in `seq`).
     pub const TRACE_BUFFER: usize = 4096;
-    /// Accepted orders: kept for a subscriber that comes later, and buffered.
+    /// Accepted orders and the description: subscribers and nodes as the trace's
+    /// ([`TRACE_MAX_SUBSCRIBERS`], [`TRACE_MAX_NODES`]): the same recorders and views.
+    /// Accepted orders kept for a subscriber that comes later.
     pub const ORDERS_HISTORY: usize = 16;
     /// Accepted orders: buffered per subscriber.
     pub const ORDERS_BUFFER: usize = 256;
+    /// Description: the newest one reaches a subscriber that comes later.
+    pub const DESCRIPTION_HISTORY: usize = 1;
+    /// Description: buffered per subscriber (one a reload).
+    pub const DESCRIPTION_BUFFER: usize = 2;
     /// Description: the largest JSON text, bytes (a URDF of a 7-joint arm with inertias is
     /// ~20 KB; larger ones are cut and say so).
     pub const DESCRIPTION_MAX_BYTES: usize = 256 * 1024;

@@ -356,7 +356,8 @@ pub struct TaskStatus {
 impl TaskStatus {
     /// This tick as a [`TickRecord`] for the trace, with the real-time thread's wake
     /// latency and compute time (ns). The wrench's force is tared (the bias the task
-    /// removes), as the controller saw it. Real-time safe: a copy.
+    /// removes), as the controller saw it. Real-time safe: a copy (counted in
+    /// `core/tests/no_alloc.rs` with the task's ticks).
     pub fn trace_record(&self, wake_ns: u64, compute_ns: u64) -> TickRecord {
         let p = &self.plant;
         let mut wrench = p.wrench;

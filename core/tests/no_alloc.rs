@@ -151,6 +151,8 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     task.sent(state.stamp_ns + 50_000);
                     if let Some(cmd) = out.command {
                         commands += 1;
+                        // tactus-rt's per-tick trace record, as it makes it after each command.
+                        std::hint::black_box(task.status().trace_record(7_000, 9_000));
                         q += JointVector::from_column_slice(&cmd.omega) * period;
                     }
                     std::hint::black_box(out);

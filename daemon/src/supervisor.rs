@@ -129,12 +129,24 @@ struct Publishers {
     trace: iceoryx2::port::publisher::Publisher<bus::Ipc, TickRecord, ()>,
     orders: iceoryx2::port::publisher::Publisher<bus::Ipc, AcceptedOrder, ()>,
     description: iceoryx2::port::publisher::Publisher<bus::Ipc, [u8], ()>,
+    /// The URDF's text, read once: `[robot]` is fixed after start (a reload that changes
+    /// the model is rejected), so this is the one in force.
+    urdf: String,
     // Services outlive their ports.
     _services: (bus::TraceService, bus::OrdersService, bus::DescriptionService),
 }
 
 impl Publishers {
-    fn create(node: &iceoryx2::node::Node<bus::Ipc>, names: &ServiceNames) -> Result<Self, SupervisorError> {
+    fn create(
+        node: &iceoryx2::node::Node<bus::Ipc>,
+        names: &ServiceNames,
+        config: &DaemonConfig,
+    ) -> Result<Self, SupervisorError> {
+        let urdf_path = &config.robot.urdf_path;
+        let urdf = std::fs::read_to_string(urdf_path).unwrap_or_else(|e| {
+            tracing::warn!(path = %urdf_path.display(), "the URDF cannot be read for the description: {e}");
+            String::new()
+        });
         let bus_err = |e: bus::ServiceError| SupervisorError::Bus(e.into());
         let port_err = |what: &'static str| move |e| SupervisorError::Bus(bus::port_error(what)(e).into());
         let trace_service = bus::trace(node, names).map_err(bus_err)?;
@@ -148,6 +160,7 @@ impl Publishers {
                 .initial_max_slice_len(service_settings::DESCRIPTION_MAX_BYTES)
                 .create()
                 .map_err(port_err("description publisher"))?,
+            urdf,
             _services: (trace_service, orders_service, description_service),
         })
     }
@@ -181,23 +194,23 @@ impl Publishers {
     /// Publishes the description of `config` (newest kept for late subscribers).
     fn describe(&self, instance: &str, config: &DaemonConfig, generation: u64) {
         let urdf_path = &config.robot.urdf_path;
-        let urdf = std::fs::read_to_string(urdf_path).unwrap_or_else(|e| {
-            tracing::warn!(path = %urdf_path.display(), "the URDF cannot be read for the description: {e}");
-            String::new()
-        });
-        let text = serde_json::json!({
-            "schema": SCHEMA_VERSION,
-            "instance": instance,
-            "config_generation": generation,
-            "config": config.text(),
-            "urdf_path": urdf_path.display().to_string(),
-            "urdf": urdf,
-            "base_link": config.robot.model.base_link,
-            "tip_link": config.robot.model.tip_link,
-            "dof": config.robot.model.dof(),
-            "period_s": config.settings.period,
-        })
-        .to_string();
+        let urdf = &self.urdf;
+        let description = tactus_core::description::Description {
+            schema: SCHEMA_VERSION,
+            instance: instance.to_owned(),
+            config_generation: generation,
+            config: config.text().to_owned(),
+            urdf_path: urdf_path.display().to_string(),
+            urdf: urdf.clone(),
+            base_link: config.robot.model.base_link.clone(),
+            tip_link: config.robot.model.tip_link.clone(),
+            dof: config.robot.model.dof(),
+            period_s: config.settings.period,
+        };
+        let Ok(text) = serde_json::to_string(&description) else {
+            tracing::warn!("the description does not serialise: recordings will lack it");
+            return;
+        };
         if text.len() > service_settings::DESCRIPTION_MAX_BYTES {
             tracing::warn!(
                 bytes = text.len(),
@@ -262,7 +275,7 @@ impl Supervisor {
             .publisher_builder()
             .create()
             .map_err(|e| SupervisorError::Bus(bus::port_error("telemetry publisher")(e).into()))?;
-        let publishers = Publishers::create(&node, &self.names)?;
+        let publishers = Publishers::create(&node, &self.names, &self.config)?;
         publishers.describe(&self.instance, &self.config, 0);
         let mut trace = self.trace.take();
         let mut next_connection_update = Instant::now();
@@ -402,7 +415,7 @@ impl Supervisor {
     /// True when the new config is in force.
     fn reload(&mut self, counters: &mut Counters) -> bool {
         self.manager.reloading();
-        match self.config.reload(&self.config_path) {
+        let applied = match self.config.reload(&self.config_path) {
             Ok((new, changes)) => {
                 counters.reloads += 1;
                 for w in &new.robot.warnings {
@@ -416,16 +429,16 @@ impl Supervisor {
                 let summary = if changes.is_empty() { "nothing changed".to_owned() } else { changes.join(", ") };
                 tracing::info!(generation = counters.reloads, "config reloaded: {summary}");
                 self.config = new;
-                self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
                 true
             }
             Err(e) => {
                 counters.wire.reloads_rejected += 1;
                 tracing::warn!("config reload rejected, the running settings stay: {e}");
-                self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
                 false
             }
-        }
+        };
+        self.manager.ready(&format!("serving instance {}; {} reloads", self.instance, counters.reloads));
+        applied
     }
 
     /// One request's answer, from either transport (iceoryx2 or the group's socket), on

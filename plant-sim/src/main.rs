@@ -146,19 +146,19 @@ struct ReproduceOutputs<'a> {
 fn scenario_description(scenario: &Scenario) -> String {
     let robot = &scenario.robot;
     let read = |p: &Path| std::fs::read_to_string(p).unwrap_or_default();
-    serde_json::json!({
-        "schema": tactus_core::messages::SCHEMA_VERSION,
-        "instance": format!("reproduce:{}", scenario.name),
-        "config_generation": 0,
-        "config": read(&scenario.path),
-        "urdf_path": robot.urdf_path.display().to_string(),
-        "urdf": read(&robot.urdf_path),
-        "base_link": robot.model.base_link,
-        "tip_link": robot.model.tip_link,
-        "dof": robot.model.dof(),
-        "period_s": scenario.period,
-    })
-    .to_string()
+    let description = tactus_core::description::Description {
+        schema: tactus_core::messages::SCHEMA_VERSION,
+        instance: format!("reproduce:{}", scenario.name),
+        config_generation: 0,
+        config: read(&scenario.path),
+        urdf_path: robot.urdf_path.display().to_string(),
+        urdf: read(&robot.urdf_path),
+        base_link: robot.model.base_link.clone(),
+        tip_link: robot.model.tip_link.clone(),
+        dof: robot.model.dof(),
+        period_s: scenario.period,
+    };
+    serde_json::to_string(&description).unwrap_or_default()
 }
 
 /// Writes `dir/<scenario>-<variant>.mcap` for each run: its own ticks through every channel,

@@ -356,7 +356,9 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         if end.hold_started {
             tracing::warn!(seq = task.seq(), silent_periods = end.silent_periods, "no command: holding the arm still");
         }
-        if end.hold_started || end.went_silent {
+        // The board goes when its writer fell silent (it may have died), whatever the hold
+        // did: a slow daemon that still sends keeps it.
+        if end.went_silent {
             release_command_board(&mut command_port, task.seq());
         }
         if let Some(tr) = &mut trace {

@@ -26,7 +26,6 @@ use foxglove::messages::{
 };
 use foxglove::{Channel, ChannelBuilder, Context, PartialMetadata, RawChannel, Schema};
 use nalgebra::{Isometry3, Rotation3, UnitQuaternion, Vector3};
-use serde::Deserialize;
 use serde_json::{json, Value};
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -64,30 +63,9 @@ pub mod topics {
     }
 }
 
-/// The daemon's description as published on its description service (JSON).
-#[derive(Debug, Clone, Deserialize)]
-pub struct Description {
-    /// Wire schema of the daemon.
-    pub schema: u32,
-    /// Instance name.
-    pub instance: String,
-    /// Reloads applied when this was published.
-    pub config_generation: u64,
-    /// The config file's text in force.
-    pub config: String,
-    /// Where the URDF is.
-    pub urdf_path: String,
-    /// The URDF's text.
-    pub urdf: String,
-    /// Chain base link.
-    pub base_link: String,
-    /// TCP link.
-    pub tip_link: String,
-    /// Joints of the chain.
-    pub dof: usize,
-    /// Control period, s.
-    pub period_s: f64,
-}
+/// The daemon's description as published on its description service (JSON), defined
+/// in `tactus-core` for both sides.
+pub use tactus_core::description::Description;
 
 /// Why the channels could not be made or fed.
 #[derive(Debug, thiserror::Error)]
@@ -300,8 +278,9 @@ pub struct Channels {
     next_visual_ns: u64,
     last_state: Option<(u32, u32, u32)>,
     path: VecDeque<[f64; 3]>,
-    /// What was described last (the live view sends it again to clients that come later).
-    described: Option<String>,
+    /// What was described last, as logged: the description and the URDF message (the
+    /// live view sends them again to clients that come later).
+    described: Option<(String, String)>,
     /// Other controllers' tick channels, by name, made on first use.
     compared: Vec<(String, Arc<RawChannel>)>,
     ctx: Arc<Context>,
@@ -377,13 +356,17 @@ impl Channels {
         self.description.log_with_meta(text.as_bytes(), meta);
         let urdf = json!({ "data": d.urdf }).to_string();
         self.robot_description.log_with_meta(urdf.as_bytes(), meta);
-        self.described = Some(text.to_owned());
+        self.described = Some((text.to_owned(), urdf));
         Ok(d)
     }
 
-    /// The last description's text.
-    pub fn described(&self) -> Option<&str> {
-        self.described.as_deref()
+    /// Logs the last description and URDF again (nothing parsed or built anew).
+    pub fn describe_again(&self, log_time: u64) {
+        if let Some((text, urdf)) = &self.described {
+            let meta = PartialMetadata::with_log_time(log_time);
+            self.description.log_with_meta(text.as_bytes(), meta);
+            self.robot_description.log_with_meta(urdf.as_bytes(), meta);
+        }
     }
 
     /// Logs one tick: its record always; mode, fault and phase changes; the 3D channels
