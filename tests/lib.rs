@@ -49,7 +49,7 @@ fn builds() -> &'static (PathBuf, PathBuf) {
             std::fs::copy(release.join(name), &tmp).expect("copy a fault-injection binary");
             std::fs::rename(&tmp, faulty.join(name)).expect("place a fault-injection binary");
         }
-        build(&["-p", "tactus-client"]);
+        build(&["-p", "tactus-client", "-p", "tactus-bridge"]);
         (release, faulty)
     })
 }
@@ -59,6 +59,19 @@ fn builds() -> &'static (PathBuf, PathBuf) {
 pub fn serial() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Runs `cmd`, failing the test with its output if it fails; returns its stdout.
+pub fn run_checked(what: &str, cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(
+        out.status.success(),
+        "{what} failed ({}):\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 /// A unique instance name for one test.
@@ -124,18 +137,29 @@ impl Proc {
         Proc::start_in(fault_bin_dir(), name, args, env)
     }
 
+    /// Starts binary `name` inside network namespace `netns` (`ip netns exec`, which
+    /// execs it: the child's pid is the binary's, and signals reach it).
+    pub fn start_in_netns(netns: &str, name: &str, args: &[&str]) -> Proc {
+        let bin = bin_dir().join(name);
+        let mut all = vec!["netns", "exec", netns, bin.to_str().expect("UTF-8 path")];
+        all.extend_from_slice(args);
+        Proc::spawn(Command::new("ip").args(&all), name)
+    }
+
     /// Starts binary `name` from `dir`.
     pub fn start_in(dir: &Path, name: &str, args: &[&str], env: &[(&str, &str)]) -> Proc {
+        Proc::spawn(Command::new(dir.join(name)).args(args).envs(env.iter().copied()), name)
+    }
+
+    fn spawn(command: &mut Command, name: &str) -> Proc {
         static STARTED: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
         let n = STARTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let log = std::env::temp_dir().join(format!("tactus-test-{name}-{}-{n}.log", std::process::id()));
         let out = log.with_extension("out");
         let file = std::fs::File::create(&log).expect("log file");
         let out_file = std::fs::File::create(&out).expect("stdout file");
-        let child = Command::new(dir.join(name))
+        let child = command
             .current_dir(root())
-            .args(args)
-            .envs(env.iter().copied())
             .stdin(Stdio::null())
             .stdout(out_file)
             .stderr(file)

@@ -5,27 +5,15 @@
 
 use std::path::Path;
 use std::process::Command;
-use tactus_system_tests::{bin_dir, root, serial};
-
-/// Runs `cmd`, failing the test with its output if it fails.
-fn run(what: &str, cmd: &mut Command) {
-    let out = cmd.output().unwrap_or_else(|e| panic!("{what}: {e}"));
-    assert!(
-        out.status.success(),
-        "{what} failed ({}):\n{}\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
+use tactus_system_tests::{bin_dir, root, run_checked, serial};
 
 /// The venv with the package installed (re-installed each run: the package is the repo's).
 fn venv() -> std::path::PathBuf {
     let dir = root().join("target/python-venv");
     let python = dir.join("bin/python");
     if !python.exists() {
-        run("python3 -m venv", Command::new("python3").args(["-m", "venv"]).arg(&dir));
-        run(
+        run_checked("python3 -m venv", Command::new("python3").args(["-m", "venv"]).arg(&dir));
+        run_checked(
             "pip install the test dependencies",
             Command::new(&python).args([
                 "-m",
@@ -43,7 +31,7 @@ fn venv() -> std::path::PathBuf {
     }
     // The repo's package, afresh (its dependency is there already; setuptools comes with
     // the venv).
-    run(
+    run_checked(
         "pip install ./python",
         Command::new(&python)
             .args(["-m", "pip", "install", "-q", "--force-reinstall", "--no-deps", "--no-build-isolation"])

@@ -11,7 +11,9 @@
 
 pub mod access;
 pub mod clock;
+pub mod link;
 pub mod logging;
+pub mod outward;
 pub mod realtime;
 pub mod services;
 pub mod signals;

@@ -87,6 +87,18 @@ impl Drop for IdlePoller {
     }
 }
 
+/// Moves the calling thread (and the threads it starts later) off the last CPU, where
+/// `tactus-sim` and `tactus-rt` run by default (`cpus = "last"`): a recorder's, a view's
+/// or a bridge's JSON encoding at 1 kHz must not queue behind, or ahead of, the loop.
+/// Nothing to do on one CPU.
+pub fn keep_off_the_realtime_cpu() -> Result<(), String> {
+    let cpus = allowed_cpus();
+    if cpus.len() > 1 {
+        place_current_thread(&CpuPlacement::Cpus(cpus[..cpus.len() - 1].to_vec()))?;
+    }
+    Ok(())
+}
+
 /// Puts the calling thread on the CPUs `placement` names among those it may run on and
 /// returns them (`Ok(None)`: `any`, left where it is). An error names the placement and
 /// the reason; the thread's mask is then unchanged.

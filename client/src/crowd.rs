@@ -8,10 +8,10 @@
 //! sent and what came back, so the soak can say that every request was answered or
 //! refused with a reason, none lost, none applied twice.
 
-use crate::link::{Link, LinkError};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
+use tactus_bus::link::{Link, LinkError};
 use tactus_core::messages::RequestKind;
 use tactus_core::setpoint::{ForceProfile, Setpoint};
 

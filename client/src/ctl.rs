@@ -2,13 +2,13 @@
 //! client builds a set-point, the daemon validates, re-bases and runs it.
 
 use crate::exit;
-use crate::link::{Link, LinkError};
 use crate::model_cmd::parse_numbers;
 use clap::Subcommand;
 use nalgebra::Vector3;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use tactus_bus::link::{Link, LinkError};
 use tactus_core::messages::{Fault, Mode, Phase, RequestKind, Response, Telemetry, TickStatus};
 use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
 
@@ -118,7 +118,7 @@ fn unreachable(e: LinkError) -> u8 {
 }
 
 /// The daemon's telemetry stream, or the exit code after printing why not.
-fn stream(l: &Link) -> Result<crate::link::TelemetryStream, u8> {
+fn stream(l: &Link) -> Result<tactus_bus::link::TelemetryStream, u8> {
     l.telemetry().map_err(unreachable)
 }
 
@@ -127,7 +127,7 @@ fn link(instance: &str) -> Result<Link, u8> {
 }
 
 /// The link and its telemetry stream, for the commands that follow the daemon.
-fn link_and_stream(instance: &str) -> Result<(Link, crate::link::TelemetryStream), u8> {
+fn link_and_stream(instance: &str) -> Result<(Link, tactus_bus::link::TelemetryStream), u8> {
     let l = link(instance)?;
     let s = stream(&l)?;
     Ok((l, s))
@@ -221,8 +221,7 @@ pub fn force_set(instance: &str, newtons: f64, ramp: Option<f64>) -> u8 {
         Some(duration) => ForceProfile::Ramp { from: 0.0, to: newtons, duration },
         None => ForceProfile::Constant { newtons },
     };
-    let sp = Setpoint { force, ..Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()) };
-    report(l.request(RequestKind::Force, Some(&sp)), "force")
+    report(l.request(RequestKind::Force, Some(&Setpoint::force_change(force))), "force")
 }
 
 /// `tactus hold` and `tactus stop`.
@@ -269,96 +268,9 @@ pub fn tare(instance: &str) -> u8 {
     exit::REJECTED
 }
 
-/// `status --json` object.
-pub fn status_json(t: &Telemetry) -> serde_json::Value {
-    let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
-    let fault = Fault::from_code(t.fault).and_then(Fault::label);
-    serde_json::json!({
-        "mode": mode,
-        "fault": fault,
-        "seq": t.seq,
-        "state_seq": t.state_seq,
-        "time_s": t.time,
-        "pos_err_m": t.pos_err_m,
-        "force_n": t.force_n,
-        "force_err_n": t.force_err_n,
-        "ori_err_rad": t.ori_err_rad,
-        "tau_norm": t.tau_norm,
-        "tcp": t.tcp,
-        "target": { "position": t.target_pos, "force_n": t.target_force_n, "normal": t.normal },
-        "true_force_n": t.true_force_n,
-        "solver": {
-            "status": TickStatus::name_of(t.solver_status),
-            "iterations": t.iterations,
-            "residual": t.residual,
-            "residuals": {
-                "linear_m_s": t.residual_linear,
-                "angular_rad_s": t.residual_angular,
-                "joint_rate_rad_s": t.violation_joint_rate,
-                "torque_rate_nm_s": t.violation_torque_rate,
-            },
-        },
-        "ticks": {
-            "controlled": t.controlled_ticks,
-            "tracking": t.tracking_ticks,
-            "unconverged": t.unconverged_ticks,
-            "infeasible": t.infeasible_ticks,
-            "saturated": t.saturated_ticks,
-            "tracking_share": share(t.tracking_ticks, t.controlled_ticks),
-            "unconverged_share": share(t.unconverged_ticks, t.controlled_ticks),
-            "infeasible_share": share(t.infeasible_ticks, t.controlled_ticks),
-            "saturated_share": share(t.saturated_ticks, t.controlled_ticks),
-        },
-        "reflexes": t.reflexes,
-        "phase": Phase::from_code(t.phase as u32).map_or("free", Phase::name),
-        "stiffness_n_m": t.stiffness_n_m,
-        "tare": { "bias_n": t.tare_bias, "done": t.tares, "refused": t.tares_refused },
-        "contact_losses": t.contact_losses,
-        "rtt_us": { "p50": us(t.rtt_p50_ns), "p99": us(t.rtt_p99_ns), "max": us(t.rtt_max_ns) },
-        "misses": t.late + t.missing,
-        "late": t.late,
-        "missing": t.missing,
-        "host_stalls": t.host_stalls,
-        "rt_wake_stalls": t.rt_wake_stalls,
-        "skipped_states": t.skipped_states,
-        "unconverged_ticks": t.unconverged_ticks,
-        "compute_us": {
-            "last": us(t.compute_last_ns),
-            "p50": us(t.compute_p50_ns),
-            "p99": us(t.compute_p99_ns),
-            "max": us(t.compute_max_ns)
-        },
-        "wake_us": { "p50": us(t.wake_p50_ns), "p99": us(t.wake_p99_ns), "max": us(t.wake_max_ns) },
-        "rt_allocations": t.rt_allocations,
-        "rt_waits": t.rt_waits,
-        "rt_voluntary_switches": t.rt_voluntary_switches,
-        "plant_restarts": t.plant_restarts,
-        "plant_reconnects": t.plant_reconnects,
-        "guard_interventions": t.guard_interventions,
-        "config_generation": t.config_generation,
-        "reloads_rejected": t.reloads_rejected,
-        "rt_reconnect_allocations": t.rt_reconnect_allocations,
-        "refused_states": t.refused_states,
-        "non_finite_ticks": t.non_finite_ticks,
-        "trace_dropped": t.trace_dropped,
-        "trace_published": t.trace_published,
-        "fault_injection": t.fault_injection != 0,
-        "accepted": t.accepted,
-        "rejected": t.rejected,
-        "generation": t.generation,
-        "q": &t.q[..t.dof as usize],
-        "omega": &t.omega[..t.dof as usize],
-    })
-}
-
-/// `part` of `whole` as a fraction; `None` (null) before any.
-fn share(part: u64, whole: u64) -> Option<f64> {
-    (whole > 0).then(|| part as f64 / whole as f64)
-}
-
 /// `part` of `whole` as a percentage for people.
 fn percent(part: u64, whole: u64) -> String {
-    share(part, whole).map_or("-".into(), |x| format!("{:.1}%", 100.0 * x))
+    tactus_scope::status::share(part, whole).map_or("-".into(), |x| format!("{:.1}%", 100.0 * x))
 }
 
 fn status_line(t: &Telemetry) -> String {
@@ -390,7 +302,7 @@ pub fn status(instance: &str, json: bool) -> u8 {
     match l.status() {
         Ok(t) => {
             if json {
-                println!("{}", status_json(&t));
+                println!("{}", tactus_scope::status::status_json(&t));
             } else {
                 println!("{}", status_line(&t));
                 if let Some(f) = Fault::from_code(t.fault).and_then(Fault::label) {

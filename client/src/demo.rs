@@ -73,7 +73,7 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
     let misses = last.late + last.missing;
     if json {
         // The daemon's figures as `status --json` names them, mapped in one place (ctl).
-        let status = crate::ctl::status_json(&last);
+        let status = tactus_scope::status::status_json(&last);
         println!(
             "{}",
             serde_json::json!({

@@ -4,7 +4,6 @@
 mod crowd;
 mod ctl;
 mod demo;
-mod link;
 mod model_cmd;
 mod scope_cmd;
 mod soak;

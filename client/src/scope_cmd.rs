@@ -4,94 +4,11 @@
 //! subscribe: nothing here is on the real-time path.
 
 use crate::exit;
-use iceoryx2::port::subscriber::Subscriber;
 use std::path::Path;
 use std::time::{Duration, Instant};
-use tactus_bus::{self as bus, Ipc};
-use tactus_core::messages::{AcceptedOrder, ServiceNames, Telemetry, TickRecord};
+use tactus_bus::outward::{Event, Source, UnixClock};
+use tactus_core::messages::{Telemetry, TickRecord};
 use tactus_scope::{Channels, Recording};
-
-/// One thing the daemon published.
-enum Event {
-    Tick(TickRecord),
-    Telemetry(Telemetry),
-    Order(AcceptedOrder),
-    Description(String),
-}
-
-/// The daemon's outward services, subscribed.
-struct Source {
-    trace: Subscriber<Ipc, TickRecord, ()>,
-    telemetry: Subscriber<Ipc, Telemetry, ()>,
-    orders: Subscriber<Ipc, AcceptedOrder, ()>,
-    description: Subscriber<Ipc, [u8], ()>,
-    _services: (bus::TraceService, bus::TelemetryService, bus::OrdersService, bus::DescriptionService),
-    node: iceoryx2::node::Node<Ipc>,
-}
-
-impl Source {
-    fn open(instance: &str) -> Result<Self, String> {
-        let names = ServiceNames::for_instance(instance).map_err(|e| e.to_string())?;
-        let node = bus::node(&format!("tactus-scope-{instance}-{}", std::process::id())).map_err(|e| {
-            format!("{e} (recording every tick needs the daemon's iceoryx2 domain: run as the user that runs tactusd)")
-        })?;
-        let e = |e: bus::ServiceError| e.to_string();
-        let trace_s = bus::trace(&node, &names).map_err(e)?;
-        let telemetry_s = bus::telemetry(&node, &names).map_err(e)?;
-        let orders_s = bus::orders(&node, &names).map_err(e)?;
-        let description_s = bus::description(&node, &names).map_err(e)?;
-        Ok(Source {
-            trace: sub("trace", trace_s.subscriber_builder().create())?,
-            telemetry: sub("telemetry", telemetry_s.subscriber_builder().create())?,
-            orders: sub("orders", orders_s.subscriber_builder().create())?,
-            description: sub("description", description_s.subscriber_builder().create())?,
-            _services: (trace_s, telemetry_s, orders_s, description_s),
-            node,
-        })
-    }
-}
-
-fn sub<S>(what: &str, r: Result<S, iceoryx2::port::subscriber::SubscriberCreateError>) -> Result<S, String> {
-    r.map_err(|e| format!("{what} subscriber: {e:?} (too many recorders and views at once?)"))
-}
-
-impl Source {
-    /// Everything received since the last call, the description first.
-    fn poll(&self, mut f: impl FnMut(Event)) {
-        while let Ok(Some(s)) = self.description.receive() {
-            f(Event::Description(String::from_utf8_lossy(s.payload()).into_owned()));
-        }
-        while let Ok(Some(s)) = self.orders.receive() {
-            f(Event::Order(*s.payload()));
-        }
-        while let Ok(Some(s)) = self.trace.receive() {
-            f(Event::Tick(*s.payload()));
-        }
-        while let Ok(Some(s)) = self.telemetry.receive() {
-            f(Event::Telemetry(*s.payload()));
-        }
-    }
-}
-
-/// `CLOCK_MONOTONIC` ns → Unix ns, by the offset between the clocks now.
-struct UnixClock {
-    offset: i128,
-}
-
-impl UnixClock {
-    fn now() -> Self {
-        let unix = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        UnixClock { offset: unix as i128 - i128::from(bus::monotonic_ns()) }
-    }
-
-    fn unix(&self, monotonic_ns: u64) -> u64 {
-        (i128::from(monotonic_ns) + self.offset).max(0) as u64
-    }
-
-    fn unix_now(&self) -> u64 {
-        self.unix(bus::monotonic_ns())
-    }
-}
 
 /// Counts of one recording or view.
 #[derive(Debug, Default)]
@@ -162,16 +79,10 @@ fn route(event: Event, channels: &mut Channels, tally: &mut Tally, clock: &UnixC
 }
 
 /// Moves the calling thread (and the threads it starts later: the view's server, the
-/// writer) off the last CPU, where `tactus-sim` and `tactus-rt` run by default (`cpus = "last"`):
-/// JSON encoding a thousand ticks a second must not queue behind, or ahead of, the loop.
-/// Nothing to do on one CPU.
+/// writer) off the real-time CPU ([`tactus_bus::realtime::keep_off_the_realtime_cpu`]).
 pub(crate) fn keep_off_the_realtime_cpu() {
-    let cpus = tactus_bus::realtime::allowed_cpus();
-    if cpus.len() > 1 {
-        let others = tactus_core::placement::CpuPlacement::Cpus(cpus[..cpus.len() - 1].to_vec());
-        if let Err(e) = tactus_bus::realtime::place_current_thread(&others) {
-            eprintln!("warning: cannot keep off the real-time CPU: {e}");
-        }
+    if let Err(e) = tactus_bus::realtime::keep_off_the_realtime_cpu() {
+        eprintln!("warning: cannot keep off the real-time CPU: {e}");
     }
 }
 
@@ -188,7 +99,7 @@ pub fn record(instance: &str, file: &Path, duration: Option<f64>, visual_hz: f64
         eprintln!("error: {} exists; recordings are never overwritten", file.display());
         return exit::BAD_VALUE;
     }
-    let source = match Source::open(instance) {
+    let source = match Source::open(instance, "scope") {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
@@ -261,7 +172,7 @@ const DESCRIBE_EVERY: Duration = Duration::from_secs(1);
 /// WebSocket protocol; read-only.
 pub fn view(instance: &str, host: &str, port: u16, visual_hz: f64, duration: Option<f64>) -> u8 {
     keep_off_the_realtime_cpu();
-    let source = match Source::open(instance) {
+    let source = match Source::open(instance, "scope") {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");

@@ -15,12 +15,12 @@
 
 use crate::ctl::follow;
 use crate::exit;
-use crate::link::Link;
 use crate::stack::Children;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use tactus_bus::link::Link;
 use tactus_bus::realtime::{LatenessProbe, ProbeReport};
 use tactus_core::messages::{Fault, Mode, Telemetry};
 use tactus_core::placement::CpuPlacement;
@@ -422,7 +422,7 @@ fn view_json(plant: &serde_json::Value, run: &ViewRun) -> serde_json::Value {
 /// `out` with the figures every extra run reports beside the first one's: the plant's
 /// states, round trip and stalls, and the daemon's misses, compute and allocations.
 fn with_run_figures(mut out: serde_json::Value, plant: &serde_json::Value, last: &Telemetry) -> serde_json::Value {
-    let status = crate::ctl::status_json(last);
+    let status = tactus_scope::status::status_json(last);
     for key in ["states", "answered", "rtt_us", "host_stalls"] {
         out[key] = plant[key].clone();
     }
@@ -523,7 +523,7 @@ fn summary_json(
         "problems": problems,
     });
     // The daemon's figures as `status --json` names them, mapped in one place (ctl).
-    let status = crate::ctl::status_json(t);
+    let status = tactus_scope::status::status_json(t);
     for key in SOAK_STATUS_KEYS {
         out[key] = status[key].clone();
     }

@@ -3,10 +3,10 @@
 //! Used by `tactus demo` and `tactus soak`.
 
 use crate::exit;
-use crate::link::Link;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use tactus_bus::link::Link;
 
 /// The arguments that leave a child's real-time loop wherever the scheduler puts it.
 pub const UNPLACED: [&str; 2] = ["--cpus", "any"];

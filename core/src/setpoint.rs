@@ -313,6 +313,12 @@ impl Setpoint {
         }
     }
 
+    /// A force change: only `force` counts (a `Force` request keeps the active path and
+    /// normal; the rest is a placeholder the daemon ignores).
+    pub fn force_change(force: ForceProfile) -> Self {
+        Setpoint { force, ..Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()) }
+    }
+
     /// Checks every number and rule; call once before handing the set-point to the
     /// real-time thread. `task` rejects out-of-plane set-points for planar robots.
     pub fn validate(&self, task: TaskSpace) -> Result<(), SetpointError> {

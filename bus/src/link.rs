@@ -1,8 +1,8 @@
 //! The client's link to one daemon instance: requests with a timeout, telemetry stream.
 
+use crate::access::{SocketClient, SocketError};
+use crate::{self as bus, Ipc};
 use std::time::{Duration, Instant};
-use tactus_bus::access::{SocketClient, SocketError};
-use tactus_bus::{self as bus, Ipc};
 use tactus_core::messages::{Request, RequestKind, Response, ServiceNames, Telemetry, WireSetpoint, SCHEMA_VERSION};
 use tactus_core::setpoint::Setpoint;
 

@@ -1,0 +1,351 @@
+//! One instance on the network: a publishing thread (the daemon's outward services →
+//! zenoh puts, ROS 2 samples) and an answering thread (queries → the supervisor's request
+//! service). Both are ordinary threads of an ordinary process: the bridge reads what the
+//! supervisor publishes and asks what any local client may ask; no zenoh key reaches the
+//! plant's or tactus-rt's boards.
+
+use serde_json::{json, Value};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tactus_bridge_wire::config::BridgeConfig;
+use tactus_bridge_wire::keys::{schema, InstanceKeys};
+use tactus_bridge_wire::remote::{self, Gate};
+use tactus_bridge_wire::ros2;
+use tactus_bus::link::Link;
+use tactus_bus::outward::{Event, Source, UnixClock};
+use tactus_core::description::Description;
+use tactus_core::messages::TickRecord;
+use tactus_core::model::RobotModel;
+use tactus_scope::frames::UrdfFrames;
+use zenoh::bytes::Encoding;
+use zenoh::qos::CongestionControl;
+use zenoh::Wait;
+
+/// Between two polls of the daemon's services (the trace buffers seconds; this drains it
+/// 500 times a second).
+const POLL: Duration = Duration::from_millis(2);
+
+/// What the daemon said about itself, with what the bridge built from it once.
+#[derive(Debug)]
+pub struct Described {
+    /// As published.
+    pub description: Description,
+    /// The chain's joint names, in θ's order.
+    pub joint_names: Vec<String>,
+    /// The URDF's frames (TCP pose from θ).
+    pub frames: UrdfFrames,
+}
+
+/// The newest description, shared by an instance's two threads.
+pub type SharedDescription = Arc<Mutex<Option<Arc<Described>>>>;
+
+fn describe(text: &str) -> Result<Described, String> {
+    let description: Description = serde_json::from_str(text).map_err(|e| format!("description: {e}"))?;
+    let model = RobotModel::from_urdf_str(&description.urdf, &description.base_link, &description.tip_link)
+        .map_err(|e| format!("description's URDF: {e}"))?;
+    let frames = UrdfFrames::new(&description.urdf, &model).map_err(|e| format!("description's URDF: {e}"))?;
+    let joint_names = model.joints().iter().map(|j| j.name.clone()).collect();
+    Ok(Described { description, joint_names, frames })
+}
+
+fn now_unix_ns() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+fn json_encoding(schema: &str) -> Encoding {
+    Encoding::APPLICATION_JSON.with_schema(schema)
+}
+
+/// A fixed-rate gate: `due(now)` is true at most `hz` times a second.
+#[derive(Debug)]
+struct Every {
+    period: Duration,
+    next: Instant,
+}
+
+impl Every {
+    fn new(hz: f64) -> Self {
+        Every { period: Duration::from_secs_f64(1.0 / hz), next: Instant::now() }
+    }
+
+    fn due(&mut self, now: Instant) -> bool {
+        if now < self.next {
+            return false;
+        }
+        self.next += self.period;
+        if self.next < now {
+            self.next = now + self.period;
+        }
+        true
+    }
+}
+
+/// The ROS 2 side of one instance: publishers, their liveliness tokens, sequence numbers.
+struct Ros2Side {
+    joint_states: zenoh::pubsub::Publisher<'static>,
+    wrench: zenoh::pubsub::Publisher<'static>,
+    tcp_pose: zenoh::pubsub::Publisher<'static>,
+    target: zenoh::pubsub::Publisher<'static>,
+    _tokens: Vec<zenoh::liveliness::LivelinessToken>,
+    gid: [u8; 16],
+    sequence: u64,
+    every: Every,
+}
+
+impl Ros2Side {
+    fn new(session: &zenoh::Session, cfg: &BridgeConfig, instance: &str, node_id: u32) -> zenoh::Result<Self> {
+        let domain = cfg.ros2.domain_id;
+        let zid = session.zid().to_string();
+        let node = format!("tactus_bridge_{}", ros2::ros_token(instance));
+        let mut tokens =
+            vec![session.liveliness().declare_token(ros2::node_token(domain, &zid, node_id, &node)).wait()?];
+        let mut declare =
+            |leaf: &str, ty: &ros2::RosType, entity: u32| -> zenoh::Result<zenoh::pubsub::Publisher<'static>> {
+                let topic = ros2::topic(&cfg.host, instance, leaf);
+                tokens.push(
+                    session
+                        .liveliness()
+                        .declare_token(ros2::publisher_token(domain, &zid, node_id, entity, &node, &topic, ty))
+                        .wait()?,
+                );
+                session
+                    .declare_publisher(ros2::data_key(domain, &topic, ty))
+                    .encoding(Encoding::APPLICATION_CDR)
+                    .congestion_control(CongestionControl::Drop)
+                    .wait()
+            };
+        let joint_states = declare("joint_states", &ros2::JOINT_STATE, 1)?;
+        let wrench = declare("wrench", &ros2::WRENCH_STAMPED, 2)?;
+        let tcp_pose = declare("tcp_pose", &ros2::POSE_STAMPED, 3)?;
+        let target = declare("target", &ros2::POINT_STAMPED, 4)?;
+        let mut gid = [0u8; 16];
+        gid[..12].copy_from_slice(&session.zid().to_le_bytes()[..12]);
+        gid[12..].copy_from_slice(&node_id.to_le_bytes());
+        Ok(Ros2Side {
+            joint_states,
+            wrench,
+            tcp_pose,
+            target,
+            _tokens: tokens,
+            gid,
+            sequence: 0,
+            every: Every::new(cfg.ros2.rate_hz),
+        })
+    }
+
+    fn publish(&mut self, r: &TickRecord, described: &Described, stamp: u64) {
+        let n = (r.dof as usize).min(r.q.len()).min(described.joint_names.len());
+        let frame = described.frames.base_link().to_owned();
+        let pose = described.frames.pose_in_base(described.frames.tip_link(), &r.q[..n]);
+        let mut put = |p: &zenoh::pubsub::Publisher<'static>, bytes: Vec<u8>| {
+            self.sequence += 1;
+            let _ = p.put(bytes).attachment(ros2::attachment(self.sequence, stamp, &self.gid)).wait();
+        };
+        put(&self.joint_states, ros2::joint_state(stamp, &frame, &described.joint_names[..n], &r.q[..n], &r.qdot[..n]));
+        put(&self.wrench, ros2::wrench_stamped(stamp, &frame, &r.wrench));
+        if let Some(p) = pose {
+            let q = p.rotation;
+            put(&self.tcp_pose, ros2::pose_stamped(stamp, &frame, p.translation.vector.into(), [q.i, q.j, q.k, q.w]));
+        }
+        put(&self.target, ros2::point_stamped(stamp, &frame, r.target_pos));
+    }
+}
+
+/// Publishes one instance until `stop`: telemetry at `telemetry_hz`, every tick, each
+/// order, the ROS 2 topics; keeps the description for the answering thread.
+pub fn publish(
+    session: zenoh::Session,
+    cfg: Arc<BridgeConfig>,
+    instance: String,
+    node_id: u32,
+    described: SharedDescription,
+    stop: Arc<AtomicBool>,
+) -> Result<(), String> {
+    let source = Source::open(&instance, "bridge")?;
+    let keys = InstanceKeys::new(&cfg.host, &instance);
+    let z = |e: zenoh::Error| format!("zenoh: {e}");
+    let declare = |key: &str, schema: &str| {
+        session
+            .declare_publisher(key.to_owned())
+            .encoding(json_encoding(schema))
+            .congestion_control(CongestionControl::Drop)
+            .wait()
+    };
+    let telemetry = declare(&keys.telemetry, schema::STATUS).map_err(z)?;
+    let trace = if cfg.trace { Some(declare(&keys.trace, schema::TICK).map_err(z)?) } else { None };
+    let orders = declare(&keys.orders, schema::ORDER).map_err(z)?;
+    let mut ros =
+        if cfg.ros2.enabled { Some(Ros2Side::new(&session, &cfg, &instance, node_id).map_err(z)?) } else { None };
+    let clock = UnixClock::now();
+    let mut telemetry_every = Every::new(cfg.telemetry_hz);
+    let mut last_tick: Option<TickRecord> = None;
+    let mut sent = (0u64, 0u64, 0u64);
+    tracing::info!(instance, prefix = keys.prefix, trace = cfg.trace, ros2 = cfg.ros2.enabled, "publishing");
+    while !stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        source.poll(|event| match event {
+            Event::Description(text) => match describe(&text) {
+                Ok(d) => {
+                    tracing::info!(
+                        instance,
+                        robot = d.description.tip_link,
+                        generation = d.description.config_generation,
+                        "description"
+                    );
+                    if let Ok(mut slot) = described.lock() {
+                        *slot = Some(Arc::new(d));
+                    }
+                }
+                Err(e) => tracing::warn!(instance, "{e}"),
+            },
+            Event::Tick(r) => {
+                if let Some(p) = &trace {
+                    let mut v = tactus_scope::channels::tick_json(&r);
+                    v["stamp_unix_ns"] = json!(clock.unix(r.stamp_ns));
+                    v["bridge_unix_ns"] = json!(now_unix_ns());
+                    let _ = p.put(v.to_string()).wait();
+                    sent.1 += 1;
+                }
+                last_tick = Some(r);
+            }
+            Event::Telemetry(t) => {
+                if telemetry_every.due(now) {
+                    let mut v = tactus_scope::status::status_json(&t);
+                    v["instance"] = json!(instance);
+                    v["host"] = json!(cfg.host);
+                    v["bridge_unix_ns"] = json!(now_unix_ns());
+                    let _ = telemetry.put(v.to_string()).wait();
+                    sent.0 += 1;
+                }
+            }
+            Event::Order(o) => {
+                let _ = orders.put(tactus_scope::channels::order_json(&o).to_string()).wait();
+                sent.2 += 1;
+            }
+        });
+        if let (Some(ros), Some(r)) = (ros.as_mut(), last_tick.as_ref()) {
+            if ros.every.due(now) {
+                let d = described.lock().ok().and_then(|d| d.clone());
+                if let Some(d) = d {
+                    ros.publish(r, &d, clock.unix(r.stamp_ns));
+                }
+            }
+        }
+        let _ = source.node.wait(POLL);
+    }
+    tracing::info!(instance, telemetry = sent.0, ticks = sent.1, orders = sent.2, "stopped publishing");
+    Ok(())
+}
+
+/// The answer to a request, as `tactus.answer.v1`.
+fn answer(accepted: bool, reason: Option<String>, peer: &str, status: Option<Value>) -> String {
+    json!({ "accepted": accepted, "reason": reason, "peer": peer, "status": status }).to_string()
+}
+
+/// Answers one instance's queries until `stop`: status (from the daemon, now), config
+/// and URDF (from the description), requests (allow-list, rate, then the daemon).
+pub fn answer_queries(
+    session: zenoh::Session,
+    cfg: Arc<BridgeConfig>,
+    instance: String,
+    described: SharedDescription,
+    stop: Arc<AtomicBool>,
+) -> Result<(), String> {
+    let keys = InstanceKeys::new(&cfg.host, &instance);
+    let z = |e: zenoh::Error| format!("zenoh: {e}");
+    let status_q = session.declare_queryable(keys.status.clone()).wait().map_err(z)?;
+    let config_q = session.declare_queryable(keys.config.clone()).wait().map_err(z)?;
+    let urdf_q = session.declare_queryable(keys.urdf.clone()).wait().map_err(z)?;
+    let mut gate = Gate::new(cfg.remote.clone());
+    // Read-only by default: without a listed peer no request key is even declared.
+    let request_q =
+        if gate.commands() { Some(session.declare_queryable(keys.requests.clone()).wait().map_err(z)?) } else { None };
+    let link = Link::open(&instance).map_err(|e| e.to_string())?;
+    tracing::info!(instance, commands = ?cfg.remote.command, "answering queries");
+    let description = || described.lock().ok().and_then(|d| d.clone());
+    while !stop.load(Ordering::Relaxed) {
+        let mut busy = false;
+        while let Ok(Some(q)) = status_q.try_recv() {
+            busy = true;
+            let _ = match link.status() {
+                Ok(t) => {
+                    let mut v = tactus_scope::status::status_json(&t);
+                    v["instance"] = json!(instance);
+                    v["host"] = json!(cfg.host);
+                    q.reply(q.key_expr().clone(), v.to_string()).encoding(json_encoding(schema::STATUS)).wait()
+                }
+                Err(e) => q.reply_err(e.to_string()).wait(),
+            };
+        }
+        while let Ok(Some(q)) = config_q.try_recv() {
+            busy = true;
+            let _ = match description() {
+                Some(d) => {
+                    q.reply(q.key_expr().clone(), d.description.config.clone()).encoding(Encoding::TEXT_PLAIN).wait()
+                }
+                None => q.reply_err(format!("no tactusd has described instance `{instance}` yet")).wait(),
+            };
+        }
+        while let Ok(Some(q)) = urdf_q.try_recv() {
+            busy = true;
+            let _ = match description() {
+                Some(d) => {
+                    q.reply(q.key_expr().clone(), d.description.urdf.clone()).encoding(Encoding::APPLICATION_XML).wait()
+                }
+                None => q.reply_err(format!("no tactusd has described instance `{instance}` yet")).wait(),
+            };
+        }
+        if let Some(request_q) = &request_q {
+            while let Ok(Some(q)) = request_q.try_recv() {
+                busy = true;
+                let key = q.key_expr().as_str().to_owned();
+                let Some(peer) = keys.peer_of(&key) else {
+                    let _ = q.reply_err(format!("not a request key: {key}")).wait();
+                    continue;
+                };
+                let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let text = handle_request(&mut gate, &link, &instance, peer, &payload);
+                let _ = q.reply(q.key_expr().clone(), text).encoding(json_encoding(schema::ANSWER)).wait();
+            }
+        }
+        if !busy {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    Ok(())
+}
+
+/// One remote request: allow-list and rate first, then the daemon's own validation.
+/// Every request is logged with its peer and outcome.
+fn handle_request(gate: &mut Gate, link: &Link, instance: &str, peer: &str, payload: &[u8]) -> String {
+    if let Err(refusal) = gate.admit(peer, Instant::now()) {
+        tracing::warn!(instance, peer, reason = %refusal, "remote request refused");
+        return answer(false, Some(refusal.to_string()), peer, None);
+    }
+    let request = match remote::decode(payload) {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::warn!(instance, peer, reason = e, "remote request refused");
+            return answer(false, Some(e), peer, None);
+        }
+    };
+    let kind = request.kind.name();
+    match link.request(request.kind, request.setpoint.as_ref()) {
+        Ok(r) => {
+            let status = Some(tactus_scope::status::status_json(&r.telemetry));
+            if r.accepted == 1 {
+                tracing::info!(instance, peer, kind, "remote request accepted");
+                answer(true, None, peer, status)
+            } else {
+                let reason = r.reason_text();
+                tracing::warn!(instance, peer, kind, reason, "remote request rejected by tactusd");
+                answer(false, Some(reason), peer, status)
+            }
+        }
+        Err(e) => {
+            tracing::warn!(instance, peer, kind, reason = %e, "remote request not delivered");
+            answer(false, Some(e.to_string()), peer, None)
+        }
+    }
+}

@@ -1,0 +1,198 @@
+"""The control room of the two-namespace bridge test: a zenoh client that no one here
+wrote (the `eclipse-zenoh` package) and ROS 2 type definitions no one here wrote
+(`rosbags`, Jazzy), run in the test's "control room" network namespace. Each command
+prints one JSON object; the Rust test (tests/bridge.rs) judges it.
+
+    control_room.py read    --seconds S   telemetry, trace, queries, ROS 2 samples
+    control_room.py request --key-peer P --payload JSON
+    control_room.py connect               only open a session (a rogue certificate)
+"""
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+import zenoh
+from rosbags.typesys import Stores, get_typestore
+
+
+def config(args):
+    c = {
+        "mode": "client",
+        "connect": {"endpoints": [args.endpoint], "timeout_ms": 3000, "exit_on_failure": True},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {
+            "link": {
+                "tls": {
+                    "root_ca_certificate": args.ca,
+                    "enable_mtls": True,
+                    "connect_private_key": args.key,
+                    "connect_certificate": args.cert,
+                    "verify_name_on_connect": True,
+                }
+            }
+        },
+    }
+    return zenoh.Config.from_json5(json.dumps(c))
+
+
+def percentile(xs, p):
+    if not xs:
+        return None
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(round(p / 100.0 * (len(xs) - 1))))]
+
+
+def get_one(session, key, timeout=3.0):
+    """The first reply of a query: (ok text, None) or (None, error text) or (None, None)."""
+    for reply in session.get(key, timeout=timeout):
+        if reply.ok is not None:
+            return reply.ok.payload.to_bytes().decode(), None, str(reply.ok.encoding)
+        return None, reply.err.payload.to_bytes().decode(), None
+    return None, None, None
+
+
+def read(args):
+    store = get_typestore(Stores.ROS2_JAZZY)
+    prefix = f"tactus/{args.host}/{args.instance}"
+    telemetry, ticks, ros = [], [], {}
+    session = zenoh.open(config(args))
+    subs = [
+        session.declare_subscriber(f"{prefix}/telemetry", lambda s: telemetry.append((time.time_ns(), s))),
+        session.declare_subscriber(f"{prefix}/trace", lambda s: ticks.append((time.time_ns(), s))),
+    ]
+    ros_topics = {
+        "joint_states": "sensor_msgs/msg/JointState",
+        "wrench": "geometry_msgs/msg/WrenchStamped",
+        "tcp_pose": "geometry_msgs/msg/PoseStamped",
+        "target": "geometry_msgs/msg/PointStamped",
+    }
+    ros_host = args.host.replace("-", "_").replace(".", "_")
+    ros_inst = args.instance.replace("-", "_").replace(".", "_")
+    for leaf, typename in ros_topics.items():
+        # rmw_zenoh's data key: <domain>/<topic>/<dds type>/<RIHS01 hash>, the hash as
+        # rosbags computes it from the Jazzy definitions.
+        pkg, _, name = typename.split("/")
+        key = f"{args.domain}/tactus/{ros_host}/{ros_inst}/{leaf}/{pkg}::msg::dds_::{name}_/{store.hash_rihs01(typename)}"
+        ros[leaf] = {"key": key, "samples": []}
+        subs.append(
+            session.declare_subscriber(key, lambda s, leaf=leaf: ros[leaf]["samples"].append(s))
+        )
+    time.sleep(args.seconds)
+    for s in subs:
+        s.undeclare()
+    out = {}
+    # Telemetry: rate and latency (the bridge stamps each sample when it sends it; the
+    # namespaces share the host's clock).
+    t = [json.loads(s.payload.to_bytes()) for _, s in telemetry]
+    lat = [(rx - json.loads(s.payload.to_bytes())["bridge_unix_ns"]) / 1e6 for rx, s in telemetry]
+    out["telemetry"] = {
+        "samples": len(t),
+        "rate_hz": len(t) / args.seconds,
+        "encoding": str(telemetry[0][1].encoding) if telemetry else None,
+        "latency_ms": {"p50": percentile(lat, 50), "p99": percentile(lat, 99), "max": max(lat) if lat else None},
+        "last": t[-1] if t else None,
+    }
+    seqs = [json.loads(s.payload.to_bytes())["seq"] for _, s in ticks]
+    plant_lat = [(rx - json.loads(s.payload.to_bytes())["stamp_unix_ns"]) / 1e6 for rx, s in ticks]
+    out["trace"] = {
+        "ticks": len(seqs),
+        "gaps": sum(max(0, b - a - 1) for a, b in zip(seqs, seqs[1:])),
+        "rate_hz": len(seqs) / args.seconds,
+        "plant_to_remote_ms": {"p50": percentile(plant_lat, 50), "p99": percentile(plant_lat, 99)},
+    }
+    status, err, enc = get_one(session, f"{prefix}/status")
+    out["status"] = {"value": json.loads(status) if status else None, "error": err, "encoding": enc}
+    urdf, err, _ = get_one(session, f"{prefix}/urdf")
+    out["urdf"] = {"chars": len(urdf or ""), "robot": "<robot" in (urdf or ""), "error": err}
+    cfg, err, _ = get_one(session, f"{prefix}/config")
+    out["config"] = {"chars": len(cfg or ""), "has_controller": "[controller]" in (cfg or ""), "error": err}
+    bridge, err, _ = get_one(session, f"tactus/{args.host}/bridge")
+    out["bridge"] = json.loads(bridge) if bridge else {"error": err}
+    # ROS 2: every sample decodes with the Jazzy definitions; the attachment is rmw_zenoh's.
+    out["ros2"] = {}
+    for leaf, typename in ros_topics.items():
+        samples = ros[leaf]["samples"]
+        decoded, errors = [], []
+        for s in samples:
+            try:
+                decoded.append(store.deserialize_cdr(s.payload.to_bytes(), typename))
+            except Exception as e:  # noqa: BLE001 - reported to the test
+                errors.append(repr(e))
+        att = samples[-1].attachment.to_bytes() if samples and samples[-1].attachment is not None else b""
+        entry = {"samples": len(samples), "decode_errors": errors[:3], "attachment_len": len(att)}
+        if decoded:
+            m = decoded[-1]
+            entry["frame_id"] = m.header.frame_id
+            entry["stamp"] = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            if leaf == "joint_states":
+                entry["names"] = list(m.name)
+                entry["position"] = [float(x) for x in m.position]
+            elif leaf == "wrench":
+                entry["force"] = [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
+            elif leaf == "tcp_pose":
+                p, q = m.pose.position, m.pose.orientation
+                entry["position"] = [p.x, p.y, p.z]
+                entry["quat_norm"] = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w) ** 0.5
+            elif leaf == "target":
+                entry["point"] = [m.point.x, m.point.y, m.point.z]
+        out["ros2"][leaf] = entry
+    tokens = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/**", timeout=2.0) if r.ok is not None]
+    out["ros2_tokens"] = tokens
+    session.close()
+    return out
+
+
+def request(args):
+    session = zenoh.open(config(args))
+    key = f"tactus/{args.host}/{args.instance}/request/{args.key_peer}"
+    started = time.monotonic()
+    replies = []
+    # --repeat N: N queries sent at once, then their replies collected.
+    pending = [session.get(key, payload=args.payload.encode(), timeout=args.timeout) for _ in range(args.repeat)]
+    for handler in pending:
+        for reply in handler:
+            if reply.ok is not None:
+                replies.append({"ok": json.loads(reply.ok.payload.to_bytes())})
+            else:
+                replies.append({"err": reply.err.payload.to_bytes().decode()})
+    out = {"replies": replies, "seconds": time.monotonic() - started}
+    session.close()
+    return out
+
+
+def connect(args):
+    try:
+        session = zenoh.open(config(args))
+    except Exception as e:  # noqa: BLE001 - the refusal is what the test wants to see
+        return {"connected": False, "error": str(e)}
+    value, err, _ = get_one(session, f"tactus/{args.host}/{args.instance}/status", timeout=2.0)
+    session.close()
+    return {"connected": True, "status": value is not None, "error": err}
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("command", choices=["read", "request", "connect"])
+    p.add_argument("--endpoint", required=True)
+    p.add_argument("--ca", required=True)
+    p.add_argument("--cert", required=True)
+    p.add_argument("--key", required=True)
+    p.add_argument("--host", required=True)
+    p.add_argument("--instance", required=True)
+    p.add_argument("--domain", type=int, default=0)
+    p.add_argument("--seconds", type=float, default=3.0)
+    p.add_argument("--key-peer")
+    p.add_argument("--payload", default="{}")
+    p.add_argument("--timeout", type=float, default=3.0)
+    p.add_argument("--repeat", type=int, default=1)
+    args = p.parse_args()
+    out = {"read": read, "request": request, "connect": connect}[args.command](args)
+    json.dump(out, sys.stdout, default=str)
+    sys.stdout.write("\n")
+
+
+if __name__ == "__main__":
+    main()
