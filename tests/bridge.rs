@@ -195,8 +195,8 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
         &[("/etc/tactus/pki/", &pki_prefix), ("router.lab", Hosts::ROOM_IP)],
         &dir.join("zenoh/bridge.json5"),
     );
-    let only = format!("instances = [\"{inst}\"]");
-    shipped("configs/bridge.toml", &[("instances = []", &only)], &dir.join("bridge.toml"));
+    // The shipped bridge config as it is: every local instance, found as it starts.
+    shipped("configs/bridge.toml", &[], &dir.join("bridge.toml"));
 
     let hosts = Hosts::make();
     let room = Room { python: py, netns: &hosts.room, pki: &pki, instance: &inst };
@@ -224,12 +224,18 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
     let bridge_cfg = dir.join("bridge.toml");
     let mut bridge =
         Proc::start_in_netns(&hosts.cell, "tactus-bridge", &["--config", bridge_cfg.to_str().expect("UTF-8")]);
-    bridge.wait_for_log("answering queries", Duration::from_secs(15));
-    bridge.wait_for_log("description", Duration::from_secs(10));
+    // It finds the instance, answers its queries and has its description.
+    let found = Instant::now();
+    let ready = |log: &str, what: &str| log.lines().any(|l| l.contains(what) && l.contains(inst.as_str()));
+    while !(ready(&bridge.log_text(), "answering queries") && ready(&bridge.log_text(), "description")) {
+        assert!(found.elapsed() < Duration::from_secs(20), "the bridge did not serve {inst}:\n{}", bridge.log_text());
+        std::thread::sleep(Duration::from_millis(100));
+    }
 
     let read = room.run("intruder", &["read", "--seconds", &soak.to_string()]);
     let (m2, s2) = misses(&inst);
     println!("control room read: {read}");
+    println!("bridge: {}", read["telemetry"]["last"]["bridge"]);
     println!("misses: {} in {} ticks without the bridge, {} in {} ticks with it", m1 - m0, s1 - s0, m2 - m1, s2 - s1);
     // Telemetry at its configured rate (50 Hz), with bounded latency.
     let tel = &read["telemetry"];
@@ -241,12 +247,15 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
     // Every tick, at 1 kHz, none missing between two received.
     let trace = &read["trace"];
     assert!(f(&trace["rate_hz"]) > 900.0, "trace: {trace}");
-    assert_eq!(trace["gaps"].as_u64(), Some(0), "ticks lost on the way: {trace}");
+    assert_eq!(trace["missing"].as_u64(), Some(0), "ticks lost on the way: {trace}");
+    assert_eq!(trace["out_of_order"].as_u64(), Some(0), "ticks out of order: {trace}");
+    assert_eq!(trace["duplicates"].as_u64(), Some(0), "ticks twice: {trace}");
     // Queries: status, URDF, config, the bridge itself.
     assert_eq!(read["status"]["value"]["mode"].as_str().map(|m| m != "unknown"), Some(true), "{}", read["status"]);
     assert!(read["urdf"]["robot"].as_bool().unwrap_or(false), "{}", read["urdf"]);
     assert!(read["config"]["has_controller"].as_bool().unwrap_or(false), "{}", read["config"]);
-    assert_eq!(read["bridge"]["instances"], serde_json::json!([inst]), "{}", read["bridge"]);
+    let served = read["bridge"]["instances"].as_array().cloned().unwrap_or_default();
+    assert!(served.iter().any(|i| i == inst.as_str()), "the bridge did not find {inst}: {}", read["bridge"]);
     assert_eq!(read["bridge"]["schema"], "tactus.bridge.v1");
     // ROS 2: every topic's samples decode with the Jazzy definitions under the RIHS01
     // hash rosbags computes, with rmw_zenoh's attachment, and the publishers are announced.

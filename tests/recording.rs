@@ -386,17 +386,18 @@ fn the_live_view_serves_a_foxglove_protocol_client() {
     assert_eq!(view.stop(), Some(0), "{}", view.log_text());
 }
 
-/// The daemon does not link the Foxglove SDK or an async runtime: recordings and the
-/// view live in other processes. Checked on the built binaries themselves.
+/// The daemon does not link the Foxglove SDK, zenoh or an async runtime: recordings, the
+/// view and the bridge live in other processes. Checked on the built binaries themselves.
 #[test]
-fn tactusd_links_neither_the_sdk_nor_tokio() {
+fn tactusd_links_neither_the_sdk_nor_zenoh_nor_tokio() {
     let find = |bin: &str, what: &[u8]| {
         let bytes = std::fs::read(tactus_system_tests::bin_dir().join(bin)).expect("a built binary");
         bytes.windows(what.len()).any(|w| w == what)
     };
-    for needle in [&b"foxglove"[..], b"tokio", b"tungstenite"] {
+    for needle in [&b"foxglove"[..], b"tokio", b"tungstenite", b"zenoh"] {
         assert!(!find("tactusd", needle), "tactusd contains {:?}", String::from_utf8_lossy(needle));
     }
     // The check can fail: the client, which serves the view, does contain them.
     assert!(find("tactus", b"foxglove") && find("tactus", b"tokio"));
+    assert!(find("tactus-bridge", b"zenoh"));
 }

@@ -165,22 +165,26 @@ pub fn publish(
     let source = Source::open(&instance, "bridge")?;
     let keys = InstanceKeys::new(&cfg.host, &instance);
     let z = |e: zenoh::Error| format!("zenoh: {e}");
-    let declare = |key: &str, schema: &str| {
-        session
-            .declare_publisher(key.to_owned())
-            .encoding(json_encoding(schema))
-            .congestion_control(CongestionControl::Drop)
-            .wait()
+    // Telemetry is the newest status: under congestion a sample may go (Drop). The trace
+    // promises every tick and the orders every order: they wait for the link (Block; the
+    // trace service buffers 4096 ticks for this subscriber meanwhile, 4 s at 1 kHz, and what
+    // overflows it is counted in ticks_lost_before_bridge).
+    let declare = |key: &str, schema: &str, congestion: CongestionControl| {
+        session.declare_publisher(key.to_owned()).encoding(json_encoding(schema)).congestion_control(congestion).wait()
     };
-    let telemetry = declare(&keys.telemetry, schema::STATUS).map_err(z)?;
-    let trace = if cfg.trace { Some(declare(&keys.trace, schema::TICK).map_err(z)?) } else { None };
-    let orders = declare(&keys.orders, schema::ORDER).map_err(z)?;
+    let telemetry = declare(&keys.telemetry, schema::STATUS, CongestionControl::Drop).map_err(z)?;
+    let trace =
+        if cfg.trace { Some(declare(&keys.trace, schema::TICK, CongestionControl::Block).map_err(z)?) } else { None };
+    let orders = declare(&keys.orders, schema::ORDER, CongestionControl::Block).map_err(z)?;
     let mut ros =
         if cfg.ros2.enabled { Some(Ros2Side::new(&session, &cfg, &instance, node_id).map_err(z)?) } else { None };
     let clock = UnixClock::now();
     let mut telemetry_every = Every::new(cfg.telemetry_hz);
     let mut last_tick: Option<TickRecord> = None;
     let mut sent = (0u64, 0u64, 0u64);
+    // Ticks missing between two the bridge received (dropped before it: the daemon's ring
+    // or this subscriber's buffer), and puts zenoh refused.
+    let (mut last_seq, mut lost, mut put_errors) = (None::<u64>, 0u64, 0u64);
     tracing::info!(instance, prefix = keys.prefix, trace = cfg.trace, ros2 = cfg.ros2.enabled, "publishing");
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
@@ -200,11 +204,17 @@ pub fn publish(
                 Err(e) => tracing::warn!(instance, "{e}"),
             },
             Event::Tick(r) => {
+                if let Some(last) = last_seq {
+                    lost += r.seq.saturating_sub(last + 1);
+                }
+                last_seq = Some(r.seq);
                 if let Some(p) = &trace {
                     let mut v = tactus_scope::channels::tick_json(&r);
                     v["stamp_unix_ns"] = json!(clock.unix(r.stamp_ns));
                     v["bridge_unix_ns"] = json!(now_unix_ns());
-                    let _ = p.put(v.to_string()).wait();
+                    if p.put(v.to_string()).wait().is_err() {
+                        put_errors += 1;
+                    }
                     sent.1 += 1;
                 }
                 last_tick = Some(r);
@@ -215,6 +225,8 @@ pub fn publish(
                     v["instance"] = json!(instance);
                     v["host"] = json!(cfg.host);
                     v["bridge_unix_ns"] = json!(now_unix_ns());
+                    v["bridge"] =
+                        json!({ "ticks_sent": sent.1, "ticks_lost_before_bridge": lost, "put_errors": put_errors });
                     let _ = telemetry.put(v.to_string()).wait();
                     sent.0 += 1;
                 }
@@ -234,7 +246,15 @@ pub fn publish(
         }
         let _ = source.node.wait(POLL);
     }
-    tracing::info!(instance, telemetry = sent.0, ticks = sent.1, orders = sent.2, "stopped publishing");
+    tracing::info!(
+        instance,
+        telemetry = sent.0,
+        ticks = sent.1,
+        ticks_lost_before_bridge = lost,
+        put_errors,
+        orders = sent.2,
+        "stopped publishing"
+    );
     Ok(())
 }
 

@@ -59,10 +59,10 @@ def read(args):
     prefix = f"tactus/{args.host}/{args.instance}"
     telemetry, ticks, ros = [], [], {}
     session = zenoh.open(config(args))
-    subs = [
-        session.declare_subscriber(f"{prefix}/telemetry", lambda s: telemetry.append((time.time_ns(), s))),
-        session.declare_subscriber(f"{prefix}/trace", lambda s: ticks.append((time.time_ns(), s))),
-    ]
+    # The trace into a FIFO drained at the end: zenoh's receiving thread never waits for
+    # Python at a thousand samples a second (the latency is taken from the telemetry).
+    trace_sub = session.declare_subscriber(f"{prefix}/trace", zenoh.handlers.FifoChannel(1_000_000))
+    subs = [session.declare_subscriber(f"{prefix}/telemetry", lambda s: telemetry.append((time.time_ns(), s)))]
     ros_topics = {
         "joint_states": "sensor_msgs/msg/JointState",
         "wrench": "geometry_msgs/msg/WrenchStamped",
@@ -83,6 +83,9 @@ def read(args):
     time.sleep(args.seconds)
     for s in subs:
         s.undeclare()
+    while (sample := trace_sub.try_recv()) is not None:
+        ticks.append((None, sample))
+    trace_sub.undeclare()
     out = {}
     # Telemetry: rate and latency (the bridge stamps each sample when it sends it; the
     # namespaces share the host's clock).
@@ -95,13 +98,19 @@ def read(args):
         "latency_ms": {"p50": percentile(lat, 50), "p99": percentile(lat, 99), "max": max(lat) if lat else None},
         "last": t[-1] if t else None,
     }
-    seqs = [json.loads(s.payload.to_bytes())["seq"] for _, s in ticks]
-    plant_lat = [(rx - json.loads(s.payload.to_bytes())["stamp_unix_ns"]) / 1e6 for rx, s in ticks]
+    decoded_ticks = [json.loads(s.payload.to_bytes()) for _, s in ticks]
+    seqs = [t["seq"] for t in decoded_ticks]
+    plant_lat = [(t["bridge_unix_ns"] - t["stamp_unix_ns"]) / 1e6 for t in decoded_ticks]
+    # Missing: tick numbers between the first and the last received that never came;
+    # out of order: a tick received after a later one.
     out["trace"] = {
         "ticks": len(seqs),
-        "gaps": sum(max(0, b - a - 1) for a, b in zip(seqs, seqs[1:])),
+        "missing": (max(seqs) - min(seqs) + 1 - len(set(seqs))) if seqs else None,
+        "out_of_order": sum(1 for a, b in zip(seqs, seqs[1:]) if b < a),
+        "duplicates": len(seqs) - len(set(seqs)),
         "rate_hz": len(seqs) / args.seconds,
-        "plant_to_remote_ms": {"p50": percentile(plant_lat, 50), "p99": percentile(plant_lat, 99)},
+        # From the plant's state to the bridge's put (the tick's own two stamps).
+        "plant_to_bridge_ms": {"p50": percentile(plant_lat, 50), "p99": percentile(plant_lat, 99)},
     }
     status, err, enc = get_one(session, f"{prefix}/status")
     out["status"] = {"value": json.loads(status) if status else None, "error": err, "encoding": enc}
