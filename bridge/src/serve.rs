@@ -236,12 +236,16 @@ pub fn publish(
                 sent.2 += 1;
             }
         });
-        if let (Some(ros), Some(r)) = (ros.as_mut(), last_tick.as_ref()) {
+        // Only ticks that came since the last ROS 2 sample: a daemon that stopped is not
+        // reported as a robot standing still.
+        if let (Some(ros), Some(r)) = (ros.as_mut(), last_tick.take()) {
             if ros.every.due(now) {
                 let d = described.lock().ok().and_then(|d| d.clone());
                 if let Some(d) = d {
-                    ros.publish(r, &d, clock.unix(r.stamp_ns));
+                    ros.publish(&r, &d, clock.unix(r.stamp_ns));
                 }
+            } else {
+                last_tick = Some(r);
             }
         }
         let _ = source.node.wait(POLL);

@@ -1,4 +1,5 @@
-//! The client's link to one daemon instance: requests with a timeout, telemetry stream.
+//! A client's link to one daemon instance (the CLI's and the bridge's): requests with a
+//! timeout, telemetry stream.
 
 use crate::access::{SocketClient, SocketError};
 use crate::{self as bus, Ipc};
@@ -53,7 +54,7 @@ pub enum LinkError {
 }
 
 /// A client connection: the instance's iceoryx2 request service, or (for a user who is
-/// not root) its group's control socket ([`tactus_bus::access`]).
+/// not root) its group's control socket ([`crate::access`]).
 pub struct Link {
     instance: String,
     via: Via,
