@@ -156,6 +156,11 @@ fn run(cfg: BridgeConfig) -> u8 {
             return exit::CONFIG;
         }
     };
+    // With the shipped config zenoh's open waits until the router answers: say so first.
+    tracing::info!(
+        config = %cfg.zenoh_config.as_deref().map_or("zenoh's defaults".into(), |p| p.display().to_string()),
+        "opening the zenoh session (a client waits here for its router; RUST_LOG=zenoh=debug says why a connection fails)"
+    );
     let session = match zenoh::open(zc).wait() {
         Ok(s) => s,
         Err(e) => {
