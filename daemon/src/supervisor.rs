@@ -18,8 +18,9 @@ use tactus_bus as bus;
 use tactus_core::config::TaskSpace;
 
 /// Longest a request waits for tactus-rt to take the order accepted before it (a tick at
-/// 100 Hz is 10 ms).
-const ORDER_TAKE_WAIT: Duration = Duration::from_millis(50);
+/// 100 Hz is 10 ms; this VM's host stalls a process for tens of milliseconds at times: a
+/// 50 ms bound refused a `force` right after a `move` once in a clean-clone CI run).
+const ORDER_TAKE_WAIT: Duration = Duration::from_millis(200);
 
 /// tactus-rt passes its loop at least every 20 ms while it runs; the service manager's
 /// watchdog is fed only while its last pass is younger than this.
