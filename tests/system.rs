@@ -841,6 +841,9 @@ fn the_plant_loop_and_tactus_rt_share_the_last_cpu_by_default_with_the_plant_abo
 fn a_client_with_no_daemon_on_its_instance_fails_at_once_with_exit_5_and_the_reason() {
     let _g = serial();
     let inst = instance("nobody-fast");
+    // The binaries built (or found fresh) before the clock starts: the first test of a run
+    // pays for cargo's check, which is not the client's time.
+    let _ = tactus_system_tests::bin_dir();
     let start = std::time::Instant::now();
     let out = tactus(&["--instance", &inst, "status"]);
     let took = start.elapsed();
