@@ -221,9 +221,7 @@ pub fn publish(
             }
             Event::Telemetry(t) => {
                 if telemetry_every.due(now) {
-                    let mut v = tactus_scope::status::status_json(&t);
-                    v["instance"] = json!(instance);
-                    v["host"] = json!(cfg.host);
+                    let mut v = status_payload(&t, &instance, &cfg.host);
                     v["bridge_unix_ns"] = json!(now_unix_ns());
                     v["bridge"] =
                         json!({ "ticks_sent": sent.1, "ticks_lost_before_bridge": lost, "put_errors": put_errors });
@@ -262,6 +260,15 @@ pub fn publish(
     Ok(())
 }
 
+/// `tactus.status.v1`: `tactus status --json`'s object with the instance and host it is of
+/// (one shape for the status query and the telemetry).
+fn status_payload(t: &tactus_core::messages::Telemetry, instance: &str, host: &str) -> Value {
+    let mut v = tactus_scope::status::status_json(t);
+    v["instance"] = json!(instance);
+    v["host"] = json!(host);
+    v
+}
+
 /// The answer to a request, as `tactus.answer.v1`.
 fn answer(accepted: bool, reason: Option<String>, peer: &str, status: Option<Value>) -> String {
     json!({ "accepted": accepted, "reason": reason, "peer": peer, "status": status }).to_string()
@@ -293,32 +300,29 @@ pub fn answer_queries(
         while let Ok(Some(q)) = status_q.try_recv() {
             busy = true;
             let _ = match link.status() {
-                Ok(t) => {
-                    let mut v = tactus_scope::status::status_json(&t);
-                    v["instance"] = json!(instance);
-                    v["host"] = json!(cfg.host);
-                    q.reply(q.key_expr().clone(), v.to_string()).encoding(json_encoding(schema::STATUS)).wait()
-                }
+                Ok(t) => q
+                    .reply(q.key_expr().clone(), status_payload(&t, &instance, &cfg.host).to_string())
+                    .encoding(json_encoding(schema::STATUS))
+                    .wait(),
                 Err(e) => q.reply_err(e.to_string()).wait(),
             };
         }
-        while let Ok(Some(q)) = config_q.try_recv() {
-            busy = true;
-            let _ = match description() {
-                Some(d) => {
-                    q.reply(q.key_expr().clone(), d.description.config.clone()).encoding(Encoding::TEXT_PLAIN).wait()
-                }
-                None => q.reply_err(format!("no tactusd has described instance `{instance}` yet")).wait(),
-            };
-        }
-        while let Ok(Some(q)) = urdf_q.try_recv() {
-            busy = true;
-            let _ = match description() {
-                Some(d) => {
-                    q.reply(q.key_expr().clone(), d.description.urdf.clone()).encoding(Encoding::APPLICATION_XML).wait()
-                }
-                None => q.reply_err(format!("no tactusd has described instance `{instance}` yet")).wait(),
-            };
+        // The config and the URDF: texts of the description, or why there is none yet.
+        for (queryable, text, encoding) in [
+            (
+                &config_q,
+                (|d: &Described| d.description.config.clone()) as fn(&Described) -> String,
+                Encoding::TEXT_PLAIN,
+            ),
+            (&urdf_q, |d: &Described| d.description.urdf.clone(), Encoding::APPLICATION_XML),
+        ] {
+            while let Ok(Some(q)) = queryable.try_recv() {
+                busy = true;
+                let _ = match description() {
+                    Some(d) => q.reply(q.key_expr().clone(), text(&d)).encoding(encoding.clone()).wait(),
+                    None => q.reply_err(format!("no tactusd has described instance `{instance}` yet")).wait(),
+                };
+            }
         }
         if let Some(request_q) = &request_q {
             while let Ok(Some(q)) = request_q.try_recv() {
