@@ -18,6 +18,7 @@
 //! Everything here is fixed-size; [`solve`] is real-time safe (no allocation, no panic).
 
 use crate::kinematics::{JointMatrix, JointVector};
+use crate::model::MAX_JOINTS;
 use nalgebra::{SMatrix, SVector};
 
 /// Largest number of task (equality) rows: 3 position + 3 orientation.
@@ -265,66 +266,194 @@ pub struct SolveReport {
     pub iterations: u32,
 }
 
-/// `F(ξ)` and the projection, with the problem's constant parts precomputed.
-struct Operator<'a> {
-    p: &'a TickProblem,
-    /// `μI + J̃ᵀJ̃`.
-    quad: JointMatrix,
-    /// `c − J̃ᵀv`.
-    lin: JointVector,
-    jt: SMatrix<f64, { crate::model::MAX_JOINTS }, MAX_TASK_ROWS>,
-    ht: JointMatrix,
-    bound: f64,
+/// Offsets of `ξ = (ω, λ1, λ_lower, λ_upper)` in the solver's flat layout.
+const AT_TASK: usize = MAX_JOINTS;
+const AT_LOWER: usize = AT_TASK + MAX_TASK_ROWS;
+const AT_UPPER: usize = AT_LOWER + MAX_JOINTS;
+/// Length of the flat `ξ`, padded to a multiple of four (the padding is fixed at zero).
+const XI_LEN: usize = (AT_UPPER + MAX_JOINTS).div_ceil(4) * 4;
+/// Rows of the stacked product with `ω`: `μI + J̃ᵀJ̃` (n), `J̃` (task rows, padded to n),
+/// `Ĥ` (n).
+const OMEGA_ROWS: usize = 3 * MAX_JOINTS;
+const _: () = assert!(MAX_TASK_ROWS <= MAX_JOINTS);
+
+/// `ξ` as one flat array, so that every step (products, projection, distances) is a loop
+/// over fixed-length arrays the compiler keeps in vector registers. The tick spent a quarter
+/// of its time in nalgebra's general product and in copying [`NetworkState`]s before
+/// (`perf record` on `cargo bench -p tactus-core --bench controller`).
+type Xi = [f64; XI_LEN];
+
+fn flatten(x: &NetworkState) -> Xi {
+    let mut out = [0.0; XI_LEN];
+    out[..AT_TASK].copy_from_slice(x.omega.as_slice());
+    out[AT_TASK..AT_LOWER].copy_from_slice(x.lambda_task.as_slice());
+    out[AT_LOWER..AT_UPPER].copy_from_slice(x.lambda_lower.as_slice());
+    out[AT_UPPER..AT_UPPER + MAX_JOINTS].copy_from_slice(x.lambda_upper.as_slice());
+    out
 }
 
-impl<'a> Operator<'a> {
-    fn new(p: &'a TickProblem, bound: f64) -> Self {
-        let jt = p.task_jacobian.transpose();
-        let mut quad = jt * p.task_jacobian;
-        for i in 0..quad.nrows() {
-            quad[(i, i)] += p.mu;
-        }
-        Operator { p, quad, lin: p.cost - jt * p.task_rate, jt, ht: p.torque_rows.transpose(), bound }
-    }
-
-    /// `F(ξ)` (paper eq. 25 with the corrected signs of controller.md section 6).
-    fn eval(&self, x: &NetworkState, out: &mut NetworkState) {
-        let hw = self.p.torque_rows * x.omega;
-        out.omega =
-            self.quad * x.omega + self.lin - self.jt * x.lambda_task + self.ht * (x.lambda_upper - x.lambda_lower);
-        out.lambda_task = self.p.task_jacobian * x.omega - self.p.task_rate;
-        out.lambda_lower = self.p.torque_lower + hw;
-        out.lambda_upper = self.p.torque_upper - hw;
-    }
-
-    /// `P(x − s·f)` into `out`.
-    fn project_step(&self, x: &NetworkState, f: &NetworkState, s: f64, out: &mut NetworkState) {
-        let b = self.bound;
-        for i in 0..x.omega.len() {
-            out.omega[i] = (x.omega[i] - s * f.omega[i]).max(self.p.omega_min[i]).min(self.p.omega_max[i]);
-            out.lambda_lower[i] = (x.lambda_lower[i] - s * f.lambda_lower[i]).clamp(0.0, b);
-            out.lambda_upper[i] = (x.lambda_upper[i] - s * f.lambda_upper[i]).clamp(0.0, b);
-        }
-        for i in 0..x.lambda_task.len() {
-            out.lambda_task[i] = (x.lambda_task[i] - s * f.lambda_task[i]).clamp(-b, b);
-        }
+fn unflatten(x: &Xi, step: f64) -> NetworkState {
+    NetworkState {
+        omega: JointVector::from_column_slice(&x[..AT_TASK]),
+        lambda_task: TaskVector::from_column_slice(&x[AT_TASK..AT_LOWER]),
+        lambda_lower: JointVector::from_column_slice(&x[AT_LOWER..AT_UPPER]),
+        lambda_upper: JointVector::from_column_slice(&x[AT_UPPER..AT_UPPER + MAX_JOINTS]),
+        step,
     }
 }
 
-fn max_abs_diff(a: &NetworkState, b: &NetworkState) -> f64 {
-    (a.omega - b.omega)
-        .amax()
-        .max((a.lambda_task - b.lambda_task).amax())
-        .max((a.lambda_lower - b.lambda_lower).amax())
-        .max((a.lambda_upper - b.lambda_upper).amax())
+/// `F(ξ) = Mξ + q` (paper eq. 25 with the corrected signs of controller.md section 6) and
+/// the projection onto `Ω̄`, with the problem's constant parts laid out for the products.
+struct Operator {
+    /// Column `j` of the stacked `[μI + J̃ᵀJ̃; J̃ (padded); Ĥ]`, which multiplies `ω_j`.
+    omega_columns: [[f64; OMEGA_ROWS]; MAX_JOINTS],
+    /// Column `k` of `−J̃ᵀ` (row `k` of `J̃`, negated), which multiplies `λ1_k`.
+    task_columns: [[f64; MAX_JOINTS]; MAX_TASK_ROWS],
+    /// Column `i` of `Ĥᵀ` (row `i` of `Ĥ`), which multiplies `λ_upper,i − λ_lower,i`.
+    torque_columns: [[f64; MAX_JOINTS]; MAX_JOINTS],
+    /// `q = (c − J̃ᵀv, −v, h_lower, h_upper)`.
+    constant: Xi,
+    /// `Ω̄`: `[ω_min, ω_max]`, `[−bound, bound]` for λ1, `[0, bound]` for λ2; padding `[0, 0]`.
+    lower: Xi,
+    upper: Xi,
 }
 
-fn norm_diff(a: &NetworkState, b: &NetworkState) -> f64 {
-    ((a.omega - b.omega).norm_squared()
-        + (a.lambda_task - b.lambda_task).norm_squared()
-        + (a.lambda_lower - b.lambda_lower).norm_squared()
-        + (a.lambda_upper - b.lambda_upper).norm_squared())
-    .sqrt()
+impl Operator {
+    fn new(p: &TickProblem, bound: f64) -> Self {
+        let jacobian = p.task_jacobian.as_slice(); // column-major: column j at [j·rows..]
+        let column = |j: usize| &jacobian[j * MAX_TASK_ROWS..(j + 1) * MAX_TASK_ROWS];
+        let mut lin = [0.0; MAX_JOINTS];
+        let mut omega_columns = [[0.0; OMEGA_ROWS]; MAX_JOINTS];
+        for (j, stacked) in omega_columns.iter_mut().enumerate() {
+            let cj = column(j);
+            // μI + J̃ᵀJ̃, entry (i, j) = column i of J̃ · column j of J̃.
+            for i in 0..MAX_JOINTS {
+                let ci = column(i);
+                let mut dot = 0.0;
+                for r in 0..MAX_TASK_ROWS {
+                    dot += ci[r] * cj[r];
+                }
+                stacked[i] = dot + if i == j { p.mu } else { 0.0 };
+                stacked[2 * MAX_JOINTS + i] = p.torque_rows[(i, j)];
+            }
+            stacked[MAX_JOINTS..MAX_JOINTS + MAX_TASK_ROWS].copy_from_slice(cj);
+            let dot: f64 = cj.iter().zip(p.task_rate.iter()).map(|(a, b)| a * b).sum();
+            lin[j] = p.cost[j] - dot;
+        }
+        let mut task_columns = [[0.0; MAX_JOINTS]; MAX_TASK_ROWS];
+        for (r, column) in task_columns.iter_mut().enumerate() {
+            for (j, entry) in column.iter_mut().enumerate() {
+                *entry = -p.task_jacobian[(r, j)];
+            }
+        }
+        let mut torque_columns = [[0.0; MAX_JOINTS]; MAX_JOINTS];
+        for (i, column) in torque_columns.iter_mut().enumerate() {
+            for (j, entry) in column.iter_mut().enumerate() {
+                *entry = p.torque_rows[(i, j)];
+            }
+        }
+        let mut constant = [0.0; XI_LEN];
+        let (mut lower, mut upper) = ([0.0; XI_LEN], [0.0; XI_LEN]);
+        for i in 0..MAX_JOINTS {
+            constant[i] = lin[i];
+            constant[AT_LOWER + i] = p.torque_lower[i];
+            constant[AT_UPPER + i] = p.torque_upper[i];
+            lower[i] = p.omega_min[i];
+            upper[i] = p.omega_max[i];
+            upper[AT_LOWER + i] = bound;
+            upper[AT_UPPER + i] = bound;
+        }
+        for r in 0..MAX_TASK_ROWS {
+            constant[AT_TASK + r] = -p.task_rate[r];
+            lower[AT_TASK + r] = -bound;
+            upper[AT_TASK + r] = bound;
+        }
+        Operator { omega_columns, task_columns, torque_columns, constant, lower, upper }
+    }
+
+    /// `F(x)` into `out`.
+    #[inline(always)]
+    fn eval(&self, x: &Xi, out: &mut Xi) {
+        const N: usize = MAX_JOINTS;
+        let mut stacked = [0.0; OMEGA_ROWS];
+        for (column, &w) in self.omega_columns.iter().zip(&x[..AT_TASK]) {
+            for i in 0..OMEGA_ROWS {
+                stacked[i] += column[i] * w;
+            }
+        }
+        let mut gradient = [0.0; N];
+        for (column, &l) in self.task_columns.iter().zip(&x[AT_TASK..AT_LOWER]) {
+            for i in 0..N {
+                gradient[i] += column[i] * l;
+            }
+        }
+        for (k, column) in self.torque_columns.iter().enumerate() {
+            let d = x[AT_UPPER + k] - x[AT_LOWER + k];
+            for i in 0..N {
+                gradient[i] += column[i] * d;
+            }
+        }
+        let q = &self.constant;
+        for i in 0..N {
+            out[i] = q[i] + stacked[i] + gradient[i];
+            let hw = stacked[2 * N + i];
+            out[AT_LOWER + i] = q[AT_LOWER + i] + hw;
+            out[AT_UPPER + i] = q[AT_UPPER + i] - hw;
+        }
+        for r in 0..MAX_TASK_ROWS {
+            out[AT_TASK + r] = q[AT_TASK + r] + stacked[N + r];
+        }
+        for v in out.iter_mut().skip(AT_UPPER + N) {
+            *v = 0.0;
+        }
+    }
+
+    /// `P(x − s·f)` into `out`. The box clamps a NaN rate to `ω_min` (a finite command);
+    /// a NaN multiplier stays NaN. Written as selects, which the compiler vectorises
+    /// (`f64::clamp`'s check of its bounds kept it to one element at a time).
+    #[inline(always)]
+    fn project_step(&self, x: &Xi, f: &Xi, s: f64, out: &mut Xi) {
+        for i in 0..AT_TASK {
+            let v = x[i] - s * f[i];
+            let v = if v >= self.lower[i] { v } else { self.lower[i] };
+            out[i] = if v > self.upper[i] { self.upper[i] } else { v };
+        }
+        for i in AT_TASK..XI_LEN {
+            let v = x[i] - s * f[i];
+            let v = if v < self.lower[i] { self.lower[i] } else { v };
+            out[i] = if v > self.upper[i] { self.upper[i] } else { v };
+        }
+    }
+}
+
+impl Operator {
+    /// The natural residual `‖x − P(x − f)‖∞` for `f = F(x)`.
+    #[inline(always)]
+    fn natural_residual(&self, x: &Xi, f: &Xi) -> f64 {
+        let mut projected = [0.0; XI_LEN];
+        self.project_step(x, f, 1.0, &mut projected);
+        // Four lanes: one running maximum would be a chain of 32 dependent steps.
+        let mut worst = [0.0f64; 4];
+        for (a, b) in x.chunks_exact(4).zip(projected.chunks_exact(4)) {
+            for k in 0..4 {
+                let d = (a[k] - b[k]).abs();
+                worst[k] = if d > worst[k] { d } else { worst[k] };
+            }
+        }
+        worst[0].max(worst[1]).max(worst[2].max(worst[3]))
+    }
+}
+
+/// `‖a − b‖²`, summed in four lanes (one sum would be a chain of 32 dependent additions).
+#[inline(always)]
+fn squared_distance(a: &Xi, b: &Xi) -> f64 {
+    let mut sum = [0.0; 4];
+    for (a, b) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
+        for k in 0..4 {
+            sum[k] += (a[k] - b[k]) * (a[k] - b[k]);
+        }
+    }
+    (sum[0] + sum[1]) + (sum[2] + sum[3])
 }
 
 const STEP_MIN: f64 = 1e-4;
@@ -336,45 +465,66 @@ const LIPSCHITZ_SAFETY: f64 = 0.9;
 ///
 /// Real-time safe: fixed-size arithmetic only, no allocation, no panic.
 pub fn solve(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSettings) -> SolveReport {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, the one feature `solve_avx2` is compiled for.
+        return unsafe { solve_avx2(problem, state, settings) };
+    }
+    solve_steps(problem, state, settings)
+}
+
+/// [`solve_steps`] compiled for AVX2 (four rates or multipliers per instruction where the
+/// baseline x86-64 has two). Rust never fuses a multiply and an add on its own, so the
+/// result is the same to the last bit as the baseline's.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn solve_avx2(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSettings) -> SolveReport {
+    solve_steps(problem, state, settings)
+}
+
+#[inline(always)]
+fn solve_steps(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSettings) -> SolveReport {
     let op = Operator::new(problem, settings.dual_bound);
-    let mut f = NetworkState::new();
-    let mut trial = NetworkState::new();
-    let mut f_trial = NetworkState::new();
-    let mut next = NetworkState::new();
+    let mut f = [0.0; XI_LEN];
+    let mut trial = [0.0; XI_LEN];
+    let mut f_trial = [0.0; XI_LEN];
     // Start from a point of Ω̄: the box may have moved since the last tick.
-    let start = *state;
-    op.project_step(&start, &f, 0.0, state);
+    let mut x = [0.0; XI_LEN];
+    op.project_step(&flatten(state), &f, 0.0, &mut x);
+    let mut step = state.step;
     let mut iterations = 0;
     let mut residual;
     loop {
-        op.eval(state, &mut f);
-        op.project_step(state, &f, 1.0, &mut trial);
-        residual = max_abs_diff(state, &trial);
+        op.eval(&x, &mut f);
+        residual = op.natural_residual(&x, &f);
         if !(residual > settings.tolerance) || iterations >= settings.max_iterations {
             break;
         }
         iterations += 1;
         match settings.integrator {
             Integrator::Euler { rate } => {
-                // ξ ← ξ + r(P(ξ − F(ξ)) − ξ); trial already holds P(ξ − F(ξ)).
-                state.omega += (trial.omega - state.omega) * rate;
-                state.lambda_task += (trial.lambda_task - state.lambda_task) * rate;
-                state.lambda_lower += (trial.lambda_lower - state.lambda_lower) * rate;
-                state.lambda_upper += (trial.lambda_upper - state.lambda_upper) * rate;
+                // ξ ← ξ + r(P(ξ − F(ξ)) − ξ).
+                op.project_step(&x, &f, 1.0, &mut trial);
+                for i in 0..XI_LEN {
+                    x[i] += (trial[i] - x[i]) * rate;
+                }
             }
             Integrator::Extragradient => {
-                let mut rho = state.step.clamp(STEP_MIN, STEP_MAX);
+                let mut rho = step.clamp(STEP_MIN, STEP_MAX);
                 loop {
-                    op.project_step(state, &f, rho, &mut trial);
+                    op.project_step(&x, &f, rho, &mut trial);
                     op.eval(&trial, &mut f_trial);
-                    let moved = norm_diff(&trial, state);
-                    let df = norm_diff(&f_trial, &f);
-                    if rho * df <= LIPSCHITZ_SAFETY * moved || rho <= STEP_MIN {
-                        op.project_step(state, &f_trial, rho, &mut next);
-                        *state = NetworkState { step: rho, ..next };
+                    // Squared: ρ‖ΔF‖ ≤ s‖Δξ‖ without two square roots on the loop's path.
+                    let moved = squared_distance(&trial, &x);
+                    let df = squared_distance(&f_trial, &f);
+                    let (rho2, safety2) = (rho * rho, LIPSCHITZ_SAFETY * LIPSCHITZ_SAFETY);
+                    if rho2 * df <= safety2 * moved || rho <= STEP_MIN {
+                        let from = x;
+                        op.project_step(&from, &f_trial, rho, &mut x);
+                        step = rho;
                         // Grow the step again when the local Lipschitz bound allows.
-                        if rho * df < 0.5 * LIPSCHITZ_SAFETY * moved {
-                            state.step = (rho * 1.25).min(STEP_MAX);
+                        if rho2 * df < 0.25 * safety2 * moved {
+                            step = (rho * 1.25).min(STEP_MAX);
                         }
                         break;
                     }
@@ -383,6 +533,7 @@ pub fn solve(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSe
             }
         }
     }
+    *state = unflatten(&x, step);
     let at_bound = |x: f64| x.abs() >= settings.dual_bound * (1.0 - 1e-9);
     let inequality_at_bound =
         state.lambda_lower.iter().any(|&x| at_bound(x)) || state.lambda_upper.iter().any(|&x| at_bound(x));
@@ -438,7 +589,6 @@ pub fn polish(
     normal: &nalgebra::Vector3<f64>,
     tolerance: f64,
 ) -> Polish {
-    use crate::model::MAX_JOINTS;
     let p = problem;
     let n = p.joints;
     let mut normal_row = JointVector::zeros();
@@ -593,4 +743,70 @@ pub fn bound_self_motion(problem: &TickProblem, omega: &mut JointVector, max_rat
     let s = s.min(1.0);
     *omega = task_part + null * s;
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A problem with every entry drawn from a fixed pseudo-random sequence (7 joints,
+    /// 6 task rows, torque rows normalised), so both builds see the same numbers.
+    fn problem(seed: u64) -> TickProblem {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut p = TickProblem::zeros();
+        p.joints = 7;
+        p.task_rows = 6;
+        p.position_rows = 3;
+        p.mu = 1e-3;
+        for j in 0..7 {
+            for r in 0..6 {
+                p.task_jacobian[(r, j)] = next();
+            }
+            p.task_rate[j.min(5)] = 0.3 * next();
+            p.cost[j] = 0.1 * next();
+            p.omega_min[j] = -1.0 - next().abs();
+            p.omega_max[j] = 1.0 + next().abs();
+            for i in 0..7 {
+                p.torque_rows[(i, j)] = next();
+            }
+            p.torque_lower[j] = 0.2 * next().abs();
+            p.torque_upper[j] = 0.2 * next().abs();
+        }
+        for i in 0..7 {
+            let norm = p.torque_rows.row(i).norm();
+            p.torque_row_norm[i] = norm;
+            let row = p.torque_rows.row(i) / norm;
+            p.torque_rows.set_row(i, &row);
+        }
+        p
+    }
+
+    #[test]
+    fn the_avx2_build_of_the_steps_gives_the_baseline_to_the_last_bit() {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let settings = SolveSettings {
+                integrator: Integrator::Extragradient,
+                max_iterations: 40,
+                tolerance: 1e-12,
+                dual_bound: 1e3,
+            };
+            for seed in 0..50 {
+                let p = problem(seed);
+                let (mut baseline, mut wide) = (NetworkState::new(), NetworkState::new());
+                let a = solve_steps(&p, &mut baseline, &settings);
+                // SAFETY: checked above that the CPU has AVX2.
+                let b = unsafe { solve_avx2(&p, &mut wide, &settings) };
+                assert_eq!(a, b, "seed {seed}");
+                assert_eq!(baseline, wide, "seed {seed}");
+                assert!(a.iterations > 0 && baseline.omega.iter().any(|&w| w != 0.0), "seed {seed}: the network moved");
+            }
+        }
+    }
 }

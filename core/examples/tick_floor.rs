@@ -1,0 +1,50 @@
+//! The iiwa7 tick of `benches/controller.rs` ("point, 1 s in"), timed as the minimum and
+//! median of many short batches: on a noisy VM the minimum is what the code costs.
+//! Run: `cargo run --release -p tactus-core --example tick_floor`.
+
+use nalgebra::Vector3;
+use std::path::PathBuf;
+use std::time::Instant;
+use tactus_core::config::RobotConfig;
+use tactus_core::controller::{Controller, ControllerSection, TickInput};
+use tactus_core::setpoint::Setpoint;
+use tactus_core::JointVector;
+
+fn main() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/iiwa7.toml");
+    let cfg = RobotConfig::load(&path).expect("config");
+    let section = ControllerSection::load(&path).expect("section");
+    let period = 0.01;
+    let ctl = Controller::configure(&cfg, section.validate(&path).expect("valid"));
+    let mut q = JointVector::zeros();
+    q.rows_mut(0, 7).copy_from_slice(&[-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909]);
+    let sp = Setpoint::hold(Vector3::new(0.56, -0.068, 0.046), 5.0, Vector3::z());
+    let normal = Vector3::from(sp.normal);
+    let surface = sp.sample(0.0).position;
+    let mut input = TickInput { time: 0.0, q, force: Vector3::zeros() };
+    let mut active = ctl.activate(&input, sp).expect("activates");
+    for k in 0..100 {
+        let out = active.tick(&input);
+        q += out.omega * period;
+        let p = active.kinematics().tcp_position();
+        let depth = -(p - surface).dot(&normal);
+        let force = if depth > 0.0 { -normal * (1000.0 * depth) } else { Vector3::zeros() };
+        input = TickInput { time: (k + 1) as f64 * period, q, force };
+    }
+    let batch = 20;
+    let mut copies: Vec<_> = (0..batch).map(|_| active.clone()).collect();
+    let mut per_tick = Vec::new();
+    for _ in 0..20_000 {
+        for c in copies.iter_mut() {
+            *c = active.clone();
+        }
+        let t = Instant::now();
+        for c in copies.iter_mut() {
+            std::hint::black_box(c.tick(std::hint::black_box(&input)));
+        }
+        per_tick.push(t.elapsed().as_secs_f64() * 1e6 / batch as f64);
+    }
+    per_tick.sort_by(f64::total_cmp);
+    let at = |q: f64| per_tick[((per_tick.len() - 1) as f64 * q) as usize];
+    println!("iiwa7 tick (point, 1 s in): min {:.2} µs, p10 {:.2}, median {:.2} µs", at(0.0), at(0.1), at(0.5));
+}
