@@ -14,6 +14,10 @@
 //!   surface; K̂ starts from the secant of the touch-down (the force over the depth
 //!   commanded since the force first rose) and follows a recursive least-squares fit of
 //!   Δf against the commanded normal displacement, with forgetting, inside its bounds;
+//! - **the surface as the presses find it** (learned mode, a quiet sensor): a fit of the
+//!   TCP's height on where it is along the surface and how hard it presses gives the
+//!   surface's slope against the expected one, fed forward along the normal as the path
+//!   moves, and the contact's compliance, whose inverse replaces K̂ once known;
 //! - **lost** when the force stays below half of `contact_force` for `LOST_TICKS` ticks:
 //!   the tool searches along the normal at `contact_speed` no deeper than
 //!   `max_search_depth` past where it lost contact, then holds ([`ContactEvent::Vanished`]).
@@ -23,7 +27,7 @@
 //! ([`ContactEvent::SensorLoaded`]). Everything is `Copy` and fixed-size: real-time safe.
 
 use crate::messages::Phase;
-use nalgebra::Vector3;
+use nalgebra::{Matrix4, Vector2, Vector3, Vector4};
 
 /// How the tool meets the surface.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
@@ -110,6 +114,22 @@ const LOST_TICKS: u32 = 3;
 /// Commanded normal displacement per tick below which a tick teaches the estimator
 /// nothing, m.
 const MIN_EXCITATION: f64 = 1e-7;
+/// Tangential distance that is one unit of the surface fit's regressor, m.
+const SURFACE_SCALE: f64 = 0.01;
+/// Height that is one unit of the surface fit's measurement, m: about the scatter of one
+/// tick's height (the fit weighs each tick as that noisy).
+const HEIGHT_SCALE: f64 = 1e-5;
+/// The surface fit's prior covariance, in its units (std 1 cm of offset, slope 1).
+const SURFACE_PRIOR: f64 = 1e6;
+/// Steepest slope of the true surface against the expected one the feed-forward follows.
+const MAX_SLOPE: f64 = 0.18;
+/// How long the press stays in the target's band before the surface fit is used, s.
+const SURFACE_SETTLE_TIME: f64 = 0.1;
+/// The fit's stiffness is used where the tare saw less noise than this share of the
+/// commanded force.
+const QUIET_NOISE_SHARE: f64 = 0.02;
+/// The surface fit forgets e-fold in this long, s.
+const SURFACE_MEMORY: f64 = 2.0;
 /// The learned stiffness falls at most e-fold in this long, s.
 const STIFFNESS_FALL_TIME: f64 = 0.05;
 /// Ticks the stiffness estimate compares over: the force change across the window against
@@ -136,6 +156,23 @@ pub struct ContactState {
     stiffness: f64,
     /// RLS covariance of the stiffness estimate, (N/m)²/m²·… (scalar).
     covariance: f64,
+    /// The surface as the presses found it: height above the expected surface (m) at the
+    /// TCP's position along it, `a + bᵀs`, `s` in two tangent directions of the normal from
+    /// `surface_origin`, scaled by [`SURFACE_SCALE`]; `(a, b·scale)`.
+    surface_fit: Vector4<f64>,
+    /// RLS covariance of `surface_fit`.
+    surface_covariance: Matrix4<f64>,
+    /// The pressing force when the fit started, N (the compliance term's zero).
+    surface_force: f64,
+    /// Where the fit's tangential coordinates start (the TCP at the touch), base frame, m.
+    surface_origin: Vector3<f64>,
+    /// The slope's feed-forward in this tick's speed, m/s (into free space positive).
+    slope_feed: f64,
+    /// The surface fit runs (since the touch).
+    surface_fitting: bool,
+    /// How long the press has stayed in the target's band since the fit started, s (it
+    /// stops counting once past [`SURFACE_SETTLE_TIME`]).
+    surface_in_band: f64,
     /// Normal displacement commanded last tick, into the surface, m.
     last_into: f64,
     /// Depth commanded into the surface since the estimate's window began, m.
@@ -201,6 +238,13 @@ impl ContactState {
             tare_taken: 0,
             stiffness: settings.stiffness,
             covariance: 1.0,
+            surface_fit: Vector4::zeros(),
+            surface_covariance: Matrix4::identity() * SURFACE_PRIOR,
+            surface_force: 0.0,
+            surface_origin: Vector3::zeros(),
+            slope_feed: 0.0,
+            surface_fitting: false,
+            surface_in_band: 0.0,
             last_into: 0.0,
             commanded_depth: 0.0,
             window_force: [0.0; ESTIMATE_WINDOW + 1],
@@ -224,6 +268,13 @@ impl ContactState {
     /// The phase.
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// The surface's slope against the expected one as the presses found it (two tangent
+    /// directions), and the normal speed fed forward for it this tick, m/s.
+    pub fn surface_slope(&self) -> (f64, f64, f64) {
+        let scale = HEIGHT_SCALE / SURFACE_SCALE;
+        (self.surface_fit.y * scale, self.surface_fit.z * scale, self.slope_feed)
     }
 
     /// The stiffness the force row uses now, N/m.
@@ -260,6 +311,8 @@ impl ContactState {
     pub fn begin(&mut self, settings: &ContactSettings, pressing: bool, in_free_space: bool) {
         self.phase = if pressing { Phase::Approach } else { Phase::Free };
         self.low_ticks = 0;
+        self.slope_feed = 0.0;
+        self.surface_fitting = false;
         self.secant_depth = 0.0;
         self.secant_force = f64::NAN;
         self.height_ref = f64::NAN;
@@ -303,7 +356,10 @@ impl ContactState {
     }
 
     /// The normal speed for this tick. `normal` is the set-point's (into free space),
-    /// `height` the TCP's height above the expected surface along it (m), `margin` the
+    /// `tcp` the TCP's measured position (base frame, m; the estimator reads its motion along
+    /// the surface), `path_velocity` the set-point's (m/s, base frame; along the expected
+    /// surface, the slope the presses found turns it into a normal speed fed forward),
+    /// `height` the TCP's height above the expected surface along `normal` (m), `margin` the
     /// set-point's surface margin (m; `None`: unknown), `force_target`/`force_rate` the
     /// commanded pressing force (N) and its rate (N/s), `k` the force gain (1/s),
     /// `max_speed` the bound on any normal speed (m/s), `period` (s).
@@ -312,6 +368,8 @@ impl ContactState {
         &mut self,
         settings: &ContactSettings,
         normal: &Vector3<f64>,
+        tcp: &Vector3<f64>,
+        path_velocity: &Vector3<f64>,
         height: f64,
         margin: Option<f64>,
         force_target: f64,
@@ -387,6 +445,7 @@ impl ContactState {
             Phase::Approach | Phase::Lost if pressing >= threshold && self.tare_left == 0 => {
                 self.pending = false;
                 self.phase = Phase::Contact;
+                self.surface_fitting = false;
                 self.low_ticks = 0;
                 self.height_ref = f64::NAN;
                 self.dwell_left = settings.contact_dwell;
@@ -442,7 +501,43 @@ impl ContactState {
                     event = ContactEvent::Lost;
                     -settings.contact_speed
                 } else {
-                    force_law(self.stiffness)
+                    // The fit starts with the press: the press-in's force teaches it the
+                    // compliance (and keeps its growing depth from reading as a slope).
+                    // Learned mode only: the fixed mode (the paper's reproduction) keeps the
+                    // paper's force row.
+                    let learning = guarded && settings.stiffness_mode == StiffnessMode::Learned;
+                    if learning && !self.surface_fitting {
+                        self.surface_fitting = true;
+                        self.surface_in_band = 0.0;
+                        let compliance = 1.0 / (self.stiffness * HEIGHT_SCALE);
+                        self.surface_fit = Vector4::new(height / HEIGHT_SCALE, 0.0, 0.0, compliance);
+                        self.surface_covariance = Matrix4::identity() * SURFACE_PRIOR;
+                        self.surface_force = pressing;
+                        self.surface_origin = *tcp;
+                    }
+                    if self.surface_fitting && pressing >= threshold {
+                        self.fit_surface(normal, tcp, height, pressing, period);
+                        // The fit's stiffness and slope take over once the press has stayed in
+                        // the target's band for SURFACE_SETTLE_TIME (the touch-down keeps its
+                        // secant and its own normal speed) and only where the sensor is quiet:
+                        // noise in the force biases a fit of height on force (towards no
+                        // compliance, a stiff K̂, and a slope that explains the noise).
+                        self.surface_in_band = if error.abs() < 0.2 * force_target.abs() {
+                            self.surface_in_band + period
+                        } else if self.surface_in_band < SURFACE_SETTLE_TIME {
+                            0.0
+                        } else {
+                            self.surface_in_band
+                        };
+                        let quiet = self.noise < QUIET_NOISE_SHARE * force_target.abs();
+                        if quiet && self.surface_in_band >= SURFACE_SETTLE_TIME {
+                            if let Some(stiffness) = self.fitted_stiffness() {
+                                self.stiffness = stiffness.clamp(settings.stiffness_min, settings.stiffness_max);
+                            }
+                            self.slope_feed = self.slope_speed(normal, path_velocity);
+                        }
+                    }
+                    (force_law(self.stiffness) + self.slope_feed).clamp(-max_speed, max_speed)
                 }
             }
             Phase::Lost => {
@@ -455,7 +550,10 @@ impl ContactState {
                 }
             }
         };
-        self.last_into = (-speed * period).max(-1.0);
+        // The depth into the surface the presses found: the slope's feed-forward follows it
+        // and presses nothing (counted, the stiffness fit read it as a soft surface).
+        let feed = if self.phase == Phase::Contact { self.slope_feed } else { 0.0 };
+        self.last_into = (-(speed - feed) * period).max(-1.0);
         self.last_pressing = pressing;
         NormalCommand { speed, stiffness: self.stiffness, event }
     }
@@ -479,10 +577,79 @@ impl ContactState {
         self.integral_step = 0.0;
     }
 
+    /// Two tangent directions of `normal` (unit): across it and their cross product.
+    fn tangents(normal: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let across = if normal.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        let t1 = normal.cross(&across).normalize();
+        (t1, normal.cross(&t1))
+    }
+
+    /// One RLS step of the TCP's `height` (m above the expected surface) against where it
+    /// is along the surface and how hard it presses: `height = a + bᵀs − c·(f − f₀)`, the
+    /// surface's offset `a`, its slope `b` and the contact's compliance `c = 1/K`. Sliding
+    /// teaches the slope, the force's changes the compliance; in height, not in increments,
+    /// the two stay apart (a fit of increments Δf = K·Δx + gᵀΔs was tried: the slide and the
+    /// normal motion were nearly collinear and K̂ ran away under delay, lag and noise).
+    fn fit_surface(&mut self, normal: &Vector3<f64>, tcp: &Vector3<f64>, height: f64, pressing: f64, period: f64) {
+        let (t1, t2) = Self::tangents(normal);
+        let along = tcp - self.surface_origin;
+        let x = Vector4::new(
+            1.0,
+            t1.dot(&along) / SURFACE_SCALE,
+            t2.dot(&along) / SURFACE_SCALE,
+            -(pressing - self.surface_force),
+        );
+        let lambda = (-period / SURFACE_MEMORY).exp();
+        let px = self.surface_covariance * x;
+        let gain = px / (lambda + x.dot(&px));
+        let fit = self.surface_fit + gain * (height / HEIGHT_SCALE - self.surface_fit.dot(&x));
+        let mut covariance = (self.surface_covariance - gain * px.transpose()) / lambda;
+        covariance = (covariance + covariance.transpose()) * 0.5;
+        let largest = covariance.diagonal().max();
+        if largest > SURFACE_PRIOR {
+            covariance *= SURFACE_PRIOR / largest;
+        }
+        if fit.iter().all(|v| v.is_finite()) && covariance.iter().all(|v| v.is_finite()) {
+            self.surface_fit = fit;
+            self.surface_covariance = covariance;
+        }
+    }
+
+    /// The stiffness the surface fit's compliance says, once it is known to a quarter.
+    fn fitted_stiffness(&self) -> Option<f64> {
+        let c = self.surface_fit.w;
+        let spread = self.surface_covariance[(3, 3)].max(0.0).sqrt();
+        (c > 0.0 && spread < 0.25 * c).then(|| 1.0 / (c * HEIGHT_SCALE))
+    }
+
+    /// The normal speed (into free space positive, m/s) that follows the fitted slope at
+    /// `path_velocity`, the slope bounded by [`MAX_SLOPE`]; zero while the fit cannot tell
+    /// it from no slope (within two standard deviations: a flat surface feeds nothing).
+    fn slope_speed(&self, normal: &Vector3<f64>, path_velocity: &Vector3<f64>) -> f64 {
+        let (t1, t2) = Self::tangents(normal);
+        let unit = HEIGHT_SCALE / SURFACE_SCALE;
+        let mut slope = Vector2::new(self.surface_fit.y, self.surface_fit.z) * unit;
+        let steep = slope.norm();
+        if steep > MAX_SLOPE {
+            slope *= MAX_SLOPE / steep;
+        }
+        let along = Vector2::new(t1.dot(path_velocity), t2.dot(path_velocity));
+        let feed = slope.dot(&along);
+        let p = self.surface_covariance.fixed_view::<2, 2>(1, 1);
+        let spread = (along.dot(&(p * along)).max(0.0)).sqrt() * unit;
+        if feed.abs() > 2.0 * spread {
+            feed
+        } else {
+            0.0
+        }
+    }
+
     /// Contact is lost at `height`: the search begins there.
     fn lose_contact(&mut self, height: f64) {
         self.phase = Phase::Lost;
         self.lost_at = height;
+        self.slope_feed = 0.0;
+        self.surface_fitting = false;
         self.secant_depth = 0.0;
         self.secant_force = f64::NAN;
         self.height_ref = f64::NAN;
@@ -516,8 +683,8 @@ impl ContactState {
     }
 
     /// One recursive least-squares step of Δf = K·Δx over the last `ESTIMATE_WINDOW`
-    /// ticks (Δx the depth commanded across them), while in contact and moving enough to
-    /// be informative.
+    /// ticks (Δx the depth commanded across them, less the slope's feed-forward), while in
+    /// contact and moving enough to be informative.
     fn learn(&mut self, settings: &ContactSettings, pressing: f64, period: f64) {
         if settings.stiffness_mode != StiffnessMode::Learned || self.phase != Phase::Contact || self.dwell_left > 0.0 {
             self.window_len = 0;

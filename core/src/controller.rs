@@ -1100,6 +1100,8 @@ impl ActiveController {
         let command = self.contact.normal_speed(
             &settings.contact,
             &sp.normal,
+            &p,
+            &sp.velocity,
             sp.normal.dot(&(p - pd)),
             self.setpoint.surface_margin,
             force_target,

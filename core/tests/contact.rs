@@ -39,7 +39,19 @@ fn run(
     for _ in 0..ticks {
         let f = line.force();
         c.sense(s, &f, period);
-        let cmd = c.normal_speed(s, &N, line.height, Some(0.01), fd, 0.0, 8.0, 0.1, period);
+        let cmd = c.normal_speed(
+            s,
+            &N,
+            &(N * line.height),
+            &Vector3::zeros(),
+            line.height,
+            Some(0.01),
+            fd,
+            0.0,
+            8.0,
+            0.1,
+            period,
+        );
         line.height += cmd.speed * period;
         out.push((-N.dot(&f), cmd.event, cmd.speed));
     }
@@ -71,15 +83,27 @@ fn the_approach_is_fast_to_the_margin_then_slow_and_never_deeper_than_the_search
     let s = settings();
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
-    let far = c.normal_speed(&s, &N, 0.05, Some(0.01), 5.0, 0.0, 8.0, 0.1, 0.01);
+    let far = c.normal_speed(&s, &N, &(N * 0.05), &Vector3::zeros(), 0.05, Some(0.01), 5.0, 0.0, 8.0, 0.1, 0.01);
     assert!((far.speed + s.approach_speed).abs() < 1e-12, "{far:?}");
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
-    let near = c.normal_speed(&s, &N, 0.005, Some(0.01), 5.0, 0.0, 8.0, 0.1, 0.01);
+    let near = c.normal_speed(&s, &N, &(N * 0.005), &Vector3::zeros(), 0.005, Some(0.01), 5.0, 0.0, 8.0, 0.1, 0.01);
     assert!((near.speed + s.contact_speed).abs() < 1e-12, "{near:?}");
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
-    let gone = c.normal_speed(&s, &N, -(0.01 + s.max_search_depth + 1e-4), Some(0.01), 5.0, 0.0, 8.0, 0.1, 0.01);
+    let gone = c.normal_speed(
+        &s,
+        &N,
+        &(N * -(0.01 + s.max_search_depth + 1e-4)),
+        &Vector3::zeros(),
+        -(0.01 + s.max_search_depth + 1e-4),
+        Some(0.01),
+        5.0,
+        0.0,
+        8.0,
+        0.1,
+        0.01,
+    );
     assert_eq!((gone.event, gone.speed), (ContactEvent::Vanished, 0.0));
 }
 
@@ -131,7 +155,7 @@ fn the_paper_mode_asks_for_the_force_law_from_the_first_tick() {
     let s = ContactSettings { touch_down: TouchDown::ForceLaw, stiffness_mode: StiffnessMode::Fixed, ..settings() };
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
-    let cmd = c.normal_speed(&s, &N, 0.02, None, 5.0, 0.0, 8.0, 0.1, 0.01);
+    let cmd = c.normal_speed(&s, &N, &(N * 0.02), &Vector3::zeros(), 0.02, None, 5.0, 0.0, 8.0, 0.1, 0.01);
     assert!((cmd.speed + 8.0 * 5.0 / s.stiffness).abs() < 1e-12, "{cmd:?}");
 }
 
@@ -161,7 +185,19 @@ fn run_imperfect(
         seed ^= seed << 17;
         f.z += noise * 3f64.sqrt() * (2.0 * (seed >> 11) as f64 / (1u64 << 53) as f64 - 1.0);
         c.sense(s, &f, period);
-        let cmd = c.normal_speed(s, &N, line.height, Some(0.01), fd, 0.0, 8.0, 0.1, period);
+        let cmd = c.normal_speed(
+            s,
+            &N,
+            &(N * line.height),
+            &Vector3::zeros(),
+            line.height,
+            Some(0.01),
+            fd,
+            0.0,
+            8.0,
+            0.1,
+            period,
+        );
         line.height += cmd.speed * period;
         line.surface += drift * period;
         out.push(-N.dot(&line.force()));
@@ -241,4 +277,42 @@ fn the_integral_removes_the_error_a_drifting_surface_leaves_the_proportional_law
     let expected = k * drift.abs() / gain;
     assert!((errors[0] - expected).abs() <= 0.1 * expected, "proportional: {} vs K·d/k = {expected}", errors[0]);
     assert!(errors[1] <= 0.02 * expected, "with the integral: {}", errors[1]);
+}
+
+#[test]
+fn sliding_over_a_surface_tilted_against_the_expected_one_keeps_the_stiffness_and_the_force() {
+    // The tool slides along x at 20 mm/s over a surface that rises 3° along it. The force
+    // law follows the tilt with normal motion the force does not answer; a fit of the force
+    // on the commanded depth alone read that as a soft surface (K̂ fell 50-fold and the loop
+    // gain k·K/K̂ rang). The surface fit finds the slope, feeds it forward and keeps K̂.
+    let s = settings();
+    let slope = 0.0524f64.tan();
+    let k = 1e4;
+    let (period, fd, speed) = (0.01, 5.0, 0.02);
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, true);
+    let (mut height, mut x) = (0.012, 0.0);
+    let mut errors = Vec::new();
+    for tick in 0..3000 {
+        // Height above the expected surface (z = 0); the true one is at slope·x.
+        let pressing = (k * (slope * x - height)).max(0.0);
+        c.sense(&s, &(-N * pressing), period);
+        let moving = tick >= 1500;
+        let velocity = Vector3::new(if moving { speed } else { 0.0 }, 0.0, 0.0);
+        let tcp = Vector3::new(x, 0.0, height);
+        let cmd = c.normal_speed(&s, &N, &tcp, &velocity, height, Some(0.01), fd, 0.0, 8.0, 0.1, period);
+        height += cmd.speed * period;
+        x += velocity.x * period;
+        if tick >= 2000 {
+            errors.push((pressing - fd).abs());
+        }
+    }
+    let worst = errors.iter().copied().fold(0.0, f64::max);
+    assert_eq!(c.phase(), Phase::Contact);
+    assert!(worst <= 0.5, "largest force error sliding: {worst} N");
+    assert!((c.stiffness() - k).abs() <= 0.3 * k, "learned {} N/m on {k} N/m", c.stiffness());
+    let (across, along, feed) = c.surface_slope();
+    let found = across.hypot(along);
+    assert!((found - slope).abs() <= 0.2 * slope, "slope {found} against {slope}");
+    assert!((feed.abs() - slope * speed).abs() <= 0.2 * slope * speed, "fed {feed} m/s");
 }

@@ -20,13 +20,14 @@ fn main() {
             if k < t0 + (3.0 / s.period) as usize && (k - t0) % every == 0 {
                 let c = runner.task().controller().contact();
                 println!(
-                    "{:.3} {} {} true {:.3} meas {:.3} K̂ {:.3e} v_n {:.2e} tcp_n {:.5} {}",
+                    "{:.3} {} {} true {:.3} meas {:.3} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {}",
                     x.t,
                     c.phase().name(),
                     x.mode.name(),
                     x.true_pressing_force,
                     x.pressing_force,
                     c.stiffness(),
+                    c.surface_slope(),
                     runner.task().controller().problem().task_rate[if s.robot.task.has_orientation() { 2 } else { 1 }],
                     x.tcp.z.max(x.tcp.y),
                     x.status.name()

@@ -186,7 +186,6 @@ fn every_cell_but_the_known_misses_meets_every_target() {
     let known = [
         ("iiwa-circle", "rigid"),
         ("iiwa-circle", "delay 2 periods"),
-        ("iiwa-circle", "surface 5 mm off, tilted 3°"),
         ("planar-line", "1e6 N/m (1000×)"),
         ("planar-line", "rigid"),
     ];
