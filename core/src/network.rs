@@ -320,37 +320,33 @@ struct Operator {
 
 impl Operator {
     fn new(p: &TickProblem, bound: f64) -> Self {
-        let jacobian = p.task_jacobian.as_slice(); // column-major: column j at [j·rows..]
-        let column = |j: usize| &jacobian[j * MAX_TASK_ROWS..(j + 1) * MAX_TASK_ROWS];
+        // Column-major arrays: `jacobian[j][r]` is J̃(r, j), `torque[j][i]` is Ĥ(i, j).
+        let jacobian: &[[f64; MAX_TASK_ROWS]; MAX_JOINTS] = &p.task_jacobian.data.0;
+        let torque: &[[f64; MAX_JOINTS]; MAX_JOINTS] = &p.torque_rows.data.0;
         let mut lin = [0.0; MAX_JOINTS];
         let mut omega_columns = [[0.0; OMEGA_ROWS]; MAX_JOINTS];
-        for (j, stacked) in omega_columns.iter_mut().enumerate() {
-            let cj = column(j);
+        let mut task_columns = [[0.0; MAX_JOINTS]; MAX_TASK_ROWS];
+        let mut torque_columns = [[0.0; MAX_JOINTS]; MAX_JOINTS];
+        for j in 0..MAX_JOINTS {
+            let cj = &jacobian[j];
             // μI + J̃ᵀJ̃, entry (i, j) = column i of J̃ · column j of J̃.
             for i in 0..MAX_JOINTS {
-                let ci = column(i);
+                let ci = &jacobian[i];
                 let mut dot = 0.0;
                 for r in 0..MAX_TASK_ROWS {
                     dot += ci[r] * cj[r];
                 }
-                stacked[i] = dot + if i == j { p.mu } else { 0.0 };
-                stacked[2 * MAX_JOINTS + i] = p.torque_rows[(i, j)];
+                omega_columns[j][i] = dot + if i == j { p.mu } else { 0.0 };
+                omega_columns[j][2 * MAX_JOINTS + i] = torque[j][i];
+                torque_columns[i][j] = torque[j][i];
             }
-            stacked[MAX_JOINTS..MAX_JOINTS + MAX_TASK_ROWS].copy_from_slice(cj);
-            let dot: f64 = cj.iter().zip(p.task_rate.iter()).map(|(a, b)| a * b).sum();
+            let mut dot = 0.0;
+            for r in 0..MAX_TASK_ROWS {
+                omega_columns[j][MAX_JOINTS + r] = cj[r];
+                task_columns[r][j] = -cj[r];
+                dot += cj[r] * p.task_rate[r];
+            }
             lin[j] = p.cost[j] - dot;
-        }
-        let mut task_columns = [[0.0; MAX_JOINTS]; MAX_TASK_ROWS];
-        for (r, column) in task_columns.iter_mut().enumerate() {
-            for (j, entry) in column.iter_mut().enumerate() {
-                *entry = -p.task_jacobian[(r, j)];
-            }
-        }
-        let mut torque_columns = [[0.0; MAX_JOINTS]; MAX_JOINTS];
-        for (i, column) in torque_columns.iter_mut().enumerate() {
-            for (j, entry) in column.iter_mut().enumerate() {
-                *entry = p.torque_rows[(i, j)];
-            }
         }
         let mut constant = [0.0; XI_LEN];
         let (mut lower, mut upper) = ([0.0; XI_LEN], [0.0; XI_LEN]);
