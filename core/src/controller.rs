@@ -648,7 +648,17 @@ pub struct ActiveController {
     contact_event: ContactEvent,
     /// The last tick pressed less than commanded: the contact-torque limits allow no more.
     torque_limited: bool,
+    /// The last commands, newest first, rad/s (the state delay's identification and the
+    /// prediction across it).
+    command_history: [JointVector; COMMAND_HISTORY],
+    /// The last tick's input angles, rad (`None` after activation or a reset).
+    previous_q: Option<JointVector>,
+    /// Periods the plant's state arrives late, as identified from the set-point's motion.
+    state_delay: usize,
 }
+
+/// Commands kept for the state delay: up to `COMMAND_HISTORY − 1` periods are identified.
+const COMMAND_HISTORY: usize = 5;
 
 /// m/s (rad/s): task-row error below which [`network::polish`] leaves the command alone;
 /// on a 1e6 N/m surface it is 1 N/s of force.
@@ -679,6 +689,9 @@ impl Controller {
             cold: true,
             normal_speed: 0.0,
             last_omega: JointVector::zeros(),
+            command_history: [JointVector::zeros(); COMMAND_HISTORY],
+            previous_q: None,
+            state_delay: 0,
             contact: ContactState::new(&self.settings.contact),
             contact_event: ContactEvent::None,
             torque_limited: false,
@@ -712,6 +725,8 @@ impl ActiveController {
         self.state = NetworkState::new();
         self.cold = true;
         self.last_omega = JointVector::zeros();
+        self.command_history = [JointVector::zeros(); COMMAND_HISTORY];
+        self.previous_q = None;
         self.setpoint = setpoint;
         self.sample = setpoint.sample(input.time);
         self.begin_contact(input.time);
@@ -838,6 +853,8 @@ impl ActiveController {
         if check_input(&self.base.model, input).is_err() {
             return self.non_finite();
         }
+        let predicted = self.across_delay(input);
+        let input = &predicted;
         let errors = self.pose_problem(input);
         let report = match self.base.settings.variant {
             Variant::Rnn | Variant::Noopt => {
@@ -906,7 +923,7 @@ impl ActiveController {
             let along: f64 = (0..self.problem.position_rows.min(3)).map(|k| n[k] * r[k]).sum();
             self.contact.executed(along, self.base.settings.period);
         }
-        self.last_omega = omega;
+        self.issued(omega);
         TickOutput {
             omega,
             status,
@@ -927,9 +944,10 @@ impl ActiveController {
         if check_input(&self.base.model, input).is_err() {
             return self.non_finite();
         }
-        let errors = self.pose_problem(input);
+        let predicted = self.across_delay(input);
+        let errors = self.pose_problem(&predicted);
         let omega = self.fallback(normal_speed);
-        self.last_omega = omega;
+        self.issued(omega);
         TickOutput {
             omega,
             status: TickStatus::Infeasible,
@@ -1009,10 +1027,59 @@ impl ActiveController {
         omega
     }
 
+    /// Records `omega` as this tick's command.
+    fn issued(&mut self, omega: JointVector) {
+        self.last_omega = omega;
+        self.command_history.copy_within(0..COMMAND_HISTORY - 1, 1);
+        self.command_history[0] = omega;
+    }
+
+    /// `input` with its angles carried across the plant's state delay. The servos'
+    /// set-point integrates the commands exactly (θ_set ← θ_set + T·ω), so between two states
+    /// it moved by T times the command of `d + 1` ticks ago when the state is `d` periods
+    /// late: the delay is the `d` that matches (to 1e-6 of the motion, on a moving arm; it
+    /// stays as it was otherwise), and the angles now are the reported ones plus T times the
+    /// `d` commands issued since. Measured angles, which lag their set-point, never match
+    /// exactly: no delay is identified and nothing is added. Without it, a state two
+    /// periods late under the iiwa circle left the true tool 1.1 mm ahead of its path (the
+    /// rows chased where the tool was two periods ago).
+    fn across_delay(&mut self, input: &TickInput) -> TickInput {
+        let t = self.base.settings.period;
+        if let Some(previous) = self.previous_q {
+            let moved = input.q - previous;
+            let size = moved.amax();
+            if size > 1e-9 {
+                let mut best = (f64::INFINITY, 0);
+                for (d, command) in self.command_history.iter().enumerate() {
+                    let miss = (moved - command * t).amax();
+                    if miss < best.0 {
+                        best = (miss, d);
+                    }
+                }
+                if best.0 <= 1e-6 * size {
+                    self.state_delay = best.1;
+                }
+            }
+        }
+        self.previous_q = Some(input.q);
+        let mut q = input.q;
+        for command in &self.command_history[..self.state_delay.min(COMMAND_HISTORY)] {
+            q += command * t;
+        }
+        TickInput { q, ..*input }
+    }
+
+    /// The state delay identified, periods.
+    pub fn state_delay(&self) -> usize {
+        self.state_delay
+    }
+
     fn non_finite(&mut self) -> TickOutput {
         self.state = NetworkState::new();
         self.cold = true;
         self.last_omega = JointVector::zeros();
+        self.command_history = [JointVector::zeros(); COMMAND_HISTORY];
+        self.previous_q = None;
         TickOutput {
             omega: JointVector::zeros(),
             status: TickStatus::NonFinite,

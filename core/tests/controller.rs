@@ -198,3 +198,54 @@ fn jmpi_meets_the_task_rows_exactly_and_ignores_the_box() {
     // The paper's start asks for more than 2 rad/s of one joint: JMPI does not clip it.
     assert!(out.omega.amax() > 2.0, "{:?}", out.omega);
 }
+
+/// Runs the planar arm along a line at 1 kHz for `ticks`, the states `delay` periods late;
+/// `measured` reports a servo with a 5 ms lag instead of its set-point. Returns the
+/// controller and the largest distance between the tool (at the set-point now) and the
+/// path over the last half.
+fn run_delayed(delay: usize, measured: bool, ticks: usize) -> (tactus_core::controller::ActiveController, f64) {
+    let settings = ControllerSettings { period: 0.001, ..ControllerSettings::default() };
+    let input = planar_input();
+    let start = {
+        let mut ws = tactus_core::kinematics::KinematicsWorkspace::new();
+        ws.compute_pose_and_jacobian(planar_controller(settings).model(), &input.q);
+        ws.tcp_position()
+    };
+    let to = start + Vector3::new(0.0, 0.05, 0.0);
+    let sp = Setpoint {
+        path: tactus_core::setpoint::Path::Line { from: start.into(), to: to.into(), duration: 2.0 },
+        ..Setpoint::hold(start, 0.0, Vector3::x())
+    };
+    let mut active = planar_controller(settings).activate(&input, sp).expect("activates");
+    let (mut q_set, mut q_lagging) = (input.q, input.q);
+    let mut reported = vec![input.q; delay + 1];
+    let mut worst: f64 = 0.0;
+    for k in 0..ticks {
+        let seen = reported[0];
+        let out = active.tick(&TickInput { time: k as f64 * 0.001, q: seen, force: Vector3::zeros() });
+        q_set += out.omega * 0.001;
+        q_lagging += (q_set - q_lagging) * (0.001 / 0.005);
+        reported.remove(0);
+        reported.push(if measured { q_lagging } else { q_set });
+        if k > ticks / 2 {
+            let mut ws = tactus_core::kinematics::KinematicsWorkspace::new();
+            ws.compute_pose_and_jacobian(active.model(), &q_set);
+            let target = sp.sample((k + 1) as f64 * 0.001).position;
+            worst = worst.max((ws.tcp_position() - target).norm());
+        }
+    }
+    (active, worst)
+}
+
+#[test]
+fn a_state_some_periods_late_is_recognised_and_the_tool_keeps_its_path() {
+    let (_, on_time) = run_delayed(0, false, 1500);
+    for delay in 0..=3 {
+        let (active, worst) = run_delayed(delay, false, 1500);
+        assert_eq!(active.state_delay(), delay);
+        assert!(worst <= on_time + 1e-6, "delay {delay}: {worst} m off the path (on time {on_time} m)");
+    }
+    // Measured angles lag their set-point and never match a command exactly: no delay.
+    let (active, _) = run_delayed(2, true, 1500);
+    assert_eq!(active.state_delay(), 0);
+}

@@ -183,12 +183,7 @@ fn misses(c: &CellFigures) -> Vec<String> {
 fn every_cell_but_the_known_misses_meets_every_target() {
     // The misses the README lists, and why; any other cell missing a target is a regression,
     // and a listed cell that comes to meet them all should leave the list.
-    let known = [
-        ("iiwa-circle", "rigid"),
-        ("iiwa-circle", "delay 2 periods"),
-        ("planar-line", "1e6 N/m (1000×)"),
-        ("planar-line", "rigid"),
-    ];
+    let known = [("iiwa-circle", "rigid"), ("planar-line", "1e6 N/m (1000×)"), ("planar-line", "rigid")];
     let mut unexpected = Vec::new();
     for c in cells() {
         let why = misses(c);
