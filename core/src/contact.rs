@@ -99,6 +99,10 @@ pub enum ContactEvent {
     None,
     /// Contact began this tick.
     Touched,
+    /// The approach stopped this tick: a first reading above the contact force (a second
+    /// one confirms the touch). The caller may take the servos' lag back now
+    /// ([`ContactState::shift_height_reference`]).
+    Halted,
     /// Contact was lost this tick (the search begins).
     Lost,
     /// No surface within `max_search_depth`: hold.
@@ -143,6 +147,10 @@ const ESTIMATE_WINDOW: usize = 8;
 pub struct ContactState {
     phase: Phase,
     filtered: Vector3<f64>,
+    /// The last reading as it came, N, base frame: the touch is seen on it a filter's lag
+    /// sooner (on a stiff surface the force climbs a newton a tick, and the filter's
+    /// 10 ms hold that much back ten times over).
+    raw: Vector3<f64>,
     primed: bool,
     bias: Vector3<f64>,
     tare_sum: Vector3<f64>,
@@ -192,7 +200,7 @@ pub struct ContactState {
     /// a lower bound of the stiffness (the tool may have touched late in that tick), the
     /// touch-down's estimate when the force jumps past the contact force in one tick.
     secant_floor: f64,
-    /// The pressing force of the last tick, N.
+    /// The pressing force of the last tick as read (unfiltered, tared), N.
     last_pressing: f64,
     low_ticks: u32,
     /// Height above the expected surface where contact was lost, m.
@@ -229,6 +237,7 @@ impl ContactState {
         ContactState {
             phase: Phase::Free,
             filtered: Vector3::zeros(),
+            raw: Vector3::zeros(),
             primed: false,
             bias: Vector3::zeros(),
             tare_sum: Vector3::zeros(),
@@ -326,6 +335,7 @@ impl ContactState {
     /// and a tare in progress. Returns `Tared` or `SensorLoaded` when a tare ends.
     pub fn sense(&mut self, settings: &ContactSettings, raw: &Vector3<f64>, period: f64) -> ContactEvent {
         let tau = settings.force_filter;
+        self.raw = *raw;
         if !self.primed || tau <= 0.0 {
             self.filtered = *raw;
             self.primed = true;
@@ -416,15 +426,22 @@ impl ContactState {
         // from a noise excursion is free-space motion, and the secant it gives is too soft
         // (the force law's gain k·K/K̂ then slams the tool in).
         let risen = (0.2 * threshold).max(2.0 * self.noise);
+        // Where the tare found the sensor quiet, the touch is seen on the reading as it came
+        // (a filter's lag sooner) and the secant counts from it, so it starts where the
+        // force really began to rise. A noisy reading stays filtered: one tick's noise over
+        // one tick's depth (0.3 N over 0.8 µm) is a secant of 4e5 N/m.
+        let quiet = self.noise < QUIET_NOISE_SHARE * force_target.abs();
+        let read = if quiet { -normal.dot(&(self.raw - self.bias)) } else { pressing };
+        let felt = pressing >= threshold || read >= threshold;
         if matches!(self.phase, Phase::Approach | Phase::Lost) {
-            if pressing > risen {
+            if read > risen {
                 // The depth commanded since the force rose: the touch-down secant's base. The
                 // tick it rose on only marks the start (its depth made that force).
                 if self.secant_force.is_nan() {
-                    self.secant_force = pressing;
+                    self.secant_force = read;
                     self.secant_depth = 0.0;
                     self.secant_floor =
-                        if self.last_into > 0.0 { (pressing - self.last_pressing) / self.last_into } else { f64::NAN };
+                        if self.last_into > 0.0 { (read - self.last_pressing) / self.last_into } else { f64::NAN };
                 } else {
                     self.secant_depth += self.last_into;
                 }
@@ -437,12 +454,15 @@ impl ContactState {
             _ if !guarded => force_law(self.stiffness),
             Phase::Free => force_law(self.stiffness),
             // A first reading above the contact force: hold still and look again.
-            Phase::Approach | Phase::Lost if pressing >= threshold && !self.pending => {
+            Phase::Approach | Phase::Lost if felt && !self.pending => {
                 self.pending = self.tare_left == 0;
+                if self.pending {
+                    event = ContactEvent::Halted;
+                }
                 self.follow_height(0.0, height, k, max_speed, period)
             }
             // No touch is believed while a tare is still taking its readings.
-            Phase::Approach | Phase::Lost if pressing >= threshold && self.tare_left == 0 => {
+            Phase::Approach | Phase::Lost if felt && self.tare_left == 0 => {
                 self.pending = false;
                 self.phase = Phase::Contact;
                 self.surface_fitting = false;
@@ -529,7 +549,6 @@ impl ContactState {
                         } else {
                             self.surface_in_band
                         };
-                        let quiet = self.noise < QUIET_NOISE_SHARE * force_target.abs();
                         if quiet && self.surface_in_band >= SURFACE_SETTLE_TIME {
                             if let Some(stiffness) = self.fitted_stiffness() {
                                 self.stiffness = stiffness.clamp(settings.stiffness_min, settings.stiffness_max);
@@ -554,7 +573,7 @@ impl ContactState {
         // and presses nothing (counted, the stiffness fit read it as a soft surface).
         let feed = if self.phase == Phase::Contact { self.slope_feed } else { 0.0 };
         self.last_into = (-(speed - feed) * period).max(-1.0);
-        self.last_pressing = pressing;
+        self.last_pressing = read;
         NormalCommand { speed, stiffness: self.stiffness, event }
     }
 
@@ -566,6 +585,17 @@ impl ContactState {
     pub fn executed(&mut self, shortfall: f64, period: f64) {
         if shortfall.is_finite() {
             self.last_into -= shortfall * period;
+        }
+    }
+
+    /// The tool's height moved by `shift` m (into free space positive) beyond what this
+    /// tick's speed asked: the caller took the servos' lag back at a halt. The approach's
+    /// height reference moves with it (else it would press the lag back in); the estimates'
+    /// depths do not: the arm's free pose still lagged the set-point when the secant's count
+    /// began, so the set-point's motion since then, lag taken back, is the pose's.
+    pub fn shift_height_reference(&mut self, shift: f64) {
+        if self.height_ref.is_finite() && shift.is_finite() {
+            self.height_ref += shift;
         }
     }
 

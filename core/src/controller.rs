@@ -773,6 +773,35 @@ impl ActiveController {
         &self.contact
     }
 
+    /// Adds to the last tick's command `omega` (rad/s) the rate that takes the position
+    /// servos' lag `lag` back in one period (`lag`: the set-point less the measured angles,
+    /// rad, as the plant reported them one tick before the touch), within the joint-rate
+    /// limits, and books it as part of the command (the state-delay match and the step's
+    /// feed-forward see what was sent) and the contact's height reference moves with it.
+    ///
+    /// Why: an approach that halts at a touch stops the set-point, but the arm's free pose
+    /// trails it by v/bandwidth and runs on into the surface for several ticks (3 µm at
+    /// 0.8 mm/s under 300/s servos: 3 N on 1e6 N/m, where the commanded force may be 1 N).
+    /// Taking the set-point back to where the pose is stops the arm where it touched.
+    /// Real-time safe.
+    pub fn take_back_servo_lag(&mut self, lag: &JointVector, omega: &mut JointVector) {
+        let t = self.base.settings.period;
+        let limits = &self.base.limits;
+        let before = *omega;
+        for i in 0..self.base.model.dof() {
+            let rate = omega[i] - lag[i] / t;
+            if rate.is_finite() {
+                omega[i] = rate.clamp(limits.velocity_min[i], limits.velocity_max[i]);
+            }
+        }
+        let added = *omega - before;
+        let jp = self.ws.jacobian.fixed_rows::<3>(0);
+        let shift = self.sample.normal.dot(&(jp * added)) * t;
+        self.contact.shift_height_reference(shift);
+        self.last_omega = *omega;
+        self.command_history[0] = *omega;
+    }
+
     /// True when the last tick pressed less than commanded because the contact-torque
     /// limits (less the rows' margin) allow no more along the normal.
     pub fn torque_limited(&self) -> bool {

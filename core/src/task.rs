@@ -442,6 +442,10 @@ pub struct ControlTask {
     /// then, rad: where a position-controlled arm's servo set-point is. In contact it runs
     /// ahead of the measured angles, and that deflection is what presses.
     q_commanded: JointVector,
+    /// The position servos' lag at the last state: the set-point less the measured angles,
+    /// rad, where the plant reports its set-point (`None` otherwise). An approach that halts
+    /// takes it back ([`ActiveController::take_back_servo_lag`]).
+    servo_lag: Option<JointVector>,
     status: TaskStatus,
 }
 
@@ -532,6 +536,7 @@ impl ControlTask {
             infeasible_run: 0,
             retreat: None,
             q_commanded: JointVector::zeros(),
+            servo_lag: None,
             status,
         })
     }
@@ -727,6 +732,12 @@ impl ControlTask {
                 outcome.requested = self.control(&input, &mut omega, tcp);
             }
         }
+        // The lag of this state, for the next tick: the one before a touch holds the lag of
+        // the free approach alone (the touch's own state adds the contact's deflection).
+        let n = self.controller.model().dof();
+        self.servo_lag = (state.flags & PLANT_COMMANDED_Q != 0)
+            .then(|| JointVector::from_column_slice(&state.q_commanded) - JointVector::from_column_slice(&state.q))
+            .filter(|lag| lag.iter().take(n).all(|x| x.is_finite()));
         if state.flags & PLANT_HOLDING != 0 {
             // The plant ignores commands while holding; keep the network's warm start honest.
             omega = JointVector::zeros();
@@ -859,6 +870,11 @@ impl ControlTask {
             self.status.reflexes += 1;
             self.apply(TaskEvent::Reflex(why));
             return self.retreat_tick(input, omega, 0.0);
+        }
+        if self.controller.contact_event() == ContactEvent::Halted {
+            if let Some(lag) = self.servo_lag {
+                self.controller.take_back_servo_lag(&lag, &mut out.omega);
+            }
         }
         *omega = out.omega;
         self.guard(omega, input);

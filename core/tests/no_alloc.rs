@@ -106,6 +106,11 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
             let mut seq = 0;
             let mut order = None;
             let mut commands = 0u64;
+            // The servos' lag as a position-controlled arm reports it (set-point ahead of
+            // the measured angles by 3 ms of the last command): a guarded approach halting
+            // at the touch takes it back inside the count.
+            let mut lag = JointVector::zeros();
+            let mut halts = 0u32;
             let n = allocations_during(|| {
                 for k in 0..2400u64 {
                     if k % 300 == 10 {
@@ -124,7 +129,7 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     seq += 1;
                     ws.compute_pose_and_jacobian(&cfg.model, &q);
                     let depth = -(ws.tcp_position() - tcp).dot(&normal);
-                    let mut force = if depth > 0.0 { -normal * 1000.0 * depth } else { Vector3::zeros() };
+                    let mut force = if depth > 0.0 { -normal * 1e4 * depth } else { Vector3::zeros() };
                     if (1700..1703).contains(&k) {
                         // An impact: the torque rows go infeasible (the fallback) and the
                         // force limit fires the reflex, whose retreat runs until the next move.
@@ -135,11 +140,13 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     state.stamp_ns = k * period_ns + 1;
                     state.sim_time = k as f64 * period;
                     state.q[..dof].copy_from_slice(&q.as_slice()[..dof]);
+                    state.flags |= tactus_core::messages::PLANT_COMMANDED_Q;
+                    state.q_commanded[..dof].copy_from_slice(&(q + lag).as_slice()[..dof]);
                     state.wrench[..3].copy_from_slice(force.as_slice());
                     if (1600..1603).contains(&k) {
                         // Joint 1 beyond its range by more than the rate allows: an empty box,
                         // an infeasible tick, answered with the fallback.
-                        state.q[0] = 2.5;
+                        (state.q[0], state.q_commanded[0]) = (2.5, 2.5);
                     }
                     if (1500..1503).contains(&k) {
                         state.q[0] = f64::NAN; // the malformed-state path must not allocate either
@@ -149,8 +156,12 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     }
                     let out = task.process(&state, order.as_ref(), state.stamp_ns);
                     task.sent(state.stamp_ns + 50_000);
+                    if task.controller().contact_event() == tactus_core::contact::ContactEvent::Halted {
+                        halts += 1;
+                    }
                     if let Some(cmd) = out.command {
                         commands += 1;
+                        lag = JointVector::from_column_slice(&cmd.omega) * 0.003;
                         // tactus-rt's per-tick trace record, as it makes it after each command.
                         std::hint::black_box(task.status().trace_record(7_000, 9_000));
                         q += JointVector::from_column_slice(&cmd.omega) * period;
@@ -163,6 +174,7 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
             assert_eq!(commands, 2400, "{name} {variant:?}: every state answered");
             assert_eq!(status.plant_restarts, 1);
             assert!(status.reflexes >= 1, "{name} {variant:?}: the reflex ran inside the count");
+            assert!(halts >= 1, "{name} {variant:?}: an approach halted (and took the lag back) inside the count");
             if variant != Variant::Jmpi {
                 assert!(status.infeasible_ticks >= 1, "{name} {variant:?}: the fallback ran inside the count");
             }

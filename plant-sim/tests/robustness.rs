@@ -99,6 +99,44 @@ fn a_force_past_the_torque_limit_stops_at_the_limit_on_a_stiff_surface() {
 }
 
 #[test]
+fn an_approach_halting_on_a_stiff_surface_stops_the_arm_where_it_touched() {
+    use tactus_core::contact::ContactEvent;
+    use tactus_core::controller::Variant;
+    use tactus_plant::scenario::Runner;
+    // The planar line presses 1 N at 1 kHz; under 300/s servos the arm's pose trails its
+    // set-point by 2.7 µm at contact_speed, which on 1e6 N/m is 2.7 N. The halt takes that
+    // lag back: the true force after it stays near the force at it (before: 2.8 N at the
+    // halt, 4.7 N three ticks on; the filter's lag held the halt back too).
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    for cell in ["stiffness = 1e6", "rigid = true"] {
+        let s = tactus_plant::robustness::scenario(&dir, "planar-line", cell).expect("scenario");
+        let fd = s.setpoint.force.peak();
+        let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
+        let mut halted = None;
+        let mut after = 0.0_f64;
+        for k in 0..s.ticks() {
+            let x = runner.tick().expect("tick");
+            match halted {
+                None if runner.task().controller().contact_event() == ContactEvent::Halted => {
+                    halted = Some((k, x.true_pressing_force));
+                }
+                Some((at, _)) if k <= at + 30 => after = after.max(x.true_pressing_force),
+                Some(_) => break,
+                None => {}
+            }
+        }
+        let (_, at_halt) = halted.unwrap_or_else(|| panic!("{cell}: the approach never halted"));
+        assert!(at_halt > 0.0 && at_halt <= 1.5 * fd, "{cell}: {at_halt} N at the halt");
+        // The lag running on would add 2.7 N (1e6 N/m) to 16 N (rigid); what is left is the
+        // last tick's motion and the dwell's hold (0.03 N on 1e6 N/m, 0.3 N on the table).
+        assert!(
+            after <= at_halt + 0.5 * fd && after <= 2.0 * fd,
+            "{cell}: {at_halt} N at the halt, {after} N in the 30 ticks after"
+        );
+    }
+}
+
+#[test]
 fn a_torque_limit_lowered_under_a_press_fires_the_reflex_and_the_arm_really_retreats() {
     use tactus_core::controller::Variant;
     use tactus_core::messages::Fault;
@@ -183,7 +221,7 @@ fn misses(c: &CellFigures) -> Vec<String> {
 fn every_cell_but_the_known_misses_meets_every_target() {
     // The misses the README lists, and why; any other cell missing a target is a regression,
     // and a listed cell that comes to meet them all should leave the list.
-    let known = [("iiwa-circle", "rigid"), ("planar-line", "1e6 N/m (1000×)"), ("planar-line", "rigid")];
+    let known = [("iiwa-circle", "rigid")];
     let mut unexpected = Vec::new();
     for c in cells() {
         let why = misses(c);
