@@ -701,7 +701,10 @@ impl ContactState {
         // Between the force where the count began and the settled one: a spring's secant
         // whatever the force was when it began (above the noise, it may be well above zero).
         let rise = pressing - self.secant_force;
-        let estimate = if self.secant_depth > 0.0 && rise > 2.0 * self.noise && rise > 0.0 {
+        // Over (nearly) no depth the rise is not the spring's: the halt holds still, and a
+        // force that grows meanwhile came from the slide (the iiwa circle on a rigid table:
+        // 1.4 N over 0.01 µm, 1e7 N/m, a force law gone slow and a lost contact).
+        let estimate = if self.secant_depth > MIN_EXCITATION && rise > 2.0 * self.noise && rise > 0.0 {
             rise / self.secant_depth
         } else {
             self.secant_floor
