@@ -491,7 +491,11 @@ impl ContactState {
                 } else if self.dwell_left > 0.0 {
                     self.follow_height(0.0, height, k, max_speed, period)
                 } else {
-                    if pressing >= threshold {
+                    // Still in contact (above the release force, or the dwell would have lost
+                    // it): a touch that halted just over the contact force may settle just
+                    // under it, and skipping the secant there left the prior (1000 N/m on
+                    // 1e5 N/m: the force law's first step overshot 157%).
+                    if pressing >= floor {
                         self.learn_secant(settings, pressing);
                     }
                     self.height_ref = f64::NAN;

@@ -68,6 +68,15 @@ enum Command {
         /// Run only the cells whose name contains this text (e.g. `rigid`, `delay`).
         #[arg(long)]
         cell: Option<String>,
+        /// Run each cell at this many touch phases (the surface lowered by k/N of one
+        /// period's approach at `contact_speed`, k = 0..N): where in the period the tool
+        /// meets the surface decides the touch's force on a stiff one.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+        phases: u32,
+        /// Override a [controller] setting of the robot configs for every cell, e.g. `--set
+        /// contact_speed=0.00045` (TOML value syntax; repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Run the paper's scenarios in-process and deterministically with rnn, noopt and jmpi,
     /// and print the figures beside the paper's.
@@ -331,12 +340,17 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tactus_bus::init_logging();
     let code = match cli.command {
-        Some(Command::Robustness { scenarios_dir, json, scenarios, cell }) => {
-            match tactus_plant::robustness::matrix(&scenarios_dir, &scenarios, cell.as_deref()) {
+        Some(Command::Robustness { scenarios_dir, json, scenarios, cell, phases, set }) => {
+            match overrides("set", &set).map_err(|e| e.to_string()).and_then(|set| {
+                tactus_plant::robustness::matrix(&scenarios_dir, &scenarios, cell.as_deref(), phases as usize, &set)
+                    .map_err(|e| e.to_string())
+            }) {
                 Ok(cells) => {
                     if json {
                         for c in &cells {
-                            println!("{}", serde_json::to_string(c).unwrap_or_default());
+                            let mut v = serde_json::to_value(c).unwrap_or_default();
+                            v["targets_missed"] = serde_json::json!(tactus_plant::robustness::targets_missed(c));
+                            println!("{v}");
                         }
                     } else {
                         print!("{}", tactus_plant::robustness::table(&cells));

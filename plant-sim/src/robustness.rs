@@ -46,8 +46,10 @@ pub const AFTER_TOUCH: f64 = 1.5;
 pub struct CellFigures {
     /// Scenario.
     pub scenario: String,
-    /// Plant variation.
+    /// Plant variation (with ` @k/N` when run at phase k of N, [`matrix`]).
     pub cell: String,
+    /// The commanded pressing force Fd, N.
+    pub force_n: f64,
     /// First true contact, s.
     pub touch_s: Option<f64>,
     /// Contact detected by the controller (the measured force crossed `contact_force`), s;
@@ -82,11 +84,18 @@ pub struct CellFigures {
 /// The scenario `name` of `dir`, set up for `cell`: the daemon's controller settings (the
 /// robot config's `[controller]`), the surface margin, the matrix's duration.
 pub fn scenario(dir: &std::path::Path, name: &str, cell: &str) -> Result<Scenario, ConfigError> {
+    scenario_set(dir, name, cell, &toml::Table::new())
+}
+
+/// [`scenario`] with `set` over the robot config's `[controller]` keys (e.g. a slower
+/// `contact_speed`).
+pub fn scenario_set(dir: &std::path::Path, name: &str, cell: &str, set: &toml::Table) -> Result<Scenario, ConfigError> {
     let path = dir.join(format!("{name}.toml"));
     let plain = Scenario::load(&path)?;
     let robot_text = tactus_core::config::read_text(&plain.robot.path)?;
     let robot: toml::Table = tactus_core::config::parse_toml(&plain.robot.path, &robot_text)?;
-    let controller = robot.get("controller").and_then(|c| c.as_table()).cloned().unwrap_or_default();
+    let mut controller = robot.get("controller").and_then(|c| c.as_table()).cloned().unwrap_or_default();
+    controller.extend(set.clone());
     let mut plant: toml::Table = tactus_core::config::parse_toml(&path, BASE)?;
     plant.extend(tactus_core::config::parse_toml::<toml::Table>(&path, cell)?);
     let mut s = Scenario::load_overridden(&path, &controller, &plant)?;
@@ -130,6 +139,7 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
     Ok(CellFigures {
         scenario: s.name.clone(),
         cell: cell.to_owned(),
+        force_n: fd,
         touch_s: touch.map(|i| trace[i].t),
         detected_s: detected.map(|i| trace[i].t),
         peak_n: peak,
@@ -151,9 +161,79 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
     })
 }
 
+/// The targets for one cell (true force after settling): the reasons it misses
+/// them, empty when it meets them all. Force error ≤ 1 N and RMS ≤ 0.3 N (0.5 N with a
+/// noisy sensor), settled within 1.5 s of the detected touch, no reflex, the true force
+/// never above 3× Fd, touch-down overshoot ≤ 50% of Fd (on 1e6 N/m ≤ 100% at 1 kHz, ≤ 200%
+/// at 100 Hz; none on the rigid table), no limit broken, chatter ≤ 1e-2 rad/s per tick, the
+/// circle within 1e-3 m (3e-3 m with friction).
+pub fn targets_missed(c: &CellFigures) -> Vec<String> {
+    let fd = c.force_n;
+    let mut why = Vec::new();
+    if c.reflexes > 0 {
+        why.push("reflex".to_string());
+    }
+    if c.peak_n > 3.0 * fd {
+        why.push(format!("peak {:.1} N above 3×Fd", c.peak_n));
+    }
+    let rms_bound = if c.cell.contains("noise") { 0.5 } else { 0.3 };
+    if !(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= rms_bound) {
+        why.push(format!("error {:.2} N, RMS {:.2} N", c.max_force_err_n, c.rms_force_err_n));
+    }
+    if !c.touch_to_settle_s.is_some_and(|t| t <= 1.5) {
+        why.push(match c.touch_to_settle_s {
+            Some(t) => format!("settled in {t:.2} s"),
+            None => "never settled".to_string(),
+        });
+    }
+    if !c.cell.contains("rigid") {
+        let bound = match (c.cell.contains("1e6"), c.scenario.starts_with("planar")) {
+            (true, true) => 100.0,
+            (true, false) => 200.0,
+            _ => 50.0,
+        };
+        if c.overshoot_pct > bound {
+            why.push(format!("overshoot {:.0}%", c.overshoot_pct));
+        }
+    }
+    if c.limit_violations > 0 {
+        why.push(match c.worst_violation {
+            Some(v) => format!(
+                "{} limits broken (worst: joint {}'s {} by {:.3} at {:.2} s)",
+                c.limit_violations,
+                v.joint + 1,
+                v.kind,
+                v.excess,
+                v.t
+            ),
+            None => format!("{} limits broken", c.limit_violations),
+        });
+    }
+    if !(c.chatter <= 1e-2) {
+        why.push(format!("chatter {:.1e}", c.chatter));
+    }
+    if c.scenario == "iiwa-circle" {
+        let bound = if c.cell.contains("friction") { 3e-3 } else { 1e-3 };
+        if !(c.max_pos_err_m <= bound) {
+            why.push(format!("off the circle by {:.2e} m", c.max_pos_err_m));
+        }
+    }
+    why
+}
+
 /// The cells of `dir`'s matrix: of the scenarios named in `only` (all four when empty),
-/// the cells whose name contains `cell` (all when `None`).
-pub fn matrix(dir: &std::path::Path, only: &[String], cell: Option<&str>) -> Result<Vec<CellFigures>, ConfigError> {
+/// the cells whose name contains `cell` (all when `None`). With `phases` > 1 each cell runs
+/// that many times, its real surface lowered by k/`phases` of one period's approach at
+/// `contact_speed` (k = 0..phases): where in the period the tool meets the surface decides
+/// how deep the last period's approach goes, and one run shows one phase. `set` overrides
+/// the robot configs' `[controller]` keys.
+pub fn matrix(
+    dir: &std::path::Path,
+    only: &[String],
+    cell: Option<&str>,
+    phases: usize,
+    set: &toml::Table,
+) -> Result<Vec<CellFigures>, ConfigError> {
     if let Some(unknown) = only.iter().find(|n| !SCENARIOS.contains(&n.as_str())) {
         return Err(tactus_core::config::invalid(
             dir,
@@ -165,8 +245,17 @@ pub fn matrix(dir: &std::path::Path, only: &[String], cell: Option<&str>) -> Res
     let mut out = Vec::new();
     for name in SCENARIOS.into_iter().filter(|n| only.is_empty() || only.iter().any(|o| o == n)) {
         for (cell, keys) in CELLS.into_iter().filter(|(c, _)| cell.is_none_or(|x| c.contains(x))) {
-            let s = scenario(dir, name, keys)?;
-            out.push(run_cell(&s, cell)?);
+            let s = scenario_set(dir, name, keys, set)?;
+            if phases <= 1 {
+                out.push(run_cell(&s, cell)?);
+                continue;
+            }
+            let step = s.controller.contact_speed * s.period / phases as f64;
+            for k in 0..phases {
+                let mut shifted = s.clone();
+                shifted.plant.surface_offset -= step * k as f64;
+                out.push(run_cell(&shifted, &format!("{cell} @{k}/{phases}"))?);
+            }
         }
     }
     Ok(out)
@@ -179,7 +268,7 @@ fn opt(x: Option<f64>) -> String {
 /// The matrix as a table, one row per cell.
 pub fn table(cells: &[CellFigures]) -> String {
     let mut s = format!(
-        "{:<13} {:<28} {:>7} {:>8} {:>8} {:>7} {:>9} {:>9} {:>9} {:>8} {:>7} {:>5} {:>7} {:>10}\n",
+        "{:<13} {:<34} {:>7} {:>8} {:>8} {:>7} {:>9} {:>9} {:>9} {:>8} {:>7} {:>5} {:>7} {:>10}  {}\n",
         "scenario",
         "plant",
         "touch s",
@@ -193,11 +282,12 @@ pub fn table(cells: &[CellFigures]) -> String {
         "settle",
         "viol",
         "reflex",
-        "K̂ N/m"
+        "K̂ N/m",
+        "targets"
     );
     for c in cells {
         s += &format!(
-            "{:<13} {:<28} {:>7} {:>8} {:>8.2} {:>7.0} {:>9.3} {:>9.3} {:>9.2e} {:>8.1e} {:>7} {:>5} {:>7} {:>10.3e}\n",
+            "{:<13} {:<34} {:>7} {:>8} {:>8.2} {:>7.0} {:>9.3} {:>9.3} {:>9.2e} {:>8.1e} {:>7} {:>5} {:>7} {:>10.3e}  {}\n",
             c.scenario,
             c.cell,
             opt(c.touch_s),
@@ -211,8 +301,18 @@ pub fn table(cells: &[CellFigures]) -> String {
             opt(c.touch_to_settle_s),
             c.limit_violations,
             c.reflexes,
-            c.stiffness_n_m
+            c.stiffness_n_m,
+            {
+                let why = targets_missed(c);
+                if why.is_empty() {
+                    "met".to_string()
+                } else {
+                    why.join("; ")
+                }
+            }
         );
     }
+    let met = cells.iter().filter(|c| targets_missed(c).is_empty()).count();
+    s += &format!("every target met in {met} of {} runs\n", cells.len());
     s
 }

@@ -3,13 +3,19 @@
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
-use tactus_plant::robustness::{matrix, CellFigures, CELLS, SCENARIOS};
+use tactus_plant::robustness::{matrix, targets_missed, CellFigures, CELLS, SCENARIOS};
 
 fn cells() -> &'static Vec<CellFigures> {
     static CELLS_RUN: OnceLock<Vec<CellFigures>> = OnceLock::new();
     CELLS_RUN.get_or_init(|| {
-        matrix(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios"), &[], None)
-            .expect("the matrix runs")
+        matrix(
+            &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios"),
+            &[],
+            None,
+            1,
+            &toml::Table::new(),
+        )
+        .expect("the matrix runs")
     })
 }
 
@@ -170,74 +176,29 @@ fn a_torque_limit_lowered_under_a_press_fires_the_reflex_and_the_arm_really_retr
     assert!(along <= 1e-3, "no motion along the surface: {along}");
 }
 
-/// The targets for one cell (true force after settling): the reasons it misses
-/// them, empty when it meets them all.
-fn misses(c: &CellFigures) -> Vec<String> {
-    let fd = match c.scenario.as_str() {
-        "planar-point" => 10.0,
-        "planar-line" => 1.0,
-        _ => 5.0,
-    };
-    let mut why = Vec::new();
-    if c.reflexes > 0 {
-        why.push("reflex".to_string());
-    }
-    if c.peak_n > 3.0 * fd {
-        why.push(format!("peak {:.1} N above 3×Fd", c.peak_n));
-    }
-    let rms_bound = if c.cell.contains("noise") { 0.5 } else { 0.3 };
-    if !(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= rms_bound) {
-        why.push(format!("error {:.2} N, RMS {:.2} N", c.max_force_err_n, c.rms_force_err_n));
-    }
-    if !c.touch_to_settle_s.is_some_and(|t| t <= 1.5) {
-        why.push(format!("settled in {:?} s", c.touch_to_settle_s));
-    }
-    if !c.cell.contains("rigid") {
-        let bound = match (c.cell.contains("1e6"), c.scenario.starts_with("planar")) {
-            (true, true) => 100.0,
-            (true, false) => 200.0,
-            _ => 50.0,
-        };
-        if c.overshoot_pct > bound {
-            why.push(format!("overshoot {:.0}%", c.overshoot_pct));
-        }
-    }
-    if c.limit_violations > 0 {
-        why.push(format!("limits broken {:?}", c.worst_violation));
-    }
-    if !(c.chatter <= 1e-2) {
-        why.push(format!("chatter {}", c.chatter));
-    }
-    if c.scenario == "iiwa-circle" {
-        let bound = if c.cell.contains("friction") { 3e-3 } else { 1e-3 };
-        if !(c.max_pos_err_m <= bound) {
-            why.push(format!("off the circle by {:.2e} m", c.max_pos_err_m));
-        }
-    }
-    why
-}
-
 #[test]
-fn a_touch_on_1e6_n_per_m_meets_every_target_wherever_in_the_period_it_comes() {
-    // Where in the period the tool meets the surface decides how deep one period's approach
-    // goes; the matrix has one phase per cell. Five more, a fifth of a period's approach
-    // apart (the surface moved by contact_speed·T/5).
+fn every_cell_off_the_rigid_table_meets_every_target_wherever_in_the_period_it_touches() {
+    // Where in the period the tool meets the surface decides how deep the last period's
+    // approach goes, and the matrix runs one phase per cell: four, a quarter of a period's
+    // approach apart. (A touch that halted just over the contact force and settled just
+    // under it once skipped the touch-down secant: the planar line on 1e5 N/m overshot 157%
+    // at one phase in four.) The rigid table's cells are judged in the next test.
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
-    let mut failed = Vec::new();
-    for name in SCENARIOS {
-        for k in 1..=5 {
-            let probe = tactus_plant::robustness::scenario(&dir, name, "stiffness = 1e6").expect("scenario");
-            let step = probe.controller.contact_speed * probe.period / 5.0;
-            let offset = -0.02 - step * k as f64;
-            let keys = format!("stiffness = 1e6\nsurface_offset = {offset}");
-            let s = tactus_plant::robustness::scenario(&dir, name, &keys).expect("scenario");
-            let c = tactus_plant::robustness::run_cell(&s, &format!("1e6 N/m, phase {k}/5")).expect("cell");
-            let why = misses(&c);
-            if !why.is_empty() {
-                failed.push(format!("{name} phase {k}/5: {} (peak {:.2} N)", why.join("; "), c.peak_n));
-            }
-        }
+    let runs = matrix(&dir, &[], None, 4, &toml::Table::new()).expect("the phases run");
+    assert_eq!(runs.len(), 4 * SCENARIOS.len() * CELLS.len());
+    for c in &runs {
+        // The rigid table's too: never past the hard limit without the reflex.
+        assert!(c.peak_n <= 50.0 || c.reflexes > 0, "{c:?}");
     }
+    let failed: Vec<String> = runs
+        .iter()
+        .filter(|c| !c.cell.contains("rigid"))
+        .filter_map(|c| {
+            let why = targets_missed(c);
+            (!why.is_empty())
+                .then(|| format!("{} / {}: {} (peak {:.2} N)", c.scenario, c.cell, why.join("; "), c.peak_n))
+        })
+        .collect();
     assert!(failed.is_empty(), "{}", failed.join("\n"));
 }
 
@@ -245,13 +206,13 @@ fn a_touch_on_1e6_n_per_m_meets_every_target_wherever_in_the_period_it_comes() {
 fn every_cell_but_the_rigid_touches_that_the_phase_decides_meets_every_target() {
     // On a rigid table the servos are the only compliance (3e6 to 1e7 N/m along the normal):
     // the touch presses K·v·δ, δ how far into its period the tool meets the table, so
-    // these cells meet every target at some phases and not at others (README: the iiwa
-    // point 6, the iiwa circle 2, the planar line 5 of 10 phases; the safety test above
-    // holds in all). Any other cell missing a target is a regression.
+    // these cells meet every target at some phases and not at others (README, `--phases
+    // 10`: the iiwa point at 6, the iiwa circle at 1, the planar line at 5 of 10; the
+    // safety test above holds at all). Any other cell missing a target is a regression.
     let phase_bound = [("iiwa-point", "rigid"), ("iiwa-circle", "rigid"), ("planar-line", "rigid")];
     let mut unexpected = Vec::new();
     for c in cells() {
-        let why = misses(c);
+        let why = targets_missed(c);
         if !why.is_empty() && !phase_bound.contains(&(c.scenario.as_str(), c.cell.as_str())) {
             unexpected.push(format!("{} / {}: {}", c.scenario, c.cell, why.join("; ")));
         }
