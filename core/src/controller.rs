@@ -1216,8 +1216,7 @@ impl ActiveController {
             // The last command held for a period moves the tool by p(θ + ωT) − p(θ); the rows
             // ask J·ω·T of it, so the rest (the curvature) is taken off their rate.
             let t = settings.period;
-            let ahead = input.q + self.last_omega * t;
-            let moved = KinematicsWorkspace::tcp_position_at(model, &ahead) - self.ws.tcp_position();
+            let moved = self.ws.tcp_position_moved(model, &(self.last_omega * t)) - self.ws.tcp_position();
             let mut drift = (moved - jp * self.last_omega * t) / t;
             if *task == TaskSpace::Planar {
                 drift.z = 0.0;

@@ -125,6 +125,30 @@ impl KinematicsWorkspace {
         (frame * model.tip).translation.vector
     }
 
+    /// The TCP position at `θ + step` (m, base frame), where `θ` is the last
+    /// [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian)'s: the product of
+    /// exponentials with that pose as its reference, each joint's motion about (or along)
+    /// its axis as the workspace holds it, applied from the tip joint to the base one. Exact
+    /// (not a linearisation), without a new chain of transforms: a third of
+    /// [`tcp_position_at`](Self::tcp_position_at)'s work for the one-period look-ahead.
+    ///
+    /// Real-time safe: no allocation.
+    pub fn tcp_position_moved(&self, model: &RobotModel, step: &JointVector) -> Vector3<f64> {
+        let mut p = self.tcp.translation.vector;
+        for (i, joint) in model.joints().iter().enumerate().rev() {
+            let (axis, d) = (self.axes[i], step[i]);
+            if joint.kind == JointKind::Prismatic {
+                p += axis * d;
+                continue;
+            }
+            let (s, c) = small_sin_cos(d);
+            let v = p - self.origins[i];
+            // Rodrigues: v·cos d + (k × v)·sin d + k(k·v)(1 − cos d).
+            p = self.origins[i] + v * c + axis.cross(&v) * s + axis * (axis.dot(&v) * (1.0 - c));
+        }
+        p
+    }
+
     /// For a constant force `force` (N, base frame) at the TCP computes `τ = J_pᵀF`, the
     /// closed-form `H = ∂(J_pᵀF)/∂θ` and the gradient `Hᵀτ`. Uses the pose and Jacobian
     /// of the last [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian).
@@ -152,4 +176,17 @@ impl KinematicsWorkspace {
         // H is symmetric, so Hᵀτ = Hτ.
         self.torque_norm_gradient = self.force_hessian * self.tau;
     }
+}
+
+/// `(sin x, cos x)`, by Taylor series where `|x| ≤ 0.05` (one period's joint motion): their
+/// first omitted terms are below 1e-17 there, so the series are as exact as `sin_cos`, at
+/// a few multiplications instead of a libm call.
+fn small_sin_cos(x: f64) -> (f64, f64) {
+    if x.abs() > 0.05 {
+        return x.sin_cos();
+    }
+    let x2 = x * x;
+    let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
+    let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+    (s, c)
 }

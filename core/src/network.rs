@@ -545,9 +545,6 @@ fn solve_steps(problem: &TickProblem, state: &mut NetworkState, settings: &Solve
     SolveReport { status, residual, iterations }
 }
 
-/// Rows [`polish`] weighs: the task rows, the normal row, one torque row per joint.
-const MAX_POLISH_ROWS: usize = MAX_TASK_ROWS + 1 + crate::model::MAX_JOINTS;
-
 /// How much more [`polish`] weighs an error along the contact normal than one along the
 /// surface: when the box leaves too few joints for every row, the tool leaves its path
 /// before it presses harder (on a stiff surface a row error along the normal is force).
@@ -615,19 +612,29 @@ pub fn polish(
     for _ in 0..2 * MAX_JOINTS {
         let rate_error = p.task_rate - p.task_jacobian * w;
         let hw = p.torque_rows * w;
-        let mut a = SMatrix::<f64, MAX_POLISH_ROWS, MAX_JOINTS>::zeros();
-        let mut b = SVector::<f64, MAX_POLISH_ROWS>::zeros();
+        // The normal equations AᵀA·step = Aᵀb, summed row by row over the rows in use (the
+        // task's, the normal's, the held torque rows; a fixed joint's column is zero): the
+        // full 14-row A was half zeros.
+        let mut m = SMatrix::<f64, MAX_JOINTS, MAX_JOINTS>::zeros();
+        let mut atb = JointVector::zeros();
+        let mut add_row = |row: JointVector, rhs: f64| {
+            let mut r = row;
+            for (j, &f) in fixed.iter().enumerate() {
+                if f {
+                    r[j] = 0.0;
+                }
+            }
+            m.ger(1.0, &r, &r, 1.0);
+            atb += r * rhs;
+        };
         for r in 0..p.task_rows {
-            a.row_mut(r).copy_from(&p.task_jacobian.row(r));
-            b[r] = rate_error[r];
+            add_row(p.task_jacobian.row(r).transpose(), rate_error[r]);
         }
         let along: f64 = (0..p.position_rows.min(3)).map(|k| normal[k] * rate_error[k]).sum();
-        a.row_mut(MAX_TASK_ROWS).copy_from(&(normal_row.transpose() * NORMAL_ROW_WEIGHT));
-        b[MAX_TASK_ROWS] = NORMAL_ROW_WEIGHT * along;
+        add_row(normal_row * NORMAL_ROW_WEIGHT, NORMAL_ROW_WEIGHT * along);
         // Held torque rows weigh more than any task row: they are constraints.
         for i in 0..n {
             if held[i] {
-                let r = MAX_TASK_ROWS + 1 + i;
                 let to_bound = if hw[i] > p.torque_upper[i] {
                     p.torque_upper[i] - hw[i]
                 } else if -hw[i] > p.torque_lower[i] {
@@ -635,16 +642,9 @@ pub fn polish(
                 } else {
                     0.0
                 };
-                a.row_mut(r).copy_from(&(p.torque_rows.row(i) * 1e3));
-                b[r] = 1e3 * to_bound;
+                add_row(p.torque_rows.row(i).transpose() * 1e3, 1e3 * to_bound);
             }
         }
-        for (j, &f) in fixed.iter().enumerate() {
-            if f {
-                a.column_mut(j).fill(0.0);
-            }
-        }
-        let mut m = a.transpose() * a;
         // Regularised relative to the rows' scale (held torque rows weigh 1e3): a fixed
         // 1e-9 vanished in rounding and rank-deficient sets failed the factorisation.
         let ridge = 1e-12 * m.trace() + 1e-12;
@@ -654,7 +654,7 @@ pub fn polish(
         let Some(ch) = m.cholesky() else {
             return Polish::Refused;
         };
-        let step = ch.solve(&(a.transpose() * b));
+        let step = ch.solve(&atb);
         if !step.iter().all(|x| x.is_finite()) {
             return Polish::Refused;
         }

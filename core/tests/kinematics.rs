@@ -109,8 +109,30 @@ fn force() -> impl Strategy<Value = Vector3<f64>> {
     (-20.0f64..20.0, -20.0f64..20.0, -20.0f64..20.0).prop_map(|(x, y, z)| Vector3::new(x, y, z))
 }
 
+/// One period's joint motion and more (past the series' ±0.05 rad, the libm branch).
+fn steps(n: usize) -> impl Strategy<Value = JointVector> {
+    proptest::collection::vec(-0.08f64..0.08, n).prop_map(|v| joint_vector(&v))
+}
+
+fn check_moved_against_fk(model: &RobotModel, q: JointVector, step: JointVector) -> Result<(), TestCaseError> {
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(model, &q);
+    let moved = ws.tcp_position_moved(model, &step);
+    let direct = KinematicsWorkspace::tcp_position_at(model, &(q + step));
+    prop_assert!((moved - direct).amax() <= 1e-12, "moved {moved:?}, FK {direct:?}");
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn the_tcp_moved_from_the_last_pose_is_the_fk_at_the_moved_angles(q in angles(7), d in steps(7), p in angles(4), e in steps(4)) {
+        check_moved_against_fk(&common::robot("iiwa7.toml").model, q, d)?;
+        check_moved_against_fk(&common::robot("planar4.toml").model, p, e)?;
+        let model = RobotModel::from_urdf_str(MIXED_CHAIN, "base", "tip").expect("mixed chain loads");
+        check_moved_against_fk(&model, p, e)?;
+    }
 
     #[test]
     fn iiwa7_jacobian_matches_finite_difference_of_fk(q in angles(7)) {
