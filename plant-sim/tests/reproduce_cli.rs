@@ -156,3 +156,37 @@ fn mcap_files_hold_every_tick_of_each_run_and_are_reproducible() {
     assert!(std::fs::read(dir.join("planar-point-rnn.mcap")).expect("again") == first, "the same bytes again");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn robustness_runs_cells_at_touch_phases_says_what_each_misses_and_takes_controller_overrides() {
+    let args = ["robustness", "--scenario", "iiwa-point", "--cell", "rigid", "--phases", "2", "--json"];
+    let (code, out, err) = sim(&args);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<serde_json::Value> = out.lines().map(|l| serde_json::from_str(l).expect("json line")).collect();
+    let cells: Vec<&str> = rows.iter().map(|r| r["cell"].as_str().expect("cell")).collect();
+    assert_eq!(cells, ["rigid @0/2", "rigid @1/2"]);
+    // Half a period's approach deeper, the rigid table's touch presses harder (K·v·δ).
+    let peaks: Vec<f64> = rows.iter().map(|r| r["peak_n"].as_f64().expect("peak")).collect();
+    assert!((peaks[0] - peaks[1]).abs() > 1.0, "the phase moved the touch's force: {peaks:?}");
+    for r in &rows {
+        let missed = r["targets_missed"].as_array().expect("targets_missed");
+        let over = r["peak_n"].as_f64().expect("peak") > 3.0 * r["force_n"].as_f64().expect("Fd");
+        assert_eq!(over, missed.iter().any(|m| m.as_str().is_some_and(|m| m.contains("3×Fd"))), "{r}");
+    }
+    // A slower last centimetre touches later.
+    let slow = ["robustness", "--scenario", "iiwa-point", "--cell", "rigid", "--json", "--set", "contact_speed=0.0004"];
+    let (code, out, err) = sim(&slow);
+    assert_eq!(code, 0, "{err}");
+    let row: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
+    assert!(row["touch_s"].as_f64() > rows[0]["touch_s"].as_f64(), "{row}");
+    // The table counts the runs that meet every target.
+    let (code, out, _) = sim(&["robustness", "--scenario", "planar-point", "--cell", "1e4"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("every target met in 1 of 1 runs"), "{out}");
+    // Bad input is refused by name.
+    let (code, _, err) = sim(&["robustness", "--set", "no_such_key=1", "--cell", "rigid"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("no_such_key"), "{err}");
+    let (code, _, err) = sim(&["robustness", "--phases", "0"]);
+    assert_eq!(code, 2, "{err}");
+}
