@@ -583,8 +583,9 @@ fn wait_until_deadline(
 ) -> bool {
     while bus::monotonic_ns() < deadline && !bus::termination_requested() {
         let _ = bus::wait_until(listener, deadline);
-        if host_stalled(bus::monotonic_ns().saturating_sub(deadline), period_ns) {
-            task.host_stalled();
+        let late = bus::monotonic_ns().saturating_sub(deadline);
+        if host_stalled(late, period_ns) {
+            task.host_stalled(late / period_ns.max(1));
         }
         if take_command(task, port) {
             return true;
@@ -631,7 +632,7 @@ fn sleep_to_next_period(task: &mut PlantTask, deadline: u64, period_ns: u64) -> 
     bus::sleep_until_ns(deadline);
     let now = bus::monotonic_ns();
     if host_stalled(now.saturating_sub(deadline), period_ns) {
-        task.host_stalled();
+        task.host_stalled(now.saturating_sub(deadline) / period_ns.max(1));
     }
     let mut next = deadline + period_ns;
     if now > next {

@@ -210,10 +210,13 @@ impl PlantTask {
         out
     }
 
-    /// This process woke half a period or more late (the host stalled it): a miss of this
-    /// period or the next is the host's, not the daemon's.
-    pub fn host_stalled(&mut self) {
-        self.stalled_until_seq = self.seq + 1;
+    /// This process woke half a period or more late (the host stalled it), by
+    /// `periods_late` whole periods: a miss of this period, of the next, and of every period
+    /// the stall lasted into is the host's, not the daemon's (a 2.6 ms freeze of the VM at
+    /// 1 kHz once left a late answer two periods on, which a window of two counted as the
+    /// daemon's).
+    pub fn host_stalled(&mut self, periods_late: u64) {
+        self.stalled_until_seq = self.stalled_until_seq.max(self.seq + 1 + periods_late);
     }
 
     /// In lockstep, a state the daemon did not answer goes out again under the same number.

@@ -96,12 +96,30 @@ fn a_late_command_is_counted_late_unless_the_host_stalled_us() {
     assert_eq!((t.counters().late, t.counters().missing), (1, 1), "late, and this period unanswered");
     // The host stalled this process: the miss is the host's, not the daemon's.
     t.state(2 * PERIOD_NS);
-    t.host_stalled();
+    t.host_stalled(0);
     assert_eq!(t.receive(&command(5, 3, 1), 2 * PERIOD_NS + 10).receipt, Receipt::Late);
     let end = t.end_period();
     assert!(!end.answered);
     let c = t.counters();
     assert_eq!((c.late, c.missing, c.host_stalls), (1, 1, 2), "this late and missing answer are the host's");
+}
+
+#[test]
+fn a_stall_of_several_periods_excuses_the_misses_it_lasted_into_and_no_more() {
+    let mut t = task(false);
+    period(&mut t, 0, Some(command(5, 1, 1)));
+    // The host froze this process for three periods (it woke 3.4 periods late): the
+    // unanswered periods it lasted into, and the next, are the host's.
+    t.state(PERIOD_NS);
+    t.host_stalled(3);
+    t.end_period();
+    for k in 2..=5u64 {
+        period(&mut t, k * PERIOD_NS, None);
+    }
+    assert_eq!((t.counters().missing, t.counters().host_stalls), (0, 5), "{:?}", t.counters());
+    // The period after the window is the daemon's again.
+    period(&mut t, 6 * PERIOD_NS, None);
+    assert_eq!((t.counters().missing, t.counters().host_stalls), (1, 5), "{:?}", t.counters());
 }
 
 #[test]
@@ -220,7 +238,7 @@ fn the_plant_task_allocates_nothing_after_new() {
                 _ => {} // silent: the plant holds after 20 periods
             }
             if k % 500 == 7 {
-                t.host_stalled();
+                t.host_stalled(0);
             }
             let end = t.end_period();
             t.step(&end.applied);
