@@ -129,8 +129,9 @@ impl KinematicsWorkspace {
     /// [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian)'s: the product of
     /// exponentials with that pose as its reference, each joint's motion about (or along)
     /// its axis as the workspace holds it, applied from the tip joint to the base one. Exact
-    /// (not a linearisation), without a new chain of transforms: a third of
-    /// [`tcp_position_at`](Self::tcp_position_at)'s work for the one-period look-ahead.
+    /// (not a linearisation), without a new chain of transforms: one vector rotation per
+    /// joint where [`tcp_position_at`](Self::tcp_position_at) multiplies two isometries
+    /// and calls `sin_cos`.
     ///
     /// Real-time safe: no allocation.
     pub fn tcp_position_moved(&self, model: &RobotModel, step: &JointVector) -> Vector3<f64> {

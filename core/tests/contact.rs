@@ -27,6 +27,34 @@ impl Line {
     }
 }
 
+/// One tick: the reading `f` sensed, the normal speed for the press `fd` (margin 1 cm,
+/// k = 8/s, at most 0.1 m/s), the tool moved by it.
+fn step(
+    c: &mut ContactState,
+    s: &ContactSettings,
+    line: &mut Line,
+    f: &Vector3<f64>,
+    fd: f64,
+    period: f64,
+) -> tactus_core::contact::NormalCommand {
+    c.sense(s, f, period);
+    let cmd = c.normal_speed(
+        s,
+        &N,
+        &(N * line.height),
+        &Vector3::zeros(),
+        line.height,
+        Some(0.01),
+        fd,
+        0.0,
+        8.0,
+        0.1,
+        period,
+    );
+    line.height += cmd.speed * period;
+    cmd
+}
+
 fn run(
     c: &mut ContactState,
     s: &ContactSettings,
@@ -38,21 +66,7 @@ fn run(
     let mut out = Vec::new();
     for _ in 0..ticks {
         let f = line.force();
-        c.sense(s, &f, period);
-        let cmd = c.normal_speed(
-            s,
-            &N,
-            &(N * line.height),
-            &Vector3::zeros(),
-            line.height,
-            Some(0.01),
-            fd,
-            0.0,
-            8.0,
-            0.1,
-            period,
-        );
-        line.height += cmd.speed * period;
+        let cmd = step(c, s, line, &f, fd, period);
         out.push((-N.dot(&f), cmd.event, cmd.speed));
     }
     out
@@ -184,21 +198,7 @@ fn run_imperfect(
         seed ^= seed >> 7;
         seed ^= seed << 17;
         f.z += noise * 3f64.sqrt() * (2.0 * (seed >> 11) as f64 / (1u64 << 53) as f64 - 1.0);
-        c.sense(s, &f, period);
-        let cmd = c.normal_speed(
-            s,
-            &N,
-            &(N * line.height),
-            &Vector3::zeros(),
-            line.height,
-            Some(0.01),
-            fd,
-            0.0,
-            8.0,
-            0.1,
-            period,
-        );
-        line.height += cmd.speed * period;
+        let cmd = step(c, s, line, &f, fd, period);
         line.surface += drift * period;
         out.push(-N.dot(&line.force()));
     }
