@@ -931,19 +931,23 @@ impl ActiveController {
                 network::bound_self_motion(&self.problem, &mut omega, self.base.settings.max_self_motion_rate);
             }
         }
-        let status = if report.status == SolveStatus::Infeasible {
+        let (status, residuals) = if report.status == SolveStatus::Infeasible {
             // No command meets every constraint: the network's clipped-dual compromise is an
             // arbitrary command (controller.md section 11), so it never leaves. The fallback
             // keeps the tool where it is along the surface and lets the force law retreat.
             omega = self.fallback(self.normal_speed.max(0.0));
             self.state.omega = omega;
-            TickStatus::Infeasible
-        } else if report.status == SolveStatus::Saturated {
-            TickStatus::Saturated
-        } else if self.problem.residuals(&omega).within(&self.base.settings.tolerances) {
-            TickStatus::Tracking
+            (TickStatus::Infeasible, self.problem.residuals(&omega))
         } else {
-            TickStatus::Unconverged
+            let residuals = self.problem.residuals(&omega);
+            let status = if report.status == SolveStatus::Saturated {
+                TickStatus::Saturated
+            } else if residuals.within(&self.base.settings.tolerances) {
+                TickStatus::Tracking
+            } else {
+                TickStatus::Unconverged
+            };
+            (status, residuals)
         };
         if status != TickStatus::Tracking {
             self.contact.hold_integral();
@@ -956,7 +960,7 @@ impl ActiveController {
         TickOutput {
             omega,
             status,
-            residuals: self.problem.residuals(&omega),
+            residuals,
             report,
             errors,
             tau_norm: self.ws.tau.norm(),
@@ -1140,14 +1144,13 @@ impl ActiveController {
         // the rate from moving into the surface, J_pᵀK̂nnᵀJ_p·ω (controller.md section 11),
         // which exists even when Fd = 0.
         let (hessian, tau_rate_ff) = if learned {
-            let measured = self.contact.force();
-            self.ws.compute_force_hessian(model, &measured);
+            let measured = self.ws.force_hessian_at(model, &self.contact.force());
             let n_jp = jp.transpose() * sp.normal;
             // Only a surface in contact turns motion into torque: searching for a lost one
             // with the stiffness learned on it would forbid the search itself.
             let touching = self.contact.phase() == crate::messages::Phase::Contact;
             let into = n_jp * n_jp.transpose() * if touching { self.contact.stiffness() } else { 0.0 };
-            (self.ws.force_hessian + into, JointVector::zeros())
+            (measured + into, JointVector::zeros())
         } else {
             (self.ws.force_hessian, jp.transpose() * sp.force_rate)
         };

@@ -161,21 +161,46 @@ impl KinematicsWorkspace {
     /// Real-time safe: no allocation.
     pub fn compute_force_hessian(&mut self, model: &RobotModel, force: &Vector3<f64>) {
         self.force = *force;
-        let n = model.dof();
-        let joints = model.joints();
+        self.force_hessian = self.force_hessian_at(model, force);
         self.tau.fill(0.0);
-        self.force_hessian.fill(0.0);
-        for b in 0..n {
-            let jp_b: Vector3<f64> = self.jacobian.fixed_view::<3, 1>(0, b).into_owned();
-            self.tau[b] = jp_b.dot(force);
-            for (a, joint_a) in joints.iter().enumerate().take(b + 1) {
-                let h = if joint_a.kind.is_rotational() { force.dot(&self.axes[a].cross(&jp_b)) } else { 0.0 };
-                self.force_hessian[(a, b)] = h;
-                self.force_hessian[(b, a)] = h;
-            }
+        let columns = &self.jacobian.data.0;
+        for (b, c) in columns.iter().enumerate().take(model.dof()) {
+            self.tau[b] = c[0] * force.x + c[1] * force.y + c[2] * force.z;
         }
         // H is symmetric, so Hᵀτ = Hτ.
         self.torque_norm_gradient = self.force_hessian * self.tau;
+    }
+
+    /// `H = ∂(J_pᵀF)/∂θ` for a constant force `force` (N, base frame) at the TCP, as
+    /// [`compute_force_hessian`](Self::compute_force_hessian) computes it, without `τ`
+    /// and the gradient and without storing it (the controller's torque-rate rows take it
+    /// of the measured force, its objective of the commanded one).
+    ///
+    /// Real-time safe: no allocation.
+    pub fn force_hessian_at(&self, model: &RobotModel, force: &Vector3<f64>) -> JointMatrix {
+        let n = model.dof();
+        // f·(z_a × J_p,b) = J_p,b·(f × z_a): one cross product per joint, not per pair.
+        let mut lever = [[0.0; 3]; MAX_JOINTS];
+        for (a, joint_a) in model.joints().iter().enumerate().take(n) {
+            if joint_a.kind.is_rotational() {
+                let g = force.cross(&self.axes[a]);
+                lever[a] = [g.x, g.y, g.z];
+            }
+        }
+        let mut out = JointMatrix::zeros();
+        // Column-major storage: `data.0[column][row]`.
+        let columns = &self.jacobian.data.0;
+        let hessian = &mut out.data.0;
+        for b in 0..n {
+            let c = &columns[b];
+            for a in 0..=b {
+                let g = &lever[a];
+                let h = g[0] * c[0] + g[1] * c[1] + g[2] * c[2];
+                hessian[b][a] = h;
+                hessian[a][b] = h;
+            }
+        }
+        out
     }
 }
 

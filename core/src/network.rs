@@ -369,25 +369,35 @@ impl Operator {
 
     /// `F(x)` into `out`.
     #[inline(always)]
-    fn eval(&self, x: &Xi, out: &mut Xi) {
+    fn eval<const FUSED: bool>(&self, x: &Xi, out: &mut Xi) {
         const N: usize = MAX_JOINTS;
+        // Blocks of four rows, each summed over the columns in a register: written as one
+        // sweep over the rows per column, the fused build kept the sums in memory.
         let mut stacked = [0.0; OMEGA_ROWS];
-        for (column, &w) in self.omega_columns.iter().zip(&x[..AT_TASK]) {
-            for i in 0..OMEGA_ROWS {
-                stacked[i] += column[i] * w;
+        for block in (0..OMEGA_ROWS).step_by(4) {
+            let mut sum = [0.0; 4];
+            for (column, &w) in self.omega_columns.iter().zip(&x[..AT_TASK]) {
+                for k in 0..4 {
+                    sum[k] = multiply_add::<FUSED>(column[block + k], w, sum[k]);
+                }
             }
+            stacked[block..block + 4].copy_from_slice(&sum);
         }
         let mut gradient = [0.0; N];
-        for (column, &l) in self.task_columns.iter().zip(&x[AT_TASK..AT_LOWER]) {
-            for i in 0..N {
-                gradient[i] += column[i] * l;
+        for block in (0..N).step_by(4) {
+            let mut sum = [0.0; 4];
+            for (column, &l) in self.task_columns.iter().zip(&x[AT_TASK..AT_LOWER]) {
+                for k in 0..4 {
+                    sum[k] = multiply_add::<FUSED>(column[block + k], l, sum[k]);
+                }
             }
-        }
-        for (k, column) in self.torque_columns.iter().enumerate() {
-            let d = x[AT_UPPER + k] - x[AT_LOWER + k];
-            for i in 0..N {
-                gradient[i] += column[i] * d;
+            for (j, column) in self.torque_columns.iter().enumerate() {
+                let d = x[AT_UPPER + j] - x[AT_LOWER + j];
+                for k in 0..4 {
+                    sum[k] = multiply_add::<FUSED>(column[block + k], d, sum[k]);
+                }
             }
+            gradient[block..block + 4].copy_from_slice(&sum);
         }
         let q = &self.constant;
         for i in 0..N {
@@ -456,30 +466,48 @@ const STEP_MIN: f64 = 1e-4;
 const STEP_MAX: f64 = 4.0;
 const LIPSCHITZ_SAFETY: f64 = 0.9;
 
+/// `a·b + c`: rounded once where `FUSED` (a fused multiply-add, one instruction on a CPU
+/// with FMA, and a correctly rounded library call elsewhere, so the two agree to the last
+/// bit), twice otherwise.
+#[inline(always)]
+fn multiply_add<const FUSED: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FUSED {
+        a.mul_add(b, c)
+    } else {
+        c + a * b
+    }
+}
+
 /// Runs the network on `problem` from `state` (warm start) until the natural residual
 /// meets the tolerance or the budget is spent. `state.omega` always ends inside the box.
 ///
 /// Real-time safe: fixed-size arithmetic only, no allocation, no panic.
 pub fn solve(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSettings) -> SolveReport {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, the one feature `solve_avx2` is compiled for.
-        return unsafe { solve_avx2(problem, state, settings) };
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has AVX2 and FMA, the features `solve_avx2_fma` is compiled for.
+        return unsafe { solve_avx2_fma(problem, state, settings) };
     }
-    solve_steps(problem, state, settings)
+    solve_steps::<false>(problem, state, settings)
 }
 
-/// [`solve_steps`] compiled for AVX2 (four rates or multipliers per instruction where the
-/// baseline x86-64 has two). Rust never fuses a multiply and an add on its own, so the
-/// result is the same to the last bit as the baseline's.
+/// [`solve_steps`] with fused multiply-adds, compiled for AVX2 and FMA: four rates or
+/// multipliers per instruction where the baseline x86-64 has two, and one instruction per
+/// product-and-sum in the operator's products where it has two (the network's steps were
+/// half the tick). Rust never fuses on its own: the result is the same to the last bit as
+/// `solve_steps::<true>` compiled for any CPU (a few ulp from the unfused baseline's).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn solve_avx2(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSettings) -> SolveReport {
-    solve_steps(problem, state, settings)
+#[target_feature(enable = "avx2,fma")]
+fn solve_avx2_fma(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSettings) -> SolveReport {
+    solve_steps::<true>(problem, state, settings)
 }
 
 #[inline(always)]
-fn solve_steps(problem: &TickProblem, state: &mut NetworkState, settings: &SolveSettings) -> SolveReport {
+fn solve_steps<const FUSED: bool>(
+    problem: &TickProblem,
+    state: &mut NetworkState,
+    settings: &SolveSettings,
+) -> SolveReport {
     let op = Operator::new(problem, settings.dual_bound);
     let mut f = [0.0; XI_LEN];
     let mut trial = [0.0; XI_LEN];
@@ -491,7 +519,7 @@ fn solve_steps(problem: &TickProblem, state: &mut NetworkState, settings: &Solve
     let mut iterations = 0;
     let mut residual;
     loop {
-        op.eval(&x, &mut f);
+        op.eval::<FUSED>(&x, &mut f);
         residual = op.natural_residual(&x, &f);
         if !(residual > settings.tolerance) || iterations >= settings.max_iterations {
             break;
@@ -509,7 +537,7 @@ fn solve_steps(problem: &TickProblem, state: &mut NetworkState, settings: &Solve
                 let mut rho = step.clamp(STEP_MIN, STEP_MAX);
                 loop {
                     op.project_step(&x, &f, rho, &mut trial);
-                    op.eval(&trial, &mut f_trial);
+                    op.eval::<FUSED>(&trial, &mut f_trial);
                     // Squared: ρ‖ΔF‖ ≤ s‖Δξ‖ without two square roots on the loop's path.
                     let moved = squared_distance(&trial, &x);
                     let df = squared_distance(&f_trial, &f);
@@ -784,9 +812,37 @@ mod tests {
     }
 
     #[test]
-    fn the_avx2_build_of_the_steps_gives_the_baseline_to_the_last_bit() {
+    fn the_fused_and_the_unfused_steps_reach_the_same_command() {
+        // A CPU without FMA runs the unfused steps: rounding differs, the solution may not.
+        let settings = SolveSettings {
+            integrator: Integrator::Extragradient,
+            max_iterations: 5000,
+            tolerance: 1e-11,
+            dual_bound: 1e3,
+        };
+        let mut converged = 0;
+        for seed in 0..50 {
+            // Torque rows that leave room (the random ones are mostly infeasible together).
+            let mut p = problem(seed);
+            p.torque_lower.fill(5.0);
+            p.torque_upper.fill(5.0);
+            let (mut unfused, mut fused) = (NetworkState::new(), NetworkState::new());
+            let a = solve_steps::<false>(&p, &mut unfused, &settings);
+            let b = solve_steps::<true>(&p, &mut fused, &settings);
+            assert_eq!(a.status, b.status, "seed {seed}");
+            if a.status == SolveStatus::Converged {
+                converged += 1;
+                let gap = (unfused.omega - fused.omega).amax();
+                assert!(gap < 1e-9, "seed {seed}: the commands differ by {gap:e} rad/s");
+            }
+        }
+        assert!(converged >= 25, "only {converged} of 50 problems converged: the comparison says little");
+    }
+
+    #[test]
+    fn the_avx2_fma_build_of_the_steps_gives_the_portable_fused_steps_to_the_last_bit() {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             let settings = SolveSettings {
                 integrator: Integrator::Extragradient,
                 max_iterations: 40,
@@ -796,9 +852,9 @@ mod tests {
             for seed in 0..50 {
                 let p = problem(seed);
                 let (mut baseline, mut wide) = (NetworkState::new(), NetworkState::new());
-                let a = solve_steps(&p, &mut baseline, &settings);
-                // SAFETY: checked above that the CPU has AVX2.
-                let b = unsafe { solve_avx2(&p, &mut wide, &settings) };
+                let a = solve_steps::<true>(&p, &mut baseline, &settings);
+                // SAFETY: checked above that the CPU has AVX2 and FMA.
+                let b = unsafe { solve_avx2_fma(&p, &mut wide, &settings) };
                 assert_eq!(a, b, "seed {seed}");
                 assert_eq!(baseline, wide, "seed {seed}");
                 assert!(a.iterations > 0 && baseline.omega.iter().any(|&w| w != 0.0), "seed {seed}: the network moved");

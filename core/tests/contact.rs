@@ -198,7 +198,7 @@ fn run_imperfect(
         seed ^= seed >> 7;
         seed ^= seed << 17;
         f.z += noise * 3f64.sqrt() * (2.0 * (seed >> 11) as f64 / (1u64 << 53) as f64 - 1.0);
-        let cmd = step(c, s, line, &f, fd, period);
+        step(c, s, line, &f, fd, period);
         line.surface += drift * period;
         out.push(-N.dot(&line.force()));
     }

@@ -59,6 +59,8 @@ fn check_hessian_against_fd(model: &RobotModel, q: JointVector, f: Vector3<f64>)
     ws.compute_pose_and_jacobian(model, &q);
     ws.compute_force_hessian(model, &f);
     let hess = ws.force_hessian;
+    // The stand-alone form the controller uses for the measured force is the same matrix.
+    prop_assert_eq!(ws.force_hessian_at(model, &f), hess);
     let tau0 = ws.tau;
     let n = model.dof();
     // τ = J_pᵀF checked independently of the closed form.
