@@ -60,6 +60,9 @@ pub struct Link {
     via: Via,
 }
 
+// One `Link` per client process, made once: the bus variant's size costs nothing a box
+// would save.
+#[allow(clippy::large_enum_variant)]
 enum Via {
     Bus {
         node: iceoryx2::node::Node<Ipc>,

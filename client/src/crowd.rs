@@ -63,12 +63,16 @@ pub struct CrowdReport {
     pub failures: Vec<String>,
 }
 
+/// A thread of the crowd, or why it could not start; it ends with its tally or why it failed.
+type Started<T> = Result<JoinHandle<Result<T, String>>, String>;
+
 /// The crowd while it runs.
 pub struct Crowd {
     stop: Arc<AtomicBool>,
     /// Each thread, or why it could not start.
-    clients: Vec<Result<JoinHandle<Result<ClientTally, String>>, String>>,
-    subscribers: Vec<Result<JoinHandle<Result<(u64, u64), String>>, String>>,
+    clients: Vec<Started<ClientTally>>,
+    /// Each subscriber (samples, samples out of order), or why it could not start.
+    subscribers: Vec<Started<(u64, u64)>>,
 }
 
 impl std::fmt::Debug for Crowd {

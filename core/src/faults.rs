@@ -144,7 +144,7 @@ impl FaultPlan {
 
     /// True when `n` (1-based) is a multiple of `every` (never for `every` = 0).
     pub fn nth(every: u64, n: u64) -> bool {
-        every > 0 && n > 0 && n % every == 0
+        every > 0 && n > 0 && n.is_multiple_of(every)
     }
 
     /// What the real-time thread injects (the daemon's part), as one line for the log.

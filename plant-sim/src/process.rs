@@ -558,7 +558,7 @@ fn take_command(task: &mut PlantTask, port: &Option<CommandPort>) -> bool {
     let received = task.receive(&cmd, bus::monotonic_ns());
     if received.receipt == Receipt::Refused {
         let refused = task.counters().refused_commands;
-        if refused == 1 || refused % 1000 == 0 {
+        if refused == 1 || refused.is_multiple_of(1000) {
             tracing::warn!(
                 refused,
                 schema = cmd.schema,
