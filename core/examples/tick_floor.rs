@@ -1,6 +1,7 @@
 //! The iiwa7 tick of `benches/controller.rs` ("point, 1 s in"), timed as the minimum and
 //! median of many short batches: on a noisy VM the minimum is what the code costs.
-//! Run: `cargo run --release -p tactus-core --example tick_floor`.
+//! Then the same tick with the caches evicted before each. Run: `cargo run --release -p
+//! tactus-core --example tick_floor`.
 
 use nalgebra::Vector3;
 use std::path::PathBuf;
@@ -47,4 +48,23 @@ fn main() {
     per_tick.sort_by(f64::total_cmp);
     let at = |q: f64| per_tick[((per_tick.len() - 1) as f64 * q) as usize];
     println!("iiwa7 tick (point, 1 s in): min {:.2} µs, p10 {:.2}, median {:.2} µs", at(0.0), at(0.1), at(0.5));
+
+    // The same tick after a sweep through 64 MiB (twice this VM's L3) between
+    // ticks: its code and data come from memory, as they may in a loop whose CPU ran the
+    // plant and the host's other guests between ticks.
+    let mut sweep = vec![0u8; 64 << 20];
+    let mut cold = Vec::new();
+    for round in 0..2_000 {
+        let mut c = active.clone();
+        for (i, b) in sweep.iter_mut().enumerate().step_by(64) {
+            *b = b.wrapping_add((i ^ round) as u8);
+        }
+        std::hint::black_box(&sweep);
+        let t = Instant::now();
+        std::hint::black_box(c.tick(std::hint::black_box(&input)));
+        cold.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    cold.sort_by(f64::total_cmp);
+    let at = |q: f64| cold[((cold.len() - 1) as f64 * q) as usize];
+    println!("the same tick, caches evicted: min {:.2} µs, p10 {:.2}, median {:.2} µs", at(0.0), at(0.1), at(0.5));
 }
