@@ -45,9 +45,7 @@ fn main() {
         }
         per_tick.push(t.elapsed().as_secs_f64() * 1e6 / batch as f64);
     }
-    per_tick.sort_by(f64::total_cmp);
-    let at = |q: f64| per_tick[((per_tick.len() - 1) as f64 * q) as usize];
-    println!("iiwa7 tick (point, 1 s in): min {:.2} µs, p10 {:.2}, median {:.2} µs", at(0.0), at(0.1), at(0.5));
+    println!("iiwa7 tick (point, 1 s in): {}", summary(&mut per_tick));
 
     // The same tick after a sweep through 64 MiB (twice this VM's L3) between
     // ticks: its code and data come from memory, as they may in a loop whose CPU ran the
@@ -64,7 +62,12 @@ fn main() {
         std::hint::black_box(c.tick(std::hint::black_box(&input)));
         cold.push(t.elapsed().as_secs_f64() * 1e6);
     }
-    cold.sort_by(f64::total_cmp);
-    let at = |q: f64| cold[((cold.len() - 1) as f64 * q) as usize];
-    println!("the same tick, caches evicted: min {:.2} µs, p10 {:.2}, median {:.2} µs", at(0.0), at(0.1), at(0.5));
+    println!("the same tick, caches evicted: {}", summary(&mut cold));
+}
+
+/// `min …, p10 …, median … µs` of `samples` (µs), sorted in place.
+fn summary(samples: &mut [f64]) -> String {
+    samples.sort_by(f64::total_cmp);
+    let at = |q: f64| samples[((samples.len() - 1) as f64 * q) as usize];
+    format!("min {:.2} µs, p10 {:.2}, median {:.2} µs", at(0.0), at(0.1), at(0.5))
 }

@@ -583,10 +583,7 @@ fn wait_until_deadline(
 ) -> bool {
     while bus::monotonic_ns() < deadline && !bus::termination_requested() {
         let _ = bus::wait_until(listener, deadline);
-        let late = bus::monotonic_ns().saturating_sub(deadline);
-        if host_stalled(late, period_ns) {
-            task.host_stalled(late / period_ns.max(1));
-        }
+        excuse_host_stall(task, bus::monotonic_ns().saturating_sub(deadline), period_ns);
         if take_command(task, port) {
             return true;
         }
@@ -625,15 +622,22 @@ fn wait_in_lockstep(
     false
 }
 
+/// A wake-up `late_ns` past its deadline that [`host_stalled`] calls the host's excuses
+/// the misses of every whole period it lasted into ([`PlantTask::host_stalled`]).
+fn excuse_host_stall(task: &mut PlantTask, late_ns: u64, period_ns: u64) {
+    // host_stalled is false for a zero period, so the division is defined.
+    if host_stalled(late_ns, period_ns) {
+        task.host_stalled(late_ns / period_ns);
+    }
+}
+
 /// Sleeps to the period's absolute `deadline` and returns the next one; a wake-up half a
 /// period late is the host's stall, and whole periods overrun are skipped rather than
 /// burst through.
 fn sleep_to_next_period(task: &mut PlantTask, deadline: u64, period_ns: u64) -> u64 {
     bus::sleep_until_ns(deadline);
     let now = bus::monotonic_ns();
-    if host_stalled(now.saturating_sub(deadline), period_ns) {
-        task.host_stalled(now.saturating_sub(deadline) / period_ns.max(1));
-    }
+    excuse_host_stall(task, now.saturating_sub(deadline), period_ns);
     let mut next = deadline + period_ns;
     if now > next {
         let behind = (now - next) / period_ns + 1;
