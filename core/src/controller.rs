@@ -642,6 +642,14 @@ pub struct ActiveController {
     /// The command of the last tick (zero after activation or a reset), rad/s: the
     /// step feed-forward's prediction of the next period's motion.
     last_omega: JointVector,
+    /// The curvature drift the position rows took off at this tick, m/s (base frame): the
+    /// step feed-forward's, for `last_omega` ([`Self::refine_step_feedforward`] redoes it
+    /// for the command the tick found).
+    step_drift: Vector3<f64>,
+    /// The torque rate per m/s of true motion along the normal at this tick,
+    /// J_pᵀn·K̂ (N·m/s per m/s; zero out of contact or with a fixed stiffness): the
+    /// torque-rate rows take the drift's share of that motion as a feed-forward.
+    torque_per_normal_speed: JointVector,
     /// Touch-down, tare, stiffness estimate.
     contact: ContactState,
     /// What the contact machine said at the last tick.
@@ -663,6 +671,9 @@ const COMMAND_HISTORY: usize = 5;
 /// m/s (rad/s): task-row error below which [`network::polish`] leaves the command alone;
 /// on a 1e6 N/m surface it is 1 N/s of force.
 const POLISH_TOLERANCE: f64 = 1e-6;
+
+/// Passes of [`ActiveController::refine_step_feedforward`] at most.
+const STEP_FEEDFORWARD_PASSES: usize = 2;
 
 impl Controller {
     /// Builds a controller for `robot` with `settings`. May allocate.
@@ -689,6 +700,8 @@ impl Controller {
             cold: true,
             normal_speed: 0.0,
             last_omega: JointVector::zeros(),
+            step_drift: Vector3::zeros(),
+            torque_per_normal_speed: JointVector::zeros(),
             command_history: [JointVector::zeros(); COMMAND_HISTORY],
             previous_q: None,
             state_delay: 0,
@@ -930,6 +943,9 @@ impl ActiveController {
             if self.base.settings.max_self_motion_rate > 0.0 {
                 network::bound_self_motion(&self.problem, &mut omega, self.base.settings.max_self_motion_rate);
             }
+            if self.base.settings.step_feedforward && self.base.settings.polish {
+                self.refine_step_feedforward(&mut omega);
+            }
         }
         let (status, residuals) = if report.status == SolveStatus::Infeasible {
             // No command meets every constraint: the network's clipped-dual compromise is an
@@ -1060,6 +1076,42 @@ impl ActiveController {
         omega
     }
 
+    /// The step feed-forward for the command the tick found: the rows took off the
+    /// curvature drift of the last command, which is the next period's only while the
+    /// command stays; where the torque optimisation's self-motion slows (on the iiwa circle
+    /// from 0.78 to 0.23 rad/s in 70 ms), the drift of the new command differs by up to
+    /// µm a period, which a rigid table turns into newtons. The drift of `omega` replaces
+    /// it in the position rows, and the polish and the self-motion bound run again on them.
+    fn refine_step_feedforward(&mut self, omega: &mut JointVector) {
+        // Each pass's correction changes the drift again by the curvature times the
+        // correction: two passes leave 1e-8 m/s where one left 5e-6 (the first tick after
+        // activation, from a zero last command); a steady tick stops after the first check.
+        for _ in 0..STEP_FEEDFORWARD_PASSES {
+            let settings = &self.base.settings;
+            let drift = step_drift(&self.base.model, &self.ws, self.base.task, omega, settings.period);
+            let change = drift - self.step_drift;
+            if change.amax() <= POLISH_TOLERANCE {
+                return;
+            }
+            for r in 0..self.problem.position_rows.min(3) {
+                self.problem.task_rate[r] -= change[r];
+            }
+            // The torque rows' feed-forward of the drift along the normal, likewise (rows
+            // normalised: the bounds are in the row's own scale).
+            let torque_change = self.torque_per_normal_speed * self.sample.normal.dot(&change);
+            for i in 0..self.problem.joints {
+                let scale = 1.0 / self.problem.torque_row_norm[i];
+                self.problem.torque_upper[i] -= torque_change[i] * scale;
+                self.problem.torque_lower[i] += torque_change[i] * scale;
+            }
+            self.step_drift = drift;
+            network::polish(&self.problem, omega, &self.sample.normal, POLISH_TOLERANCE);
+            if settings.max_self_motion_rate > 0.0 {
+                network::bound_self_motion(&self.problem, omega, settings.max_self_motion_rate);
+            }
+        }
+    }
+
     /// Records `omega` as this tick's command.
     fn issued(&mut self, omega: JointVector) {
         self.last_omega = omega;
@@ -1143,14 +1195,15 @@ impl ActiveController {
         // learned stiffness, the measured contact's: ∂(J_pᵀF)/∂θ·ω for the measured F plus
         // the rate from moving into the surface, J_pᵀK̂nnᵀJ_p·ω (controller.md section 11),
         // which exists even when Fd = 0.
-        let (hessian, tau_rate_ff) = if learned {
+        self.torque_per_normal_speed = JointVector::zeros();
+        let (hessian, mut tau_rate_ff) = if learned {
             let measured = self.ws.force_hessian_at(model, &self.contact.force());
             let n_jp = jp.transpose() * sp.normal;
             // Only a surface in contact turns motion into torque: searching for a lost one
             // with the stiffness learned on it would forbid the search itself.
             let touching = self.contact.phase() == crate::messages::Phase::Contact;
-            let into = n_jp * n_jp.transpose() * if touching { self.contact.stiffness() } else { 0.0 };
-            (measured + into, JointVector::zeros())
+            self.torque_per_normal_speed = n_jp * if touching { self.contact.stiffness() } else { 0.0 };
+            (measured + self.torque_per_normal_speed * n_jp.transpose(), JointVector::zeros())
         } else {
             (self.ws.force_hessian, jp.transpose() * sp.force_rate)
         };
@@ -1215,16 +1268,18 @@ impl ActiveController {
         let normal_speed = command.speed;
         self.normal_speed = normal_speed;
         let mut v_pos = sp.velocity + sp.normal * normal_speed - e_pos * settings.k;
+        self.step_drift = Vector3::zeros();
         if settings.step_feedforward {
             // The last command held for a period moves the tool by p(θ + ωT) − p(θ); the rows
             // ask J·ω·T of it, so the rest (the curvature) is taken off their rate.
-            let t = settings.period;
-            let moved = self.ws.tcp_position_moved(model, &(self.last_omega * t)) - self.ws.tcp_position();
-            let mut drift = (moved - jp * self.last_omega * t) / t;
-            if *task == TaskSpace::Planar {
-                drift.z = 0.0;
-            }
-            v_pos -= drift;
+            self.step_drift = step_drift(model, &self.ws, *task, &self.last_omega, settings.period);
+            v_pos -= self.step_drift;
+            // The tool's true motion along the normal is n·(J_p·ω + drift): the torque rows'
+            // rate from moving into the surface counts the drift too. Without it, on a
+            // rigid table (K̂ 2e6 N/m) the rows read the linear part the feed-forward asks,
+            // 1e-4 m/s, as 100 N·m/s of torque rate and refused the polish its correction
+            // (the command left its normal row by 1.5e-4 m/s: 4.6 N in one period).
+            tau_rate_ff += self.torque_per_normal_speed * sp.normal.dot(&self.step_drift);
         }
         let mut problem = TickProblem::zeros();
         for r in 0..mp {
@@ -1327,6 +1382,25 @@ impl ActiveController {
         let residual = (p.task_jacobian * self.state.omega - p.task_rate).amax();
         SolveReport { status: SolveStatus::Converged, residual, iterations: 1 }
     }
+}
+
+/// The tool's motion over a period of `omega` beyond the Jacobian's, per second:
+/// (p(θ + ωT) − p(θ) − J_p·ω·T)/T, m/s in the base frame (planar: z = 0), at the pose of
+/// `ws`'s last [`KinematicsWorkspace::compute_pose_and_jacobian`]. Real-time safe.
+fn step_drift(
+    model: &RobotModel,
+    ws: &KinematicsWorkspace,
+    task: TaskSpace,
+    omega: &JointVector,
+    period: f64,
+) -> Vector3<f64> {
+    let jp = ws.jacobian.fixed_rows::<3>(0);
+    let moved = ws.tcp_position_moved(model, &(omega * period)) - ws.tcp_position();
+    let mut drift = (moved - jp * omega * period) / period;
+    if task == TaskSpace::Planar {
+        drift.z = 0.0;
+    }
+    drift
 }
 
 impl Controller {

@@ -172,6 +172,31 @@ fn the_look_ahead_pose_is_the_workspaces_own() {
     }
 }
 
+/// The iiwa at the paper's start, 0.25 s into a run, no force.
+fn paper_start() -> (JointVector, TickInput) {
+    let mut q = JointVector::zeros();
+    q.rows_mut(0, 7).copy_from_slice(&[-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909]);
+    (q, TickInput { time: 0.25, q, force: Vector3::zeros() })
+}
+
+/// A controller activated at `input` on a 7 cm line along the table from its TCP in 0.5 s.
+fn sliding_from(
+    robot: &RobotConfig,
+    settings: ControllerSettings,
+    input: &TickInput,
+) -> tactus_core::controller::ActiveController {
+    let mut active = Controller::configure(robot, settings)
+        .activate(input, Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()))
+        .expect("activates");
+    let tcp = active.kinematics().tcp_position();
+    let sp = Setpoint {
+        path: Path::Line { from: tcp.into(), to: (tcp + Vector3::new(0.05, 0.05, 0.0)).into(), duration: 0.5 },
+        ..Setpoint::hold(tcp, 0.0, Vector3::z())
+    };
+    active.set_setpoint(sp);
+    active
+}
+
 #[test]
 fn the_step_feed_forward_puts_the_held_command_on_the_rows_to_second_order() {
     // Two ticks at the same state with the last command held: with the feed-forward the
@@ -180,20 +205,10 @@ fn the_step_feed_forward_puts_the_held_command_on_the_rows_to_second_order() {
     let robot = robot("iiwa7.toml");
     let plain = ControllerSettings { step_feedforward: false, ..common::paper_settings() };
     let fed = ControllerSettings { step_feedforward: true, ..plain };
-    let mut q = JointVector::zeros();
-    q.rows_mut(0, 7).copy_from_slice(&[-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909]);
-    let input = TickInput { time: 0.25, q, force: Vector3::zeros() };
+    let (q, input) = paper_start();
     let mut rates = Vec::new();
     for settings in [plain, fed] {
-        let mut active = Controller::configure(&robot, settings)
-            .activate(&input, Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()))
-            .expect("activates");
-        let tcp = active.kinematics().tcp_position();
-        let sp = Setpoint {
-            path: Path::Line { from: tcp.into(), to: (tcp + Vector3::new(0.05, 0.05, 0.0)).into(), duration: 0.5 },
-            ..Setpoint::hold(tcp, 0.0, Vector3::z())
-        };
-        active.set_setpoint(sp);
+        let mut active = sliding_from(&robot, settings, &input);
         let first = active.tick(&input);
         active.tick(&input);
         rates.push((first.omega, active.problem().task_rate));
@@ -210,4 +225,35 @@ fn the_step_feed_forward_puts_the_held_command_on_the_rows_to_second_order() {
         let taken = plain_rate[r] - fed_rate[r];
         assert!((taken - curvature[r]).abs() <= 1e-12, "row {r}: took {taken}, curvature {}", curvature[r]);
     }
+}
+
+#[test]
+fn the_step_feed_forward_is_of_the_command_the_tick_found_not_only_of_the_last() {
+    // The first tick after activation follows no command (the last is zero, no curvature to
+    // take off), so the rows ask the first-order motion alone; the tick then redoes the
+    // feed-forward for the command it found. Forward kinematics over a period of that
+    // command meets the rows' target (the plain controller's rows at the same tick) where
+    // the plain command misses it by its own curvature.
+    let robot = robot("iiwa7.toml");
+    let plain = ControllerSettings { step_feedforward: false, polish: true, ..common::paper_settings() };
+    let fed = ControllerSettings { step_feedforward: true, ..plain };
+    let (q, input) = paper_start();
+    let mut runs = Vec::new();
+    for settings in [plain, fed] {
+        let mut active = sliding_from(&robot, settings, &input);
+        let out = active.tick(&input);
+        runs.push((out.omega, active.problem().task_rate));
+    }
+    let target = runs[0].1;
+    let t = plain.period;
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(&robot.model, &q);
+    let true_rate = |omega: &JointVector| {
+        (KinematicsWorkspace::tcp_position_at(&robot.model, &(q + omega * t)) - ws.tcp_position()) / t
+    };
+    let (plain_rate, fed_rate) = (true_rate(&runs[0].0), true_rate(&runs[1].0));
+    let plain_miss = (0..3).map(|r| (plain_rate[r] - target[r]).abs()).fold(0.0, f64::max);
+    let fed_miss = (0..3).map(|r| (fed_rate[r] - target[r]).abs()).fold(0.0, f64::max);
+    assert!(plain_miss > 1e-5, "the plain command's curvature: {plain_miss} m/s");
+    assert!(fed_miss <= 1e-6, "the refined command's own period meets the rows: {fed_miss} m/s (plain {plain_miss})");
 }

@@ -457,16 +457,20 @@ fn a_force_above_the_limit_fires_the_reflex_in_the_same_tick_and_a_new_set_point
     let mut r = rig();
     r.press();
     let max_force = r.task.controller().limits().max_force;
-    let cmd = r.tick(&pressing(state(1, 1), 5.0)).expect("answer");
-    assert_eq!(cmd.mode, Mode::Running.code());
+    let first = r.tick(&pressing(state(1, 1), 5.0)).expect("answer");
+    assert_eq!(first.mode, Mode::Running.code());
     let cmd = r.tick(&pressing(state(2, 1), max_force + 1.0)).expect("answer");
     assert_eq!(r.mode(), (Mode::Fault, Fault::ForceLimit), "the same tick");
     assert_eq!(r.task.status().reflexes, 1);
     // The command retreats along the normal, with no motion along the surface or rotation.
+    // Its first tick also takes the servos' set-point back to the measured angles: this
+    // plant did not follow the first command, so that part is −ω of it (whose own motion
+    // the step feed-forward made the task's: none along the surface, to its curvature).
     let model = r.task.controller().model().clone();
     let mut ws = tactus_core::KinematicsWorkspace::new();
     ws.compute_pose_and_jacobian(&model, &JointVector::from_column_slice(&state(1, 1).q));
-    let v = ws.jacobian * JointVector::from_column_slice(&cmd.omega);
+    let retreat = JointVector::from_column_slice(&cmd.omega) + JointVector::from_column_slice(&first.omega);
+    let v = ws.jacobian * retreat;
     let speed = r.task.controller().settings().retreat_speed;
     assert!((v[2] - speed).abs() < 1e-6, "retreats at {speed} m/s: {v:?}");
     assert!(v[0].abs() < 1e-6 && v[1].abs() < 1e-6, "nothing along the surface: {v:?}");

@@ -1,7 +1,7 @@
 //! One robustness cell tick by tick around its touch-down, then where the matrix's largest
 //! force error (true force, from `AFTER_TOUCH` after the touch) fell and how the errors of
 //! that window spread: `cargo run --release -p tactus-plant --example cell -- SCENARIO
-//! 'KEY = VALUE' [EVERY]`.
+//! 'PLANT_KEY = VALUE;…' [EVERY ['CONTROLLER_KEY = VALUE;…' [SECONDS]]]`.
 use tactus_core::controller::Variant;
 use tactus_plant::robustness;
 use tactus_plant::scenario::Runner;
@@ -10,7 +10,20 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let keys = args.get(1).cloned().unwrap_or_default().replace(';', "\n");
     let every: usize = args.get(2).and_then(|x| x.parse().ok()).unwrap_or(10);
-    let s = robustness::scenario(std::path::Path::new("configs/scenarios"), &args[0], &keys).expect("scenario");
+    // Controller keys over the robot config's `[controller]`, `;`-separated (e.g.
+    // `contact_speed = 0.00045`).
+    let set: toml::Table =
+        toml::from_str(&args.get(3).cloned().unwrap_or_default().replace(';', "\n")).expect("controller keys");
+    let mut s =
+        robustness::scenario_set(std::path::Path::new("configs/scenarios"), &args[0], &keys, &set).expect("scenario");
+    if let Some(seconds) = args.get(4).and_then(|x| x.parse().ok()) {
+        s.duration = seconds;
+    }
+    // CELL_WINDOW=FROM,TO (s): every tick in it printed as those of the touch are.
+    let window: Option<(f64, f64)> = std::env::var("CELL_WINDOW").ok().and_then(|w| {
+        let (a, b) = w.split_once(',')?;
+        Some((a.parse().ok()?, b.parse().ok()?))
+    });
     let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
     let mut touched: Option<usize> = None;
     let fd = s.setpoint.force.peak();
@@ -25,10 +38,11 @@ fn main() {
             if k as f64 * s.period >= t0 as f64 * s.period + robustness::AFTER_TOUCH {
                 settled.push((x.t, x.true_pressing_force - fd, x.omega.norm()));
             }
-            if k < t0 + (3.0 / s.period) as usize && (k - t0) % every == 0 {
+            let in_window = window.is_some_and(|(a, b)| x.t >= a && x.t <= b);
+            if in_window || (k < t0 + (3.0 / s.period) as usize && (k - t0) % every == 0) {
                 let c = runner.task().controller().contact();
                 println!(
-                    "{:.3} {} {} true {:.3} meas {:.3} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {}",
+                    "{:.3} {} {} true {:.3} meas {:.3} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {} ω {:.3?} θ {:.4?} τ {:.2?}",
                     x.t,
                     c.phase().name(),
                     x.mode.name(),
@@ -38,7 +52,10 @@ fn main() {
                     c.surface_slope(),
                     runner.task().controller().problem().task_rate[if s.robot.task.has_orientation() { 2 } else { 1 }],
                     x.tcp.z.max(x.tcp.y),
-                    x.status.name()
+                    x.status.name(),
+                    x.omega.as_slice(),
+                    x.q.as_slice(),
+                    x.tau.as_slice()
                 );
             }
         }

@@ -177,7 +177,8 @@ fn a_torque_limit_lowered_under_a_press_fires_the_reflex_and_the_arm_really_retr
 }
 
 #[test]
-fn every_cell_off_the_rigid_table_meets_every_target_wherever_in_the_period_it_touches() {
+fn every_cell_off_the_rigid_table_meets_every_target_wherever_in_the_period_it_touches_and_on_it_where_the_touch_is_gentle(
+) {
     // Where in the period the tool meets the surface decides how deep the last period's
     // approach goes, and the matrix runs one phase per cell: four, a quarter of a period's
     // approach apart. (A touch that halted just over the contact force and settled just
@@ -189,6 +190,22 @@ fn every_cell_off_the_rigid_table_meets_every_target_wherever_in_the_period_it_t
     for c in &runs {
         // The rigid table's too: never past the hard limit without the reflex.
         assert!(c.peak_n <= 50.0 || c.reflexes > 0, "{c:?}");
+    }
+    // On the rigid table the phase decides the touch (next test), and only the touch: a run
+    // whose touch stayed under 3× Fd meets every target on the slide too. (The circle's
+    // slide missed by 1.2–3.0 N at gentle touches while the step feed-forward took off the
+    // last command's curvature instead of the new one's, and the torque rows counted the
+    // feed-forward's normal motion as pressing into the table.)
+    for scenario in SCENARIOS {
+        let gentle = runs
+            .iter()
+            .filter(|c| c.scenario == scenario && c.cell.contains("rigid") && c.peak_n <= 3.0 * c.force_n)
+            .collect::<Vec<_>>();
+        assert!(!gentle.is_empty(), "{scenario}: no rigid touch under 3×Fd at four phases");
+        for c in gentle {
+            let why = targets_missed(c);
+            assert!(why.is_empty(), "{} / {}: {} (peak {:.2} N)", c.scenario, c.cell, why.join("; "), c.peak_n);
+        }
     }
     let failed: Vec<String> = runs
         .iter()
@@ -207,8 +224,8 @@ fn every_cell_but_the_rigid_touches_that_the_phase_decides_meets_every_target() 
     // On a rigid table the servos are the only compliance (3e6 to 1e7 N/m along the normal):
     // the touch presses K·v·δ, δ how far into its period the tool meets the table, so
     // these cells meet every target at some phases and not at others (README, `--phases
-    // 10`: the iiwa point at 6, the iiwa circle at 1, the planar line at 5 of 10; the
-    // safety test above holds at all). Any other cell missing a target is a regression.
+    // 10`: the iiwa point and circle at 6, the planar line at 5 of 10; the safety test
+    // above holds at all). Any other cell missing a target is a regression.
     let phase_bound = [("iiwa-point", "rigid"), ("iiwa-circle", "rigid"), ("planar-line", "rigid")];
     let mut unexpected = Vec::new();
     for c in cells() {
