@@ -200,6 +200,13 @@ pub struct ContactState {
     /// a lower bound of the stiffness (the tool may have touched late in that tick), the
     /// touch-down's estimate when the force jumps past the contact force in one tick.
     secant_floor: f64,
+    /// Seconds since that count began (the approach's ticks and the dwell's).
+    secant_time: f64,
+    /// The reading halfway through the dwell (N) and the dwell's seconds then (`NaN`: not
+    /// yet): the tool holds still from there, so the force's rate to the dwell's end is the
+    /// surface moving against it (a tilted surface under a sliding tool), not depth.
+    dwell_mid_force: f64,
+    dwell_mid_time: f64,
     /// The pressing force of the last tick as read (unfiltered, tared), N.
     last_pressing: f64,
     low_ticks: u32,
@@ -263,6 +270,9 @@ impl ContactState {
             secant_depth: 0.0,
             secant_force: f64::NAN,
             secant_floor: f64::NAN,
+            secant_time: 0.0,
+            dwell_mid_force: f64::NAN,
+            dwell_mid_time: f64::NAN,
             last_pressing: 0.0,
             low_ticks: 0,
             lost_at: 0.0,
@@ -440,10 +450,12 @@ impl ContactState {
                 if self.secant_force.is_nan() {
                     self.secant_force = read;
                     self.secant_depth = 0.0;
+                    self.secant_time = 0.0;
                     self.secant_floor =
                         if self.last_into > 0.0 { (read - self.last_pressing) / self.last_into } else { f64::NAN };
                 } else {
                     self.secant_depth += self.last_into;
+                    self.secant_time += period;
                 }
             } else {
                 self.secant_depth = 0.0;
@@ -469,11 +481,13 @@ impl ContactState {
                 self.low_ticks = 0;
                 self.height_ref = f64::NAN;
                 self.dwell_left = settings.contact_dwell;
+                self.dwell_mid_force = f64::NAN;
+                self.dwell_mid_time = f64::NAN;
                 event = ContactEvent::Touched;
                 if self.dwell_left > 0.0 {
                     self.follow_height(0.0, height, k, max_speed, period)
                 } else {
-                    self.learn_secant(settings, pressing);
+                    self.learn_secant(settings, pressing, read, quiet);
                     force_law(self.stiffness)
                 }
             }
@@ -482,6 +496,12 @@ impl ContactState {
                 // over the depth commanded since the force rose. A force that falls away
                 // meanwhile is a lost contact like any other (its secant would be noise).
                 self.dwell_left -= period;
+                self.secant_time += period;
+                let dwelt = settings.contact_dwell - self.dwell_left;
+                if self.dwell_mid_force.is_nan() && dwelt >= 0.5 * settings.contact_dwell {
+                    self.dwell_mid_force = read;
+                    self.dwell_mid_time = dwelt;
+                }
                 self.low_ticks = if pressing < floor { self.low_ticks + 1 } else { 0 };
                 if self.low_ticks >= LOST_TICKS {
                     self.lose_contact(height);
@@ -496,7 +516,7 @@ impl ContactState {
                     // under it, and skipping the secant there left the prior (1000 N/m on
                     // 1e5 N/m: the force law's first step overshot 157%).
                     if pressing >= floor {
-                        self.learn_secant(settings, pressing);
+                        self.learn_secant(settings, pressing, read, quiet);
                     }
                     self.height_ref = f64::NAN;
                     force_law(self.stiffness)
@@ -701,10 +721,21 @@ impl ContactState {
     }
 
     /// The touch-down secant: the force over the depth commanded since it first rose.
-    fn learn_secant(&mut self, settings: &ContactSettings, pressing: f64) {
+    fn learn_secant(&mut self, settings: &ContactSettings, pressing: f64, read: f64, quiet: bool) {
         // Between the force where the count began and the settled one: a spring's secant
         // whatever the force was when it began (above the noise, it may be well above zero).
-        let rise = pressing - self.secant_force;
+        let mut rise = pressing - self.secant_force;
+        // Less what the surface's own motion against the tool pressed over the count: the
+        // dwell's second half holds still (the servos have settled), so its force rate is
+        // that motion's. The iiwa circle touching a surface tilted 3° while it slides: the
+        // force climbed 23 N/s through the dwell, the secant read it as depth, 2e5 N/m on
+        // 1e4, and the force law pressed on to 12.5 N. A quiet sensor only: two ticks of a
+        // noisy one (0.3 N) are a rate of 15 N/s.
+        let since_mid = settings.contact_dwell - self.dwell_left - self.dwell_mid_time;
+        if quiet && self.dwell_mid_force.is_finite() && since_mid > 0.0 {
+            let rate = (read - self.dwell_mid_force) / since_mid;
+            rise -= rate * self.secant_time;
+        }
         // Over (nearly) no depth the rise is not the spring's: the halt holds still, and a
         // force that grows meanwhile came from the slide (the iiwa circle on a rigid table:
         // 1.4 N over 0.01 µm, 1e7 N/m, a force law gone slow and a lost contact).

@@ -316,3 +316,34 @@ fn sliding_over_a_surface_tilted_against_the_expected_one_keeps_the_stiffness_an
     assert!((found - slope).abs() <= 0.2 * slope, "slope {found} against {slope}");
     assert!((feed.abs() - slope * speed).abs() <= 0.2 * slope * speed, "fed {feed} m/s");
 }
+
+#[test]
+fn a_surface_moving_against_the_tool_through_the_touch_does_not_read_as_stiffness() {
+    // The surface rises towards the tool at 3 mm/s (a tilted surface under a sliding tool)
+    // while it approaches at the contact speed: through the dwell, which holds the tool
+    // still, the force climbs 30 N/s. The touch-down secant counts the force over the
+    // depth commanded; that climb is no depth, and counted it made the secant 2e5 N/m on
+    // 1e4 (the iiwa circle at 48 s of a 60 s run). Its rate in the dwell's second half is
+    // taken out.
+    let s = settings();
+    let (k, rising, period, fd) = (1e4, 3e-3, 0.01, 5.0);
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, true);
+    let mut line = Line { height: 0.005, surface: 0.0, stiffness: k };
+    let mut touched = None;
+    for tick in 0..2000 {
+        let f = line.force();
+        let cmd = step(&mut c, &s, &mut line, &f, fd, period);
+        line.surface += rising * period;
+        if cmd.event == ContactEvent::Touched {
+            touched = Some(tick);
+        }
+        // The dwell's end: the secant is the learned stiffness.
+        if touched.is_some_and(|t| tick as f64 >= t as f64 + s.contact_dwell / period + 1.0) {
+            break;
+        }
+    }
+    assert!(touched.is_some(), "touched");
+    let learned = c.stiffness();
+    assert!((learned - k).abs() <= 0.5 * k, "learned {learned:.3e} N/m on {k:.0e} N/m");
+}
