@@ -77,6 +77,9 @@ enum Command {
         /// contact_speed=0.00045` (TOML value syntax; repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Seconds every cell runs (a slower `contact_speed` touches later).
+        #[arg(long, default_value_t = tactus_plant::robustness::DURATION)]
+        duration: f64,
     },
     /// Run the paper's scenarios in-process and deterministically with rnn, noopt and jmpi,
     /// and print the figures beside the paper's.
@@ -340,10 +343,17 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tactus_bus::init_logging();
     let code = match cli.command {
-        Some(Command::Robustness { scenarios_dir, json, scenarios, cell, phases, set }) => {
+        Some(Command::Robustness { scenarios_dir, json, scenarios, cell, phases, set, duration }) => {
             match overrides("set", &set).map_err(|e| e.to_string()).and_then(|set| {
-                tactus_plant::robustness::matrix(&scenarios_dir, &scenarios, cell.as_deref(), phases as usize, &set)
-                    .map_err(|e| e.to_string())
+                tactus_plant::robustness::matrix(
+                    &scenarios_dir,
+                    &scenarios,
+                    cell.as_deref(),
+                    phases as usize,
+                    &set,
+                    duration,
+                )
+                .map_err(|e| e.to_string())
             }) {
                 Ok(cells) => {
                     if json {

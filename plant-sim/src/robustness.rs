@@ -226,14 +226,24 @@ pub fn targets_missed(c: &CellFigures) -> Vec<String> {
 /// that many times, its real surface lowered by k/`phases` of one period's approach at
 /// `contact_speed` (k = 0..phases): where in the period the tool meets the surface decides
 /// how deep the last period's approach goes, and one run shows one phase. `set` overrides
-/// the robot configs' `[controller]` keys.
+/// the robot configs' `[controller]` keys; every cell runs `duration` s ([`DURATION`]
+/// unless a slower touch needs longer).
 pub fn matrix(
     dir: &std::path::Path,
     only: &[String],
     cell: Option<&str>,
     phases: usize,
     set: &toml::Table,
+    duration: f64,
 ) -> Result<Vec<CellFigures>, ConfigError> {
+    if !(duration.is_finite() && duration > AFTER_TOUCH && duration <= 3600.0) {
+        return Err(tactus_core::config::invalid(
+            dir,
+            "--duration",
+            duration,
+            format!("must lie in ({AFTER_TOUCH}, 3600] s"),
+        ));
+    }
     if let Some(unknown) = only.iter().find(|n| !SCENARIOS.contains(&n.as_str())) {
         return Err(tactus_core::config::invalid(
             dir,
@@ -245,7 +255,8 @@ pub fn matrix(
     let mut out = Vec::new();
     for name in SCENARIOS.into_iter().filter(|n| only.is_empty() || only.iter().any(|o| o == n)) {
         for (cell, keys) in CELLS.into_iter().filter(|(c, _)| cell.is_none_or(|x| c.contains(x))) {
-            let s = scenario_set(dir, name, keys, set)?;
+            let mut s = scenario_set(dir, name, keys, set)?;
+            s.duration = duration;
             if phases <= 1 {
                 out.push(run_cell(&s, cell)?);
                 continue;

@@ -189,4 +189,19 @@ fn robustness_runs_cells_at_touch_phases_says_what_each_misses_and_takes_control
     assert!(err.contains("no_such_key"), "{err}");
     let (code, _, err) = sim(&["robustness", "--phases", "0"]);
     assert_eq!(code, 2, "{err}");
+    let (code, _, err) = sim(&["robustness", "--duration", "1", "--cell", "rigid"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--duration"), "{err}");
+    // A slow last centimetre 5 mm further than expected touches after the 30 s a cell
+    // runs by default, and within a longer run.
+    let touch = |duration: &str| {
+        let far = ["robustness", "--scenario", "iiwa-point", "--cell", "5 mm", "--json", "--set"];
+        let args = [&far[..], &["contact_speed=0.0004", "--duration", duration]].concat();
+        let (code, out, err) = sim(&args);
+        assert_eq!(code, 0, "{err}");
+        let row: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
+        row["touch_s"].as_f64()
+    };
+    assert_eq!(touch("30"), None);
+    assert!(touch("60").is_some_and(|t| t > 30.0 && t < 58.0), "touched in the longer run");
 }

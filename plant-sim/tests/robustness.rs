@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
-use tactus_plant::robustness::{matrix, targets_missed, CellFigures, CELLS, SCENARIOS};
+use tactus_plant::robustness::{matrix, targets_missed, CellFigures, CELLS, DURATION, SCENARIOS};
 
 fn cells() -> &'static Vec<CellFigures> {
     static CELLS_RUN: OnceLock<Vec<CellFigures>> = OnceLock::new();
@@ -185,7 +185,7 @@ fn every_cell_off_the_rigid_table_meets_every_target_wherever_in_the_period_it_t
     // under it once skipped the touch-down secant: the planar line on 1e5 N/m overshot 157%
     // at one phase in four.) The rigid table's cells are judged in the next test.
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
-    let runs = matrix(&dir, &[], None, 4, &toml::Table::new()).expect("the phases run");
+    let runs = matrix(&dir, &[], None, 4, &toml::Table::new(), DURATION).expect("the phases run");
     assert_eq!(runs.len(), 4 * SCENARIOS.len() * CELLS.len());
     for c in &runs {
         // The rigid table's too: never past the hard limit without the reflex.
