@@ -14,6 +14,7 @@ fn cells() -> &'static Vec<CellFigures> {
             None,
             1,
             &toml::Table::new(),
+            DURATION,
         )
         .expect("the matrix runs")
     })
