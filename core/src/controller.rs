@@ -116,11 +116,13 @@ pub struct ControllerSection {
     /// Infeasible ticks in a row that make the `infeasible` fault (each one alone is
     /// answered with the safe fallback).
     pub infeasible_fault_after: u32,
-    /// Take the period's second-order motion off the position rows: a joint rate held for
-    /// a period T moves the tool by J·ω·T plus the arm's curvature term (½T²·ωᵀ∇²p·ω and
-    /// higher), which the paper's velocity-level rows ignore. Predicted from the last
-    /// command by forward kinematics; on a stiff surface its normal part (µm per tick on
-    /// the circle) is force the loop would otherwise have to remove (false: the paper's).
+    /// Take the period's second-order motion off the task rows: a joint rate held for a
+    /// period T moves the tool by J·ω·T plus the arm's curvature term (½T²·ωᵀ∇²p·ω and
+    /// higher) and turns it beyond J_o·ω·T, which the paper's velocity-level rows ignore.
+    /// Predicted from the last command (forward kinematics for the position,
+    /// [`KinematicsWorkspace::angular_drift`] for the turn), then redone for the command
+    /// the tick found; on a stiff surface its normal part (µm per tick on the circle) is
+    /// force the loop would otherwise have to remove (false: the paper's).
     pub step_feedforward: bool,
     /// After the network's steps, make the task rows exact where the box and the torque
     /// rows at their bounds allow ([`network::polish`]): what the network leaves of the
@@ -128,10 +130,10 @@ pub struct ControllerSection {
     /// turns into force (false: the paper's network alone).
     pub polish: bool,
     /// rad/s: the fastest the arm may move in the task's null space (the torque
-    /// optimisation's self-motion; [`network::bound_self_motion`]). Position servos follow a
-    /// fast posture swing with a lag that cuts its corners, which presses the tool into the
-    /// surface by about ½τ²·ωᵀ∇²(n·p)ω (µm at 1 rad/s, N on a stiff surface); 0: unbounded,
-    /// the paper's.
+    /// optimisation's self-motion; [`network::bound_self_motion`]); 0: unbounded, the
+    /// paper's and the default. A limit an operator may want near people; it once held
+    /// back transients the step feed-forward now removes (the feed-forward of the last
+    /// command instead of the new one, and no orientation feed-forward).
     pub max_self_motion_rate: f64,
     /// rad: the joint box aims this far inside each angle limit (eq. 17's α(θlim − θ) with
     /// θlim moved in), so the servos' deflection under the contact force, which the
@@ -221,7 +223,7 @@ impl Default for ControllerSection {
             infeasible_fault_after: 10,
             step_feedforward: true,
             polish: true,
-            max_self_motion_rate: 0.75,
+            max_self_motion_rate: 0.0,
             limit_margin: 1e-4,
             limit_avoidance_gain: 2.0,
             limit_avoidance_band: 0.6,
@@ -646,6 +648,9 @@ pub struct ActiveController {
     /// step feed-forward's, for `last_omega` ([`Self::refine_step_feedforward`] redoes it
     /// for the command the tick found).
     step_drift: Vector3<f64>,
+    /// The same for the orientation rows, rad/s (base frame; zero without them):
+    /// [`KinematicsWorkspace::angular_drift`].
+    step_drift_angular: Vector3<f64>,
     /// The torque rate per m/s of true motion along the normal at this tick,
     /// J_pᵀn·K̂ (N·m/s per m/s; zero out of contact or with a fixed stiffness): the
     /// torque-rate rows take the drift's share of that motion as a feed-forward.
@@ -671,6 +676,12 @@ const COMMAND_HISTORY: usize = 5;
 /// m/s (rad/s): task-row error below which [`network::polish`] leaves the command alone;
 /// on a 1e6 N/m surface it is 1 N/s of force.
 const POLISH_TOLERANCE: f64 = 1e-6;
+
+/// rad/s: a change of the orientation rows' drift below this does not polish again. A
+/// rate error there moves no point the task presses with (the TCP is the position rows'),
+/// and the orientation law holds it to this over `k_orientation` (1e-5 rad at 8/s); at
+/// the position rows' 1e-6 the steady tick polished twice for µrad.
+const ANGULAR_REFINE_TOLERANCE: f64 = 1e-4;
 
 /// Passes of [`ActiveController::refine_step_feedforward`] at most.
 const STEP_FEEDFORWARD_PASSES: usize = 2;
@@ -701,6 +712,7 @@ impl Controller {
             normal_speed: 0.0,
             last_omega: JointVector::zeros(),
             step_drift: Vector3::zeros(),
+            step_drift_angular: Vector3::zeros(),
             torque_per_normal_speed: JointVector::zeros(),
             command_history: [JointVector::zeros(); COMMAND_HISTORY],
             previous_q: None,
@@ -1090,11 +1102,25 @@ impl ActiveController {
             let settings = &self.base.settings;
             let drift = step_drift(&self.base.model, &self.ws, self.base.task, omega, settings.period);
             let change = drift - self.step_drift;
-            if change.amax() <= POLISH_TOLERANCE {
+            let oriented = self.base.task.has_orientation();
+            let angular = if oriented {
+                self.ws.angular_drift(&self.base.model, omega, settings.period)
+            } else {
+                Vector3::zeros()
+            };
+            let turn = angular - self.step_drift_angular;
+            if change.amax() <= POLISH_TOLERANCE && turn.amax() <= ANGULAR_REFINE_TOLERANCE {
                 return;
             }
-            for r in 0..self.problem.position_rows.min(3) {
+            let mp = self.problem.position_rows;
+            for r in 0..mp.min(3) {
                 self.problem.task_rate[r] -= change[r];
+            }
+            if oriented {
+                for r in 0..3 {
+                    self.problem.task_rate[mp + r] -= turn[r];
+                }
+                self.step_drift_angular = angular;
             }
             // The torque rows' feed-forward of the drift along the normal, likewise (rows
             // normalised: the bounds are in the row's own scale).
@@ -1287,6 +1313,11 @@ impl ActiveController {
             problem.task_rate[r] = v_pos[r];
         }
         let mut e_ori = 0.0;
+        self.step_drift_angular = Vector3::zeros();
+        if task.has_orientation() && settings.step_feedforward {
+            // The tool's rotation over the period beyond J_o·ω, as for the position.
+            self.step_drift_angular = self.ws.angular_drift(model, &self.last_omega, settings.period);
+        }
         if task.has_orientation() {
             // e_o = log(R Rdᵀ), base frame; the quaternion form keeps precision near zero.
             let rel = self.ws.tcp.rotation * self.orientation_reference.transpose();
@@ -1294,7 +1325,7 @@ impl ActiveController {
             e_ori = e.norm();
             for r in 0..3 {
                 problem.task_jacobian.row_mut(mp + r).copy_from(&j.row(3 + r));
-                problem.task_rate[mp + r] = -settings.k_orientation * e[r];
+                problem.task_rate[mp + r] = -settings.k_orientation * e[r] - self.step_drift_angular[r];
             }
         }
 

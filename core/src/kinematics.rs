@@ -150,6 +150,29 @@ impl KinematicsWorkspace {
         p
     }
 
+    /// The tool's mean angular velocity over `period` s of the joint rates `omega` beyond
+    /// the Jacobian's `J_o·ω`, rad/s in the base frame, at the last
+    /// [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian)'s pose: each joint's
+    /// axis turns with the joints before it, ż_j = (Σ_{i<j} ω_i z_i) × z_j, so the angular
+    /// velocity Σ ω_j z_j grows by Σ_{i<j} ω_i ω_j (z_i × z_j) per second and its mean over
+    /// the period by half that times T (second order in T·ω, as the position's curvature;
+    /// prismatic joints turn nothing). One cross product per joint.
+    ///
+    /// Real-time safe: no allocation.
+    pub fn angular_drift(&self, model: &RobotModel, omega: &JointVector, period: f64) -> Vector3<f64> {
+        let mut before = Vector3::zeros();
+        let mut growth = Vector3::zeros();
+        for (i, joint) in model.joints().iter().enumerate() {
+            if joint.kind == JointKind::Prismatic {
+                continue;
+            }
+            let turning = self.axes[i] * omega[i];
+            growth += before.cross(&turning);
+            before += turning;
+        }
+        growth * (0.5 * period)
+    }
+
     /// For a constant force `force` (N, base frame) at the TCP computes `τ = J_pᵀF`, the
     /// closed-form `H = ∂(J_pᵀF)/∂θ` and the gradient `Hᵀτ`. Uses the pose and Jacobian
     /// of the last [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian).

@@ -125,8 +125,40 @@ fn check_moved_against_fk(model: &RobotModel, q: JointVector, step: JointVector)
     Ok(())
 }
 
+/// Joint rates of a fast posture swing (up to 1 rad/s a joint).
+fn rates(n: usize) -> impl Strategy<Value = JointVector> {
+    proptest::collection::vec(-1.0f64..1.0, n).prop_map(|v| joint_vector(&v))
+}
+
+/// The angular drift against the rotation forward kinematics measures over a period of
+/// `omega`: (log(R(θ + ωT)·R(θ)ᵀ)/T − J_o·ω), within the third-order rest (T·|ω| of it).
+fn check_angular_drift_against_fk(model: &RobotModel, q: JointVector, omega: JointVector) -> Result<(), TestCaseError> {
+    let period = 0.01;
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(model, &q);
+    let start = ws.tcp.rotation;
+    let linear = ws.jacobian.fixed_rows::<3>(3) * omega;
+    let drift = ws.angular_drift(model, &omega, period);
+    let mut moved = KinematicsWorkspace::new();
+    moved.compute_pose_and_jacobian(model, &(q + omega * period));
+    let turn = nalgebra::UnitQuaternion::from_rotation_matrix(&(moved.tcp.rotation * start.transpose())).scaled_axis();
+    let measured = turn / period - linear;
+    let rest = (measured - drift).norm();
+    let bound = 0.05 * measured.norm() + 1e-9;
+    prop_assert!(rest <= bound, "drift {drift:?}, measured {measured:?}: rest {rest:e} > {bound:e}");
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn the_angular_drift_is_the_rotation_fk_measures_beyond_the_jacobian(q in angles(7), w in rates(7), p in angles(4), v in rates(4)) {
+        check_angular_drift_against_fk(&common::robot("iiwa7.toml").model, q, w)?;
+        check_angular_drift_against_fk(&common::robot("planar4.toml").model, p, v)?;
+        let model = RobotModel::from_urdf_str(MIXED_CHAIN, "base", "tip").expect("mixed chain loads");
+        check_angular_drift_against_fk(&model, p, v)?;
+    }
 
     #[test]
     fn the_tcp_moved_from_the_last_pose_is_the_fk_at_the_moved_angles(q in angles(7), d in steps(7), p in angles(4), e in steps(4)) {
