@@ -120,8 +120,8 @@ pub struct ControllerSection {
     /// period T moves the tool by J·ω·T plus the arm's curvature term (½T²·ωᵀ∇²p·ω and
     /// higher) and turns it beyond J_o·ω·T, which the paper's velocity-level rows ignore.
     /// Predicted from the last command (forward kinematics for the position,
-    /// [`KinematicsWorkspace::angular_drift`] for the turn), then redone for the command
-    /// the tick found; on a stiff surface its normal part (µm per tick on the circle) is
+    /// [`KinematicsWorkspace::angular_drift`] for the turn), then, with the polish, redone
+    /// for the command the tick found; on a stiff surface its normal part (µm per tick on the circle) is
     /// force the loop would otherwise have to remove (false: the paper's).
     pub step_feedforward: bool,
     /// After the network's steps, make the task rows exact where the box and the torque
@@ -644,13 +644,10 @@ pub struct ActiveController {
     /// The command of the last tick (zero after activation or a reset), rad/s: the
     /// step feed-forward's prediction of the next period's motion.
     last_omega: JointVector,
-    /// The curvature drift the position rows took off at this tick, m/s (base frame): the
-    /// step feed-forward's, for `last_omega` ([`Self::refine_step_feedforward`] redoes it
-    /// for the command the tick found).
-    step_drift: Vector3<f64>,
-    /// The same for the orientation rows, rad/s (base frame; zero without them):
-    /// [`KinematicsWorkspace::angular_drift`].
-    step_drift_angular: Vector3<f64>,
+    /// The period's second-order motion the task rows took off at this tick: the step
+    /// feed-forward's, for `last_omega` ([`Self::refine_step_feedforward`] redoes it for
+    /// the command the tick found).
+    step_drift: StepDrift,
     /// The torque rate per m/s of true motion along the normal at this tick,
     /// J_pᵀn·K̂ (N·m/s per m/s; zero out of contact or with a fixed stiffness): the
     /// torque-rate rows take the drift's share of that motion as a feed-forward.
@@ -711,8 +708,7 @@ impl Controller {
             cold: true,
             normal_speed: 0.0,
             last_omega: JointVector::zeros(),
-            step_drift: Vector3::zeros(),
-            step_drift_angular: Vector3::zeros(),
+            step_drift: StepDrift::default(),
             torque_per_normal_speed: JointVector::zeros(),
             command_history: [JointVector::zeros(); COMMAND_HISTORY],
             previous_q: None,
@@ -1096,19 +1092,15 @@ impl ActiveController {
     /// it in the position rows, and the polish and the self-motion bound run again on them.
     fn refine_step_feedforward(&mut self, omega: &mut JointVector) {
         // Each pass's correction changes the drift again by the curvature times the
-        // correction: two passes leave 1e-8 m/s where one left 5e-6 (the first tick after
-        // activation, from a zero last command); a steady tick stops after the first check.
+        // correction: on the first tick after activation (from a zero last command) two
+        // passes leave 6.2e-8 m/s where one left 4.5e-6 (`cargo test --release -p tactus-core
+        // --test post_process feed_forward_is -- --nocapture`); a steady tick stops after the
+        // first check.
         for _ in 0..STEP_FEEDFORWARD_PASSES {
             let settings = &self.base.settings;
-            let drift = step_drift(&self.base.model, &self.ws, self.base.task, omega, settings.period);
-            let change = drift - self.step_drift;
-            let oriented = self.base.task.has_orientation();
-            let angular = if oriented {
-                self.ws.angular_drift(&self.base.model, omega, settings.period)
-            } else {
-                Vector3::zeros()
-            };
-            let turn = angular - self.step_drift_angular;
+            let drift = StepDrift::of(&self.base.model, &self.ws, self.base.task, omega, settings.period);
+            let change = drift.linear - self.step_drift.linear;
+            let turn = drift.angular - self.step_drift.angular;
             if change.amax() <= POLISH_TOLERANCE && turn.amax() <= ANGULAR_REFINE_TOLERANCE {
                 return;
             }
@@ -1116,20 +1108,13 @@ impl ActiveController {
             for r in 0..mp.min(3) {
                 self.problem.task_rate[r] -= change[r];
             }
-            if oriented {
+            if self.base.task.has_orientation() {
                 for r in 0..3 {
                     self.problem.task_rate[mp + r] -= turn[r];
                 }
-                self.step_drift_angular = angular;
             }
-            // The torque rows' feed-forward of the drift along the normal, likewise (rows
-            // normalised: the bounds are in the row's own scale).
-            let torque_change = self.torque_per_normal_speed * self.sample.normal.dot(&change);
-            for i in 0..self.problem.joints {
-                let scale = 1.0 / self.problem.torque_row_norm[i];
-                self.problem.torque_upper[i] -= torque_change[i] * scale;
-                self.problem.torque_lower[i] += torque_change[i] * scale;
-            }
+            // The torque rows' feed-forward of the drift along the normal, likewise.
+            self.problem.offset_torque_rate(&(self.torque_per_normal_speed * self.sample.normal.dot(&change)));
             self.step_drift = drift;
             network::polish(&self.problem, omega, &self.sample.normal, POLISH_TOLERANCE);
             if settings.max_self_motion_rate > 0.0 {
@@ -1294,30 +1279,26 @@ impl ActiveController {
         let normal_speed = command.speed;
         self.normal_speed = normal_speed;
         let mut v_pos = sp.velocity + sp.normal * normal_speed - e_pos * settings.k;
-        self.step_drift = Vector3::zeros();
-        if settings.step_feedforward {
-            // The last command held for a period moves the tool by p(θ + ωT) − p(θ); the rows
-            // ask J·ω·T of it, so the rest (the curvature) is taken off their rate.
-            self.step_drift = step_drift(model, &self.ws, *task, &self.last_omega, settings.period);
-            v_pos -= self.step_drift;
-            // The tool's true motion along the normal is n·(J_p·ω + drift): the torque rows'
-            // rate from moving into the surface counts the drift too. Without it, on a
-            // rigid table (K̂ 2e6 N/m) the rows read the linear part the feed-forward asks,
-            // 1e-4 m/s, as 100 N·m/s of torque rate and refused the polish its correction
-            // (the command left its normal row by 1.5e-4 m/s: 4.6 N in one period).
-            tau_rate_ff += self.torque_per_normal_speed * sp.normal.dot(&self.step_drift);
-        }
+        // The last command held for a period moves the tool by p(θ + ωT) − p(θ) and turns it
+        // beyond J_o·ω·T; the rows ask the Jacobian's part, so the rest is taken off their rate.
+        self.step_drift = if settings.step_feedforward {
+            StepDrift::of(model, &self.ws, *task, &self.last_omega, settings.period)
+        } else {
+            StepDrift::default()
+        };
+        v_pos -= self.step_drift.linear;
+        // The tool's true motion along the normal is n·(J_p·ω + drift): the torque rows' rate
+        // from moving into the surface counts the drift too. Without it, on a rigid table
+        // (K̂ 2e6 N/m) the rows read the linear part the feed-forward asks, 1e-4 m/s, as
+        // 100 N·m/s of torque rate and refused the polish its correction (the command left
+        // its normal row by 1.5e-4 m/s: 4.6 N in one period).
+        tau_rate_ff += self.torque_per_normal_speed * sp.normal.dot(&self.step_drift.linear);
         let mut problem = TickProblem::zeros();
         for r in 0..mp {
             problem.task_jacobian.row_mut(r).copy_from(&j.row(r));
             problem.task_rate[r] = v_pos[r];
         }
         let mut e_ori = 0.0;
-        self.step_drift_angular = Vector3::zeros();
-        if task.has_orientation() && settings.step_feedforward {
-            // The tool's rotation over the period beyond J_o·ω, as for the position.
-            self.step_drift_angular = self.ws.angular_drift(model, &self.last_omega, settings.period);
-        }
         if task.has_orientation() {
             // e_o = log(R Rdᵀ), base frame; the quaternion form keeps precision near zero.
             let rel = self.ws.tcp.rotation * self.orientation_reference.transpose();
@@ -1325,7 +1306,7 @@ impl ActiveController {
             e_ori = e.norm();
             for r in 0..3 {
                 problem.task_jacobian.row_mut(mp + r).copy_from(&j.row(3 + r));
-                problem.task_rate[mp + r] = -settings.k_orientation * e[r] - self.step_drift_angular[r];
+                problem.task_rate[mp + r] = -settings.k_orientation * e[r] - self.step_drift.angular[r];
             }
         }
 
@@ -1362,8 +1343,8 @@ impl ActiveController {
             let scale = if len > 1e-12 { 1.0 / len } else { 1.0 };
             problem.torque_rows.row_mut(i).copy_from(&(row * scale));
             let keep = 1.0 - settings.torque_margin;
-            problem.torque_upper[i] = (settings.beta * (keep * limits.torque_max[i] - tau[i]) - tau_rate_ff[i]) * scale;
-            problem.torque_lower[i] = (tau_rate_ff[i] - settings.beta * (keep * limits.torque_min[i] - tau[i])) * scale;
+            problem.torque_upper[i] = settings.beta * (keep * limits.torque_max[i] - tau[i]) * scale;
+            problem.torque_lower[i] = -settings.beta * (keep * limits.torque_min[i] - tau[i]) * scale;
             problem.torque_row_norm[i] = 1.0 / scale;
         }
         problem.position_rows = mp;
@@ -1384,6 +1365,9 @@ impl ActiveController {
         }
         problem.mu = settings.mu;
         problem.joints = n;
+        // The torque rate the rows do not carry: J_pᵀḞd (the paper's model) or the drift's
+        // share of the motion into the surface (learned).
+        problem.offset_torque_rate(&tau_rate_ff);
         problem.task_rows = mp + if task.has_orientation() { 3 } else { 0 };
         self.problem = problem;
         self.ws.tau = tau;
@@ -1415,23 +1399,30 @@ impl ActiveController {
     }
 }
 
-/// The tool's motion over a period of `omega` beyond the Jacobian's, per second:
-/// (p(θ + ωT) − p(θ) − J_p·ω·T)/T, m/s in the base frame (planar: z = 0), at the pose of
-/// `ws`'s last [`KinematicsWorkspace::compute_pose_and_jacobian`]. Real-time safe.
-fn step_drift(
-    model: &RobotModel,
-    ws: &KinematicsWorkspace,
-    task: TaskSpace,
-    omega: &JointVector,
-    period: f64,
-) -> Vector3<f64> {
-    let jp = ws.jacobian.fixed_rows::<3>(0);
-    let moved = ws.tcp_position_moved(model, &(omega * period)) - ws.tcp_position();
-    let mut drift = (moved - jp * omega * period) / period;
-    if task == TaskSpace::Planar {
-        drift.z = 0.0;
+/// The tool's motion over a period of joint rates beyond the Jacobian's, per second, at the
+/// pose of a workspace's last [`KinematicsWorkspace::compute_pose_and_jacobian`].
+#[derive(Debug, Clone, Copy, Default)]
+struct StepDrift {
+    /// (p(θ + ωT) − p(θ) − J_p·ω·T)/T, m/s in the base frame (planar: z = 0).
+    linear: Vector3<f64>,
+    /// The mean angular velocity beyond J_o·ω ([`KinematicsWorkspace::angular_drift`]),
+    /// rad/s in the base frame (zero for a task without orientation rows).
+    angular: Vector3<f64>,
+}
+
+impl StepDrift {
+    /// The drift of `omega` held for `period` s. Real-time safe (the counting-allocator
+    /// tests tick through it).
+    fn of(model: &RobotModel, ws: &KinematicsWorkspace, task: TaskSpace, omega: &JointVector, period: f64) -> Self {
+        let jp = ws.jacobian.fixed_rows::<3>(0);
+        let moved = ws.tcp_position_moved(model, &(omega * period)) - ws.tcp_position();
+        let mut linear = (moved - jp * omega * period) / period;
+        if task == TaskSpace::Planar {
+            linear.z = 0.0;
+        }
+        let angular = if task.has_orientation() { ws.angular_drift(model, omega, period) } else { Vector3::zeros() };
+        StepDrift { linear, angular }
     }
-    drift
 }
 
 impl Controller {

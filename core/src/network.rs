@@ -85,6 +85,17 @@ impl TickProblem {
         }
     }
 
+    /// Moves the torque-rate bounds by a torque rate `rate` (N·m/s per joint) that the rows
+    /// do not carry (a feed-forward: `H·ω + rate` must stay within the limits' rates), in
+    /// each row's normalised scale. Real-time safe.
+    pub fn offset_torque_rate(&mut self, rate: &JointVector) {
+        for i in 0..self.joints {
+            let scale = 1.0 / self.torque_row_norm[i];
+            self.torque_upper[i] -= rate[i] * scale;
+            self.torque_lower[i] += rate[i] * scale;
+        }
+    }
+
     /// The QP objective `cᵀω + ½μ‖ω‖² + ½‖J̃ω − v‖²` at `omega`.
     pub fn objective(&self, omega: &JointVector) -> f64 {
         let r = self.task_jacobian * omega - self.task_rate;

@@ -136,13 +136,9 @@ fn check_angular_drift_against_fk(model: &RobotModel, q: JointVector, omega: Joi
     let period = 0.01;
     let mut ws = KinematicsWorkspace::new();
     ws.compute_pose_and_jacobian(model, &q);
-    let start = ws.tcp.rotation;
     let linear = ws.jacobian.fixed_rows::<3>(3) * omega;
     let drift = ws.angular_drift(model, &omega, period);
-    let mut moved = KinematicsWorkspace::new();
-    moved.compute_pose_and_jacobian(model, &(q + omega * period));
-    let turn = nalgebra::UnitQuaternion::from_rotation_matrix(&(moved.tcp.rotation * start.transpose())).scaled_axis();
-    let measured = turn / period - linear;
+    let measured = common::turn_rate(model, &q, &omega, period) - linear;
     let rest = (measured - drift).norm();
     let bound = 0.05 * measured.norm() + 1e-9;
     prop_assert!(rest <= bound, "drift {drift:?}, measured {measured:?}: rest {rest:e} > {bound:e}");

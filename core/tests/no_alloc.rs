@@ -36,10 +36,14 @@ fn kinematics_and_force_hessian_allocate_nothing() {
                 }
                 ws.compute_pose_and_jacobian(&cfg.model, &q);
                 ws.compute_force_hessian(&cfg.model, &Vector3::new(0.0, 0.0, 5.0 + k as f64 * 1e-3));
+                // The step feed-forward's look-ahead and turn.
+                let omega = q * 0.5;
+                std::hint::black_box(ws.tcp_position_moved(&cfg.model, &(omega * 0.01)));
+                std::hint::black_box(ws.angular_drift(&cfg.model, &omega, 0.01));
                 std::hint::black_box(&ws);
             }
         });
-        assert_eq!(n, 0, "{name}: {n} allocations in 1000 kinematics calls");
+        assert_eq!(n, 0, "{name}: {n} allocations in 1000 rounds of kinematics calls");
     }
 }
 

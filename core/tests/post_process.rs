@@ -251,22 +251,17 @@ fn the_step_feed_forward_is_of_the_command_the_tick_found_not_only_of_the_last()
     let true_rate = |omega: &JointVector| {
         (KinematicsWorkspace::tcp_position_at(&robot.model, &(q + omega * t)) - ws.tcp_position()) / t
     };
-    let (plain_rate, fed_rate) = (true_rate(&runs[0].0), true_rate(&runs[1].0));
-    let plain_miss = (0..3).map(|r| (plain_rate[r] - target[r]).abs()).fold(0.0, f64::max);
-    let fed_miss = (0..3).map(|r| (fed_rate[r] - target[r]).abs()).fold(0.0, f64::max);
+    // Largest miss of a true rate against the rows from `first` on.
+    let miss =
+        |rate: Vector3<f64>, first: usize| (0..3).map(|r| (rate[r] - target[first + r]).abs()).fold(0.0, f64::max);
+    let (plain_miss, fed_miss) = (miss(true_rate(&runs[0].0), 0), miss(true_rate(&runs[1].0), 0));
+    println!("position rows: plain command misses by {plain_miss:e} m/s, refined by {fed_miss:e}");
     assert!(plain_miss > 1e-5, "the plain command's curvature: {plain_miss} m/s");
     assert!(fed_miss <= 1e-6, "the refined command's own period meets the rows: {fed_miss} m/s (plain {plain_miss})");
     // The orientation rows likewise: the rotation over the period (forward kinematics)
     // against the rows' angular rate, to the angular drift's third-order rest.
-    let turn_rate = |omega: &JointVector| {
-        let mut moved = KinematicsWorkspace::new();
-        moved.compute_pose_and_jacobian(&robot.model, &(q + omega * t));
-        let turn = moved.tcp.rotation * ws.tcp.rotation.transpose();
-        nalgebra::UnitQuaternion::from_rotation_matrix(&turn).scaled_axis() / t
-    };
-    let (plain_turn, fed_turn) = (turn_rate(&runs[0].0), turn_rate(&runs[1].0));
-    let plain_miss = (0..3).map(|r| (plain_turn[r] - target[3 + r]).abs()).fold(0.0, f64::max);
-    let fed_miss = (0..3).map(|r| (fed_turn[r] - target[3 + r]).abs()).fold(0.0, f64::max);
+    let turn = |omega: &JointVector| common::turn_rate(&robot.model, &q, omega, t);
+    let (plain_miss, fed_miss) = (miss(turn(&runs[0].0), 3), miss(turn(&runs[1].0), 3));
     println!("orientation rows: plain command misses by {plain_miss:e} rad/s, refined by {fed_miss:e}");
     assert!(plain_miss > 5e-5, "the plain command's turn: {plain_miss} rad/s");
     assert!(fed_miss <= 0.02 * plain_miss, "the refined command's turn: {fed_miss} rad/s (plain {plain_miss})");

@@ -69,3 +69,18 @@ impl Rng {
         }
     }
 }
+
+/// The tool's mean angular velocity over `period` s of the joint rates `omega` from `q`, by
+/// forward kinematics: log(R(q + ω·T)·R(q)ᵀ)/T, rad/s in the base frame.
+pub fn turn_rate(
+    model: &tactus_core::RobotModel,
+    q: &tactus_core::JointVector,
+    omega: &tactus_core::JointVector,
+    period: f64,
+) -> Vector3<f64> {
+    let mut ws = tactus_core::KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(model, q);
+    let start = ws.tcp.rotation;
+    ws.compute_pose_and_jacobian(model, &(q + omega * period));
+    nalgebra::UnitQuaternion::from_rotation_matrix(&(ws.tcp.rotation * start.transpose())).scaled_axis() / period
+}
