@@ -131,7 +131,10 @@ fn rates(n: usize) -> impl Strategy<Value = JointVector> {
 }
 
 /// The angular drift against the rotation forward kinematics measures over a period of
-/// `omega`: (log(R(θ + ωT)·R(θ)ᵀ)/T − J_o·ω), within the third-order rest (T·|ω| of it).
+/// `omega`: (log(R(θ + ωT)·R(θ)ᵀ)/T − J_o·ω), within the third-order rest. Its scale is
+/// the second-order terms' before they cancel, S = ½T·Σ_{i<j}|ω_i||ω_j|, times one more
+/// T·Σ|ω_i| (a bound relative to the measured drift failed where the pairs cancel: a drift
+/// of 2.3e-4 rad/s with a rest of 1.5e-5 on the iiwa, a proptest case).
 fn check_angular_drift_against_fk(model: &RobotModel, q: JointVector, omega: JointVector) -> Result<(), TestCaseError> {
     let period = 0.01;
     let mut ws = KinematicsWorkspace::new();
@@ -140,7 +143,9 @@ fn check_angular_drift_against_fk(model: &RobotModel, q: JointVector, omega: Joi
     let drift = ws.angular_drift(model, &omega, period);
     let measured = common::turn_rate(model, &q, &omega, period) - linear;
     let rest = (measured - drift).norm();
-    let bound = 0.05 * measured.norm() + 1e-9;
+    let sum: f64 = omega.iter().map(|w| w.abs()).sum();
+    let pairs = 0.5 * (sum * sum - omega.norm_squared());
+    let bound = (0.05 * measured.norm()).max(0.5 * period * pairs * period * sum) + 1e-9;
     prop_assert!(rest <= bound, "drift {drift:?}, measured {measured:?}: rest {rest:e} > {bound:e}");
     Ok(())
 }
