@@ -77,6 +77,8 @@ pub struct ContactSettings {
     pub max_search_depth: f64,
     /// s, time constant of the low-pass on the measured force (0: none).
     pub force_filter: f64,
+    /// The path along the surface waits for the contact (guarded touch-down only).
+    pub path_waits_for_contact: bool,
     /// Free-space readings averaged by a tare.
     pub tare_samples: u32,
     /// N, a free-space reading beyond this refuses to press (the sensor is loaded or
@@ -301,6 +303,39 @@ impl ContactState {
         self.stiffness
     }
 
+    /// The stiffness along the normal the torque-rate rows should take for motion into the
+    /// surface, N/m, after this tick's [`normal_speed`](Self::normal_speed): none off the
+    /// surface (searching for a lost one with the stiffness learned on it would forbid the
+    /// search itself); the learned K̂ while pressing; and between the first reading over the
+    /// contact force and the end of the dwell, where K̂ is still the prior, the touch's own
+    /// force step over the depth that made it (`secant_floor`, bounded as K̂ is) when that
+    /// is stiffer. Why: on the rigid table (3e6 N/m under the servos) the touch read 23.6 N
+    /// with joint 2 at its torque rows' bound, and rows that took 1000 N/m (or nothing)
+    /// for the press saw no cheaper way down than a self-motion of 4 rad/s, which pressed
+    /// on to 33 N and broke the torque limit.
+    /// True while the path along the surface should wait: approaching, halted on a first
+    /// reading, dwelling at the touch, or searching for a lost surface.
+    pub fn holds_path(&self) -> bool {
+        match self.phase {
+            Phase::Approach | Phase::Lost => true,
+            Phase::Contact => self.pending || self.dwell_left > 0.0,
+            Phase::Free => false,
+        }
+    }
+
+    pub fn pressing_stiffness(&self, settings: &ContactSettings) -> f64 {
+        let touching = self.phase == Phase::Contact || self.pending;
+        if !touching {
+            return 0.0;
+        }
+        let settling = self.pending || self.dwell_left > 0.0;
+        if settling && self.secant_floor.is_finite() && self.secant_floor > self.stiffness {
+            self.secant_floor.min(settings.stiffness_max)
+        } else {
+            self.stiffness
+        }
+    }
+
     /// The tare's bias, N (zero before the first).
     pub fn bias(&self) -> Vector3<f64> {
         self.bias
@@ -502,7 +537,11 @@ impl ContactState {
                     self.dwell_mid_force = read;
                     self.dwell_mid_time = dwelt;
                 }
-                self.low_ticks = if pressing < floor { self.low_ticks + 1 } else { 0 };
+                // Lost only when the reading as it came is low too: the filtered force lags a
+                // touch that stepped past the contact force in one tick (the planar line on the
+                // rigid table: 0.55 N read, the 10 ms filter still under the release force three
+                // ticks on), and a search step of 0.8 µm into the table then pressed 3.8 N.
+                self.low_ticks = if pressing.max(read) < floor { self.low_ticks + 1 } else { 0 };
                 if self.low_ticks >= LOST_TICKS {
                     self.lose_contact(height);
                     self.dwell_left = 0.0;
@@ -539,7 +578,7 @@ impl ContactState {
                 self.follow_height(feed, height, k, max_speed, period)
             }
             Phase::Contact => {
-                self.low_ticks = if pressing < floor { self.low_ticks + 1 } else { 0 };
+                self.low_ticks = if pressing.max(read) < floor { self.low_ticks + 1 } else { 0 };
                 if self.low_ticks >= LOST_TICKS {
                     self.lose_contact(height);
                     event = ContactEvent::Lost;

@@ -188,6 +188,12 @@ pub struct ControllerSection {
     /// 1/s²: integral gain of the force loop in contact (0: proportional only, the
     /// paper's); at most k²/4.
     pub force_integral_gain: f64,
+    /// With the guarded touch-down: the path along the surface waits for the contact (its
+    /// clock stands still while the tool approaches, dwells at the touch or searches for a
+    /// lost surface), so the tool meets the surface where the path starts (or where it
+    /// lost it) and never slides over a surface it does not press; false: the path runs
+    /// from the set-point's start whatever the contact does.
+    pub path_waits_for_contact: bool,
 }
 
 impl Default for ControllerSection {
@@ -243,6 +249,7 @@ impl Default for ControllerSection {
             max_free_force: 5.0,
             contact_dwell: 0.05,
             force_integral_gain: 16.0,
+            path_waits_for_contact: true,
         }
     }
 }
@@ -537,6 +544,7 @@ impl ControllerSection {
                 max_free_force: self.max_free_force,
                 contact_dwell: self.contact_dwell,
                 force_integral_gain: self.force_integral_gain,
+                path_waits_for_contact: self.path_waits_for_contact,
             },
         })
     }
@@ -665,6 +673,9 @@ pub struct ActiveController {
     previous_q: Option<JointVector>,
     /// Periods the plant's state arrives late, as identified from the set-point's motion.
     state_delay: usize,
+    /// Controller time of the last tick, s (`NaN` after activation or a new set-point): the
+    /// path's clock stands still by the time between ticks while it waits for the contact.
+    last_tick_time: f64,
 }
 
 /// Commands kept for the state delay: up to `COMMAND_HISTORY − 1` periods are identified.
@@ -716,6 +727,7 @@ impl Controller {
             contact: ContactState::new(&self.settings.contact),
             contact_event: ContactEvent::None,
             torque_limited: false,
+            last_tick_time: f64::NAN,
         };
         active.reactivate(input, setpoint)?;
         Ok(active)
@@ -750,6 +762,7 @@ impl ActiveController {
         self.previous_q = None;
         self.setpoint = setpoint;
         self.sample = setpoint.sample(input.time);
+        self.last_tick_time = f64::NAN;
         self.begin_contact(input.time);
         Ok(())
     }
@@ -759,6 +772,7 @@ impl ActiveController {
     pub fn set_setpoint(&mut self, setpoint: Setpoint) {
         let time = setpoint.start_time;
         self.setpoint = setpoint;
+        self.last_tick_time = f64::NAN;
         self.begin_contact(time);
     }
 
@@ -1146,14 +1160,27 @@ impl ActiveController {
             let size = moved.amax();
             if size > 1e-9 {
                 let mut best = (f64::INFINITY, 0);
+                let mut second = f64::INFINITY;
                 for (d, command) in self.command_history.iter().enumerate() {
                     let miss = (moved - command * t).amax();
                     if miss < best.0 {
+                        second = best.0;
                         best = (miss, d);
+                    } else if miss < second {
+                        second = miss;
                     }
                 }
-                if best.0 <= 1e-6 * size {
+                // Only a match far better than any other delay's, and a delay that stops
+                // matching is dropped: a delay's match is exact (to rounding) at every tick,
+                // while a first-order lag of τ is exactly a delay of τ for a command that
+                // changes linearly (an approach at constant speed) and stops being one when
+                // the command turns. The iiwa circle's 20 ms velocity lag read as two periods
+                // on the approach, and kept, put the circle 1 mm (2·T·v) behind its path.
+                let current = (moved - self.command_history[self.state_delay.min(COMMAND_HISTORY - 1)] * t).amax();
+                if best.0 <= 1e-6 * size && best.0 <= 1e-3 * second {
                     self.state_delay = best.1;
+                } else if current > 1e-3 * size {
+                    self.state_delay = 0;
                 }
             }
         }
@@ -1193,7 +1220,24 @@ impl ActiveController {
         let Controller { model, task, limits, settings } = &self.base;
         let n = model.dof();
         let mp = task.position_rows();
-        let sp = self.setpoint.sample(input.time);
+        // The path waits for the contact: its clock stands still by the time since the last
+        // tick while the contact machine (as the last tick left it) approaches, dwells or
+        // searches, and the held point's velocity is none. Else a slow touch meets the
+        // surface wherever the path has got to: the iiwa circle at 0.45 mm/s touched a
+        // surface tilted 3° at 48 s, sliding at 5 cm/s while the surface rose under it at
+        // 2.6 mm/s, and overshot 72–146%.
+        let holding = settings.contact.path_waits_for_contact
+            && settings.contact.touch_down == TouchDown::Guarded
+            && self.contact.holds_path();
+        let elapsed = input.time - self.last_tick_time;
+        if holding && elapsed > 0.0 && elapsed.is_finite() {
+            self.setpoint.hold_path(elapsed);
+        }
+        self.last_tick_time = input.time;
+        let mut sp = self.setpoint.sample(input.time);
+        if holding {
+            sp.velocity = Vector3::zeros();
+        }
         self.sample = sp;
         self.ws.compute_pose_and_jacobian(model, &input.q);
         let learned = settings.contact.stiffness_mode == StiffnessMode::Learned;
@@ -1202,23 +1246,6 @@ impl ActiveController {
         let cost = if settings.variant == Variant::Noopt { JointVector::zeros() } else { self.ws.torque_norm_gradient };
         let j = self.ws.jacobian;
         let jp = j.fixed_rows::<3>(0).into_owned();
-        // The torque-rate rows (eq. 18): the paper's model H·ω + J_pᵀḞd with Fd, or, with a
-        // learned stiffness, the measured contact's: ∂(J_pᵀF)/∂θ·ω for the measured F plus
-        // the rate from moving into the surface, J_pᵀK̂nnᵀJ_p·ω (controller.md section 11),
-        // which exists even when Fd = 0.
-        self.torque_per_normal_speed = JointVector::zeros();
-        let (hessian, mut tau_rate_ff) = if learned {
-            let measured = self.ws.force_hessian_at(model, &self.contact.force());
-            let n_jp = jp.transpose() * sp.normal;
-            // Only a surface in contact turns motion into torque: searching for a lost one
-            // with the stiffness learned on it would forbid the search itself.
-            let touching = self.contact.phase() == crate::messages::Phase::Contact;
-            self.torque_per_normal_speed = n_jp * if touching { self.contact.stiffness() } else { 0.0 };
-            (measured + self.torque_per_normal_speed * n_jp.transpose(), JointVector::zeros())
-        } else {
-            (self.ws.force_hessian, jp.transpose() * sp.force_rate)
-        };
-
         // Task rows (eq. 15–16 corrected, force rows divided by kf; controller.md section 3).
         let nn = sp.normal * sp.normal.transpose();
         let tangent = Matrix3::identity() - nn;
@@ -1278,6 +1305,21 @@ impl ActiveController {
         }
         let normal_speed = command.speed;
         self.normal_speed = normal_speed;
+        // The torque-rate rows (eq. 18): the paper's model H·ω + J_pᵀḞd with Fd, or, with a
+        // learned stiffness, the measured contact's: ∂(J_pᵀF)/∂θ·ω for the measured F plus
+        // the rate from moving into the surface, J_pᵀK̂nnᵀJ_p·ω (controller.md section 11),
+        // which exists even when Fd = 0. After the contact machine's tick: this tick's
+        // force, phase and stiffness (before, the rows took the last tick's, and the tick
+        // of the touch pressed with none).
+        self.torque_per_normal_speed = JointVector::zeros();
+        let (hessian, mut tau_rate_ff) = if learned {
+            let measured = self.ws.force_hessian_at(model, &self.contact.force());
+            let n_jp = jp.transpose() * sp.normal;
+            self.torque_per_normal_speed = n_jp * self.contact.pressing_stiffness(&settings.contact);
+            (measured + self.torque_per_normal_speed * n_jp.transpose(), JointVector::zeros())
+        } else {
+            (self.ws.force_hessian, jp.transpose() * sp.force_rate)
+        };
         let mut v_pos = sp.velocity + sp.normal * normal_speed - e_pos * settings.k;
         // The last command held for a period moves the tool by p(θ + ωT) − p(θ) and turns it
         // beyond J_o·ω·T; the rows ask the Jacobian's part, so the rest is taken off their rate.

@@ -457,6 +457,15 @@ impl Setpoint {
         Ok(())
     }
 
+    /// Holds the path still for `seconds` more: its clock starts that much later, the force
+    /// profile's clock runs on (a force change keeps its own start). Real-time safe.
+    pub fn hold_path(&mut self, seconds: f64) {
+        if self.force_start_time.is_none() {
+            self.force_start_time = Some(self.start_time);
+        }
+        self.start_time += seconds;
+    }
+
     /// Evaluates the set-point at controller time `t` (s). Real-time safe: no allocation;
     /// meaningful only for a set-point that passed [`validate`](Self::validate).
     pub fn sample(&self, t: f64) -> SetpointSample {

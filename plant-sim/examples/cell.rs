@@ -42,12 +42,14 @@ fn main() {
             if in_window || (k < t0 + (3.0 / s.period) as usize && (k - t0) % every == 0) {
                 let c = runner.task().controller().contact();
                 println!(
-                    "{:.3} {} {} true {:.3} meas {:.3} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {} ω {:.3?} θ {:.4?} τ {:.2?}",
+                    "{:.3} {} {} d{} true {:.3} meas {:.3} off {:.2e} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {} ω {:.3?} θ {:.4?} τ {:.2?}",
                     x.t,
                     c.phase().name(),
                     x.mode.name(),
+                    runner.task().controller().state_delay(),
                     x.true_pressing_force,
                     x.pressing_force,
+                    x.true_pos_err,
                     c.stiffness(),
                     c.surface_slope(),
                     runner.task().controller().problem().task_rate[if s.robot.task.has_orientation() { 2 } else { 1 }],

@@ -237,3 +237,110 @@ fn every_cell_but_the_rigid_touches_that_the_phase_decides_meets_every_target() 
     }
     assert!(unexpected.is_empty(), "{}", unexpected.join("\n"));
 }
+
+#[test]
+fn the_path_waits_for_the_contact_and_runs_from_where_the_tool_touched() {
+    use tactus_core::controller::Variant;
+    use tactus_core::messages::Phase;
+    use tactus_plant::scenario::Runner;
+    // The planar line slides at up to 5 cm/s (from rest: 1.2 cm in its first second); with the guarded touch-down its clock stands
+    // still until the dwell at the touch ends, so the tool comes down where the path starts
+    // and presses before it slides. `path_waits_for_contact = false` is the path on the
+    // clock: it had run 0.2 m of its line by the touch at 13.6 s, and the tool began to
+    // press 1.5 cm from where the path starts.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    for waits in [true, false] {
+        let mut set = toml::Table::new();
+        set.insert("path_waits_for_contact".into(), toml::Value::Boolean(waits));
+        let s = tactus_plant::robustness::scenario_set(&dir, "planar-line", "", &set).expect("scenario");
+        let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
+        runner.tick().expect("tick");
+        let start = *runner.task().controller().last_sample();
+        let mut path_moved = 0.0_f64;
+        let mut pressing_at = None;
+        for k in 1..s.ticks() {
+            let x = runner.tick().expect("tick");
+            let c = runner.task().controller();
+            let sample = c.last_sample();
+            if c.contact().phase() == Phase::Contact && !c.contact().holds_path() {
+                // Where the tool is along the surface when it begins to press, against where
+                // the path starts.
+                let off = x.tcp - start.position;
+                let along = (off - start.normal * start.normal.dot(&off)).norm();
+                let (at, _, _) = *pressing_at.get_or_insert((k, x.true_pressing_force, along));
+                if k > at + 1000 {
+                    // A second of the path after the dwell: the line is under way.
+                    let moved = (sample.position - start.position).norm();
+                    assert!(moved > 0.005, "waits = {waits}: the path moved {moved} m a second into the press");
+                    break;
+                }
+                continue;
+            }
+            path_moved = path_moved.max((sample.position - start.position).norm());
+        }
+        let (k, force, along) = pressing_at.expect("pressing");
+        if waits {
+            assert_eq!(path_moved, 0.0, "the held path moved");
+            assert!(along < 1e-5, "the tool began to press {along} m along the surface from the path's start");
+            assert!(force > 0.25, "pressing began at {force} N (tick {k})");
+        } else {
+            assert!(path_moved > 0.05 && along > 1e-3, "the path on the clock: {path_moved} m, the tool {along} m");
+        }
+    }
+}
+
+#[test]
+fn a_hard_touch_at_the_torque_rows_bound_is_met_by_holding_still_not_by_a_posture_swing() {
+    use tactus_core::contact::ContactEvent;
+    use tactus_core::controller::Variant;
+    use tactus_plant::scenario::Runner;
+    // The iiwa point on the rigid table at the matrix's phase: the touch reads 23.6 N with
+    // joint 2 at its torque rows' bound. Rows that took the prior 1000 N/m (or none) for
+    // the press found no cheaper way down than a self-motion of 3.9 rad/s, which pressed on
+    // to 33 N, broke joint 2's torque limit and fired the reflex; with the touch's own
+    // force step (3e6 N/m) the arm holds still and the force law then lets go.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    let s = tactus_plant::robustness::scenario(&dir, "iiwa-point", "rigid = true").expect("scenario");
+    let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
+    let (mut halted, mut fastest, mut peak) = (None, 0.0_f64, 0.0_f64);
+    for k in 0..s.ticks() {
+        let x = runner.tick().expect("tick");
+        if halted.is_none() && runner.task().controller().contact_event() == ContactEvent::Halted {
+            halted = Some(k);
+        }
+        if let Some(at) = halted {
+            if k > at + 100 {
+                break;
+            }
+            fastest = fastest.max(x.omega.amax());
+            peak = peak.max(x.true_pressing_force);
+        }
+    }
+    assert!(halted.is_some(), "the approach never halted");
+    assert!(fastest < 0.05, "a joint moved at {fastest} rad/s in the second after the touch");
+    assert_eq!(runner.task().status().reflexes, 0, "the reflex fired (peak {peak} N)");
+    assert!(peak < 25.0, "the touch pressed on to {peak} N");
+}
+
+#[test]
+fn a_velocity_lag_is_not_taken_for_a_state_delay_and_a_delay_still_is() {
+    use tactus_core::controller::Variant;
+    use tactus_plant::scenario::Runner;
+    // A first-order lag of τ is exactly a delay of τ for a command that changes linearly
+    // (the approach at constant speed): the 20 ms lag read as two periods there, and kept,
+    // put the iiwa circle 1 mm (2·T·v) behind its path. The delay that stops matching is
+    // dropped; a true delay matches at every tick and stays.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    for (cell, delay) in [("velocity_lag = 0.02", 0), ("state_delay = 2", 2)] {
+        let s = tactus_plant::robustness::scenario(&dir, "iiwa-circle", cell).expect("scenario");
+        let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
+        let mut identified = Vec::new();
+        for k in 0..s.ticks() {
+            runner.tick().expect("tick");
+            if k % 100 == 0 && k as f64 * s.period > 20.0 {
+                identified.push(runner.task().controller().state_delay());
+            }
+        }
+        assert!(identified.iter().all(|&d| d == delay), "{cell}: identified {identified:?}");
+    }
+}
