@@ -225,7 +225,7 @@ fn every_cell_but_the_rigid_touches_that_the_phase_decides_meets_every_target() 
     // On a rigid table the servos are the only compliance (3e6 to 1e7 N/m along the normal):
     // the touch presses K·v·δ, δ how far into its period the tool meets the table, so
     // these cells meet every target at some phases and not at others (README, `--phases
-    // 10`: the iiwa point and circle at 6, the planar line at 5 of 10; the safety test
+    // 10`: the iiwa point and circle at 6, the planar line at 7 of 10; the safety test
     // above holds at all). Any other cell missing a target is a regression.
     let phase_bound = [("iiwa-point", "rigid"), ("iiwa-circle", "rigid"), ("planar-line", "rigid")];
     let mut unexpected = Vec::new();
@@ -343,4 +343,29 @@ fn a_velocity_lag_is_not_taken_for_a_state_delay_and_a_delay_still_is() {
         }
         assert!(identified.iter().all(|&d| d == delay), "{cell}: identified {identified:?}");
     }
+}
+
+#[test]
+fn at_half_the_contact_speed_the_rigid_table_meets_every_target_at_every_phase() {
+    // The rigid table's misses are the touch's K·v·T alone: at 0.4 mm/s (60 s cells, the
+    // last centimetre takes 25 s) every rigid run meets every target at four phases (iiwa
+    // peaks up to 13 N of 5 N, the planar line 2.4 N of 1 N; `--phases 10`: all 30 runs).
+    // With the path on the clock the slower touch cost the tilted circle its cell (it
+    // touched at 48 s while sliding over the tilt, 72–146% overshoot); waiting, it meets it.
+    let mut set = toml::Table::new();
+    set.insert("contact_speed".into(), toml::Value::Float(4e-4));
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    let mut runs = matrix(&dir, &[], Some("rigid"), 4, &set, 60.0).expect("rigid runs");
+    let only = ["iiwa-circle".to_owned()];
+    runs.extend(matrix(&dir, &only, Some("tilted"), 4, &set, 60.0).expect("tilted runs"));
+    assert_eq!(runs.len(), 4 * SCENARIOS.len() + 4);
+    let failed: Vec<String> = runs
+        .iter()
+        .filter_map(|c| {
+            let why = targets_missed(c);
+            (!why.is_empty())
+                .then(|| format!("{} / {}: {} (peak {:.2} N)", c.scenario, c.cell, why.join("; "), c.peak_n))
+        })
+        .collect();
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
 }
