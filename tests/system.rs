@@ -276,11 +276,11 @@ fn planar_arm_at_1_khz_presses_its_force_through_the_stack() {
     // the force profile).
     let o = tactus(&["--instance", &inst, "force", "set", "10"]);
     assert!(o.status.success(), "force set on a planar arm: {}", String::from_utf8_lossy(&o.stderr));
-    // Plant time runs as fast as the loop in lockstep: measure 20 s from when the move runs
-    // (the last centimetre at the guarded contact speed takes 12.5 s).
+    // Plant time runs as fast as the loop in lockstep: measure 35 s from when the move runs
+    // (the last centimetre at the guarded contact speed, 0.4 mm/s, takes 25 s).
     let started = wait_for(&inst, Duration::from_secs(10), |s| s["mode"] == "running");
     let t0 = started["time_s"].as_f64().expect("time");
-    let st = wait_for(&inst, Duration::from_secs(60), |s| s["time_s"].as_f64().unwrap_or(0.0) > t0 + 20.0);
+    let st = wait_for(&inst, Duration::from_secs(120), |s| s["time_s"].as_f64().unwrap_or(0.0) > t0 + 35.0);
     assert_eq!(st["phase"], "contact", "{st}");
     assert!((st["force_n"].as_f64().unwrap_or(0.0) - 10.0).abs() < 0.01, "{st}");
     assert_eq!(st["target"]["force_n"].as_f64(), Some(10.0), "{st}");

@@ -8,7 +8,8 @@
 //! speed that law asks. Here ([`ContactState::normal_speed`]):
 //! - **approach**: towards the surface at `approach_speed` while the tool is more than the
 //!   set-point's `surface_margin` above where the surface is expected (the path lies on
-//!   it), then at `contact_speed`, never deeper than `max_search_depth` past the margin;
+//!   it), then at `contact_speed` (faster, up to 8×, once a slowly rising force shows a
+//!   soft surface), never deeper than `max_search_depth` past the margin;
 //! - **contact** when the pressing force (filtered, tared) crosses `contact_force`: the
 //!   force law with the learned stiffness K̂, so the loop gain is k·T·K_true/K̂ ≈ k·T on any
 //!   surface; K̂ starts from the secant of the touch-down (the force over the depth
@@ -67,7 +68,8 @@ pub struct ContactSettings {
     pub forgetting: f64,
     /// m/s, free-space approach speed down to the margin.
     pub approach_speed: f64,
-    /// m/s, approach speed inside the margin (and the search speed after a loss).
+    /// m/s, approach speed inside the margin (and the search speed after a loss) until a
+    /// slowly rising force shows a soft surface ([`ContactState::normal_speed`]).
     pub contact_speed: f64,
     /// N, pressing force that means contact, at most half the commanded force (released
     /// below half of it).
@@ -138,6 +140,14 @@ const QUIET_NOISE_SHARE: f64 = 0.02;
 const SURFACE_MEMORY: f64 = 2.0;
 /// The learned stiffness falls at most e-fold in this long, s.
 const STIFFNESS_FALL_TIME: f64 = 0.05;
+/// Inside the margin, once a quiet sensor shows the force rising slowly (a soft surface),
+/// the touch may speed up until one period adds this share of the contact force...
+const TOUCH_STEP_SHARE: f64 = 0.1;
+/// ...up to this many times `contact_speed` (and never faster than `approach_speed`)...
+const TOUCH_SPEEDUP_MAX: f64 = 8.0;
+/// ...growing at most this factor a tick: the secant under a delay of d periods reads the
+/// force of d ticks ago against the depth of now, low by the speed's growth over d ticks.
+const TOUCH_SPEEDUP_RATE: f64 = 1.25;
 /// Ticks the stiffness estimate compares over: the force change across the window against
 /// the depth commanded across it. A delay of d periods between a command and the force it
 /// makes (transport, a filter, the servo) misattributes d/W of the pairing; one tick's
@@ -223,6 +233,9 @@ pub struct ContactState {
     /// The force crossed `contact_force` last tick: the tool holds still and waits for a
     /// second reading to confirm (a noise spike in free space is not a touch).
     pending: bool,
+    /// The touch's speed inside the margin (or the search's), m/s: `contact_speed` until
+    /// the force shows a soft surface ([`Self::touch_speed`]).
+    touch_speed: f64,
     /// The height the approach or search should be at now, m (`NaN`: not yet started):
     /// the speed closes the loop on it, so the tool holds its line along the normal even
     /// while the arm swings (a velocity alone drifts with the step's curvature).
@@ -282,6 +295,7 @@ impl ContactState {
             force_integral: 0.0,
             integral_step: 0.0,
             pending: false,
+            touch_speed: settings.contact_speed,
             height_ref: f64::NAN,
         }
     }
@@ -371,6 +385,7 @@ impl ContactState {
         self.secant_force = f64::NAN;
         self.height_ref = f64::NAN;
         self.pending = false;
+        self.touch_speed = settings.contact_speed;
         if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
             self.start_tare(settings);
         }
@@ -573,7 +588,7 @@ impl ContactState {
                     Some(m) if height > m => {
                         -settings.approach_speed.min((height - m) / period).max(settings.contact_speed)
                     }
-                    _ => -settings.contact_speed,
+                    _ => -self.touch_speed(settings, read, threshold, quiet, period),
                 };
                 self.follow_height(feed, height, k, max_speed, period)
             }
@@ -628,7 +643,8 @@ impl ContactState {
                     event = ContactEvent::Vanished;
                     0.0
                 } else {
-                    self.follow_height(-settings.contact_speed, height, k, max_speed, period)
+                    let feed = -self.touch_speed(settings, read, threshold, quiet, period);
+                    self.follow_height(feed, height, k, max_speed, period)
                 }
             }
         };
@@ -737,6 +753,35 @@ impl ContactState {
         }
     }
 
+    /// The speed towards the surface inside the margin (and searching), m/s, from this
+    /// tick's reading `read` (N, pressing), the contact force `threshold` (N) and whether
+    /// the tare found the sensor `quiet`. `contact_speed` is slow enough for the stiffest
+    /// surface (a rigid table under the servos, 3e6 N/m: one period at v presses K·v·T,
+    /// 12 N at 0.4 mm/s and 100 Hz) and costs time on a soft one: 1000 N/m takes 1 mm of
+    /// depth to press 1 N, 2.5 s at 0.4 mm/s. Once the force has risen over more than a
+    /// tick on a quiet sensor, its secant K̂ says how soft the surface is, and the touch
+    /// speeds up until a period adds [`TOUCH_STEP_SHARE`] of the contact force,
+    /// `(share·threshold)/(K̂·T)`, bounded by [`TOUCH_SPEEDUP_MAX`]·`contact_speed` and
+    /// `approach_speed`, growing by at most [`TOUCH_SPEEDUP_RATE`] a tick. A surface
+    /// stiffer than share·threshold/(contact_speed·T) (25,000 N/m at 1 N, 0.4 mm/s, 100 Hz)
+    /// keeps `contact_speed`; a rise slower than `stiffness_min` (a drifting sensor, not a
+    /// surface) too; and a noisy sensor (its secant over a tick is noise over µm).
+    fn touch_speed(&mut self, settings: &ContactSettings, read: f64, threshold: f64, quiet: bool, period: f64) -> f64 {
+        let slow = settings.contact_speed;
+        let fast = (TOUCH_SPEEDUP_MAX * slow).min(settings.approach_speed).max(slow);
+        let rising = quiet && self.secant_force.is_finite() && self.secant_depth > MIN_EXCITATION && read < threshold;
+        let secant = (read - self.secant_force) / self.secant_depth;
+        // The first tick's step is a lower bound of the stiffness: the stiffer of the two.
+        let stiffness = if self.secant_floor.is_finite() { secant.max(self.secant_floor) } else { secant };
+        let target = if rising && stiffness.is_finite() && stiffness >= settings.stiffness_min {
+            (TOUCH_STEP_SHARE * threshold / (stiffness * period)).clamp(slow, fast)
+        } else {
+            slow
+        };
+        self.touch_speed = target.min(self.touch_speed.max(slow) * TOUCH_SPEEDUP_RATE);
+        self.touch_speed
+    }
+
     /// Contact is lost at `height`: the search begins there.
     fn lose_contact(&mut self, height: f64) {
         self.phase = Phase::Lost;
@@ -746,6 +791,7 @@ impl ContactState {
         self.secant_depth = 0.0;
         self.secant_force = f64::NAN;
         self.height_ref = f64::NAN;
+        self.touch_speed = 0.0;
     }
 
     /// The speed that moves the height reference at `feed` m/s and closes the loop on it
@@ -816,6 +862,10 @@ impl ContactState {
         // Informative only while the commanded motion dominates what the force does: at
         // least half the contact speed along the normal (the tool's tangential motion and the
         // step's curvature move it along the normal too, uncommanded, at a fraction of that).
+        // (Under a noisy sensor the force law answers noise with motion, and windows of that
+        // motion pair the noise with the motion it caused: a fit biased stiff, 1000 N/m read
+        // 8.5e3 after 10 s of 0.3 N. Learning only while the error stands out of the noise
+        // was tried: the planar line, 1 N under 0.5 N of noise, then never learned at all.)
         if dx.abs() < w * (0.5 * settings.contact_speed * period).max(MIN_EXCITATION)
             || pressing <= 0.0
             || f_then <= 0.0

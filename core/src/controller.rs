@@ -170,7 +170,8 @@ pub struct ControllerSection {
     pub stiffness_forgetting: f64,
     /// m/s: guarded approach speed in free space, down to the margin.
     pub approach_speed: f64,
-    /// m/s: approach speed inside the margin, and the search speed after a lost contact.
+    /// m/s: approach speed inside the margin, and the search speed after a lost contact
+    /// (up to 8× faster once a slowly rising force shows a soft surface).
     pub contact_speed: f64,
     /// N: pressing force that means contact (released below half of it).
     pub contact_force: f64,
@@ -241,7 +242,7 @@ impl Default for ControllerSection {
             stiffness_max: 1e7,
             stiffness_forgetting: 0.95,
             approach_speed: 0.05,
-            contact_speed: 8e-4,
+            contact_speed: 4e-4,
             contact_force: 1.0,
             max_search_depth: 0.02,
             force_filter: 0.01,

@@ -130,7 +130,7 @@ fn on_any_stiffness_the_touch_down_is_gentle_and_the_learned_loop_settles() {
         c.begin(&s, true, true);
         let mut line = Line { height: 0.02, surface: 0.0, stiffness: k };
         let fd = 5.0;
-        let ticks = (20.0 / period) as usize;
+        let ticks = (35.0 / period) as usize;
         let trace = run(&mut c, &s, &mut line, fd, period, ticks);
         let touch = trace.iter().position(|(_, e, _)| *e == ContactEvent::Touched).expect("touched");
         assert_eq!(c.phase(), Phase::Contact, "k {k}");
@@ -147,17 +147,73 @@ fn on_any_stiffness_the_touch_down_is_gentle_and_the_learned_loop_settles() {
 }
 
 #[test]
+fn a_soft_surface_speeds_the_touch_up_and_a_stiff_or_noisy_one_does_not() {
+    // `contact_speed` is slow enough for the rigid table (a period presses K·v·T); on 1000
+    // N/m the contact force lies 1 mm deep, 2.5 s at 0.4 mm/s. Once a quiet sensor shows the
+    // force rising slowly, the touch speeds up (at most 8×) while a period adds at most a
+    // tenth of the contact force; on a stiff surface, or read by a noisy sensor, it does not.
+    let s = settings();
+    let (v, period, threshold) = (s.contact_speed, 0.01, s.contact_force);
+    for (k, speeds_up) in [(300.0, true), (1e3, true), (1e4, true), (1e5, false), (1e6, false)] {
+        let mut c = ContactState::new(&s);
+        c.begin(&s, true, true);
+        // 0.2 mm above the margin: the approach's fast stretch is one tick.
+        let mut line = Line { height: 0.0102, surface: 0.0, stiffness: k };
+        let trace = run(&mut c, &s, &mut line, 5.0, period, 6000);
+        let touch = trace.iter().position(|(_, e, _)| *e == ContactEvent::Touched).expect("touched");
+        let first = trace.iter().position(|(f, _, _)| *f > 0.0).expect("a force");
+        let rise = &trace[first..touch];
+        let fastest = rise.iter().map(|(_, _, speed)| -speed).fold(0.0, f64::max);
+        let step = rise.windows(2).map(|w| w[1].0 - w[0].0).fold(0.0, f64::max);
+        let took = (touch - first) as f64 * period;
+        let slow_took = threshold / (k * v);
+        println!("k {k:.0e} N/m: fastest {:.2} mm/s, largest step {step:.3} N, force to touch {took:.2} s (at contact_speed {slow_took:.2} s)", fastest * 1e3);
+        assert!(fastest <= 8.0 * v * (1.0 + 1e-9), "k {k}: {fastest} m/s");
+        assert!(step <= (0.1 * threshold * 1.25 * 1.25).max(k * v * period) * 1.01, "k {k}: a tick added {step} N");
+        if speeds_up {
+            assert!(fastest >= 2.0 * v, "k {k}: the touch kept {fastest} m/s");
+            if k <= 1e3 {
+                assert!(took <= 0.5 * slow_took, "k {k}: {took} s from the first force to the touch");
+            }
+        } else {
+            assert!(fastest <= v * (1.0 + 1e-9), "k {k}: {fastest} m/s on a stiff surface");
+        }
+    }
+    // A noisy sensor (0.3 N, filtered) keeps the slow touch on the softest surface too.
+    let s = ContactSettings { force_filter: 0.01, ..settings() };
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, true);
+    let mut line = Line { height: 0.0102, surface: 0.0, stiffness: 1e3 };
+    let mut deepest_speed = 0.0_f64;
+    let mut seed = 0x2545_F491_4F6C_DD1Du64;
+    for _ in 0..4000 {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        let mut f = line.force();
+        f.z += 0.3 * 3f64.sqrt() * (2.0 * (seed >> 11) as f64 / (1u64 << 53) as f64 - 1.0);
+        let approaching = c.phase() == Phase::Approach && line.height < 0.0099;
+        let cmd = step(&mut c, &s, &mut line, &f, 5.0, period);
+        if approaching && c.phase() == Phase::Approach {
+            deepest_speed = deepest_speed.max(-cmd.speed);
+        }
+    }
+    assert_eq!(c.phase(), Phase::Contact);
+    assert!(deepest_speed <= v * (1.0 + 1e-9), "noisy: {deepest_speed} m/s");
+}
+
+#[test]
 fn a_vanished_surface_is_searched_for_no_deeper_than_max_search_depth() {
     let s = settings();
     let mut c = ContactState::new(&s);
     c.begin(&s, true, true);
     let mut line = Line { height: 0.012, surface: 0.0, stiffness: 1e4 };
-    run(&mut c, &s, &mut line, 5.0, 0.01, 2000);
+    run(&mut c, &s, &mut line, 5.0, 0.01, 3250);
     assert_eq!(c.phase(), Phase::Contact);
     // The part is taken away.
     line.surface = -1.0;
     let lost_at = line.height;
-    let trace = run(&mut c, &s, &mut line, 5.0, 0.01, 4000);
+    let trace = run(&mut c, &s, &mut line, 5.0, 0.01, 7000);
     assert!(trace.iter().any(|(_, e, _)| *e == ContactEvent::Lost));
     let vanished = trace.iter().position(|(_, e, _)| *e == ContactEvent::Vanished).expect("gave up");
     assert_eq!(trace[vanished].2, 0.0);
@@ -216,7 +272,7 @@ fn a_sensor_one_or_two_periods_late_still_teaches_the_stiffness() {
             let mut c = ContactState::new(&s);
             c.begin(&s, true, true);
             let mut line = Line { height: 0.012, surface: 0.0, stiffness: k };
-            let trace = run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 2500, delay, 0.0, 0.0);
+            let trace = run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 3750, delay, 0.0, 0.0);
             let peak = trace.iter().copied().fold(0.0, f64::max);
             // Never the soft (dangerous) side; the delayed force makes the secant read stiffer
             // than the surface on the stiffest one (3× at 1e5 N/m with one period, 4× with two:
@@ -239,16 +295,23 @@ fn a_noisy_sensor_does_not_start_the_touch_down_secant_in_free_space() {
         let mut c = ContactState::new(&s);
         c.begin(&s, true, true);
         let mut line = Line { height: 0.012, surface: 0.0, stiffness: k };
-        let trace = run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 2500, 0, 0.3, 0.0);
+        let trace = run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 3750, 0, 0.3, 0.0);
         let peak = trace.iter().copied().fold(0.0, f64::max);
         // Never the soft (dangerous) side; on the softest surface the noise makes the
-        // two-force secant read stiff (5× at 1e3 N/m): slower, not harder.
+        // two-force secant read stiff (40× at 1e3 N/m at 0.4 mm/s) until the press-in
+        // teaches the estimator the surface (0.9e3 at the target), and the motion the force
+        // law answers the noise with then biases it stiff again (8.5e3 after 10 s; 5e3 at
+        // 0.8 mm/s, whose informative windows were twice as fast): slower, not harder.
         let learned = c.stiffness();
-        assert!(learned >= 0.5 * k && learned <= 6.0 * k, "k {k}: learned {learned}");
+        assert!(learned >= 0.5 * k && learned <= 10.0 * k, "k {k}: learned {learned}");
         assert!(peak <= 7.5, "k {k}: peak {peak} N");
+        // The press settles where the tared reading says 5 N: the tare's mean of 20 noisy
+        // readings is itself off by σ/√20 (0.07 N), and so is the true force.
+        let tare_error = c.bias().z;
+        assert!(tare_error.abs() <= 3.0 * 0.3 / (s.tare_samples as f64).sqrt(), "k {k}: tare {tare_error} N");
         let last = &trace[trace.len() - 200..];
         let mean = last.iter().sum::<f64>() / last.len() as f64;
-        assert!((mean - 5.0).abs() <= 0.1, "k {k}: settled at {mean} N");
+        assert!((mean - (5.0 - tare_error)).abs() <= 0.05, "k {k}: settled at {mean} N, tare off by {tare_error} N");
     }
 }
 
@@ -270,7 +333,7 @@ fn the_integral_removes_the_error_a_drifting_surface_leaves_the_proportional_law
         let mut c = ContactState::new(&s);
         c.begin(&s, true, true);
         let mut line = Line { height: 0.012, surface: 0.0, stiffness: k };
-        run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 2000, 0, 0.0, 0.0);
+        run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 3250, 0, 0.0, 0.0);
         let trace = run_imperfect(&mut c, &s, &mut line, 5.0, 0.01, 1000, 0, 0.0, drift);
         errors.push((trace.last().expect("ticks") - 5.0).abs());
     }

@@ -37,7 +37,7 @@ pub const CELLS: [(&str, &str); 12] = [
 ];
 
 /// Seconds every cell runs.
-pub const DURATION: f64 = 30.0;
+pub const DURATION: f64 = 60.0;
 /// Settled figures count from this long after the first touch, s.
 pub const AFTER_TOUCH: f64 = 1.5;
 

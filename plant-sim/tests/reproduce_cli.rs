@@ -173,12 +173,13 @@ fn robustness_runs_cells_at_touch_phases_says_what_each_misses_and_takes_control
         let over = r["peak_n"].as_f64().expect("peak") > 3.0 * r["force_n"].as_f64().expect("Fd");
         assert_eq!(over, missed.iter().any(|m| m.as_str().is_some_and(|m| m.contains("3×Fd"))), "{r}");
     }
-    // A slower last centimetre touches later.
-    let slow = ["robustness", "--scenario", "iiwa-point", "--cell", "rigid", "--json", "--set", "contact_speed=0.0004"];
-    let (code, out, err) = sim(&slow);
+    // A faster last centimetre touches sooner (and, on the rigid table, harder).
+    let fast = ["robustness", "--scenario", "iiwa-point", "--cell", "rigid", "--json", "--set", "contact_speed=0.0008"];
+    let (code, out, err) = sim(&fast);
     assert_eq!(code, 0, "{err}");
     let row: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
-    assert!(row["touch_s"].as_f64() > rows[0]["touch_s"].as_f64(), "{row}");
+    assert!(row["touch_s"].as_f64() < rows[0]["touch_s"].as_f64(), "{row}");
+    assert!(row["peak_n"].as_f64() > rows[0]["peak_n"].as_f64(), "{row}");
     // The table counts the runs that meet every target.
     let (code, out, _) = sim(&["robustness", "--scenario", "planar-point", "--cell", "1e4"]);
     assert_eq!(code, 0);
@@ -192,8 +193,8 @@ fn robustness_runs_cells_at_touch_phases_says_what_each_misses_and_takes_control
     let (code, _, err) = sim(&["robustness", "--duration", "1", "--cell", "rigid"]);
     assert_eq!(code, 1);
     assert!(err.contains("--duration"), "{err}");
-    // A slow last centimetre 5 mm further than expected touches after the 30 s a cell
-    // runs by default, and within a longer run.
+    // The last centimetre at the shipped 0.4 mm/s, 5 mm further than expected, touches
+    // after 30 s, and within the 60 s a cell runs by default.
     let touch = |duration: &str| {
         let far = ["robustness", "--scenario", "iiwa-point", "--cell", "5 mm", "--json", "--set"];
         let args = [&far[..], &["contact_speed=0.0004", "--duration", duration]].concat();

@@ -111,7 +111,7 @@ fn an_approach_halting_on_a_stiff_surface_stops_the_arm_where_it_touched() {
     use tactus_core::controller::Variant;
     use tactus_plant::scenario::Runner;
     // The planar line presses 1 N at 1 kHz; under 300/s servos the arm's pose trails its
-    // set-point by 2.7 µm at contact_speed, which on 1e6 N/m is 2.7 N. The halt takes that
+    // set-point by v/300 (2.7 µm at 0.8 mm/s, 2.7 N on 1e6 N/m; 1.3 µm at the shipped 0.4). The halt takes that
     // lag back: the true force after it stays near the force at it (before: 2.8 N at the
     // halt, 4.7 N three ticks on; the filter's lag held the halt back too).
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
@@ -133,11 +133,14 @@ fn an_approach_halting_on_a_stiff_surface_stops_the_arm_where_it_touched() {
             }
         }
         let (_, at_halt) = halted.unwrap_or_else(|| panic!("{cell}: the approach never halted"));
-        assert!(at_halt > 0.0 && at_halt <= 1.5 * fd, "{cell}: {at_halt} N at the halt");
+        // At the halt the touch has pressed up to K·v·T past the contact force (0.5 N here):
+        // on the table (4e6 N/m) at 0.4 mm/s and 1 kHz 1.6 N, in proportion to where in the
+        // period the tool met it (2.17 N at this phase; 1.19 N at 0.8 mm/s's).
+        assert!(at_halt > 0.0 && at_halt <= 3.0 * fd, "{cell}: {at_halt} N at the halt");
         // The lag running on would add 2.7 N (1e6 N/m) to 16 N (rigid); what is left is the
         // last tick's motion and the dwell's hold (0.03 N on 1e6 N/m, 0.3 N on the table).
         assert!(
-            after <= at_halt + 0.5 * fd && after <= 2.0 * fd,
+            after <= at_halt + 0.5 * fd && after <= 3.0 * fd,
             "{cell}: {at_halt} N at the halt, {after} N in the 30 ticks after"
         );
     }
@@ -156,7 +159,8 @@ fn a_torque_limit_lowered_under_a_press_fires_the_reflex_and_the_arm_really_retr
     let mut s = tactus_plant::robustness::scenario(&dir, "planar-point", "stiffness = 1e5").expect("scenario");
     s.setpoint.force = ForceProfile::Constant { newtons: 25.0 };
     let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
-    let settle = (20.0 / s.period) as usize;
+    // The touch at 26 s (the last centimetre at 0.4 mm/s), settled by 40 s.
+    let settle = (40.0 / s.period) as usize;
     let mut trace: Vec<_> = (0..settle).map(|_| runner.tick().expect("tick")).collect();
     let pressed = trace.last().expect("ticks").tau.amax();
     assert!(pressed > 6.5 && runner.task().status().reflexes == 0, "pressing at {pressed} N·m");
@@ -178,39 +182,21 @@ fn a_torque_limit_lowered_under_a_press_fires_the_reflex_and_the_arm_really_retr
 }
 
 #[test]
-fn every_cell_off_the_rigid_table_meets_every_target_wherever_in_the_period_it_touches_and_on_it_where_the_touch_is_gentle(
-) {
+fn every_cell_meets_every_target_wherever_in_the_period_it_touches() {
     // Where in the period the tool meets the surface decides how deep the last period's
     // approach goes, and the matrix runs one phase per cell: four, a quarter of a period's
-    // approach apart. (A touch that halted just over the contact force and settled just
-    // under it once skipped the touch-down secant: the planar line on 1e5 N/m overshot 157%
-    // at one phase in four.) The rigid table's cells are judged in the next test.
+    // approach apart. On the rigid table (the servos the only compliance, 3e6 N/m on the
+    // iiwa's posture) the touch presses up to K·v·T: at 0.8 mm/s and 100 Hz 24 N, over
+    // 3× Fd at four of ten phases; at the shipped 0.4 mm/s at most 12 N. (A touch that
+    // halted just over the contact force and settled just under it once skipped the
+    // touch-down secant: the planar line on 1e5 N/m overshot 157% at one phase in four. The
+    // circle's slide on the table missed by 1.2–3.0 N while the step feed-forward took off
+    // the last command's curvature instead of the new one's.)
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
     let runs = matrix(&dir, &[], None, 4, &toml::Table::new(), DURATION).expect("the phases run");
     assert_eq!(runs.len(), 4 * SCENARIOS.len() * CELLS.len());
-    for c in &runs {
-        // The rigid table's too: never past the hard limit without the reflex.
-        assert!(c.peak_n <= 50.0 || c.reflexes > 0, "{c:?}");
-    }
-    // On the rigid table the phase decides the touch (next test), and only the touch: a run
-    // whose touch stayed under 3× Fd meets every target on the slide too. (The circle's
-    // slide missed by 1.2–3.0 N at gentle touches while the step feed-forward took off the
-    // last command's curvature instead of the new one's, and the torque rows counted the
-    // feed-forward's normal motion as pressing into the table.)
-    for scenario in SCENARIOS {
-        let gentle = runs
-            .iter()
-            .filter(|c| c.scenario == scenario && c.cell.contains("rigid") && c.peak_n <= 3.0 * c.force_n)
-            .collect::<Vec<_>>();
-        assert!(!gentle.is_empty(), "{scenario}: no rigid touch under 3×Fd at four phases");
-        for c in gentle {
-            let why = targets_missed(c);
-            assert!(why.is_empty(), "{} / {}: {} (peak {:.2} N)", c.scenario, c.cell, why.join("; "), c.peak_n);
-        }
-    }
     let failed: Vec<String> = runs
         .iter()
-        .filter(|c| !c.cell.contains("rigid"))
         .filter_map(|c| {
             let why = targets_missed(c);
             (!why.is_empty())
@@ -221,21 +207,27 @@ fn every_cell_off_the_rigid_table_meets_every_target_wherever_in_the_period_it_t
 }
 
 #[test]
-fn every_cell_but_the_rigid_touches_that_the_phase_decides_meets_every_target() {
-    // On a rigid table the servos are the only compliance (3e6 to 1e7 N/m along the normal):
-    // the touch presses K·v·δ, δ how far into its period the tool meets the table, so
-    // these cells meet every target at some phases and not at others (README, `--phases
-    // 10`: the iiwa point and circle at 6, the planar line at 7 of 10; the safety test
-    // above holds at all). Any other cell missing a target is a regression.
-    let phase_bound = [("iiwa-point", "rigid"), ("iiwa-circle", "rigid"), ("planar-line", "rigid")];
-    let mut unexpected = Vec::new();
-    for c in cells() {
-        let why = targets_missed(c);
-        if !why.is_empty() && !phase_bound.contains(&(c.scenario.as_str(), c.cell.as_str())) {
-            unexpected.push(format!("{} / {}: {}", c.scenario, c.cell, why.join("; ")));
-        }
+fn every_cell_meets_every_target() {
+    let failed: Vec<String> = cells()
+        .iter()
+        .filter_map(|c| {
+            let why = targets_missed(c);
+            (!why.is_empty()).then(|| format!("{} / {}: {}", c.scenario, c.cell, why.join("; ")))
+        })
+        .collect();
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
+}
+
+#[test]
+fn on_a_soft_surface_the_touch_speeds_up_once_the_force_rises() {
+    // The shipped contact_speed (0.4 mm/s) is the rigid table's; on 300 N/m the contact
+    // force (1 N) lies 3.3 mm deep, 8.3 s at that speed. A quiet sensor's slow rise speeds
+    // the touch up; the detection follows the first force within a third of that.
+    for scenario in ["iiwa-point", "planar-point"] {
+        let soft = cell(scenario, "300 N/m (0.3×)");
+        let (touch, detected) = (soft.touch_s.expect("touch"), soft.detected_s.expect("detected"));
+        assert!(detected - touch <= (1.0 / (300.0 * 4e-4)) / 3.0, "{soft:?}");
     }
-    assert!(unexpected.is_empty(), "{}", unexpected.join("\n"));
 }
 
 #[test]
@@ -343,29 +335,4 @@ fn a_velocity_lag_is_not_taken_for_a_state_delay_and_a_delay_still_is() {
         }
         assert!(identified.iter().all(|&d| d == delay), "{cell}: identified {identified:?}");
     }
-}
-
-#[test]
-fn at_half_the_contact_speed_the_rigid_table_meets_every_target_at_every_phase() {
-    // The rigid table's misses are the touch's K·v·T alone: at 0.4 mm/s (60 s cells, the
-    // last centimetre takes 25 s) every rigid run meets every target at four phases (iiwa
-    // peaks up to 13 N of 5 N, the planar line 2.4 N of 1 N; `--phases 10`: all 30 runs).
-    // With the path on the clock the slower touch cost the tilted circle its cell (it
-    // touched at 48 s while sliding over the tilt, 72–146% overshoot); waiting, it meets it.
-    let mut set = toml::Table::new();
-    set.insert("contact_speed".into(), toml::Value::Float(4e-4));
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
-    let mut runs = matrix(&dir, &[], Some("rigid"), 4, &set, 60.0).expect("rigid runs");
-    let only = ["iiwa-circle".to_owned()];
-    runs.extend(matrix(&dir, &only, Some("tilted"), 4, &set, 60.0).expect("tilted runs"));
-    assert_eq!(runs.len(), 4 * SCENARIOS.len() + 4);
-    let failed: Vec<String> = runs
-        .iter()
-        .filter_map(|c| {
-            let why = targets_missed(c);
-            (!why.is_empty())
-                .then(|| format!("{} / {}: {} (peak {:.2} N)", c.scenario, c.cell, why.join("; "), c.peak_n))
-        })
-        .collect();
-    assert!(failed.is_empty(), "{}", failed.join("\n"));
 }
