@@ -233,8 +233,8 @@ pub struct ContactState {
     /// The force crossed `contact_force` last tick: the tool holds still and waits for a
     /// second reading to confirm (a noise spike in free space is not a touch).
     pending: bool,
-    /// The touch's speed inside the margin (or the search's), m/s: `contact_speed` until
-    /// the force shows a soft surface ([`Self::touch_speed`]).
+    /// The touch's speed inside the margin (or the search's) last tick, m/s (0: none yet,
+    /// the next starts at `contact_speed`; [`Self::touch_speed`]).
     touch_speed: f64,
     /// The height the approach or search should be at now, m (`NaN`: not yet started):
     /// the speed closes the loop on it, so the tool holds its line along the normal even
@@ -295,7 +295,7 @@ impl ContactState {
             force_integral: 0.0,
             integral_step: 0.0,
             pending: false,
-            touch_speed: settings.contact_speed,
+            touch_speed: 0.0,
             height_ref: f64::NAN,
         }
     }
@@ -317,6 +317,21 @@ impl ContactState {
         self.stiffness
     }
 
+    /// True while the path along the surface should wait: approaching, halted on a first
+    /// reading, dwelling at the touch, or searching for a lost surface.
+    pub fn holds_path(&self) -> bool {
+        match self.phase {
+            Phase::Approach | Phase::Lost => true,
+            Phase::Contact => self.settling_touch(),
+            Phase::Free => false,
+        }
+    }
+
+    /// Between the first reading over the contact force and the end of the dwell.
+    fn settling_touch(&self) -> bool {
+        self.pending || self.dwell_left > 0.0
+    }
+
     /// The stiffness along the normal the torque-rate rows should take for motion into the
     /// surface, N/m, after this tick's [`normal_speed`](Self::normal_speed): none off the
     /// surface (searching for a lost one with the stiffness learned on it would forbid the
@@ -327,23 +342,12 @@ impl ContactState {
     /// with joint 2 at its torque rows' bound, and rows that took 1000 N/m (or nothing)
     /// for the press saw no cheaper way down than a self-motion of 4 rad/s, which pressed
     /// on to 33 N and broke the torque limit.
-    /// True while the path along the surface should wait: approaching, halted on a first
-    /// reading, dwelling at the touch, or searching for a lost surface.
-    pub fn holds_path(&self) -> bool {
-        match self.phase {
-            Phase::Approach | Phase::Lost => true,
-            Phase::Contact => self.pending || self.dwell_left > 0.0,
-            Phase::Free => false,
-        }
-    }
-
     pub fn pressing_stiffness(&self, settings: &ContactSettings) -> f64 {
         let touching = self.phase == Phase::Contact || self.pending;
         if !touching {
             return 0.0;
         }
-        let settling = self.pending || self.dwell_left > 0.0;
-        if settling && self.secant_floor.is_finite() && self.secant_floor > self.stiffness {
+        if self.settling_touch() && self.secant_floor.is_finite() && self.secant_floor > self.stiffness {
             self.secant_floor.min(settings.stiffness_max)
         } else {
             self.stiffness
@@ -385,7 +389,7 @@ impl ContactState {
         self.secant_force = f64::NAN;
         self.height_ref = f64::NAN;
         self.pending = false;
-        self.touch_speed = settings.contact_speed;
+        self.touch_speed = 0.0;
         if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
             self.start_tare(settings);
         }
@@ -770,10 +774,12 @@ impl ContactState {
         let slow = settings.contact_speed;
         let fast = (TOUCH_SPEEDUP_MAX * slow).min(settings.approach_speed).max(slow);
         let rising = quiet && self.secant_force.is_finite() && self.secant_depth > MIN_EXCITATION && read < threshold;
-        let secant = (read - self.secant_force) / self.secant_depth;
-        // The first tick's step is a lower bound of the stiffness: the stiffer of the two.
-        let stiffness = if self.secant_floor.is_finite() { secant.max(self.secant_floor) } else { secant };
-        let target = if rising && stiffness.is_finite() && stiffness >= settings.stiffness_min {
+        // The secant since the rise began, or the first tick's step where that is stiffer (a
+        // lower bound of the stiffness: the tool may have touched late in that tick). NaN
+        // (no rise) fails the test below, as does a rise slower than `stiffness_min`.
+        let stiffness =
+            if rising { self.secant_floor.max((read - self.secant_force) / self.secant_depth) } else { f64::NAN };
+        let target = if stiffness >= settings.stiffness_min {
             (TOUCH_STEP_SHARE * threshold / (stiffness * period)).clamp(slow, fast)
         } else {
             slow

@@ -1162,8 +1162,13 @@ impl ActiveController {
             if size > 1e-9 {
                 let mut best = (f64::INFINITY, 0);
                 let mut second = f64::INFINITY;
+                // The miss of the delay in use (the loop's entry for it).
+                let mut current = f64::INFINITY;
                 for (d, command) in self.command_history.iter().enumerate() {
                     let miss = (moved - command * t).amax();
+                    if d == self.state_delay {
+                        current = miss;
+                    }
                     if miss < best.0 {
                         second = best.0;
                         best = (miss, d);
@@ -1177,7 +1182,6 @@ impl ActiveController {
                 // changes linearly (an approach at constant speed) and stops being one when
                 // the command turns. The iiwa circle's 20 ms velocity lag read as two periods
                 // on the approach, and kept, put the circle 1 mm (2·T·v) behind its path.
-                let current = (moved - self.command_history[self.state_delay.min(COMMAND_HISTORY - 1)] * t).amax();
                 if best.0 <= 1e-6 * size && best.0 <= 1e-3 * second {
                     self.state_delay = best.1;
                 } else if current > 1e-3 * size {

@@ -115,6 +115,7 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
             // at the touch takes it back inside the count.
             let mut lag = JointVector::zeros();
             let mut halts = 0u32;
+            let mut held = 0u32;
             let n = allocations_during(|| {
                 for k in 0..2400u64 {
                     if k % 300 == 10 {
@@ -163,6 +164,9 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     if task.controller().contact_event() == tactus_core::contact::ContactEvent::Halted {
                         halts += 1;
                     }
+                    if task.controller().contact().holds_path() {
+                        held += 1;
+                    }
                     if let Some(cmd) = out.command {
                         commands += 1;
                         lag = JointVector::from_column_slice(&cmd.omega) * 0.003;
@@ -179,6 +183,9 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
             assert_eq!(status.plant_restarts, 1);
             assert!(status.reflexes >= 1, "{name} {variant:?}: the reflex ran inside the count");
             assert!(halts >= 1, "{name} {variant:?}: an approach halted (and took the lag back) inside the count");
+            // The path waited for the contact (`Setpoint::hold_path`) and the touch's speed
+            // ran (`ContactState::touch_speed`, inside the margin) inside the count.
+            assert!(held >= 1, "{name} {variant:?}: no tick held the path for the contact");
             if variant != Variant::Jmpi {
                 assert!(status.infeasible_ticks >= 1, "{name} {variant:?}: the fallback ran inside the count");
             }
