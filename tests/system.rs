@@ -169,6 +169,12 @@ fn real_time_at_100_hz_misses_nothing_holds_the_force_and_takes_a_new_target_smo
     // At 100 Hz every wait really sleeps, and nothing else does.
     assert!(d("rt_voluntary_switches") <= d("rt_waits"), "tactus-rt blocked outside its wait: {st}");
     assert!(d("rt_voluntary_switches") >= d("seq") / 2, "the loop sleeps in its wait between ticks: {st}");
+    // The shipped config rehearses each tick 1 ms before its state is due (a twin of the
+    // task, `[daemon] rehearse_us`): that many rehearsals, inside the same count of waits
+    // and allocations, and the pressing above is the real task's alone.
+    assert!(d("rt_rehearsals") >= d("seq") / 2, "a rehearsal before most ticks: {st}");
+    assert!(d("rt_rehearsals") <= d("state_seq") + 1, "at most one rehearsal a period: {st}");
+    assert_eq!(u(&st, "rt_allocations"), 0, "tactus-rt allocated: {st}");
     assert_eq!(st["mode"], "running");
     assert!((st["force_n"].as_f64().unwrap_or(0.0) - 5.0).abs() < 1.0, "{st}");
     let q_status: Vec<f64> = serde_json::from_value(st["q"].clone()).expect("q");

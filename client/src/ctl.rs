@@ -337,7 +337,7 @@ pub fn status(instance: &str, json: bool) -> u8 {
                     us(t.compute_max_ns)
                 );
                 println!(
-                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  rt waits {} (blocked {} times)  reloads {} ({} rejected)  plant restarts {}  trace {} published, {} dropped",
+                    "counters: accepted {}  rejected {}  unconverged ticks {}  skipped states {}  rt allocations {}  rt waits {} (blocked {} times, {} rehearsals)  reloads {} ({} rejected)  plant restarts {}  trace {} published, {} dropped",
                     t.accepted,
                     t.rejected,
                     t.unconverged_ticks,
@@ -345,6 +345,7 @@ pub fn status(instance: &str, json: bool) -> u8 {
                     t.rt_allocations,
                     t.rt_waits,
                     t.rt_voluntary_switches,
+                    t.rt_rehearsals,
                     t.config_generation,
                     t.reloads_rejected,
                     t.plant_restarts,

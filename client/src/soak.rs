@@ -531,7 +531,7 @@ fn summary_json(
 }
 
 /// The `status --json` keys a soak report carries.
-const SOAK_STATUS_KEYS: [&str; 12] = [
+const SOAK_STATUS_KEYS: [&str; 13] = [
     "wake_us",
     "compute_us",
     "misses",
@@ -544,6 +544,7 @@ const SOAK_STATUS_KEYS: [&str; 12] = [
     "rt_allocations",
     "rt_waits",
     "rt_voluntary_switches",
+    "rt_rehearsals",
 ];
 
 fn print_table(s: &serde_json::Value) {
@@ -586,8 +587,8 @@ fn print_table(s: &serde_json::Value) {
         s["rt_wake_stalls"]
     );
     println!(
-        "  tactus-rt            {} allocations, {} waits, gave up the CPU {} times; {} unconverged ticks, {} states skipped",
-        s["rt_allocations"], s["rt_waits"], s["rt_voluntary_switches"], s["unconverged_ticks"], s["skipped_states"]
+        "  tactus-rt            {} allocations, {} waits, gave up the CPU {} times; {} rehearsals; {} unconverged ticks, {} states skipped",
+        s["rt_allocations"], s["rt_waits"], s["rt_voluntary_switches"], s["rt_rehearsals"], s["unconverged_ticks"], s["skipped_states"]
     );
     let c = &s["clients"];
     if c.is_object() {

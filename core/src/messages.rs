@@ -14,7 +14,7 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of every message layout below; bumped on any change.
-pub const SCHEMA_VERSION: u32 = 6;
+pub const SCHEMA_VERSION: u32 = 7;
 
 /// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
 pub const PLANT_HOLDING: u32 = 1;
@@ -619,6 +619,9 @@ pub struct Telemetry {
     pub trace_dropped: u64,
     /// Per-tick records the supervisor published on the trace service.
     pub trace_published: u64,
+    /// Rehearsals `tactus-rt` ran (`[daemon] rehearse_us`: a twin of the task run shortly
+    /// before a state is due, so the tick starts warm); 0 when off.
+    pub rt_rehearsals: u64,
     /// Plant flags of the last state.
     pub plant_flags: u32,
     /// 1 when the daemon runs a `[faults]` plan (a fault-injection test build), else 0.
@@ -699,6 +702,7 @@ impl Telemetry {
             non_finite_ticks: 0,
             trace_dropped: 0,
             trace_published: 0,
+            rt_rehearsals: 0,
             plant_flags: 0,
             fault_injection: 0,
         }

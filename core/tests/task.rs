@@ -572,3 +572,35 @@ fn the_rows_are_linearised_about_the_servo_set_point_when_the_plant_reports_it()
     r.tick(&s).expect("answered");
     assert_eq!(r.task.controller().kinematics().q[0], THETA0[0]);
 }
+
+// The daemon's rehearsal (`[daemon] rehearse_us`): a clone of the task runs each state
+// again shortly before the next is due, only to warm the caches.
+
+#[test]
+fn a_twin_rehearsing_every_state_computes_the_same_tick_and_changes_nothing_the_task_sends() {
+    let mut alone = rig();
+    let mut watched = rig();
+    let mut twin = watched.task.clone();
+    alone.press();
+    watched.press();
+    let mut q = THETA0;
+    let mut moved = 0.0f64;
+    for k in 1..=300 {
+        let mut s = state(k, 1);
+        s.q[..7].copy_from_slice(&q);
+        let a = alone.tick(&s).expect("alone answers");
+        let b = watched.tick(&s).expect("watched answers");
+        // Late in the period, as the daemon runs it (1 ms before the next state).
+        let rehearsed = twin.process(&s, watched.order.as_ref(), s.stamp_ns + PERIOD_NS - 1_000_000);
+        assert_eq!(a, b, "tick {k}: the task beside a twin commanded otherwise");
+        let r = rehearsed.command.expect("the twin answers");
+        assert_eq!(r.omega, b.omega, "tick {k}: the rehearsal computed another command");
+        for (qi, w) in q.iter_mut().zip(&a.omega) {
+            *qi += w * PERIOD_NS as f64 * 1e-9;
+        }
+        moved = moved.max(a.omega.iter().fold(0.0f64, |m, w| m.max(w.abs())));
+    }
+    assert!(moved > 1e-4, "the arm approached the surface: {moved} rad/s");
+    assert_eq!(twin.status().commands, watched.task.status().commands);
+    assert_eq!(twin.status().mode, Mode::Running);
+}

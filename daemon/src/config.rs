@@ -49,6 +49,12 @@ pub struct DaemonSection {
     /// µs, instead of sleeping through (0: sleep; costs up to twice this of CPU a period).
     /// Needs `[sim] priority` above `priority` where both share a CPU.
     pub spin_us: u32,
+    /// Rehearse the tick this long before the plant's next state is due, µs: wake, run a
+    /// twin of the control task (built at set-up, never sent) on the last state, and wait
+    /// again, so the real tick finds its code and the model in the caches the host emptied
+    /// while the CPU idled (0: off; costs one tick of CPU a period). Must be under half the
+    /// plant's period to take effect.
+    pub rehearse_us: u32,
     /// Keep tactus-rt's CPU from idling between ticks with a SCHED_IDLE spinning thread on
     /// it (the kernel's `idle=poll` for that CPU): wake-ups as at 1 kHz, for all of that
     /// CPU's idle time. Needs tactus-rt placed on one CPU.
@@ -84,6 +90,7 @@ impl Default for DaemonSection {
             cpus: CpuPlacement::Last,
             cpu_dma_latency_us: -1,
             spin_us: 0,
+            rehearse_us: 0,
             idle_poll: false,
             telemetry_hz: 50.0,
             stack_prefault_kib: 256,
@@ -116,6 +123,14 @@ impl DaemonSection {
                 path,
                 "daemon.spin_us",
                 d.spin_us,
+                "at most 100000 µs (and under half the plant's period)",
+            ));
+        }
+        if d.rehearse_us > 100_000 {
+            return Err(invalid(
+                path,
+                "daemon.rehearse_us",
+                d.rehearse_us,
                 "at most 100000 µs (and under half the plant's period)",
             ));
         }
@@ -196,6 +211,7 @@ mod tests {
             ("[daemon]\nfault_after_bad_ticks = 0\n", "daemon.fault_after_bad_ticks"),
             ("[daemon]\ncpu_dma_latency_us = -2\n", "daemon.cpu_dma_latency_us"),
             ("[daemon]\nspin_us = 200000\n", "daemon.spin_us"),
+            ("[daemon]\nrehearse_us = 200000\n", "daemon.rehearse_us"),
             ("[daemon]\nrt_hang_exit_ms = 50\n", "daemon.rt_hang_exit_ms"),
             ("[daemon]\ntrace_ring = 8\n", "daemon.trace_ring"),
             ("[daemon]\ngroup = \"no-such-group-of-tactus\"\n", "daemon.group"),

@@ -184,6 +184,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         names: names.clone(),
         instance: args.instance.clone(),
         daemon: daemon.clone(),
+        rehearsal: (daemon.rehearse_us > 0 && !args.echo).then(|| task.clone()),
         task,
         orders: order_rx,
         retunes: retune_rx,

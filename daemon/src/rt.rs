@@ -40,6 +40,8 @@ pub struct RtFigures {
     pub plant_reconnects: u64,
     /// Per-tick records the trace ring had no room for.
     pub trace_dropped: u64,
+    /// Rehearsals run (`[daemon] rehearse_us`).
+    pub rehearsals: u64,
 }
 
 /// The real-time thread's live counters the supervisor reads itself, so the tick does not
@@ -134,6 +136,9 @@ pub struct RtSetup {
     pub daemon: DaemonSection,
     /// The control task, built at set-up.
     pub task: ControlTask,
+    /// `[daemon] rehearse_us`: a twin of the task that runs each state again shortly
+    /// before the next is due, so the real tick starts warm. Its output goes nowhere.
+    pub rehearsal: Option<ControlTask>,
     /// Orders from the supervisor, validated there with the task's own resolve.
     pub orders: triple::Reader<Order>,
     /// Live-tunable settings from a reload, validated by the supervisor.
@@ -262,7 +267,7 @@ pub fn run(mut s: RtSetup, ready: std::sync::mpsc::Sender<Result<RtReport, RtSet
             return;
         }
     };
-    let mut lp = Loop::new(s.daemon.spin_us);
+    let mut lp = Loop::new(s.daemon.spin_us, s.daemon.rehearse_us);
     while !stopping() {
         // Set-up (may allocate): the plant's board, which appears when tactus-sim starts.
         let ports = match PlantPorts::open(&node, &s.names, &stopping) {
@@ -369,11 +374,20 @@ fn serve(
 ) {
     let first: PlantState = *ports.state_entry.get();
     s.task.start(&first, bus::monotonic_ns());
+    if let Some(twin) = &mut s.rehearsal {
+        twin.start(&first, bus::monotonic_ns());
+    }
     lp.begin_connection();
     s.live.begin();
+    let mut may_rehearse = true;
     while !stopping() {
         // The one blocking call: the plant's state event, or 20 ms to check `stop`.
-        lp.wait(&ports.listener, &s.live);
+        if lp.wait(&ports.listener, &s.live, may_rehearse) == Woke::Rehearse {
+            rehearse(s, lp, ports);
+            may_rehearse = false;
+            continue;
+        }
+        may_rehearse = true;
         let state: PlantState = *ports.state_entry.get();
         lp.saw(&state);
         if !tick(s, lp, ports, command_board, &state) {
@@ -396,6 +410,9 @@ fn tick(
     if let Some(r) = s.retunes.take_fresh() {
         // A reload, between two ticks: references and warm start carry on.
         s.task.retune(r.settings, r.limits, r.generation);
+        if let Some(twin) = &mut s.rehearsal {
+            twin.retune(r.settings, r.limits, r.generation);
+        }
     }
     if let Some(order) = s.orders.take_fresh() {
         lp.order = Some(order);
@@ -434,6 +451,16 @@ fn tick(
     }
     lp.publish(s);
     true
+}
+
+/// `[daemon] rehearse_us`: the twin runs the newest state (the one the real task answered
+/// last) with the newest order; what it computes is dropped. The real tick that follows
+/// finds the controller's code, the model and the state board where this left them.
+fn rehearse(s: &mut RtSetup, lp: &mut Loop, ports: &PlantPorts) {
+    let Some(twin) = &mut s.rehearsal else { return };
+    let state: PlantState = *ports.state_entry.get();
+    let _ = twin.process(&state, lp.order.as_ref(), bus::monotonic_ns());
+    lp.figures.rehearsals += 1;
 }
 
 /// Faults on purpose (`[faults]`): compiled only into fault-injection builds; the others
@@ -525,6 +552,15 @@ fn echo(
     true
 }
 
+/// How [`Loop::wait`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Woke {
+    /// The state event came, or the wait's timeout (the caller looks at the state).
+    Event,
+    /// Time to rehearse; no state came.
+    Rehearse,
+}
+
 /// Longest single wait for the plant's state event, ns: how soon the loop sees `stop`
 /// and a silent plant.
 const WAIT_NS: u64 = 20_000_000;
@@ -557,6 +593,8 @@ struct Loop {
     earlier_allocations: u64,
     /// `[daemon] spin_us` in ns, fixed at set-up.
     spin_ns: u64,
+    /// `[daemon] rehearse_us` in ns, fixed at set-up.
+    rehearse_ns: u64,
     /// The newest state's number and stamp, and the plant's period learnt from them.
     last_seq: u64,
     last_stamp_ns: u64,
@@ -569,9 +607,10 @@ struct Loop {
 }
 
 impl Loop {
-    fn new(spin_us: u32) -> Self {
+    fn new(spin_us: u32, rehearse_us: u32) -> Self {
         Loop {
             spin_ns: u64::from(spin_us) * 1000,
+            rehearse_ns: u64::from(rehearse_us) * 1000,
             order: None,
             wake: LatencyStats::new(),
             compute: LatencyStats::new(),
@@ -591,25 +630,42 @@ impl Loop {
     /// The one wait: for the plant's state event, or 20 ms to check `stop`. With `spin_us`
     /// and a known period it blocks until `spin_us` before the next state is due, then
     /// polls until `spin_us` after (never longer), then blocks again.
+    /// With `rehearse_us` (and `may_rehearse`: none yet this period) it first blocks until
+    /// that long before the state is due and says [`Woke::Rehearse`] if nothing came.
     /// Every blocking call is counted in `waits` (here and in `live`) before it blocks.
-    fn wait(&mut self, listener: &iceoryx2::port::listener::Listener<bus::Ipc>, live: &RtLive) {
+    fn wait(
+        &mut self,
+        listener: &iceoryx2::port::listener::Listener<bus::Ipc>,
+        live: &RtLive,
+        may_rehearse: bool,
+    ) -> Woke {
         let block = |figures: &mut RtFigures, deadline: u64| {
             figures.waits += 1;
             live.waits.store(figures.waits, Ordering::Release);
             bus::wait_until(listener, deadline)
         };
+        let due = self.last_stamp_ns + self.state_period_ns;
+        let rehearse = self.rehearse_ns;
+        if may_rehearse && rehearse > 0 && self.state_period_ns > 2 * rehearse {
+            if bus::monotonic_ns() + rehearse < due {
+                return match block(&mut self.figures, due - rehearse) {
+                    bus::Wake::Deadline => Woke::Rehearse,
+                    _ => Woke::Event,
+                };
+            }
+        }
         let spin = self.spin_ns;
         if spin > 0 && self.state_period_ns > 2 * spin {
-            let due = self.last_stamp_ns + self.state_period_ns;
             let now = bus::monotonic_ns();
             if now + spin < due && block(&mut self.figures, due - spin) != bus::Wake::Deadline {
-                return;
+                return Woke::Event;
             }
             if bus::spin_until(listener, due + spin) == bus::Wake::Notified {
-                return;
+                return Woke::Event;
             }
         }
         let _ = block(&mut self.figures, bus::monotonic_ns() + WAIT_NS);
+        Woke::Event
     }
 
     /// Learns the plant's period from consecutive states (for the spin).

@@ -98,6 +98,7 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -
         non_finite_ticks: t.non_finite_ticks,
         trace_dropped: rt.trace_dropped,
         trace_published: counters.trace_published,
+        rt_rehearsals: rt.rehearsals,
         plant_flags: plant.flags,
         fault_injection: u32::from(counters.fault_injection),
     }

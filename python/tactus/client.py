@@ -171,6 +171,7 @@ class Status:
     non_finite_ticks: int
     trace_dropped: int
     trace_published: int
+    rt_rehearsals: int
     fault_injection: bool
     accepted: int
     rejected: int
@@ -255,6 +256,7 @@ class Status:
             non_finite_ticks=t.non_finite_ticks,
             trace_dropped=t.trace_dropped,
             trace_published=t.trace_published,
+            rt_rehearsals=t.rt_rehearsals,
             fault_injection=bool(t.fault_injection),
             accepted=t.accepted,
             rejected=t.rejected,

@@ -82,6 +82,7 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "non_finite_ticks": t.non_finite_ticks,
         "trace_dropped": t.trace_dropped,
         "trace_published": t.trace_published,
+        "rt_rehearsals": t.rt_rehearsals,
         "fault_injection": t.fault_injection != 0,
         "accepted": t.accepted,
         "rejected": t.rejected,
