@@ -647,9 +647,14 @@ impl Loop {
         let due = self.last_stamp_ns + self.state_period_ns;
         let rehearse = self.rehearse_ns;
         if may_rehearse && rehearse > 0 && self.state_period_ns > 2 * rehearse {
-            if bus::monotonic_ns() + rehearse < due {
-                return match block(&mut self.figures, due - rehearse) {
-                    bus::Wake::Deadline => Woke::Rehearse,
+            let now = bus::monotonic_ns();
+            if now + rehearse < due {
+                // Never longer than WAIT_NS (a slow plant's period may be seconds): the
+                // caller sees `stop` as often as without the rehearsal.
+                let at = due - rehearse;
+                let deadline = at.min(now + WAIT_NS);
+                return match block(&mut self.figures, deadline) {
+                    bus::Wake::Deadline if deadline == at => Woke::Rehearse,
                     _ => Woke::Event,
                 };
             }
@@ -657,8 +662,12 @@ impl Loop {
         let spin = self.spin_ns;
         if spin > 0 && self.state_period_ns > 2 * spin {
             let now = bus::monotonic_ns();
-            if now + spin < due && block(&mut self.figures, due - spin) != bus::Wake::Deadline {
-                return Woke::Event;
+            if now + spin < due {
+                let at = due - spin;
+                let deadline = at.min(now + WAIT_NS);
+                if block(&mut self.figures, deadline) != bus::Wake::Deadline || deadline != at {
+                    return Woke::Event;
+                }
             }
             if bus::spin_until(listener, due + spin) == bus::Wake::Notified {
                 return Woke::Event;
@@ -712,5 +721,66 @@ impl Loop {
             task.state_seq = self.echoed_seq;
         }
         s.status.write(RtStatus { task, rt: *f });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn listener(
+        tag: &str,
+    ) -> (iceoryx2::node::Node<bus::Ipc>, bus::Event, iceoryx2::port::listener::Listener<bus::Ipc>) {
+        let name = format!("tactusd-test-rt-{tag}-{}", std::process::id());
+        let node = bus::node(&name).expect("node");
+        let event = bus::event(&node, &format!("tactus/test/{name}/event")).expect("event");
+        let listener = event.listener_builder().create().expect("listener");
+        (node, event, listener)
+    }
+
+    /// A loop that has seen two states `period_ns` apart, the second just now.
+    fn after_two_states(spin_us: u32, rehearse_us: u32, period_ns: u64) -> Loop {
+        let mut lp = Loop::new(spin_us, rehearse_us);
+        let now = bus::monotonic_ns();
+        let mut s = PlantState::empty();
+        (s.seq, s.stamp_ns) = (1, now - period_ns);
+        lp.saw(&s);
+        (s.seq, s.stamp_ns) = (2, now);
+        lp.saw(&s);
+        lp
+    }
+
+    #[test]
+    fn the_rehearsal_comes_its_time_before_the_state_is_due_and_once_a_period() {
+        let (_node, _event, listener) = listener("rehearse");
+        let live = RtLive::default();
+        let period = 10_000_000;
+        let mut lp = after_two_states(0, 1000, period);
+        let due = lp.last_stamp_ns + period;
+        assert_eq!(lp.wait(&listener, &live, true), Woke::Rehearse);
+        let woke = bus::monotonic_ns();
+        assert!(woke >= due - 1_000_000, "rehearsed {} µs early", (due - 1_000_000 - woke) / 1000);
+        // Not again in this period: the next wait is for the state (here its 20 ms timeout).
+        assert_eq!(lp.wait(&listener, &live, false), Woke::Event);
+        assert!(bus::monotonic_ns() >= due, "waited for the state, not for a second rehearsal");
+        assert_eq!(lp.figures.waits, 2);
+        // At 1 kHz a 1000 µs rehearsal has no room: the wait is for the state alone.
+        let mut fast = after_two_states(0, 1000, 1_000_000);
+        assert_eq!(fast.wait(&listener, &live, true), Woke::Event);
+    }
+
+    #[test]
+    fn a_slow_plants_period_never_holds_the_wait_past_its_20_ms_bound() {
+        // At 1 Hz the rehearsal (or the spin) is almost a second away; `stop` must still be
+        // seen every 20 ms.
+        let (_node, _event, listener) = listener("slow");
+        let live = RtLive::default();
+        for (spin, rehearse) in [(0, 1000), (1000, 0)] {
+            let mut lp = after_two_states(spin, rehearse, 1_000_000_000);
+            let before = bus::monotonic_ns();
+            assert_eq!(lp.wait(&listener, &live, true), Woke::Event, "spin {spin} rehearse {rehearse}");
+            let waited_ms = (bus::monotonic_ns() - before) / 1_000_000;
+            assert!(waited_ms < 200, "spin {spin} rehearse {rehearse}: blocked {waited_ms} ms");
+        }
     }
 }

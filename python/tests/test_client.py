@@ -199,11 +199,17 @@ def test_every_tick_reaches_python_in_order_and_into_pandas(planar):
     before = arm.status()
     ticks = list(arm.ticks(duration=1.0))
     after = arm.status()
-    # 1 kHz: about a thousand ticks in the second, numbered without a gap.
-    assert len(ticks) >= 900, len(ticks)
+    # Numbered without a gap: none lost between tactus-rt and Python.
     assert all(b.seq == a.seq + 1 for a, b in zip(ticks, ticks[1:]))
     # They are the daemon's own: within what it made meanwhile, none dropped.
     assert before.seq <= ticks[0].seq and ticks[-1].seq <= after.seq
+    # And most of what it made: the two status calls bracket the second of ticks (plus the
+    # subscription's set-up and the calls themselves). Judged against the daemon's own
+    # count, not against 1,000 a second: a host that stalls the plant (this VM's, some
+    # hours: 884 ticks in a second once) makes fewer, and none of them is lost.
+    made = after.seq - before.seq
+    assert made >= 500, f"the stack at 1 kHz made {made} ticks in about a second"
+    assert len(ticks) >= 0.8 * made, (len(ticks), made)
     assert after.trace_dropped == 0
     t = ticks[-1]
     assert t.mode == "running" and len(t.q) == 4 and len(t.omega) == 4 and t.target_force_n == 5.0
