@@ -163,9 +163,15 @@ fn f(v: &serde_json::Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
 }
 
-fn misses(inst: &str) -> (u64, u64) {
+/// Misses, ticks and the daemon's measured wake stalls (ticks that woke half a period late:
+/// the host took the CPU from a SCHED_FIFO thread on its own CPU) so far.
+fn misses(inst: &str) -> (u64, u64, u64) {
     let s = status(inst).expect("status");
-    (s["misses"].as_u64().unwrap_or(u64::MAX), s["seq"].as_u64().unwrap_or(0))
+    (
+        s["misses"].as_u64().unwrap_or(u64::MAX),
+        s["seq"].as_u64().unwrap_or(0),
+        s["rt_wake_stalls"].as_u64().unwrap_or(0),
+    )
 }
 
 #[test]
@@ -218,9 +224,9 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
     std::thread::sleep(Duration::from_secs(1));
     // TACTUS_BRIDGE_SOAK_S lengthens both halves (the README's figure: 60).
     let soak: f64 = std::env::var("TACTUS_BRIDGE_SOAK_S").ok().and_then(|s| s.parse().ok()).unwrap_or(6.0);
-    let (m0, s0) = misses(&inst);
+    let (m0, s0, _) = misses(&inst);
     std::thread::sleep(Duration::from_secs_f64(soak));
-    let (m1, s1) = misses(&inst);
+    let (m1, s1, stalls1) = misses(&inst);
     let bridge_cfg = dir.join("bridge.toml");
     let mut bridge =
         Proc::start_in_netns(&hosts.cell, "tactus-bridge", &["--config", bridge_cfg.to_str().expect("UTF-8")]);
@@ -233,7 +239,7 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
     }
 
     let read = room.run("intruder", &["read", "--seconds", &soak.to_string()]);
-    let (m2, s2) = misses(&inst);
+    let (m2, s2, stalls2) = misses(&inst);
     println!("control room read: {read}");
     println!("bridge: {}", read["telemetry"]["last"]["bridge"]);
     println!("misses: {} in {} ticks without the bridge, {} in {} ticks with it", m1 - m0, s1 - s0, m2 - m1, s2 - s1);
@@ -285,8 +291,16 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
         tokens.iter().any(|t| t.as_str().unwrap_or("").contains(&joint_topic)),
         "no publisher token {joint_topic}: {tokens:?}"
     );
-    // No cost to the loop: no more misses with the bridge streaming than without.
-    assert!(m2 - m1 <= (m1 - m0) + 2, "misses {} with the bridge, {} without", m2 - m1, m1 - m0);
+    // No cost to the loop: no more misses with the bridge streaming than without, but for
+    // those the daemon's own wake stalls explain (the soak's rule; CI once saw 4 misses and
+    // 13 stalls in the bridge's half on a host that stalled everything that hour).
+    let stalls = stalls2 - stalls1;
+    assert!(
+        m2 - m1 <= (m1 - m0) + 2 + stalls,
+        "misses {} with the bridge ({stalls} explained by the daemon's wake stalls), {} without",
+        m2 - m1,
+        m1 - m0
+    );
 
     // Commanding. The listed certificate moves the arm 2 cm along x.
     let st = status(&inst).expect("status");
