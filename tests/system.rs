@@ -1372,3 +1372,146 @@ fn an_operator_in_the_daemons_group_commands_the_arm_and_one_outside_it_is_told_
     drop(accounts);
     let _ = std::fs::remove_dir_all(&place);
 }
+
+/// The TCP of the last status, m.
+fn tcp_of(st: &serde_json::Value) -> [f64; 3] {
+    let t = st["tcp"].as_array().unwrap_or_else(|| panic!("tcp missing in {st}"));
+    [0, 1, 2].map(|i| t[i].as_f64().expect("tcp coordinate"))
+}
+
+#[test]
+fn a_mistyped_target_is_refused_by_name_and_moves_nothing_and_a_far_one_is_approached_at_approach_speed() {
+    let _g = serial();
+    let inst = instance("reach");
+    let trace = trace_path("reach");
+    // A cell whose floor is the table (z ≥ 0.04 m) and whose wall stands at y = 0.4 m.
+    let config = iiwa_config_with_daemon("reach-config", "");
+    let text = std::fs::read_to_string(&config).expect("config");
+    let text = text.replace(
+        "max_force = 50.0",
+        "max_force = 50.0\nworkspace = { min = [-1.0, -1.0, 0.04], max = [1.0, 0.4, 1.4] }",
+    );
+    std::fs::write(&config, text).expect("write config");
+    let c = config.to_str().expect("utf-8");
+    let t = trace.to_str().expect("utf-8");
+    let mut sim = Proc::start("tactus-sim", &["--config", c, "--instance", &inst, "--trace", t]);
+    let mut daemon = Proc::start("tactusd", &["--config", c, "--instance", &inst]);
+    wait_for(&inst, Duration::from_secs(20), |s| u(s, "state_seq") > 0);
+    let stderr = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).into_owned();
+    // Under control, holding: a command that ran would move the arm.
+    let o = tactus(&["--instance", &inst, "hold"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let st = wait_for(&inst, Duration::from_secs(5), |s| s["mode"] == "holding");
+    assert_eq!(st["robot"], "iiwa7");
+    assert_eq!(st["task"], "spatial");
+    let before = tcp_of(&st);
+    let rejected_before = u(&st, "rejected");
+    let cases: [(&[&str], i32, &str); 9] = [
+        (
+            &["move", "point", "1e9,0,0"],
+            4,
+            "rejected: move: target (1e9, 0, 0) is 1e9 m from the shoulder; iiwa7 reaches 1.121 m",
+        ),
+        (
+            &["move", "point", "5,5,5"],
+            4,
+            "rejected: move: target (5, 5, 5) is 8.469 m from the shoulder; iiwa7 reaches 1.121 m",
+        ),
+        (&["move", "point", "0.56,-0.068"], 3, "error: --target has 2 values; the iiwa7's task is spatial: give x,y,z"),
+        (
+            &["move", "point", "0.56,-0.068,0.1,2"],
+            3,
+            "error: --target has 4 values; the iiwa7's task is spatial: give x,y,z",
+        ),
+        (
+            &["move", "circle", "--centre", "0.56,-0.168", "--radius", "0.1", "--omega", "0.5"],
+            3,
+            "error: --centre has 2 values",
+        ),
+        (&["move", "point", "0.56,-0.068,0.1", "--normal", "0,1"], 3, "error: --normal has 2 values"),
+        (
+            &["move", "line", "0.56,-0.068,0.0", "--duration", "5"],
+            4,
+            "rejected: move: path.to reaches z = 0 m, outside [limits] workspace [0.04, 1.4] m",
+        ),
+        (
+            &["move", "circle", "--centre", "0.5,0.3,0.0458", "--radius", "0.15", "--omega", "0.3"],
+            4,
+            "rejected: move: circle reaches y = 0.45 m, outside [limits] workspace [-1, 0.4] m",
+        ),
+        (
+            &["move", "circle", "--centre", "0.5,0,0.0458", "--radius", "0.8", "--omega", "0.1"],
+            4,
+            "rejected: move: circle (1.3, 0, 0.0458) is 1.3",
+        ),
+    ];
+    for (args, code, message) in cases {
+        let mut full = vec!["--instance", inst.as_str()];
+        full.extend(args.iter().copied());
+        let o = tactus(&full);
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).starts_with(message), "{args:?}: {}", stderr(&o));
+        assert_eq!(stderr(&o).lines().count(), 1, "one line, the reason: {}", stderr(&o));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let st = status(&inst).expect("status");
+    let after = tcp_of(&st);
+    let moved = (0..3).map(|i| (after[i] - before[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(moved < 1e-6, "the arm moved {moved} m on refused orders: {st}");
+    assert_eq!(st["mode"], "holding", "{st}");
+    assert_eq!(u(&st, "rejected"), rejected_before + 5, "the daemon's own refusals: {st}");
+    // A far point, 20 cm above the table, is approached along a line at approach_speed.
+    let o = tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.2458"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mid = wait_for(&inst, Duration::from_secs(5), |s| s["approach"]["remaining_m"].as_f64().unwrap_or(0.0) > 0.05);
+    assert_eq!(mid["approach"]["active"], true, "{mid}");
+    let text = String::from_utf8_lossy(&tactus(&["--instance", &inst, "status"]).stdout).into_owned();
+    assert!(text.contains("approaching the hold point along a line at approach_speed"), "{text}");
+    let done = wait_for(&inst, Duration::from_secs(15), |s| s["approach"]["active"] == false);
+    assert!((tcp_of(&done)[2] - 0.2458).abs() < 1e-3, "arrived: {done}");
+    assert_eq!(u(&done, "saturated_ticks"), 0, "never rushed: {done}");
+    assert_eq!(sim.stop(), Some(0));
+    assert_eq!(daemon.stop(), Some(0));
+    // The plant's own record of the TCP: its speed peaks at approach_speed (0.05 m/s).
+    let csv = Csv::read(&trace);
+    let (time, x, y, z) = (csv.col("sim_time_s"), csv.col("tcp_x_m"), csv.col("tcp_y_m"), csv.col("tcp_z_m"));
+    let peak = csv
+        .rows
+        .windows(2)
+        .map(|w| {
+            let d = ((w[1][x] - w[0][x]).powi(2) + (w[1][y] - w[0][y]).powi(2) + (w[1][z] - w[0][z]).powi(2)).sqrt();
+            d / (w[1][time] - w[0][time])
+        })
+        .fold(0.0, f64::max);
+    assert!((peak - 0.05).abs() <= 0.005, "peak TCP speed {peak} m/s against approach_speed 0.05 m/s");
+    eprintln!("far point: peak TCP speed {peak:.4} m/s (approach_speed 0.05)");
+}
+
+#[test]
+fn a_fresh_machine_prints_only_the_error_it_means() {
+    // No iceoryx2 config anywhere iceoryx2 0.10 looks (`config/iceoryx2.toml` under the
+    // working directory, the user's config directory, /etc/iceoryx2): a fresh HOME and
+    // XDG_CONFIG_HOME, and a working directory of its own.
+    let home = std::env::temp_dir().join(format!("tactus-fresh-home-{}", std::process::id()));
+    std::fs::create_dir_all(home.join(".config")).expect("home");
+    assert!(!std::path::Path::new("/etc/iceoryx2/iceoryx2.toml").exists(), "this machine has a system iceoryx2 config");
+    let inst = instance("nobody-fresh");
+    let out = std::process::Command::new(bin_dir().join("tactus"))
+        .current_dir(&home)
+        .env("HOME", &home)
+        .env("XDG_CONFIG_HOME", home.join(".config"))
+        .env_remove("IOX2_LOG_LEVEL")
+        .env_remove("RUST_LOG")
+        .args(["--instance", &inst, "status"])
+        .output()
+        .expect("run tactus");
+    assert_eq!(out.status.code(), Some(5));
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr),
+        format!(
+            "error: no tactusd serves instance `{inst}`: none is running there (start one with `tactusd --config FILE --instance {inst}`)\n"
+        )
+    );
+    assert!(out.stdout.is_empty());
+    let _ = std::fs::remove_dir_all(&home);
+}

@@ -187,6 +187,7 @@ pub fn node(name: &str) -> Result<Node<Ipc>, NodeError> {
 pub fn domain() -> &'static iceoryx2::config::Config {
     static DOMAIN: std::sync::OnceLock<iceoryx2::config::Config> = std::sync::OnceLock::new();
     DOMAIN.get_or_init(|| {
+        crate::logging::route_iceoryx2_logs();
         let mut config = iceoryx2::config::Config::global_config().clone();
         // SAFETY: geteuid has no preconditions.
         let uid = unsafe { libc::geteuid() };
@@ -215,8 +216,8 @@ pub fn node_with_creation_timeout(name: &str, creation_timeout: std::time::Durat
 }
 
 fn node_with(name: &str, config: &iceoryx2::config::Config) -> Result<Node<Ipc>, NodeError> {
-    // iceoryx2 logs its own notices to stdout; keep only its errors (IOX2_LOG_LEVEL overrides).
-    set_log_level_from_env_or(LogLevel::Error);
+    // iceoryx2's log goes into ours, errors only unless IOX2_LOG_LEVEL says otherwise.
+    crate::logging::route_iceoryx2_logs();
     remove_dead_nodes();
     let node_name =
         NodeName::new(name).map_err(|e| NodeError::InvalidName { name: name.to_owned(), detail: format!("{e:?}") })?;

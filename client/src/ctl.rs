@@ -9,7 +9,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tactus_bus::link::{Link, LinkError};
-use tactus_core::messages::{Fault, Mode, Phase, RequestKind, Response, Telemetry, TickStatus};
+use tactus_core::messages::{Fault, Mode, Phase, RequestKind, Response, Telemetry, TickStatus, TASK_PLANAR};
 use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
 
 /// `tactus move ...`
@@ -17,14 +17,14 @@ use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
 pub enum MoveCommand {
     /// Hold a point: the TCP goes there under the position feedback.
     Point {
-        /// Target x,y[,z], m.
+        /// Target x,y,z, m (x,y for a planar arm).
         target: String,
         #[command(flatten)]
         common: MoveOptions,
     },
     /// Straight line from where the TCP is to a target, minimum-jerk timed.
     Line {
-        /// Target x,y[,z], m.
+        /// Target x,y,z, m (x,y for a planar arm).
         target: String,
         /// Travel time, s.
         #[arg(long)]
@@ -34,7 +34,7 @@ pub enum MoveCommand {
     },
     /// Circle, starting at its point nearest the TCP.
     Circle {
-        /// Centre x,y[,z], m.
+        /// Centre x,y,z, m (x,y for a planar arm).
         #[arg(long, visible_alias = "center", allow_hyphen_values = true)]
         centre: String,
         /// Radius, m.
@@ -48,7 +48,7 @@ pub enum MoveCommand {
     },
     /// Along a cylinder surface of axis z through centre; the normal follows the radius.
     Arc {
-        /// Centre x,y[,z], m.
+        /// Centre x,y,z, m (x,y for a planar arm).
         #[arg(long, visible_alias = "center", allow_hyphen_values = true)]
         centre: String,
         /// Radius, m.
@@ -77,7 +77,7 @@ pub struct MoveOptions {
     /// Pressing force, N (default: keep the current one).
     #[arg(long)]
     force: Option<f64>,
-    /// Surface normal nx,ny[,nz] into free space (default: keep the current one).
+    /// Surface normal nx,ny,nz into free space (nx,ny for a planar arm) (default: keep the current one).
     #[arg(long, allow_hyphen_values = true)]
     normal: Option<String>,
     /// m: the surface lies on the path give or take this much along the normal; a guarded
@@ -87,12 +87,21 @@ pub struct MoveOptions {
     surface_margin: Option<f64>,
 }
 
-fn vec3(option: &str, text: &str) -> Result<Vector3<f64>, String> {
+/// A point or direction of the arm's task, from `x,y,z` (a spatial arm) or `x,y` (a planar
+/// arm, whose task lies in the base's x-y plane: `x,y,0` is the same point). Anything else
+/// names the option and what the arm takes; a missing z is never guessed.
+fn vec3(option: &str, text: &str, arm: &Telemetry) -> Result<Vector3<f64>, String> {
     let v = parse_numbers(option, text)?;
-    match v.len() {
-        2 => Ok(Vector3::new(v[0], v[1], 0.0)),
-        3 => Ok(Vector3::new(v[0], v[1], v[2])),
-        k => Err(format!("--{option} has {k} values; give x,y or x,y,z")),
+    let robot = arm.robot_name();
+    let robot = if robot.is_empty() { "the arm".to_owned() } else { format!("the {robot}") };
+    let planar = arm.task_space == TASK_PLANAR;
+    match (planar, v.len()) {
+        (false, 3) => Ok(Vector3::new(v[0], v[1], v[2])),
+        (true, 2) => Ok(Vector3::new(v[0], v[1], 0.0)),
+        (true, 3) if v[2] == 0.0 => Ok(Vector3::new(v[0], v[1], 0.0)),
+        (true, 3) => Err(format!("--{option} has z = {}; {robot}'s task is planar (the x-y plane): give x,y", v[2])),
+        (false, k) => Err(format!("--{option} has {k} values; {robot}'s task is spatial: give x,y,z")),
+        (true, k) => Err(format!("--{option} has {k} values; {robot}'s task is planar: give x,y")),
     }
 }
 
@@ -147,7 +156,7 @@ fn move_setpoint(cmd: &MoveCommand, status: &Telemetry) -> Result<Setpoint, Stri
         | MoveCommand::Arc { common, .. } => common,
     };
     let normal = match &common.normal {
-        Some(t) => vec3("normal", t)?,
+        Some(t) => vec3("normal", t, status)?,
         None => {
             let n = Vector3::from(status.normal);
             if n.norm() < 0.5 {
@@ -158,12 +167,12 @@ fn move_setpoint(cmd: &MoveCommand, status: &Telemetry) -> Result<Setpoint, Stri
     };
     let newtons = common.force.unwrap_or(status.target_force_n.max(0.0));
     let path = match cmd {
-        MoveCommand::Point { target, .. } => Path::Hold { point: vec3("target", target)?.into() },
+        MoveCommand::Point { target, .. } => Path::Hold { point: vec3("target", target, status)?.into() },
         MoveCommand::Line { target, duration, .. } => {
-            Path::Line { from: status.tcp, to: vec3("target", target)?.into(), duration: *duration }
+            Path::Line { from: status.tcp, to: vec3("target", target, status)?.into(), duration: *duration }
         }
         MoveCommand::Circle { centre, radius, omega, .. } => Path::Circle {
-            centre: vec3("centre", centre)?.into(),
+            centre: vec3("centre", centre, status)?.into(),
             radius: *radius,
             omega: *omega,
             phase: 0.0,
@@ -171,7 +180,7 @@ fn move_setpoint(cmd: &MoveCommand, status: &Telemetry) -> Result<Setpoint, Stri
             v: [0.0, 1.0, 0.0],
         },
         MoveCommand::Arc { centre, radius, start, end, duration, inside, .. } => Path::Arc {
-            centre: vec3("centre", centre)?.into(),
+            centre: vec3("centre", centre, status)?.into(),
             radius: *radius,
             start: *start,
             end: *end,
@@ -307,6 +316,12 @@ pub fn status(instance: &str, json: bool) -> u8 {
                 println!("{}", status_line(&t));
                 if let Some(f) = Fault::from_code(t.fault).and_then(Fault::label) {
                     println!("fault: {f}");
+                }
+                if t.approach_remaining_m > 0.0 {
+                    println!(
+                        "approaching the hold point along a line at approach_speed: {:.4} m to go",
+                        t.approach_remaining_m
+                    );
                 }
                 println!(
                     "solver: of {} ticks tracking {}  saturated {}  unconverged {}  infeasible {}; last residuals {:.1e} m/s, {:.1e} rad/s, box {:.1e} rad/s, torque rate {:.1e} N·m/s; reflexes {}",

@@ -222,6 +222,9 @@ fn main() -> ExitCode {
     // SAFETY: restoring a signal's default disposition before any thread starts.
     unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let cli = Cli::parse();
+    // iceoryx2's messages, and anything else worth an operator's attention, on stderr as
+    // `tracing` warnings and errors; its notices stay out of the terminal.
+    tactus_bus::init_cli_logging();
     let inst = cli.instance.as_str();
     let code = match cli.command {
         Command::Model(cmd) => model_cmd::run(cmd),

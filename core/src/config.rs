@@ -6,6 +6,7 @@
 
 use crate::kinematics::JointVector;
 use crate::model::{ModelError, RobotModel, MAX_JOINTS};
+use crate::workspace::{CellBox, Workspace};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -70,6 +71,22 @@ pub struct LimitsSection {
     /// Hard limit on the measured contact force ‖F‖, N: crossing it fires the reflex.
     #[serde(default = "default_max_force")]
     pub max_force: f64,
+    /// The box of the cell the TCP must stay in, m, base frame (a table below, a wall, a
+    /// fence): every set-point's path is checked against it before it is taken. Unset: only
+    /// the arm's reach bounds a target.
+    #[serde(default)]
+    pub workspace: Option<WorkspaceSection>,
+}
+
+/// `[limits] workspace = { min = [x, y, z], max = [x, y, z] }` as written (a planar arm may
+/// give x, y only).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkspaceSection {
+    /// Lower corner, m.
+    pub min: Vec<f64>,
+    /// Upper corner, m.
+    pub max: Vec<f64>,
 }
 
 /// `[limits] max_force` when a config sets none, N.
@@ -96,6 +113,8 @@ pub struct JointLimits {
     pub torque_max: JointVector,
     /// Hard limit on the measured contact force ‖F‖, N (not per joint): the reflex's.
     pub max_force: f64,
+    /// Where the TCP can and may go: the arm's reach and `[limits] workspace`.
+    pub workspace: Workspace,
 }
 
 /// Why a config file was rejected.
@@ -274,6 +293,12 @@ impl RobotConfig {
         if !(limits.max_force.is_finite() && limits.max_force > 0.0) {
             return Err(invalid(path, "limits.max_force", limits.max_force, "must be finite and greater than zero"));
         }
+        let cell = match &limits.workspace {
+            None => None,
+            Some(w) => Some(cell_box(path, w, robot.task)?),
+        };
+        let travel: Vec<f64> = (0..n).map(|i| pos[i]).collect();
+        let workspace = Workspace::of_model(&model, &travel, cell);
         let mut warnings = Vec::new();
         for (i, j) in model.joints().iter().enumerate() {
             if -pos[i] < j.limits.lower || pos[i] > j.limits.upper {
@@ -314,8 +339,47 @@ impl RobotConfig {
                 torque_min: -tau,
                 torque_max: tau,
                 max_force: limits.max_force,
+                workspace,
             },
             warnings,
         })
     }
+}
+
+/// Validates `[limits] workspace`: three finite values per corner (two for a planar arm,
+/// whose z is then unbounded), each `min` below its `max`.
+fn cell_box(path: &Path, w: &WorkspaceSection, task: TaskSpace) -> Result<CellBox, ConfigError> {
+    let mut corners = [[f64::NEG_INFINITY; 3], [f64::INFINITY; 3]];
+    for (c, (field, values)) in
+        [("limits.workspace.min", &w.min), ("limits.workspace.max", &w.max)].into_iter().enumerate()
+    {
+        let ok_len = match task {
+            TaskSpace::Spatial => values.len() == 3,
+            TaskSpace::Planar => values.len() == 2 || values.len() == 3,
+        };
+        if !ok_len {
+            let rule = match task {
+                TaskSpace::Spatial => "needs x, y, z (3 values): the task is spatial",
+                TaskSpace::Planar => "needs x, y (2 values, or 3 with z): the task is planar",
+            };
+            return Err(invalid(path, field, format!("{values:?}"), rule));
+        }
+        for (i, &x) in values.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(invalid(path, format!("{field}[{i}]"), x, "must be finite"));
+            }
+            corners[c][i] = x;
+        }
+    }
+    for i in 0..3 {
+        if !(corners[0][i] < corners[1][i]) {
+            return Err(invalid(
+                path,
+                format!("limits.workspace.max[{i}]"),
+                corners[1][i],
+                format!("must be greater than limits.workspace.min[{i}] = {}", corners[0][i]),
+            ));
+        }
+    }
+    Ok(CellBox { min: corners[0], max: corners[1] })
 }

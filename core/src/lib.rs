@@ -32,3 +32,4 @@ pub mod network;
 pub mod scenario;
 pub mod setpoint;
 pub mod task;
+pub mod workspace;

@@ -10,11 +10,12 @@
 
 use crate::model::MAX_JOINTS;
 use crate::setpoint::{ForceProfile, Path, Setpoint};
+pub use crate::workspace::ROBOT_NAME_LEN;
 use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of every message layout below; bumped on any change.
-pub const SCHEMA_VERSION: u32 = 7;
+pub const SCHEMA_VERSION: u32 = 8;
 
 /// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
 pub const PLANT_HOLDING: u32 = 1;
@@ -465,7 +466,7 @@ pub struct Request {
 /// Live figures of the daemon, served by `status` and published as telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Telemetry.v6")]
+#[type_name("tactus::Telemetry.v7")]
 pub struct Telemetry {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -626,7 +627,25 @@ pub struct Telemetry {
     pub plant_flags: u32,
     /// 1 when the daemon runs a `[faults]` plan (a fault-injection test build), else 0.
     pub fault_injection: u32,
+    /// The robot's task: [`TASK_SPATIAL`] (x, y, z and orientation) or [`TASK_PLANAR`]
+    /// (x, y): how many coordinates a point takes.
+    pub task_space: u32,
+    /// Reserved, 0 (keeps the next field 8-byte aligned).
+    pub reserved: u32,
+    /// Distance from the TCP to the far hold point it approaches along a line at
+    /// `approach_speed`, m; 0 when not approaching one.
+    pub approach_remaining_m: f64,
+    /// The arm's reach from its shoulder (the point of the first joint's axis nearest the
+    /// second joint), m: no target farther is accepted.
+    pub reach_m: f64,
+    /// The robot's name (its URDF's), zero-padded UTF-8.
+    pub robot: [u8; ROBOT_NAME_LEN],
 }
+
+/// [`Telemetry::task_space`] of a spatial arm.
+pub const TASK_SPATIAL: u32 = 0;
+/// [`Telemetry::task_space`] of a planar arm.
+pub const TASK_PLANAR: u32 = 1;
 
 impl Telemetry {
     /// All zero, mode idle.
@@ -705,7 +724,18 @@ impl Telemetry {
             rt_rehearsals: 0,
             plant_flags: 0,
             fault_injection: 0,
+            task_space: TASK_SPATIAL,
+            reserved: 0,
+            approach_remaining_m: 0.0,
+            reach_m: 0.0,
+            robot: [0; ROBOT_NAME_LEN],
         }
+    }
+
+    /// The robot's name, as sent.
+    pub fn robot_name(&self) -> String {
+        let end = self.robot.iter().position(|&b| b == 0).unwrap_or(ROBOT_NAME_LEN);
+        String::from_utf8_lossy(&self.robot[..end]).into_owned()
     }
 }
 

@@ -262,10 +262,12 @@ fn min_jerk(tau: f64) -> (f64, f64) {
     }
 }
 
-/// Peak of `ds/dτ` of [`min_jerk`].
-const MIN_JERK_PEAK_RATE: f64 = 1.875;
+/// Peak of `ds/dτ` of minimum-jerk timing: a segment of length `d` travelled in `T`
+/// seconds peaks at `1.875·d/T`.
+pub const MIN_JERK_PEAK_RATE: f64 = 1.875;
 
-fn orthonormal(u: [f64; 3], v: [f64; 3]) -> (Vector3<f64>, Vector3<f64>) {
+/// `u` normalised and `v` made orthogonal to it and normalised: a path's plane axes.
+pub(crate) fn orthonormal(u: [f64; 3], v: [f64; 3]) -> (Vector3<f64>, Vector3<f64>) {
     let u = Vector3::from(u).normalize();
     let v = Vector3::from(v);
     let v = (v - u * u.dot(&v)).normalize();

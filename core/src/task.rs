@@ -22,7 +22,8 @@ use crate::messages::{
     SCHEMA_VERSION,
 };
 use crate::network::SolveReport;
-use crate::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
+use crate::setpoint::{ForceProfile, Path, Setpoint, SetpointError, MIN_JERK_PEAK_RATE};
+use crate::workspace::{Outside, Workspace};
 use crate::{JointVector, KinematicsWorkspace, MAX_JOINTS};
 use nalgebra::Vector3;
 
@@ -72,7 +73,18 @@ pub struct ArmSnapshot {
     pub max_force: f64,
     /// Touch-down phase.
     pub phase: crate::messages::Phase,
+    /// Where the TCP can and may go (`[limits]`): every move is checked against it.
+    pub workspace: Workspace,
+    /// `[controller] approach_speed`, m/s: a hold point farther than
+    /// [`APPROACH_DISTANCE`] is reached along a line at this peak speed; 0 under the
+    /// paper's `touch_down = "force-law"` (its reproduction keeps the paper's dynamics).
+    pub approach_speed: f64,
 }
+
+/// A hold point farther than this from the TCP is approached along a minimum-jerk line at
+/// `approach_speed`, never by the position feedback alone (which would ask `k·distance`,
+/// saturating the joints for any far target), m.
+pub const APPROACH_DISTANCE: f64 = 1e-3;
 
 /// What a resolved order asks of the task.
 // Not boxed: it is made on the real-time thread, which must not allocate.
@@ -85,6 +97,8 @@ pub enum Resolved {
         setpoint: Setpoint,
         /// True for a hold.
         hold: bool,
+        /// The set-point is the line that approaches a far hold point (its end).
+        approach: bool,
     },
     /// Stop controlling.
     Stop,
@@ -112,6 +126,9 @@ pub enum OrderRefusal {
         /// `[limits] max_force`, N.
         limit: f64,
     },
+    /// A path point the arm cannot reach, or outside the cell's box.
+    #[error("{0}")]
+    Outside(Outside),
     /// The measured state does not allow starting the controller.
     #[error("cannot start the controller: measured {field} is not finite")]
     NonFinite {
@@ -161,7 +178,32 @@ impl OrderKind {
         if !(peak <= arm.max_force) {
             return Err(OrderRefusal::ForceAboveLimit { peak, limit: arm.max_force });
         }
-        Ok(Resolved::Follow { setpoint, hold })
+        if matches!(self, OrderKind::Move(_) | OrderKind::Force(_)) {
+            // A hold keeps the TCP where it is: always allowed, the way back from anywhere.
+            arm.workspace.check(&setpoint, task).map_err(OrderRefusal::Outside)?;
+        }
+        let mut setpoint = setpoint;
+        let mut approach = false;
+        if let (OrderKind::Move(_), Path::Hold { point }) = (self, setpoint.path) {
+            let distance = (Vector3::from(point) - arm.tcp).norm();
+            if distance > APPROACH_DISTANCE && arm.approach_speed > 0.0 {
+                // Minimum-jerk peak speed is 1.875·distance/duration.
+                // (`validate` bounds a TCP speed by MAX_TCP_SPEED; so does this line.)
+                let duration = MIN_JERK_PEAK_RATE * distance / arm.approach_speed.min(crate::setpoint::MAX_TCP_SPEED);
+                setpoint.path = Path::Line { from: arm.tcp.into(), to: point, duration };
+                approach = true;
+            }
+        }
+        Ok(Resolved::Follow { setpoint, hold, approach })
+    }
+}
+
+/// The peak speed of the line that approaches a far hold point: `approach_speed` under a
+/// guarded touch-down, none (0) under the paper's force law.
+fn approach_lines(settings: &ControllerSettings) -> f64 {
+    match settings.contact.touch_down {
+        crate::contact::TouchDown::Guarded => settings.contact.approach_speed,
+        crate::contact::TouchDown::ForceLaw => 0.0,
     }
 }
 
@@ -300,6 +342,9 @@ pub struct TaskStatus {
     pub tares: u64,
     /// Tares refused: force in free space beyond `max_free_force`.
     pub tares_refused: u64,
+    /// Distance from the TCP to the far hold point it approaches along a line, m; 0 when
+    /// not approaching one.
+    pub approach_remaining_m: f64,
     /// Tangential position error, m.
     pub pos_err_m: f64,
     /// Pressing force minus commanded, N.
@@ -446,6 +491,9 @@ pub struct ControlTask {
     /// rad, where the plant reports its set-point (`None` otherwise). An approach that halts
     /// takes it back ([`ActiveController::take_back_servo_lag`]).
     servo_lag: Option<JointVector>,
+    /// The far hold point the set-point in force approaches along a line, until the line's
+    /// commanded point arrives there.
+    approach_to: Option<Vector3<f64>>,
     status: TaskStatus,
 }
 
@@ -473,6 +521,8 @@ impl ControlTask {
             force_now: 0.0,
             max_force: robot.limits.max_force,
             phase: crate::messages::Phase::Free,
+            workspace: robot.limits.workspace,
+            approach_speed: approach_lines(&controller),
         };
         let status = TaskStatus {
             mode: Mode::Idle,
@@ -516,6 +566,7 @@ impl ControlTask {
             non_finite_ticks: 0,
             config_generation: 0,
             period_ns: 0,
+            approach_remaining_m: 0.0,
         };
         Ok(ControlTask {
             controller: active,
@@ -537,6 +588,7 @@ impl ControlTask {
             retreat: None,
             q_commanded: JointVector::zeros(),
             servo_lag: None,
+            approach_to: None,
             status,
         })
     }
@@ -577,6 +629,8 @@ impl ControlTask {
     pub fn retune(&mut self, settings: ControllerSettings, limits: JointLimits, generation: u64) {
         self.controller.retune(settings, limits);
         self.status.arm.max_force = limits.max_force;
+        self.status.arm.workspace = limits.workspace;
+        self.status.arm.approach_speed = approach_lines(&settings);
         self.status.config_generation = generation;
     }
 
@@ -768,7 +822,7 @@ impl ControlTask {
         match resolved {
             Resolved::Stop => self.apply(TaskEvent::Stop),
             Resolved::Tare => self.controller.start_tare(),
-            Resolved::Follow { setpoint, hold } => {
+            Resolved::Follow { setpoint, hold, approach } => {
                 if self.controlling() {
                     self.controller.set_setpoint(setpoint);
                 } else if let Err(e) = self.controller.reactivate(input, setpoint) {
@@ -778,6 +832,10 @@ impl ControlTask {
                     });
                 }
                 self.status.arm.has_setpoint = true;
+                self.approach_to = match (approach, setpoint.path) {
+                    (true, Path::Line { to, .. }) => Some(to.into()),
+                    _ => None,
+                };
                 self.apply(TaskEvent::OrderTaken { hold });
             }
         }
@@ -821,6 +879,8 @@ impl ControlTask {
             self.status.tick_status = TickStatus::None;
             self.status.target_force_n = 0.0;
             self.status.force_n = input.force.norm();
+            self.status.approach_remaining_m = 0.0;
+            self.approach_to = None;
             let tcp = tcp.unwrap_or_else(|| self.tcp_at(&input.q));
             self.place_arm(input.time, tcp);
             return JointVector::zeros();
@@ -840,6 +900,13 @@ impl ControlTask {
         s.target_pos = sample.position.into();
         s.target_force_n = -sample.normal.dot(&sample.force);
         s.force_n = -sample.normal.dot(&input.force);
+        s.approach_remaining_m = match self.approach_to {
+            Some(to) if (sample.position - to).norm() > 1e-6 => (to - out.tcp).norm(),
+            _ => {
+                self.approach_to = None;
+                0.0
+            }
+        };
         if out.status == TickStatus::NonFinite {
             s.non_finite_ticks += 1;
             self.bad_ticks += 1;

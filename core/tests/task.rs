@@ -142,6 +142,8 @@ fn arm(controlling: bool, has_setpoint: bool) -> ArmSnapshot {
         force_now: if controlling { 5.0 } else { 0.0 },
         max_force: 50.0,
         phase: tactus_core::messages::Phase::Free,
+        workspace: tactus_core::workspace::Workspace::UNBOUNDED,
+        approach_speed: 0.05,
     }
 }
 
@@ -155,7 +157,7 @@ fn a_move_starts_at_the_tcp_now_and_a_ramp_at_the_current_force() {
         force_start_time: None,
         surface_margin: None,
     };
-    let Resolved::Follow { setpoint, hold } =
+    let Resolved::Follow { setpoint, hold, .. } =
         OrderKind::Move(line).resolve(&arm(true, true), TaskSpace::Spatial).expect("valid")
     else {
         panic!("a move follows")
@@ -168,7 +170,8 @@ fn a_move_starts_at_the_tcp_now_and_a_ramp_at_the_current_force() {
 
 #[test]
 fn a_hold_keeps_the_tcp_and_the_force_and_a_force_change_needs_a_path() {
-    let Ok(Resolved::Follow { setpoint, hold: true }) = OrderKind::Hold.resolve(&arm(true, true), TaskSpace::Spatial)
+    let Ok(Resolved::Follow { setpoint, hold: true, .. }) =
+        OrderKind::Hold.resolve(&arm(true, true), TaskSpace::Spatial)
     else {
         panic!("a hold holds")
     };

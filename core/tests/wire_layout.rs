@@ -15,7 +15,8 @@ use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use tactus_core::messages::{
     places, service_settings, AcceptedOrder, Fault, JointCommand, Mode, Phase, PlantState, Request, RequestKind,
-    Response, ServiceNames, Telemetry, TickRecord, TickStatus, WireSetpoint, REASON_LEN, SCHEMA_VERSION,
+    Response, ServiceNames, Telemetry, TickRecord, TickStatus, WireSetpoint, REASON_LEN, ROBOT_NAME_LEN,
+    SCHEMA_VERSION,
 };
 use tactus_core::MAX_JOINTS;
 
@@ -68,6 +69,7 @@ fn type_shape(ty: &str, known: &BTreeMap<String, (usize, usize)>) -> (usize, usi
     let consts = |n: &str| match n {
         "MAX_JOINTS" => MAX_JOINTS,
         "REASON_LEN" => REASON_LEN,
+        "ROBOT_NAME_LEN" => ROBOT_NAME_LEN,
         n => n.parse().unwrap_or_else(|_| panic!("array length `{n}`")),
     };
     if let Some(inner) = ty.strip_prefix('[').and_then(|s| s.strip_suffix(']')) {

@@ -313,7 +313,7 @@ impl Supervisor {
                     (counters.wire.rt_voluntary_switches, counters.wire.rt_waits) = (switches, waits);
                 }
             }
-            let latest = telemetry(&rt_status, &counters.wire, self.dof);
+            let latest = telemetry(&rt_status, &counters.wire, self.dof, self.task);
             if bus::take_reload_request() && self.reload(&mut counters) {
                 publishers.describe(&self.instance, &self.config, counters.reloads);
             }
@@ -483,7 +483,7 @@ impl Supervisor {
         let reject = |counters: &mut Counters, reason: String| {
             counters.wire.rejected += 1;
             tracing::info!(%reason, "request rejected");
-            (Response::reject(&reason, telemetry(status, &counters.wire, self.dof)), None)
+            (Response::reject(&reason, telemetry(status, &counters.wire, self.dof, self.task)), None)
         };
         if request.schema != SCHEMA_VERSION {
             return reject(
@@ -501,7 +501,9 @@ impl Supervisor {
             );
         }
         let order = match kind {
-            RequestKind::Status => return (Response::accept(telemetry(status, &counters.wire, self.dof)), None),
+            RequestKind::Status => {
+                return (Response::accept(telemetry(status, &counters.wire, self.dof, self.task)), None)
+            }
             RequestKind::Stop => OrderKind::Stop,
             RequestKind::Hold => OrderKind::Hold,
             RequestKind::Tare => OrderKind::Tare,
@@ -534,6 +536,6 @@ impl Supervisor {
             requested: request.setpoint,
             resolved: resolved_setpoint.unwrap_or(request.setpoint),
         };
-        (Response::accept(telemetry(status, &counters.wire, self.dof)), Some(accepted))
+        (Response::accept(telemetry(status, &counters.wire, self.dof, self.task)), Some(accepted))
     }
 }

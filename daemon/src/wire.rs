@@ -2,7 +2,8 @@
 //! here and nowhere else.
 
 use crate::rt::RtStatus;
-use tactus_core::messages::{Telemetry, SCHEMA_VERSION};
+use tactus_core::config::TaskSpace;
+use tactus_core::messages::{Telemetry, SCHEMA_VERSION, TASK_PLANAR, TASK_SPATIAL};
 
 /// The supervisor's own counters that go on the wire.
 #[derive(Debug, Default, Clone, Copy)]
@@ -25,7 +26,7 @@ pub struct SupervisorCounters {
 }
 
 /// The telemetry of `status` with the supervisor's `counters`, for `dof` joints.
-pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -> Telemetry {
+pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize, task: TaskSpace) -> Telemetry {
     let (t, rt, plant) = (&status.task, &status.rt, &status.task.plant);
     Telemetry {
         schema: SCHEMA_VERSION,
@@ -101,5 +102,13 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize) -
         rt_rehearsals: rt.rehearsals,
         plant_flags: plant.flags,
         fault_injection: u32::from(counters.fault_injection),
+        task_space: match task {
+            TaskSpace::Spatial => TASK_SPATIAL,
+            TaskSpace::Planar => TASK_PLANAR,
+        },
+        reserved: 0,
+        approach_remaining_m: t.approach_remaining_m,
+        reach_m: t.arm.workspace.reach,
+        robot: t.arm.workspace.robot_bytes(),
     }
 }

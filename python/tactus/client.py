@@ -17,7 +17,7 @@ import os
 import socket
 import time
 from dataclasses import dataclass, field, fields
-from typing import Any, Dict, Iterator, List, Optional, Sequence
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import iceoryx2 as iox2
 
@@ -89,12 +89,18 @@ class NoDaemon(TactusError):
 Vector = Sequence[float]
 
 
-def _vec3(name: str, value: Any) -> List[float]:
-    """x,y or x,y,z as three finite floats (z = 0 when two are given)."""
+def _vec3(name: str, value: Any, robot: str = "", task: str = "spatial") -> List[float]:
+    """A point or direction of the arm's task as three finite floats: x,y,z for a spatial
+    arm, x,y for a planar one (whose task lies in the x-y plane; x,y,0 is the same point).
+    A missing z is never guessed (``tactus move``'s rule)."""
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-        raise TypeError(f"{name} must be a sequence of 2 or 3 numbers, not {type(value).__name__}")
-    if len(value) not in (2, 3):
-        raise ValueError(f"{name} has {len(value)} values; give x,y or x,y,z")
+        raise TypeError(f"{name} must be a sequence of numbers, not {type(value).__name__}")
+    arm = f"the {robot}" if robot else "the arm"
+    if task == "planar":
+        if len(value) not in (2, 3):
+            raise ValueError(f"{name} has {len(value)} values; {arm}'s task is planar: give x,y")
+    elif len(value) != 3:
+        raise ValueError(f"{name} has {len(value)} values; {arm}'s task is spatial: give x,y,z")
     out = []
     for i, x in enumerate(value):
         if isinstance(x, bool) or not isinstance(x, (int, float)):
@@ -102,6 +108,8 @@ def _vec3(name: str, value: Any) -> List[float]:
         if not math.isfinite(x):
             raise ValueError(f"{name}[{i}] = {x}: not finite")
         out.append(float(x))
+    if task == "planar" and len(out) == 3 and out[2] != 0.0:
+        raise ValueError(f"{name} has z = {out[2]}; {arm}'s task is planar (the x-y plane): give x,y")
     return out + [0.0] * (3 - len(out))
 
 
@@ -172,6 +180,10 @@ class Status:
     trace_dropped: int
     trace_published: int
     rt_rehearsals: int
+    robot: str
+    task: str
+    reach_m: float
+    approach: Dict[str, Any]
     fault_injection: bool
     accepted: int
     rejected: int
@@ -257,6 +269,10 @@ class Status:
             trace_dropped=t.trace_dropped,
             trace_published=t.trace_published,
             rt_rehearsals=t.rt_rehearsals,
+            robot=bytes(t.robot).split(b"\0", 1)[0].decode("utf-8", "replace"),
+            task="planar" if t.task_space == 1 else "spatial",
+            reach_m=t.reach_m,
+            approach={"active": t.approach_remaining_m > 0.0, "remaining_m": t.approach_remaining_m},
             fault_injection=bool(t.fault_injection),
             accepted=t.accepted,
             rejected=t.rejected,
@@ -298,6 +314,7 @@ class Tactus:
 
     def __init__(self, instance: str = "default", timeout: float = REQUEST_TIMEOUT):
         self.instance = instance
+        self._arm: Optional[Tuple[str, str]] = None
         self.timeout = timeout
         self._telemetry = None
         self._trace = None
@@ -393,6 +410,13 @@ class Tactus:
         """The daemon's status now."""
         return self._request("status")
 
+    def _vec3(self, name: str, value: Any) -> List[float]:
+        """``value`` as a point of this daemon's arm (x,y,z spatial, x,y planar)."""
+        if self._arm is None:
+            st = self.status()
+            self._arm = (st.robot, st.task)
+        return _vec3(name, value, *self._arm)
+
     def _setpoint(self, path_kind: str, path: List[float], force: Optional[float], normal: Optional[Vector],
                   surface_margin: Optional[float]) -> Any:
         now = None
@@ -404,7 +428,7 @@ class Tactus:
                 raise ValueError("no active set-point to take the surface normal from: give normal=")
             n3 = list(n)
         else:
-            n3 = _vec3("normal", normal)
+            n3 = self._vec3("normal", normal)
         newtons = max(now.target["force_n"], 0.0) if force is None else _number("force", force)
         margin = None if surface_margin is None else _number("surface_margin", surface_margin)
         return _encode(path_kind, path, [newtons], "constant", n3, margin)
@@ -414,21 +438,21 @@ class Tactus:
         """Hold the TCP at ``target`` (x,y[,z], m), pressing ``force`` N along ``normal``
         (the surface normal into free space; default: keep the current ones).
         ``surface_margin`` (m): the surface lies on the path give or take this much."""
-        return self._request("move", self._setpoint("hold", _vec3("target", target), force, normal, surface_margin))
+        return self._request("move", self._setpoint("hold", self._vec3("target", target), force, normal, surface_margin))
 
     def move_line(self, target: Vector, duration: float, force: Optional[float] = None,
                   normal: Optional[Vector] = None, surface_margin: Optional[float] = None) -> Status:
         """Straight line from where the TCP is to ``target`` (m) in ``duration`` s,
         minimum-jerk timed."""
         tcp = self.status().tcp
-        path = list(tcp) + _vec3("target", target) + [_number("duration", duration)]
+        path = list(tcp) + self._vec3("target", target) + [_number("duration", duration)]
         return self._request("move", self._setpoint("line", path, force, normal, surface_margin))
 
     def move_circle(self, centre: Vector, radius: float, omega: float, force: Optional[float] = None,
                     normal: Optional[Vector] = None, surface_margin: Optional[float] = None) -> Status:
         """Circle of ``radius`` m about ``centre`` in the base x-y plane at ``omega``
         rad/s, starting at its point nearest the TCP."""
-        path = _vec3("centre", centre) + [_number("radius", radius), _number("omega", omega), 0.0]
+        path = self._vec3("centre", centre) + [_number("radius", radius), _number("omega", omega), 0.0]
         path += [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
         return self._request("move", self._setpoint("circle", path, force, normal, surface_margin))
 
@@ -440,7 +464,7 @@ class Tactus:
         is inside the cylinder)."""
         if not isinstance(inside, bool):
             raise TypeError(f"inside must be a bool, not {type(inside).__name__}")
-        path = _vec3("centre", centre) + [
+        path = self._vec3("centre", centre) + [
             _number("radius", radius),
             _number("start", start),
             _number("end", end),

@@ -59,6 +59,9 @@ def test_rejections_carry_the_daemons_reason_and_hostile_values_move_nothing(iiw
     for call, error in [
         (lambda: arm.move_point([math.nan, 0.0, 0.0], force=1.0, normal=UP), ValueError),
         (lambda: arm.move_point([0.5, 0.0, 0.1, 0.2], force=1.0, normal=UP), ValueError),
+        # The iiwa's task is spatial: a missing z is never guessed.
+        (lambda: arm.move_point([0.56, -0.068], force=1.0, normal=UP), ValueError),
+        (lambda: arm.move_point(TABLE_POINT, force=1.0, normal=[0.0, 1.0]), ValueError),
         (lambda: arm.move_point("0.5,0,0.1", force=1.0, normal=UP), TypeError),
         (lambda: arm.move_point([0.5, "x", 0.1], force=1.0, normal=UP), TypeError),
         (lambda: arm.move_circle([0.5, 0.0, 0.05], radius=math.inf, omega=1.0, force=1.0, normal=UP), ValueError),
@@ -72,11 +75,13 @@ def test_rejections_carry_the_daemons_reason_and_hostile_values_move_nothing(iiw
         (lambda: arm.move_point(TABLE_POINT, force=-3.0, normal=UP), "must not pull"),
         (lambda: arm.move_circle([0.5, 0.0, 0.05], radius=-0.1, omega=1.0, force=1.0, normal=UP), "radius"),
         (lambda: arm.move_point(TABLE_POINT, force=1.0, normal=[0.0, 0.0, 0.0]), "normal"),
+        (lambda: arm.move_point([1e9, 0.0, 0.0], force=1.0, normal=UP),
+         r"target \(1e9, 0, 0\) is 1e9 m from the shoulder; iiwa7 reaches 1.121 m"),
     ]:
         with pytest.raises(Rejected, match=reason):
             call()
     after = arm.status()
-    assert after.rejected == before.rejected + 4, after
+    assert after.rejected == before.rejected + 5, after
     assert after.accepted == before.accepted  # status requests are not counted
     assert after.mode == "idle"
     assert max(abs(a - b) for a, b in zip(after.q, before.q)) < 1e-9, "the arm did not move"
