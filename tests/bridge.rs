@@ -333,6 +333,20 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
     let local_reason = String::from_utf8_lossy(&local.stderr).to_string();
     let remote_reason = r[0]["ok"]["reason"].as_str().unwrap_or("?").to_owned();
     assert!(local_reason.contains(&remote_reason), "remote `{remote_reason}` vs local `{local_reason}`");
+    // A target beyond the arm's reach, refused by the same resolve as a local one.
+    let far = r#"{"kind":"move","setpoint":{"path":{"kind":"hold","point":[5.0,0.0,0.0]},
+        "force":{"kind":"constant","newtons":0.0},"normal":[0.0,1.0,0.0]}}"#;
+    let r = room.request("control-room", "control-room", far);
+    assert_eq!(r[0]["ok"]["accepted"], false, "{r:?}");
+    let remote_reason = r[0]["ok"]["reason"].as_str().unwrap_or("?").to_owned();
+    assert!(remote_reason.starts_with("target (5, 0, 0) is 5 m from the shoulder; planar4 reaches 0.4 m"), "{r:?}");
+    let local = tactus_system_tests::tactus(&["--instance", &inst, "move", "point", "5,0"]);
+    assert_eq!(local.status.code(), Some(4));
+    assert!(
+        String::from_utf8_lossy(&local.stderr).contains(&remote_reason),
+        "{}",
+        String::from_utf8_lossy(&local.stderr)
+    );
     // A certificate the router knows but the bridge does not list: refused with the reason.
     let r = room.request("visitor", "visitor", &mv);
     println!("visitor: {r:?}");

@@ -81,8 +81,9 @@ pub struct ArmSnapshot {
     pub approach_speed: f64,
 }
 
-/// A hold point farther than this from the TCP is approached along a minimum-jerk line at
-/// `approach_speed`, never by the position feedback alone (which would ask `k·distance`,
+/// A hold point in free space (no force asked for) farther than this from the TCP is
+/// approached along a minimum-jerk line at `approach_speed`, never by the position feedback
+/// alone (which would ask `k·distance`,
 /// saturating the joints for any far target), m.
 pub const APPROACH_DISTANCE: f64 = 1e-3;
 
@@ -184,9 +185,12 @@ impl OrderKind {
         }
         let mut setpoint = setpoint;
         let mut approach = false;
+        // Free space only: a pressing move's path waits for the contact, so a line there
+        // would slide the tool along the surface to the point; its touch-down is guarded
+        // along the normal instead.
         if let (OrderKind::Move(_), Path::Hold { point }) = (self, setpoint.path) {
             let distance = (Vector3::from(point) - arm.tcp).norm();
-            if distance > APPROACH_DISTANCE && arm.approach_speed > 0.0 {
+            if distance > APPROACH_DISTANCE && arm.approach_speed > 0.0 && setpoint.force.peak() == 0.0 {
                 // Minimum-jerk peak speed is 1.875·distance/duration.
                 // (`validate` bounds a TCP speed by MAX_TCP_SPEED; so does this line.)
                 let duration = MIN_JERK_PEAK_RATE * distance / arm.approach_speed.min(crate::setpoint::MAX_TCP_SPEED);

@@ -198,3 +198,51 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
         }
     }
 }
+
+#[test]
+fn orders_refused_outside_the_workspace_and_a_far_point_approached_allocate_nothing() {
+    use tactus_core::controller::ControllerSettings;
+    use tactus_core::messages::PlantState;
+    use tactus_core::setpoint::Setpoint;
+    use tactus_core::task::{ControlTask, Order, OrderKind, OrderOutcome, OrderRefusal, TaskSettings};
+    let cfg = common::robot("iiwa7.toml");
+    let dof = cfg.model.dof();
+    let mut task = ControlTask::new(&cfg, ControllerSettings::default(), TaskSettings::default(), 7).expect("task");
+    let mut q = JointVector::zeros();
+    q.rows_mut(0, dof).copy_from_slice(&[-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909]);
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(&cfg.model, &q);
+    let tcp = ws.tcp_position();
+    let orders = [
+        OrderKind::Move(Setpoint::hold(Vector3::new(1e9, 0.0, 0.0), 0.0, Vector3::z())),
+        OrderKind::Move(Setpoint::hold(tcp + Vector3::new(0.0, 0.0, 0.05), 0.0, Vector3::z())),
+    ];
+    let (mut refused, mut approaching, mut seq, mut order) = (0, 0, 0u64, None);
+    let n = allocations_during(|| {
+        for k in 0..400u64 {
+            if k % 200 == 5 {
+                order = Some(Order { generation: k + 1, kind: orders[(k / 200) as usize] });
+            }
+            seq += 1;
+            let mut state = PlantState::empty();
+            (state.seq, state.epoch, state.dof) = (seq, 1, dof as u32);
+            state.stamp_ns = k * 10_000_000 + 1;
+            state.sim_time = k as f64 * 0.01;
+            state.q[..dof].copy_from_slice(&q.as_slice()[..dof]);
+            let out = task.process(&state, order.as_ref(), state.stamp_ns);
+            if matches!(out.order, OrderOutcome::Refused(OrderRefusal::Outside(_))) {
+                refused += 1;
+            }
+            if task.status().approach_remaining_m > 0.0 {
+                approaching += 1;
+            }
+            if let Some(cmd) = out.command {
+                q += JointVector::from_column_slice(&cmd.omega) * 0.01;
+            }
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations");
+    assert_eq!(refused, 1, "the far target was refused on the real-time thread");
+    // 5 cm at 0.05 m/s peak: 1.875 s of line, inside the count.
+    assert!(approaching > 150, "the approach ran inside the count ({approaching} ticks)");
+}

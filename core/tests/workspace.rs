@@ -204,7 +204,7 @@ fn the_cell_box_bounds_every_axis_and_a_force_change_on_a_path_outside_it() {
 }
 
 #[test]
-fn a_far_hold_point_becomes_a_line_at_approach_speed_and_a_near_one_stays_a_hold() {
+fn a_far_hold_point_in_free_space_becomes_a_line_at_approach_speed_and_a_near_one_stays_a_hold() {
     let robot = common::robot("iiwa7.toml");
     let tcp = Vector3::new(0.56, -0.068, 0.0458);
     let arm = arm_at(tcp, robot.limits.workspace, 0.05);
@@ -234,6 +234,10 @@ fn a_far_hold_point_becomes_a_line_at_approach_speed_and_a_near_one_stays_a_hold
         panic!("the paper's hold")
     };
     assert!(matches!(setpoint.path, Path::Hold { .. }));
+    // A pressing hold keeps its guarded touch-down (a line would wait for the contact and
+    // slide the tool along the surface).
+    let pressing = OrderKind::Move(Setpoint::hold(Vector3::new(0.56, -0.068, 0.2458), 5.0, Vector3::z()));
+    assert!(matches!(pressing.resolve(&arm, TaskSpace::Spatial), Ok(Resolved::Follow { approach: false, .. })));
     let f = ForceProfile::Constant { newtons: 3.0 };
     assert!(matches!(
         OrderKind::Force(f).resolve(&arm, TaskSpace::Spatial),
