@@ -1469,7 +1469,7 @@ fn a_mistyped_target_is_refused_by_name_and_moves_nothing_and_a_far_one_is_appro
     assert!(text.contains("approaching the hold point along a line at approach_speed"), "{text}");
     let done = wait_for(&inst, Duration::from_secs(15), |s| s["approach"]["active"] == false);
     assert!((tcp_of(&done)[2] - 0.2458).abs() < 1e-3, "arrived: {done}");
-    assert_eq!(u(&done, "saturated_ticks"), 0, "never rushed: {done}");
+    assert_eq!(done["ticks"]["saturated"].as_u64(), Some(0), "never rushed: {done}");
     assert_eq!(sim.stop(), Some(0));
     assert_eq!(daemon.stop(), Some(0));
     // The plant's own record of the TCP: its speed peaks at approach_speed (0.05 m/s).
