@@ -146,6 +146,15 @@ impl Proc {
         Proc::spawn(Command::new("ip").args(&all), name)
     }
 
+    /// Starts `bin` (a path) with `args` behind `wrapper`, a chain of programs that each exec
+    /// the next (`prlimit`, `unshare`, `setpriv`, `env`): the child's pid is the binary's, and
+    /// signals reach it. `name` names its log.
+    pub fn start_wrapped(wrapper: &[&str], bin: &Path, name: &str, args: &[&str]) -> Proc {
+        let mut command = Command::new(wrapper[0]);
+        command.args(&wrapper[1..]).arg(bin).args(args);
+        Proc::spawn(&mut command, name)
+    }
+
     /// Starts binary `name` from `dir`.
     pub fn start_in(dir: &Path, name: &str, args: &[&str], env: &[(&str, &str)]) -> Proc {
         Proc::spawn(Command::new(dir.join(name)).args(args).envs(env.iter().copied()), name)

@@ -90,15 +90,35 @@ impl Link {
     /// instance's control socket when it has one.
     pub fn open(instance: &str) -> Result<Self, LinkError> {
         let names = ServiceNames::for_instance(instance).map_err(|e| LinkError::Bus(e.to_string()))?;
+        let socket = |c| Link { instance: instance.to_owned(), via: Via::Socket(std::cell::RefCell::new(c)) };
         if !is_root() {
             match SocketClient::connect(instance) {
-                Ok(Some(c)) => {
-                    return Ok(Link { instance: instance.to_owned(), via: Via::Socket(std::cell::RefCell::new(c)) })
-                }
+                Ok(Some(c)) => return Ok(socket(c)),
                 Ok(None) => {}
                 Err(e) => return Err(LinkError::Socket(e)),
             }
         }
+        let link = Self::open_bus(instance, names)?;
+        if is_root() && !link.daemon_on_bus() {
+            // Root's own iceoryx2 domain has no such daemon: one run by the service user
+            // (tactusd@ runs as `tactus`) serves root through its group's socket as well.
+            if let Ok(Some(c)) = SocketClient::connect(instance) {
+                return Ok(socket(c));
+            }
+        }
+        Ok(link)
+    }
+
+    /// True while some daemon's server port is on this link's request service.
+    fn daemon_on_bus(&self) -> bool {
+        use iceoryx2::service::port_factory::PortFactory;
+        match &self.via {
+            Via::Bus { control, .. } => control.dynamic_config().number_of_servers() > 0,
+            Via::Socket(_) => true,
+        }
+    }
+
+    fn open_bus(instance: &str, names: ServiceNames) -> Result<Self, LinkError> {
         let node = bus::node(&format!("tactus-client-{instance}-{}", std::process::id())).map_err(|e| {
             if is_root() {
                 LinkError::Bus(e.to_string())
@@ -125,8 +145,8 @@ impl Link {
             WireSetpoint::encode,
         );
         let request = Request { schema: SCHEMA_VERSION, kind: kind.code(), setpoint };
-        let (node, client, control) = match &self.via {
-            Via::Bus { node, client, control, .. } => (node, client, control),
+        let (node, client) = match &self.via {
+            Via::Bus { node, client, .. } => (node, client),
             Via::Socket(socket) => {
                 return socket.borrow_mut().request(&request, REQUEST_TIMEOUT).map_err(|e| match e {
                     SocketError::Timeout { .. } => {
@@ -136,12 +156,9 @@ impl Link {
                 })
             }
         };
-        let daemon_present = || {
-            // True while some daemon's server port is on the request service (a daemon
-            // that died without cleaning up stays counted until `bus::remove_dead_nodes`).
-            use iceoryx2::service::port_factory::PortFactory;
-            control.dynamic_config().number_of_servers() > 0
-        };
+        // True while some daemon's server port is on the request service (a daemon that
+        // died without cleaning up stays counted until `bus::remove_dead_nodes`).
+        let daemon_present = || self.daemon_on_bus();
         let start = Instant::now();
         // No server at all: fail fast rather than after the whole timeout; a daemon has
         // NO_DAEMON_GRACE to appear (one starting right now). (A killed daemon's port stays

@@ -119,7 +119,11 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
     // Lock every page now and later so the loop never page-faults.
     // SAFETY: mlockall has no memory-safety preconditions.
     if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-        let e = format!("mlockall refused: {}", std::io::Error::last_os_error());
+        let e = format!(
+            "mlockall refused: {} (locked memory needs RLIMIT_MEMLOCK unlimited, now {}: LimitMEMLOCK=infinity in the unit, or `prlimit --memlock=unlimited`; root needs no limit)",
+            std::io::Error::last_os_error(),
+            tactus_bus::realtime::rlimit_text(libc::RLIMIT_MEMLOCK)
+        );
         if daemon.policy == config::RtPolicy::Enforce {
             return Err((exit::REALTIME, e));
         }

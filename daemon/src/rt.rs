@@ -214,7 +214,14 @@ fn apply_scheduling(daemon: &DaemonSection) -> Result<Vec<String>, RtSetupError>
         ThreadPriority::Crossplatform(prio),
         ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
     ) {
-        problems.push(format!("SCHED_FIFO priority {} refused: {e:?}", daemon.priority));
+        problems.push(format!(
+            "SCHED_FIFO priority {} refused: {e:?} (a user that is not root needs RLIMIT_RTPRIO of at least {}, now {}: LimitRTPRIO={} in the unit, or `prlimit --rtprio={}`)",
+            daemon.priority,
+            daemon.priority,
+            bus::realtime::rlimit_text(libc::RLIMIT_RTPRIO),
+            daemon.priority,
+            daemon.priority
+        ));
         // Running as SCHED_OTHER, the thread's sleeps would get the default 50 µs of slack.
         let _ = bus::realtime::set_timer_slack_ns(1);
     }

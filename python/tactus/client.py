@@ -52,11 +52,12 @@ def _control_socket(instance: str) -> str:
     return os.path.join(runtime, instance, places["control_socket_file"])
 
 
-def _connect_socket(instance: str, timeout: float) -> Optional[socket.socket]:
-    """The instance's control socket for a user who is not root, or ``None`` (no group
-    is configured there, or this is root, who uses iceoryx2)."""
+def _connect_socket(instance: str, timeout: float, root_too: bool = False) -> Optional[socket.socket]:
+    """The instance's control socket for a user who is not root (or, with ``root_too``, for
+    root), or ``None`` (no group is configured there, or this is root, who uses iceoryx2
+    first)."""
     path = _control_socket(instance)
-    if os.geteuid() == 0:
+    if os.geteuid() == 0 and not root_too:
         return None
     try:
         gid = os.stat(os.path.dirname(path)).st_gid
@@ -346,6 +347,10 @@ class Tactus:
             .open_or_create()
         )
         self._client = self._control.client_builder().create()
+        if os.geteuid() == 0 and not self._daemon_present():
+            # Root's own iceoryx2 domain has no such daemon: one run by the service user
+            # (tactusd@ runs as `tactus`) serves root through its group's socket as well.
+            self._socket = _connect_socket(instance, timeout, root_too=True)
 
     # -- requests -------------------------------------------------------------------------
 
