@@ -6,7 +6,7 @@
 //! `setpriv`), get SCHED_FIFO and locked memory, and serve a set-point, root's client and
 //! the user's own, and a soak, with 0 real-time allocations.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 use tactus_system_tests::{bin_dir, instance, root, serial, Proc, Scratch};
@@ -358,7 +358,7 @@ fn a_daemon_without_the_limits_it_needs_names_them_and_exits_4_under_enforce() {
     let _g = serial();
     let pid = std::process::id();
     let user = ServiceUser::make(&format!("tx-lim{pid}"));
-    let place = PathBuf::from(std::env::temp_dir().join(format!("tactus-limits-{pid}")));
+    let place = std::env::temp_dir().join(format!("tactus-limits-{pid}"));
     std::fs::create_dir_all(place.join("configs")).expect("dir");
     run("chmod", &["-R", "0755", place.to_str().expect("utf-8")]);
     std::fs::copy(bin_dir().join("tactusd"), place.join("tactusd")).expect("copy");

@@ -260,6 +260,21 @@ impl Drop for LatenessProbe {
     }
 }
 
+/// The soft limit `resource` (an `RLIMIT_*`) holds for this process, as an operator reads
+/// it: a number or `unlimited`. For the messages that say which limit a refusal needs.
+pub fn rlimit_text(resource: libc::__rlimit_resource_t) -> String {
+    let mut limit = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: getrlimit writes the struct it is given.
+    if unsafe { libc::getrlimit(resource, &mut limit) } != 0 {
+        return "unknown".into();
+    }
+    if limit.rlim_cur == libc::RLIM_INFINITY {
+        "unlimited".into()
+    } else {
+        limit.rlim_cur.to_string()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -323,20 +338,5 @@ mod tests {
         std::thread::sleep(std::time::Duration::from_millis(50));
         let r = probe.finish();
         assert!(r.wakeups > 10 && r.late_share() > 0.5, "{r:?}");
-    }
-}
-
-/// The soft limit `resource` (an `RLIMIT_*`) holds for this process, as an operator reads
-/// it: a number or `unlimited`. For the messages that say which limit a refusal needs.
-pub fn rlimit_text(resource: libc::__rlimit_resource_t) -> String {
-    let mut limit = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
-    // SAFETY: getrlimit writes the struct it is given.
-    if unsafe { libc::getrlimit(resource, &mut limit) } != 0 {
-        return "unknown".into();
-    }
-    if limit.rlim_cur == libc::RLIM_INFINITY {
-        "unlimited".into()
-    } else {
-        limit.rlim_cur.to_string()
     }
 }

@@ -371,13 +371,13 @@ fn cell_box(path: &Path, w: &WorkspaceSection, task: TaskSpace) -> Result<CellBo
             corners[c][i] = x;
         }
     }
-    for i in 0..3 {
-        if !(corners[0][i] < corners[1][i]) {
+    for (i, (lo, hi)) in corners[0].iter().zip(&corners[1]).enumerate() {
+        if !(lo < hi) {
             return Err(invalid(
                 path,
                 format!("limits.workspace.max[{i}]"),
-                corners[1][i],
-                format!("must be greater than limits.workspace.min[{i}] = {}", corners[0][i]),
+                hi,
+                format!("must be greater than limits.workspace.min[{i}] = {lo}"),
             ));
         }
     }
