@@ -1494,7 +1494,12 @@ fn a_fresh_machine_prints_only_the_error_it_means() {
     // XDG_CONFIG_HOME, and a working directory of its own.
     let home = std::env::temp_dir().join(format!("tactus-fresh-home-{}", std::process::id()));
     std::fs::create_dir_all(home.join(".config")).expect("home");
-    assert!(!std::path::Path::new("/etc/iceoryx2/iceoryx2.toml").exists(), "this machine has a system iceoryx2 config");
+    if std::path::Path::new("/etc/iceoryx2/iceoryx2.toml").exists() {
+        eprintln!(
+            "skipped: this machine has a system iceoryx2 config (/etc/iceoryx2/iceoryx2.toml), so it is not fresh"
+        );
+        return;
+    }
     let inst = instance("nobody-fresh");
     let out = std::process::Command::new(bin_dir().join("tactus"))
         .current_dir(&home)
