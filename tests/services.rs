@@ -327,8 +327,9 @@ fn the_services_run_as_an_unprivileged_user_with_what_the_units_give_and_serve_a
     assert_eq!(st["fault"], serde_json::Value::Null, "{st}");
     let o = root_client(&["move", "point", "0.56,-0.068,0.1", "--force", "0"]);
     assert!(o.status.success(), "root's move: {}", String::from_utf8_lossy(&o.stderr));
-    // Arrived (within the few millimetres the contact machine's learned surface offset,
-    // kept from the press, moves a free-space point along the normal).
+    // Arrived, to within 1 cm: in free space the normal coordinate follows the path's
+    // velocity only (the phase's normal speed is the force law with Fd = 0), so a line begun
+    // right after a press ends a few millimetres off along the normal (3.9 mm seen).
     let st = wait(&user_client, "the arrival, seen by the user's client", &|s| {
         s["approach"]["active"] == false && (s["tcp"][2].as_f64().unwrap_or(0.0) - 0.1).abs() < 1e-2
     });
