@@ -353,3 +353,27 @@ impl Csv {
         self.header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name} in {:?}", self.header))
     }
 }
+
+/// Removes what a user's own iceoryx2 domain left (`tactus_bus::domain`: the root path
+/// `/tmp/iceoryx2-u<uid>/` and the shared memory files `iox2u<uid>_*`), for tests that run
+/// a stack as a user they made.
+pub fn remove_user_domain(uid: u32) {
+    let _ = std::fs::remove_dir_all(format!("/tmp/iceoryx2-u{uid}"));
+    let prefix = format!("iox2u{uid}_");
+    for entry in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
+        if entry.file_name().to_string_lossy().starts_with(&prefix) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
+/// A copy of configs/iiwa7.toml with `[daemon]` replaced by `daemon_section` and its URDF
+/// named by the absolute path `urdf`, in the temp directory.
+pub fn iiwa_config_with_daemon(tag: &str, daemon_section: &str, urdf: &Path) -> Scratch {
+    let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
+    let head = text.split("[daemon]").next().expect("text before [daemon]");
+    let body = head.replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")));
+    let path = Scratch::new(tag, "toml");
+    std::fs::write(&path, format!("{body}[daemon]\n{daemon_section}\n")).expect("write config");
+    path
+}

@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
-use tactus_system_tests::{bin_dir, instance, root, serial, Proc, Scratch};
+use tactus_system_tests::{bin_dir, iiwa_config_with_daemon, instance, remove_user_domain, root, serial, Proc};
 
 /// Each unit and the exposure `systemd-analyze security` may rate it at most (the targets
 /// of the issue that hardened them: the network speakers a little more).
@@ -144,13 +144,7 @@ impl ServiceUser {
 
 impl Drop for ServiceUser {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(format!("/tmp/iceoryx2-u{}", self.uid));
-        let prefix = format!("iox2u{}_", self.uid);
-        for entry in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
-            if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                let _ = std::fs::remove_file(entry.path());
-            }
-        }
+        remove_user_domain(self.uid);
         let _ = Command::new("userdel").arg(&self.name).output();
         let _ = Command::new("groupdel").arg(&self.name).output();
     }
@@ -218,18 +212,11 @@ fn the_services_run_as_an_unprivileged_user_with_what_the_units_give_and_serve_a
     run("chown", &[&format!("{}:{}", user.name, user.name), runtime.to_str().expect("utf-8")]);
     // The iiwa config with the daemon refusing to run without real time, and serving the
     // user's group (root's client reaches it that way, as an operator's does).
-    let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("config");
-    let head = text.split("[daemon]").next().expect("text before [daemon]");
-    let config = Scratch::new("services-config", "toml");
-    std::fs::write(
-        &config,
-        format!(
-            "{}[daemon]\npriority = 80\npolicy = \"enforce\"\ngroup = {:?}\n",
-            head.replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", place.join("configs/iiwa7.urdf"))),
-            user.name
-        ),
-    )
-    .expect("write config");
+    let config = iiwa_config_with_daemon(
+        "services-config",
+        &format!("priority = 80\npolicy = \"enforce\"\ngroup = {:?}", user.name),
+        &place.join("configs/iiwa7.urdf"),
+    );
     run("chmod", &["0644", config.to_str().expect("utf-8")]);
     let c = config.to_str().expect("utf-8");
     let runtime_env = format!("TACTUS_RUNTIME_DIR={}", runtime.display());
@@ -364,10 +351,11 @@ fn a_daemon_without_the_limits_it_needs_names_them_and_exits_4_under_enforce() {
     run("chmod", &["-R", "0755", place.to_str().expect("utf-8")]);
     std::fs::copy(bin_dir().join("tactusd"), place.join("tactusd")).expect("copy");
     std::fs::copy(root().join("configs/iiwa7.urdf"), place.join("configs/iiwa7.urdf")).expect("copy");
-    let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("config");
-    let head = text.split("[daemon]").next().expect("text before [daemon]");
-    let config = place.join("configs/iiwa7.toml");
-    std::fs::write(&config, format!("{}[daemon]\npriority = 80\npolicy = \"enforce\"\n", head)).expect("write");
+    let config = iiwa_config_with_daemon(
+        "limits-config",
+        "priority = 80\npolicy = \"enforce\"",
+        &place.join("configs/iiwa7.urdf"),
+    );
     run("chmod", &["0644", config.to_str().expect("utf-8")]);
     // Limits are only ever lowered here (root may lower them anywhere).
     let daemon = |memlock: &str, caps: &str| {

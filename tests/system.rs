@@ -548,13 +548,7 @@ fn a_second_simulator_on_an_instance_is_refused_with_the_reason() {
 
 /// A copy of configs/iiwa7.toml with `[daemon]` replaced, in the temp directory.
 fn iiwa_config_with_daemon(tag: &str, daemon_section: &str) -> Scratch {
-    let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
-    let urdf = root().join("configs/iiwa7.urdf");
-    let head = text.split("[daemon]").next().expect("text before [daemon]");
-    let body = head.replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")));
-    let path = Scratch::new(tag, "toml");
-    std::fs::write(&path, format!("{body}[daemon]\n{daemon_section}\n")).expect("write config");
-    path
+    tactus_system_tests::iiwa_config_with_daemon(tag, daemon_section, &root().join("configs/iiwa7.urdf"))
 }
 
 #[test]
@@ -1182,15 +1176,8 @@ impl Drop for Accounts {
         for u in &self.users {
             // What a user's own iceoryx2 domain left (tactus_bus::domain), then the user.
             let id = std::process::Command::new("id").args(["-u", u]).output();
-            if let Some(uid) = id.ok().and_then(|o| String::from_utf8(o.stdout).ok()) {
-                let uid = uid.trim();
-                let _ = std::fs::remove_dir_all(format!("/tmp/iceoryx2-u{uid}"));
-                let prefix = format!("iox2u{uid}_");
-                for entry in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
-                    if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                        let _ = std::fs::remove_file(entry.path());
-                    }
-                }
+            if let Some(uid) = id.ok().and_then(|o| String::from_utf8(o.stdout).ok()?.trim().parse().ok()) {
+                tactus_system_tests::remove_user_domain(uid);
             }
             let _ = std::process::Command::new("userdel").arg(u).output();
         }

@@ -19,7 +19,7 @@ pub mod services;
 pub mod signals;
 
 pub use clock::{monotonic_ns, sleep_until_ns, spin_until, wait_until, Wake};
-pub use logging::{init_cli_logging, init_logging, route_iceoryx2_logs};
+pub use logging::{init_cli_logging, init_logging};
 pub use services::*;
 pub use signals::{
     install_reload_handler, install_termination_handlers, take_reload_request, termination_requested,

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 /// Logs through `tracing` to stderr at the level `RUST_LOG` names (default `info`). Colour
 /// only on a terminal; under a service manager whose journal stamps each line itself
 /// (`JOURNAL_STREAM` set, as systemd does), no timestamp of our own. iceoryx2's messages
-/// go into the same log ([`route_iceoryx2_logs`]).
+/// go into the same log (routed when Tactus first enters iceoryx2, [`crate::services::domain`]).
 pub fn init_logging() {
     init_logging_at("info", true);
 }
@@ -20,7 +20,6 @@ pub fn init_cli_logging() {
 
 fn init_logging_at(default: &str, timestamps: bool) {
     use std::io::IsTerminal;
-    route_iceoryx2_logs();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
     let builder = tracing_subscriber::fmt()
@@ -63,10 +62,8 @@ struct IceoryxToTracing;
 
 impl iceoryx2_log::Log for IceoryxToTracing {
     fn log(&self, level: LogLevel, origin: std::fmt::Arguments, message: std::fmt::Arguments) {
-        let mut head = Head { bytes: [0; 96], len: 0 };
-        let _ = write!(head, "{message}");
         let level = match level {
-            LogLevel::Warn if head.bytes[..head.len].starts_with(NO_CONFIG_FILE.as_bytes()) => LogLevel::Debug,
+            LogLevel::Warn if starts_with(&message, NO_CONFIG_FILE) => LogLevel::Debug,
             l => l,
         };
         match level {
@@ -79,13 +76,21 @@ impl iceoryx2_log::Log for IceoryxToTracing {
     }
 }
 
+/// True when `message` formats to text starting with `prefix` (formatted on the stack,
+/// only as far as the prefix).
+fn starts_with(message: &std::fmt::Arguments, prefix: &str) -> bool {
+    let mut head = Head { bytes: [0; 96], len: 0 };
+    let _ = write!(head, "{message}");
+    head.bytes[..head.len].starts_with(prefix.as_bytes())
+}
+
 static ICEORYX_TO_TRACING: IceoryxToTracing = IceoryxToTracing;
 
 /// Routes iceoryx2's log into `tracing` and sets its level: errors by default (its notices
 /// are its own business), `IOX2_LOG_LEVEL` overrides. Must run before iceoryx2's first
 /// message (its logger can be set only once); every Tactus entry into iceoryx2 goes through
-/// [`crate::services::domain`], which calls this. Idempotent.
-pub fn route_iceoryx2_logs() {
+/// [`crate::services::domain`], which calls this, and nothing else does. Idempotent.
+pub(crate) fn route_iceoryx2_logs() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         iceoryx2::prelude::set_logger(&ICEORYX_TO_TRACING);

@@ -216,8 +216,7 @@ pub fn node_with_creation_timeout(name: &str, creation_timeout: std::time::Durat
 }
 
 fn node_with(name: &str, config: &iceoryx2::config::Config) -> Result<Node<Ipc>, NodeError> {
-    // iceoryx2's log goes into ours, errors only unless IOX2_LOG_LEVEL says otherwise.
-    crate::logging::route_iceoryx2_logs();
+    // (iceoryx2's log is routed into ours already: `config` came from `domain()`.)
     remove_dead_nodes();
     let node_name =
         NodeName::new(name).map_err(|e| NodeError::InvalidName { name: name.to_owned(), detail: format!("{e:?}") })?;

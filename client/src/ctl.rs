@@ -9,7 +9,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tactus_bus::link::{Link, LinkError};
-use tactus_core::messages::{Fault, Mode, Phase, RequestKind, Response, Telemetry, TickStatus, TASK_PLANAR};
+use tactus_core::messages::{Fault, Mode, Phase, RequestKind, Response, TaskKind, Telemetry, TickStatus};
 use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
 
 /// `tactus move ...`
@@ -94,7 +94,7 @@ fn vec3(option: &str, text: &str, arm: &Telemetry) -> Result<Vector3<f64>, Strin
     let v = parse_numbers(option, text)?;
     let robot = arm.robot_name();
     let robot = if robot.is_empty() { "the arm".to_owned() } else { format!("the {robot}") };
-    let planar = arm.task_space == TASK_PLANAR;
+    let planar = TaskKind::from_code(arm.task_space) == Some(TaskKind::Planar);
     match (planar, v.len()) {
         (false, 3) => Ok(Vector3::new(v[0], v[1], v[2])),
         (true, 2) => Ok(Vector3::new(v[0], v[1], 0.0)),

@@ -297,8 +297,7 @@ impl RobotConfig {
             None => None,
             Some(w) => Some(cell_box(path, w, robot.task)?),
         };
-        let travel: Vec<f64> = (0..n).map(|i| pos[i]).collect();
-        let workspace = Workspace::of_model(&model, &travel, cell);
+        let workspace = Workspace::of_model(&model, &pos.as_slice()[..n], cell);
         let mut warnings = Vec::new();
         for (i, j) in model.joints().iter().enumerate() {
             if -pos[i] < j.limits.lower || pos[i] > j.limits.upper {

@@ -431,6 +431,16 @@ impl ControllerSection {
                 "must lie in (0, 1]",
             ));
         }
+        if self.approach_speed > crate::setpoint::MAX_TCP_SPEED {
+            // A far hold point is approached along a line at this speed: a set-point may ask
+            // no more (`Setpoint::validate`).
+            return Err(invalid(
+                path,
+                "controller.approach_speed",
+                self.approach_speed,
+                "must be at most MAX_TCP_SPEED (1 m/s), the fastest a set-point may ask",
+            ));
+        }
         if self.contact_speed > self.approach_speed {
             return Err(invalid(
                 path,

@@ -32,4 +32,5 @@ pub mod network;
 pub mod scenario;
 pub mod setpoint;
 pub mod task;
+pub mod text;
 pub mod workspace;

@@ -188,6 +188,26 @@ macro_rules! wire_enum {
 }
 
 wire_enum! {
+    /// The robot's task on the wire ([`crate::config::TaskSpace`]): how many coordinates a
+    /// point takes.
+    pub enum TaskKind {
+        /// TCP position x, y, z and orientation.
+        Spatial = 0 => "spatial",
+        /// TCP x and y in the base's x-y plane.
+        Planar = 1 => "planar",
+    }
+}
+
+impl From<crate::config::TaskSpace> for TaskKind {
+    fn from(task: crate::config::TaskSpace) -> Self {
+        match task {
+            crate::config::TaskSpace::Spatial => TaskKind::Spatial,
+            crate::config::TaskSpace::Planar => TaskKind::Planar,
+        }
+    }
+}
+
+wire_enum! {
     /// What the daemon is doing.
     pub enum Mode {
         /// Not controlling: waiting for plant state or for a first target; command is zero.
@@ -627,8 +647,7 @@ pub struct Telemetry {
     pub plant_flags: u32,
     /// 1 when the daemon runs a `[faults]` plan (a fault-injection test build), else 0.
     pub fault_injection: u32,
-    /// The robot's task: [`TASK_SPATIAL`] (x, y, z and orientation) or [`TASK_PLANAR`]
-    /// (x, y): how many coordinates a point takes.
+    /// [`TaskKind`] code of the robot's task: how many coordinates a point takes.
     pub task_space: u32,
     /// Reserved, 0 (keeps the next field 8-byte aligned).
     pub reserved: u32,
@@ -641,11 +660,6 @@ pub struct Telemetry {
     /// The robot's name (its URDF's), zero-padded UTF-8.
     pub robot: [u8; ROBOT_NAME_LEN],
 }
-
-/// [`Telemetry::task_space`] of a spatial arm.
-pub const TASK_SPATIAL: u32 = 0;
-/// [`Telemetry::task_space`] of a planar arm.
-pub const TASK_PLANAR: u32 = 1;
 
 impl Telemetry {
     /// All zero, mode idle.
@@ -724,7 +738,7 @@ impl Telemetry {
             rt_rehearsals: 0,
             plant_flags: 0,
             fault_injection: 0,
-            task_space: TASK_SPATIAL,
+            task_space: 0,
             reserved: 0,
             approach_remaining_m: 0.0,
             reach_m: 0.0,
@@ -734,8 +748,7 @@ impl Telemetry {
 
     /// The robot's name, as sent.
     pub fn robot_name(&self) -> String {
-        let end = self.robot.iter().position(|&b| b == 0).unwrap_or(ROBOT_NAME_LEN);
-        String::from_utf8_lossy(&self.robot[..end]).into_owned()
+        crate::text::unpadded_lossy(&self.robot)
     }
 }
 
@@ -908,19 +921,12 @@ impl Response {
 
     /// A rejection with its reason (cut at a character boundary to fit).
     pub fn reject(reason: &str, telemetry: Telemetry) -> Self {
-        let mut buf = [0u8; REASON_LEN];
-        let mut end = reason.len().min(REASON_LEN);
-        while !reason.is_char_boundary(end) {
-            end -= 1;
-        }
-        buf[..end].copy_from_slice(&reason.as_bytes()[..end]);
-        Response { schema: SCHEMA_VERSION, accepted: 0, reason: buf, telemetry }
+        Response { schema: SCHEMA_VERSION, accepted: 0, reason: crate::text::padded(reason), telemetry }
     }
 
     /// The reason as text (invalid UTF-8 replaced).
     pub fn reason_text(&self) -> String {
-        let end = self.reason.iter().position(|&b| b == 0).unwrap_or(REASON_LEN);
-        String::from_utf8_lossy(&self.reason[..end]).into_owned()
+        crate::text::unpadded_lossy(&self.reason)
     }
 }
 

@@ -83,8 +83,7 @@ pub struct ArmSnapshot {
 
 /// A hold point in free space (no force asked for) farther than this from the TCP is
 /// approached along a minimum-jerk line at `approach_speed`, never by the position feedback
-/// alone (which would ask `k·distance`,
-/// saturating the joints for any far target), m.
+/// alone (which would ask `k·distance`, saturating the joints for any far target), m.
 pub const APPROACH_DISTANCE: f64 = 1e-3;
 
 /// What a resolved order asks of the task.
@@ -98,8 +97,8 @@ pub enum Resolved {
         setpoint: Setpoint,
         /// True for a hold.
         hold: bool,
-        /// The set-point is the line that approaches a far hold point (its end).
-        approach: bool,
+        /// The far hold point the set-point's line approaches, when it is one.
+        approach_to: Option<Vector3<f64>>,
     },
     /// Stop controlling.
     Stop,
@@ -184,21 +183,21 @@ impl OrderKind {
             arm.workspace.check(&setpoint, task).map_err(OrderRefusal::Outside)?;
         }
         let mut setpoint = setpoint;
-        let mut approach = false;
+        let mut approach_to = None;
         // Free space only: a pressing move's path waits for the contact, so a line there
         // would slide the tool along the surface to the point; its touch-down is guarded
         // along the normal instead.
         if let (OrderKind::Move(_), Path::Hold { point }) = (self, setpoint.path) {
             let distance = (Vector3::from(point) - arm.tcp).norm();
             if distance > APPROACH_DISTANCE && arm.approach_speed > 0.0 && setpoint.force.peak() == 0.0 {
-                // Minimum-jerk peak speed is 1.875·distance/duration.
-                // (`validate` bounds a TCP speed by MAX_TCP_SPEED; so does this line.)
-                let duration = MIN_JERK_PEAK_RATE * distance / arm.approach_speed.min(crate::setpoint::MAX_TCP_SPEED);
+                // `approach_speed` is at most MAX_TCP_SPEED (validated with the config), so
+                // the line passes `Setpoint::validate` too.
+                let duration = MIN_JERK_PEAK_RATE * distance / arm.approach_speed;
                 setpoint.path = Path::Line { from: arm.tcp.into(), to: point, duration };
-                approach = true;
+                approach_to = Some(Vector3::from(point));
             }
         }
-        Ok(Resolved::Follow { setpoint, hold, approach })
+        Ok(Resolved::Follow { setpoint, hold, approach_to })
     }
 }
 
@@ -826,7 +825,7 @@ impl ControlTask {
         match resolved {
             Resolved::Stop => self.apply(TaskEvent::Stop),
             Resolved::Tare => self.controller.start_tare(),
-            Resolved::Follow { setpoint, hold, approach } => {
+            Resolved::Follow { setpoint, hold, approach_to } => {
                 if self.controlling() {
                     self.controller.set_setpoint(setpoint);
                 } else if let Err(e) = self.controller.reactivate(input, setpoint) {
@@ -836,10 +835,7 @@ impl ControlTask {
                     });
                 }
                 self.status.arm.has_setpoint = true;
-                self.approach_to = match (approach, setpoint.path) {
-                    (true, Path::Line { to, .. }) => Some(to.into()),
-                    _ => None,
-                };
+                self.approach_to = approach_to;
                 self.apply(TaskEvent::OrderTaken { hold });
             }
         }

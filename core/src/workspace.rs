@@ -108,8 +108,7 @@ impl std::fmt::Display for Short {
 }
 
 fn name_str(name: &[u8; ROBOT_NAME_LEN]) -> &str {
-    let end = name.iter().position(|&b| b == 0).unwrap_or(ROBOT_NAME_LEN);
-    std::str::from_utf8(&name[..end]).unwrap_or("the arm")
+    crate::text::unpadded(name).unwrap_or("the arm")
 }
 
 impl std::fmt::Display for Outside {
@@ -157,24 +156,8 @@ fn trig_extremes(a: f64, b: f64, start: f64, end: f64) -> ((f64, f64), (f64, f64
     (min, max)
 }
 
-/// A path's shape, as its bounds are found: segments' ends and (part) circles.
-enum Shape {
-    /// Points (a segment is inside a convex set when its ends are).
-    Points([(&'static str, Vector3<f64>); 2], usize),
-    /// `centre + radius·(cos φ·u + sin φ·v)` for φ from `start` to `end`.
-    Circle {
-        what: &'static str,
-        centre: Vector3<f64>,
-        radius: f64,
-        u: Vector3<f64>,
-        v: Vector3<f64>,
-        start: f64,
-        end: f64,
-    },
-}
-
 impl Workspace {
-    /// No bound at all (for tests of other rules, and tools that check nothing).
+    /// No bound at all: for tests of the other rules of an order.
     pub const UNBOUNDED: Workspace = Workspace {
         shoulder: Vector3::new(0.0, 0.0, 0.0),
         reach: f64::INFINITY,
@@ -209,14 +192,7 @@ impl Workspace {
                 reach += travel.get(i).copied().unwrap_or(0.0).abs();
             }
         }
-        let mut name = [0u8; ROBOT_NAME_LEN];
-        // Cut on a character boundary.
-        let mut end = model.name.len().min(ROBOT_NAME_LEN);
-        while !model.name.is_char_boundary(end) {
-            end -= 1;
-        }
-        name[..end].copy_from_slice(&model.name.as_bytes()[..end]);
-        Workspace { shoulder, reach, cell, name }
+        Workspace { shoulder, reach, cell, name: crate::text::padded(&model.name) }
     }
 
     /// The same workspace with the cell's box `cell`.
@@ -234,107 +210,81 @@ impl Workspace {
         self.name
     }
 
-    fn outside_reach(&self, what: &'static str, point: Vector3<f64>) -> Option<Outside> {
-        let distance = (point - self.shoulder).norm();
+    fn within_reach(&self, what: &'static str, point: Vector3<f64>, distance: f64) -> Result<(), Outside> {
         // Written so that NaN fails (it cannot reach here validated, but never accept it).
-        (!(distance <= self.reach)).then_some(Outside::Reach {
-            what,
-            point: point.into(),
-            distance,
-            reach: self.reach,
-            robot: self.name,
-        })
+        if distance <= self.reach {
+            return Ok(());
+        }
+        Err(Outside::Reach { what, point: point.into(), distance, reach: self.reach, robot: self.name })
     }
 
-    fn outside_cell(&self, what: &'static str, axis: usize, lo: f64, hi: f64, task: TaskSpace) -> Option<Outside> {
-        let cell = self.cell?;
+    fn within_cell(&self, what: &'static str, axis: usize, lo: f64, hi: f64, task: TaskSpace) -> Result<(), Outside> {
+        let Some(cell) = self.cell else { return Ok(()) };
         if task == TaskSpace::Planar && axis == 2 {
-            return None;
+            return Ok(());
         }
         let bounds = [cell.min[axis], cell.max[axis]];
         if !(lo >= bounds[0]) {
-            return Some(Outside::Cell { what, axis, value: lo, bounds });
+            return Err(Outside::Cell { what, axis, value: lo, bounds });
         }
         if !(hi <= bounds[1]) {
-            return Some(Outside::Cell { what, axis, value: hi, bounds });
-        }
-        None
-    }
-
-    fn shape(path: &Path) -> Shape {
-        match *path {
-            Path::Hold { point } => Shape::Points([("target", point.into()), ("target", point.into())], 1),
-            // `from` is the TCP once re-based: never judged (a way back in is a way back in).
-            Path::Line { to, .. } => Shape::Points([("path.to", to.into()), ("path.to", to.into())], 1),
-            Path::Oscillate { centre, axis, amplitude, .. } => {
-                let a = Vector3::from(axis).normalize() * amplitude;
-                let c = Vector3::from(centre);
-                Shape::Points([("oscillation", c + a), ("oscillation", c - a)], 2)
-            }
-            Path::Circle { centre, radius, u, v, .. } => {
-                let (u, v) = orthonormal(u, v);
-                Shape::Circle {
-                    what: "circle",
-                    centre: centre.into(),
-                    radius,
-                    u,
-                    v,
-                    start: 0.0,
-                    end: std::f64::consts::TAU,
-                }
-            }
-            Path::Arc { centre, radius, start, end, u, v, .. } => {
-                let (u, v) = orthonormal(u, v);
-                Shape::Circle { what: "arc", centre: centre.into(), radius, u, v, start, end }
-            }
-        }
-    }
-
-    /// The first point of `setpoint`'s path outside the reach or the cell, if any. The
-    /// set-point must have passed [`Setpoint::validate`]. Real-time safe.
-    pub fn check(&self, setpoint: &Setpoint, task: TaskSpace) -> Result<(), Outside> {
-        match Self::shape(&setpoint.path) {
-            Shape::Points(points, n) => {
-                for &(what, p) in &points[..n] {
-                    if let Some(o) = self.outside_reach(what, p) {
-                        return Err(o);
-                    }
-                    for axis in 0..3 {
-                        if let Some(o) = self.outside_cell(what, axis, p[axis], p[axis], task) {
-                            return Err(o);
-                        }
-                    }
-                }
-            }
-            Shape::Circle { what, centre, radius, u, v, start, end } => {
-                // |c + r(u cos φ + v sin φ) − s|² = |d|² + r² + 2r(d·u cos φ + d·v sin φ).
-                let d = centre - self.shoulder;
-                let (_, (phi, hi)) = trig_extremes(d.dot(&u), d.dot(&v), start, end);
-                let point = centre + (u * phi.cos() + v * phi.sin()) * radius;
-                if let Some(o) = self.outside_reach(what, point) {
-                    return Err(o);
-                }
-                // The same farthest distance in closed form, in case rounding put `point`
-                // a hair inside.
-                let distance = (d.norm_squared() + radius * radius + 2.0 * radius * hi).max(0.0).sqrt();
-                if !(distance <= self.reach) {
-                    return Err(Outside::Reach {
-                        what,
-                        point: point.into(),
-                        distance,
-                        reach: self.reach,
-                        robot: self.name,
-                    });
-                }
-                for axis in 0..3 {
-                    let ((_, lo), (_, hi)) = trig_extremes(u[axis] * radius, v[axis] * radius, start, end);
-                    if let Some(o) = self.outside_cell(what, axis, centre[axis] + lo, centre[axis] + hi, task) {
-                        return Err(o);
-                    }
-                }
-            }
+            return Err(Outside::Cell { what, axis, value: hi, bounds });
         }
         Ok(())
+    }
+
+    /// A point of the path: inside the reach and the cell.
+    fn check_point(&self, what: &'static str, p: Vector3<f64>, task: TaskSpace) -> Result<(), Outside> {
+        let distance = (p - self.shoulder).norm();
+        self.within_reach(what, p, distance)?;
+        (0..3).try_for_each(|axis| self.within_cell(what, axis, p[axis], p[axis], task))
+    }
+
+    /// `centre + radius·(cos φ·u + sin φ·v)` for φ from `start` to `end`, bounded exactly.
+    fn check_arc(
+        &self,
+        what: &'static str,
+        centre: [f64; 3],
+        radius: f64,
+        (u, v): ([f64; 3], [f64; 3]),
+        (start, end): (f64, f64),
+        task: TaskSpace,
+    ) -> Result<(), Outside> {
+        let (u, v) = orthonormal(u, v);
+        let centre = Vector3::from(centre);
+        // |c + r(u cos φ + v sin φ) − s|² = |d|² + r² + 2r(d·u cos φ + d·v sin φ).
+        let d = centre - self.shoulder;
+        let (_, (phi, hi)) = trig_extremes(d.dot(&u), d.dot(&v), start, end);
+        let farthest = centre + (u * phi.cos() + v * phi.sin()) * radius;
+        let distance = (d.norm_squared() + radius * radius + 2.0 * radius * hi).max(0.0).sqrt();
+        self.within_reach(what, farthest, distance)?;
+        (0..3).try_for_each(|axis| {
+            let ((_, lo), (_, hi)) = trig_extremes(u[axis] * radius, v[axis] * radius, start, end);
+            self.within_cell(what, axis, centre[axis] + lo, centre[axis] + hi, task)
+        })
+    }
+
+    /// The first point of `setpoint`'s path outside the reach or the cell, if any. A segment
+    /// is inside a convex set when its ends are; the TCP a line starts from is never judged
+    /// (a way back in is a way back in). The set-point must have passed
+    /// [`Setpoint::validate`]. Real-time safe (`core/tests/no_alloc.rs` runs it in the tick).
+    pub fn check(&self, setpoint: &Setpoint, task: TaskSpace) -> Result<(), Outside> {
+        use std::f64::consts::TAU;
+        match setpoint.path {
+            Path::Hold { point } => self.check_point("target", point.into(), task),
+            Path::Line { to, .. } => self.check_point("path.to", to.into(), task),
+            Path::Oscillate { centre, axis, amplitude, .. } => {
+                let a = Vector3::from(axis).normalize() * amplitude;
+                self.check_point("oscillation", Vector3::from(centre) + a, task)?;
+                self.check_point("oscillation", Vector3::from(centre) - a, task)
+            }
+            Path::Circle { centre, radius, u, v, .. } => {
+                self.check_arc("circle", centre, radius, (u, v), (0.0, TAU), task)
+            }
+            Path::Arc { centre, radius, start, end, u, v, .. } => {
+                self.check_arc("arc", centre, radius, (u, v), (start, end), task)
+            }
+        }
     }
 }
 

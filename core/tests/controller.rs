@@ -40,6 +40,8 @@ fn settings_reject_nan_negative_and_overshooting_euler_steps() {
         (ControllerSection { alpha: f64::NAN, ..Default::default() }, "controller.alpha"),
         (ControllerSection { k: -1.0, ..Default::default() }, "controller.k"),
         (ControllerSection { mu: -0.1, ..Default::default() }, "controller.mu"),
+        // A far hold point is approached at this speed: no faster than a set-point may ask.
+        (ControllerSection { approach_speed: 1.5, ..Default::default() }, "controller.approach_speed"),
         (ControllerSection { max_self_motion_rate: -1.0, ..Default::default() }, "controller.max_self_motion_rate"),
         (ControllerSection { limit_avoidance_gain: f64::NAN, ..Default::default() }, "controller.limit_avoidance_gain"),
         (ControllerSection { limit_avoidance_band: 0.0, ..Default::default() }, "controller.limit_avoidance_band"),

@@ -15,7 +15,7 @@ use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use tactus_core::messages::{
     places, service_settings, AcceptedOrder, Fault, JointCommand, Mode, Phase, PlantState, Request, RequestKind,
-    Response, ServiceNames, Telemetry, TickRecord, TickStatus, WireSetpoint, REASON_LEN, ROBOT_NAME_LEN,
+    Response, ServiceNames, TaskKind, Telemetry, TickRecord, TickStatus, WireSetpoint, REASON_LEN, ROBOT_NAME_LEN,
     SCHEMA_VERSION,
 };
 use tactus_core::MAX_JOINTS;
@@ -117,6 +117,7 @@ fn enums() -> Value {
         "Phase": table(Phase::ALL, Phase::code, Phase::name),
         "TickStatus": table(TickStatus::ALL, TickStatus::code, TickStatus::name),
         "RequestKind": table(RequestKind::ALL, RequestKind::code, RequestKind::name),
+        "TaskKind": table(TaskKind::ALL, TaskKind::code, TaskKind::name),
     })
 }
 

@@ -71,7 +71,7 @@ proptest! {
         } else {
             Path::Arc { centre, radius, start, end: start + sweep, duration: 10.0, outside: true, u, v }
         };
-        let sp = Setpoint { path, ..Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()) };
+        let sp = following(path, 0.0);
         let (a, b) = if full { (0.0, std::f64::consts::TAU) } else { (start, start + sweep) };
         let inside = |p: Vector3<f64>, slack: f64| {
             let cell = w.cell.expect("cell");
@@ -109,6 +109,16 @@ fn arm_at(tcp: Vector3<f64>, workspace: Workspace, approach_speed: f64) -> ArmSn
     }
 }
 
+/// A set-point following `path`, pressing `newtons` on a surface of normal z.
+fn following(path: Path, newtons: f64) -> Setpoint {
+    Setpoint { path, ..Setpoint::hold(Vector3::zeros(), newtons, Vector3::z()) }
+}
+
+/// A circle of `radius` about `centre` in the plane of x and `v`.
+fn circle(centre: [f64; 3], radius: f64, v: [f64; 3]) -> Path {
+    Path::Circle { centre, radius, omega: 0.2, phase: 0.0, u: [1.0, 0.0, 0.0], v }
+}
+
 fn point(p: [f64; 3]) -> OrderKind {
     OrderKind::Move(Setpoint::hold(p.into(), 0.0, Vector3::z()))
 }
@@ -124,38 +134,15 @@ fn a_target_beyond_the_reach_is_refused_naming_the_point_its_distance_and_the_re
     let e = point([5.0, 5.0, 5.0]).resolve(&arm, TaskSpace::Spatial).expect_err("5 m away");
     assert!(e.to_string().starts_with("target (5, 5, 5) is 8.469 m from the shoulder"), "{e}");
     // Every kind of path is judged whole: a line's end, a circle through the far side.
-    let line = Setpoint {
-        path: Path::Line { from: [0.0; 3], to: [1.3, 0.0, 0.3], duration: 5.0 },
-        ..Setpoint::hold(tcp, 0.0, Vector3::z())
-    };
+    let line = following(Path::Line { from: [0.0; 3], to: [1.3, 0.0, 0.3], duration: 5.0 }, 0.0);
     let e = OrderKind::Move(line).resolve(&arm, TaskSpace::Spatial).expect_err("line beyond");
     assert!(e.to_string().starts_with("path.to (1.3, 0, 0.3) is "), "{e}");
-    let circle = Setpoint {
-        path: Path::Circle {
-            centre: [0.5, 0.0, 0.05],
-            radius: 0.7,
-            omega: 0.1,
-            phase: 0.0,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, 1.0, 0.0],
-        },
-        ..Setpoint::hold(tcp, 0.0, Vector3::z())
-    };
-    let e = OrderKind::Move(circle).resolve(&arm, TaskSpace::Spatial).expect_err("circle beyond");
+    let far_circle = following(circle([0.5, 0.0, 0.05], 0.7, [0.0, 1.0, 0.0]), 0.0);
+    let e = OrderKind::Move(far_circle).resolve(&arm, TaskSpace::Spatial).expect_err("circle beyond");
     // Its farthest point is (1.2, 0, 0.05).
     assert!(e.to_string().starts_with("circle (1.2, 0, 0.05) is 1.2"), "{e}");
     // The paper's circle is inside; so is holding where the arm is, wherever that is.
-    let paper = Setpoint {
-        path: Path::Circle {
-            centre: [0.56, -0.168, 0.0458],
-            radius: 0.1,
-            omega: 0.5,
-            phase: 0.0,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, 1.0, 0.0],
-        },
-        ..Setpoint::hold(tcp, 5.0, Vector3::z())
-    };
+    let paper = following(circle([0.56, -0.168, 0.0458], 0.1, [0.0, 1.0, 0.0]), 5.0);
     assert!(OrderKind::Move(paper).resolve(&arm, TaskSpace::Spatial).is_ok());
     let far = arm_at(Vector3::new(3.0, 0.0, 0.0), robot.limits.workspace, 0.05);
     assert!(OrderKind::Hold.resolve(&far, TaskSpace::Spatial).is_ok(), "a hold is always a way to stop");
@@ -173,33 +160,21 @@ fn the_cell_box_bounds_every_axis_and_a_force_change_on_a_path_outside_it() {
     assert!(point([0.56, -0.068, 0.1]).resolve(&arm, TaskSpace::Spatial).is_ok());
     // A circle that dips below the box's floor: tilted 45° about x, radius 0.1 from z = 0.1.
     let s = std::f64::consts::FRAC_1_SQRT_2;
-    let circle = Setpoint {
-        path: Path::Circle {
-            centre: [0.5, 0.0, 0.1],
-            radius: 0.1,
-            omega: 0.2,
-            phase: 0.0,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, s, s],
-        },
-        ..Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z())
-    };
-    let e = OrderKind::Move(circle).resolve(&arm, TaskSpace::Spatial).expect_err("dips below");
+    let tilted = following(circle([0.5, 0.0, 0.1], 0.1, [0.0, s, s]), 0.0);
+    let e = OrderKind::Move(tilted).resolve(&arm, TaskSpace::Spatial).expect_err("dips below");
     assert!(e.to_string().starts_with("circle reaches z = 0.0293 m"), "{e}");
     // A half arc that stays in the upper half of the same circle is inside.
-    let arc = Setpoint {
-        path: Path::Arc {
-            centre: [0.5, 0.0, 0.1],
-            radius: 0.1,
-            start: 0.1,
-            end: 3.0,
-            duration: 4.0,
-            outside: true,
-            u: [1.0, 0.0, 0.0],
-            v: [0.0, s, s],
-        },
-        ..Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z())
+    let upper = Path::Arc {
+        centre: [0.5, 0.0, 0.1],
+        radius: 0.1,
+        start: 0.1,
+        end: 3.0,
+        duration: 4.0,
+        outside: true,
+        u: [1.0, 0.0, 0.0],
+        v: [0.0, s, s],
     };
+    let arc = following(upper, 0.0);
     assert!(OrderKind::Move(arc).resolve(&arm, TaskSpace::Spatial).is_ok());
 }
 
@@ -208,19 +183,20 @@ fn a_far_hold_point_in_free_space_becomes_a_line_at_approach_speed_and_a_near_on
     let robot = common::robot("iiwa7.toml");
     let tcp = Vector3::new(0.56, -0.068, 0.0458);
     let arm = arm_at(tcp, robot.limits.workspace, 0.05);
-    let Ok(Resolved::Follow { setpoint, approach: true, hold: false }) =
+    let Ok(Resolved::Follow { setpoint, approach_to: Some(approach_to), hold: false }) =
         point([0.56, -0.068, 0.2458]).resolve(&arm, TaskSpace::Spatial)
     else {
         panic!("a line that approaches")
     };
     let Path::Line { from, to, duration } = setpoint.path else { panic!("{:?}", setpoint.path) };
+    assert_eq!(approach_to, Vector3::from(to), "the task tracks the line's end");
     assert_eq!((Vector3::from(from), to), (tcp, [0.56, -0.068, 0.2458]));
     // The commanded speed peaks at approach_speed, sampled along the line.
     let peak =
         (0..=1000).map(|k| setpoint.sample(2.0 + duration * k as f64 / 1000.0).velocity.norm()).fold(0.0, f64::max);
     assert!((peak - 0.05).abs() < 1e-6, "peak {peak} m/s");
     assert!((duration - MIN_JERK_PEAK_RATE * 0.2 / 0.05).abs() < 1e-12);
-    let Ok(Resolved::Follow { setpoint, approach: false, .. }) =
+    let Ok(Resolved::Follow { setpoint, approach_to: None, .. }) =
         point([0.5605, -0.068, 0.0458]).resolve(&arm, TaskSpace::Spatial)
     else {
         panic!("a near point stays a hold")
@@ -228,7 +204,7 @@ fn a_far_hold_point_in_free_space_becomes_a_line_at_approach_speed_and_a_near_on
     assert!(matches!(setpoint.path, Path::Hold { .. }));
     // Under the paper's force law (approach_speed 0 in the snapshot) the hold is the paper's.
     let paper = arm_at(tcp, robot.limits.workspace, 0.0);
-    let Ok(Resolved::Follow { setpoint, approach: false, .. }) =
+    let Ok(Resolved::Follow { setpoint, approach_to: None, .. }) =
         point([0.56, -0.068, 0.2458]).resolve(&paper, TaskSpace::Spatial)
     else {
         panic!("the paper's hold")
@@ -237,11 +213,11 @@ fn a_far_hold_point_in_free_space_becomes_a_line_at_approach_speed_and_a_near_on
     // A pressing hold keeps its guarded touch-down (a line would wait for the contact and
     // slide the tool along the surface).
     let pressing = OrderKind::Move(Setpoint::hold(Vector3::new(0.56, -0.068, 0.2458), 5.0, Vector3::z()));
-    assert!(matches!(pressing.resolve(&arm, TaskSpace::Spatial), Ok(Resolved::Follow { approach: false, .. })));
+    assert!(matches!(pressing.resolve(&arm, TaskSpace::Spatial), Ok(Resolved::Follow { approach_to: None, .. })));
     let f = ForceProfile::Constant { newtons: 3.0 };
     assert!(matches!(
         OrderKind::Force(f).resolve(&arm, TaskSpace::Spatial),
-        Ok(Resolved::Follow { approach: false, .. })
+        Ok(Resolved::Follow { approach_to: None, .. })
     ));
 }
 

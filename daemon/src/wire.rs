@@ -3,7 +3,7 @@
 
 use crate::rt::RtStatus;
 use tactus_core::config::TaskSpace;
-use tactus_core::messages::{Telemetry, SCHEMA_VERSION, TASK_PLANAR, TASK_SPATIAL};
+use tactus_core::messages::{TaskKind, Telemetry, SCHEMA_VERSION};
 
 /// The supervisor's own counters that go on the wire.
 #[derive(Debug, Default, Clone, Copy)]
@@ -102,10 +102,7 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize, t
         rt_rehearsals: rt.rehearsals,
         plant_flags: plant.flags,
         fault_injection: u32::from(counters.fault_injection),
-        task_space: match task {
-            TaskSpace::Spatial => TASK_SPATIAL,
-            TaskSpace::Planar => TASK_PLANAR,
-        },
+        task_space: TaskKind::from(task).code(),
         reserved: 0,
         approach_remaining_m: t.approach_remaining_m,
         reach_m: t.arm.workspace.reach,

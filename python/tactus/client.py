@@ -114,6 +114,11 @@ def _vec3(name: str, value: Any, robot: str = "", task: str = "spatial") -> List
     return out + [0.0] * (3 - len(out))
 
 
+def _unpadded(field: Any) -> str:
+    """The text of a zero-padded UTF-8 field (``core::text::unpadded_lossy``)."""
+    return bytes(field).split(b"\0", 1)[0].decode("utf-8", "replace")
+
+
 def _number(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise TypeError(f"{name} must be a number, not {type(value).__name__}")
@@ -270,8 +275,8 @@ class Status:
             trace_dropped=t.trace_dropped,
             trace_published=t.trace_published,
             rt_rehearsals=t.rt_rehearsals,
-            robot=bytes(t.robot).split(b"\0", 1)[0].decode("utf-8", "replace"),
-            task="planar" if t.task_space == 1 else "spatial",
+            robot=_unpadded(t.robot),
+            task=names["TaskKind"].get(t.task_space, "unknown"),
             reach_m=t.reach_m,
             approach={"active": t.approach_remaining_m > 0.0, "remaining_m": t.approach_remaining_m},
             fault_injection=bool(t.fault_injection),
@@ -407,7 +412,7 @@ class Tactus:
     def _answer(r: Any) -> "Status":
         status = Status.from_telemetry(r.telemetry)
         if r.accepted != 1:
-            reason = bytes(r.reason).split(b"\0", 1)[0].decode("utf-8", "replace")
+            reason = _unpadded(r.reason)
             raise Rejected(reason, status)
         return status
 

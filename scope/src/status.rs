@@ -2,7 +2,7 @@
 //! Python client's `Status` mirrors key by key, and what `tactus-bridge` answers a remote
 //! status query with.
 
-use tactus_core::messages::{Fault, Mode, Phase, Telemetry, TickStatus, TASK_PLANAR};
+use tactus_core::messages::{Fault, Mode, Phase, TaskKind, Telemetry, TickStatus};
 
 /// ns → µs.
 fn us(ns: u64) -> f64 {
@@ -84,7 +84,7 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "trace_published": t.trace_published,
         "rt_rehearsals": t.rt_rehearsals,
         "robot": t.robot_name(),
-        "task": if t.task_space == TASK_PLANAR { "planar" } else { "spatial" },
+        "task": TaskKind::from_code(t.task_space).map_or("unknown", TaskKind::name),
         "reach_m": t.reach_m,
         "approach": { "active": t.approach_remaining_m > 0.0, "remaining_m": t.approach_remaining_m },
         "fault_injection": t.fault_injection != 0,
