@@ -222,6 +222,12 @@ impl Proc {
         }
     }
 
+    /// Its log and, while it runs, every thread's backtrace: what a failure shows.
+    pub fn diagnosis(&self) -> String {
+        let stacks = self.pid().map(stacks_of).unwrap_or_else(|| "(not running)".into());
+        format!("{} log:\n{}\nits threads:\n{stacks}", self.name, self.log_text())
+    }
+
     /// Its process id, while it runs.
     pub fn pid(&self) -> Option<u32> {
         self.child.as_ref().map(Child::id)
@@ -283,7 +289,8 @@ impl Drop for Proc {
 }
 
 /// Every thread's stack of a hung process, when gdb is installed (a hung wait shows where).
-fn stacks_of(pid: u32) -> String {
+/// Every thread's backtrace of process `pid` (gdb), for a failure's message.
+pub fn stacks_of(pid: u32) -> String {
     let out = Command::new("gdb")
         .args(["-p", &pid.to_string(), "-batch", "-ex", "thread apply all bt"])
         .stdin(Stdio::null())

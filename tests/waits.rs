@@ -33,8 +33,15 @@ impl PlantProbe {
         *self.entry.get()
     }
 
-    /// Waits up to `timeout` for a state that satisfies `pred`.
-    fn wait_for(&self, timeout: Duration, what: &str, pred: impl Fn(&PlantState) -> bool) -> PlantState {
+    /// Waits up to `timeout` for a state that satisfies `pred`; a failure shows the plant's
+    /// processes' logs and threads.
+    fn wait_for(
+        &self,
+        procs: &[&Proc],
+        timeout: Duration,
+        what: &str,
+        pred: impl Fn(&PlantState) -> bool,
+    ) -> PlantState {
         let start = Instant::now();
         loop {
             let s = self.state();
@@ -43,18 +50,21 @@ impl PlantProbe {
             }
             assert!(
                 start.elapsed() < timeout,
-                "{what}: not within {timeout:?}; last state seq {} flags {}",
+                "{what}: not within {timeout:?}; last state seq {} flags {}; {}",
                 s.seq,
-                s.flags
+                s.flags,
+                procs.iter().map(|p| p.diagnosis()).collect::<Vec<_>>().join("\n")
             );
             std::thread::sleep(Duration::from_millis(2));
         }
     }
 
     /// The plant publishes: its state number advances by at least 5 within a second.
-    fn assert_publishing(&self, context: &str) {
+    fn assert_publishing(&self, plant: &Proc, context: &str) {
         let seq = self.state().seq;
-        self.wait_for(Duration::from_secs(1), &format!("{context}: the plant publishes"), |s| s.seq >= seq + 5);
+        self.wait_for(&[plant], Duration::from_secs(1), &format!("{context}: the plant publishes"), |s| {
+            s.seq >= seq + 5
+        });
     }
 }
 
@@ -82,7 +92,7 @@ fn sigterm_ends_the_plant_within_a_period_in_every_state(config: &str, period: D
     let inst = instance(&format!("{tag}-alone"));
     let mut plant = sim(config, &inst);
     let probe = PlantProbe::open(&inst);
-    probe.assert_publishing("no daemon ever");
+    probe.assert_publishing(&plant, "no daemon ever");
     assert_prompt_exit(&mut plant, period, "no daemon was ever seen");
     drop(probe);
 
@@ -92,8 +102,9 @@ fn sigterm_ends_the_plant_within_a_period_in_every_state(config: &str, period: D
     let mut d = daemon(config, &inst);
     let probe = PlantProbe::open(&inst);
     // The plant looks for the daemon's command board every 100 ms; then it is answered.
-    probe
-        .wait_for(Duration::from_secs(20), "the daemon answers", |s| s.rtt_last_ns > 0 && s.flags & PLANT_HOLDING == 0);
+    probe.wait_for(&[&plant], Duration::from_secs(20), "the daemon answers", |s| {
+        s.rtt_last_ns > 0 && s.flags & PLANT_HOLDING == 0
+    });
     assert_prompt_exit(&mut plant, period, "commanded");
     assert_eq!(d.stop(), Some(0), "{}", d.log_text());
     drop(probe);
@@ -103,10 +114,11 @@ fn sigterm_ends_the_plant_within_a_period_in_every_state(config: &str, period: D
     let mut plant = sim(config, &inst);
     let mut d = daemon(config, &inst);
     let probe = PlantProbe::open(&inst);
-    probe.wait_for(Duration::from_secs(20), "the daemon answers", |s| s.rtt_last_ns > 0);
+    probe.wait_for(&[&plant], Duration::from_secs(20), "the daemon answers", |s| s.rtt_last_ns > 0);
     d.kill();
-    probe.wait_for(Duration::from_secs(5), "holding after the daemon died", |s| s.flags & PLANT_HOLDING != 0);
-    probe.assert_publishing("holding");
+    probe
+        .wait_for(&[&plant], Duration::from_secs(5), "holding after the daemon died", |s| s.flags & PLANT_HOLDING != 0);
+    probe.assert_publishing(&plant, "holding");
     assert_prompt_exit(&mut plant, period, "holding");
 }
 
@@ -153,7 +165,7 @@ fn the_plant_publishes_and_holds_through_50_daemon_kills(config: &str, period: D
         let delay = if i % 4 < 2 {
             Duration::from_millis(rng.below(max_ms))
         } else {
-            probe.wait_for(Duration::from_secs(20), &format!("daemon {i} commands"), |s| {
+            probe.wait_for(&[&plant, &d], Duration::from_secs(20), &format!("daemon {i} commands"), |s| {
                 s.flags & PLANT_HOLDING == 0 && s.rtt_last_ns > 0
             });
             Duration::from_millis(rng.below(max_ms / 4))
@@ -173,9 +185,9 @@ fn the_plant_publishes_and_holds_through_50_daemon_kills(config: &str, period: D
             );
         }
         let context = format!("daemon {i} ended after {delay:?} ({})", if i % 2 == 0 { "SIGKILL" } else { "SIGTERM" });
-        probe.assert_publishing(&context);
+        probe.assert_publishing(&plant, &context);
         // A plant that was ever answered holds once it misses `hold_after_missed` commands.
-        let held = probe.wait_for(Duration::from_secs(2), &format!("{context}: holds"), |s| {
+        let held = probe.wait_for(&[&plant], Duration::from_secs(2), &format!("{context}: holds"), |s| {
             s.flags & PLANT_HOLDING != 0 || s.rtt_last_ns == 0
         });
         if commanded {
@@ -183,7 +195,7 @@ fn the_plant_publishes_and_holds_through_50_daemon_kills(config: &str, period: D
             assert!(held.flags & PLANT_HOLDING != 0, "{context}: commanded before, so it holds");
         }
     }
-    probe.assert_publishing("after 50 daemons");
+    probe.assert_publishing(&plant, "after 50 daemons");
     // The kills hit daemons in every phase, commanding ones included.
     assert!(commanded_at_kill >= 10, "only {commanded_at_kill} of 50 daemons were commanding when they ended");
     eprintln!("{commanded_at_kill} of 50 daemons were commanding the plant when they ended");

@@ -283,11 +283,16 @@ impl Trace {
 
 /// Drops our reader of the daemon's command board after the daemon fell silent. If it
 /// died, its board (whose entry a dead writer keeps marked taken, iceoryx2 0.10) must go
-/// away before a restarted daemon can create a fresh one; we look for the board again
-/// every 100 ms, so a daemon that only stalled is back within that.
+/// away before a restarted daemon can create a fresh one: dropping the last live owner
+/// removes it, and the restarted daemon clears the dead one when it starts. We look for the
+/// board again every 100 ms, so a daemon that only stalled is back within that.
+///
+/// The plant never cleans dead nodes itself: iceoryx2's clean-up of a dead node opens its
+/// services, makes a node and waits on services still in creation with the dead node's own
+/// creation timeout (1 s each), seconds the plant's clock must not wait (found: a plant
+/// that stopped publishing right after its daemon was killed, `tests/waits.rs`).
 fn release_command_board<T>(port: &mut Option<T>, seq: u64) {
     if port.take().is_some() {
-        bus::remove_dead_nodes();
         tracing::info!(seq, "released the silent daemon's command board");
     }
 }
