@@ -3,16 +3,62 @@
      (standard DH, alpha = [-pi/2, pi/2, pi/2, -pi/2, -pi/2, pi/2, 0], a = 0,
      d = [0.34, 0, 0.4, 0, 0.4, 0, 0.126] m). All frames are parallel to the base at the
      zero configuration, so the DH twists appear as joint axes z, y, z, -y, z, y, z.
-     Limits are the datasheet values (position and velocity converted to rad and rad/s). -->
+     Limits are the datasheet values (position and velocity converted to rad and rad/s). 
+     Link inertias (mass, centre, inertia about the centre in axes parallel to the base at
+     the zero configuration): lbr_fri_ros2_stack, lbr_description/urdf/iiwa7/iiwa7_description.xacro (Apache-2.0; KUKA's CAD via fusion2urdf),
+     centres moved from its link frames (at its joint origins) to these (at the DH points).
+     Reflected rotor inertias are not published; the physics engine adds its own armature. -->
 <robot name="iiwa7">
   <link name="iiwa7_link_0"/>
-  <link name="iiwa7_link_1"/>
-  <link name="iiwa7_link_2"/>
-  <link name="iiwa7_link_3"/>
-  <link name="iiwa7_link_4"/>
-  <link name="iiwa7_link_5"/>
-  <link name="iiwa7_link_6"/>
-  <link name="iiwa7_link_7"/>
+  <link name="iiwa7_link_1">
+    <inertial>
+      <origin xyz="0 -0.034819 0.270799" rpy="0 0 0"/>
+      <mass value="3.394011"/>
+      <inertia ixx="0.021383" ixy="0" ixz="0" iyy="0.020403" iyz="0.003797" izz="0.007563"/>
+    </inertial>
+  </link>
+  <link name="iiwa7_link_2">
+    <inertial>
+      <origin xyz="0 0.029293 0.086944" rpy="0 0 0"/>
+      <mass value="4.031991"/>
+      <inertia ixx="0.031697" ixy="0" ixz="0" iyy="0.03008" iyz="0.005889" izz="0.009666"/>
+    </inertial>
+  </link>
+  <link name="iiwa7_link_3">
+    <inertial>
+      <origin xyz="0 0.034819 0.330799" rpy="0 0 0"/>
+      <mass value="3.394011"/>
+      <inertia ixx="0.021383" ixy="0" ixz="0" iyy="0.020403" iyz="-0.003797" izz="0.007563"/>
+    </inertial>
+  </link>
+  <link name="iiwa7_link_4">
+    <inertial>
+      <origin xyz="0 -0.029293 0.086944" rpy="0 0 0"/>
+      <mass value="4.031989"/>
+      <inertia ixx="0.031695" ixy="0" ixz="0" iyy="0.030079" iyz="-0.005889" izz="0.009665"/>
+    </inertial>
+  </link>
+  <link name="iiwa7_link_5">
+    <inertial>
+      <origin xyz="0 -0.029824 0.283767" rpy="0 0 0"/>
+      <mass value="1.529239"/>
+      <inertia ixx="0.008485" ixy="0" ixz="0" iyy="0.007136" iyz="0.002806" izz="0.003848"/>
+    </inertial>
+  </link>
+  <link name="iiwa7_link_6">
+    <inertial>
+      <origin xyz="0 0.00032 0.00495" rpy="0 0 0"/>
+      <mass value="2.403626"/>
+      <inertia ixx="0.007067" ixy="0" ixz="0" iyy="0.006804" iyz="0.000311" izz="0.004629"/>
+    </inertial>
+  </link>
+  <link name="iiwa7_link_7">
+    <inertial>
+      <origin xyz="3e-06 -2e-06 0.104782" rpy="0 0 0"/>
+      <mass value="0.259474"/>
+      <inertia ixx="0.000171" ixy="0" ixz="0" iyy="0.000171" iyz="0" izz="0.000299"/>
+    </inertial>
+  </link>
   <link name="iiwa7_flange"/>
   <link name="iiwa7_tool"/>
   <joint name="iiwa7_a1" type="revolute">

@@ -11,8 +11,16 @@ use std::path::Path;
 use tactus_core::controller::Variant;
 
 /// Runs the demo; `config` is the robot config, `scenario` the scenario file.
-/// `unplaced` leaves both children's real-time loops where the scheduler puts them.
-pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool, unplaced: bool) -> u8 {
+/// `unplaced` leaves both children's real-time loops where the scheduler puts them;
+/// `engine` is tactus-sim's `--engine`.
+pub fn run(
+    config: &Path,
+    scenario_file: &Path,
+    instance: &str,
+    json: bool,
+    unplaced: bool,
+    engine: Option<&str>,
+) -> u8 {
     tactus_bus::install_termination_handlers();
     let scenario = match tactus_core::scenario::Scenario::load(scenario_file) {
         Ok(s) => s,
@@ -22,12 +30,17 @@ pub fn run(config: &Path, scenario_file: &Path, instance: &str, json: bool, unpl
         }
     };
     let placement: &[&str] = if unplaced { &crate::stack::UNPLACED } else { &[] };
-    let (mut children, link) = match Children::start_stack(config, instance, placement, placement) {
+    let mut sim_args = placement.to_vec();
+    if let Some(e) = engine {
+        sim_args.extend_from_slice(&["--engine", e]);
+    }
+    let (mut children, link) = match Children::start_stack(config, instance, &sim_args, placement) {
         Ok(c) => c,
         Err(code) => return code,
     };
     if !json {
-        eprintln!("demo: {} on instance {instance} ({} s, real time)", scenario.description, scenario.duration);
+        let on = engine.map(|e| format!(", plant on engine {e}")).unwrap_or_default();
+        eprintln!("demo: {} on instance {instance} ({} s, real time{on})", scenario.description, scenario.duration);
     }
     let figures = match follow(&link, &scenario.setpoint, scenario.duration, scenario.settle, !json) {
         Ok(f) => f,

@@ -187,6 +187,10 @@ enum Command {
         /// any` to both) instead of their configs' placement (one CPU for both).
         #[arg(long)]
         unplaced: bool,
+        /// The plant's physics: `kinematic` (the config's) or `mujoco` (a tactus-sim built
+        /// with the `mujoco` feature; the baseline stays the kinematic reproduction).
+        #[arg(long)]
+        engine: Option<String>,
     },
 }
 
@@ -276,9 +280,16 @@ fn main() -> ExitCode {
                 view,
             })
         }
-        Command::Demo { config, scenario, json, unplaced } => {
+        Command::Demo { config, scenario, json, unplaced, engine } => {
             let own = format!("demo-{}", std::process::id());
-            demo::run(&config, &scenario, if inst == "default" { &own } else { inst }, json, unplaced)
+            demo::run(
+                &config,
+                &scenario,
+                if inst == "default" { &own } else { inst },
+                json,
+                unplaced,
+                engine.as_deref(),
+            )
         }
     };
     ExitCode::from(code)

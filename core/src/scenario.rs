@@ -54,6 +54,8 @@ pub const MAX_PLANT_DELAY: u32 = 16;
 /// by default, and every way a real one is wrong, each off at its default.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantSettings {
+    /// The physics that moves the arm.
+    pub engine: EngineKind,
     /// Contact surface (nominal: where the scenario's set-point says it is).
     pub surface: Surface,
     /// Surface stiffness, N/m (ignored when `rigid`).
@@ -91,6 +93,69 @@ pub struct PlantSettings {
     pub force_filter: f64,
     /// Seed of the noise generator.
     pub seed: u64,
+    /// What only a physics engine models (the arm's and the tool's mass).
+    pub dynamics: Dynamics,
+}
+
+/// The joint servos' stiffness the MuJoCo engine takes when none is given, N·m/rad: about
+/// an iiwa's under position control.
+pub const MUJOCO_SERVO_STIFFNESS: f64 = 2e4;
+
+/// The physics of a simulated plant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EngineKind {
+    /// The paper's plant and its refinements: kinematics, first-order servos, springs; no
+    /// mass.
+    #[default]
+    Kinematic,
+    /// MuJoCo: the URDF's link masses and inertias, joint position servos, a tool of mass
+    /// on its spring, contact with friction (`tactus-sim` built with the `mujoco` feature).
+    Mujoco,
+}
+
+impl EngineKind {
+    /// The name a config file and `--engine` use.
+    pub fn name(self) -> &'static str {
+        match self {
+            EngineKind::Kinematic => "kinematic",
+            EngineKind::Mujoco => "mujoco",
+        }
+    }
+}
+
+impl std::str::FromStr for EngineKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "kinematic" => Ok(EngineKind::Kinematic),
+            "mujoco" => Ok(EngineKind::Mujoco),
+            _ => Err(format!("engine `{s}`: expected `kinematic` or `mujoco`")),
+        }
+    }
+}
+
+/// What a physics engine models beyond the kinematic plant (`engine = "mujoco"`; the
+/// kinematic engine has no mass and ignores these). Under it the surface is rigid and the
+/// tool carries the compliance: `stiffness` and `contact_damping` are the tool's spring
+/// along its axis (the last fixed segment to the TCP), `rigid` mounts the tool solid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dynamics {
+    /// The tool's mass beyond the flange's spring, kg.
+    pub tool_mass: f64,
+    /// Radius of the tool's spherical tip, m (its far point is the TCP).
+    pub tool_radius: f64,
+    /// Reflected rotor inertia added to every joint, kg·m².
+    pub armature: f64,
+    /// Damping ratio of every joint's position servo at the start pose (its damping
+    /// `2ζ√(K·M_ii)` tracks the commanded rate).
+    pub servo_damping_ratio: f64,
+}
+
+impl Default for Dynamics {
+    fn default() -> Self {
+        Dynamics { tool_mass: 0.05, tool_radius: 0.005, armature: 0.1, servo_damping_ratio: 0.7 }
+    }
 }
 
 impl PlantSettings {
@@ -98,6 +163,7 @@ impl PlantSettings {
     /// a perfect sensor, no delay.
     pub fn ideal(surface: Surface, stiffness: f64) -> Self {
         PlantSettings {
+            engine: EngineKind::Kinematic,
             surface,
             stiffness,
             rigid: false,
@@ -114,6 +180,7 @@ impl PlantSettings {
             force_bias: Vector3::zeros(),
             force_filter: 0.0,
             seed: 0,
+            dynamics: Dynamics::default(),
         }
     }
 }
@@ -124,6 +191,9 @@ impl PlantSettings {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
+    /// The physics: `kinematic` (default) or `mujoco`.
+    #[serde(default)]
+    pub engine: EngineKind,
     /// The real surface.
     pub surface: Surface,
     /// Its stiffness, N/m; defaults to the controller's model `stiffness`.
@@ -143,7 +213,8 @@ pub struct PlantSection {
     /// Coulomb friction coefficient.
     #[serde(default)]
     pub friction: f64,
-    /// Joint position-servo stiffness, N·m/rad.
+    /// Joint position-servo stiffness, N·m/rad (engine mujoco: unset is
+    /// [`MUJOCO_SERVO_STIFFNESS`]).
     #[serde(default)]
     pub servo_stiffness: f64,
     /// Position-servo bandwidth, 1/s.
@@ -170,6 +241,14 @@ pub struct PlantSection {
     /// Noise seed.
     #[serde(default)]
     pub seed: u64,
+    /// Tool mass, kg (engine mujoco).
+    pub tool_mass: Option<f64>,
+    /// Tool tip radius, m (engine mujoco).
+    pub tool_radius: Option<f64>,
+    /// Rotor inertia per joint, kg·m² (engine mujoco).
+    pub armature: Option<f64>,
+    /// Joint servo damping ratio (engine mujoco).
+    pub servo_damping_ratio: Option<f64>,
 }
 
 impl PlantSection {
@@ -200,7 +279,13 @@ impl PlantSection {
                 return Err(invalid(path, key(k), d, format!("must be at most {MAX_PLANT_DELAY} periods")));
             }
         }
-        if self.rigid && self.servo_stiffness == 0.0 {
+        // The engine moves the arm with joint position servos: unset, theirs are an iiwa's.
+        let servo_stiffness = if self.engine == EngineKind::Mujoco && self.servo_stiffness == 0.0 {
+            MUJOCO_SERVO_STIFFNESS
+        } else {
+            self.servo_stiffness
+        };
+        if self.rigid && servo_stiffness == 0.0 {
             return Err(invalid(
                 path,
                 key("rigid"),
@@ -216,6 +301,43 @@ impl PlantSection {
                 return Err(invalid(path, key(k), format!("{v:?}"), "must be finite"));
             }
         }
+        let d = Dynamics::default();
+        let dynamics = Dynamics {
+            tool_mass: self.tool_mass.unwrap_or(d.tool_mass),
+            tool_radius: self.tool_radius.unwrap_or(d.tool_radius),
+            armature: self.armature.unwrap_or(d.armature),
+            servo_damping_ratio: self.servo_damping_ratio.unwrap_or(d.servo_damping_ratio),
+        };
+        for (k, x) in [
+            ("tool_mass", dynamics.tool_mass),
+            ("tool_radius", dynamics.tool_radius),
+            ("servo_damping_ratio", dynamics.servo_damping_ratio),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(invalid(path, key(k), x, "must be finite and greater than zero"));
+            }
+        }
+        if !(dynamics.armature.is_finite() && dynamics.armature >= 0.0) {
+            return Err(invalid(path, key("armature"), dynamics.armature, "must be finite and ≥ 0"));
+        }
+        if self.engine == EngineKind::Mujoco {
+            if self.servo_bandwidth != 0.0 {
+                return Err(invalid(
+                    path,
+                    key("servo_bandwidth"),
+                    self.servo_bandwidth,
+                    "engine mujoco's servos have the bandwidth their stiffness, damping and the arm's inertia give: leave it unset",
+                ));
+            }
+            if let Surface::Cylinder { outside: false, .. } = self.surface {
+                return Err(invalid(
+                    path,
+                    key("surface"),
+                    "an inside cylinder",
+                    "engine mujoco has no concave surface: use a plane or an outside cylinder, or engine kinematic",
+                ));
+            }
+        }
         let tilt = Vector3::from(self.surface_tilt);
         if tilt.norm() >= std::f64::consts::FRAC_PI_2 {
             return Err(invalid(
@@ -226,6 +348,7 @@ impl PlantSection {
             ));
         }
         Ok(PlantSettings {
+            engine: self.engine,
             surface: self.surface,
             stiffness,
             rigid: self.rigid,
@@ -233,7 +356,7 @@ impl PlantSection {
             surface_offset: self.surface_offset,
             surface_tilt: tilt,
             friction: self.friction,
-            servo_stiffness: self.servo_stiffness,
+            servo_stiffness,
             servo_bandwidth: self.servo_bandwidth,
             velocity_lag: self.velocity_lag,
             state_delay: self.state_delay,
@@ -242,6 +365,7 @@ impl PlantSection {
             force_bias: Vector3::from(self.force_bias),
             force_filter: self.force_filter,
             seed: self.seed,
+            dynamics,
         })
     }
 }

@@ -1,10 +1,14 @@
 //! # tactus-plant
 //!
-//! The plant model of the Tactus simulator ([`plant`]), one period of the simulated robot
+//! The plant models of the Tactus simulator ([`plant`], and MuJoCo's [`engine`] with the
+//! `mujoco` feature), one period of the simulated robot
 //! controller ([`task`]) and its process behind iceoryx2 ([`process`]), and the paper's
 //! scenarios run in-process ([`scenario`], [`report`]), and the robustness matrix
 //! ([`robustness`]).
 
+pub mod engine;
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
 pub mod plant;
 pub mod process;
 pub mod report;

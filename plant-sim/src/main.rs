@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use tactus_core::controller::Variant;
 use tactus_core::messages::TickRecord;
+use tactus_core::scenario::EngineKind;
 use tactus_plant::report;
 use tactus_plant::scenario::{run, run_traced, Run, Scenario};
 
@@ -40,6 +41,10 @@ struct Cli {
     /// (`1`, `0,2`).
     #[arg(long, value_name = "PLACEMENT")]
     cpus: Option<tactus_core::placement::CpuPlacement>,
+    /// The plant's physics, overriding `[sim] engine`: `kinematic` or `mujoco` (a build
+    /// with the `mujoco` feature).
+    #[arg(long)]
+    engine: Option<EngineKind>,
 
     /// Write one CSV row per plant step to this file.
     #[arg(long)]
@@ -80,6 +85,10 @@ enum Command {
         /// Seconds every cell runs (a slower `contact_speed` touches later).
         #[arg(long, default_value_t = tactus_plant::robustness::DURATION)]
         duration: f64,
+        /// The plants' physics: `kinematic` (the matrix of plant faults) or `mujoco` (the
+        /// matrix of dynamics: tool stiffness, damping and mass, friction, servo stiffness).
+        #[arg(long, default_value = "kinematic")]
+        engine: EngineKind,
     },
     /// Run the paper's scenarios in-process and deterministically with rnn, noopt and jmpi,
     /// and print the figures beside the paper's.
@@ -111,6 +120,10 @@ enum Command {
         /// a real one is.
         #[arg(long = "plant", value_name = "KEY=VALUE")]
         plant: Vec<String>,
+        /// The plants' physics, over every scenario's `[plant] engine`: `kinematic` or
+        /// `mujoco` (which needs `servo_stiffness`: give it with `--plant`).
+        #[arg(long)]
+        engine: Option<EngineKind>,
     },
 }
 
@@ -214,9 +227,22 @@ fn write_recordings(scenario: &Scenario, runs: &[(Variant, Vec<TickRecord>)], di
     Ok(())
 }
 
-fn reproduce(name: &str, dir: &Path, json: bool, outputs: ReproduceOutputs, set: &[String], plant: &[String]) -> u8 {
+fn reproduce(
+    name: &str,
+    dir: &Path,
+    json: bool,
+    outputs: ReproduceOutputs,
+    set: &[String],
+    plant: &[String],
+    engine: Option<EngineKind>,
+) -> u8 {
     let plant = match overrides("plant", plant) {
-        Ok(t) => t,
+        Ok(mut t) => {
+            if let Some(e) = engine {
+                t.insert("engine".into(), toml::Value::String(e.name().into()));
+            }
+            t
+        }
         Err(e) => {
             eprintln!("error: {e}");
             return 1;
@@ -293,10 +319,11 @@ fn plant_process(
     lockstep: bool,
     rate: Option<f64>,
     placement: Option<&tactus_core::placement::CpuPlacement>,
+    engine: Option<EngineKind>,
     outputs: tactus_plant::process::Outputs<'_>,
 ) -> u8 {
     tactus_bus::install_termination_handlers();
-    let cfg = match tactus_plant::process::SimConfig::load(config, rate) {
+    let cfg = match tactus_plant::process::SimConfig::load_on(config, rate, engine) {
         Ok(mut c) => {
             if let Some(cpus) = placement {
                 c.cpus = cpus.clone();
@@ -343,7 +370,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tactus_bus::init_logging();
     let code = match cli.command {
-        Some(Command::Robustness { scenarios_dir, json, scenarios, cell, phases, set, duration }) => {
+        Some(Command::Robustness { scenarios_dir, json, scenarios, cell, phases, set, duration, engine }) => {
             match overrides("set", &set).map_err(|e| e.to_string()).and_then(|set| {
                 tactus_plant::robustness::matrix(
                     &scenarios_dir,
@@ -352,6 +379,7 @@ fn main() -> ExitCode {
                     phases as usize,
                     &set,
                     duration,
+                    engine,
                 )
                 .map_err(|e| e.to_string())
             }) {
@@ -373,9 +401,9 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Some(Command::Reproduce { scenario, scenarios_dir, json, plots, mcap, set, plant }) => {
+        Some(Command::Reproduce { scenario, scenarios_dir, json, plots, mcap, set, plant, engine }) => {
             let outputs = ReproduceOutputs { plots: plots.as_deref(), mcap: mcap.as_deref() };
-            reproduce(&scenario, &scenarios_dir, json, outputs, &set, &plant)
+            reproduce(&scenario, &scenarios_dir, json, outputs, &set, &plant, engine)
         }
         None if cli.check_config.is_some() => check_config(cli.check_config.as_deref().unwrap_or(Path::new(""))),
         None => match &cli.config {
@@ -384,7 +412,7 @@ fn main() -> ExitCode {
                     trace: cli.trace.as_deref(),
                     latency_report: cli.latency_report.as_deref(),
                 };
-                plant_process(config, &cli.instance, cli.lockstep, cli.rate, cli.cpus.as_ref(), outputs)
+                plant_process(config, &cli.instance, cli.lockstep, cli.rate, cli.cpus.as_ref(), cli.engine, outputs)
             }
             None => {
                 eprintln!("error: give --config FILE to run the plant, or a subcommand (see --help)");

@@ -24,7 +24,7 @@ use tactus_core::messages::{PlantState, PLANT_COMMANDED_Q, PLANT_IN_CONTACT, PLA
 use tactus_core::scenario::MAX_PLANT_DELAY;
 use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
 
-pub use tactus_core::scenario::{PlantSettings, Surface};
+pub use tactus_core::scenario::{Dynamics, EngineKind, PlantSettings, Surface};
 
 /// SplitMix64: small, seedable, reproducible across platforms.
 #[derive(Debug, Clone)]
@@ -58,21 +58,172 @@ const RING: usize = MAX_PLANT_DELAY as usize + 1;
 
 /// What a sensor reading carries: the arm as measured, at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Measured {
-    q: JointVector,
+pub(crate) struct Measured {
+    pub q: JointVector,
     /// The servos' set-point.
-    q_set: JointVector,
-    qdot: JointVector,
-    force: Vector3<f64>,
-    true_force: Vector3<f64>,
-    in_contact: bool,
+    pub q_set: JointVector,
+    pub qdot: JointVector,
+    pub force: Vector3<f64>,
+    pub true_force: Vector3<f64>,
+    pub in_contact: bool,
+}
+
+/// The force sensor and the state's way to the controller, whatever the physics: noise,
+/// bias and first-order filter on the reading, then `state_delay` whole periods.
+#[derive(Debug, Clone)]
+pub(crate) struct SensorChain {
+    task: TaskSpace,
+    noise: f64,
+    bias: Vector3<f64>,
+    filter: f64,
+    delay: usize,
+    rng: Rng,
+    /// The filtered sensor's state, N.
+    sensor: Vector3<f64>,
+    measured: [Measured; RING],
+}
+
+impl SensorChain {
+    /// A sensor of `settings` whose filter starts settled on `true_force`.
+    pub fn new(task: TaskSpace, settings: &PlantSettings, true_force: Vector3<f64>) -> Self {
+        let still = Measured {
+            q: JointVector::zeros(),
+            q_set: JointVector::zeros(),
+            qdot: JointVector::zeros(),
+            force: Vector3::zeros(),
+            true_force: Vector3::zeros(),
+            in_contact: false,
+        };
+        SensorChain {
+            task,
+            noise: settings.force_noise,
+            bias: settings.force_bias,
+            filter: settings.force_filter,
+            delay: settings.state_delay as usize,
+            rng: Rng(settings.seed),
+            sensor: true_force + settings.force_bias,
+            measured: [still; RING],
+        }
+    }
+
+    /// One raw reading of `true_force`, before the filter: plus bias plus noise, N (a
+    /// planar task senses x and y only).
+    pub fn raw(&mut self, true_force: &Vector3<f64>) -> Vector3<f64> {
+        let s = self.noise;
+        let noise = if s > 0.0 {
+            Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * s
+        } else {
+            Vector3::zeros()
+        };
+        let mut f = true_force + self.bias + noise;
+        if self.task == TaskSpace::Planar {
+            f.z = 0.0;
+        }
+        f
+    }
+
+    /// The reading `dt` s after the last one, through the filter, N.
+    pub fn read(&mut self, true_force: &Vector3<f64>, dt: f64) -> Vector3<f64> {
+        let raw = self.raw(true_force);
+        let tau = self.filter;
+        self.sensor = if tau > 0.0 && dt > 0.0 { raw + (self.sensor - raw) * (-dt / tau).exp() } else { raw };
+        self.sensor
+    }
+
+    /// The latest filtered reading, N.
+    pub fn latest(&self) -> Vector3<f64> {
+        self.sensor
+    }
+
+    /// Files what was measured at step `step` (the ring's slot).
+    pub fn record(&mut self, step: usize, m: Measured) {
+        self.measured[step % RING] = m;
+    }
+
+    /// Fills every slot with `m` (a plant at rest since ever).
+    pub fn fill(&mut self, m: Measured) {
+        self.measured = [m; RING];
+    }
+
+    /// The state sample published after step `step`: what was measured `state_delay` steps
+    /// before, as [`Plant::sample`] describes.
+    pub fn sample(&self, step: usize, dof: usize, seq: u64, sim_time: f64) -> PlantState {
+        let n = dof;
+        let m = self.measured[(step + RING - self.delay) % RING];
+        let mut state = PlantState::empty();
+        state.seq = seq;
+        state.sim_time = sim_time;
+        state.dof = n as u32;
+        state.q[..n].copy_from_slice(&m.q.as_slice()[..n]);
+        state.qdot[..n].copy_from_slice(&m.qdot.as_slice()[..n]);
+        state.wrench[..3].copy_from_slice(m.force.as_slice());
+        state.true_force = m.true_force.into();
+        state.flags |= PLANT_TRUE_FORCE;
+        state.q_commanded[..n].copy_from_slice(&m.q_set.as_slice()[..n]);
+        state.flags |= PLANT_COMMANDED_Q;
+        if m.in_contact {
+            state.flags |= PLANT_IN_CONTACT;
+        }
+        state
+    }
+}
+
+/// The joint-rate command on its way to the servos, whatever the physics: `command_delay`
+/// whole periods, then the first-order velocity response (time constant `velocity_lag`),
+/// integrated exactly into the servos' set-point.
+#[derive(Debug, Clone)]
+pub(crate) struct CommandPath {
+    delay: usize,
+    lag: f64,
+    commands: [JointVector; RING],
+    /// The joint-velocity response to the command (after its lag), rad/s.
+    pub velocity: JointVector,
+    /// The servo's set-point, the integrated command, rad.
+    pub q_set: JointVector,
+}
+
+impl CommandPath {
+    /// At rest at `q0`.
+    pub fn new(settings: &PlantSettings, q0: JointVector) -> Self {
+        CommandPath {
+            delay: settings.command_delay as usize,
+            lag: settings.velocity_lag,
+            commands: [JointVector::zeros(); RING],
+            velocity: JointVector::zeros(),
+            q_set: q0,
+        }
+    }
+
+    /// Files `omega` as the command of step `step`; the command the arm follows now (the
+    /// one `command_delay` steps before).
+    pub fn arrive(&mut self, step: usize, omega: &JointVector) -> JointVector {
+        self.commands[step % RING] = *omega;
+        self.commands[(step + RING - self.delay) % RING]
+    }
+
+    /// Follows `command` for `dt` s on the first `n` joints.
+    pub fn advance(&mut self, command: &JointVector, n: usize, dt: f64) {
+        let lag = self.lag;
+        for i in 0..n {
+            let target = command[i];
+            let v0 = self.velocity[i];
+            if lag > 0.0 {
+                // Exact first-order response over the step; θ integrates it exactly.
+                let a = (-dt / lag).exp();
+                self.q_set[i] += target * dt + (v0 - target) * lag * (1.0 - a);
+                self.velocity[i] = target + (v0 - target) * a;
+            } else {
+                self.q_set[i] += target * dt;
+                self.velocity[i] = target;
+            }
+        }
+    }
 }
 
 /// The simulated arm and its environment.
 #[derive(Debug, Clone)]
 pub struct Plant {
     model: RobotModel,
-    task: TaskSpace,
     settings: PlantSettings,
     /// The real surface's tilt against the nominal one (from `settings`, once).
     tilt: Rotation3<f64>,
@@ -82,27 +233,21 @@ pub struct Plant {
     solve_ws: KinematicsWorkspace,
     q: JointVector,
     qdot: JointVector,
-    /// The joint-velocity response to the command (after its lag), rad/s.
-    velocity: JointVector,
-    /// The servo's set-point, the integrated command, rad.
-    q_set: JointVector,
+    /// The command's way to the servo, and the servo's set-point.
+    command: CommandPath,
     /// The pose the servo would hold without contact, rad.
     q_free: JointVector,
-    rng: Rng,
     true_force: Vector3<f64>,
     depth: f64,
     tcp_before: Vector3<f64>,
-    /// The filtered sensor's state, N.
-    sensor: Vector3<f64>,
-    commands: [JointVector; RING],
-    measured: [Measured; RING],
+    sensor: SensorChain,
     /// Steps taken (index into the rings).
     steps: usize,
 }
 
 /// Where the real surface is against a point: its normal into free space there and the
 /// depth of the point below it (negative above).
-fn contact_geometry(
+pub(crate) fn contact_geometry(
     surface: &Surface,
     tilt: &Rotation3<f64>,
     offset: f64,
@@ -131,41 +276,28 @@ fn contact_geometry(
 impl Plant {
     /// A plant at joint angles `q0` (rad), at rest. A planar `task` senses x and y only.
     pub fn new(model: RobotModel, task: TaskSpace, q0: JointVector, settings: PlantSettings) -> Self {
-        let still = Measured {
-            q: q0,
-            q_set: q0,
-            qdot: JointVector::zeros(),
-            force: Vector3::zeros(),
-            true_force: Vector3::zeros(),
-            in_contact: false,
-        };
         let mut p = Plant {
             model,
-            task,
             settings,
             tilt: Rotation3::new(settings.surface_tilt),
             ws: KinematicsWorkspace::new(),
             solve_ws: KinematicsWorkspace::new(),
             q: q0,
             qdot: JointVector::zeros(),
-            velocity: JointVector::zeros(),
-            q_set: q0,
+            command: CommandPath::new(&settings, q0),
             q_free: q0,
-            rng: Rng(settings.seed),
             true_force: Vector3::zeros(),
             depth: 0.0,
             tcp_before: Vector3::zeros(),
-            sensor: Vector3::zeros(),
-            commands: [JointVector::zeros(); RING],
-            measured: [still; RING],
+            sensor: SensorChain::new(task, &settings, Vector3::zeros()),
             steps: 0,
         };
         p.ws.compute_pose_and_jacobian(&p.model, &p.q);
         p.tcp_before = p.ws.tcp_position();
         p.update_contact(0.0);
-        p.sensor = p.true_force + p.settings.force_bias;
+        p.sensor = SensorChain::new(task, &settings, p.true_force);
         let now = p.measure_now(0.0);
-        p.measured = [now; RING];
+        p.sensor.fill(now);
         p
     }
 
@@ -182,7 +314,7 @@ impl Plant {
     /// The servo's set-point, the integrated command, rad (θ itself on a kinematic arm
     /// without servo bandwidth).
     pub fn q_commanded(&self) -> &JointVector {
-        &self.q_set
+        &self.command.q_set
     }
 
     /// TCP position, m.
@@ -198,7 +330,7 @@ impl Plant {
     /// The force sensor's latest reading (noise, bias and filter included; before any
     /// state delay), N.
     pub fn sensor_force(&self) -> Vector3<f64> {
-        self.sensor
+        self.sensor.latest()
     }
 
     /// The real surface's normal into free space at the tool, unit (`None` without one).
@@ -215,29 +347,17 @@ impl Plant {
     /// noise, N. Draws from the noise generator, so readings are reproducible for a given
     /// seed and call sequence.
     pub fn measure_force(&mut self) -> Vector3<f64> {
-        let s = self.settings.force_noise;
-        let noise = if s > 0.0 {
-            Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal()) * s
-        } else {
-            Vector3::zeros()
-        };
-        let mut f = self.true_force + self.settings.force_bias + noise;
-        if self.task == TaskSpace::Planar {
-            f.z = 0.0;
-        }
-        f
+        self.sensor.raw(&self.true_force)
     }
 
     /// The sensor read `dt` s after the last reading (through its filter), with the arm.
     fn measure_now(&mut self, dt: f64) -> Measured {
-        let raw = self.measure_force();
-        let tau = self.settings.force_filter;
-        self.sensor = if tau > 0.0 && dt > 0.0 { raw + (self.sensor - raw) * (-dt / tau).exp() } else { raw };
+        let force = self.sensor.read(&self.true_force, dt);
         Measured {
             q: self.q,
-            q_set: self.q_set,
+            q_set: self.command.q_set,
             qdot: self.qdot,
-            force: self.sensor,
+            force,
             true_force: self.true_force,
             in_contact: self.in_contact(),
         }
@@ -250,64 +370,33 @@ impl Plant {
     /// (`PLANT_COMMANDED_Q`). The caller fills in timing, flags of its
     /// own and round-trip figures.
     pub fn sample(&mut self, seq: u64, sim_time: f64) -> PlantState {
-        let n = self.model.dof();
-        let delay = self.settings.state_delay as usize;
-        let m = self.measured[(self.steps + RING - delay) % RING];
-        let mut state = PlantState::empty();
-        state.seq = seq;
-        state.sim_time = sim_time;
-        state.dof = n as u32;
-        state.q[..n].copy_from_slice(&m.q.as_slice()[..n]);
-        state.qdot[..n].copy_from_slice(&m.qdot.as_slice()[..n]);
-        state.wrench[..3].copy_from_slice(m.force.as_slice());
-        state.true_force = m.true_force.into();
-        state.flags |= PLANT_TRUE_FORCE;
-        state.q_commanded[..n].copy_from_slice(&m.q_set.as_slice()[..n]);
-        state.flags |= PLANT_COMMANDED_Q;
-        if m.in_contact {
-            state.flags |= PLANT_IN_CONTACT;
-        }
-        state
+        self.sensor.sample(self.steps, self.model.dof(), seq, sim_time)
     }
 
     /// Applies the joint-velocity command `omega` (rad/s) for `dt` seconds (the arm follows
     /// the command received `command_delay` steps before).
     pub fn step(&mut self, omega: &JointVector, dt: f64) {
         self.steps += 1;
-        self.commands[self.steps % RING] = *omega;
-        let delay = self.settings.command_delay as usize;
-        let command = self.commands[(self.steps + RING - delay) % RING];
+        let command = self.command.arrive(self.steps, omega);
         let n = self.model.dof();
-        let lag = self.settings.velocity_lag;
         let q_before = self.q;
         self.tcp_before = self.ws.tcp_position();
-        for i in 0..n {
-            let target = command[i];
-            let v0 = self.velocity[i];
-            if lag > 0.0 {
-                // Exact first-order response over the step; θ integrates it exactly.
-                let a = (-dt / lag).exp();
-                self.q_set[i] += target * dt + (v0 - target) * lag * (1.0 - a);
-                self.velocity[i] = target + (v0 - target) * a;
-            } else {
-                self.q_set[i] += target * dt;
-                self.velocity[i] = target;
-            }
-        }
+        self.command.advance(&command, n, dt);
+        let q_set = self.command.q_set;
         let b = self.settings.servo_bandwidth;
         if b > 0.0 {
             let a = (-b * dt).exp();
-            self.q_free = self.q_set + (self.q_free - self.q_set) * a;
+            self.q_free = q_set + (self.q_free - q_set) * a;
         } else {
-            self.q_free = self.q_set;
+            self.q_free = q_set;
         }
         self.q = self.q_free;
         self.update_contact(dt);
         // The exact response when the arm is the command's integral; measured otherwise.
         let exact = self.settings.servo_stiffness == 0.0 && b == 0.0;
-        self.qdot = if exact { self.velocity } else { (self.q - q_before) / dt };
+        self.qdot = if exact { self.command.velocity } else { (self.q - q_before) / dt };
         let now = self.measure_now(dt);
-        self.measured[self.steps % RING] = now;
+        self.sensor.record(self.steps, now);
     }
 
     /// The contact force at the arm's free pose, and the servo's deflection by it.

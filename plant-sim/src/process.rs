@@ -35,6 +35,7 @@ pub const FAULT_INJECTION: bool = cfg!(feature = "fault-injection");
 use tactus_core::latency::host_stalled;
 use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
 use tactus_core::placement::CpuPlacement;
+use tactus_core::scenario::EngineKind;
 use tactus_core::JointVector;
 
 /// `[sim]` section of a robot config: the simulator's own keys, and the plant's keys of a
@@ -112,16 +113,26 @@ pub struct SimConfig {
 impl SimConfig {
     /// Loads the robot and its `[sim]` section; `rate_hz` overrides the file's rate.
     pub fn load(path: &Path, rate_hz: Option<f64>) -> Result<Self, ConfigError> {
-        Self::check(path, rate_hz).map_err(|mut errors| errors.remove(0))
+        Self::load_on(path, rate_hz, None)
+    }
+
+    /// [`SimConfig::load`] with `engine` over the file's `[sim] engine` (validated as if the
+    /// file said it).
+    pub fn load_on(path: &Path, rate_hz: Option<f64>, engine: Option<EngineKind>) -> Result<Self, ConfigError> {
+        Self::check_on(path, rate_hz, engine).map_err(|mut errors| errors.remove(0))
     }
 
     /// Reads `path` once and validates what tactus-sim reads of it, collecting every error:
     /// unknown names, then the robot's and the `[sim]` section's first broken rule.
     pub fn check(path: &Path, rate_hz: Option<f64>) -> Result<Self, Vec<ConfigError>> {
+        Self::check_on(path, rate_hz, None)
+    }
+
+    fn check_on(path: &Path, rate_hz: Option<f64>, engine: Option<EngineKind>) -> Result<Self, Vec<ConfigError>> {
         let file = ConfigFile::read(path).map_err(|e| vec![e])?;
         let mut errors = file.errors(&SIM_FILE);
         let robot = RobotConfig::from_file(&file).map_err(|e| errors.note(e));
-        let sim = Self::from_sections(&file, robot.as_ref().ok(), rate_hz).map_err(|e| errors.note(e));
+        let sim = Self::from_sections(&file, robot.as_ref().ok(), rate_hz, engine).map_err(|e| errors.note(e));
         let faults = FaultPlan::from_file(&file, "tactus-sim", FAULT_INJECTION).map_err(|e| errors.note(e));
         match (robot, sim, faults) {
             (Ok(_), Ok(Some(cfg)), Ok(faults)) if errors.is_empty() => Ok(SimConfig { faults, ..cfg }),
@@ -135,10 +146,14 @@ impl SimConfig {
         file: &ConfigFile,
         robot: Option<&RobotConfig>,
         rate_hz: Option<f64>,
+        engine: Option<EngineKind>,
     ) -> Result<Option<Self>, ConfigError> {
         let path = file.path.as_path();
         let missing = || ConfigError::Missing { path: path.display().to_string(), section: "sim" };
-        let s: SimSection = file.section("sim")?.ok_or_else(missing)?;
+        let mut s: SimSection = file.section("sim")?.ok_or_else(missing)?;
+        if let Some(e) = engine {
+            s.plant.engine = e;
+        }
         let Some(robot) = robot else { return Ok(None) };
         let robot = robot.clone();
         let rate = rate_hz.unwrap_or(s.rate_hz);
@@ -182,6 +197,9 @@ pub enum SimError {
     /// A node, service or board could not be set up.
     #[error(transparent)]
     Bus(#[from] bus::BusError),
+    /// The plant's engine could not be built.
+    #[error(transparent)]
+    Engine(#[from] crate::engine::EngineError),
     /// An output file could not be written.
     #[error("{what} {path}: {source}")]
     Output {
@@ -248,7 +266,7 @@ impl Trace {
         let n = model.dof();
         let plant = task.plant();
         let cmd = task.last_command();
-        self.ws.compute_pose_and_jacobian(model, plant.q());
+        self.ws.compute_pose_and_jacobian(model, &plant.q());
         self.ws.compute_force_hessian(model, &plant.true_force());
         let f = plant.true_force();
         let m = plant.sensor_force();
@@ -312,7 +330,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
     let Ports { node: _node, board_node, listener, notifier, state_board, _events } = Ports::open(instance, &names)?;
     set_real_time_priority(cfg);
     let robot = &cfg.robot;
-    let mut task = PlantTask::new(cfg, lockstep, bus::monotonic_ns());
+    let mut task = PlantTask::new(cfg, lockstep, bus::monotonic_ns())?;
     let period_ns = (cfg.period * 1e9).round() as u64;
     let mut trace = match outputs.trace {
         Some(p) => Some(Trace::create(p, robot.model.dof())?),

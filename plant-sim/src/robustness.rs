@@ -36,6 +36,37 @@ pub const CELLS: [(&str, &str); 12] = [
     ("surface 5 mm off, tilted 3°", "surface_offset = -0.025\nsurface_tilt = [0.0523599, 0.0, 0.0]"),
 ];
 
+/// The engine matrix's scenarios: (scenario, its period in s, or 0 for the file's, and
+/// the name the table shows).
+pub const ENGINE_SCENARIOS: [(&str, f64, &str); 4] = [
+    ("iiwa-point", 0.0, "iiwa-point"),
+    ("iiwa-circle", 0.0, "iiwa-circle"),
+    ("iiwa-circle", 0.001, "iiwa-circle-1k"),
+    ("planar-line", 0.0, "planar-line"),
+];
+
+/// The engine matrix's base plant (MuJoCo): an iiwa's joint servos (2e4 N·m/rad), a 50 g
+/// tool on a 2e4 N/m spring damped at ζ = 0.1, a rigid table with friction 0.3, the
+/// surface 2 cm below the scenario's.
+pub const ENGINE_BASE: &str = "engine = \"mujoco\"\nsurface_offset = -0.02\nservo_stiffness = 2e4\nstiffness = 2e4\ncontact_damping = 6.32\ntool_mass = 0.05\nfriction = 0.3\n";
+
+/// The dynamics a kinematic plant cannot have, one at a time over [`ENGINE_BASE`] (tool
+/// damping c = 2ζ√(k·m)), and the kinematic matrix's sensor and surface faults on the engine.
+pub const ENGINE_CELLS: [(&str, &str); 12] = [
+    ("tool 2e3 N/m", "stiffness = 2e3\ncontact_damping = 0.632"),
+    ("tool 2e4 N/m", ""),
+    ("tool 1e5 N/m", "stiffness = 1e5\ncontact_damping = 14.1"),
+    ("rigid tool (servos only)", "rigid = true"),
+    ("tool damping ζ 0.7", "contact_damping = 44.3"),
+    ("tool 1 kg", "tool_mass = 1.0\ncontact_damping = 28.3"),
+    ("friction 0", "friction = 0.0"),
+    ("friction 0.6", "friction = 0.6"),
+    ("soft servos 2e3 N·m/rad", "servo_stiffness = 2e3"),
+    ("delay 1 period", "state_delay = 1"),
+    ("noise 0.3 N, bias 0.5 N", "force_noise = 0.3\nforce_bias = [0.0, 0.5, -0.5]\nseed = 11"),
+    ("surface 5 mm off, tilted 3°", "surface_offset = -0.025\nsurface_tilt = [0.0523599, 0.0, 0.0]"),
+];
+
 /// Seconds every cell runs.
 pub const DURATION: f64 = 60.0;
 /// Settled figures count from this long after the first touch, s.
@@ -67,6 +98,11 @@ pub struct CellFigures {
     pub max_pos_err_m: f64,
     /// Mean |Δω| per tick and joint over the window, rad/s.
     pub chatter: f64,
+    /// RMS of the true force's change from tick to tick over the window, N: a limit cycle
+    /// shows here.
+    pub force_step_rms_n: f64,
+    /// The plant's engine.
+    pub engine: &'static str,
     /// From the detected contact until |F − Fd| < 10% for 0.5 s, s.
     pub touch_to_settle_s: Option<f64>,
     /// Ticks × joints with an angle, rate or contact-torque limit broken.
@@ -90,13 +126,25 @@ pub fn scenario(dir: &std::path::Path, name: &str, cell: &str) -> Result<Scenari
 /// [`scenario`] with `set` over the robot config's `[controller]` keys (e.g. a slower
 /// `contact_speed`).
 pub fn scenario_set(dir: &std::path::Path, name: &str, cell: &str, set: &toml::Table) -> Result<Scenario, ConfigError> {
+    scenario_on(dir, name, BASE, cell, set)
+}
+
+/// [`scenario_set`] over the base plant `base` (`[plant]` keys: [`BASE`] or
+/// [`ENGINE_BASE`]).
+pub fn scenario_on(
+    dir: &std::path::Path,
+    name: &str,
+    base: &str,
+    cell: &str,
+    set: &toml::Table,
+) -> Result<Scenario, ConfigError> {
     let path = dir.join(format!("{name}.toml"));
     let plain = Scenario::load(&path)?;
     let robot_text = tactus_core::config::read_text(&plain.robot.path)?;
     let robot: toml::Table = tactus_core::config::parse_toml(&plain.robot.path, &robot_text)?;
     let mut controller = robot.get("controller").and_then(|c| c.as_table()).cloned().unwrap_or_default();
     controller.extend(set.clone());
-    let mut plant: toml::Table = tactus_core::config::parse_toml(&path, BASE)?;
+    let mut plant: toml::Table = tactus_core::config::parse_toml(&path, base)?;
     plant.extend(tactus_core::config::parse_toml::<toml::Table>(&path, cell)?);
     let mut s = Scenario::load_overridden(&path, &controller, &plant)?;
     // The path lies on the real surface, 2 cm below where the scenario's start posture has
@@ -131,8 +179,10 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
         |v: &mut dyn Iterator<Item = f64>| v.fold(0.0, |a: f64, x| if x.is_nan() { f64::NAN } else { a.max(x.abs()) });
     let n = s.robot.model.dof();
     let mut chatter = 0.0;
+    let mut force_steps = 0.0;
     for w in window.windows(2) {
         chatter += (w[1].omega - w[0].omega).rows(0, n).abs().sum() / n as f64;
+        force_steps += (w[1].true_pressing_force - w[0].true_pressing_force).powi(2);
     }
     let (violations, worst_violation) = limit_violations(&trace, &s.robot.limits, n);
     let settle = detected.and_then(|i| touch_to_settle(&trace, trace[i].t));
@@ -152,6 +202,8 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
         },
         max_pos_err_m: if window.is_empty() { f64::NAN } else { max_abs(&mut window.iter().map(|x| x.true_pos_err)) },
         chatter: if window.len() > 1 { chatter / (window.len() - 1) as f64 } else { f64::NAN },
+        force_step_rms_n: if window.len() > 1 { (force_steps / (window.len() - 1) as f64).sqrt() } else { f64::NAN },
+        engine: s.plant.engine.name(),
         touch_to_settle_s: settle,
         limit_violations: violations,
         worst_violation,
@@ -212,7 +264,21 @@ pub fn targets_missed(c: &CellFigures) -> Vec<String> {
     if !(c.chatter <= 1e-2) {
         why.push(format!("chatter {:.1e}", c.chatter));
     }
-    if c.scenario == "iiwa-circle" {
+    if c.engine == "mujoco" {
+        // The engine's own targets: no limit cycle, and a touch a user waits for (from
+        // the start, 2 cm above the real surface: ≤ 3 s at 100 Hz, ≤ 1 s at 1 kHz, from
+        // 1 cm above the expected one, plus the time to settle).
+        if !(c.force_step_rms_n <= 0.2) {
+            why.push(format!("tick-to-tick force change RMS {:.2} N", c.force_step_rms_n));
+        }
+        let touch_bound = if c.scenario.ends_with("-1k") || c.scenario.starts_with("planar") { 1.0 } else { 3.0 };
+        if let (Some(d), Some(t)) = (c.detected_s, c.touch_to_settle_s) {
+            if d + t > touch_bound + 2.0 {
+                why.push(format!("settled {:.1} s after the start", d + t));
+            }
+        }
+    }
+    if c.scenario.starts_with("iiwa-circle") {
         let bound = if c.cell.contains("friction") { 3e-3 } else { 1e-3 };
         if !(c.max_pos_err_m <= bound) {
             why.push(format!("off the circle by {:.2e} m", c.max_pos_err_m));
@@ -235,6 +301,7 @@ pub fn matrix(
     phases: usize,
     set: &toml::Table,
     duration: f64,
+    engine: tactus_core::scenario::EngineKind,
 ) -> Result<Vec<CellFigures>, ConfigError> {
     if !(duration.is_finite() && duration > AFTER_TOUCH && duration <= 3600.0) {
         return Err(tactus_core::config::invalid(
@@ -244,18 +311,27 @@ pub fn matrix(
             format!("must lie in ({AFTER_TOUCH}, 3600] s"),
         ));
     }
-    if let Some(unknown) = only.iter().find(|n| !SCENARIOS.contains(&n.as_str())) {
+    let on_engine = engine == tactus_core::scenario::EngineKind::Mujoco;
+    let (base, cells): (&str, &[(&str, &str)]) = if on_engine { (ENGINE_BASE, &ENGINE_CELLS) } else { (BASE, &CELLS) };
+    let scenarios: Vec<(&str, f64, &str)> =
+        if on_engine { ENGINE_SCENARIOS.to_vec() } else { SCENARIOS.iter().map(|n| (*n, 0.0, *n)).collect() };
+    if let Some(unknown) = only.iter().find(|n| !scenarios.iter().any(|s| s.2 == n.as_str())) {
+        let names: Vec<&str> = scenarios.iter().map(|s| s.2).collect();
         return Err(tactus_core::config::invalid(
             dir,
             "--scenario",
             unknown,
-            format!("is not in the matrix (one of {})", SCENARIOS.join(", ")),
+            format!("is not in the matrix (one of {})", names.join(", ")),
         ));
     }
     let mut out = Vec::new();
-    for name in SCENARIOS.into_iter().filter(|n| only.is_empty() || only.iter().any(|o| o == n)) {
-        for (cell, keys) in CELLS.into_iter().filter(|(c, _)| cell.is_none_or(|x| c.contains(x))) {
-            let mut s = scenario_set(dir, name, keys, set)?;
+    for (name, period, shown) in scenarios.into_iter().filter(|s| only.is_empty() || only.iter().any(|o| o == s.2)) {
+        for &(cell, keys) in cells.iter().filter(|(c, _)| cell.is_none_or(|x| c.contains(x))) {
+            let mut s = scenario_on(dir, name, base, keys, set)?;
+            s.name = shown.to_owned();
+            if period > 0.0 {
+                s.period = period;
+            }
             s.duration = duration;
             if phases <= 1 {
                 out.push(run_cell(&s, cell)?);
@@ -279,7 +355,7 @@ fn opt(x: Option<f64>) -> String {
 /// The matrix as a table, one row per cell.
 pub fn table(cells: &[CellFigures]) -> String {
     let mut s = format!(
-        "{:<13} {:<34} {:>7} {:>8} {:>8} {:>7} {:>9} {:>9} {:>9} {:>8} {:>7} {:>5} {:>7} {:>10}  {}\n",
+        "{:<14} {:<34} {:>7} {:>8} {:>8} {:>7} {:>9} {:>9} {:>7} {:>9} {:>8} {:>7} {:>5} {:>7} {:>10}  {}\n",
         "scenario",
         "plant",
         "touch s",
@@ -288,6 +364,7 @@ pub fn table(cells: &[CellFigures]) -> String {
         "over %",
         "max err N",
         "rms N",
+        "ΔF N",
         "pos m",
         "chatter",
         "settle",
@@ -298,7 +375,7 @@ pub fn table(cells: &[CellFigures]) -> String {
     );
     for c in cells {
         s += &format!(
-            "{:<13} {:<34} {:>7} {:>8} {:>8.2} {:>7.0} {:>9.3} {:>9.3} {:>9.2e} {:>8.1e} {:>7} {:>5} {:>7} {:>10.3e}  {}\n",
+            "{:<14} {:<34} {:>7} {:>8} {:>8.2} {:>7.0} {:>9.3} {:>9.3} {:>7.3} {:>9.2e} {:>8.1e} {:>7} {:>5} {:>7} {:>10.3e}  {}\n",
             c.scenario,
             c.cell,
             opt(c.touch_s),
@@ -307,6 +384,7 @@ pub fn table(cells: &[CellFigures]) -> String {
             c.overshoot_pct,
             c.max_force_err_n,
             c.rms_force_err_n,
+            c.force_step_rms_n,
             c.max_pos_err_m,
             c.chatter,
             opt(c.touch_to_settle_s),

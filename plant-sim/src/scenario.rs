@@ -5,7 +5,7 @@
 //! Every figure is judged on what the plant really did (the true force and pose), beside
 //! what the sensor said.
 
-use crate::plant::Plant;
+use crate::engine::Engine;
 use nalgebra::Vector3;
 use tactus_core::config::{invalid, ConfigError, TaskSpace};
 use tactus_core::controller::{Residuals, Variant};
@@ -151,10 +151,10 @@ const LIMIT_TOL: f64 = 1e-9;
 
 /// The daemon's control task against the plant, one tick per plant step: a scenario's run,
 /// which tests can also drive tick by tick and give orders to.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Runner {
     task: ControlTask,
-    plant: Plant,
+    plant: Engine,
     order: Order,
     period: f64,
     ticks: u64,
@@ -177,9 +177,11 @@ impl Runner {
         let robot = &scenario.robot;
         let task = ControlTask::new(robot, settings, TaskSettings::default(), 1)
             .map_err(|e| invalid(&scenario.path, "setpoint", "", e.to_string()))?;
+        let plant = Engine::new(robot, scenario.q0, scenario.plant, scenario.period)
+            .map_err(|e| invalid(&scenario.path, "plant.engine", scenario.plant.engine.name(), e.to_string()))?;
         Ok(Runner {
             task,
-            plant: Plant::new(robot.model.clone(), robot.task, scenario.q0, scenario.plant),
+            plant,
             order: Order { generation: 1, kind: OrderKind::Move(scenario.setpoint) },
             period: scenario.period,
             ticks: 0,
@@ -215,7 +217,7 @@ impl Runner {
     }
 
     /// The plant.
-    pub fn plant(&self) -> &Plant {
+    pub fn plant(&self) -> &Engine {
         &self.plant
     }
 

@@ -7,7 +7,7 @@
 //! arm by one period. Allocation-free after [`PlantTask::new`]; `process.rs` only does the
 //! plumbing (clock, iceoryx2, signals, logs) around it.
 
-use crate::plant::Plant;
+use crate::engine::{Engine, EngineError};
 use crate::process::SimConfig;
 use tactus_core::latency::LatencyStats;
 use tactus_core::messages::{JointCommand, PlantState, PLANT_HOLDING, PLANT_LOCKSTEP, SCHEMA_VERSION};
@@ -73,9 +73,9 @@ pub struct PlantCounters {
 }
 
 /// The simulated robot controller. See the module docs.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct PlantTask {
-    plant: Plant,
+    plant: Engine,
     n: usize,
     period: f64,
     hold_after_missed: u32,
@@ -109,11 +109,12 @@ pub struct PlantTask {
 }
 
 impl PlantTask {
-    /// A plant at `cfg`'s start posture, at rest; `epoch` identifies this run. May allocate.
-    pub fn new(cfg: &SimConfig, lockstep: bool, epoch: u64) -> Self {
+    /// A plant at `cfg`'s start posture, at rest; `epoch` identifies this run. May allocate;
+    /// fails when the engine cannot be built.
+    pub fn new(cfg: &SimConfig, lockstep: bool, epoch: u64) -> Result<Self, EngineError> {
         let robot = &cfg.robot;
-        PlantTask {
-            plant: Plant::new(robot.model.clone(), robot.task, cfg.q0, cfg.plant),
+        Ok(PlantTask {
+            plant: Engine::new(robot, cfg.q0, cfg.plant, cfg.period)?,
             n: robot.model.dof(),
             period: cfg.period,
             hold_after_missed: cfg.hold_after_missed,
@@ -136,7 +137,7 @@ impl PlantTask {
             omega: JointVector::zeros(),
             rtt: LatencyStats::new(),
             counters: PlantCounters::default(),
-        }
+        })
     }
 
     /// Begins a period: the state to publish now (`now_ns`, `CLOCK_MONOTONIC`).
@@ -280,7 +281,7 @@ impl PlantTask {
     }
 
     /// The plant (true force, pose), for traces.
-    pub fn plant(&self) -> &Plant {
+    pub fn plant(&self) -> &Engine {
         &self.plant
     }
 

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
+use tactus_core::scenario::EngineKind;
 use tactus_plant::robustness::{matrix, targets_missed, CellFigures, CELLS, DURATION, SCENARIOS};
 
 fn cells() -> &'static Vec<CellFigures> {
@@ -15,6 +16,7 @@ fn cells() -> &'static Vec<CellFigures> {
             1,
             &toml::Table::new(),
             DURATION,
+            EngineKind::Kinematic,
         )
         .expect("the matrix runs")
     })
@@ -193,7 +195,8 @@ fn every_cell_meets_every_target_wherever_in_the_period_it_touches() {
     // circle's slide on the table missed by 1.2–3.0 N while the step feed-forward took off
     // the last command's curvature instead of the new one's.)
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
-    let runs = matrix(&dir, &[], None, 4, &toml::Table::new(), DURATION).expect("the phases run");
+    let runs =
+        matrix(&dir, &[], None, 4, &toml::Table::new(), DURATION, EngineKind::Kinematic).expect("the phases run");
     assert_eq!(runs.len(), 4 * SCENARIOS.len() * CELLS.len());
     let failed: Vec<String> = runs
         .iter()

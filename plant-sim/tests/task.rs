@@ -17,7 +17,7 @@ fn task(lockstep: bool) -> PlantTask {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/planar4.toml");
     let cfg = SimConfig::load(&path, None).expect("shipped config");
     assert_eq!(cfg.hold_after_missed, 20, "the tests below count on the shipped value");
-    PlantTask::new(&cfg, lockstep, 77)
+    PlantTask::new(&cfg, lockstep, 77).expect("the kinematic engine")
 }
 
 /// Daemon run `epoch`'s command number `seq`, answering state `answers`, at 0.1 rad/s.
@@ -49,7 +49,7 @@ fn an_answer_in_time_is_applied_and_its_round_trip_recorded() {
     let end = t.end_period();
     assert!(end.answered && !end.hold_started);
     assert_eq!(end.applied.rows(0, 4).as_slice(), &[0.1, -0.1, 0.1, -0.1]);
-    let q0 = *t.plant().q();
+    let q0 = t.plant().q();
     t.step(&end.applied);
     assert!((t.plant().q()[0] - q0[0] - 0.1e-3).abs() < 1e-12, "moved for one period");
     assert_eq!(t.state(2_000_000).rtt_last_ns, 40_000, "the next state carries the round trip");

@@ -1,0 +1,152 @@
+//! The MuJoCo engine against the project's own kinematics and against physics: the same
+//! TCP as the model at every pose, servos that track the integrated command, a press whose
+//! true force, sensor reading and spring agree, and the same run twice to the bit.
+#![cfg(feature = "mujoco")]
+
+use std::path::PathBuf;
+use tactus_core::config::RobotConfig;
+use tactus_core::{JointVector, KinematicsWorkspace};
+use tactus_plant::mujoco::MujocoPlant;
+use tactus_plant::plant::{EngineKind, PlantSettings, Surface};
+
+fn robot(name: &str) -> RobotConfig {
+    RobotConfig::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../configs/{name}.toml")))
+        .expect("loads")
+}
+
+fn q(v: &[f64]) -> JointVector {
+    let mut q = JointVector::zeros();
+    q.rows_mut(0, v.len()).copy_from_slice(v);
+    q
+}
+
+/// The engine's plant with stiff servos and a 2e4 N/m tool.
+fn engine(surface: Surface) -> PlantSettings {
+    PlantSettings {
+        engine: EngineKind::Mujoco,
+        servo_stiffness: 2e4,
+        contact_damping: 6.3,
+        ..PlantSettings::ideal(surface, 2e4)
+    }
+}
+
+const IIWA_Q0: [f64; 7] = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
+
+#[test]
+fn the_engines_tcp_is_the_models_at_every_pose() {
+    for (name, q0) in
+        [("iiwa7", IIWA_Q0.to_vec()), ("iiwa14", IIWA_Q0.to_vec()), ("planar4", vec![1.57, -1.26, -0.52, -0.52])]
+    {
+        let r = robot(name);
+        for k in 0..20 {
+            // Poses spread over the joint ranges, deterministically.
+            let pose: Vec<f64> = q0.iter().enumerate().map(|(i, x)| x + 0.6 * ((k * 7 + i * 3) as f64).sin()).collect();
+            let p = MujocoPlant::new(&r, q(&pose), engine(Surface::None), 0.01).expect("engine");
+            let want = KinematicsWorkspace::tcp_position_at(&r.model, &q(&pose));
+            let got = p.tcp();
+            assert!((got - want).norm() < 1e-9, "{name} pose {k}: engine TCP {got:?}, model {want:?}");
+        }
+    }
+}
+
+#[test]
+fn the_servos_follow_the_integrated_command_in_free_space() {
+    let r = robot("iiwa7");
+    let mut p = MujocoPlant::new(&r, q(&IIWA_Q0), engine(Surface::None), 0.01).expect("engine");
+    let omega = q(&[0.1, -0.1, 0.1, 0.1, -0.1, 0.1, 0.2]);
+    for _ in 0..100 {
+        p.step(&omega, 0.01);
+    }
+    let err = (p.q() - p.q_commanded()).amax();
+    // A damped servo tracking a ramp lags by a little; well under a milliradian here.
+    assert!(err < 1e-3, "the arm trails its set-point by {err} rad after 1 s");
+    let moved = (p.q() - q(&IIWA_Q0)).amax();
+    assert!((moved - 0.2).abs() < 2e-3, "joint 7 moved {moved} rad of the commanded 0.2");
+}
+
+#[test]
+fn a_press_on_the_table_is_the_springs_force_and_the_sensor_reads_it() {
+    let r = robot("iiwa7");
+    let start = KinematicsWorkspace::tcp_position_at(&r.model, &q(&IIWA_Q0));
+    // The table 1 mm above the tool's tip: the spring (2e4 N/m) in series with the
+    // servos presses with less than 20 N, and more than zero.
+    let table = Surface::Plane { point: [0.0, 0.0, start.z + 1e-3], normal: [0.0, 0.0, 1.0] };
+    let mut p = MujocoPlant::new(&r, q(&IIWA_Q0), engine(table), 0.01).expect("engine");
+    for _ in 0..200 {
+        p.step(&JointVector::zeros(), 0.01);
+    }
+    let f = p.true_force();
+    assert!(p.in_contact(), "the tip touches the table");
+    // The tool pushes the table down (into -n).
+    assert!(f.z < -1.0 && f.z > -20.0, "true force {f:?}");
+    assert!(f.xy().norm() < 1e-3 * f.z.abs() + 1e-6, "a still press has no friction: {f:?}");
+    let s = p.sensor_force();
+    assert!((s - f).norm() < 1e-3 * f.norm(), "at rest the sensor reads the contact force: {s:?} vs {f:?}");
+    // The tip stands on the table (to the contact's softness), the spring carries the rest.
+    assert!((p.tcp().z - (start.z + 1e-3)).abs() < 1e-4, "tip at {} m, table at {} m", p.tcp().z, start.z + 1e-3);
+}
+
+#[test]
+fn two_runs_are_the_same_to_the_bit() {
+    let r = robot("iiwa7");
+    let start = KinematicsWorkspace::tcp_position_at(&r.model, &q(&IIWA_Q0));
+    let table = Surface::Plane { point: [0.0, 0.0, start.z + 1e-3], normal: [0.0, 0.0, 1.0] };
+    let run = || {
+        let mut p =
+            MujocoPlant::new(&r, q(&IIWA_Q0), PlantSettings { friction: 0.3, ..engine(table) }, 0.01).expect("engine");
+        let omega = q(&[0.05, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        for _ in 0..100 {
+            p.step(&omega, 0.01);
+        }
+        (*p.q(), p.true_force(), p.sensor_force())
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn at_rest_in_free_space_the_sensor_reads_nothing_on_every_arm() {
+    for (name, q0) in
+        [("iiwa7", IIWA_Q0.to_vec()), ("iiwa14", IIWA_Q0.to_vec()), ("planar4", vec![1.57, -1.26, -0.52, -0.52])]
+    {
+        let r = robot(name);
+        let mut p = MujocoPlant::new(&r, q(&q0), engine(Surface::None), 0.001).expect("engine");
+        let mut worst = 0.0f64;
+        for _ in 0..500 {
+            p.step(&JointVector::zeros(), 0.001);
+            worst = worst.max(p.sensor_force().norm());
+        }
+        assert!(worst < 1e-6, "{name}: the still arm's sensor read {worst} N");
+        assert!((p.q() - q(&q0)).amax() < 1e-9, "{name}: the still arm moved");
+    }
+}
+
+#[test]
+fn a_rigid_tool_presses_through_the_servos_alone() {
+    let r = robot("iiwa7");
+    let start = KinematicsWorkspace::tcp_position_at(&r.model, &q(&IIWA_Q0));
+    let table = Surface::Plane { point: [0.0, 0.0, start.z + 1e-4], normal: [0.0, 0.0, 1.0] };
+    let mut p =
+        MujocoPlant::new(&r, q(&IIWA_Q0), PlantSettings { rigid: true, ..engine(table) }, 0.01).expect("engine");
+    for _ in 0..100 {
+        p.step(&JointVector::zeros(), 0.01);
+    }
+    let f = p.true_force();
+    // 0.1 mm into the table against servos of 2e4 N·m/rad: a force of some newtons, the
+    // arm deflected away from its set-point by it.
+    assert!(f.z < -0.5, "true force {f:?}");
+    assert!((p.q() - p.q_commanded()).amax() > 1e-6, "the servos yield to the contact");
+    assert!((p.sensor_force() - f).norm() < 1e-3 * f.norm(), "sensor {:?} vs {f:?}", p.sensor_force());
+}
+
+#[test]
+fn the_daemons_controller_holds_a_press_on_the_engine() {
+    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    let s = scenario_on(&dir, "iiwa-point", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
+    let c = run_cell(&s, "base").expect("the cell runs");
+    assert_eq!(c.engine, "mujoco");
+    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+    // The true force after settling, on an arm with mass, a tool on its spring, friction.
+    assert!(c.max_force_err_n <= 0.1 && c.rms_force_err_n <= 0.05, "{c:?}");
+    assert!(c.force_step_rms_n <= 0.01, "a still press has no limit cycle: {c:?}");
+}
