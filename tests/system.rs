@@ -1507,3 +1507,25 @@ fn a_fresh_machine_prints_only_the_error_it_means() {
     assert!(out.stdout.is_empty());
     let _ = std::fs::remove_dir_all(&home);
 }
+
+/// The shipped tactus-sim is built without the MuJoCo engine: asked for it, it names the
+/// engine and the way to build it, and exits 1 without publishing a state.
+#[test]
+fn a_build_without_the_engine_refuses_it_by_name() {
+    let out = std::process::Command::new(tactus_system_tests::bin_dir().join("tactus-sim"))
+        .current_dir(tactus_system_tests::root())
+        .args([
+            "--config",
+            "configs/iiwa7.toml",
+            "--instance",
+            &tactus_system_tests::instance("no-engine"),
+            "--engine",
+            "mujoco",
+        ])
+        .output()
+        .expect("run tactus-sim");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("engine mujoco: this tactus-sim was built without it"), "{err}");
+    assert!(err.contains("--features mujoco"), "{err}");
+}

@@ -404,11 +404,6 @@ impl MujocoPlant {
         (self.substeps, self.substep)
     }
 
-    /// The servos' damping, N·m·s/rad per joint.
-    pub fn servo_damping(&self) -> &JointVector {
-        &self.servo_damping
-    }
-
     /// Wall time of the last period's physics and the most any period took, ns.
     pub fn cost_ns(&self) -> (u64, u64) {
         self.cost_ns
