@@ -94,6 +94,9 @@ pub struct ContactSettings {
     /// a moving arm, a tilted surface, friction) leaves an error K·d/k; the integral removes
     /// it (k_i ≤ k²/4 keeps the loop free of overshoot; 0: none, the paper's).
     pub force_integral_gain: f64,
+    /// N·m/rad, the joint servos' stiffness (0: unknown): with it the touch's speed comes
+    /// from the arm's stiffness ([`ContactState::set_arm_stiffness`]).
+    pub servo_stiffness: f64,
 }
 
 /// What the contact machine says beyond the normal speed.
@@ -148,6 +151,9 @@ const TOUCH_SPEEDUP_MAX: f64 = 8.0;
 /// ...growing at most this factor a tick: the secant under a delay of d periods reads the
 /// force of d ticks ago against the depth of now, low by the speed's growth over d ticks.
 const TOUCH_SPEEDUP_RATE: f64 = 1.25;
+/// The touch's design peak with the servos' stiffness known, a share of the commanded force
+/// ([`ContactState::set_arm_stiffness`]).
+const TOUCH_PEAK_SHARE: f64 = 1.5;
 /// Ticks the stiffness estimate compares over: the force change across the window against
 /// the depth commanded across it. A delay of d periods between a command and the force it
 /// makes (transport, a filter, the servo) misattributes d/W of the pairing; one tick's
@@ -236,6 +242,10 @@ pub struct ContactState {
     /// The touch's speed inside the margin (or the search's) last tick, m/s (0: none yet,
     /// the next starts at `contact_speed`; [`Self::touch_speed`]).
     touch_speed: f64,
+    /// The stiffest the arm can meet a surface along the normal, N/m, and the periods a halt
+    /// takes ([`Self::set_arm_stiffness`]; `NaN`: unknown).
+    arm_stiffness: f64,
+    halt_periods: u32,
     /// The height the approach or search should be at now, m (`NaN`: not yet started):
     /// the speed closes the loop on it, so the tool holds its line along the normal even
     /// while the arm swings (a velocity alone drifts with the step's curvature).
@@ -296,8 +306,24 @@ impl ContactState {
             integral_step: 0.0,
             pending: false,
             touch_speed: 0.0,
+            arm_stiffness: f64::NAN,
+            halt_periods: 1,
             height_ref: f64::NAN,
         }
+    }
+
+    /// This tick's bound on how stiff a surface can push back along the normal, N/m (the
+    /// joint servos' compliance at the TCP, from the robot's `servo_stiffness`), and how many
+    /// periods a halt takes from the touch (the tick that reads it and the state's delay).
+    /// The touch inside the margin then goes at the speed whose overtravel in those periods
+    /// (and half the period the reading averages) peaks at 1.5 × the commanded force Fd,
+    /// `(1.5·Fd − f_c)/(K·(periods + ½)·T)`, within `contact_speed`..`approach_speed`: on
+    /// servos of 2e4 N·m/rad (an iiwa under MuJoCo, 1.1e5 N/m at the TCP by this bound) 3.9 mm/s
+    /// at 100 Hz instead of the rigid table's 0.4 mm/s, which took 25 s over the last
+    /// centimetre.
+    pub fn set_arm_stiffness(&mut self, stiffness: f64, halt_periods: usize) {
+        self.arm_stiffness = stiffness;
+        self.halt_periods = halt_periods.max(1) as u32;
     }
 
     /// The phase.
@@ -325,6 +351,13 @@ impl ContactState {
             Phase::Contact => self.settling_touch(),
             Phase::Free => false,
         }
+    }
+
+    /// True while the tool is believed free and the force has not begun to rise (above the
+    /// noise floor, [`normal_speed`](Self::normal_speed)'s secant): a servo lag read now is
+    /// the free motion's alone, with no contact deflection in it.
+    pub fn feels_nothing(&self) -> bool {
+        matches!(self.phase, Phase::Free | Phase::Approach | Phase::Lost) && !self.pending && self.secant_force.is_nan()
     }
 
     /// Between the first reading over the contact force and the end of the dwell.
@@ -454,6 +487,11 @@ impl ContactState {
     ) -> NormalCommand {
         let pressing = -normal.dot(&self.force());
         self.learn(settings, pressing, period);
+        // No surface pushes back harder than the servos let the arm be pushed: where that bound
+        // is known it bounds the estimate too (sliding on a rigid tool read 5.4e5 N/m on 6e4).
+        if self.arm_stiffness.is_finite() {
+            self.stiffness = self.stiffness.min(self.arm_stiffness.max(settings.stiffness_min));
+        }
         let mut event = ContactEvent::None;
         // Paper eq. 15–16 corrected (controller.md section 3): (Ḟd − k·e_F)/kf along the
         // normal; pressing above the target moves the tool away (into free space, positive).
@@ -575,6 +613,12 @@ impl ContactState {
                     // 1e5 N/m: the force law's first step overshot 157%).
                     if pressing >= floor {
                         self.learn_secant(settings, pressing, read, quiet);
+                    } else if self.arm_stiffness.is_finite() && self.arm_stiffness > self.stiffness {
+                        // No secant (the arm sprang back off the touch: soft servos under
+                        // the arm's own inertia): the stiffest the arm can meet the surface,
+                        // where it is known, keeps the force law's first steps from slamming
+                        // the tool in (the prior, 1000 N/m, on 6e3 N/m pressed 16.6 N).
+                        self.stiffness = self.arm_stiffness.clamp(settings.stiffness_min, settings.stiffness_max);
                     }
                     self.height_ref = f64::NAN;
                     force_law(self.stiffness)
@@ -592,7 +636,7 @@ impl ContactState {
                     Some(m) if height > m => {
                         -settings.approach_speed.min((height - m) / period).max(settings.contact_speed)
                     }
-                    _ => -self.touch_speed(settings, read, threshold, quiet, period),
+                    _ => -self.touch_speed(settings, read, threshold, force_target, quiet, period),
                 };
                 self.follow_height(feed, height, k, max_speed, period)
             }
@@ -647,7 +691,7 @@ impl ContactState {
                     event = ContactEvent::Vanished;
                     0.0
                 } else {
-                    let feed = -self.touch_speed(settings, read, threshold, quiet, period);
+                    let feed = -self.touch_speed(settings, read, threshold, force_target, quiet, period);
                     self.follow_height(feed, height, k, max_speed, period)
                 }
             }
@@ -770,9 +814,30 @@ impl ContactState {
     /// stiffer than share·threshold/(contact_speed·T) (25,000 N/m at 1 N, 0.4 mm/s, 100 Hz)
     /// keeps `contact_speed`; a rise slower than `stiffness_min` (a drifting sensor, not a
     /// surface) too; and a noisy sensor (its secant over a tick is noise over µm).
-    fn touch_speed(&mut self, settings: &ContactSettings, read: f64, threshold: f64, quiet: bool, period: f64) -> f64 {
-        let slow = settings.contact_speed;
-        let fast = (TOUCH_SPEEDUP_MAX * slow).min(settings.approach_speed).max(slow);
+    fn touch_speed(
+        &mut self,
+        settings: &ContactSettings,
+        read: f64,
+        threshold: f64,
+        force_target: f64,
+        quiet: bool,
+        period: f64,
+    ) -> f64 {
+        // The force read at a tick is the period's, so the touch runs on half a period past
+        // it besides the halt's own periods; the rise in that time may take the press to
+        // TOUCH_PEAK_SHARE of the commanded force.
+        let rise = TOUCH_PEAK_SHARE * force_target.abs() - threshold;
+        let bound = rise / (self.arm_stiffness * (self.halt_periods as f64 + 0.5) * period);
+        // Never faster than the soft surface's speed-up may go: the bound knows the servos'
+        // stiffness, not the arm's inertia on them, and soft servos (2e3 N·m/rad) let the arm
+        // run on past a halt: 15.6 mm/s pressed 23.5 N where 7.8 mm/s pressed 5.1 N.
+        let fast =
+            (TOUCH_SPEEDUP_MAX * settings.contact_speed).min(settings.approach_speed).max(settings.contact_speed);
+        let slow = if bound.is_finite() && bound > 0.0 {
+            bound.clamp(settings.contact_speed, fast)
+        } else {
+            settings.contact_speed
+        };
         let rising = quiet && self.secant_force.is_finite() && self.secant_depth > MIN_EXCITATION && read < threshold;
         // The secant since the rise began, or the first tick's step where that is stiffer (a
         // lower bound of the stiffness: the tool may have touched late in that tick). NaN

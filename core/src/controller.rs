@@ -189,6 +189,14 @@ pub struct ControllerSection {
     /// 1/s²: integral gain of the force loop in contact (0: proportional only, the
     /// paper's); at most k²/4.
     pub force_integral_gain: f64,
+    /// N·m/rad: the stiffness the robot's joint servos hold their set-point with (the joint
+    /// impedance FRI's `JOINT_IMPEDANCE` mode is given, or the drives' own in position
+    /// mode); 0: unknown. Known, it bounds how stiff a surface can push back at the TCP
+    /// (a rigid table meets the servos' compliance, any tool spring only softens it), and
+    /// the touch inside the margin goes as fast as that bound lets it halt within the
+    /// commanded force ([`crate::contact::ContactState::set_arm_stiffness`]) instead of at
+    /// `contact_speed`.
+    pub servo_stiffness: f64,
     /// With the guarded touch-down: the path along the surface waits for the contact (its
     /// clock stands still while the tool approaches, dwells at the touch or searches for a
     /// lost surface), so the tool meets the surface where the path starts (or where it
@@ -250,6 +258,7 @@ impl Default for ControllerSection {
             max_free_force: 5.0,
             contact_dwell: 0.05,
             force_integral_gain: 16.0,
+            servo_stiffness: 0.0,
             path_waits_for_contact: true,
         }
     }
@@ -449,6 +458,14 @@ impl ControllerSection {
                 "must be at most approach_speed",
             ));
         }
+        if !(self.servo_stiffness.is_finite() && self.servo_stiffness >= 0.0) {
+            return Err(invalid(
+                path,
+                "controller.servo_stiffness",
+                self.servo_stiffness,
+                "must be finite and ≥ 0 N·m/rad (0: unknown)",
+            ));
+        }
         if !(self.contact_dwell.is_finite() && (0.0..=1.0).contains(&self.contact_dwell)) {
             return Err(invalid(path, "controller.contact_dwell", self.contact_dwell, "must lie in [0, 1] s"));
         }
@@ -555,6 +572,7 @@ impl ControllerSection {
                 max_free_force: self.max_free_force,
                 contact_dwell: self.contact_dwell,
                 force_integral_gain: self.force_integral_gain,
+                servo_stiffness: self.servo_stiffness,
                 path_waits_for_contact: self.path_waits_for_contact,
             },
         })
@@ -1302,6 +1320,15 @@ impl ActiveController {
             }
         }
         self.torque_limited = force_target < -sp.normal.dot(&sp.force);
+        if settings.contact.servo_stiffness > 0.0 {
+            // The stiffest push-back a surface can give the TCP along the normal: the servos'
+            // compliance seen there, J_p·K⁻¹·J_pᵀ, with the tip held in every direction (a
+            // sticking contact; sliding would be softer). A halt takes the tick that reads
+            // the touch plus the state's delay.
+            let compliance = jp * jp.transpose() / settings.contact.servo_stiffness;
+            let stiffest = compliance.try_inverse().map_or(f64::INFINITY, |s| sp.normal.dot(&(s * sp.normal)));
+            self.contact.set_arm_stiffness(stiffest, 1 + self.state_delay);
+        }
         let command = self.contact.normal_speed(
             &settings.contact,
             &sp.normal,

@@ -789,12 +789,17 @@ impl ControlTask {
                 outcome.requested = self.control(&input, &mut omega, tcp);
             }
         }
-        // The lag of this state, for the next tick: the one before a touch holds the lag of
-        // the free approach alone (the touch's own state adds the contact's deflection).
-        let n = self.controller.model().dof();
-        self.servo_lag = (state.flags & PLANT_COMMANDED_Q != 0)
-            .then(|| JointVector::from_column_slice(&state.q_commanded) - JointVector::from_column_slice(&state.q))
-            .filter(|lag| lag.iter().take(n).all(|x| x.is_finite()));
+        // The lag of this state, for the halt at a touch: only while the force has not begun
+        // to rise, so it holds the free approach's lag alone. Read later it holds the
+        // contact's deflection too, and taking that back unloads the press: on a rigid tool
+        // against servos of 2e4 N·m/rad (MuJoCo) the touch cycled 0.05 → 0.6 → 1.1 N and
+        // back, every three ticks, and never reached the contact.
+        if self.controller.contact().feels_nothing() || state.flags & PLANT_COMMANDED_Q == 0 {
+            let n = self.controller.model().dof();
+            self.servo_lag = (state.flags & PLANT_COMMANDED_Q != 0)
+                .then(|| JointVector::from_column_slice(&state.q_commanded) - JointVector::from_column_slice(&state.q))
+                .filter(|lag| lag.iter().take(n).all(|x| x.is_finite()));
+        }
         if state.flags & PLANT_HOLDING != 0 {
             // The plant ignores commands while holding; keep the network's warm start honest.
             omega = JointVector::zeros();

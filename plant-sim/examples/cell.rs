@@ -16,6 +16,10 @@ fn main() {
         toml::from_str(&args.get(3).cloned().unwrap_or_default().replace(';', "\n")).expect("controller keys");
     let mut s =
         robustness::scenario_set(std::path::Path::new("configs/scenarios"), &args[0], &keys, &set).expect("scenario");
+    // CELL_PERIOD=SECONDS: the plant's and the controller's period (the matrix's 1 kHz rows).
+    if let Some(period) = std::env::var("CELL_PERIOD").ok().and_then(|p| p.parse().ok()) {
+        s.period = period;
+    }
     if let Some(seconds) = args.get(4).and_then(|x| x.parse().ok()) {
         s.duration = seconds;
     }

@@ -26,7 +26,7 @@
 //!
 //! The engine steps at a fixed sub-step, a whole fraction of the period chosen at set-up
 //! so the stiffest mode (a servo on its joint's inertia, the tool on its spring) has at
-//! least 4 sub-steps per radian (and none is longer than 0.5 ms); a run is deterministic for a given configuration.
+//! least 4 sub-steps per radian (and none is longer than 0.1 ms, [`MAX_SUBSTEP`]); a run is deterministic for a given configuration.
 
 use std::sync::Arc;
 
@@ -41,7 +41,13 @@ use crate::plant::{contact_geometry, CommandPath, Measured, PlantSettings, Senso
 /// Sub-steps per radian of the stiffest mode at least.
 const STEPS_PER_RADIAN: f64 = 4.0;
 /// The longest sub-step, s.
-const MAX_SUBSTEP: f64 = 5e-4;
+///
+/// The tool's tip on the surface is a mode too, and the step rule above does not see it: the
+/// contact's time constant is two sub-steps, so at 0.33–0.5 ms the 50 g tip chattered in and
+/// out of contact from sub-step to sub-step under friction (the iiwa circle at 100 Hz: the
+/// period's mean contact force changed 0.27 N RMS tick to tick, 0.06 N at 0.1 ms, while the
+/// flange sensor read it smooth). 0.1 ms costs 12% of a 1 kHz period (`engine_cost`).
+const MAX_SUBSTEP: f64 = 1e-4;
 
 /// Why the engine's model could not be built.
 #[derive(Debug, thiserror::Error)]

@@ -105,6 +105,9 @@ pub struct CellFigures {
     pub engine: &'static str,
     /// From the detected contact until |F − Fd| < 10% for 0.5 s, s.
     pub touch_to_settle_s: Option<f64>,
+    /// The touch-down: from the last tick the TCP was 1 cm above where it first touched
+    /// (along the set-point's normal) until settled (as `touch_to_settle_s`), s.
+    pub descent_s: Option<f64>,
     /// Ticks × joints with an angle, rate or contact-torque limit broken.
     pub limit_violations: usize,
     /// The worst of them (joint, `angle`/`velocity`/`torque`, excess in the limit's unit, s).
@@ -153,6 +156,11 @@ pub fn scenario_on(
     s.setpoint.path = s.setpoint.path.shifted(-n * 0.02);
     s.setpoint.surface_margin = Some(0.01);
     s.duration = DURATION;
+    // On the engine the robot's config knows its servos, as an iiwa's does its joint
+    // impedance: the controller is told the plant's stiffness unless the cell says otherwise.
+    if s.plant.engine == tactus_core::scenario::EngineKind::Mujoco && !set.contains_key("servo_stiffness") {
+        s.controller.servo_stiffness = s.plant.servo_stiffness;
+    }
     Ok(s)
 }
 
@@ -186,6 +194,15 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
     }
     let (violations, worst_violation) = limit_violations(&trace, &s.robot.limits, n);
     let settle = detected.and_then(|i| touch_to_settle(&trace, trace[i].t));
+    let normal = nalgebra::Vector3::from(s.setpoint.normal).normalize();
+    let descent = match (touch, detected, settle) {
+        (Some(t), Some(d), Some(settled)) => {
+            let at = normal.dot(&trace[t].tcp);
+            let from = trace[..t].iter().rposition(|x| normal.dot(&x.tcp) - at >= 0.01).map_or(0.0, |i| trace[i].t);
+            Some(trace[d].t + settled - from)
+        }
+        _ => None,
+    };
     Ok(CellFigures {
         scenario: s.name.clone(),
         cell: cell.to_owned(),
@@ -205,6 +222,7 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
         force_step_rms_n: if window.len() > 1 { (force_steps / (window.len() - 1) as f64).sqrt() } else { f64::NAN },
         engine: s.plant.engine.name(),
         touch_to_settle_s: settle,
+        descent_s: descent,
         limit_violations: violations,
         worst_violation,
         reflexes: runner.task().status().reflexes,
@@ -265,17 +283,14 @@ pub fn targets_missed(c: &CellFigures) -> Vec<String> {
         why.push(format!("chatter {:.1e}", c.chatter));
     }
     if c.engine == "mujoco" {
-        // The engine's own targets: no limit cycle, and a touch a user waits for (from
-        // the start, 2 cm above the real surface: ≤ 3 s at 100 Hz, ≤ 1 s at 1 kHz, from
-        // 1 cm above the expected one, plus the time to settle).
+        // The engine's own targets: no limit cycle, and a touch a user waits for (from 1 cm
+        // above the surface to settled: ≤ 3 s at 100 Hz, ≤ 1 s at 1 kHz).
         if !(c.force_step_rms_n <= 0.2) {
             why.push(format!("tick-to-tick force change RMS {:.2} N", c.force_step_rms_n));
         }
         let touch_bound = if c.scenario.ends_with("-1k") || c.scenario.starts_with("planar") { 1.0 } else { 3.0 };
-        if let (Some(d), Some(t)) = (c.detected_s, c.touch_to_settle_s) {
-            if d + t > touch_bound + 2.0 {
-                why.push(format!("settled {:.1} s after the start", d + t));
-            }
+        if let Some(d) = c.descent_s.filter(|d| *d > touch_bound) {
+            why.push(format!("touch-down {d:.1} s from 1 cm"));
         }
     }
     if c.scenario.starts_with("iiwa-circle") {
@@ -355,7 +370,7 @@ fn opt(x: Option<f64>) -> String {
 /// The matrix as a table, one row per cell.
 pub fn table(cells: &[CellFigures]) -> String {
     let mut s = format!(
-        "{:<14} {:<34} {:>7} {:>8} {:>8} {:>7} {:>9} {:>9} {:>7} {:>9} {:>8} {:>7} {:>5} {:>7} {:>10}  {}\n",
+        "{:<14} {:<34} {:>7} {:>8} {:>8} {:>7} {:>9} {:>9} {:>7} {:>9} {:>8} {:>7} {:>6} {:>5} {:>7} {:>10}  {}\n",
         "scenario",
         "plant",
         "touch s",
@@ -368,6 +383,7 @@ pub fn table(cells: &[CellFigures]) -> String {
         "pos m",
         "chatter",
         "settle",
+        "down s",
         "viol",
         "reflex",
         "K̂ N/m",
@@ -375,7 +391,7 @@ pub fn table(cells: &[CellFigures]) -> String {
     );
     for c in cells {
         s += &format!(
-            "{:<14} {:<34} {:>7} {:>8} {:>8.2} {:>7.0} {:>9.3} {:>9.3} {:>7.3} {:>9.2e} {:>8.1e} {:>7} {:>5} {:>7} {:>10.3e}  {}\n",
+            "{:<14} {:<34} {:>7} {:>8} {:>8.2} {:>7.0} {:>9.3} {:>9.3} {:>7.3} {:>9.2e} {:>8.1e} {:>7} {:>6} {:>5} {:>7} {:>10.3e}  {}\n",
             c.scenario,
             c.cell,
             opt(c.touch_s),
@@ -388,6 +404,7 @@ pub fn table(cells: &[CellFigures]) -> String {
             c.max_pos_err_m,
             c.chatter,
             opt(c.touch_to_settle_s),
+            opt(c.descent_s),
             c.limit_violations,
             c.reflexes,
             c.stiffness_n_m,

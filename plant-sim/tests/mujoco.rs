@@ -150,3 +150,28 @@ fn the_daemons_controller_holds_a_press_on_the_engine() {
     assert!(c.max_force_err_n <= 0.1 && c.rms_force_err_n <= 0.05, "{c:?}");
     assert!(c.force_step_rms_n <= 0.01, "a still press has no limit cycle: {c:?}");
 }
+
+#[test]
+fn a_rigid_tool_on_the_servos_touches_down_and_presses() {
+    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    // The servos' stiffness unknown to the controller, the touch at contact_speed (0.4 mm/s):
+    // before the lag taken back at the halt was the free approach's alone, this touch cycled
+    // 0.05 → 0.6 → 1.1 N every three ticks and never confirmed a contact.
+    let unknown: toml::Table = toml::from_str("servo_stiffness = 0.0").expect("keys");
+    let mut s = scenario_on(&dir, "iiwa-point", ENGINE_BASE, "rigid = true", &unknown).expect("scenario");
+    s.duration = 32.0;
+    let slow = run_cell(&s, "rigid, servos unknown").expect("the cell runs");
+    // Known (the matrix's premise), the touch goes at the speed the servos' stiffness allows:
+    // the last centimetre took 25 s before.
+    let mut s = scenario_on(&dir, "iiwa-point", ENGINE_BASE, "rigid = true", &toml::Table::new()).expect("scenario");
+    s.duration = 8.0;
+    let fast = run_cell(&s, "rigid").expect("the cell runs");
+    assert!(slow.descent_s.is_some_and(|d| d > 20.0), "{slow:?}");
+    assert!(fast.descent_s.is_some_and(|d| d < 4.0), "from 1 cm to settled: {fast:?}");
+    for c in [&slow, &fast] {
+        assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+        assert!(c.peak_n <= 1.5 * c.force_n, "{c:?}");
+        assert!(c.max_force_err_n <= 0.2, "{c:?}");
+    }
+}
