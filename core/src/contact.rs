@@ -97,6 +97,10 @@ pub struct ContactSettings {
     /// N·m/rad, the joint servos' stiffness (0: unknown): with it the touch's speed comes
     /// from the arm's stiffness ([`ContactState::set_arm_stiffness`]).
     pub servo_stiffness: f64,
+    /// kg, the tool's mass beyond the force sensor (its load data; 0: unknown): with it the
+    /// approach changes its speed along the normal no faster than keeps the tool's inertia
+    /// on the sensor under a tenth of the contact force ([`ContactState::normal_speed`]).
+    pub tool_mass: f64,
 }
 
 /// What the contact machine says beyond the normal speed.
@@ -151,6 +155,10 @@ const TOUCH_SPEEDUP_MAX: f64 = 8.0;
 /// ...growing at most this factor a tick: the secant under a delay of d periods reads the
 /// force of d ticks ago against the depth of now, low by the speed's growth over d ticks.
 const TOUCH_SPEEDUP_RATE: f64 = 1.25;
+/// With the tool's mass known, the approach's acceleration keeps the tool's inertia on the
+/// sensor under this share of the contact force: below the force the touch-down's secant
+/// counts from (a fifth of it), so a speed change never reads as a rise.
+const APPROACH_INERTIA_SHARE: f64 = 0.1;
 /// The touch's design peak with the servos' stiffness known, a share of the commanded force
 /// ([`ContactState::set_arm_stiffness`]).
 const TOUCH_PEAK_SHARE: f64 = 1.5;
@@ -246,6 +254,9 @@ pub struct ContactState {
     /// takes ([`Self::set_arm_stiffness`]; `NaN`: unknown).
     arm_stiffness: f64,
     halt_periods: u32,
+    /// The approach's (or search's) speed along its height reference last tick, m/s (into
+    /// free space positive): the next one changes from it within the tool's acceleration.
+    feed: f64,
     /// The height the approach or search should be at now, m (`NaN`: not yet started):
     /// the speed closes the loop on it, so the tool holds its line along the normal even
     /// while the arm swings (a velocity alone drifts with the step's curvature).
@@ -308,6 +319,7 @@ impl ContactState {
             touch_speed: 0.0,
             arm_stiffness: f64::NAN,
             halt_periods: 1,
+            feed: 0.0,
             height_ref: f64::NAN,
         }
     }
@@ -423,6 +435,7 @@ impl ContactState {
         self.height_ref = f64::NAN;
         self.pending = false;
         self.touch_speed = 0.0;
+        self.feed = 0.0;
         if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
             self.start_tare(settings);
         }
@@ -627,17 +640,22 @@ impl ContactState {
             Phase::Approach => {
                 self.pending = false;
                 let limit = margin.unwrap_or(0.0) + settings.max_search_depth;
+                let accel = Self::approach_acceleration(settings, threshold);
                 let feed = match margin {
                     _ if height < -limit => {
                         event = ContactEvent::Vanished;
                         0.0
                     }
-                    // Fast down to the margin, never past it within one tick.
-                    Some(m) if height > m => {
-                        -settings.approach_speed.min((height - m) / period).max(settings.contact_speed)
-                    }
+                    // Fast down to the margin, never past it within one tick, braking in time
+                    // for it where the acceleration is bounded.
+                    Some(m) if height > m => -settings
+                        .approach_speed
+                        .min((height - m) / period)
+                        .min(settings.contact_speed + (2.0 * accel * (height - m)).sqrt())
+                        .max(settings.contact_speed),
                     _ => -self.touch_speed(settings, read, threshold, force_target, quiet, period),
                 };
+                let feed = self.accelerate(feed, accel, period);
                 self.follow_height(feed, height, k, max_speed, period)
             }
             Phase::Contact => {
@@ -692,6 +710,7 @@ impl ContactState {
                     0.0
                 } else {
                     let feed = -self.touch_speed(settings, read, threshold, force_target, quiet, period);
+                    let feed = self.accelerate(feed, Self::approach_acceleration(settings, threshold), period);
                     self.follow_height(feed, height, k, max_speed, period)
                 }
             }
@@ -851,6 +870,26 @@ impl ContactState {
         };
         self.touch_speed = target.min(self.touch_speed.max(slow) * TOUCH_SPEEDUP_RATE);
         self.touch_speed
+    }
+
+    /// The approach's largest acceleration along the normal, m/s²: the tool's inertia on the
+    /// sensor, m·a, under [`APPROACH_INERTIA_SHARE`] of the contact force `threshold` (N);
+    /// unbounded with the tool's mass unknown. Why: a 50 g tool started at 5 cm/s in one
+    /// 1 kHz tick reads 2.5 N on the sensor, a 1 kg one at 100 Hz 5 N, and both were taken
+    /// for a touch in free space.
+    fn approach_acceleration(settings: &ContactSettings, threshold: f64) -> f64 {
+        if settings.tool_mass > 0.0 {
+            APPROACH_INERTIA_SHARE * threshold / settings.tool_mass
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// `feed` (m/s) reached from last tick's within `accel` (m/s²) over `period`, and kept.
+    fn accelerate(&mut self, feed: f64, accel: f64, period: f64) -> f64 {
+        let step = accel * period;
+        self.feed = if step.is_finite() { self.feed + (feed - self.feed).clamp(-step, step) } else { feed };
+        self.feed
     }
 
     /// Contact is lost at `height`: the search begins there.

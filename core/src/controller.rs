@@ -197,6 +197,12 @@ pub struct ControllerSection {
     /// commanded force ([`crate::contact::ContactState::set_arm_stiffness`]) instead of at
     /// `contact_speed`.
     pub servo_stiffness: f64,
+    /// kg: the tool's mass beyond the force sensor (the load data a KUKA controller is
+    /// given); 0: unknown. Known, the guarded approach changes its speed along the normal no
+    /// faster than keeps the tool's inertia on the sensor under a tenth of `contact_force`
+    /// (a speed step is otherwise read as a touch: a 50 g tool started at 5 cm/s in one
+    /// 1 kHz tick reads 2.5 N).
+    pub tool_mass: f64,
     /// With the guarded touch-down: the path along the surface waits for the contact (its
     /// clock stands still while the tool approaches, dwells at the touch or searches for a
     /// lost surface), so the tool meets the surface where the path starts (or where it
@@ -259,6 +265,7 @@ impl Default for ControllerSection {
             contact_dwell: 0.05,
             force_integral_gain: 16.0,
             servo_stiffness: 0.0,
+            tool_mass: 0.0,
             path_waits_for_contact: true,
         }
     }
@@ -466,6 +473,14 @@ impl ControllerSection {
                 "must be finite and ≥ 0 N·m/rad (0: unknown)",
             ));
         }
+        if !(self.tool_mass.is_finite() && self.tool_mass >= 0.0) {
+            return Err(invalid(
+                path,
+                "controller.tool_mass",
+                self.tool_mass,
+                "must be finite and ≥ 0 kg (0: unknown)",
+            ));
+        }
         if !(self.contact_dwell.is_finite() && (0.0..=1.0).contains(&self.contact_dwell)) {
             return Err(invalid(path, "controller.contact_dwell", self.contact_dwell, "must lie in [0, 1] s"));
         }
@@ -573,6 +588,7 @@ impl ControllerSection {
                 contact_dwell: self.contact_dwell,
                 force_integral_gain: self.force_integral_gain,
                 servo_stiffness: self.servo_stiffness,
+                tool_mass: self.tool_mass,
                 path_waits_for_contact: self.path_waits_for_contact,
             },
         })

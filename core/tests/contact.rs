@@ -445,3 +445,31 @@ fn with_the_servos_stiffness_known_the_touch_goes_as_fast_as_it_can_halt_within_
         assert!((inside(&mut c) + speed).abs() < 1e-12, "{k} N/m");
     }
 }
+
+#[test]
+fn with_the_tools_mass_known_the_approach_changes_speed_no_faster_than_its_inertia_allows() {
+    // A 1 kg tool: its inertia on the sensor stays under a tenth of the contact force (1 N),
+    // so the approach accelerates at most 0.1 m/s², from rest and braking for the margin.
+    let s = ContactSettings { tool_mass: 1.0, ..settings() };
+    let accel = 0.1 * s.contact_force / s.tool_mass;
+    let period = 0.01;
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let (mut height, mut speed, mut fastest) = (0.02, 0.0, 0.0f64);
+    for _ in 0..400 {
+        let cmd =
+            c.normal_speed(&s, &N, &(N * height), &Vector3::zeros(), height, Some(0.01), 5.0, 0.0, 8.0, 0.1, period);
+        // Within the height loop's own correction (the reference is followed exactly here).
+        assert!((cmd.speed - speed).abs() <= accel * period + 1e-9, "{} → {} m/s", speed, cmd.speed);
+        speed = cmd.speed;
+        fastest = fastest.max(-speed);
+        height += speed * period;
+    }
+    assert!(fastest > 0.01, "it still approaches fast: {fastest} m/s");
+    // Unknown mass: the first tick already asks for the approach speed.
+    let s = settings();
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let first = c.normal_speed(&s, &N, &(N * 0.02), &Vector3::zeros(), 0.02, Some(0.01), 5.0, 0.0, 8.0, 0.1, period);
+    assert!((first.speed + s.approach_speed).abs() < 1e-12, "{first:?}");
+}

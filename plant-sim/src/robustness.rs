@@ -158,8 +158,14 @@ pub fn scenario_on(
     s.duration = DURATION;
     // On the engine the robot's config knows its servos, as an iiwa's does its joint
     // impedance: the controller is told the plant's stiffness unless the cell says otherwise.
-    if s.plant.engine == tactus_core::scenario::EngineKind::Mujoco && !set.contains_key("servo_stiffness") {
-        s.controller.servo_stiffness = s.plant.servo_stiffness;
+    if s.plant.engine == tactus_core::scenario::EngineKind::Mujoco {
+        if !set.contains_key("servo_stiffness") {
+            s.controller.servo_stiffness = s.plant.servo_stiffness;
+        }
+        // And its tool's load data, as a KUKA controller is given it.
+        if !set.contains_key("tool_mass") {
+            s.controller.tool_mass = s.plant.dynamics.tool_mass;
+        }
     }
     Ok(s)
 }
