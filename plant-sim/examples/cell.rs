@@ -42,8 +42,12 @@ fn main() {
             if k as f64 * s.period >= t0 as f64 * s.period + robustness::AFTER_TOUCH {
                 settled.push((x.t, x.true_pressing_force - fd, x.omega.norm()));
             }
-            let in_window = window.is_some_and(|(a, b)| x.t >= a && x.t <= b);
-            if in_window || (k < t0 + (3.0 / s.period) as usize && (k - t0) % every == 0) {
+        }
+        // The window prints before any touch too (a contact detected in free space).
+        let in_window = window.is_some_and(|(a, b)| x.t >= a && x.t <= b);
+        let near_touch = touched.is_some_and(|t0| k < t0 + (3.0 / s.period) as usize && (k - t0) % every == 0);
+        {
+            if in_window || near_touch {
                 let c = runner.task().controller().contact();
                 println!(
                     "{:.3} {} {} d{} true {:.3} meas {:.3} off {:.2e} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {} ω {:.3?} θ {:.4?} τ {:.2?}",
