@@ -1341,8 +1341,12 @@ impl ActiveController {
             // compliance seen there, J_p·K⁻¹·J_pᵀ, with the tip held in every direction (a
             // sticking contact; sliding would be softer). A halt takes the tick that reads
             // the touch plus the state's delay.
+            // A planar arm's J_p has no row out of its plane, so the compliance is singular
+            // there: its pseudo-inverse is the stiffness within the directions the arm moves
+            // in (fixed size, no allocation). The inverse left the planar arm with no bound.
             let compliance = jp * jp.transpose() / settings.contact.servo_stiffness;
-            let stiffest = compliance.try_inverse().map_or(f64::INFINITY, |s| sp.normal.dot(&(s * sp.normal)));
+            let floor = 1e-12 * compliance.trace().abs();
+            let stiffest = compliance.pseudo_inverse(floor).map_or(f64::INFINITY, |s| sp.normal.dot(&(s * sp.normal)));
             self.contact.set_arm_stiffness(stiffest, 1 + self.state_delay);
         }
         let command = self.contact.normal_speed(

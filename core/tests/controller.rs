@@ -251,3 +251,37 @@ fn a_state_some_periods_late_is_recognised_and_the_tool_keeps_its_path() {
     let (active, _) = run_delayed(2, true, 1500);
     assert_eq!(active.state_delay(), 0);
 }
+
+#[test]
+fn with_the_servos_stiffness_known_a_planar_arm_touches_at_its_bound() {
+    // A guarded press from inside the margin: the first tick asks the touch's speed along
+    // the normal. With the servos' stiffness known it is the speed whose overtravel in 1.5
+    // periods peaks at 1.5·Fd on the stiffest push-back the servos allow, computed here on
+    // the arm's plane alone (the planar arm's J_p has no z row: a 3×3 inverse is singular,
+    // and the bound was lost).
+    let (fd, ks) = (5.0, 2e4);
+    // Without the step feed-forward the normal row asks the contact machine's speed alone
+    // (with it, the found command's curvature is taken off the row too).
+    let defaults = ControllerSettings::default();
+    let settings = ControllerSettings {
+        contact: tactus_core::contact::ContactSettings { servo_stiffness: ks, ..defaults.contact },
+        step_feedforward: false,
+        ..defaults
+    };
+    let ctl = planar_controller(settings);
+    let input = planar_input();
+    let mut ws = tactus_core::KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(ctl.model(), &input.q);
+    let mut sp = Setpoint::hold(ws.tcp_position(), fd, Vector3::y());
+    sp.surface_margin = Some(0.01);
+    let mut active = ctl.activate(&input, sp).expect("activates");
+    active.tick(&input);
+    let asked = active.problem().task_rate[1];
+    let plane = ws.jacobian.fixed_rows::<2>(0).into_owned();
+    let stiffness = (plane * plane.transpose() / ks).try_inverse().expect("the plane's compliance")[(1, 1)];
+    let c = &settings.contact;
+    let threshold = c.contact_force.min(0.5 * fd);
+    let bound = (1.5 * fd - threshold) / (stiffness * 1.5 * settings.period);
+    assert!(bound > c.contact_speed && bound < 8.0 * c.contact_speed, "the case tests the bound: {bound}");
+    assert!((asked + bound).abs() < 1e-9, "normal rate asked {asked}, bound {bound}");
+}
