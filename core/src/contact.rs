@@ -329,10 +329,11 @@ impl ContactState {
     /// periods a halt takes from the touch (the tick that reads it and the state's delay).
     /// The touch inside the margin then goes at the speed whose overtravel in those periods
     /// (and half the period the reading averages) peaks at 1.5 × the commanded force Fd,
-    /// `(1.5·Fd − f_c)/(K·(periods + ½)·T)`, within `contact_speed`..`approach_speed`: on
-    /// servos of 2e4 N·m/rad (an iiwa under MuJoCo, 1.1e5 N/m at the TCP by this bound) 3.9 mm/s
-    /// at 100 Hz instead of the rigid table's 0.4 mm/s, which took 25 s over the last
-    /// centimetre.
+    /// `(1.5·Fd − f_c)/(K·(periods + ½)·T)`, within `contact_speed`..8 × `contact_speed`
+    /// (the soft surface's speed-up, [`Self::touch_speed`]): on servos of 2e4 N·m/rad (an
+    /// iiwa under MuJoCo, 1.1e5 N/m at the TCP by this bound) 3.9 mm/s at 100 Hz, held to
+    /// 3.2 mm/s, instead of the rigid table's 0.4 mm/s, which took 25 s over the last
+    /// centimetre. It also bounds the stiffness estimate ([`Self::stiffness_ceiling`]).
     pub fn set_arm_stiffness(&mut self, stiffness: f64, halt_periods: usize) {
         self.arm_stiffness = stiffness;
         self.halt_periods = halt_periods.max(1) as u32;
@@ -393,7 +394,7 @@ impl ContactState {
             return 0.0;
         }
         if self.settling_touch() && self.secant_floor.is_finite() && self.secant_floor > self.stiffness {
-            self.secant_floor.min(settings.stiffness_max)
+            self.secant_floor.min(self.stiffness_ceiling(settings))
         } else {
             self.stiffness
         }
@@ -500,11 +501,10 @@ impl ContactState {
     ) -> NormalCommand {
         let pressing = -normal.dot(&self.force());
         self.learn(settings, pressing, period);
-        // No surface pushes back harder than the servos let the arm be pushed: where that bound
-        // is known it bounds the estimate too (sliding on a rigid tool read 5.4e5 N/m on 6e4).
-        if self.arm_stiffness.is_finite() {
-            self.stiffness = self.stiffness.min(self.arm_stiffness.max(settings.stiffness_min));
-        }
+        // The ceiling moves with the posture: an estimate held from ticks ago is kept under
+        // this tick's too (estimated only at its sites, the rigid tool's circle pressed
+        // 10.2 N off its target instead of 5.0 N).
+        self.stiffness = self.stiffness.min(self.stiffness_ceiling(settings));
         let mut event = ContactEvent::None;
         // Paper eq. 15–16 corrected (controller.md section 3): (Ḟd − k·e_F)/kf along the
         // normal; pressing above the target moves the tool away (into free space, positive).
@@ -626,12 +626,12 @@ impl ContactState {
                     // 1e5 N/m: the force law's first step overshot 157%).
                     if pressing >= floor {
                         self.learn_secant(settings, pressing, read, quiet);
-                    } else if self.arm_stiffness.is_finite() && self.arm_stiffness > self.stiffness {
+                    } else if self.arm_stiffness.is_finite() {
                         // No secant (the arm sprang back off the touch: soft servos under
                         // the arm's own inertia): the stiffest the arm can meet the surface,
                         // where it is known, keeps the force law's first steps from slamming
                         // the tool in (the prior, 1000 N/m, on 6e3 N/m pressed 16.6 N).
-                        self.stiffness = self.arm_stiffness.clamp(settings.stiffness_min, settings.stiffness_max);
+                        self.stiffness = self.stiffness.max(self.stiffness_ceiling(settings));
                     }
                     self.height_ref = f64::NAN;
                     force_law(self.stiffness)
@@ -695,7 +695,8 @@ impl ContactState {
                         };
                         if quiet && self.surface_in_band >= SURFACE_SETTLE_TIME {
                             if let Some(stiffness) = self.fitted_stiffness() {
-                                self.stiffness = stiffness.clamp(settings.stiffness_min, settings.stiffness_max);
+                                self.stiffness =
+                                    stiffness.clamp(settings.stiffness_min, self.stiffness_ceiling(settings));
                             }
                             self.slope_feed = self.slope_speed(normal, path_velocity);
                         }
@@ -872,6 +873,19 @@ impl ContactState {
         self.touch_speed
     }
 
+    /// The stiffest the estimate may read, N/m: `stiffness_max`, and where the servos'
+    /// stiffness is known the stiffest the arm can meet a surface with
+    /// ([`Self::set_arm_stiffness`]): no surface pushes back harder than the servos let the
+    /// arm be pushed (sliding on a rigid tool read 5.4e5 N/m on about 6e4). Every estimate
+    /// (the secant, the least-squares fit, the surface fit) is bounded by it.
+    fn stiffness_ceiling(&self, settings: &ContactSettings) -> f64 {
+        if self.arm_stiffness.is_finite() {
+            settings.stiffness_max.min(self.arm_stiffness.max(settings.stiffness_min))
+        } else {
+            settings.stiffness_max
+        }
+    }
+
     /// The approach's largest acceleration along the normal, m/s²: the tool's inertia on the
     /// sensor, m·a, under [`APPROACH_INERTIA_SHARE`] of the contact force `threshold` (N);
     /// unbounded with the tool's mass unknown. Why: a 50 g tool started at 5 cm/s in one
@@ -940,7 +954,7 @@ impl ContactState {
             self.secant_floor
         };
         if settings.stiffness_mode == StiffnessMode::Learned && estimate.is_finite() && estimate > 0.0 {
-            self.stiffness = estimate.clamp(settings.stiffness_min, settings.stiffness_max);
+            self.stiffness = estimate.clamp(settings.stiffness_min, self.stiffness_ceiling(settings));
             self.covariance = 1.0;
         }
     }
@@ -995,7 +1009,7 @@ impl ContactState {
             // dangerous side (the force law's gain k·K/K̂ grows with it), so one bad window
             // cannot collapse it; rising is never limited.
             let floor = self.stiffness * (-period / STIFFNESS_FALL_TIME).exp();
-            self.stiffness = estimate.max(floor).clamp(settings.stiffness_min, settings.stiffness_max);
+            self.stiffness = estimate.max(floor).clamp(settings.stiffness_min, self.stiffness_ceiling(settings));
         }
     }
 }

@@ -794,11 +794,12 @@ impl ControlTask {
         // contact's deflection too, and taking that back unloads the press: on a rigid tool
         // against servos of 2e4 N·m/rad (MuJoCo) the touch cycled 0.05 → 0.6 → 1.1 N and
         // back, every three ticks, and never reached the contact.
-        if self.controller.contact().feels_nothing() || state.flags & PLANT_COMMANDED_Q == 0 {
+        if state.flags & PLANT_COMMANDED_Q == 0 {
+            self.servo_lag = None;
+        } else if self.controller.contact().feels_nothing() {
             let n = self.controller.model().dof();
-            self.servo_lag = (state.flags & PLANT_COMMANDED_Q != 0)
-                .then(|| JointVector::from_column_slice(&state.q_commanded) - JointVector::from_column_slice(&state.q))
-                .filter(|lag| lag.iter().take(n).all(|x| x.is_finite()));
+            let lag = JointVector::from_column_slice(&state.q_commanded) - JointVector::from_column_slice(&state.q);
+            self.servo_lag = lag.iter().take(n).all(|x| x.is_finite()).then_some(lag);
         }
         if state.flags & PLANT_HOLDING != 0 {
             // The plant ignores commands while holding; keep the network's warm start honest.

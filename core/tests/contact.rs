@@ -473,3 +473,24 @@ fn with_the_tools_mass_known_the_approach_changes_speed_no_faster_than_its_inert
     let first = c.normal_speed(&s, &N, &(N * 0.02), &Vector3::zeros(), 0.02, Some(0.01), 5.0, 0.0, 8.0, 0.1, period);
     assert!((first.speed + s.approach_speed).abs() < 1e-12, "{first:?}");
 }
+
+#[test]
+fn with_the_servos_stiffness_known_no_estimate_reads_stiffer_than_the_arm() {
+    // A surface of 1e6 N/m behind servos whose bound at the TCP is 2e4 N/m (the line here
+    // has no servos, so its force really is that stiff): the secant, the least squares and
+    // the surface fit all read it, and each is held under the bound.
+    let s = settings();
+    let bound = 2e4;
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let mut line = Line { height: 0.002, surface: 0.0, stiffness: 1e6 };
+    let mut touched = false;
+    for _ in 0..600 {
+        c.set_arm_stiffness(bound, 1);
+        let f = line.force();
+        step(&mut c, &s, &mut line, &f, 5.0, 0.01);
+        touched |= c.phase() == Phase::Contact;
+        assert!(c.stiffness() <= bound, "{} N/m over the bound", c.stiffness());
+    }
+    assert!(touched && c.stiffness() > 0.5 * bound, "it pressed and learned: {} N/m", c.stiffness());
+}
