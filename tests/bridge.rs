@@ -222,8 +222,9 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
     wait_for(&inst, Duration::from_secs(20), |s| s["state_seq"].as_u64().unwrap_or(0) > 0);
     // Misses without the bridge, then with it streaming every tick to the control room.
     std::thread::sleep(Duration::from_secs(1));
-    // TACTUS_BRIDGE_SOAK_S lengthens both halves (the README's figure: 60).
-    let soak: f64 = std::env::var("TACTUS_BRIDGE_SOAK_S").ok().and_then(|s| s.parse().ok()).unwrap_or(6.0);
+    // 60 s each (the run: no tick and no order missing in 60 s at 1 kHz through
+    // the router over TLS); TACTUS_BRIDGE_SOAK_S shortens both halves while developing.
+    let soak: f64 = std::env::var("TACTUS_BRIDGE_SOAK_S").ok().and_then(|s| s.parse().ok()).unwrap_or(60.0);
     let (m0, s0, _) = misses(&inst);
     std::thread::sleep(Duration::from_secs_f64(soak));
     let (m1, s1, stalls1) = misses(&inst);
@@ -238,31 +239,85 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
         std::thread::sleep(Duration::from_millis(100));
     }
 
-    let read = room.run("intruder", &["read", "--seconds", &soak.to_string()]);
+    // The control room reads for the soak's length while the cell takes orders (a hold
+    // every second: each one an order on the orders stream).
+    let accepted_at_start = status(&inst).expect("status")["accepted"].as_u64().unwrap_or(0);
+    let read = std::thread::scope(|scope| {
+        let reader = scope.spawn(|| room.run("intruder", &["read", "--seconds", &soak.to_string()]));
+        let begun = Instant::now();
+        // (The reader's Python and its session take a second or two to start.)
+        std::thread::sleep(Duration::from_secs(3));
+        while begun.elapsed().as_secs_f64() < soak - 1.0 {
+            let out = tactus_system_tests::tactus(&["--instance", &inst, "hold"]);
+            assert!(out.status.success(), "hold: {}", String::from_utf8_lossy(&out.stderr));
+            std::thread::sleep(Duration::from_secs(1));
+        }
+        reader.join().expect("the control room's reader")
+    });
+    let orders_given = status(&inst).expect("status")["accepted"].as_u64().unwrap_or(0) - accepted_at_start;
     let (m2, s2, stalls2) = misses(&inst);
     println!("control room read: {read}");
     println!("bridge: {}", read["telemetry"]["last"]["bridge"]);
     println!("misses: {} in {} ticks without the bridge, {} in {} ticks with it", m1 - m0, s1 - s0, m2 - m1, s2 - s1);
-    // Telemetry at its configured rate (50 Hz), with bounded latency.
+    // Telemetry at its configured rate (50 Hz), with bounded latency; what the network
+    // dropped of it (drop, newest wins) is counted by the reader's miss listener and by
+    // the gaps in the bridge's numbering alike.
     let tel = &read["telemetry"];
     let rate = f(&tel["rate_hz"]);
     assert!((40.0..=52.0).contains(&rate), "telemetry at {rate} Hz, configured 50: {tel}");
     assert!(tel["encoding"].as_str().unwrap_or("").contains("tactus.status.v1"), "{tel}");
     assert!(f(&tel["latency_ms"]["p99"]) < 50.0, "telemetry latency: {tel}");
     assert_eq!(tel["last"]["instance"], inst.as_str());
-    // Every tick leaves the bridge (none lost before it, none refused by zenoh); on the way
-    // through the router a few may go (7 of 6,007 in one CI run on this VM, 0 of 60,066
-    // in a 60 s run): bounded here at 0.5%, never out of order or twice.
+    let dropped = &tel["dropped"];
+    assert_eq!(dropped["missing"], dropped["reported_missed"], "telemetry lost unreported: {dropped}");
+    // Every tick and every order arrives: none lost before the bridge, none refused by
+    // zenoh, and none missing at the reader (what the network lost, the reader took back
+    // from the bridge's cache), never out of order or twice.
     let trace = &read["trace"];
     assert!(f(&trace["rate_hz"]) > 900.0, "trace: {trace}");
     let bridge_side = &tel["last"]["bridge"];
     assert_eq!(bridge_side["ticks_lost_before_bridge"].as_u64(), Some(0), "{bridge_side}");
     assert_eq!(bridge_side["put_errors"].as_u64(), Some(0), "{bridge_side}");
-    let missing = trace["missing"].as_u64().unwrap_or(u64::MAX);
-    let received = trace["ticks"].as_u64().unwrap_or(0);
-    assert!(missing.saturating_mul(200) <= received, "ticks lost on the way: {trace}");
-    assert_eq!(trace["out_of_order"].as_u64(), Some(0), "ticks out of order: {trace}");
-    assert_eq!(trace["duplicates"].as_u64(), Some(0), "ticks twice: {trace}");
+    for (stream, v) in [("trace", trace), ("orders", &read["orders"])] {
+        assert_eq!(v["missing"].as_u64(), Some(0), "{stream}: lost on the way: {v}");
+        assert_eq!(v["reported_missed"].as_u64(), Some(0), "{stream}: a miss reported: {v}");
+        assert_eq!(v["out_of_order"].as_u64(), Some(0), "{stream}: out of order: {v}");
+        assert_eq!(v["duplicates"].as_u64(), Some(0), "{stream}: twice: {v}");
+    }
+    assert!(trace["ticks"].as_f64().unwrap_or(0.0) >= 0.9 * soak * 1000.0, "trace: {trace}");
+    assert!(orders_given >= 1, "no order was given during the read");
+    assert_eq!(read["orders"]["count"].as_u64(), Some(orders_given), "orders given {orders_given}: {}", read["orders"]);
+    // A reader that stops reading for longer than the bridge keeps ticks (8 s against
+    // recovery_ticks = 5000, 5 s at 1 kHz) is told what it missed, by its miss listener,
+    // tick for tick; one reading beside it at the same time misses nothing, and the bridge
+    // loses nothing before it: a stalled subscriber costs only itself.
+    let (stalled, beside) = std::thread::scope(|scope| {
+        let stalled = scope.spawn(|| {
+            room.run(
+                "intruder",
+                &["read", "--seconds", "14", "--stall-after", "2", "--stall-for", "8", "--linger", "2"],
+            )
+        });
+        let beside = room.run("intruder", &["read", "--seconds", "14", "--linger", "2"]);
+        (stalled.join().expect("the stalled reader"), beside)
+    });
+    println!("stalled reader: {}", stalled["trace"]);
+    println!("reader beside it: {}", beside["trace"]);
+    let st = &stalled["trace"];
+    let missed = st["missing"].as_u64().unwrap_or(0);
+    assert!(missed > 0, "an 8 s stall past a 5 s cache missed nothing: {st}");
+    assert_eq!(st["reported_missed"].as_u64(), Some(missed), "the stalled reader's misses, unreported: {st}");
+    assert_eq!(st["out_of_order"].as_u64(), Some(0), "{st}");
+    let bt = &beside["trace"];
+    assert_eq!(bt["missing"].as_u64(), Some(0), "the reader beside a stalled one lost ticks: {bt}");
+    assert!(bt["ticks"].as_u64().unwrap_or(0) > 12_000, "{bt}");
+    let bridge_then = &beside["telemetry"]["last"]["bridge"];
+    assert_eq!(bridge_then["ticks_lost_before_bridge"].as_u64(), Some(0), "{bridge_then}");
+    assert!(
+        bridge_then["ticks_resent"].as_u64().unwrap_or(0) > 0,
+        "the stalled reader took nothing back: {bridge_then}"
+    );
+
     // Queries: status, URDF, config, the bridge itself.
     assert_eq!(read["status"]["value"]["mode"].as_str().map(|m| m != "unknown"), Some(true), "{}", read["status"]);
     assert!(read["urdf"]["robot"].as_bool().unwrap_or(false), "{}", read["urdf"]);

@@ -21,10 +21,104 @@ use tactus_scope::frames::UrdfFrames;
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
+use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
 /// Between two polls of the daemon's services (the trace buffers seconds; this drains it
 /// 500 times a second).
 const POLL: Duration = Duration::from_millis(2);
+
+/// How often a stream says its newest sequence number (zenoh-ext's periodic heartbeat,
+/// which goes with `drop`): a subscriber that missed the last samples of a burst learns
+/// of it within this, and asks for them. Not the sporadic heartbeat: that one goes with
+/// `block`, and one reader that stopped reading then held the router's link from the
+/// bridge, and every other reader with it (measured: a reader beside one stalled for 8 s
+/// missed 2,512 ticks).
+const HEARTBEAT: Duration = Duration::from_millis(500);
+
+/// Orders the bridge keeps for a subscriber to take back (orders are rare: this is hours).
+const ORDERS_KEPT: usize = 1000;
+
+/// A stream every remote subscriber gets whole, through zenoh-ext's advanced publisher:
+/// each sample carries the publisher's sequence number, the last `kept` stay in a cache
+/// that answers an [advanced subscriber]'s recovery queries, and a heartbeat
+/// announces the newest number. A subscriber that misses a sample asks for it by number;
+/// one it asks for too late (older than the cache) is reported to it as missed by its
+/// sample-miss listener, never silently skipped.
+///
+/// The samples go with congestion control `drop`: a link or a subscriber that falls behind
+/// loses samples, not the bridge's time, and takes them back from the cache when it can
+/// (the replies go with `block`, zenoh-ext's default: they go to a reader that is reading,
+/// since it just asked). With `block`, one remote subscriber that stopped reading held the
+/// router's link from the bridge, so the bridge and every other subscriber with it, until
+/// zenoh closed the stalled session.
+///
+/// Beside the cache's queryable, a second one on the same key counts the recovery queries
+/// and the samples they asked for that the cache still held (zenoh-ext answers from its own
+/// cache and reports nothing): `resent` in the bridge's telemetry. It never replies, so a
+/// query still gets each sample once.
+///
+/// [advanced subscriber]: zenoh_ext::AdvancedSubscriber
+struct Recoverable {
+    publisher: AdvancedPublisher<'static>,
+    _counter: zenoh::query::Queryable<()>,
+    resent: Arc<RecoveryCount>,
+}
+
+/// What recovery queries asked of one [`Recoverable`].
+#[derive(Debug, Default)]
+pub struct RecoveryCount {
+    /// Samples put so far (the next one's sequence number).
+    put: std::sync::atomic::AtomicU64,
+    /// Recovery queries received.
+    pub queries: std::sync::atomic::AtomicU64,
+    /// Samples those queries asked for that were still in the cache (and so were sent again).
+    pub samples: std::sync::atomic::AtomicU64,
+}
+
+impl RecoveryCount {
+    /// `_sn=a..b` (either end open) against the cache's window `[put − kept, put)`: how many
+    /// of the asked-for samples it holds.
+    fn held(&self, parameters: &str, kept: u64) -> u64 {
+        let put = self.put.load(Ordering::Relaxed);
+        let range = parameters.split(';').find_map(|kv| kv.strip_prefix("_sn=")).unwrap_or("..");
+        let (a, b) = range.split_once("..").unwrap_or((range, range));
+        let first = a.parse::<u64>().unwrap_or(0).max(put.saturating_sub(kept));
+        let last = b.parse::<u64>().map_or(put, |b| (b + 1).min(put));
+        last.saturating_sub(first)
+    }
+}
+
+impl Recoverable {
+    fn declare(session: &zenoh::Session, key: &str, schema: &str, kept: usize) -> zenoh::Result<Self> {
+        let publisher = session
+            .declare_publisher(key.to_owned())
+            .encoding(json_encoding(schema))
+            .congestion_control(CongestionControl::Drop)
+            .cache(CacheConfig::default().max_samples(kept))
+            .sample_miss_detection(MissDetectionConfig::default().heartbeat(HEARTBEAT))
+            .publisher_detection()
+            .wait()?;
+        let id = publisher.id();
+        let resent = Arc::new(RecoveryCount::default());
+        let counting = resent.clone();
+        let _counter = session
+            .declare_queryable(format!("{key}/@adv/pub/{}/{}/**", id.zid(), id.eid()))
+            .callback(move |query| {
+                counting.queries.fetch_add(1, Ordering::Relaxed);
+                let held = counting.held(query.parameters().as_str(), kept as u64);
+                counting.samples.fetch_add(held, Ordering::Relaxed);
+            })
+            .wait()?;
+        Ok(Recoverable { publisher, _counter, resent })
+    }
+
+    /// Puts one sample; false if zenoh refused it.
+    fn put(&self, payload: String) -> bool {
+        let ok = self.publisher.put(payload).wait().is_ok();
+        self.resent.put.fetch_add(1, Ordering::Relaxed);
+        ok
+    }
+}
 
 /// What the daemon said about itself, with what the bridge built from it once.
 #[derive(Debug)]
@@ -165,17 +259,25 @@ pub fn publish(
     let source = Source::open(&instance, "bridge")?;
     let keys = InstanceKeys::new(&cfg.host, &instance);
     let z = |e: zenoh::Error| format!("zenoh: {e}");
-    // Telemetry is the newest status: under congestion a sample may go (Drop). The trace
-    // promises every tick and the orders every order: they wait for the link (Block; the
-    // trace service buffers 4096 ticks for this subscriber meanwhile, 4 s at 1 kHz, and what
-    // overflows it is counted in ticks_lost_before_bridge).
-    let declare = |key: &str, schema: &str, congestion: CongestionControl| {
-        session.declare_publisher(key.to_owned()).encoding(json_encoding(schema)).congestion_control(congestion).wait()
+    // Telemetry is the newest status: under congestion a sample may go (Drop), and a
+    // subscriber's sample-miss listener counts what went (sequence numbers, no cache). The
+    // trace promises every tick and the orders every order: what is lost past the bridge is
+    // sent again from the cache on the subscriber's request, or reported to it as missed
+    // (Recoverable). Before the bridge, the trace service buffers 4096 ticks for this
+    // subscriber (4 s at 1 kHz); what overflows it is counted in ticks_lost_before_bridge.
+    let telemetry = session
+        .declare_publisher(keys.telemetry.clone())
+        .encoding(json_encoding(schema::STATUS))
+        .congestion_control(CongestionControl::Drop)
+        .sample_miss_detection(MissDetectionConfig::default())
+        .wait()
+        .map_err(z)?;
+    let trace = if cfg.trace {
+        Some(Recoverable::declare(&session, &keys.trace, schema::TICK, cfg.recovery_ticks).map_err(z)?)
+    } else {
+        None
     };
-    let telemetry = declare(&keys.telemetry, schema::STATUS, CongestionControl::Drop).map_err(z)?;
-    let trace =
-        if cfg.trace { Some(declare(&keys.trace, schema::TICK, CongestionControl::Block).map_err(z)?) } else { None };
-    let orders = declare(&keys.orders, schema::ORDER, CongestionControl::Block).map_err(z)?;
+    let orders = Recoverable::declare(&session, &keys.orders, schema::ORDER, ORDERS_KEPT).map_err(z)?;
     let mut ros =
         if cfg.ros2.enabled { Some(Ros2Side::new(&session, &cfg, &instance, node_id).map_err(z)?) } else { None };
     let clock = UnixClock::now();
@@ -212,7 +314,7 @@ pub fn publish(
                     let mut v = tactus_scope::channels::tick_json(&r);
                     v["stamp_unix_ns"] = json!(clock.unix(r.stamp_ns));
                     v["bridge_unix_ns"] = json!(now_unix_ns());
-                    if p.put(v.to_string()).wait().is_err() {
+                    if !p.put(v.to_string()) {
                         put_errors += 1;
                     }
                     sent.1 += 1;
@@ -221,16 +323,28 @@ pub fn publish(
             }
             Event::Telemetry(t) => {
                 if telemetry_every.due(now) {
+                    sent.0 += 1;
                     let mut v = status_payload(&t, &instance, &cfg.host);
                     v["bridge_unix_ns"] = json!(now_unix_ns());
-                    v["bridge"] =
-                        json!({ "ticks_sent": sent.1, "ticks_lost_before_bridge": lost, "put_errors": put_errors });
+                    let count = |r: Option<&Recoverable>, f: fn(&RecoveryCount) -> &std::sync::atomic::AtomicU64| {
+                        r.map_or(0, |r| f(&r.resent).load(Ordering::Relaxed))
+                    };
+                    v["bridge"] = json!({
+                        "ticks_sent": sent.1,
+                        "ticks_lost_before_bridge": lost,
+                        "put_errors": put_errors,
+                        "telemetry_sent": sent.0,
+                        "recovery_queries": count(trace.as_ref(), |c| &c.queries) + count(Some(&orders), |c| &c.queries),
+                        "ticks_resent": count(trace.as_ref(), |c| &c.samples),
+                        "orders_resent": count(Some(&orders), |c| &c.samples),
+                    });
                     let _ = telemetry.put(v.to_string()).wait();
-                    sent.0 += 1;
                 }
             }
             Event::Order(o) => {
-                let _ = orders.put(tactus_scope::channels::order_json(&o).to_string()).wait();
+                if !orders.put(tactus_scope::channels::order_json(&o).to_string()) {
+                    put_errors += 1;
+                }
                 sent.2 += 1;
             }
         });

@@ -13,9 +13,15 @@ import json
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import zenoh
 from rosbags.typesys import Stores, get_typestore
+
+# The shipped example's reader: the test reads the bridge's streams the way it tells a
+# user to.
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "python" / "examples"))
+from remote_trace import Stream  # noqa: E402
 
 
 def config(args):
@@ -57,12 +63,15 @@ def get_one(session, key, timeout=3.0):
 def read(args):
     store = get_typestore(Stores.ROS2_JAZZY)
     prefix = f"tactus/{args.host}/{args.instance}"
-    telemetry, ticks, ros = [], [], {}
+    ros = {}
     session = zenoh.open(config(args))
-    # The trace into a FIFO drained at the end: zenoh's receiving thread never waits for
-    # Python at a thousand samples a second (the latency is taken from the telemetry).
-    trace_sub = session.declare_subscriber(f"{prefix}/trace", zenoh.handlers.FifoChannel(1_000_000))
-    subs = [session.declare_subscriber(f"{prefix}/telemetry", lambda s: telemetry.append((time.time_ns(), s)))]
+    stall = (args.stall_after, args.stall_for) if args.stall_for > 0 else None
+    keep = ("seq", "stamp_unix_ns", "bridge_unix_ns")
+    trace = Stream(session, f"{prefix}/trace", recover=True, keep=lambda v: {k: v[k] for k in keep}, stall=stall)
+    orders = Stream(session, f"{prefix}/orders", recover=True)
+    # Telemetry is the newest status (drop, newest wins): what goes is counted, not asked for.
+    telemetry = Stream(session, f"{prefix}/telemetry", recover=False)
+    subs = []
     ros_topics = {
         "joint_states": "sensor_msgs/msg/JointState",
         "wrench": "geometry_msgs/msg/WrenchStamped",
@@ -83,35 +92,36 @@ def read(args):
     time.sleep(args.seconds)
     for s in subs:
         s.undeclare()
-    while (sample := trace_sub.try_recv()) is not None:
-        ticks.append((None, sample))
-    trace_sub.undeclare()
+    # A heartbeat's time for the last samples' recovery, then stop.
+    time.sleep(args.linger)
+    for stream in (trace, orders, telemetry):
+        stream.close()
     out = {}
     # Telemetry: rate and latency (the bridge stamps each sample when it sends it; the
-    # namespaces share the host's clock).
-    t = [json.loads(s.payload.to_bytes()) for _, s in telemetry]
-    lat = [(rx - json.loads(s.payload.to_bytes())["bridge_unix_ns"]) / 1e6 for rx, s in telemetry]
+    # namespaces share the host's clock), and the samples dropped on the way (the bridge
+    # numbers them in bridge.telemetry_sent; the miss listener counts them too).
+    t = [v for _, v in telemetry.received]
+    lat = [(rx - v["bridge_unix_ns"]) / 1e6 for rx, v in telemetry.received]
+    rate = telemetry.rate_hz()
+    telemetry.received = [(None, {"n": v["bridge"]["telemetry_sent"]}) for v in t]
     out["telemetry"] = {
         "samples": len(t),
-        "rate_hz": len(t) / args.seconds,
-        "encoding": str(telemetry[0][1].encoding) if telemetry else None,
+        "rate_hz": rate,
+        "encoding": telemetry.encoding,
         "latency_ms": {"p50": percentile(lat, 50), "p99": percentile(lat, 99), "max": max(lat) if lat else None},
+        "dropped": telemetry.gaps("n"),
         "last": t[-1] if t else None,
     }
-    decoded_ticks = [json.loads(s.payload.to_bytes()) for _, s in ticks]
-    seqs = [t["seq"] for t in decoded_ticks]
-    plant_lat = [(t["bridge_unix_ns"] - t["stamp_unix_ns"]) / 1e6 for t in decoded_ticks]
-    # Missing: tick numbers between the first and the last received that never came;
-    # out of order: a tick received after a later one.
-    out["trace"] = {
-        "ticks": len(seqs),
-        "missing": (max(seqs) - min(seqs) + 1 - len(set(seqs))) if seqs else None,
-        "out_of_order": sum(1 for a, b in zip(seqs, seqs[1:]) if b < a),
-        "duplicates": len(seqs) - len(set(seqs)),
-        "rate_hz": len(seqs) / args.seconds,
+    ticks = [v for _, v in trace.received]
+    plant_lat = [(v["bridge_unix_ns"] - v["stamp_unix_ns"]) / 1e6 for v in ticks]
+    out["trace"] = dict(
+        trace.gaps("seq"),
+        ticks=len(ticks),
+        rate_hz=trace.rate_hz(),
         # From the plant's state to the bridge's put (the tick's own two stamps).
-        "plant_to_bridge_ms": {"p50": percentile(plant_lat, 50), "p99": percentile(plant_lat, 99)},
-    }
+        plant_to_bridge_ms={"p50": percentile(plant_lat, 50), "p99": percentile(plant_lat, 99)},
+    )
+    out["orders"] = orders.gaps("generation")
     status, err, enc = get_one(session, f"{prefix}/status")
     out["status"] = {"value": json.loads(status) if status else None, "error": err, "encoding": enc}
     urdf, err, _ = get_one(session, f"{prefix}/urdf")
@@ -193,6 +203,9 @@ def main():
     p.add_argument("--instance", required=True)
     p.add_argument("--domain", type=int, default=0)
     p.add_argument("--seconds", type=float, default=3.0)
+    p.add_argument("--linger", type=float, default=1.0, help="after --seconds, s to let recovery finish")
+    p.add_argument("--stall-after", type=float, default=0.0, help="the trace callback stalls once, after s")
+    p.add_argument("--stall-for", type=float, default=0.0, help="... for s (0: never)")
     p.add_argument("--key-peer")
     p.add_argument("--payload", default="{}")
     p.add_argument("--timeout", type=float, default=3.0)

@@ -55,6 +55,7 @@ struct RawBridge {
     instances: Vec<String>,
     telemetry_hz: f64,
     trace: bool,
+    recovery_ticks: usize,
     zenoh_config: String,
 }
 
@@ -65,6 +66,7 @@ impl Default for RawBridge {
             instances: Vec::new(),
             telemetry_hz: 50.0,
             trace: true,
+            recovery_ticks: 5000,
             zenoh_config: String::new(),
         }
     }
@@ -133,6 +135,10 @@ pub struct BridgeConfig {
     pub telemetry_hz: f64,
     /// Publish every tick of tactus-rt on `.../trace`.
     pub trace: bool,
+    /// Ticks the bridge keeps for a remote subscriber to take back what it missed on the
+    /// way (zenoh-ext's advanced publisher's cache; 5000: 5 s at 1 kHz, about 8 MB of JSON).
+    /// A tick missed longer ago than this is reported to the subscriber as missed.
+    pub recovery_ticks: usize,
     /// zenoh's own config file (mode, endpoints, TLS), `None`: zenoh's defaults.
     pub zenoh_config: Option<PathBuf>,
     /// Remote commanding.
@@ -225,6 +231,10 @@ impl BridgeConfig {
         if !(rhz > 0.0 && rhz <= 1000.0) {
             return Err(bad("ros2.rate_hz", rhz.to_string(), "must be in (0, 1000] Hz"));
         }
+        let kept = raw.bridge.recovery_ticks;
+        if !(1..=100_000).contains(&kept) {
+            return Err(bad("bridge.recovery_ticks", kept.to_string(), "must be 1 to 100000 ticks"));
+        }
         let zenoh_config = (!raw.bridge.zenoh_config.is_empty()).then(|| {
             let p = PathBuf::from(&raw.bridge.zenoh_config);
             if p.is_relative() {
@@ -238,6 +248,7 @@ impl BridgeConfig {
             instances: raw.bridge.instances,
             telemetry_hz: hz,
             trace: raw.bridge.trace,
+            recovery_ticks: kept,
             zenoh_config,
             remote: RemoteConfig { command: raw.remote.command, requests_per_s: rps, burst: raw.remote.burst },
             ros2: Ros2Config { enabled: raw.ros2.enabled, domain_id: raw.ros2.domain_id, rate_hz: rhz },
@@ -275,6 +286,7 @@ mod tests {
             ("[bridge]\nhost = \"h\"\ntelemetry_hz = 0.0\n", "bridge.telemetry_hz"),
             ("[bridge]\nhost = \"h\"\ntelemetry_hz = nan\n", "bridge.telemetry_hz"),
             ("[bridge]\nhost = \"h\"\ninstances = [\"a b\"]\n", "bridge.instances"),
+            ("[bridge]\nhost = \"h\"\nrecovery_ticks = 0\n", "bridge.recovery_ticks"),
             ("[bridge]\nhost = \"h\"\n[remote]\ncommand = [\"x/*\"]\n", "remote.command"),
             ("[bridge]\nhost = \"h\"\n[remote]\nrequests_per_s = -1.0\n", "remote.requests_per_s"),
             ("[bridge]\nhost = \"h\"\n[remote]\nburst = 0\n", "remote.burst"),
