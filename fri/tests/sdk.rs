@@ -1,0 +1,422 @@
+//! tactus-fri's messages against KUKA's own code: the FRI Client SDK 1.15, vendored as
+//! KUKA ships it (`tests/sdk/FRI-Client-SDK_Cpp-1.15.zip`, from github.com/lbr-stack/fri,
+//! branch `fri-1.15`, with its licence), unpacked and compiled here with the flags of the
+//! SDK's own GNU make build (`build/GNUMake/tools.mak`), and linked to a small harness
+//! (`tests/sdk/harness.cpp`, Tactus's) that runs one message through the SDK's
+//! `CommandMessageEncoder` and `MonitoringMessageDecoder`, or through nanopb with the SDK's
+//! field tables and joint-vector callbacks for the two directions the SDK's client has no
+//! code for. Needs gcc, g++ and unzip (Debian's).
+
+use prost::Message;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use tactus_fri::*;
+
+/// The SDK's compiler flags (`build/GNUMake/tools.mak`).
+const SDK_FLAGS: &[&str] = &[
+    "-O2",
+    "-DHAVE_SOCKLEN_T",
+    "-DPB_SYSTEM_HEADER=\"pb_syshdr.h\"",
+    "-DPB_FIELD_16BIT",
+    "-DHAVE_STDINT_H",
+    "-DHAVE_STDDEF_H",
+    "-DHAVE_STDBOOL_H",
+    "-DHAVE_STDLIB_H",
+    "-DHAVE_STRING_H",
+];
+
+fn run(what: &str, cmd: &mut Command) {
+    let out = cmd.output().unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(
+        out.status.success(),
+        "{what}:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The harness, built once per test binary from the vendored zip.
+fn harness() -> &'static Path {
+    static HARNESS: OnceLock<PathBuf> = OnceLock::new();
+    HARNESS.get_or_init(|| {
+        let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/sdk");
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fri-sdk-1.15-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("obj")).expect("scratch dir");
+        run(
+            "unzip the SDK",
+            Command::new("unzip")
+                .arg("-q")
+                .arg(here.join("FRI-Client-SDK_Cpp-1.15.zip"))
+                .arg("-d")
+                .arg(dir.join("sdk")),
+        );
+        let src = dir.join("sdk/src");
+        let includes: Vec<String> =
+            [dir.join("sdk/include"), src.join("nanopb-0.2.8"), src.join("protobuf_gen"), src.join("protobuf")]
+                .iter()
+                .map(|p| format!("-I{}", p.display()))
+                .collect();
+        let c = [
+            "nanopb-0.2.8/pb_encode.c",
+            "nanopb-0.2.8/pb_decode.c",
+            "protobuf_gen/FRIMessages.pb.c",
+            "protobuf/pb_frimessages_callbacks.c",
+        ];
+        run(
+            "gcc (the SDK's nanopb and its generated tables)",
+            Command::new("gcc")
+                .current_dir(dir.join("obj"))
+                .args(SDK_FLAGS)
+                .args(&includes)
+                .arg("-c")
+                .args(c.map(|f| src.join(f))),
+        );
+        let cpp = [
+            src.join("protobuf/friCommandMessageEncoder.cpp"),
+            src.join("protobuf/friMonitoringMessageDecoder.cpp"),
+            here.join("harness.cpp"),
+        ];
+        run(
+            "g++ (the SDK's encoder and decoder, the harness)",
+            Command::new("g++").current_dir(dir.join("obj")).args(SDK_FLAGS).args(&includes).arg("-c").args(cpp),
+        );
+        let objects: Vec<PathBuf> =
+            std::fs::read_dir(dir.join("obj")).expect("objects").map(|e| e.expect("entry").path()).collect();
+        let exe = dir.join("harness");
+        run("link the harness", Command::new("g++").arg("-o").arg(&exe).args(&objects));
+        exe
+    })
+}
+
+/// Runs the harness in `mode` with `input`; (success, stdout).
+fn sdk(mode: &str, input: &str) -> (bool, String) {
+    let mut child = Command::new(harness())
+        .arg(mode)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run the harness");
+    child.stdin.take().expect("stdin").write_all(input.as_bytes()).expect("write");
+    let out = child.wait_with_output().expect("harness");
+    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+fn unhex(s: &str) -> Vec<u8> {
+    (0..s.len() / 2).map(|i| u8::from_str_radix(&s[2 * i..2 * i + 2], 16).expect("hex")).collect()
+}
+
+/// The harness's text: key → values.
+type Fields = BTreeMap<String, Vec<f64>>;
+
+fn parse(text: &str) -> Fields {
+    text.lines()
+        .filter_map(|l| {
+            let mut it = l.split_whitespace();
+            let key = it.next()?.to_owned();
+            Some((key, it.map(|v| v.parse::<f64>().expect("a number")).collect()))
+        })
+        .collect()
+}
+
+fn text(fields: &Fields) -> String {
+    fields
+        .iter()
+        .map(|(k, v)| format!("{k} {}\n", v.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(" ")))
+        .collect()
+}
+
+fn header_fields(h: &MessageHeader) -> Vec<f64> {
+    vec![h.message_identifier.into(), h.sequence_counter.into(), h.reflected_sequence_counter.into()]
+}
+
+/// What the harness prints for (or reads as) a command message.
+fn command_fields(m: &FriCommandMessage) -> Fields {
+    let mut f = Fields::new();
+    f.insert("header".into(), header_fields(&m.header));
+    if let Some(d) = &m.command_data {
+        if let Some(p) = &d.joint_position {
+            f.insert("position".into(), p.value.clone());
+        }
+        if let Some(t) = &d.joint_torque {
+            f.insert("torque".into(), t.value.clone());
+        }
+        if let Some(w) = &d.cartesian_wrench_feed_forward {
+            f.insert("wrench".into(), w.element.clone());
+        }
+    }
+    f
+}
+
+/// What the harness prints for (or reads as) a monitoring message.
+fn monitoring_fields(m: &FriMonitoringMessage) -> Fields {
+    let mut f = Fields::new();
+    f.insert("header".into(), header_fields(&m.header));
+    if let Some(c) = &m.connection_info {
+        f.insert("connection".into(), vec![c.session_state.into(), c.quality.into()]);
+        if let Some(p) = c.send_period {
+            f.insert("send_period".into(), vec![p.into()]);
+        }
+        if let Some(r) = c.receive_multiplier {
+            f.insert("receive_multiplier".into(), vec![r.into()]);
+        }
+    }
+    if let Some(r) = &m.robot_info {
+        let mut put = |k: &str, v: Option<i32>| {
+            if let Some(v) = v {
+                f.insert(k.into(), vec![v.into()]);
+            }
+        };
+        put("joints", r.number_of_joints);
+        put("safety", r.safety_state);
+        put("operation_mode", r.operation_mode);
+        put("control_mode", r.control_mode);
+        f.insert("drive".into(), r.drive_state.iter().map(|&d| d.into()).collect());
+    }
+    if let Some(d) = &m.monitor_data {
+        for (k, v) in [
+            ("measured_position", &d.measured_joint_position),
+            ("measured_torque", &d.measured_torque),
+            ("commanded_position", &d.commanded_joint_position),
+            ("commanded_torque", &d.commanded_torque),
+            ("external_torque", &d.external_torque),
+        ] {
+            if let Some(v) = v {
+                f.insert(k.into(), v.value.clone());
+            }
+        }
+        if let Some(t) = &d.timestamp {
+            f.insert("timestamp".into(), vec![t.sec.into(), t.nanosec.into()]);
+        }
+    }
+    if let Some(p) = &m.ipo_data {
+        if let Some(v) = &p.joint_position {
+            f.insert("ipo_position".into(), v.value.clone());
+        }
+        if let Some(v) = p.client_command_mode {
+            f.insert("client_command_mode".into(), vec![v.into()]);
+        }
+        if let Some(v) = p.overlay_type {
+            f.insert("overlay_type".into(), vec![v.into()]);
+        }
+        if let Some(v) = p.tracking_performance {
+            f.insert("tracking_performance".into(), vec![v]);
+        }
+    }
+    f
+}
+
+fn sevens(base: f64) -> [f64; LBR_JOINTS] {
+    std::array::from_fn(|i| base + 0.1 * i as f64 - 0.0123456789 * (i * i) as f64)
+}
+
+fn commands() -> Vec<FriCommandMessage> {
+    let hdr = MessageHeader { message_identifier: 0, sequence_counter: 0, reflected_sequence_counter: 0 };
+    let data = |p: bool, t: bool, w: bool| MessageCommandData {
+        joint_position: p.then(|| joints(sevens(-1.2))),
+        cartesian_wrench_feed_forward: w.then(|| CartesianVector { element: vec![1.5, -2.0, 5.0, 0.1, -0.2, 0.3] }),
+        joint_torque: t.then(|| joints(sevens(3.7))),
+        commanded_transformations: vec![],
+        write_io_request: vec![],
+    };
+    let mut out = vec![
+        // The monitoring states' answer: a header only.
+        answer(&MessageHeader { sequence_counter: 7, ..hdr }, 0, None),
+        answer(&MessageHeader { sequence_counter: 41, ..hdr }, 12, Some(data(true, false, false))),
+        answer(&MessageHeader { sequence_counter: u32::MAX, ..hdr }, 4_000_000_000, Some(data(true, true, false))),
+        answer(&MessageHeader { sequence_counter: 4_000_000_000, ..hdr }, 41, Some(data(true, true, true))),
+        answer(&MessageHeader { sequence_counter: 1, ..hdr }, 1, Some(data(true, false, true))),
+    ];
+    // Values that stress the encoding: ±0, tiny and huge, a limit's worth of rad.
+    let mut edge = data(true, true, false);
+    edge.joint_position =
+        Some(joints([0.0, -0.0, 1e-300, -2.9670597283903604, 1e300, f64::MIN_POSITIVE, std::f64::consts::PI]));
+    out.push(answer(&MessageHeader { sequence_counter: 99, ..hdr }, 98, Some(edge)));
+    out
+}
+
+fn monitorings() -> Vec<FriMonitoringMessage> {
+    let hdr = MessageHeader {
+        message_identifier: LBR_MONITORING_MESSAGE_ID,
+        sequence_counter: 1234,
+        reflected_sequence_counter: 1233,
+    };
+    let full = FriMonitoringMessage {
+        header: hdr,
+        robot_info: Some(RobotInfo {
+            number_of_joints: Some(7),
+            safety_state: Some(SafetyState::NormalOperation as i32),
+            drive_state: vec![DriveState::Active as i32; LBR_JOINTS],
+            operation_mode: Some(OperationMode::AutomaticMode as i32),
+            control_mode: Some(ControlMode::JointImpedanceControlmode as i32),
+        }),
+        monitor_data: Some(MessageMonitorData {
+            measured_joint_position: Some(joints(sevens(0.3))),
+            measured_torque: Some(joints(sevens(-5.0))),
+            commanded_joint_position: Some(joints(sevens(0.31))),
+            commanded_torque: Some(joints(sevens(-4.0))),
+            external_torque: Some(joints(sevens(0.02))),
+            read_io_request: vec![],
+            timestamp: Some(TimeStamp { sec: 1_797_816_419, nanosec: 531_392_510 }),
+        }),
+        connection_info: Some(ConnectionInfo {
+            session_state: SessionState::CommandingActive as i32,
+            quality: ConnectionQuality::Excellent as i32,
+            send_period: Some(10),
+            receive_multiplier: Some(1),
+        }),
+        ipo_data: Some(MessageIpoData {
+            joint_position: Some(joints(sevens(0.305))),
+            client_command_mode: Some(ClientCommandMode::Position as i32),
+            overlay_type: Some(OverlayType::Joint as i32),
+            tracking_performance: Some(0.987654321),
+        }),
+        requested_transformations: vec![],
+        end_of_message_data: None,
+    };
+    // A monitoring state's message: no ipo data, a mixed drive state, T1.
+    let mut monitoring = full.clone();
+    monitoring.ipo_data = None;
+    monitoring.connection_info = Some(ConnectionInfo {
+        session_state: SessionState::MonitoringWait as i32,
+        quality: ConnectionQuality::Fair as i32,
+        send_period: Some(1),
+        receive_multiplier: None,
+    });
+    if let Some(r) = monitoring.robot_info.as_mut() {
+        r.drive_state = vec![2, 2, 1, 0, 2, 2, 2];
+        r.operation_mode = Some(OperationMode::TestMode1 as i32);
+        r.control_mode = Some(ControlMode::PositionControlmode as i32);
+    }
+    // The least a robot sends: a header and the session.
+    let bare = FriMonitoringMessage {
+        header: MessageHeader { sequence_counter: 0, reflected_sequence_counter: 0, ..hdr },
+        robot_info: None,
+        monitor_data: None,
+        connection_info: Some(ConnectionInfo {
+            session_state: SessionState::Idle as i32,
+            quality: ConnectionQuality::Poor as i32,
+            send_period: None,
+            receive_multiplier: None,
+        }),
+        ipo_data: None,
+        requested_transformations: vec![],
+        end_of_message_data: None,
+    };
+    vec![full, monitoring, bare]
+}
+
+#[test]
+fn commands_encode_byte_for_byte_as_the_sdks_encoder_writes_them() {
+    for m in commands() {
+        let (ok, out) = sdk("encode-command", &text(&command_fields(&m)));
+        assert!(ok, "the SDK's encoder failed: {out}");
+        assert_eq!(hex(&m.encode_to_vec()), out.trim(), "{m:?}");
+    }
+}
+
+#[test]
+fn monitoring_messages_encode_byte_for_byte_as_nanopb_writes_them_from_the_sdks_tables() {
+    for m in monitorings() {
+        let (ok, out) = sdk("encode-monitor", &text(&monitoring_fields(&m)));
+        assert!(ok, "nanopb's encoder failed: {out}");
+        assert_eq!(hex(&m.encode_to_vec()), out.trim(), "{m:?}");
+    }
+}
+
+#[test]
+fn the_sdks_decoder_reads_our_monitoring_messages_value_for_value() {
+    for m in monitorings() {
+        let (ok, out) = sdk("decode-monitor", &hex(&m.encode_to_vec()));
+        assert!(ok, "the SDK's decoder refused our message: {out}");
+        assert_eq!(parse(&out), monitoring_fields(&m));
+    }
+}
+
+#[test]
+fn we_read_the_sdks_commands_and_nanopbs_monitoring_messages_value_for_value() {
+    for m in commands() {
+        let mut expected = command_fields(&m);
+        expected.insert(
+            "header".into(),
+            vec![f64::from(LBR_COMMAND_MESSAGE_ID), expected["header"][1], expected["header"][2]],
+        );
+        let (ok, out) = sdk("encode-command", &text(&expected));
+        assert!(ok, "{out}");
+        let ours = decode_command(&unhex(out.trim())).expect("a command the SDK wrote");
+        assert_eq!(command_fields(&ours), expected);
+        // And nanopb reads our encoding of it back as the same values.
+        let (ok, back) = sdk("decode-command", &hex(&ours.encode_to_vec()));
+        assert!(ok, "{back}");
+        assert_eq!(parse(&back), expected);
+    }
+    for m in monitorings() {
+        let (ok, out) = sdk("encode-monitor", &text(&monitoring_fields(&m)));
+        assert!(ok, "{out}");
+        let ours = decode_monitoring(&unhex(out.trim())).expect("a message nanopb wrote");
+        assert_eq!(ours, m);
+    }
+}
+
+/// The monitoring message a test mangles.
+fn full_monitoring() -> FriMonitoringMessage {
+    monitorings().remove(0)
+}
+
+#[test]
+fn a_bad_datagram_is_refused_by_name_where_the_sdk_would_misread_it() {
+    let good = full_monitoring().encode_to_vec();
+    // Truncated: prost refuses it, and so does the SDK's decoder.
+    let cut = &good[..good.len() - 5];
+    assert!(matches!(decode_monitoring(cut), Err(WireError::Malformed { .. })), "{:?}", decode_monitoring(cut));
+    assert!(!sdk("decode-monitor", &hex(cut)).0, "the SDK took a truncated message");
+    // The command direction's identifier on a monitoring message.
+    let mut m = full_monitoring();
+    m.header.message_identifier = LBR_COMMAND_MESSAGE_ID;
+    assert_eq!(
+        decode_monitoring(&m.encode_to_vec()),
+        Err(WireError::WrongIdentifier { found: LBR_COMMAND_MESSAGE_ID, expected: LBR_MONITORING_MESSAGE_ID })
+    );
+    // 6 and 8 joint values: the SDK decodes them without a word (its 7-slot buffer wraps,
+    // shifting every later value); we refuse them, naming the field.
+    for n in [6usize, 8] {
+        let mut m = full_monitoring();
+        if let Some(d) = m.monitor_data.as_mut() {
+            d.measured_joint_position = Some(JointValues { value: (0..n).map(|i| i as f64).collect() });
+        }
+        let bytes = m.encode_to_vec();
+        assert_eq!(
+            decode_monitoring(&bytes),
+            Err(WireError::JointCount { field: "monitorData.measuredJointPosition", count: n })
+        );
+        let (ok, out) = sdk("decode-monitor", &hex(&bytes));
+        assert!(ok, "the SDK refuses {n} values after all: {out}");
+    }
+    // NaN.
+    let mut m = full_monitoring();
+    if let Some(d) = m.monitor_data.as_mut() {
+        let mut v = sevens(0.0);
+        v[3] = f64::NAN;
+        d.external_torque = Some(joints(v));
+    }
+    assert!(matches!(
+        decode_monitoring(&m.encode_to_vec()),
+        Err(WireError::NotFinite { field: "monitorData.externalTorque", joint: 3, .. })
+    ));
+    // Longer than the SDK's buffer.
+    assert_eq!(decode_monitoring(&[0u8; 1501]), Err(WireError::TooLong(1501)));
+    // A command with a 5-element wrench.
+    let mut c = commands().remove(3);
+    if let Some(d) = c.command_data.as_mut() {
+        d.cartesian_wrench_feed_forward = Some(CartesianVector { element: vec![0.0; 5] });
+    }
+    assert!(matches!(decode_command(&c.encode_to_vec()), Err(WireError::JointCount { count: 5, .. })));
+}
