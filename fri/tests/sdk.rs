@@ -38,14 +38,22 @@ fn run(what: &str, cmd: &mut Command) {
     );
 }
 
-/// The harness, built once per test binary from the vendored zip.
-fn harness() -> &'static Path {
-    static HARNESS: OnceLock<PathBuf> = OnceLock::new();
-    HARNESS.get_or_init(|| {
+/// The SDK's programs, built once per test binary from the vendored zip: the harness and
+/// the SDK's example `LBRJointSineOverlay` app.
+struct Sdk {
+    harness: PathBuf,
+    sine_app: PathBuf,
+}
+
+fn built() -> &'static Sdk {
+    static SDK: OnceLock<Sdk> = OnceLock::new();
+    SDK.get_or_init(|| {
         let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/sdk");
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fri-sdk-1.15-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(dir.join("obj")).expect("scratch dir");
+        for sub in ["lib", "harness", "sine"] {
+            std::fs::create_dir_all(dir.join(sub)).expect("scratch dir");
+        }
         run(
             "unzip the SDK",
             Command::new("unzip")
@@ -55,41 +63,73 @@ fn harness() -> &'static Path {
                 .arg(dir.join("sdk")),
         );
         let src = dir.join("sdk/src");
-        let includes: Vec<String> =
-            [dir.join("sdk/include"), src.join("nanopb-0.2.8"), src.join("protobuf_gen"), src.join("protobuf")]
-                .iter()
-                .map(|p| format!("-I{}", p.display()))
+        let includes: Vec<String> = [
+            dir.join("sdk/include"),
+            src.join("nanopb-0.2.8"),
+            src.join("protobuf_gen"),
+            src.join("protobuf"),
+            src.join("base"),
+        ]
+        .iter()
+        .map(|p| format!("-I{}", p.display()))
+        .collect();
+        let files = |folder: &Path, ext: &str| -> Vec<PathBuf> {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(folder)
+                .expect("SDK folder")
+                .map(|e| e.expect("entry").path())
+                .filter(|p| p.extension().is_some_and(|e| e == ext))
                 .collect();
+            v.sort();
+            v
+        };
+        let compile = |what: &str, compiler: &str, out: &str, sources: Vec<PathBuf>| {
+            run(
+                what,
+                Command::new(compiler)
+                    .current_dir(dir.join(out))
+                    .args(SDK_FLAGS)
+                    .args(&includes)
+                    .arg("-c")
+                    .args(sources),
+            );
+        };
         let c = [
             "nanopb-0.2.8/pb_encode.c",
             "nanopb-0.2.8/pb_decode.c",
             "protobuf_gen/FRIMessages.pb.c",
             "protobuf/pb_frimessages_callbacks.c",
         ];
-        run(
+        compile(
             "gcc (the SDK's nanopb and its generated tables)",
-            Command::new("gcc")
-                .current_dir(dir.join("obj"))
-                .args(SDK_FLAGS)
-                .args(&includes)
-                .arg("-c")
-                .args(c.map(|f| src.join(f))),
+            "gcc",
+            "lib",
+            c.iter().map(|f| src.join(f)).collect(),
         );
-        let cpp = [
-            src.join("protobuf/friCommandMessageEncoder.cpp"),
-            src.join("protobuf/friMonitoringMessageDecoder.cpp"),
-            here.join("harness.cpp"),
-        ];
-        run(
-            "g++ (the SDK's encoder and decoder, the harness)",
-            Command::new("g++").current_dir(dir.join("obj")).args(SDK_FLAGS).args(&includes).arg("-c").args(cpp),
+        let cpp: Vec<PathBuf> = ["protobuf", "base", "client_lbr", "client_trafo", "connection"]
+            .iter()
+            .flat_map(|d| files(&src.join(d), "cpp"))
+            .collect();
+        compile("g++ (the SDK's client library)", "g++", "lib", cpp);
+        compile("g++ (the harness)", "g++", "harness", vec![here.join("harness.cpp")]);
+        compile(
+            "g++ (the SDK's LBRJointSineOverlay example)",
+            "g++",
+            "sine",
+            files(&dir.join("sdk/example/LBRJointSineOverlay"), "cpp"),
         );
-        let objects: Vec<PathBuf> =
-            std::fs::read_dir(dir.join("obj")).expect("objects").map(|e| e.expect("entry").path()).collect();
-        let exe = dir.join("harness");
-        run("link the harness", Command::new("g++").arg("-o").arg(&exe).args(&objects));
-        exe
+        let link = |name: &str, folder: &str| -> PathBuf {
+            let exe = dir.join(name);
+            let mut objects = files(&dir.join("lib"), "o");
+            objects.extend(files(&dir.join(folder), "o"));
+            run(&format!("link {name}"), Command::new("g++").arg("-o").arg(&exe).args(&objects));
+            exe
+        };
+        Sdk { harness: link("harness-bin", "harness"), sine_app: link("LBRJointSineOverlayApp", "sine") }
     })
+}
+
+fn harness() -> &'static Path {
+    &built().harness
 }
 
 /// Runs the harness in `mode` with `input`; (success, stdout).
@@ -419,4 +459,143 @@ fn a_bad_datagram_is_refused_by_name_where_the_sdk_would_misread_it() {
         d.cartesian_wrench_feed_forward = Some(CartesianVector { element: vec![0.0; 5] });
     }
     assert!(matches!(decode_command(&c.encode_to_vec()), Err(WireError::JointCount { count: 5, .. })));
+}
+
+/// The SDK's own example client, `LBRJointSineOverlayApp` with its defaults (port 30200,
+/// joint A4, 0.25 Hz, 0.04 rad, filter 0.99), against [`RobotSession`] on UDP at 100 Hz
+/// with a robot whose joints go where they are commanded: the session walks to
+/// `COMMANDING_ACTIVE` on the app's answers and holds it EXCELLENT, and A4 follows the
+/// app's sine to the last bit of its recurrence while the other joints stay on the
+/// interpolator.
+#[test]
+fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active() {
+    use std::net::UdpSocket;
+    use std::time::{Duration, Instant};
+    use tactus_fri::robot::*;
+    let app_addr = "127.0.0.1:30200";
+    let mut app =
+        Command::new(&built().sine_app).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("the app");
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("the robot's socket");
+    let period = Duration::from_millis(10);
+    let settings = RobotSettings {
+        send_period_ms: 10,
+        overlay_at_once: true,
+        commanding_wait_periods: 10,
+        // The iiwa 7 R800's datasheet speeds.
+        speed_limits: [98.0, 98.0, 100.0, 130.0, 140.0, 180.0, 180.0].map(f64::to_radians),
+        control_mode: ControlMode::PositionControlmode,
+    };
+    let mut robot = RobotSession::new(settings);
+    let ipo = [0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0];
+    let mut q = ipo;
+    let mut states = Vec::new();
+    // (the monitoring message's number it answered, the positions taken)
+    let mut taken: Vec<(u32, [f64; LBR_JOINTS])> = Vec::new();
+    let mut first_active = None;
+    let mut worst = ConnectionQuality::Excellent;
+    let start = Instant::now();
+    let mut next = start;
+    let mut buf = [0u8; MAX_MESSAGE_BYTES];
+    // Counters and quality on entering COMMANDING_ACTIVE and just before the close.
+    let (mut at_active, mut before_close) = (None, None);
+    for k in 0..600u32 {
+        if k == 580 {
+            before_close = Some((robot.counters(), robot.quality()));
+            robot.close();
+        }
+        let m = robot.next_message(&RobotMeasurement {
+            position: q,
+            torque: [0.0; LBR_JOINTS],
+            external_torque: [0.0; LBR_JOINTS],
+            ipo_position: ipo,
+            timestamp: (1_797_800_000 + k / 100, (k % 100) * 10_000_000),
+        });
+        if states.last() != Some(&robot.state()) {
+            states.push(robot.state());
+            if robot.state() == SessionState::CommandingActive {
+                at_active = Some(robot.counters());
+                first_active = Some(m.header.sequence_counter);
+            }
+        }
+        if robot.state() == SessionState::CommandingActive {
+            worst = worst.min(robot.quality());
+        }
+        socket.send_to(&m.encode_to_vec(), app_addr).expect("send");
+        next += period;
+        // Answers until the next message is due.
+        loop {
+            let left = next.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            socket.set_read_timeout(Some(left)).expect("timeout");
+            match socket.recv_from(&mut buf) {
+                Ok((n, _)) => {
+                    let answer = decode_command(&buf[..n]).expect("the app's answer decodes");
+                    if let Some(p) = robot.on_answer(&answer) {
+                        q = p;
+                        taken.push((answer.header.reflected_sequence_counter, p));
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+    }
+    // Closed: the app quits.
+    let quit = Instant::now();
+    while app.try_wait().expect("wait").is_none() && quit.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = app.kill();
+    let out = app.wait_with_output().expect("the app's output");
+    let log = String::from_utf8_lossy(&out.stdout);
+    println!("states {states:?}, counters {:?}, {} commands taken", robot.counters(), taken.len());
+    assert_eq!(
+        states,
+        [
+            SessionState::MonitoringWait,
+            SessionState::MonitoringReady,
+            SessionState::CommandingWait,
+            SessionState::CommandingActive,
+            SessionState::Idle
+        ],
+        "{log}"
+    );
+    // The overlay held: never ended, quality GOOD or better throughout (the app is an
+    // ordinary process on a shared VM: a late answer grades a window GOOD, not worse),
+    // EXCELLENT at the end.
+    let (active, (last, quality)) = (at_active.expect("active"), before_close.expect("closed"));
+    let late = (last.unanswered - active.unanswered, last.stale - active.stale);
+    println!("during the overlay: {} unanswered in time, {} answered late; worst quality {worst:?}", late.0, late.1);
+    assert_eq!(robot.counters().overlays_ended, 0, "{:?}", robot.last_end());
+    assert!(worst >= ConnectionQuality::Good, "quality fell to {worst:?} in the overlay");
+    assert_eq!(quality, ConnectionQuality::Excellent);
+    assert!(late.0 * 100 <= last.sent - active.sent, "{active:?} → {last:?}");
+    assert!(taken.len() > 400, "{} commands taken", taken.len());
+    // The app's recurrence (LBRJointSineOverlayClient::command), from MONITORING_READY.
+    // The app runs command() once per message of COMMANDING_ACTIVE, answered in time or
+    // not: the n-th message's command carries the recurrence's n-th offset.
+    let step = 2.0 * std::f64::consts::PI * 0.25 * 0.01;
+    let (mut offset, mut phi) = (0.0f64, 0.0f64);
+    let mut offsets = Vec::new();
+    for _ in 0..=600 {
+        let new_offset = 0.04 * phi.sin();
+        offset = offset * 0.99 + new_offset * (1.0 - 0.99);
+        phi += step;
+        if phi >= 2.0 * std::f64::consts::PI {
+            phi -= 2.0 * std::f64::consts::PI;
+        }
+        offsets.push(offset);
+    }
+    let first = first_active.expect("active");
+    let mut largest = 0.0f64;
+    for (seq, p) in &taken {
+        let offset = offsets[(seq - first) as usize];
+        for j in 0..LBR_JOINTS {
+            let expected = if j == 3 { ipo[j] + offset } else { ipo[j] };
+            assert!((p[j] - expected).abs() <= 1e-12, "joint {j}: {} against the app's {expected}", p[j]);
+        }
+        largest = largest.max(offset.abs());
+    }
+    assert!(largest > 0.005, "A4 hardly moved: {largest} rad");
 }
