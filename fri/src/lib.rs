@@ -3,11 +3,14 @@
 //! This crate is the protocol's message layer: the messages ([`messages`]), and their
 //! decoding with the checks a datagram from the network needs before anything acts on it
 //! (the identifier, exactly [`LBR_JOINTS`] finite values in every joint vector, the SDK's
-//! size limit); and the robot's end of a session ([`robot`]), for a simulator that plays
-//! the robot. `tests/sdk.rs` builds KUKA's SDK from its source (vendored under
+//! size limit); the client's end of a session ([`client`]: tactusd's joint rates turned
+//! into the absolute positions the robot takes, held to the joints' limits, and an answer
+//! to every message); and the robot's end ([`robot`]), for a simulator that plays the
+//! robot. `tests/sdk.rs` builds KUKA's SDK from its source (vendored under
 //! `tests/sdk/`, with its licence) and checks both directions byte for byte against the
 //! SDK's own encoder and decoder.
 
+pub mod client;
 pub mod messages;
 pub mod robot;
 
