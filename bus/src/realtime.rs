@@ -124,14 +124,25 @@ pub fn place_current_thread(placement: &CpuPlacement) -> Result<Option<Vec<usize
     Ok(Some(cpus))
 }
 
-/// SCHED_FIFO at `priority` (1..=99) for the calling thread.
+/// SCHED_FIFO at `priority` (1..=99) for the calling thread, through the thread-priority
+/// crate: the one way every Tactus process sets it (tactus-rt, the simulator's loop, the
+/// benchmarks).
 pub fn set_fifo(priority: i32) -> Result<(), String> {
-    let param = libc::sched_param { sched_priority: priority };
-    // SAFETY: sched_param is plain data; pid 0 is the calling thread.
-    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
-        return Err(format!("SCHED_FIFO priority {priority} refused: {}", std::io::Error::last_os_error()));
-    }
-    Ok(())
+    use thread_priority::{
+        set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
+        ThreadPriorityValue, ThreadSchedulePolicy,
+    };
+    let value = u8::try_from(priority)
+        .ok()
+        .filter(|p| (1..=99).contains(p))
+        .and_then(|p| ThreadPriorityValue::try_from(p).ok())
+        .ok_or_else(|| format!("SCHED_FIFO priority {priority}: must be 1 to 99"))?;
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Crossplatform(value),
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    )
+    .map_err(|e| format!("SCHED_FIFO priority {priority} refused: {e:?}"))
 }
 
 /// Timer slack of the calling thread, ns (the kernel may add this much to a sleep of a

@@ -404,6 +404,20 @@ pub fn event(node: &Node<Ipc>, name: &str) -> Result<Event, ServiceError> {
         .map_err(|e| open_err("event", name, e))
 }
 
+/// An event service of this process alone (its name carries `owner`, `tag` and the
+/// process id) and a listener on it, for the tests of waits (`bus/tests/wait.rs`, the
+/// daemon's loop): nothing else opens it, so only the test notifies it.
+pub fn private_listener(
+    owner: &str,
+    tag: &str,
+) -> Result<(Node<Ipc>, Event, iceoryx2::port::listener::Listener<Ipc>), String> {
+    let name = format!("{owner}-{tag}-{}", std::process::id());
+    let node = self::node(&name).map_err(|e| e.to_string())?;
+    let event = event(&node, &format!("tactus/test/{name}/event")).map_err(|e| e.to_string())?;
+    let listener = event.listener_builder().create().map_err(|e| format!("listener: {e:?}"))?;
+    Ok((node, event, listener))
+}
+
 use tactus_core::messages::service_settings;
 
 /// Request-response port factory for client requests.

@@ -11,11 +11,7 @@ use tactus_core::alloc_counter::{thread_allocations, CountingAllocator};
 static ALLOC: CountingAllocator = CountingAllocator;
 
 fn listener(tag: &str) -> (iceoryx2::node::Node<bus::Ipc>, bus::Event, iceoryx2::port::listener::Listener<bus::Ipc>) {
-    let name = format!("tactus-test-wait-{tag}-{}", std::process::id());
-    let node = bus::node(&name).expect("node");
-    let event = bus::event(&node, &format!("tactus/test/{name}/event")).expect("event");
-    let listener = event.listener_builder().create().expect("listener");
-    (node, event, listener)
+    bus::private_listener("tactus-test-wait", tag).expect("a private event")
 }
 
 /// Runs `f` on a thread and fails the test if it has not returned within `limit` (a

@@ -237,7 +237,7 @@ fn run(args: &Args) -> Result<(), (u8, String)> {
         Ok(Err(e)) => {
             let _ = rt_thread.join();
             let code = match e {
-                rt::RtSetupError::Enforced(_) | rt::RtSetupError::Priority(_) => exit::REALTIME,
+                rt::RtSetupError::Enforced(_) => exit::REALTIME,
                 rt::RtSetupError::Bus(_) => exit::BUS,
             };
             return Err((code, format!("tactus-rt set-up failed: {e}")));

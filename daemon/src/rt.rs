@@ -186,9 +186,6 @@ pub enum RtSetupError {
     /// Scheduling, affinity or memory locking refused under `policy = "enforce"`.
     #[error("policy = \"enforce\": {}", .0.join("; "))]
     Enforced(Vec<String>),
-    /// The priority is not one the OS takes.
-    #[error("priority: {0}")]
-    Priority(String),
     /// Its node or the command board could not be set up.
     #[error(transparent)]
     Bus(#[from] bus::BusError),
@@ -202,21 +199,10 @@ pub struct RtReport {
 }
 
 fn apply_scheduling(daemon: &DaemonSection) -> Result<Vec<String>, RtSetupError> {
-    use thread_priority::{
-        set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
-        ThreadPriorityValue, ThreadSchedulePolicy,
-    };
     let mut problems = Vec::new();
-    let prio = ThreadPriorityValue::try_from(daemon.priority.clamp(1, 99) as u8)
-        .map_err(|e| RtSetupError::Priority(format!("{e:?}")))?;
-    if let Err(e) = set_thread_priority_and_policy(
-        thread_native_id(),
-        ThreadPriority::Crossplatform(prio),
-        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
-    ) {
+    if let Err(e) = bus::realtime::set_fifo(daemon.priority) {
         problems.push(format!(
-            "SCHED_FIFO priority {} refused: {e:?} (a user that is not root needs RLIMIT_RTPRIO of at least {}, now {}: LimitRTPRIO={} in the unit, or `prlimit --rtprio={}`)",
-            daemon.priority,
+            "{e} (a user that is not root needs RLIMIT_RTPRIO of at least {}, now {}: LimitRTPRIO={} in the unit, or `prlimit --rtprio={}`)",
             daemon.priority,
             bus::realtime::rlimit_text(libc::RLIMIT_RTPRIO),
             daemon.priority,
@@ -646,41 +632,30 @@ impl Loop {
         live: &RtLive,
         may_rehearse: bool,
     ) -> Woke {
-        let block = |figures: &mut RtFigures, deadline: u64| {
+        // Every blocking call: until `at`, but never longer than WAIT_NS from now (a slow
+        // plant's period may be seconds, and the caller must see `stop` as often as with
+        // no rehearsal or spin); true when it slept to `at` itself with nothing coming.
+        let block = |figures: &mut RtFigures, at: u64| {
             figures.waits += 1;
             live.waits.store(figures.waits, Ordering::Release);
-            bus::wait_until(listener, deadline)
+            let deadline = at.min(bus::monotonic_ns() + WAIT_NS);
+            bus::wait_until(listener, deadline) == bus::Wake::Deadline && deadline == at
         };
         let due = self.last_stamp_ns + self.state_period_ns;
         let rehearse = self.rehearse_ns;
-        if may_rehearse && rehearse > 0 && self.state_period_ns > 2 * rehearse {
-            let now = bus::monotonic_ns();
-            if now + rehearse < due {
-                // Never longer than WAIT_NS (a slow plant's period may be seconds): the
-                // caller sees `stop` as often as without the rehearsal.
-                let at = due - rehearse;
-                let deadline = at.min(now + WAIT_NS);
-                return match block(&mut self.figures, deadline) {
-                    bus::Wake::Deadline if deadline == at => Woke::Rehearse,
-                    _ => Woke::Event,
-                };
-            }
+        if may_rehearse && rehearse > 0 && self.state_period_ns > 2 * rehearse && bus::monotonic_ns() + rehearse < due {
+            return if block(&mut self.figures, due - rehearse) { Woke::Rehearse } else { Woke::Event };
         }
         let spin = self.spin_ns;
         if spin > 0 && self.state_period_ns > 2 * spin {
-            let now = bus::monotonic_ns();
-            if now + spin < due {
-                let at = due - spin;
-                let deadline = at.min(now + WAIT_NS);
-                if block(&mut self.figures, deadline) != bus::Wake::Deadline || deadline != at {
-                    return Woke::Event;
-                }
+            if bus::monotonic_ns() + spin < due && !block(&mut self.figures, due - spin) {
+                return Woke::Event;
             }
             if bus::spin_until(listener, due + spin) == bus::Wake::Notified {
                 return Woke::Event;
             }
         }
-        let _ = block(&mut self.figures, bus::monotonic_ns() + WAIT_NS);
+        let _ = block(&mut self.figures, u64::MAX);
         Woke::Event
     }
 
@@ -738,11 +713,7 @@ mod tests {
     fn listener(
         tag: &str,
     ) -> (iceoryx2::node::Node<bus::Ipc>, bus::Event, iceoryx2::port::listener::Listener<bus::Ipc>) {
-        let name = format!("tactusd-test-rt-{tag}-{}", std::process::id());
-        let node = bus::node(&name).expect("node");
-        let event = bus::event(&node, &format!("tactus/test/{name}/event")).expect("event");
-        let listener = event.listener_builder().create().expect("listener");
-        (node, event, listener)
+        bus::private_listener("tactusd-test-rt", tag).expect("a private event")
     }
 
     /// A loop that has seen two states `period_ns` apart, the second just now.
