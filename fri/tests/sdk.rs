@@ -128,6 +128,13 @@ fn built() -> &'static Sdk {
     })
 }
 
+/// One test at a time: the session test's 100 Hz must not share the CPUs with the other
+/// tests' compilers and harness processes.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn harness() -> &'static Path {
     &built().harness
 }
@@ -356,6 +363,7 @@ fn monitorings() -> Vec<FriMonitoringMessage> {
 
 #[test]
 fn commands_encode_byte_for_byte_as_the_sdks_encoder_writes_them() {
+    let _serial = serial();
     for m in commands() {
         let (ok, out) = sdk("encode-command", &text(&command_fields(&m)));
         assert!(ok, "the SDK's encoder failed: {out}");
@@ -365,6 +373,7 @@ fn commands_encode_byte_for_byte_as_the_sdks_encoder_writes_them() {
 
 #[test]
 fn monitoring_messages_encode_byte_for_byte_as_nanopb_writes_them_from_the_sdks_tables() {
+    let _serial = serial();
     for m in monitorings() {
         let (ok, out) = sdk("encode-monitor", &text(&monitoring_fields(&m)));
         assert!(ok, "nanopb's encoder failed: {out}");
@@ -374,6 +383,7 @@ fn monitoring_messages_encode_byte_for_byte_as_nanopb_writes_them_from_the_sdks_
 
 #[test]
 fn the_sdks_decoder_reads_our_monitoring_messages_value_for_value() {
+    let _serial = serial();
     for m in monitorings() {
         let (ok, out) = sdk("decode-monitor", &hex(&m.encode_to_vec()));
         assert!(ok, "the SDK's decoder refused our message: {out}");
@@ -383,6 +393,7 @@ fn the_sdks_decoder_reads_our_monitoring_messages_value_for_value() {
 
 #[test]
 fn we_read_the_sdks_commands_and_nanopbs_monitoring_messages_value_for_value() {
+    let _serial = serial();
     for m in commands() {
         let mut expected = command_fields(&m);
         expected.insert(
@@ -413,6 +424,7 @@ fn full_monitoring() -> FriMonitoringMessage {
 
 #[test]
 fn a_bad_datagram_is_refused_by_name_where_the_sdk_would_misread_it() {
+    let _serial = serial();
     let good = full_monitoring().encode_to_vec();
     // Truncated: prost refuses it, and so does the SDK's decoder.
     let cut = &good[..good.len() - 5];
@@ -469,13 +481,35 @@ fn a_bad_datagram_is_refused_by_name_where_the_sdk_would_misread_it() {
 /// interpolator.
 #[test]
 fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active() {
+    let _serial = serial();
     use std::net::UdpSocket;
     use std::time::{Duration, Instant};
     use tactus_fri::robot::*;
     let app_addr = "127.0.0.1:30200";
-    let mut app =
-        Command::new(&built().sine_app).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("the app");
+    // A robot controller and an FRI client both run at real-time priority (KUKA's
+    // controller does; a lab's client machine is set up so). Here, where the OS lets us
+    // (CI runs as root): the app under `chrt -f`, this thread at SCHED_FIFO above it. Where
+    // it does not, both run as ordinary processes, and a loaded host may end the overlay.
+    let fifo = Command::new("chrt").args(["-f", "60", "true"]).status().is_ok_and(|s| s.success());
+    let mut app = if fifo {
+        Command::new("chrt")
+            .args(["-f", "60"])
+            .arg(&built().sine_app)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+    } else {
+        Command::new(&built().sine_app).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn()
+    }
+    .expect("the app");
+    if fifo {
+        let param = libc::sched_param { sched_priority: 70 };
+        // SAFETY: sched_param is plain data; pid 0 is this thread.
+        let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    }
+    println!("real-time priority for the app and the robot: {fifo}");
     let socket = UdpSocket::bind("127.0.0.1:0").expect("the robot's socket");
+    socket.set_nonblocking(true).expect("non-blocking");
     let period = Duration::from_millis(10);
     let settings = RobotSettings {
         send_period_ms: 10,
@@ -495,6 +529,8 @@ fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active
     let mut worst = ConnectionQuality::Excellent;
     let start = Instant::now();
     let mut next = start;
+    // (period, ms late) where the robot's own loop sent more than 2 ms late.
+    let mut robot_stalls: Vec<(u32, f64)> = Vec::new();
     let mut buf = [0u8; MAX_MESSAGE_BYTES];
     // Counters and quality on entering COMMANDING_ACTIVE and just before the close.
     let (mut at_active, mut before_close) = (None, None);
@@ -521,14 +557,16 @@ fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active
             worst = worst.min(robot.quality());
         }
         socket.send_to(&m.encode_to_vec(), app_addr).expect("send");
+        // This loop's own lateness: a host that stalls the robot's thread stalls the app too.
+        let late = Instant::now().saturating_duration_since(next);
+        if late > Duration::from_millis(2) {
+            robot_stalls.push((k, late.as_secs_f64() * 1e3));
+        }
         next += period;
-        // Answers until the next message is due.
+        // Answers until the next message is due, looked for every 100 µs: a socket's
+        // receive timeout is counted in the kernel's ticks (4 ms here) and would make the
+        // robot's period ragged.
         loop {
-            let left = next.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
-            }
-            socket.set_read_timeout(Some(left)).expect("timeout");
             match socket.recv_from(&mut buf) {
                 Ok((n, _)) => {
                     let answer = decode_command(&buf[..n]).expect("the app's answer decodes");
@@ -537,7 +575,13 @@ fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active
                         taken.push((answer.header.reflected_sequence_counter, p));
                     }
                 }
-                Err(_) => break,
+                Err(_) => {
+                    let left = next.saturating_duration_since(Instant::now());
+                    if left.is_zero() {
+                        break;
+                    }
+                    std::thread::sleep(left.min(Duration::from_micros(100)));
+                }
             }
         }
     }
@@ -549,7 +593,11 @@ fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active
     let _ = app.kill();
     let out = app.wait_with_output().expect("the app's output");
     let log = String::from_utf8_lossy(&out.stdout);
-    println!("states {states:?}, counters {:?}, {} commands taken", robot.counters(), taken.len());
+    println!(
+        "states {states:?}, counters {:?}, {} commands taken; the robot's loop late by over 2 ms at {robot_stalls:?}",
+        robot.counters(),
+        taken.len()
+    );
     assert_eq!(
         states,
         [
