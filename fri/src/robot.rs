@@ -66,6 +66,8 @@ pub struct RobotCounters {
     pub commands_taken: u64,
     /// Overlays ended by the robot.
     pub overlays_ended: u64,
+    /// Periods not graded because the robot itself was late ([`RobotSession::excuse_period`]).
+    pub excused: u64,
 }
 
 /// One session, from the robot's side.
@@ -76,6 +78,7 @@ pub struct RobotSession {
     quality: ConnectionQuality,
     sequence: u32,
     answered_current: bool,
+    excused_current: bool,
     recent: [bool; QUALITY_WINDOW],
     graded: usize,
     wait_left: u32,
@@ -119,6 +122,7 @@ impl RobotSession {
             quality: ConnectionQuality::Poor,
             sequence: 0,
             answered_current: false,
+            excused_current: false,
             recent: [false; QUALITY_WINDOW],
             graded: 0,
             wait_left: 0,
@@ -156,6 +160,14 @@ impl RobotSession {
         self.commanded
     }
 
+    /// The robot's own clock slipped this period (its host stalled it: a simulator's, never
+    /// a real controller's): the client's answer to this period's message is not graded,
+    /// on time or not, as a simulator's plant does not count a late command in a period it
+    /// woke late itself.
+    pub fn excuse_period(&mut self) {
+        self.excused_current = true;
+    }
+
     /// Start an overlay when the session is ready.
     pub fn request_overlay(&mut self) {
         self.overlay_requested = true;
@@ -189,7 +201,9 @@ impl RobotSession {
     /// answered in time?), walks the session, and reports `m`.
     pub fn next_message(&mut self, m: &RobotMeasurement) -> FriMonitoringMessage {
         self.ipo = m.ipo_position;
-        if self.counters.sent > 0 {
+        if self.counters.sent > 0 && self.excused_current {
+            self.counters.excused += 1;
+        } else if self.counters.sent > 0 {
             if !self.answered_current {
                 self.counters.unanswered += 1;
             }
@@ -200,6 +214,7 @@ impl RobotSession {
                 self.quality = grade(self.recent.iter().filter(|&&x| x).count());
             }
         }
+        self.excused_current = false;
         self.walk();
         self.answered_current = false;
         self.sequence = self.sequence.wrapping_add(1);

@@ -265,3 +265,24 @@ fn an_idle_session_gets_no_answer() {
     let m = robot.next_message(&measurement());
     assert_eq!(client.answer(&m, None).err(), Some(NoAnswer::Idle));
 }
+
+#[test]
+fn a_period_the_robot_itself_was_late_in_is_not_graded() {
+    let mut robot = RobotSession::new(settings());
+    active(&mut robot);
+    // Three unanswered periods the robot excused: still EXCELLENT, the overlay holds.
+    for _ in 0..3 {
+        period(&mut robot, false, IPO);
+        robot.excuse_period();
+    }
+    period(&mut robot, true, IPO);
+    assert_eq!(robot.quality(), ConnectionQuality::Excellent);
+    assert_eq!(robot.state(), SessionState::CommandingActive);
+    assert_eq!(robot.counters().excused, 3);
+    // The same three, not excused, end it.
+    for _ in 0..3 {
+        period(&mut robot, false, IPO);
+    }
+    period(&mut robot, true, IPO);
+    assert_eq!(robot.state(), SessionState::MonitoringWait);
+}

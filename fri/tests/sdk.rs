@@ -557,10 +557,16 @@ fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active
             worst = worst.min(robot.quality());
         }
         socket.send_to(&m.encode_to_vec(), app_addr).expect("send");
-        // This loop's own lateness: a host that stalls the robot's thread stalls the app too.
+        // This loop's own lateness: a host that stalls the robot's thread for half a period
+        // (this VM's host does, at real-time priority too) is not the client's lateness,
+        // and that period's answer is not graded (as tactus-sim's plant excuses its host's
+        // stalls).
         let late = Instant::now().saturating_duration_since(next);
         if late > Duration::from_millis(2) {
             robot_stalls.push((k, late.as_secs_f64() * 1e3));
+        }
+        if late > period / 2 {
+            robot.excuse_period();
         }
         next += period;
         // Answers until the next message is due, looked for every 100 µs: a socket's
@@ -576,8 +582,12 @@ fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active
                     }
                 }
                 Err(_) => {
-                    let left = next.saturating_duration_since(Instant::now());
+                    let now = Instant::now();
+                    let left = next.saturating_duration_since(now);
                     if left.is_zero() {
+                        if now.duration_since(next) > period / 2 {
+                            robot.excuse_period();
+                        }
                         break;
                     }
                     std::thread::sleep(left.min(Duration::from_micros(100)));
