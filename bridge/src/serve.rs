@@ -5,11 +5,12 @@
 //! plant's or tactus-rt's boards.
 
 use serde_json::{json, Value};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tactus_bridge_wire::config::BridgeConfig;
 use tactus_bridge_wire::keys::{schema, InstanceKeys};
+use tactus_bridge_wire::recovery;
 use tactus_bridge_wire::remote::{self, Gate};
 use tactus_bridge_wire::ros2;
 use tactus_bus::link::Link;
@@ -66,26 +67,13 @@ struct Recoverable {
 
 /// What recovery queries asked of one [`Recoverable`].
 #[derive(Debug, Default)]
-pub struct RecoveryCount {
+struct RecoveryCount {
     /// Samples put so far (the next one's sequence number).
-    put: std::sync::atomic::AtomicU64,
+    put: AtomicU64,
     /// Recovery queries received.
-    pub queries: std::sync::atomic::AtomicU64,
+    queries: AtomicU64,
     /// Samples those queries asked for that were still in the cache (and so were sent again).
-    pub samples: std::sync::atomic::AtomicU64,
-}
-
-impl RecoveryCount {
-    /// `_sn=a..b` (either end open) against the cache's window `[put − kept, put)`: how many
-    /// of the asked-for samples it holds.
-    fn held(&self, parameters: &str, kept: u64) -> u64 {
-        let put = self.put.load(Ordering::Relaxed);
-        let range = parameters.split(';').find_map(|kv| kv.strip_prefix("_sn=")).unwrap_or("..");
-        let (a, b) = range.split_once("..").unwrap_or((range, range));
-        let first = a.parse::<u64>().unwrap_or(0).max(put.saturating_sub(kept));
-        let last = b.parse::<u64>().map_or(put, |b| (b + 1).min(put));
-        last.saturating_sub(first)
-    }
+    samples: AtomicU64,
 }
 
 impl Recoverable {
@@ -105,11 +93,17 @@ impl Recoverable {
             .declare_queryable(format!("{key}/@adv/pub/{}/{}/**", id.zid(), id.eid()))
             .callback(move |query| {
                 counting.queries.fetch_add(1, Ordering::Relaxed);
-                let held = counting.held(query.parameters().as_str(), kept as u64);
+                let put = counting.put.load(Ordering::Relaxed);
+                let held = recovery::samples_held(query.parameters().as_str(), put, kept as u64);
                 counting.samples.fetch_add(held, Ordering::Relaxed);
             })
             .wait()?;
         Ok(Recoverable { publisher, _counter, resent })
+    }
+
+    /// (recovery queries, samples they were sent again) so far.
+    fn recovered(&self) -> (u64, u64) {
+        (self.resent.queries.load(Ordering::Relaxed), self.resent.samples.load(Ordering::Relaxed))
     }
 
     /// Puts one sample; false if zenoh refused it.
@@ -326,17 +320,16 @@ pub fn publish(
                     sent.0 += 1;
                     let mut v = status_payload(&t, &instance, &cfg.host);
                     v["bridge_unix_ns"] = json!(now_unix_ns());
-                    let count = |r: Option<&Recoverable>, f: fn(&RecoveryCount) -> &std::sync::atomic::AtomicU64| {
-                        r.map_or(0, |r| f(&r.resent).load(Ordering::Relaxed))
-                    };
+                    let (trace_queries, ticks_resent) = trace.as_ref().map_or((0, 0), Recoverable::recovered);
+                    let (order_queries, orders_resent) = orders.recovered();
                     v["bridge"] = json!({
                         "ticks_sent": sent.1,
                         "ticks_lost_before_bridge": lost,
                         "put_errors": put_errors,
                         "telemetry_sent": sent.0,
-                        "recovery_queries": count(trace.as_ref(), |c| &c.queries) + count(Some(&orders), |c| &c.queries),
-                        "ticks_resent": count(trace.as_ref(), |c| &c.samples),
-                        "orders_resent": count(Some(&orders), |c| &c.samples),
+                        "recovery_queries": trace_queries + order_queries,
+                        "ticks_resent": ticks_resent,
+                        "orders_resent": orders_resent,
                     });
                     let _ = telemetry.put(v.to_string()).wait();
                 }

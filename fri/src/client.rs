@@ -56,10 +56,6 @@ pub struct ClientSession {
     counters: ClientCounters,
 }
 
-fn values(v: &Option<JointValues>) -> Option<[f64; LBR_JOINTS]> {
-    v.as_ref()?.value.as_slice().try_into().ok()
-}
-
 impl ClientSession {
     /// A client for a robot with these joints.
     pub fn new(limits: [JointLimit; LBR_JOINTS]) -> Self {
@@ -95,18 +91,25 @@ impl ClientSession {
                 self.active = false;
                 m.monitor_data
                     .as_ref()
-                    .and_then(|d| values(&d.commanded_joint_position))
+                    .and_then(|d| crate::joint_array(d.commanded_joint_position.as_ref()))
                     .ok_or(NoAnswer::NoPositions)?
             }
             SessionState::CommandingWait => {
                 self.active = false;
-                m.ipo_data.as_ref().and_then(|d| values(&d.joint_position)).ok_or(NoAnswer::NoPositions)?
+                m.ipo_data
+                    .as_ref()
+                    .and_then(|d| crate::joint_array(d.joint_position.as_ref()))
+                    .ok_or(NoAnswer::NoPositions)?
             }
             SessionState::CommandingActive => {
                 // Continuous with the interpolator: the first step starts where it holds the arm.
                 let from = match (self.active, self.last) {
                     (true, Some(last)) => last,
-                    _ => m.ipo_data.as_ref().and_then(|d| values(&d.joint_position)).ok_or(NoAnswer::NoPositions)?,
+                    _ => m
+                        .ipo_data
+                        .as_ref()
+                        .and_then(|d| crate::joint_array(d.joint_position.as_ref()))
+                        .ok_or(NoAnswer::NoPositions)?,
                 };
                 self.active = true;
                 match omega.filter(|w| w.iter().all(|x| x.is_finite())) {
@@ -119,17 +122,7 @@ impl ClientSession {
             }
         };
         self.last = Some(position);
-        let answer = crate::answer(
-            &m.header,
-            self.sequence,
-            Some(MessageCommandData {
-                joint_position: Some(crate::joints(position)),
-                cartesian_wrench_feed_forward: None,
-                joint_torque: None,
-                commanded_transformations: vec![],
-                write_io_request: vec![],
-            }),
-        );
+        let answer = crate::answer(&m.header, self.sequence, Some(crate::position_command(position)));
         self.sequence = self.sequence.wrapping_add(1);
         self.counters.answers += 1;
         Ok(answer)

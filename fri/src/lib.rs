@@ -133,6 +133,22 @@ pub fn joints(values: [f64; LBR_JOINTS]) -> JointValues {
     JointValues { value: values.to_vec() }
 }
 
+/// A joint vector's 7 values (None: absent, or not 7 of them).
+pub fn joint_array(v: Option<&JointValues>) -> Option<[f64; LBR_JOINTS]> {
+    v?.value.as_slice().try_into().ok()
+}
+
+/// A command of absolute joint positions and nothing else (the position overlay's answer).
+pub fn position_command(position: [f64; LBR_JOINTS]) -> MessageCommandData {
+    MessageCommandData {
+        joint_position: Some(joints(position)),
+        cartesian_wrench_feed_forward: None,
+        joint_torque: None,
+        commanded_transformations: vec![],
+        write_io_request: vec![],
+    }
+}
+
 /// The answer the SDK's client sends to `monitoring` (`ClientApplication::step`): the
 /// command identifier, this client's answer counter `sequence`, the robot's counter
 /// reflected, and `command` (None: a header only, as in the monitoring states).

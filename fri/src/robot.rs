@@ -309,8 +309,7 @@ impl RobotSession {
         if self.state != SessionState::CommandingActive {
             return None;
         }
-        let values = answer.command_data.as_ref()?.joint_position.as_ref()?;
-        let q: [f64; LBR_JOINTS] = values.value.as_slice().try_into().ok()?;
+        let q = crate::joint_array(answer.command_data.as_ref()?.joint_position.as_ref())?;
         let period = f64::from(self.settings.send_period_ms) * 1e-3;
         if let Some(prev) = self.commanded {
             for (joint, ((a, b), limit)) in q.iter().zip(prev).zip(self.settings.speed_limits).enumerate() {

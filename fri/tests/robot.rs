@@ -27,34 +27,17 @@ fn measurement() -> RobotMeasurement {
     }
 }
 
-/// One period: the next message, and (if `answer`) the client's answer to it with
+/// One period: the next message, and (if `answered`) the client's answer to it with
 /// `position`. Returns the message's state and what the robot took.
 fn period(
     robot: &mut RobotSession,
-    answer: bool,
+    answered: bool,
     position: [f64; LBR_JOINTS],
 ) -> (SessionState, Option<[f64; LBR_JOINTS]>) {
     let m = robot.next_message(&measurement());
     let state = SessionState::try_from(m.connection_info.expect("session").session_state).expect("a state");
-    let taken = if answer {
-        robot.on_answer(&answer_to(
-            &m.header,
-            Some(MessageCommandData {
-                joint_position: Some(joints(position)),
-                cartesian_wrench_feed_forward: None,
-                joint_torque: None,
-                commanded_transformations: vec![],
-                write_io_request: vec![],
-            }),
-        ))
-    } else {
-        None
-    };
+    let taken = if answered { robot.on_answer(&answer(&m.header, 0, Some(position_command(position)))) } else { None };
     (state, taken)
-}
-
-fn answer_to(h: &MessageHeader, data: Option<MessageCommandData>) -> FriCommandMessage {
-    answer(h, 0, data)
 }
 
 fn active(robot: &mut RobotSession) {
@@ -143,15 +126,8 @@ fn an_answer_to_an_older_message_counts_as_stale_and_is_not_taken() {
     let _new = robot.next_message(&measurement());
     let mut q = IPO;
     q[0] += 0.001;
-    let data = MessageCommandData {
-        joint_position: Some(joints(q)),
-        cartesian_wrench_feed_forward: None,
-        joint_torque: None,
-        commanded_transformations: vec![],
-        write_io_request: vec![],
-    };
     let before = robot.counters();
-    assert_eq!(robot.on_answer(&answer_to(&old.header, Some(data))), None);
+    assert_eq!(robot.on_answer(&answer(&old.header, 0, Some(position_command(q)))), None);
     assert_eq!(robot.counters().stale, before.stale + 1);
     assert_eq!(robot.commanded(), Some(IPO));
 }

@@ -503,9 +503,11 @@ fn the_sdks_joint_sine_overlay_app_drives_the_robot_session_to_commanding_active
     }
     .expect("the app");
     if fifo {
-        let param = libc::sched_param { sched_priority: 70 };
-        // SAFETY: sched_param is plain data; pid 0 is this thread.
-        let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        // The project's one way to set it (bus::realtime::set_fifo); refused, the test
+        // runs on at the ordinary priority.
+        if let Err(e) = tactus_bus::realtime::set_fifo(70) {
+            println!("the robot's thread stays at the ordinary priority: {e}");
+        }
     }
     println!("real-time priority for the app and the robot: {fifo}");
     let socket = UdpSocket::bind("127.0.0.1:0").expect("the robot's socket");

@@ -136,7 +136,7 @@ pub struct BridgeConfig {
     /// Publish every tick of tactus-rt on `.../trace`.
     pub trace: bool,
     /// Ticks the bridge keeps for a remote subscriber to take back what it missed on the
-    /// way (zenoh-ext's advanced publisher's cache; 5000: 5 s at 1 kHz, about 8 MB of JSON).
+    /// way (zenoh-ext's advanced publisher's cache; 5000: 5 s at 1 kHz, about 4 MB of JSON: an iiwa 7's tick is about 780 bytes).
     /// A tick missed longer ago than this is reported to the subscriber as missed.
     pub recovery_ticks: usize,
     /// zenoh's own config file (mode, endpoints, TLS), `None`: zenoh's defaults.
