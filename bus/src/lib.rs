@@ -14,12 +14,14 @@ pub mod clock;
 pub mod link;
 pub mod logging;
 pub mod outward;
+pub mod plant_end;
 pub mod realtime;
 pub mod services;
 pub mod signals;
 
 pub use clock::{monotonic_ns, sleep_until_ns, spin_until, wait_until, Wake};
 pub use logging::{init_cli_logging, init_logging};
+pub use plant_end::PlantEnd;
 pub use services::*;
 pub use signals::{
     install_reload_handler, install_termination_handlers, take_reload_request, termination_requested,

@@ -252,8 +252,8 @@ pub const ROBOT_TABLES: [(&str, Option<crate::config_file::Fields>); 3] = [
 
 /// [`ROBOT_TABLES`] and the sections of the daemon and the simulator, known by name only:
 /// for a reader of the robot part (a scenario, `tactus model`), which checks those three.
-pub const ROBOT_TABLES_AND_OTHERS: [(&str, Option<crate::config_file::Fields>); 5] =
-    [ROBOT_TABLES[0], ROBOT_TABLES[1], ROBOT_TABLES[2], ("sim", None), ("daemon", None)];
+pub const ROBOT_TABLES_AND_OTHERS: [(&str, Option<crate::config_file::Fields>); 6] =
+    [ROBOT_TABLES[0], ROBOT_TABLES[1], ROBOT_TABLES[2], ("sim", None), ("daemon", None), ("fri", None)];
 
 impl RobotConfig {
     /// Loads and validates the robot part of the config file at `path`.

@@ -6,13 +6,15 @@ use tactus_core::placement::CpuPlacement;
 use tactus_core::config::{invalid, ConfigError};
 use tactus_core::config_file::{fields_of, ConfigFile, Fields};
 
-/// The sections of a robot config tactusd reads, with their fields; `[sim]` is tactus-sim's.
-pub const DAEMON_FILE: [(&str, Option<Fields>); 6] = [
+/// The sections of a robot config tactusd reads, with their fields; `[sim]` is tactus-sim's,
+/// `[fri]` tactus-fri's.
+pub const DAEMON_FILE: [(&str, Option<Fields>); 7] = [
     tactus_core::config::ROBOT_TABLES[0],
     tactus_core::config::ROBOT_TABLES[1],
     tactus_core::config::ROBOT_TABLES[2],
     ("daemon", Some(fields_of::<DaemonSection>)),
     ("sim", None),
+    ("fri", None),
     (tactus_core::faults::SECTION, Some(fields_of::<tactus_core::faults::FaultPlan>)),
 ];
 

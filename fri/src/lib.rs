@@ -9,9 +9,16 @@
 //! robot. `tests/sdk.rs` builds KUKA's SDK from its source (vendored under
 //! `tests/sdk/`, with its licence) and checks both directions byte for byte against the
 //! SDK's own encoder and decoder.
+//!
+//! The `tactus-fri` process ([`relay`], `src/main.rs`) takes the plant's place on an
+//! instance: robot ⇄ UDP ⇄ tactus-fri ⇄ iceoryx2 ⇄ tactusd, configured by `[fri]`
+//! ([`config`]), the force from the robot's external torques ([`force`]).
 
 pub mod client;
+pub mod config;
+pub mod force;
 pub mod messages;
+pub mod relay;
 pub mod robot;
 
 pub use messages::*;

@@ -46,11 +46,22 @@ struct Cli {
     #[arg(long)]
     engine: Option<EngineKind>,
 
+    /// Play the robot's end of KUKA's FRI to the client at ADDR:PORT (tactus-fri, or an
+    /// FRI Client SDK app) instead of serving the instance over iceoryx2 (overrides
+    /// `[sim] fri_robot`); the rate must be a whole send period of 1 to 10 ms.
+    #[arg(long, value_name = "ADDR:PORT")]
+    fri_robot: Option<std::net::SocketAddr>,
+    /// With --fri-robot: start the joint-position overlay as soon as the session is ready
+    /// (a robot application that calls its FRI overlay at once); else monitoring only.
+    #[arg(long, requires = "fri_robot")]
+    fri_command: bool,
+
     /// Write one CSV row per plant step to this file.
     #[arg(long)]
     trace: Option<PathBuf>,
     /// At exit, write the round-trip distribution (p50 to p99.99, max) and the late,
-    /// missing and host-stall counts to this file as JSON.
+    /// missing and host-stall counts to this file as JSON (with --fri-robot: the session's
+    /// states, counters and the answers' round trip).
     #[arg(long)]
     latency_report: Option<PathBuf>,
 }
@@ -313,19 +324,14 @@ fn reproduce(
     0
 }
 
-fn plant_process(
-    config: &Path,
-    instance: &str,
-    lockstep: bool,
-    rate: Option<f64>,
-    placement: Option<&tactus_core::placement::CpuPlacement>,
-    engine: Option<EngineKind>,
-    outputs: tactus_plant::process::Outputs<'_>,
-) -> u8 {
+/// The plant process (no subcommand), with `cli`'s options.
+fn plant_process(config: &Path, cli: &Cli) -> u8 {
     tactus_bus::install_termination_handlers();
-    let cfg = match tactus_plant::process::SimConfig::load_on(config, rate, engine) {
+    let outputs =
+        tactus_plant::process::Outputs { trace: cli.trace.as_deref(), latency_report: cli.latency_report.as_deref() };
+    let cfg = match tactus_plant::process::SimConfig::load_on(config, cli.rate, cli.engine) {
         Ok(mut c) => {
-            if let Some(cpus) = placement {
+            if let Some(cpus) = &cli.cpus {
                 c.cpus = cpus.clone();
             }
             c
@@ -335,7 +341,14 @@ fn plant_process(
             return 1;
         }
     };
-    match tactus_plant::process::run(&cfg, instance, lockstep, outputs) {
+    let result = match cli.fri_robot.or(cfg.fri_robot) {
+        Some(client) => {
+            let opts = tactus_plant::fri_robot::FriRobotOptions { client, overlay_at_once: cli.fri_command };
+            tactus_plant::fri_robot::run(&cfg, opts, outputs.trace, outputs.latency_report)
+        }
+        None => tactus_plant::process::run(&cfg, &cli.instance, cli.lockstep, outputs),
+    };
+    match result {
         Ok(()) => 0,
         Err(e) => {
             tracing::error!("{e}");
@@ -407,13 +420,7 @@ fn main() -> ExitCode {
         }
         None if cli.check_config.is_some() => check_config(cli.check_config.as_deref().unwrap_or(Path::new(""))),
         None => match &cli.config {
-            Some(config) => {
-                let outputs = tactus_plant::process::Outputs {
-                    trace: cli.trace.as_deref(),
-                    latency_report: cli.latency_report.as_deref(),
-                };
-                plant_process(config, &cli.instance, cli.lockstep, cli.rate, cli.cpus.as_ref(), cli.engine, outputs)
-            }
+            Some(config) => plant_process(config, &cli),
             None => {
                 eprintln!("error: give --config FILE to run the plant, or a subcommand (see --help)");
                 2

@@ -11,21 +11,21 @@
 use crate::task::{PeriodEnd, PlantTask, Receipt};
 use serde::Deserialize;
 use std::path::Path;
-use std::time::Duration;
-use tactus_bus::{self as bus, ENTRY};
+use tactus_bus as bus;
 use tactus_core::config::{invalid, ConfigError, RobotConfig};
 use tactus_core::config_file::{fields_of, ConfigFile, Fields};
 use tactus_core::faults::{Corruption, FaultPlan};
 use tactus_core::scenario::{PlantSection, PlantSettings};
 
 /// The sections of a robot config tactus-sim reads, with their fields; `[daemon]` is
-/// tactusd's.
-pub const SIM_FILE: [(&str, Option<Fields>); 6] = [
+/// tactusd's, `[fri]` tactus-fri's.
+pub const SIM_FILE: [(&str, Option<Fields>); 7] = [
     tactus_core::config::ROBOT_TABLES[0],
     tactus_core::config::ROBOT_TABLES[1],
     tactus_core::config::ROBOT_TABLES[2],
     ("sim", Some(sim_fields)),
     ("daemon", None),
+    ("fri", None),
     (tactus_core::faults::SECTION, Some(fields_of::<FaultPlan>)),
 ];
 
@@ -33,7 +33,7 @@ pub const SIM_FILE: [(&str, Option<Fields>); 6] = [
 /// `[faults]`.
 pub const FAULT_INJECTION: bool = cfg!(feature = "fault-injection");
 use tactus_core::latency::host_stalled;
-use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
+use tactus_core::messages::{PlantState, ServiceNames};
 use tactus_core::placement::CpuPlacement;
 use tactus_core::scenario::EngineKind;
 use tactus_core::JointVector;
@@ -58,6 +58,10 @@ pub struct SimSection {
     /// `[daemon] cpus = "last"` puts `tactus-rt`), `"any"` (or `[]`), or CPU numbers.
     #[serde(default)]
     pub cpus: CpuPlacement,
+    /// Play the robot's end of KUKA's FRI to the client at this `ADDR:PORT` instead of
+    /// serving the instance (`--fri-robot`).
+    #[serde(default)]
+    pub fri_robot: Option<String>,
     /// Surface, stiffness, sensor noise and bias, lag, seed.
     #[serde(flatten)]
     pub plant: PlantSection,
@@ -68,7 +72,7 @@ pub struct SimSection {
 fn sim_fields() -> &'static [&'static str] {
     static FIELDS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
     FIELDS.get_or_init(|| {
-        let mut all = vec!["rate_hz", "q0", "hold_after_missed", "priority", "cpus"];
+        let mut all = vec!["rate_hz", "q0", "hold_after_missed", "priority", "cpus", "fri_robot"];
         all.extend_from_slice(fields_of::<PlantSection>());
         all
     })
@@ -108,6 +112,8 @@ pub struct SimConfig {
     pub cpus: CpuPlacement,
     /// Faults to inject (`[faults]`, fault-injection builds only).
     pub faults: Option<FaultPlan>,
+    /// `[sim] fri_robot`: the FRI client to play the robot to.
+    pub fri_robot: Option<std::net::SocketAddr>,
 }
 
 impl SimConfig {
@@ -173,6 +179,12 @@ impl SimConfig {
         tactus_core::placement::check_priority_order(file)?;
 
         let plant = s.plant.settings(path, "sim", DEFAULT_STIFFNESS)?;
+        let fri_robot = match &s.fri_robot {
+            Some(a) => {
+                Some(a.parse().map_err(|_| invalid(path, "sim.fri_robot", a, "must be the client's ADDR:PORT"))?)
+            }
+            None => None,
+        };
         let mut q0 = JointVector::zeros();
         q0.rows_mut(0, n).copy_from_slice(&s.q0);
         Ok(Some(SimConfig {
@@ -184,6 +196,7 @@ impl SimConfig {
             priority: s.priority,
             cpus: s.cpus,
             faults: None,
+            fri_robot,
         }))
     }
 }
@@ -200,6 +213,9 @@ pub enum SimError {
     /// The plant's engine could not be built.
     #[error(transparent)]
     Engine(#[from] crate::engine::EngineError),
+    /// `--fri-robot` on a robot or at a rate FRI has not.
+    #[error("--fri-robot: {0}")]
+    FriRobot(String),
     /// An output file could not be written.
     #[error("{what} {path}: {source}")]
     Output {
@@ -299,22 +315,6 @@ impl Trace {
     }
 }
 
-/// Drops our reader of the daemon's command board after the daemon fell silent. If it
-/// died, its board (whose entry a dead writer keeps marked taken, iceoryx2 0.10) must go
-/// away before a restarted daemon can create a fresh one: dropping the last live owner
-/// removes it, and the restarted daemon clears the dead one when it starts. We look for the
-/// board again every 100 ms, so a daemon that only stalled is back within that.
-///
-/// The plant never cleans dead nodes itself: iceoryx2's clean-up of a dead node opens its
-/// services, makes a node and waits on services still in creation with the dead node's own
-/// creation timeout (1 s each), seconds the plant's clock must not wait (found: a plant
-/// that stopped publishing right after its daemon was killed, `tests/waits.rs`).
-fn release_command_board<T>(port: &mut Option<T>, seq: u64) {
-    if port.take().is_some() {
-        tracing::info!(seq, "released the silent daemon's command board");
-    }
-}
-
 /// Files the simulator writes besides its log.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Outputs<'a> {
@@ -327,7 +327,7 @@ pub struct Outputs<'a> {
 /// Runs the simulator until SIGINT/SIGTERM, writing `outputs`.
 pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>) -> Result<(), SimError> {
     let names = ServiceNames::for_instance(instance)?;
-    let Ports { node: _node, board_node, listener, notifier, state_board, _events } = Ports::open(instance, &names)?;
+    let mut bus_end = bus::PlantEnd::open("tactus-sim", instance, &names)?;
     set_real_time_priority(cfg);
     let robot = &cfg.robot;
     let mut task = PlantTask::new(cfg, lockstep, bus::monotonic_ns())?;
@@ -336,8 +336,6 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         Some(p) => Some(Trace::create(p, robot.model.dof())?),
         None => None,
     };
-    let mut command_port: Option<CommandPort> = None;
-    let mut next_board_try = 0u64;
     let mut deadline = bus::monotonic_ns() + period_ns;
     tracing::info!(instance, rate_hz = 1.0 / cfg.period, lockstep, robot = %robot.model.name, "simulator running");
     let mut injected = Injected { plan: cfg.faults.unwrap_or_default(), ..Injected::default() };
@@ -350,17 +348,13 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         let published = bus::monotonic_ns();
         let mut state = task.state(published);
         injected.apply(&mut state);
-        state_board.entry.update_with_copy(state);
-        let _ = notifier.notify();
+        bus_end.publish(state);
         // The daemon creates the command board; look for it every 100 ms until it appears.
-        if command_port.is_none() && published >= next_board_try {
-            next_board_try = published + 100_000_000;
-            command_port = open_command_board(&board_node, &names.command_board);
-        }
+        bus_end.look_for_command_board(published);
         let answered = if lockstep {
-            wait_in_lockstep(&mut task, &listener, &notifier, &mut command_port)
+            wait_in_lockstep(&mut task, &mut bus_end)
         } else {
-            wait_until_deadline(&mut task, &listener, &command_port, deadline, period_ns)
+            wait_until_deadline(&mut task, &bus_end, deadline, period_ns)
         };
         if bus::termination_requested() {
             break;
@@ -382,7 +376,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         // The board goes when its writer fell silent (it may have died), whatever the hold
         // did: a slow daemon that still sends keeps it.
         if end.went_silent {
-            release_command_board(&mut command_port, task.seq());
+            bus_end.release_command_board(task.seq());
         }
         if let Some(tr) = &mut trace {
             tr.row(&task, &robot.model, &end);
@@ -501,60 +495,6 @@ impl Injected {
     }
 }
 
-/// The plant's own ports, made before the main loop.
-struct Ports {
-    node: iceoryx2::node::Node<bus::Ipc>,
-    /// Opens the daemon's command board: iceoryx2 waits up to its creation timeout on a
-    /// service in creation, 1 s by default, which stalled the plant's clock for a second
-    /// when a daemon died while creating its board (`tests/waits.rs`, 50 kills). With 1 ms
-    /// one look costs at most iceoryx2's 25 ms wait tick, and only in that case.
-    board_node: iceoryx2::node::Node<bus::Ipc>,
-    listener: iceoryx2::port::listener::Listener<bus::Ipc>,
-    notifier: iceoryx2::port::notifier::Notifier<bus::Ipc>,
-    state_board: bus::WrittenBoard<PlantState>,
-    _events: (bus::Event, bus::Event),
-}
-
-impl Ports {
-    fn open(instance: &str, names: &ServiceNames) -> Result<Ports, SimError> {
-        let node = bus::node(&format!("tactus-sim-{instance}"))?;
-        let board_node =
-            bus::node_with_creation_timeout(&format!("tactus-sim-{instance}-boards"), Duration::from_millis(1))?;
-        // Ports before the board: the daemon waits for the board, so when it connects, our
-        // listener and notifier already exist and its first notification needs no new
-        // connection (which would allocate on its real-time thread).
-        let command_event = bus::event(&node, &names.command_event)?;
-        let listener = command_event.listener_builder().create().map_err(bus::port_error("command listener"))?;
-        let state_event = bus::event(&node, &names.state_event)?;
-        let notifier = state_event.notifier_builder().create().map_err(bus::port_error("state notifier"))?;
-        // After a crash of ours, the daemon releases our old board once we have been silent
-        // for its `plant_silent_ms`; wait that long for it.
-        let state_board = bus::take_board(
-            &node,
-            &names.state_board,
-            PlantState::empty(),
-            Duration::from_secs(10),
-            &bus::termination_requested,
-        )?;
-        Ok(Ports { node, board_node, listener, notifier, state_board, _events: (command_event, state_event) })
-    }
-}
-
-/// The daemon's command board with our reader and its entry.
-type CommandPort = (
-    bus::Board,
-    iceoryx2::port::reader::Reader<bus::Ipc, u64>,
-    iceoryx2::port::reader::EntryHandle<bus::Ipc, u64, JointCommand>,
-);
-
-/// One attempt at the daemon's command board (it creates the board). May allocate.
-fn open_command_board(node: &iceoryx2::node::Node<bus::Ipc>, name: &str) -> Option<CommandPort> {
-    let board = bus::open_board_retrying(node, name, Duration::ZERO, &|| true).ok()?;
-    let reader = board.reader_builder().create().ok()?;
-    let entry = reader.entry::<JointCommand>(&ENTRY).ok()?;
-    Some((board, reader, entry))
-}
-
 /// A robot controller keeps its clock even when the host is busy: real-time priority
 /// (below the daemon's), its CPU, locked memory. Each refusal is a warning: the plant
 /// runs anyway, with a clock that may jitter.
@@ -575,9 +515,8 @@ fn set_real_time_priority(cfg: &SimConfig) {
 }
 
 /// Hands the newest command on the board to the task; true when it answers this period.
-fn take_command(task: &mut PlantTask, port: &Option<CommandPort>) -> bool {
-    let Some((_, _, entry)) = port else { return false };
-    let cmd: JointCommand = *entry.get();
+fn take_command(task: &mut PlantTask, bus_end: &bus::PlantEnd) -> bool {
+    let Some(cmd) = bus_end.command() else { return false };
     let received = task.receive(&cmd, bus::monotonic_ns());
     if received.receipt == Receipt::Refused {
         let refused = task.counters().refused_commands;
@@ -597,17 +536,11 @@ fn take_command(task: &mut PlantTask, port: &Option<CommandPort>) -> bool {
 
 /// Waits for the answer to this period's state until the absolute `deadline` and never
 /// longer (see `bus::wait_until`); true when it came.
-fn wait_until_deadline(
-    task: &mut PlantTask,
-    listener: &iceoryx2::port::listener::Listener<bus::Ipc>,
-    port: &Option<CommandPort>,
-    deadline: u64,
-    period_ns: u64,
-) -> bool {
+fn wait_until_deadline(task: &mut PlantTask, bus_end: &bus::PlantEnd, deadline: u64, period_ns: u64) -> bool {
     while bus::monotonic_ns() < deadline && !bus::termination_requested() {
-        let _ = bus::wait_until(listener, deadline);
+        let _ = bus_end.wait_until(deadline);
         excuse_host_stall(task, bus::monotonic_ns().saturating_sub(deadline), period_ns);
-        if take_command(task, port) {
+        if take_command(task, bus_end) {
             return true;
         }
     }
@@ -617,27 +550,22 @@ fn wait_until_deadline(
 /// Lockstep: waits for the answer without a clock, notifying again every 100 ms (a daemon
 /// that started after our notification still gets one) and giving up the daemon's board
 /// after 5 unanswered notifications; true when the answer came.
-fn wait_in_lockstep(
-    task: &mut PlantTask,
-    listener: &iceoryx2::port::listener::Listener<bus::Ipc>,
-    notifier: &iceoryx2::port::notifier::Notifier<bus::Ipc>,
-    port: &mut Option<CommandPort>,
-) -> bool {
+fn wait_in_lockstep(task: &mut PlantTask, bus_end: &mut bus::PlantEnd) -> bool {
     let mut republish_at = bus::monotonic_ns() + 100_000_000;
     let mut unanswered = 0u32;
     while !bus::termination_requested() {
-        let _ = bus::wait_until(listener, bus::monotonic_ns() + 20_000_000);
-        if take_command(task, port) {
+        let _ = bus_end.wait_until(bus::monotonic_ns() + 20_000_000);
+        if take_command(task, bus_end) {
             return true;
         }
         if bus::monotonic_ns() >= republish_at {
-            let _ = notifier.notify();
+            bus_end.notify_again();
             republish_at += 100_000_000;
             unanswered += 1;
             if unanswered >= 5 {
-                release_command_board(port, task.seq());
+                bus_end.release_command_board(task.seq());
             }
-            if port.is_none() {
+            if !bus_end.has_command_board() {
                 return false; // go round to look for the command board
             }
         }

@@ -1,0 +1,260 @@
+//! `tactus-fri`: a KUKA LBR iiwa behind FRI takes the plant's place on an instance.
+//!
+//! Per monitoring message from the robot: the plant state goes to tactusd (the same
+//! `PlantState` board and event tactus-sim writes, so tactusd does not change), tactusd's
+//! command is awaited at most `[fri] answer_wait_us`, and the answer goes back to the
+//! robot at once: the last position plus ω·T, held to the joints' limits, or the last
+//! position when tactusd is late or gone. The loop's one wait is the socket's receive; a
+//! robot silent for 100 ms is a lost session (logged; tactusd, getting no state, faults
+//! `plant-silent`).
+
+use clap::Parser;
+use std::net::UdpSocket;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+use tactus_bus as bus;
+use tactus_core::messages::ServiceNames;
+use tactus_fri::config::FriConfig;
+use tactus_fri::relay::{Refusal, Relay};
+use tactus_fri::MAX_MESSAGE_BYTES;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "tactus-fri",
+    version,
+    about = "KUKA LBR iiwa over FRI as the plant of a Tactus instance",
+    after_help = "Exit codes: 0 stopped by SIGINT/SIGTERM; 1 config, socket or bus error; 2 malformed command line."
+)]
+struct Cli {
+    /// Robot config with an [fri] section.
+    #[arg(long)]
+    config: PathBuf,
+    /// Instance name, part of every service name.
+    #[arg(long, default_value = "default")]
+    instance: String,
+    /// Where the robot's datagrams arrive (overrides [fri] listen).
+    #[arg(long, value_name = "ADDR:PORT")]
+    listen: Option<String>,
+    /// The controller's address (overrides [fri] robot).
+    #[arg(long, value_name = "ADDR")]
+    robot: Option<String>,
+    /// Validate the config, print every error (or that it is valid) and exit.
+    #[arg(long)]
+    check_config: bool,
+    /// At exit, write the counters and the answer's latency (datagram in to answer out)
+    /// to this file as JSON.
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+}
+
+/// A log line for the first of a kind of refusal and every 1000th after it.
+fn log_refusal(r: &Refusal, count: u64) {
+    if count == 1 || count.is_multiple_of(1000) {
+        match r {
+            Refusal::Foreign(from) => {
+                tracing::warn!(count, %from, "dropped a datagram from an address not the robot's")
+            }
+            Refusal::Malformed(e) => tracing::warn!(count, "dropped a datagram: {e}"),
+            Refusal::Stale(got, last) => {
+                tracing::warn!(count, got, last, "dropped a monitoring message older than the last (reordered)")
+            }
+        }
+    }
+}
+
+fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
+    let names = ServiceNames::for_instance(&cli.instance).map_err(|e| e.to_string())?;
+    let socket = UdpSocket::bind(cfg.listen).map_err(|e| format!("cannot listen on {}: {e}", cfg.listen))?;
+    socket.set_read_timeout(Some(Duration::from_millis(100))).map_err(|e| format!("socket timeout: {e}"))?;
+    let mut plant = bus::PlantEnd::open("tactus-fri", &cli.instance, &names).map_err(|e| e.to_string())?;
+    if let Err(e) = bus::realtime::set_fifo(cfg.priority) {
+        tracing::warn!("{e}: answers may be late on a busy host");
+    }
+    if let Err(e) = bus::realtime::place_current_thread(&cfg.cpus) {
+        tracing::warn!("{e}: the loop runs where the scheduler puts it");
+    }
+    // SAFETY: mlockall only changes this process's paging.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        tracing::warn!("mlockall refused: {}", std::io::Error::last_os_error());
+    }
+    tracing::info!(
+        instance = %cli.instance,
+        listen = %cfg.listen,
+        robot = %cfg.robot_address,
+        send_period_ms = cfg.send_period_ms,
+        "waiting for the robot"
+    );
+    let (period_ms, wait_ns) = (cfg.send_period_ms, cfg.answer_wait_ns);
+    let mut relay = Relay::new(cfg, bus::monotonic_ns());
+    let mut buf = [0u8; MAX_MESSAGE_BYTES + 1];
+    let mut out = Vec::with_capacity(MAX_MESSAGE_BYTES);
+    let mut session = relay.session();
+    let mut connected = false;
+    let mut next_summary = bus::monotonic_ns() + 10_000_000_000;
+    while !bus::termination_requested() {
+        let (n, from) = match socket.recv_from(&mut buf) {
+            Ok(x) => x,
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
+                if connected {
+                    connected = false;
+                    tracing::warn!(seq = relay.seq(), "the robot fell silent (100 ms): no states for tactusd");
+                }
+                continue;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(format!("receive: {e}")),
+        };
+        let arrived = bus::monotonic_ns();
+        let taken = match relay.take(&buf[..n], from, arrived) {
+            Ok(t) => t,
+            Err(r) => {
+                let c = relay.counters();
+                let count = match r {
+                    Refusal::Foreign(_) => c.foreign,
+                    Refusal::Malformed(_) => c.malformed,
+                    Refusal::Stale(..) => c.stale,
+                };
+                log_refusal(&r, count);
+                continue;
+            }
+        };
+        if !connected {
+            connected = true;
+            tracing::info!(%from, sessions = relay.counters().sessions, "the robot speaks");
+        }
+        let mut command = None;
+        match taken.state {
+            Some(state) => {
+                plant.publish(state);
+                plant.look_for_command_board(arrived);
+                if taken.commanding {
+                    let deadline = arrived + wait_ns;
+                    loop {
+                        let c = plant.command().filter(|c| c.answers_seq == state.seq);
+                        if c.is_some() || bus::monotonic_ns() >= deadline {
+                            command = c;
+                            break;
+                        }
+                        let _ = plant.wait_until(deadline);
+                    }
+                }
+            }
+            None => {
+                let mismatches = relay.counters().period_mismatch;
+                if mismatches == 1 || mismatches.is_multiple_of(1000) {
+                    let theirs = taken.message.connection_info.as_ref().and_then(|i| i.send_period);
+                    tracing::error!(
+                        robot_ms = theirs,
+                        config_ms = period_ms,
+                        mismatches,
+                        "the robot's send period is not [fri] send_period_ms: answering holding, no states for tactusd"
+                    );
+                }
+            }
+        }
+        match relay.answer(&taken, command.as_ref()) {
+            Ok(answer) => {
+                out.clear();
+                if prost::Message::encode(&answer, &mut out).is_ok() {
+                    if let Err(e) = socket.send_to(&out, from) {
+                        tracing::warn!("send: {e}");
+                    }
+                }
+                relay.answered_after(bus::monotonic_ns().saturating_sub(arrived));
+            }
+            Err(why) => tracing::debug!(?why, "no answer"),
+        }
+        if relay.session() != session {
+            let (state, quality) = relay.session();
+            tracing::info!(?state, ?quality, seq = relay.seq(), "session");
+            session = (state, quality);
+        }
+        if arrived >= next_summary {
+            next_summary = arrived + 10_000_000_000;
+            summary(&relay, "running");
+        }
+    }
+    summary(&relay, "stopped");
+    let latency = relay.latency();
+    if let Some(path) = &cli.report {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let (c, a) = (relay.counters(), relay.client_counters());
+        let (state, quality) = relay.session();
+        let report = serde_json::json!({
+            "session_state": format!("{state:?}"),
+            "quality": format!("{quality:?}"),
+            "messages": c.messages,
+            "sessions": c.sessions,
+            "foreign": c.foreign,
+            "malformed": c.malformed,
+            "stale": c.stale,
+            "period_mismatch": c.period_mismatch,
+            "force_missing": c.force_missing,
+            "late_answers": c.late_answers,
+            "answers": a.answers,
+            "holds": a.holds,
+            "limited": a.limited,
+            "answer_us": {
+                "p50": us(latency.quantile(0.5)),
+                "p99": us(latency.quantile(0.99)),
+                "p999": us(latency.quantile(0.999)),
+                "max": us(latency.max),
+            },
+        });
+        std::fs::write(path, format!("{report}\n")).map_err(|e| format!("report {}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn summary(relay: &Relay, what: &str) {
+    let (c, a, latency) = (relay.counters(), relay.client_counters(), relay.latency());
+    let (state, quality) = relay.session();
+    tracing::info!(
+        ?state,
+        ?quality,
+        messages = c.messages,
+        answers = a.answers,
+        holds = a.holds,
+        limited = a.limited,
+        late_answers = c.late_answers,
+        foreign = c.foreign,
+        malformed = c.malformed,
+        stale = c.stale,
+        period_mismatch = c.period_mismatch,
+        sessions = c.sessions,
+        answer_p99_us = latency.quantile(0.99) / 1000,
+        answer_max_us = latency.max / 1000,
+        "{what}"
+    );
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    bus::init_logging();
+    bus::install_termination_handlers();
+    let cfg = match FriConfig::check(&cli.config, cli.listen.as_deref(), cli.robot.as_deref()) {
+        Ok(c) => c,
+        Err(errors) => {
+            for e in &errors {
+                if cli.check_config {
+                    eprintln!("error: {e}");
+                } else {
+                    tracing::error!("{e}");
+                }
+            }
+            return ExitCode::from(1);
+        }
+    };
+    if cli.check_config {
+        println!("{}: valid", cli.config.display());
+        return ExitCode::SUCCESS;
+    }
+    match run(&cli, cfg) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,275 @@
+//! tactus-fri's work per datagram, without the sockets: a monitoring message from the
+//! robot becomes the [`PlantState`] tactusd reads, and tactusd's [`JointCommand`] (or its
+//! absence) becomes the answer. The process (`main.rs`) owns the UDP socket and the
+//! iceoryx2 ports and calls these in order: [`Relay::take`], then [`Relay::answer`].
+//!
+//! Outside `COMMANDING_ACTIVE` the robot takes no command: the state goes out with
+//! [`PLANT_HOLDING`] (tactusd holds its set-point where the arm is and sends ω = 0), and
+//! the answer is the SDK client's default. A session that restarts (the robot's counter
+//! runs back, or an IDLE between) starts a new plant epoch, which tactusd counts as a
+//! restarted plant.
+
+use crate::client::{ClientCounters, ClientSession};
+use crate::config::FriConfig;
+use crate::force::WrenchEstimator;
+use crate::messages::*;
+use crate::{joint_array, WireError, LBR_JOINTS};
+use std::net::SocketAddr;
+use tactus_core::latency::LatencyStats;
+use tactus_core::messages::{JointCommand, PlantState, PLANT_COMMANDED_Q, PLANT_HOLDING, SCHEMA_VERSION};
+
+/// What the relay has seen, for the log, the report and the plant state's counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RelayCounters {
+    /// Monitoring messages taken.
+    pub messages: u64,
+    /// Datagrams from an address other than the robot's, dropped unanswered.
+    pub foreign: u64,
+    /// Datagrams that are no monitoring message of an LBR (truncated, another message,
+    /// wrong joint count, non-finite), dropped unanswered.
+    pub malformed: u64,
+    /// Messages whose send period is not `[fri] send_period_ms`: answered holding, no
+    /// state published.
+    pub period_mismatch: u64,
+    /// Messages repeated or older than the last (a reordered datagram): dropped.
+    pub stale: u64,
+    /// Sessions begun (the first, and each restart of the robot's).
+    pub sessions: u64,
+    /// States with no usable force (a singular pose's estimate): published with the last.
+    pub force_missing: u64,
+    /// Answers that left later than half a period after their message arrived.
+    pub late_answers: u64,
+}
+
+/// Why a datagram was not taken.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    /// From `0`, not the robot.
+    Foreign(SocketAddr),
+    /// Not an LBR monitoring message.
+    Malformed(WireError),
+    /// Its sequence counter, and the last one's.
+    Stale(u32, u32),
+}
+
+/// A taken monitoring message: the state to publish (None: none, answer anyway).
+#[derive(Debug, Clone)]
+pub struct Taken {
+    /// The message.
+    pub message: FriMonitoringMessage,
+    /// The state for tactusd.
+    pub state: Option<PlantState>,
+    /// True when the robot takes joint positions now (`COMMANDING_ACTIVE`): wait for
+    /// tactusd's command.
+    pub commanding: bool,
+}
+
+/// The relay. See the module docs.
+#[derive(Debug)]
+pub struct Relay {
+    cfg: FriConfig,
+    client: ClientSession,
+    force: WrenchEstimator,
+    wrench: [f64; 6],
+    seq: u64,
+    epoch: u64,
+    last_counter: Option<u32>,
+    last_state: SessionState,
+    quality: ConnectionQuality,
+    t0: Option<(u32, u32)>,
+    last_arrival_ns: u64,
+    last_sample: Option<(f64, [f64; LBR_JOINTS])>,
+    counters: RelayCounters,
+    latency: LatencyStats,
+}
+
+impl Relay {
+    /// A relay for `cfg`'s robot; `epoch` identifies this run (`CLOCK_MONOTONIC`, ns).
+    pub fn new(cfg: FriConfig, epoch: u64) -> Self {
+        Relay {
+            client: ClientSession::new(cfg.limits),
+            force: WrenchEstimator::new(cfg.external_torque_sign, cfg.wrench_damping),
+            cfg,
+            wrench: [0.0; 6],
+            seq: 0,
+            epoch,
+            last_counter: None,
+            last_state: SessionState::Idle,
+            quality: ConnectionQuality::Poor,
+            t0: None,
+            last_arrival_ns: 0,
+            last_sample: None,
+            counters: RelayCounters::default(),
+            latency: LatencyStats::new(),
+        }
+    }
+
+    fn period_ns(&self) -> u64 {
+        u64::from(self.cfg.send_period_ms) * 1_000_000
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> RelayCounters {
+        self.counters
+    }
+
+    /// The answers' counters.
+    pub fn client_counters(&self) -> ClientCounters {
+        self.client.counters()
+    }
+
+    /// The session's state and quality as the robot last reported them.
+    pub fn session(&self) -> (SessionState, ConnectionQuality) {
+        (self.last_state, self.quality)
+    }
+
+    /// The last state's number.
+    pub fn seq(&self) -> u64 {
+        self.seq
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FriConfig {
+        &self.cfg
+    }
+
+    /// How long answers took to leave after their message arrived, ns.
+    pub fn latency(&self) -> &LatencyStats {
+        &self.latency
+    }
+
+    /// Records an answer that left `ns` after its message arrived.
+    pub fn answered_after(&mut self, ns: u64) {
+        self.latency.record(ns);
+        if ns * 2 > u64::from(self.cfg.send_period_ms) * 1_000_000 {
+            self.counters.late_answers += 1;
+        }
+    }
+
+    /// A datagram from `from`, arrived at `now_ns` (`CLOCK_MONOTONIC`).
+    pub fn take(&mut self, bytes: &[u8], from: SocketAddr, now_ns: u64) -> Result<Taken, Refusal> {
+        if from.ip() != self.cfg.robot_address {
+            self.counters.foreign += 1;
+            return Err(Refusal::Foreign(from));
+        }
+        let m = crate::decode_monitoring(bytes).map_err(|e| {
+            self.counters.malformed += 1;
+            Refusal::Malformed(e)
+        })?;
+        let counter = m.header.sequence_counter;
+        let info = m.connection_info.as_ref();
+        let state = info.and_then(|i| SessionState::try_from(i.session_state).ok()).unwrap_or(SessionState::Idle);
+        // The robot counts up by one a message. Behind the last after a silence of ten
+        // periods or an IDLE is a new session (a controller restarts its application in
+        // seconds); behind it otherwise is a reordered or repeated datagram.
+        let silent = now_ns.saturating_sub(self.last_arrival_ns) >= 10 * self.period_ns();
+        let restarted = match self.last_counter {
+            None => true,
+            Some(last) => {
+                let behind = counter.wrapping_sub(last) > u32::MAX / 2 || counter == last;
+                let after_idle = self.last_state == SessionState::Idle && state != SessionState::Idle;
+                if behind && !silent && !after_idle {
+                    self.counters.stale += 1;
+                    return Err(Refusal::Stale(counter, last));
+                }
+                behind || after_idle
+            }
+        };
+        self.last_arrival_ns = now_ns;
+        self.last_counter = Some(counter);
+        self.counters.messages += 1;
+        if restarted {
+            self.counters.sessions += 1;
+            if self.counters.sessions > 1 {
+                self.epoch = self.epoch.wrapping_add(1);
+            }
+            (self.seq, self.t0, self.last_sample) = (0, None, None);
+        }
+        self.last_state = state;
+        self.quality =
+            info.and_then(|i| ConnectionQuality::try_from(i.quality).ok()).unwrap_or(ConnectionQuality::Poor);
+        // A session at another period than tactusd's controller is tuned for: no state
+        // for tactusd (it faults plant-silent), the robot answered holding.
+        if info.and_then(|i| i.send_period).is_some_and(|p| p != self.cfg.send_period_ms) {
+            self.counters.period_mismatch += 1;
+            return Ok(Taken { message: m, state: None, commanding: false });
+        }
+        let commanding = state == SessionState::CommandingActive;
+        let state = self.state_of(&m, now_ns, commanding);
+        Ok(Taken { message: m, state, commanding })
+    }
+
+    /// The plant state of `m`: measured angles, their rates over the robot's clock, the
+    /// commanded angles, the wrench.
+    fn state_of(&mut self, m: &FriMonitoringMessage, now_ns: u64, commanding: bool) -> Option<PlantState> {
+        let d = m.monitor_data.as_ref()?;
+        let q = joint_array(d.measured_joint_position.as_ref())?;
+        let stamp = d.timestamp.as_ref().map(|t| (t.sec, t.nanosec));
+        let period = f64::from(self.cfg.send_period_ms) * 1e-3;
+        // The robot's clock, from this session's first message (in whole seconds and
+        // nanoseconds apart: Unix seconds as an f64 keep only 0.2 µs); without one, periods.
+        let t = match (stamp, self.t0) {
+            (Some((s, ns)), Some((s0, ns0))) => {
+                f64::from(s.wrapping_sub(s0) as i32) + (f64::from(ns) - f64::from(ns0)) * 1e-9
+            }
+            (Some(s), None) => {
+                self.t0 = Some(s);
+                0.0
+            }
+            (None, _) => (self.seq as f64) * period,
+        };
+        let qdot: [f64; LBR_JOINTS] = match self.last_sample {
+            Some((t_prev, q_prev)) if t > t_prev => std::array::from_fn(|j| (q[j] - q_prev[j]) / (t - t_prev)),
+            _ => [0.0; LBR_JOINTS],
+        };
+        self.last_sample = Some((t, q));
+        if let Some(tau) = joint_array(d.external_torque.as_ref()) {
+            match self.force.wrench(&self.cfg.robot.model, &q, &tau) {
+                Some(w) => self.wrench = w,
+                None => self.counters.force_missing += 1,
+            }
+        } else {
+            self.counters.force_missing += 1;
+        }
+        self.seq += 1;
+        let mut s = PlantState::empty();
+        s.schema = SCHEMA_VERSION;
+        s.seq = self.seq;
+        s.stamp_ns = now_ns;
+        s.sim_time = t;
+        s.dof = LBR_JOINTS as u32;
+        s.q[..LBR_JOINTS].copy_from_slice(&q);
+        s.qdot[..LBR_JOINTS].copy_from_slice(&qdot);
+        s.wrench = self.wrench;
+        s.epoch = self.epoch;
+        if let Some(qc) = joint_array(d.commanded_joint_position.as_ref()) {
+            s.q_commanded[..LBR_JOINTS].copy_from_slice(&qc);
+            s.flags |= PLANT_COMMANDED_Q;
+        }
+        if !commanding {
+            s.flags |= PLANT_HOLDING;
+        }
+        // The plant's round trip, as tactus-sim reports it: here the robot's datagram in to
+        // our answer out, tactusd's tick inside it.
+        let r = &self.latency;
+        (s.rtt_last_ns, s.rtt_p50_ns, s.rtt_p99_ns, s.rtt_max_ns) = (r.last, r.p50, r.p99, r.max);
+        let c = self.client.counters();
+        (s.late, s.missing) = (self.counters.late_answers, c.holds);
+        s.hold_events = self.counters.sessions.saturating_sub(1);
+        Some(s)
+    }
+
+    /// The answer to `taken`'s message, with tactusd's command `command` if one answered
+    /// its state in time (None: hold). `Err` only for a message the SDK's client would not
+    /// answer either (IDLE, no session, no positions).
+    pub fn answer(
+        &mut self,
+        taken: &Taken,
+        command: Option<&JointCommand>,
+    ) -> Result<FriCommandMessage, crate::client::NoAnswer> {
+        let omega = command
+            .filter(|c| c.schema == SCHEMA_VERSION && c.answers_seq == self.seq && taken.state.is_some())
+            .map(|c| std::array::from_fn(|j| c.omega[j]));
+        self.client.answer(&taken.message, if taken.commanding { omega } else { None })
+    }
+}

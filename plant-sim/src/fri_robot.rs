@@ -1,0 +1,265 @@
+//! `tactus-sim --fri-robot ADDR:PORT`: the simulator's plant behind the robot's end of
+//! KUKA's FRI, as a Sunrise controller runs it: a monitoring message every period to the
+//! client at `ADDR:PORT` (tactus-fri, or KUKA's own SDK client), the session walked
+//! ([`tactus_fri::robot::RobotSession`]: quality graded from the answers' timeliness, an
+//! overlay at once with `--fri-command`), commanded joint positions taken in
+//! `COMMANDING_ACTIVE` and applied through the plant's servos, external torques from the
+//! contact. So the whole real path runs on one machine:
+//! tactus-sim (robot) ⇄ UDP ⇄ tactus-fri ⇄ iceoryx2 ⇄ tactusd.
+//!
+//! The plant has no gravity or dynamics model of its own in the kinematic engine: the
+//! measured torques it reports are the contact's (`J_pᵀ` of the force on the tool), and so
+//! are the external torques (KUKA's are measured minus the model's, which a perfect model
+//! leaves at the contact's). The sign: `τ_ext = J_pᵀ·F`, `F` the force the surface applies
+//! to the tool (tactus-fri's `external_torque_sign = "on-tool"`).
+
+use crate::engine::Engine;
+use crate::process::{SimConfig, SimError};
+use std::io::Write;
+use std::net::{SocketAddr, UdpSocket};
+use std::path::Path;
+use std::time::Duration;
+use tactus_bus as bus;
+use tactus_core::latency::LatencyStats;
+use tactus_core::{JointVector, KinematicsWorkspace};
+use tactus_fri::robot::{RobotMeasurement, RobotSession, RobotSettings};
+use tactus_fri::{ControlMode, SessionState, LBR_JOINTS, MAX_MESSAGE_BYTES};
+
+/// How the simulated robot runs its FRI session.
+#[derive(Debug, Clone, Copy)]
+pub struct FriRobotOptions {
+    /// The client's address (the robot application's `FRIConfiguration` client IP and port).
+    pub client: SocketAddr,
+    /// Start the overlay as soon as the session is ready (`--fri-command`).
+    pub overlay_at_once: bool,
+}
+
+/// A socket's error.
+fn io_err(what: &'static str) -> impl Fn(std::io::Error) -> SimError {
+    move |source| SimError::Output { what, path: "udp".into(), source }
+}
+
+/// The robot's clock: Unix time, (s, ns).
+fn unix_now() -> (u32, u32) {
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    (t.as_secs() as u32, t.subsec_nanos())
+}
+
+/// Runs the simulated robot until SIGINT/SIGTERM; `trace` gets one CSV row a period,
+/// `report` the counters and the answers' round trip at exit.
+pub fn run(
+    cfg: &SimConfig,
+    opts: FriRobotOptions,
+    trace: Option<&Path>,
+    report: Option<&Path>,
+) -> Result<(), SimError> {
+    let n = cfg.robot.model.dof();
+    let period_ms = cfg.period * 1e3;
+    if n != LBR_JOINTS || !(1.0..=10.0).contains(&period_ms) || (period_ms - period_ms.round()).abs() > 1e-9 {
+        return Err(SimError::FriRobot(format!(
+            "FRI needs an LBR (7 joints, this robot has {n}) at a send period of 1 to 10 whole ms (this rate gives {period_ms} ms)"
+        )));
+    }
+    let socket = UdpSocket::bind("0.0.0.0:0").map_err(io_err("the robot's socket"))?;
+    socket.set_nonblocking(true).map_err(io_err("the robot's socket"))?;
+    if let Err(e) = bus::realtime::set_fifo(cfg.priority) {
+        tracing::warn!("{e}: the robot's clock may jitter");
+    }
+    if let Err(e) = bus::realtime::place_current_thread(&cfg.cpus) {
+        tracing::warn!("{e}: the robot's loop runs where the scheduler puts it");
+    }
+    let mut plant = Engine::new(&cfg.robot, cfg.q0, cfg.plant, cfg.period)?;
+    let speed_limits = std::array::from_fn(|j| {
+        let urdf = cfg.robot.model.joints()[j].limits.velocity;
+        if urdf > 0.0 {
+            urdf
+        } else {
+            f64::INFINITY
+        }
+    });
+    let mut session = RobotSession::new(RobotSettings {
+        send_period_ms: period_ms.round() as u32,
+        overlay_at_once: opts.overlay_at_once,
+        commanding_wait_periods: 10,
+        speed_limits,
+        control_mode: ControlMode::PositionControlmode,
+    });
+    let mut trace = match trace {
+        Some(p) => Some(RobotTrace::create(p)?),
+        None => None,
+    };
+    let mut ws = KinematicsWorkspace::new();
+    let mut rtt = LatencyStats::new();
+    let period_ns = (cfg.period * 1e9).round() as u64;
+    let mut buf = [0u8; MAX_MESSAGE_BYTES + 1];
+    let mut out = Vec::with_capacity(MAX_MESSAGE_BYTES);
+    let (mut malformed, mut stalls, mut sim_time) = (0u64, 0u64, 0.0f64);
+    let mut states: Vec<SessionState> = Vec::new();
+    // The counters when the overlay began: the report's figures of the overlay alone.
+    let mut at_overlay = None;
+    tracing::info!(client = %opts.client, send_period_ms = period_ms, overlay_at_once = opts.overlay_at_once, "the robot's FRI session is open");
+    let mut deadline = bus::monotonic_ns();
+    while !bus::termination_requested() {
+        ws.compute_pose_and_jacobian(&cfg.robot.model, &plant.q());
+        let jp = ws.jacobian.fixed_rows::<3>(0);
+        // τ_ext = J_pᵀ·(force on the tool) = −J_pᵀ·(force the tool applies).
+        let tau = -(jp.transpose() * plant.true_force());
+        let q = plant.q();
+        let measurement = RobotMeasurement {
+            position: std::array::from_fn(|j| q[j]),
+            torque: std::array::from_fn(|j| tau[j]),
+            external_torque: std::array::from_fn(|j| tau[j]),
+            ipo_position: std::array::from_fn(|j| plant.q_commanded()[j]),
+            timestamp: unix_now(),
+        };
+        let m = session.next_message(&measurement);
+        if states.last() != Some(&session.state()) {
+            states.push(session.state());
+            if session.state() == SessionState::CommandingActive && at_overlay.is_none() {
+                at_overlay = Some((session.counters(), rtt.count()));
+            }
+            tracing::info!(state = ?session.state(), quality = ?session.quality(), "session");
+        }
+        out.clear();
+        let _ = prost::Message::encode(&m, &mut out);
+        let sent = bus::monotonic_ns();
+        if sent > deadline + period_ns / 2 {
+            session.excuse_period();
+            stalls += 1;
+        }
+        let _ = socket.send_to(&out, opts.client);
+        deadline += period_ns;
+        let mut taken = None;
+        // Answers until the next message is due, looked for every 100 µs (a socket's
+        // receive timeout counts in the kernel's ticks and would make the period ragged).
+        loop {
+            match socket.recv_from(&mut buf) {
+                Ok((len, _)) => match tactus_fri::decode_command(&buf[..len]) {
+                    Ok(answer) => {
+                        if answer.header.reflected_sequence_counter == m.header.sequence_counter {
+                            rtt.record(bus::monotonic_ns().saturating_sub(sent));
+                        }
+                        if let Some(p) = session.on_answer(&answer) {
+                            taken = Some(p);
+                        }
+                    }
+                    Err(e) => {
+                        malformed += 1;
+                        if malformed == 1 || malformed.is_multiple_of(1000) {
+                            tracing::warn!(malformed, "a bad answer: {e}");
+                        }
+                    }
+                },
+                Err(_) => {
+                    let now = bus::monotonic_ns();
+                    if now >= deadline {
+                        if now - deadline > period_ns / 2 {
+                            session.excuse_period();
+                            stalls += 1;
+                        }
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_nanos((deadline - now).min(100_000)));
+                }
+            }
+        }
+        // The commanded positions through the servos: the rate that takes the set-point
+        // there in one period.
+        let mut omega = JointVector::zeros();
+        if let Some(p) = taken {
+            for j in 0..LBR_JOINTS {
+                omega[j] = (p[j] - plant.q_commanded()[j]) / cfg.period;
+            }
+        }
+        if let Some(t) = &mut trace {
+            t.row(sim_time, &session, &plant, &mut ws, &cfg.robot.model);
+        }
+        plant.step(&omega, cfg.period);
+        sim_time += cfg.period;
+        // Whole periods overrun are skipped, not burst through.
+        let now = bus::monotonic_ns();
+        if now > deadline + period_ns {
+            deadline += (now - deadline) / period_ns * period_ns;
+        }
+    }
+    let c = session.counters();
+    tracing::info!(?c, quality = ?session.quality(), rtt_p99_us = rtt.quantile(0.99) / 1000, "the robot stopped");
+    if let Some(path) = report {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let r = serde_json::json!({
+            "states": states.iter().map(|s| format!("{s:?}")).collect::<Vec<_>>(),
+            "state": format!("{:?}", session.state()),
+            "quality": format!("{:?}", session.quality()),
+            "last_end": session.last_end().map(|e| format!("{e:?}")),
+            "sent": c.sent,
+            "on_time": c.on_time,
+            "unanswered": c.unanswered,
+            "stale": c.stale,
+            "commands_taken": c.commands_taken,
+            "overlays_ended": c.overlays_ended,
+            "excused": c.excused,
+            "overlay": at_overlay.map(|(a, _)| serde_json::json!({
+                "sent": c.sent - a.sent,
+                "unanswered": c.unanswered - a.unanswered,
+                "stale": c.stale - a.stale,
+                "excused": c.excused - a.excused,
+            })),
+            "robot_stalls": stalls,
+            "malformed_answers": malformed,
+            "answer_us": {
+                "p50": us(rtt.quantile(0.5)),
+                "p99": us(rtt.quantile(0.99)),
+                "p999": us(rtt.quantile(0.999)),
+                "max": us(rtt.max),
+            },
+        });
+        std::fs::write(path, format!("{r}\n")).map_err(|source| SimError::Output {
+            what: "FRI report",
+            path: path.to_owned(),
+            source,
+        })?;
+    }
+    Ok(())
+}
+
+/// One CSV row a period: the session and what the plant really did.
+struct RobotTrace {
+    out: std::io::BufWriter<std::fs::File>,
+}
+
+impl RobotTrace {
+    fn create(path: &Path) -> Result<Self, SimError> {
+        let output = |source| SimError::Output { what: "trace", path: path.to_owned(), source };
+        let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(output)?);
+        let mut header = String::from("sim_time_s,session_state,quality,fx_n,fy_n,fz_n,tcp_x_m,tcp_y_m,tcp_z_m");
+        for j in 0..LBR_JOINTS {
+            header += &format!(",q{j}_rad");
+        }
+        for j in 0..LBR_JOINTS {
+            header += &format!(",q_set{j}_rad");
+        }
+        writeln!(out, "{header}").map_err(output)?;
+        Ok(RobotTrace { out })
+    }
+
+    fn row(
+        &mut self,
+        t: f64,
+        s: &RobotSession,
+        plant: &Engine,
+        ws: &mut KinematicsWorkspace,
+        model: &tactus_core::RobotModel,
+    ) {
+        ws.compute_pose_and_jacobian(model, &plant.q());
+        let (f, p) = (plant.true_force(), ws.tcp_position());
+        let mut line =
+            format!("{t},{},{},{},{},{},{},{},{}", s.state() as i32, s.quality() as i32, f.x, f.y, f.z, p.x, p.y, p.z);
+        for j in 0..LBR_JOINTS {
+            line += &format!(",{}", plant.q()[j]);
+        }
+        for j in 0..LBR_JOINTS {
+            line += &format!(",{}", plant.q_commanded()[j]);
+        }
+        let _ = writeln!(self.out, "{line}");
+    }
+}
