@@ -49,7 +49,7 @@ fn builds() -> &'static (PathBuf, PathBuf) {
             std::fs::copy(release.join(name), &tmp).expect("copy a fault-injection binary");
             std::fs::rename(&tmp, faulty.join(name)).expect("place a fault-injection binary");
         }
-        build(&["-p", "tactus-client", "-p", "tactus-bridge"]);
+        build(&["-p", "tactus-client", "-p", "tactus-bridge", "-p", "tactus-fri"]);
         (release, faulty)
     })
 }

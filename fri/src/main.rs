@@ -92,6 +92,9 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
     let mut session = relay.session();
     let mut connected = false;
     let mut next_summary = bus::monotonic_ns() + 10_000_000_000;
+    // The newest command's (epoch, seq), and messages since it changed: a daemon silent
+    // for ten has its board released (it may have died; see `PlantEnd::release_command_board`).
+    let (mut last_command, mut without_command) = ((0u64, 0u64), 0u32);
     while !bus::termination_requested() {
         let (n, from) = match socket.recv_from(&mut buf) {
             Ok(x) => x,
@@ -152,6 +155,17 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                     );
                 }
             }
+        }
+        match plant.command().map(|c| (c.epoch, c.seq)) {
+            Some(id) if id != last_command => (last_command, without_command) = (id, 0),
+            Some(_) => {
+                without_command += 1;
+                if without_command.is_multiple_of(10) {
+                    plant.release_command_board(relay.seq());
+                    tracing::warn!(seq = relay.seq(), "tactusd fell silent: answering holding");
+                }
+            }
+            None => {}
         }
         match relay.answer(&taken, command.as_ref()) {
             Ok(answer) => {

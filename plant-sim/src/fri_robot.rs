@@ -98,6 +98,10 @@ pub fn run(
     // The counters when the overlay began: the report's figures of the overlay alone.
     let mut at_overlay = None;
     tracing::info!(client = %opts.client, send_period_ms = period_ms, overlay_at_once = opts.overlay_at_once, "the robot's FRI session is open");
+    // The interpolator's position: where the robot application's own motion (a hold)
+    // keeps the arm. Frozen while an overlay runs (the overlay is added to it, and an SDK
+    // client commands ipo + offset); where the arm's set-point is otherwise.
+    let mut ipo: [f64; LBR_JOINTS] = std::array::from_fn(|j| plant.q_commanded()[j]);
     let mut deadline = bus::monotonic_ns();
     while !bus::termination_requested() {
         ws.compute_pose_and_jacobian(&cfg.robot.model, &plant.q());
@@ -109,10 +113,13 @@ pub fn run(
             position: std::array::from_fn(|j| q[j]),
             torque: std::array::from_fn(|j| tau[j]),
             external_torque: std::array::from_fn(|j| tau[j]),
-            ipo_position: std::array::from_fn(|j| plant.q_commanded()[j]),
+            ipo_position: ipo,
             timestamp: unix_now(),
         };
         let m = session.next_message(&measurement);
+        if !matches!(session.state(), SessionState::CommandingWait | SessionState::CommandingActive) {
+            ipo = std::array::from_fn(|j| plant.q_commanded()[j]);
+        }
         if states.last() != Some(&session.state()) {
             states.push(session.state());
             if session.state() == SessionState::CommandingActive && at_overlay.is_none() {

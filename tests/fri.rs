@@ -1,0 +1,264 @@
+//! The real path to a KUKA iiwa, on one machine: tactus-sim plays the robot's end of FRI
+//! (`--fri-robot`) ⇄ UDP ⇄ tactus-fri ⇄ iceoryx2 ⇄ tactusd, every one a real process;
+//! and KUKA's own FRI client (the SDK's `LBRJointSineOverlay` example, built from the
+//! vendored SDK) against tactus-sim's robot. Judged by what the simulated robot's plant
+//! really did (its trace: the true force, the servo set-points) and by the robot's own
+//! grading of the session.
+
+use std::path::Path;
+use std::time::Duration;
+use tactus_system_tests::{instance, serial, status, tactus, wait_for, Csv, Proc, Scratch};
+
+#[path = "../fri/tests/sdk/build_sdk.rs"]
+mod build_sdk;
+
+fn u(v: &serde_json::Value, key: &str) -> u64 {
+    v[key].as_u64().unwrap_or_else(|| panic!("{key} missing in {v}"))
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}: {text}", path.display()))
+}
+
+/// The robot (tactus-sim), tactus-fri and tactusd of one instance.
+struct Path3 {
+    robot: Proc,
+    fri: Proc,
+    daemon: Proc,
+    robot_report: Scratch,
+    fri_report: Scratch,
+    trace: Scratch,
+}
+
+fn start_path(inst: &str, port: u16, config: &str, rate: Option<&str>) -> Path3 {
+    let (robot_report, fri_report, trace) = (
+        Scratch::new(&format!("fri-robot-{inst}"), "json"),
+        Scratch::new(&format!("fri-client-{inst}"), "json"),
+        Scratch::new(&format!("fri-trace-{inst}"), "csv"),
+    );
+    let client = format!("127.0.0.1:{port}");
+    let mut robot_args = vec![
+        "--config",
+        config,
+        "--fri-robot",
+        &client,
+        "--fri-command",
+        "--trace",
+        trace.to_str().expect("utf-8"),
+        "--latency-report",
+        robot_report.to_str().expect("utf-8"),
+    ];
+    if let Some(r) = rate {
+        robot_args.extend(["--rate", r]);
+    }
+    let robot = Proc::start("tactus-sim", &robot_args);
+    let fri = Proc::start(
+        "tactus-fri",
+        &[
+            "--config",
+            config,
+            "--instance",
+            inst,
+            "--listen",
+            &client,
+            "--robot",
+            "127.0.0.1",
+            "--report",
+            fri_report.to_str().expect("utf-8"),
+        ],
+    );
+    let daemon = Proc::start("tactusd", &["--config", config, "--instance", inst]);
+    wait_for(inst, Duration::from_secs(20), |s| u(s, "state_seq") > 50);
+    Path3 { robot, fri, daemon, robot_report, fri_report, trace }
+}
+
+impl Path3 {
+    /// Stops all three; the reports are written at exit.
+    fn stop(&mut self) {
+        assert_eq!(self.daemon.stop(), Some(0), "{}", self.daemon.log_text());
+        assert_eq!(self.fri.stop(), Some(0), "{}", self.fri.log_text());
+        assert_eq!(self.robot.stop(), Some(0), "{}", self.robot.log_text());
+    }
+}
+
+fn ok(o: std::process::Output) {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The overlay held throughout: never ended (a quality below GOOD or a step over a joint's
+/// speed ends it), EXCELLENT at the end, at most 1 % of its messages unanswered in time
+/// (the processes are ordinary ones on a shared VM; the robot excuses its own stalls).
+fn assert_session_held(robot: &serde_json::Value) {
+    assert_eq!(robot["state"], "CommandingActive", "{robot}");
+    assert_eq!(
+        robot["states"],
+        serde_json::json!(["MonitoringWait", "MonitoringReady", "CommandingWait", "CommandingActive"]),
+        "{robot}"
+    );
+    assert_eq!(u(robot, "overlays_ended"), 0, "{robot}");
+    assert_eq!(robot["quality"], "Excellent", "{robot}");
+    let overlay = &robot["overlay"];
+    assert!(u(overlay, "unanswered") * 100 <= u(overlay, "sent"), "{robot}");
+}
+
+/// The largest step of a servo set-point between two periods, rad, and its joint.
+fn largest_step(csv: &Csv, from_row: usize) -> (f64, usize) {
+    let cols: Vec<usize> = (0..7).map(|j| csv.col(&format!("q_set{j}_rad"))).collect();
+    let mut worst = (0.0, 0);
+    for w in csv.rows[from_row..].windows(2) {
+        for (j, &c) in cols.iter().enumerate() {
+            let step = (w[1][c] - w[0][c]).abs();
+            if step > worst.0 {
+                worst = (step, j);
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn through_fri_at_100_hz_the_iiwa_presses_5_n_and_draws_the_circle_on_the_true_force() {
+    let _g = serial();
+    let inst = instance("fri-100");
+    let mut p = start_path(&inst, 30231, "configs/iiwa7.toml", None);
+    ok(tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]));
+    std::thread::sleep(Duration::from_secs(8));
+    let pressed = status(&inst).expect("status");
+    ok(tactus(&[
+        "--instance",
+        &inst,
+        "move",
+        "circle",
+        "--centre",
+        "0.56,-0.168,0.0458",
+        "--radius",
+        "0.1",
+        "--omega",
+        "0.5",
+    ]));
+    std::thread::sleep(Duration::from_secs(15));
+    let st = status(&inst).expect("status");
+    assert_eq!(st["mode"], "running", "{st}");
+    assert_eq!(u(&st, "rt_allocations"), 0, "{st}");
+    p.stop();
+    let (robot, fri) = (json(&p.robot_report), json(&p.fri_report));
+    println!("robot: {robot}\ntactus-fri: {fri}");
+    assert_session_held(&robot);
+    for k in ["foreign", "malformed", "stale", "period_mismatch", "force_missing"] {
+        assert_eq!(u(&fri, k), 0, "{k}: {fri}");
+    }
+    // The true force, from the robot's plant: within 1 N of 5 N from 3 s after the press
+    // began (the touch-down from 2 cm above) to the circle's start, and on the circle
+    // after its first 2 s.
+    let csv = Csv::read(&p.trace);
+    let (t, fz, state) = (csv.col("sim_time_s"), csv.col("fz_n"), csv.col("session_state"));
+    let t_circle = csv.rows.last().expect("rows")[t] - 15.0;
+    let contact = csv.rows.iter().position(|r| -r[fz] > 1.0).expect("a touch");
+    let t_touch = csv.rows[contact][t];
+    let mut worst: (f64, f64) = (0.0, 0.0);
+    for r in &csv.rows {
+        let judged = (r[t] > t_touch + 3.0 && r[t] < t_circle) || r[t] > t_circle + 2.0;
+        if judged && (-r[fz] - 5.0).abs() > worst.0 {
+            worst = ((-r[fz] - 5.0).abs(), r[t]);
+        }
+    }
+    println!("touch at {t_touch:.2} s; the circle from {t_circle:.2} s; largest force error {worst:?}");
+    assert!(worst.0 <= 1.0, "true force {} N off at {} s", worst.0, worst.1);
+    assert!((pressed["force_n"].as_f64().unwrap_or(0.0) - 5.0).abs() < 1.0, "{pressed}");
+    // The robot was in the overlay on every row from its start: never a step it would
+    // refuse (over a joint's speed × period), and it never ended the overlay for one.
+    let active = csv.rows.iter().position(|r| r[state] == 4.0).expect("COMMANDING_ACTIVE");
+    assert!(csv.rows[active..].iter().all(|r| r[state] == 4.0), "the overlay ended");
+    let (step, joint) = largest_step(&csv, active);
+    let speed = [1.710423, 1.710423, 1.745329, 2.268928, 2.443461, 3.141593, 3.141593][joint];
+    assert!(step <= speed * 0.01, "joint {joint} stepped {step} rad in one period");
+}
+
+#[test]
+fn a_daemon_killed_mid_press_leaves_the_robot_held_in_a_good_session_and_a_new_one_takes_over() {
+    let _g = serial();
+    let inst = instance("fri-kill");
+    let mut p = start_path(&inst, 30232, "configs/iiwa7.toml", None);
+    ok(tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]));
+    std::thread::sleep(Duration::from_secs(6));
+    p.daemon.kill();
+    std::thread::sleep(Duration::from_secs(2));
+    p.daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    let fresh = wait_for(&inst, Duration::from_secs(15), |s| u(s, "state_seq") > 0);
+    assert_eq!(fresh["mode"], "idle", "a new daemon starts idle: {fresh}");
+    ok(tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]));
+    std::thread::sleep(Duration::from_secs(4));
+    let st = status(&inst).expect("status");
+    assert!((st["force_n"].as_f64().unwrap_or(0.0) - 5.0).abs() < 1.0, "{st}");
+    p.stop();
+    let (robot, fri) = (json(&p.robot_report), json(&p.fri_report));
+    println!("robot: {robot}\ntactus-fri: {fri}");
+    // tactus-fri answered every message without its daemon: the robot never noticed.
+    assert_session_held(&robot);
+    assert!(u(&fri, "holds") >= 150, "2 s without a daemon at 100 Hz held the arm: {fri}");
+    // While no daemon ran, the arm stood: the servo set-points did not move.
+    let csv = Csv::read(&p.trace);
+    let q_set: Vec<usize> = (0..7).map(|j| csv.col(&format!("q_set{j}_rad"))).collect();
+    let mut still = 0usize;
+    let mut run = 0usize;
+    for w in csv.rows.windows(2) {
+        if q_set.iter().all(|&c| w[0][c] == w[1][c]) {
+            run += 1;
+            still = still.max(run);
+        } else {
+            run = 0;
+        }
+    }
+    assert!(still >= 150, "the longest standstill was {still} periods: the arm moved without a daemon");
+}
+
+#[test]
+fn kukas_sine_overlay_app_drives_tactus_sims_robot_to_commanding_active_and_a4_follows_its_sine() {
+    let _g = serial();
+    let app = build_sdk::built().sine_app.clone();
+    let trace = Scratch::new("fri-sdk-trace", "csv");
+    let report = Scratch::new("fri-sdk-robot", "json");
+    // The app listens on port 30200 (its default) for any robot.
+    let mut app = std::process::Command::new(&app)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("the SDK's app");
+    let mut robot = Proc::start(
+        "tactus-sim",
+        &[
+            "--config",
+            "configs/iiwa7.toml",
+            "--fri-robot",
+            "127.0.0.1:30200",
+            "--fri-command",
+            "--trace",
+            trace.to_str().expect("utf-8"),
+            "--latency-report",
+            report.to_str().expect("utf-8"),
+        ],
+    );
+    std::thread::sleep(Duration::from_secs(6));
+    assert_eq!(robot.stop(), Some(0), "{}", robot.log_text());
+    let _ = app.kill();
+    let _ = app.wait();
+    let r = json(&report);
+    println!("robot: {r}");
+    assert_session_held(&r);
+    // A4 (index 3) follows the app's sine (0.04 rad at 0.25 Hz, low-passed as the app
+    // does); every other joint stays where the interpolator holds it.
+    let csv = Csv::read(&trace);
+    let state = csv.col("session_state");
+    let active = csv.rows.iter().position(|x| x[state] == 4.0).expect("COMMANDING_ACTIVE");
+    let rows = &csv.rows[active..];
+    for j in 0..7 {
+        let c = csv.col(&format!("q_set{j}_rad"));
+        let (lo, hi) = rows.iter().fold((f64::MAX, f64::MIN), |(lo, hi), x| (lo.min(x[c]), hi.max(x[c])));
+        if j == 3 {
+            assert!(hi - lo > 0.01 && hi - lo < 0.08, "A4 swept {} rad", hi - lo);
+        } else {
+            assert!(hi - lo < 1e-12, "joint {j} moved {} rad", hi - lo);
+        }
+    }
+}
