@@ -7,7 +7,7 @@
 
 use std::path::Path;
 use std::time::Duration;
-use tactus_system_tests::{instance, serial, status, tactus, wait_for, Csv, Proc, Scratch};
+use tactus_system_tests::{instance, root, serial, status, tactus, wait_for, Csv, Proc, Scratch};
 
 #[path = "../fri/tests/sdk/build_sdk.rs"]
 mod build_sdk;
@@ -171,7 +171,8 @@ fn through_fri_at_100_hz_the_iiwa_presses_5_n_and_draws_the_circle_on_the_true_f
     let active = csv.rows.iter().position(|r| r[state] == 4.0).expect("COMMANDING_ACTIVE");
     assert!(csv.rows[active..].iter().all(|r| r[state] == 4.0), "the overlay ended");
     let (step, joint) = largest_step(&csv, active);
-    let speed = [1.710423, 1.710423, 1.745329, 2.268928, 2.443461, 3.141593, 3.141593][joint];
+    let robot_cfg = tactus_core::config::RobotConfig::load(&root().join("configs/iiwa7.toml")).expect("config");
+    let speed = robot_cfg.model.joints()[joint].limits.velocity;
     assert!(step <= speed * 0.01, "joint {joint} stepped {step} rad in one period");
 }
 
