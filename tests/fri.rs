@@ -145,9 +145,10 @@ fn through_fri_at_100_hz_the_iiwa_presses_5_n_and_draws_the_circle_on_the_true_f
     let (robot, fri) = (json(&p.robot_report), json(&p.fri_report));
     println!("robot: {robot}\ntactus-fri: {fri}");
     assert_session_held(&robot);
-    for k in ["foreign", "malformed", "stale", "period_mismatch", "force_missing"] {
+    for k in ["foreign", "malformed", "stale", "period_mismatch", "force_missing", "loop_allocations"] {
         assert_eq!(u(&fri, k), 0, "{k}: {fri}");
     }
+    assert!(u(&fri, "loop_messages") > 2000, "{fri}");
     // The true force, from the robot's plant: within 1 N of 5 N from 3 s after the press
     // began (the touch-down from 2 cm above) to the circle's start, and on the circle
     // after its first 2 s.

@@ -73,12 +73,26 @@ impl ClientSession {
     }
 
     /// The answer to `m` (decoded and checked), with tactusd's newest joint rates `omega`
-    /// (rad/s; None: none came in time for this message).
+    /// (rad/s; None: none came in time for this message). Allocates the answer; the loop
+    /// uses [`answer_into`](Self::answer_into).
     pub fn answer(
         &mut self,
         m: &FriMonitoringMessage,
         omega: Option<[f64; LBR_JOINTS]>,
     ) -> Result<FriCommandMessage, NoAnswer> {
+        let mut out = crate::answer(&m.header, 0, None);
+        self.answer_into(m, omega, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`answer`](Self::answer) written into `out`, whose buffers it reuses: no allocation
+    /// once `out` has held an answer. `out` is unchanged when there is no answer.
+    pub fn answer_into(
+        &mut self,
+        m: &FriMonitoringMessage,
+        omega: Option<[f64; LBR_JOINTS]>,
+        out: &mut FriCommandMessage,
+    ) -> Result<(), NoAnswer> {
         let info = m.connection_info.as_ref().ok_or(NoAnswer::NoSession)?;
         let state = SessionState::try_from(info.session_state).map_err(|_| NoAnswer::NoSession)?;
         let period = f64::from(info.send_period.unwrap_or(0)) * 1e-3;
@@ -122,10 +136,23 @@ impl ClientSession {
             }
         };
         self.last = Some(position);
-        let answer = crate::answer(&m.header, self.sequence, Some(crate::position_command(position)));
+        out.header = MessageHeader {
+            message_identifier: LBR_COMMAND_MESSAGE_ID,
+            sequence_counter: self.sequence,
+            reflected_sequence_counter: m.header.sequence_counter,
+        };
+        out.end_of_message_data = None;
+        let data = out.command_data.get_or_insert_with(|| crate::position_command(position));
+        let joints = data.joint_position.get_or_insert_with(|| crate::joints(position));
+        joints.value.clear();
+        joints.value.extend_from_slice(&position);
+        data.cartesian_wrench_feed_forward = None;
+        data.joint_torque = None;
+        data.commanded_transformations.clear();
+        data.write_io_request.clear();
         self.sequence = self.sequence.wrapping_add(1);
         self.counters.answers += 1;
-        Ok(answer)
+        Ok(())
     }
 
     /// `from + ω·T`, each joint's step held to its speed × T and its angle to its range.

@@ -16,6 +16,7 @@
 
 pub mod client;
 pub mod config;
+pub mod decoder;
 pub mod force;
 pub mod messages;
 pub mod relay;
@@ -77,7 +78,7 @@ fn check_joints(field: &'static str, v: Option<&JointValues>) -> Result<(), Wire
     }
 }
 
-fn check_size(bytes: &[u8]) -> Result<(), WireError> {
+pub(crate) fn check_size(bytes: &[u8]) -> Result<(), WireError> {
     if bytes.len() > MAX_MESSAGE_BYTES {
         return Err(WireError::TooLong(bytes.len()));
     }
@@ -90,6 +91,12 @@ pub fn decode_monitoring(bytes: &[u8]) -> Result<FriMonitoringMessage, WireError
     check_size(bytes)?;
     let m = FriMonitoringMessage::decode(bytes)
         .map_err(|e| WireError::Malformed { kind: "monitoring", why: e.to_string() })?;
+    check_monitoring(&m)?;
+    Ok(m)
+}
+
+/// A decoded monitoring message's identifier and joint vectors checked.
+pub(crate) fn check_monitoring(m: &FriMonitoringMessage) -> Result<(), WireError> {
     if m.header.message_identifier != LBR_MONITORING_MESSAGE_ID {
         return Err(WireError::WrongIdentifier {
             found: m.header.message_identifier,
@@ -106,7 +113,7 @@ pub fn decode_monitoring(bytes: &[u8]) -> Result<FriMonitoringMessage, WireError
     if let Some(ipo) = &m.ipo_data {
         check_joints("ipoData.jointPosition", ipo.joint_position.as_ref())?;
     }
-    Ok(m)
+    Ok(())
 }
 
 /// A command message (client → robot), checked as [`decode_monitoring`] checks its kind.

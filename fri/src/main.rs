@@ -19,6 +19,11 @@ use tactus_fri::config::FriConfig;
 use tactus_fri::relay::{Refusal, Relay};
 use tactus_fri::MAX_MESSAGE_BYTES;
 
+/// Counts the loop's allocations for the report: none in a steady session (the decoder and
+/// the answer reuse their buffers; `fri/tests/relay.rs` proves the same in-process).
+#[global_allocator]
+static ALLOCATOR: tactus_core::alloc_counter::CountingAllocator = tactus_core::alloc_counter::CountingAllocator;
+
 #[derive(Debug, Parser)]
 #[command(
     name = "tactus-fri",
@@ -95,6 +100,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
     // The newest command's (epoch, seq), and messages since it changed: a daemon silent
     // for ten has its board released (it may have died; see `PlantEnd::release_command_board`).
     let (mut last_command, mut without_command) = ((0u64, 0u64), 0u32);
+    let (mut loop_allocations, mut loop_messages) = (0u64, 0u64);
     while !bus::termination_requested() {
         let (n, from) = match socket.recv_from(&mut buf) {
             Ok(x) => x,
@@ -109,6 +115,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             Err(e) => return Err(format!("receive: {e}")),
         };
         let arrived = bus::monotonic_ns();
+        let allocations_before = tactus_core::alloc_counter::thread_allocations();
         let taken = match relay.take(&buf[..n], from, arrived) {
             Ok(t) => t,
             Err(r) => {
@@ -146,9 +153,8 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             None => {
                 let mismatches = relay.counters().period_mismatch;
                 if mismatches == 1 || mismatches.is_multiple_of(1000) {
-                    let theirs = taken.message.connection_info.as_ref().and_then(|i| i.send_period);
                     tracing::error!(
-                        robot_ms = theirs,
+                        robot_ms = taken.send_period_ms,
                         config_ms = period_ms,
                         mismatches,
                         "the robot's send period is not [fri] send_period_ms: answering holding, no states for tactusd"
@@ -170,7 +176,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
         match relay.answer(&taken, command.as_ref()) {
             Ok(answer) => {
                 out.clear();
-                if prost::Message::encode(&answer, &mut out).is_ok() {
+                if prost::Message::encode(answer, &mut out).is_ok() {
                     if let Err(e) = socket.send_to(&out, from) {
                         tracing::warn!("send: {e}");
                     }
@@ -178,6 +184,11 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                 relay.answered_after(bus::monotonic_ns().saturating_sub(arrived));
             }
             Err(why) => tracing::debug!(?why, "no answer"),
+        }
+        // Steady state: the first 100 messages set up the ports and the log's buffers.
+        if relay.counters().messages > 100 {
+            loop_allocations += tactus_core::alloc_counter::thread_allocations() - allocations_before;
+            loop_messages += 1;
         }
         if relay.session() != session {
             let (state, quality) = relay.session();
@@ -209,6 +220,8 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             "answers": a.answers,
             "holds": a.holds,
             "limited": a.limited,
+            "loop_messages": loop_messages,
+            "loop_allocations": loop_allocations,
             "answer_us": {
                 "p50": us(latency.quantile(0.5)),
                 "p99": us(latency.quantile(0.99)),

@@ -11,6 +11,7 @@
 
 use crate::client::{ClientCounters, ClientSession};
 use crate::config::FriConfig;
+use crate::decoder::MonitoringDecoder;
 use crate::force::WrenchEstimator;
 use crate::messages::*;
 use crate::{joint_array, WireError, LBR_JOINTS};
@@ -53,10 +54,10 @@ pub enum Refusal {
 }
 
 /// A taken monitoring message: the state to publish (None: none, answer anyway).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Copy)]
 pub struct Taken {
-    /// The message.
-    pub message: FriMonitoringMessage,
+    /// The message's send period, ms.
+    pub send_period_ms: Option<u32>,
     /// The state for tactusd.
     pub state: Option<PlantState>,
     /// True when the robot takes joint positions now (`COMMANDING_ACTIVE`): wait for
@@ -68,6 +69,8 @@ pub struct Taken {
 #[derive(Debug)]
 pub struct Relay {
     cfg: FriConfig,
+    decoder: MonitoringDecoder,
+    out: FriCommandMessage,
     client: ClientSession,
     force: WrenchEstimator,
     wrench: [f64; 6],
@@ -87,6 +90,8 @@ impl Relay {
     /// A relay for `cfg`'s robot; `epoch` identifies this run (`CLOCK_MONOTONIC`, ns).
     pub fn new(cfg: FriConfig, epoch: u64) -> Self {
         Relay {
+            decoder: MonitoringDecoder::new(),
+            out: crate::answer(&MessageHeader::default(), 0, Some(crate::position_command([0.0; LBR_JOINTS]))),
             client: ClientSession::new(cfg.limits),
             force: WrenchEstimator::new(cfg.external_torque_sign, cfg.wrench_damping),
             cfg,
@@ -146,16 +151,18 @@ impl Relay {
         }
     }
 
-    /// A datagram from `from`, arrived at `now_ns` (`CLOCK_MONOTONIC`).
+    /// A datagram from `from`, arrived at `now_ns` (`CLOCK_MONOTONIC`). Allocation-free
+    /// for a robot's messages (see [`MonitoringDecoder`]); a refusal's reason allocates.
     pub fn take(&mut self, bytes: &[u8], from: SocketAddr, now_ns: u64) -> Result<Taken, Refusal> {
         if from.ip() != self.cfg.robot_address {
             self.counters.foreign += 1;
             return Err(Refusal::Foreign(from));
         }
-        let m = crate::decode_monitoring(bytes).map_err(|e| {
+        if let Err(e) = self.decoder.decode(bytes) {
             self.counters.malformed += 1;
-            Refusal::Malformed(e)
-        })?;
+            return Err(Refusal::Malformed(e));
+        }
+        let m = self.decoder.message();
         let counter = m.header.sequence_counter;
         let info = m.connection_info.as_ref();
         let state = info.and_then(|i| SessionState::try_from(i.session_state).ok()).unwrap_or(SessionState::Idle);
@@ -190,19 +197,20 @@ impl Relay {
             info.and_then(|i| ConnectionQuality::try_from(i.quality).ok()).unwrap_or(ConnectionQuality::Poor);
         // A session at another period than tactusd's controller is tuned for: no state
         // for tactusd (it faults plant-silent), the robot answered holding.
-        if info.and_then(|i| i.send_period).is_some_and(|p| p != self.cfg.send_period_ms) {
+        let send_period_ms = info.and_then(|i| i.send_period);
+        if send_period_ms.is_some_and(|p| p != self.cfg.send_period_ms) {
             self.counters.period_mismatch += 1;
-            return Ok(Taken { message: m, state: None, commanding: false });
+            return Ok(Taken { send_period_ms, state: None, commanding: false });
         }
         let commanding = state == SessionState::CommandingActive;
-        let state = self.state_of(&m, now_ns, commanding);
-        Ok(Taken { message: m, state, commanding })
+        let state = self.state_of(now_ns, commanding);
+        Ok(Taken { send_period_ms, state, commanding })
     }
 
     /// The plant state of `m`: measured angles, their rates over the robot's clock, the
     /// commanded angles, the wrench.
-    fn state_of(&mut self, m: &FriMonitoringMessage, now_ns: u64, commanding: bool) -> Option<PlantState> {
-        let d = m.monitor_data.as_ref()?;
+    fn state_of(&mut self, now_ns: u64, commanding: bool) -> Option<PlantState> {
+        let d = self.decoder.message().monitor_data.as_ref()?;
         let q = joint_array(d.measured_joint_position.as_ref())?;
         let stamp = d.timestamp.as_ref().map(|t| (t.sec, t.nanosec));
         let period = f64::from(self.cfg.send_period_ms) * 1e-3;
@@ -259,17 +267,19 @@ impl Relay {
         Some(s)
     }
 
-    /// The answer to `taken`'s message, with tactusd's command `command` if one answered
-    /// its state in time (None: hold). `Err` only for a message the SDK's client would not
-    /// answer either (IDLE, no session, no positions).
+    /// The answer to the message last taken (`taken`), with tactusd's command `command`
+    /// if one answered its state in time (None: hold). `Err` only for a message the SDK's
+    /// client would not answer either (IDLE, no session, no positions). Allocation-free.
     pub fn answer(
         &mut self,
         taken: &Taken,
         command: Option<&JointCommand>,
-    ) -> Result<FriCommandMessage, crate::client::NoAnswer> {
+    ) -> Result<&FriCommandMessage, crate::client::NoAnswer> {
         let omega = command
             .filter(|c| c.schema == SCHEMA_VERSION && c.answers_seq == self.seq && taken.state.is_some())
             .map(|c| std::array::from_fn(|j| c.omega[j]));
-        self.client.answer(&taken.message, if taken.commanding { omega } else { None })
+        let omega = if taken.commanding { omega } else { None };
+        self.client.answer_into(self.decoder.message(), omega, &mut self.out)?;
+        Ok(&self.out)
     }
 }

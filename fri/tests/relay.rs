@@ -245,3 +245,34 @@ fn joint_rates_come_from_the_robots_clock() {
     assert!((s.qdot[3] - 0.2).abs() < 1e-9, "{} rad/s", s.qdot[3]);
     assert_eq!(s.qdot[0], 0.0);
 }
+
+#[global_allocator]
+static ALLOCATOR: tactus_core::alloc_counter::CountingAllocator = tactus_core::alloc_counter::CountingAllocator;
+
+#[test]
+fn a_period_in_the_overlay_takes_the_datagram_and_answers_without_allocating() {
+    use tactus_core::alloc_counter::count_allocations;
+    let mut robot = robot();
+    let mut relay = Relay::new(config(), 1);
+    let k0 = to_active(&mut robot, &mut relay);
+    let datagrams: Vec<Vec<u8>> =
+        (0..50).map(|k| robot.next_message(&measurement(k0 + k, Q0)).encode_to_vec()).collect();
+    let mut out = Vec::with_capacity(MAX_MESSAGE_BYTES);
+    let (answered, allocations) = count_allocations(|| {
+        let mut answered = 0;
+        for (k, d) in datagrams.iter().enumerate() {
+            let Ok(taken) = relay.take(d, from(ROBOT), (u64::from(k0) + k as u64) * 10_000_000) else { continue };
+            let seq = taken.state.map_or(0, |s| s.seq);
+            let c = command_for(seq, 0.1);
+            if let Ok(a) = relay.answer(&taken, Some(&c)) {
+                out.clear();
+                if a.encode(&mut out).is_ok() {
+                    answered += 1;
+                }
+            }
+        }
+        answered
+    });
+    assert_eq!(answered, datagrams.len());
+    assert_eq!(allocations, 0, "{allocations} allocations in {answered} periods");
+}
