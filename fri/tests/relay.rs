@@ -125,7 +125,7 @@ fn states_hold_the_arm_until_the_overlay_runs_and_then_carry_the_commanded_angle
         // Outside the overlay the answer mirrors the robot, whatever tactusd says.
         let q = joint_array(a.command_data.as_ref().and_then(|d| d.joint_position.as_ref())).expect("positions");
         assert_eq!(q, Q0);
-        robot.on_answer(&a);
+        robot.on_answer(a);
         k += 1;
         assert!(k < 100, "no overlay");
     }
@@ -143,7 +143,7 @@ fn in_the_overlay_a_fresh_command_steps_the_arm_and_a_stale_or_missing_one_holds
     assert!(taken.commanding);
     let seq = taken.state.expect("state").seq;
     let a = relay.answer(&taken, Some(&command_for(seq, 0.5))).expect("an answer");
-    let q = robot.on_answer(&a).expect("the robot takes it");
+    let q = robot.on_answer(a).expect("the robot takes it");
     for j in 0..LBR_JOINTS {
         assert!((q[j] - (Q0[j] + 0.005)).abs() < 1e-12, "joint {j}: {} = q0 + ω·T", q[j]);
     }
@@ -151,12 +151,12 @@ fn in_the_overlay_a_fresh_command_steps_the_arm_and_a_stale_or_missing_one_holds
     let m = robot.next_message(&measurement(k0 + 1, q));
     let taken = relay.take(&m.encode_to_vec(), from(ROBOT), 0).expect("taken");
     let a = relay.answer(&taken, Some(&command_for(seq, 0.5))).expect("an answer");
-    assert_eq!(robot.on_answer(&a), Some(q), "held at the last position");
+    assert_eq!(robot.on_answer(a), Some(q), "held at the last position");
     // And none at all: hold.
     let m = robot.next_message(&measurement(k0 + 2, q));
     let taken = relay.take(&m.encode_to_vec(), from(ROBOT), 0).expect("taken");
     let a = relay.answer(&taken, None).expect("an answer");
-    assert_eq!(robot.on_answer(&a), Some(q));
+    assert_eq!(robot.on_answer(a), Some(q));
     assert_eq!(relay.client_counters().holds - holds, 2);
     assert_eq!(robot.counters().overlays_ended, 0);
 }
