@@ -91,13 +91,14 @@ impl PlantEnd {
     }
 
     /// While there is no command board, looks for it (tactusd creates it) once every
-    /// 100 ms of `now_ns`. May allocate, only while there is none.
-    pub fn look_for_command_board(&mut self, now_ns: u64) {
+    /// 100 ms of `now_ns`; true when it looked. May allocate, only when it looks.
+    pub fn look_for_command_board(&mut self, now_ns: u64) -> bool {
         if self.command_port.is_some() || now_ns < self.next_board_look_ns {
-            return;
+            return false;
         }
         self.next_board_look_ns = now_ns + 100_000_000;
         self.command_port = open_command_board(&self.board_node, &self.command_board_name);
+        true
     }
 
     /// True while we read a command board.

@@ -15,13 +15,27 @@ use tactus_core::controller::Variant;
 /// `engine` is tactus-sim's `--engine`.
 pub fn run(
     config: &Path,
-    scenario_file: &Path,
+    scenario_file: Option<&Path>,
     instance: &str,
     json: bool,
     unplaced: bool,
     engine: Option<&str>,
 ) -> u8 {
     tactus_bus::install_termination_handlers();
+    let default_file;
+    let scenario_file = match scenario_file {
+        Some(f) => f,
+        None => match default_scenario(config) {
+            Ok(f) => {
+                default_file = f;
+                default_file.as_path()
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return exit::CONFIG;
+            }
+        },
+    };
     let scenario = match tactus_core::scenario::Scenario::load(scenario_file) {
         Ok(s) => s,
         Err(e) => {
@@ -29,6 +43,16 @@ pub fn run(
             return exit::CONFIG;
         }
     };
+    // The scenario's set-points are for its robot: another arm would be sent them.
+    if !same_file(&scenario.robot.path, config) {
+        eprintln!(
+            "error: scenario {} is for robot config {}, not {}: give --scenario for this robot",
+            scenario_file.display(),
+            scenario.robot.path.display(),
+            config.display()
+        );
+        return exit::CONFIG;
+    }
     let placement: &[&str] = if unplaced { &crate::stack::UNPLACED } else { &[] };
     let mut sim_args = placement.to_vec();
     if let Some(e) = engine {
@@ -49,6 +73,26 @@ pub fn run(
     children.shutdown();
     let baseline = noopt_baseline(scenario_file);
     summary(&scenario, &figures, baseline, json)
+}
+
+/// The circle of the config's robot: `<config's dir>/scenarios/<robot>-circle.toml`, where
+/// the iiwa 7's (the paper's arm) is `iiwa-circle`.
+fn default_scenario(config: &Path) -> Result<std::path::PathBuf, String> {
+    let stem = config.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+    let name = if stem == "iiwa7" { "iiwa".to_owned() } else { stem.to_owned() };
+    let file = config.parent().unwrap_or(Path::new(".")).join("scenarios").join(format!("{name}-circle.toml"));
+    if file.exists() {
+        Ok(file)
+    } else {
+        Err(format!("no circle scenario for {} ({} does not exist): give --scenario", config.display(), file.display()))
+    }
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
 }
 
 /// Jτ of the same scenario without optimisation, from the plant simulator's deterministic

@@ -177,9 +177,11 @@ enum Command {
         /// Robot config.
         #[arg(long, default_value = "configs/iiwa7.toml")]
         config: PathBuf,
-        /// Scenario file.
-        #[arg(long, default_value = "configs/scenarios/iiwa-circle.toml")]
-        scenario: PathBuf,
+        /// Scenario file, for the config's robot (default: the circle of the config's robot,
+        /// `configs/scenarios/iiwa-circle.toml` for the iiwa 7, `iiwa14-circle.toml` for the
+        /// iiwa 14).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
@@ -284,7 +286,7 @@ fn main() -> ExitCode {
             let own = format!("demo-{}", std::process::id());
             demo::run(
                 &config,
-                &scenario,
+                scenario.as_deref(),
                 if inst == "default" { &own } else { inst },
                 json,
                 unplaced,

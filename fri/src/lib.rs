@@ -21,6 +21,7 @@ pub mod force;
 pub mod messages;
 pub mod relay;
 pub mod robot;
+pub mod socket;
 
 pub use messages::*;
 use prost::Message;

@@ -17,7 +17,7 @@ use tactus_bus as bus;
 use tactus_core::messages::ServiceNames;
 use tactus_fri::config::FriConfig;
 use tactus_fri::relay::{Refusal, Relay};
-use tactus_fri::MAX_MESSAGE_BYTES;
+use tactus_fri::{socket, MAX_MESSAGE_BYTES};
 
 /// Counts the loop's allocations for the report: none in a steady session (the decoder and
 /// the answer reuse their buffers; `fri/tests/relay.rs` proves the same in-process).
@@ -71,6 +71,9 @@ fn log_refusal(r: &Refusal, count: u64) {
 fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
     let names = ServiceNames::for_instance(&cli.instance).map_err(|e| e.to_string())?;
     let socket = UdpSocket::bind(cfg.listen).map_err(|e| format!("cannot listen on {}: {e}", cfg.listen))?;
+    if let Err(e) = socket::enable_timestamps(&socket) {
+        tracing::warn!("no kernel receive stamps ({e}): latencies count from our wake-up");
+    }
     socket.set_read_timeout(Some(Duration::from_millis(100))).map_err(|e| format!("socket timeout: {e}"))?;
     let mut plant = bus::PlantEnd::open("tactus-fri", &cli.instance, &names).map_err(|e| e.to_string())?;
     if let Err(e) = bus::realtime::set_fifo(cfg.priority) {
@@ -101,9 +104,11 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
     // for ten has its board released (it may have died; see `PlantEnd::release_command_board`).
     let (mut last_command, mut without_command) = ((0u64, 0u64), 0u32);
     let (mut loop_allocations, mut loop_messages) = (0u64, 0u64);
+    // The daemon run whose command the last period read.
+    let mut daemon_epoch = None;
     while !bus::termination_requested() {
-        let (n, from) = match socket.recv_from(&mut buf) {
-            Ok(x) => x,
+        let (n, from, kernel_ns) = match socket::recv_stamped(&socket, &mut buf) {
+            Ok(r) => (r.len, r.from, r.kernel_ns),
             Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
                 if connected {
                     connected = false;
@@ -115,6 +120,11 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             Err(e) => return Err(format!("receive: {e}")),
         };
         let arrived = bus::monotonic_ns();
+        // How long the datagram waited for us (the kernel's stamp to now), and so when it
+        // arrived on our monotonic clock.
+        let waited = kernel_ns.map_or(0, |k| socket::realtime_ns().saturating_sub(k));
+        relay.woke_after(waited);
+        let arrived_at = arrived.saturating_sub(waited);
         let allocations_before = tactus_core::alloc_counter::thread_allocations();
         let taken = match relay.take(&buf[..n], from, arrived) {
             Ok(t) => t,
@@ -129,7 +139,11 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                 continue;
             }
         };
+        // Set-up work in this period (a look for tactusd's board, a log line): its
+        // allocations are not the loop's.
+        let mut setting_up = false;
         if !connected {
+            setting_up = true;
             connected = true;
             tracing::info!(%from, sessions = relay.counters().sessions, "the robot speaks");
         }
@@ -137,9 +151,9 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
         match taken.state {
             Some(state) => {
                 plant.publish(state);
-                plant.look_for_command_board(arrived);
+                setting_up |= plant.look_for_command_board(arrived);
                 if taken.commanding {
-                    let deadline = arrived + wait_ns;
+                    let deadline = arrived_at + wait_ns;
                     loop {
                         let c = plant.command().filter(|c| c.answers_seq == state.seq);
                         if c.is_some() || bus::monotonic_ns() >= deadline {
@@ -153,6 +167,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             None => {
                 let mismatches = relay.counters().period_mismatch;
                 if mismatches == 1 || mismatches.is_multiple_of(1000) {
+                    setting_up = true;
                     tracing::error!(
                         robot_ms = taken.send_period_ms,
                         config_ms = period_ms,
@@ -167,6 +182,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             Some(_) => {
                 without_command += 1;
                 if without_command.is_multiple_of(10) {
+                    setting_up = true;
                     plant.release_command_board(relay.seq());
                     tracing::warn!(seq = relay.seq(), "tactusd fell silent: answering holding");
                 }
@@ -181,23 +197,42 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                         tracing::warn!("send: {e}");
                     }
                 }
-                relay.answered_after(bus::monotonic_ns().saturating_sub(arrived));
+                relay.answered_after(bus::monotonic_ns().saturating_sub(arrived_at));
             }
             Err(why) => tracing::debug!(?why, "no answer"),
         }
-        // Steady state: the first 100 messages set up the ports and the log's buffers.
-        if relay.counters().messages > 100 {
-            loop_allocations += tactus_core::alloc_counter::thread_allocations() - allocations_before;
-            loop_messages += 1;
-        }
         if relay.session() != session {
+            setting_up = true;
             let (state, quality) = relay.session();
             tracing::info!(?state, ?quality, seq = relay.seq(), "session");
             session = (state, quality);
         }
         if arrived >= next_summary {
+            setting_up = true;
             next_summary = arrived + 10_000_000_000;
             summary(&relay, "running");
+        }
+        // The steady loop's allocations: after the first 100 messages (the log's buffers),
+        // in periods without set-up work, while one daemon run answers (iceoryx2 connects
+        // our notifier to a new daemon's listener on the first notification after it
+        // starts, and allocates then).
+        let epoch = plant.command().map(|c| c.epoch);
+        let same_daemon = epoch.is_some() && epoch == daemon_epoch;
+        daemon_epoch = epoch;
+        if relay.counters().messages > 100 && !setting_up && same_daemon {
+            let allocations = tactus_core::alloc_counter::thread_allocations() - allocations_before;
+            loop_messages += 1;
+            if allocations > 0 {
+                loop_allocations += allocations;
+                let (state, _) = relay.session();
+                tracing::warn!(
+                    allocations,
+                    seq = relay.seq(),
+                    ?state,
+                    holds = relay.client_counters().holds,
+                    "the loop allocated"
+                );
+            }
         }
     }
     summary(&relay, "stopped");
@@ -217,6 +252,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             "period_mismatch": c.period_mismatch,
             "force_missing": c.force_missing,
             "late_answers": c.late_answers,
+            "host_stalls": c.host_stalls,
             "answers": a.answers,
             "holds": a.holds,
             "limited": a.limited,
@@ -227,6 +263,12 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                 "p99": us(latency.quantile(0.99)),
                 "p999": us(latency.quantile(0.999)),
                 "max": us(latency.max),
+            },
+            "wake_us": {
+                "p50": us(relay.wake().quantile(0.5)),
+                "p99": us(relay.wake().quantile(0.99)),
+                "p999": us(relay.wake().quantile(0.999)),
+                "max": us(relay.wake().max),
             },
         });
         std::fs::write(path, format!("{report}\n")).map_err(|e| format!("report {}: {e}", path.display()))?;
@@ -245,6 +287,7 @@ fn summary(relay: &Relay, what: &str) {
         holds = a.holds,
         limited = a.limited,
         late_answers = c.late_answers,
+        host_stalls = c.host_stalls,
         foreign = c.foreign,
         malformed = c.malformed,
         stale = c.stale,

@@ -38,8 +38,12 @@ pub struct RelayCounters {
     pub sessions: u64,
     /// States with no usable force (a singular pose's estimate): published with the last.
     pub force_missing: u64,
-    /// Answers that left later than half a period after their message arrived.
+    /// Answers that left later than half a period after their message arrived (at this
+    /// machine: the kernel's receive stamp).
     pub late_answers: u64,
+    /// Datagrams that waited half a period or more for our loop to read them: the host
+    /// stalled tactus-fri (its thread is at real-time priority and waits only on them).
+    pub host_stalls: u64,
 }
 
 /// Why a datagram was not taken.
@@ -84,6 +88,7 @@ pub struct Relay {
     last_sample: Option<(f64, [f64; LBR_JOINTS])>,
     counters: RelayCounters,
     latency: LatencyStats,
+    wake: LatencyStats,
 }
 
 impl Relay {
@@ -106,6 +111,7 @@ impl Relay {
             last_sample: None,
             counters: RelayCounters::default(),
             latency: LatencyStats::new(),
+            wake: LatencyStats::new(),
         }
     }
 
@@ -141,6 +147,19 @@ impl Relay {
     /// How long answers took to leave after their message arrived, ns.
     pub fn latency(&self) -> &LatencyStats {
         &self.latency
+    }
+
+    /// How long datagrams waited for our loop, ns.
+    pub fn wake(&self) -> &LatencyStats {
+        &self.wake
+    }
+
+    /// Records a datagram that waited `ns` in the socket for our loop.
+    pub fn woke_after(&mut self, ns: u64) {
+        self.wake.record(ns);
+        if ns * 2 >= self.period_ns() {
+            self.counters.host_stalls += 1;
+        }
     }
 
     /// Records an answer that left `ns` after its message arrived.
@@ -264,6 +283,7 @@ impl Relay {
         let c = self.client.counters();
         (s.late, s.missing) = (self.counters.late_answers, c.holds);
         s.hold_events = self.counters.sessions.saturating_sub(1);
+        s.host_stalls = self.counters.host_stalls;
         Some(s)
     }
 

@@ -62,6 +62,7 @@ pub fn run(
     }
     let socket = UdpSocket::bind("0.0.0.0:0").map_err(io_err("the robot's socket"))?;
     socket.set_nonblocking(true).map_err(io_err("the robot's socket"))?;
+    tactus_fri::socket::enable_timestamps(&socket).map_err(io_err("the robot's socket"))?;
     if let Err(e) = bus::realtime::set_fifo(cfg.priority) {
         tracing::warn!("{e}: the robot's clock may jitter");
     }
@@ -130,6 +131,7 @@ pub fn run(
         out.clear();
         let _ = prost::Message::encode(&m, &mut out);
         let sent = bus::monotonic_ns();
+        let sent_realtime = tactus_fri::socket::realtime_ns();
         if sent > deadline + period_ns / 2 {
             session.excuse_period();
             stalls += 1;
@@ -140,11 +142,14 @@ pub fn run(
         // Answers until the next message is due, looked for every 100 µs (a socket's
         // receive timeout counts in the kernel's ticks and would make the period ragged).
         loop {
-            match socket.recv_from(&mut buf) {
-                Ok((len, _)) => match tactus_fri::decode_command(&buf[..len]) {
+            match tactus_fri::socket::recv_stamped(&socket, &mut buf) {
+                Ok(r) => match tactus_fri::decode_command(&buf[..r.len]) {
                     Ok(answer) => {
+                        // The round trip to the answer's arrival here (the kernel's stamp),
+                        // not to this loop's next look at the socket.
                         if answer.header.reflected_sequence_counter == m.header.sequence_counter {
-                            rtt.record(bus::monotonic_ns().saturating_sub(sent));
+                            let arrived = r.kernel_ns.unwrap_or_else(tactus_fri::socket::realtime_ns);
+                            rtt.record(arrived.saturating_sub(sent_realtime));
                         }
                         if let Some(p) = session.on_answer(&answer) {
                             taken = Some(p);

@@ -350,7 +350,7 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         injected.apply(&mut state);
         bus_end.publish(state);
         // The daemon creates the command board; look for it every 100 ms until it appears.
-        bus_end.look_for_command_board(published);
+        let _ = bus_end.look_for_command_board(published);
         let answered = if lockstep {
             wait_in_lockstep(&mut task, &mut bus_end)
         } else {
