@@ -329,3 +329,208 @@ fn kukas_sine_overlay_app_drives_tactus_sims_robot_to_commanding_active_and_a4_f
         }
     }
 }
+
+/// The robot's end, played by the test ([`tactus_fri::robot`]) to a real tactus-fri, with
+/// a spoiler of the wire between good messages.
+struct WireRobot {
+    socket: std::net::UdpSocket,
+    stranger: std::net::UdpSocket,
+    client: String,
+    q0: [f64; 7],
+    q: [f64; 7],
+    next: std::time::Instant,
+    answers: u64,
+    bad_sent: u64,
+    foreign_sent: u64,
+    last_answer: Option<[f64; 7]>,
+    largest_step: [f64; 7],
+    moved: bool,
+}
+
+impl WireRobot {
+    /// One robot period: the message (spoilt variants after it when `spoil`), the answers.
+    fn period(&mut self, robot: &mut tactus_fri::robot::RobotSession, k: u32, spoil: bool) {
+        use prost::Message;
+        use tactus_fri::*;
+        let m = robot.next_message(&tactus_fri::robot::RobotMeasurement {
+            position: self.q,
+            torque: [0.0; 7],
+            external_torque: [0.0; 7],
+            ipo_position: self.q0,
+            timestamp: (1_800_000_000 + k / 100, (k % 100) * 10_000_000),
+        });
+        let bytes = m.encode_to_vec();
+        self.socket.send_to(&bytes, &self.client).expect("send");
+        if spoil {
+            let mut bad: Vec<Vec<u8>> = vec![bytes[..bytes.len() / 2].to_vec()];
+            let mut wrong_id = m.clone();
+            wrong_id.header.message_identifier = LBR_COMMAND_MESSAGE_ID;
+            bad.push(wrong_id.encode_to_vec());
+            for n in [6usize, 8] {
+                let mut x = m.clone();
+                if let Some(d) = x.monitor_data.as_mut() {
+                    d.measured_joint_position = Some(JointValues { value: vec![0.1; n] });
+                }
+                bad.push(x.encode_to_vec());
+            }
+            let mut nan = m.clone();
+            if let Some(d) = nan.monitor_data.as_mut() {
+                let mut v = self.q;
+                v[2] = f64::NAN;
+                d.measured_joint_position = Some(joints(v));
+            }
+            bad.push(nan.encode_to_vec());
+            for b in &bad {
+                self.socket.send_to(b, &self.client).expect("send");
+                self.bad_sent += 1;
+            }
+            // A stranger's copy of the good message.
+            self.stranger.send_to(&bytes, &self.client).expect("send");
+            self.foreign_sent += 1;
+        }
+        self.next += Duration::from_millis(10);
+        let mut buf = [0u8; MAX_MESSAGE_BYTES];
+        loop {
+            match self.socket.recv_from(&mut buf) {
+                Ok((n, _)) => {
+                    let a = decode_command(&buf[..n]).expect("tactus-fri's answers decode");
+                    self.answers += 1;
+                    if let Some(p) = robot.on_answer(&a) {
+                        if let Some(prev) = self.last_answer {
+                            for j in 0..7 {
+                                self.largest_step[j] = self.largest_step[j].max((p[j] - prev[j]).abs());
+                            }
+                        }
+                        self.last_answer = Some(p);
+                        self.moved |= p != self.q0;
+                        self.q = p;
+                    }
+                }
+                Err(_) => {
+                    let left = self.next.saturating_duration_since(std::time::Instant::now());
+                    if left.is_zero() {
+                        break;
+                    }
+                    std::thread::sleep(left.min(Duration::from_micros(100)));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_datagrams_a_restarted_and_a_silent_robot_each_get_their_named_outcome_and_nothing_jumps() {
+    use tactus_fri::robot::*;
+    use tactus_fri::*;
+    let _g = serial();
+    let inst = instance("fri-wire");
+    let report = Scratch::new("fri-wire-client", "json");
+    let client = "127.0.0.1:30234".to_owned();
+    let mut fri = Proc::start(
+        "tactus-fri",
+        &[
+            "--config",
+            "configs/iiwa7.toml",
+            "--instance",
+            &inst,
+            "--listen",
+            &client,
+            "--robot",
+            "127.0.0.1",
+            "--report",
+            report.to_str().expect("utf-8"),
+        ],
+    );
+    let mut daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").expect("the robot's socket");
+    socket.set_nonblocking(true).expect("non-blocking");
+    // Another host on the robot's network (every address of 127/8 is this machine's).
+    let stranger = std::net::UdpSocket::bind("127.0.0.2:0").expect("a stranger's socket");
+    // The robot's speed limits: the iiwa 7's datasheet, as its URDF gives them.
+    let robot_cfg = tactus_core::config::RobotConfig::load(&root().join("configs/iiwa7.toml")).expect("config");
+    let speed: [f64; 7] = std::array::from_fn(|j| robot_cfg.model.joints()[j].limits.velocity);
+    let settings = || RobotSettings {
+        send_period_ms: 10,
+        overlay_at_once: true,
+        commanding_wait_periods: 10,
+        speed_limits: speed,
+        control_mode: ControlMode::PositionControlmode,
+    };
+    let q0 = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
+    let mut w = WireRobot {
+        socket,
+        stranger,
+        client,
+        q0,
+        q: q0,
+        next: std::time::Instant::now(),
+        answers: 0,
+        bad_sent: 0,
+        foreign_sent: 0,
+        last_answer: None,
+        largest_step: [0.0; 7],
+        moved: false,
+    };
+    let mut robot = RobotSession::new(settings());
+    // The session up and tactusd reading it (tactusd may take a second to start); then a
+    // press, every 10th period spoilt.
+    let mut k = 0u32;
+    while k < 150 {
+        w.period(&mut robot, k, false);
+        k += 1;
+    }
+    ok(tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]));
+    while k < 450 {
+        w.period(&mut robot, k, k % 10 == 0);
+        k += 1;
+    }
+    let st = status(&inst).expect("status");
+    println!("after the spoilt press: rt_allocations {}", u(&st, "rt_allocations"));
+    assert_eq!(st["mode"], "running", "bad datagrams stopped nothing: {st}");
+    assert_eq!(robot.state(), SessionState::CommandingActive, "{:?}", robot.last_end());
+    assert_eq!(robot.counters().overlays_ended, 0);
+    // The robot restarts its application: 0.5 s of silence, a new session counting from 1.
+    std::thread::sleep(Duration::from_millis(500));
+    w.next = std::time::Instant::now();
+    w.last_answer = None;
+    let mut robot = RobotSession::new(settings());
+    for j in 0..100u32 {
+        w.period(&mut robot, 1000 + j, false);
+    }
+    let restarted = status(&inst).expect("status");
+    println!("after the restart: rt_allocations {}", u(&restarted, "rt_allocations"));
+    assert_eq!(u(&restarted, "plant_restarts"), 1, "tactusd saw a restarted plant: {restarted}");
+    assert_eq!(restarted["mode"], "idle", "a new robot session is not commanded from the old set-point: {restarted}");
+    // Commanded again, then the robot goes silent: tactusd faults.
+    ok(tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]));
+    for j in 100..200u32 {
+        w.period(&mut robot, 1000 + j, false);
+    }
+    let silent = wait_for(&inst, Duration::from_secs(5), |s| s["fault"] == "plant-silent");
+    assert_eq!(silent["mode"], "fault", "{silent}");
+    // tactus-fri stays (its board too) while the robot is silent: tactusd reconnects every
+    // plant_silent_ms, set-up that is not its loop's.
+    std::thread::sleep(Duration::from_secs(2));
+    let later = status(&inst).expect("status");
+    assert!(u(&later, "plant_reconnects") >= 2, "{later}");
+    assert_eq!(u(&later, "rt_allocations"), 0, "{later}");
+    assert_eq!(fri.stop(), Some(0), "{}", fri.log_text());
+    assert_eq!(daemon.stop(), Some(0), "{}", daemon.log_text());
+    let r = json(&report);
+    println!("tactus-fri: {r}; answers {}, largest steps {:?}", w.answers, w.largest_step);
+    assert_eq!(u(&r, "malformed"), w.bad_sent, "every bad datagram dropped as malformed: {r}");
+    assert_eq!(u(&r, "foreign"), w.foreign_sent, "{r}");
+    assert_eq!(u(&r, "sessions"), 2, "{r}");
+    // Only the good messages were answered, each once (the first few may go out before
+    // tactus-fri listens).
+    assert!((640..=650).contains(&u(&r, "messages")), "{r}");
+    assert_eq!(w.answers, u(&r, "messages"), "{r}");
+    assert!(w.moved, "the press moved the arm");
+    let log = fri.log_text();
+    for needle in ["not the robot's", "not an FRI monitoring message", "dropped a datagram"] {
+        assert!(log.contains(needle), "tactus-fri's log names {needle:?}:\n{log}");
+    }
+    for j in 0..7 {
+        assert!(w.largest_step[j] <= speed[j] * 0.01, "joint {j} stepped {} rad in a period", w.largest_step[j]);
+    }
+}

@@ -584,6 +584,9 @@ struct Loop {
     /// Allocations at the start of this connection, less those of earlier ones.
     base_allocations: u64,
     earlier_allocations: u64,
+    /// Between [`begin_connection`](Self::begin_connection) and
+    /// [`end_connection`](Self::end_connection).
+    connected: bool,
     /// `[daemon] spin_us` in ns, fixed at set-up.
     spin_ns: u64,
     /// `[daemon] rehearse_us` in ns, fixed at set-up.
@@ -610,6 +613,7 @@ impl Loop {
             figures: RtFigures::default(),
             base_allocations: 0,
             earlier_allocations: 0,
+            connected: false,
             last_seq: 0,
             last_stamp_ns: 0,
             state_period_ns: 0,
@@ -670,10 +674,18 @@ impl Loop {
     fn begin_connection(&mut self) {
         self.echoed_ns = bus::monotonic_ns();
         self.base_allocations = thread_allocations();
+        self.connected = true;
     }
 
+    /// The connection's allocations are final: what the thread allocates from here to the
+    /// next connection (dropping the ports, clearing dead nodes, opening the next plant's)
+    /// is set-up, not the loop's. (Counted as the loop's, a plant that stayed alive but
+    /// silent, as tactus-fri without its robot, made the reconnections every
+    /// `plant_silent_ms` pile up 62,636 "allocations" in status.)
     fn end_connection(&mut self) {
-        self.earlier_allocations = self.figures.allocations;
+        self.earlier_allocations += thread_allocations() - self.base_allocations;
+        self.base_allocations = thread_allocations();
+        self.connected = false;
         self.figures.plant_reconnects += 1;
     }
 
@@ -696,7 +708,8 @@ impl Loop {
 
     fn publish(&mut self, s: &mut RtSetup) {
         let f = &mut self.figures;
-        f.allocations = self.earlier_allocations + thread_allocations() - self.base_allocations;
+        let current = if self.connected { thread_allocations() - self.base_allocations } else { 0 };
+        f.allocations = self.earlier_allocations + current;
         let mut task = *s.task.status();
         if s.echo {
             // The task does not run: the states answered are the echo's.
