@@ -481,7 +481,7 @@ fn bad_datagrams_a_restarted_and_a_silent_robot_each_get_their_named_outcome_and
     }
     ok(tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]));
     while k < 450 {
-        w.period(&mut robot, k, k % 10 == 0);
+        w.period(&mut robot, k, k.is_multiple_of(10));
         k += 1;
     }
     let st = status(&inst).expect("status");
@@ -530,7 +530,7 @@ fn bad_datagrams_a_restarted_and_a_silent_robot_each_get_their_named_outcome_and
     for needle in ["not the robot's", "not an FRI monitoring message", "dropped a datagram"] {
         assert!(log.contains(needle), "tactus-fri's log names {needle:?}:\n{log}");
     }
-    for j in 0..7 {
-        assert!(w.largest_step[j] <= speed[j] * 0.01, "joint {j} stepped {} rad in a period", w.largest_step[j]);
+    for (j, (step, speed)) in w.largest_step.iter().zip(speed).enumerate() {
+        assert!(*step <= speed * 0.01, "joint {j} stepped {step} rad in a period");
     }
 }
