@@ -32,13 +32,18 @@ struct Path3 {
 }
 
 fn start_path(inst: &str, port: u16, config: &str) -> Path3 {
+    start_path_with(inst, port, config, &[])
+}
+
+/// [`start_path`] with more arguments for the robot (tactus-sim).
+fn start_path_with(inst: &str, port: u16, config: &str, robot_extra: &[&str]) -> Path3 {
     let (robot_report, fri_report, trace) = (
         Scratch::new(&format!("fri-robot-{inst}"), "json"),
         Scratch::new(&format!("fri-client-{inst}"), "json"),
         Scratch::new(&format!("fri-trace-{inst}"), "csv"),
     );
     let client = format!("127.0.0.1:{port}");
-    let robot_args = [
+    let mut robot_args = vec![
         "--config",
         config,
         "--fri-robot",
@@ -49,6 +54,7 @@ fn start_path(inst: &str, port: u16, config: &str) -> Path3 {
         "--latency-report",
         robot_report.to_str().expect("utf-8"),
     ];
+    robot_args.extend_from_slice(robot_extra);
     let robot = Proc::start("tactus-sim", &robot_args);
     let fri = Proc::start(
         "tactus-fri",
@@ -533,4 +539,60 @@ fn bad_datagrams_a_restarted_and_a_silent_robot_each_get_their_named_outcome_and
     for (j, (step, speed)) in w.largest_step.iter().zip(speed).enumerate() {
         assert!(*step <= speed * 0.01, "joint {j} stepped {step} rad in a period");
     }
+}
+
+/// `configs/iiwa7.toml` with the force from a Net F/T sensor at `sensor`.
+fn iiwa7_with_netft(sensor: &str) -> Scratch {
+    let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
+    let urdf = root().join("configs/iiwa7.urdf");
+    let text = text
+        .replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")))
+        .replace("force = \"external-torque\"", &format!("force = \"netft\"\nnetft = {sensor:?}"));
+    assert!(text.contains("netft = "), "the shipped config has a force line");
+    let path = Scratch::new("iiwa7-netft", "toml");
+    std::fs::write(&path, text).expect("write config");
+    path
+}
+
+#[test]
+fn with_a_net_ft_sensor_the_press_holds_on_the_true_force_and_without_one_the_arm_does_not_move() {
+    let _g = serial();
+    let sensor = "127.0.0.1:30236";
+    let config = iiwa7_with_netft(sensor);
+    let config = config.to_str().expect("utf-8");
+    // No sensor answers: every state has no force, tactusd refuses them and faults by name,
+    // and the arm stays where it is.
+    let inst = instance("fri-nosensor");
+    let mut p = start_path(&inst, 30235, config);
+    let _ = tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]);
+    let faulted = wait_for(&inst, Duration::from_secs(5), |s| s["fault"] == "bad-plant-state");
+    assert_eq!(faulted["mode"], "fault", "{faulted}");
+    std::thread::sleep(Duration::from_secs(1));
+    p.stop();
+    let fri = json(&p.fri_report);
+    assert!(u(&fri["netft"], "stale") > 100, "no sample, no force: {fri}");
+    let csv = Csv::read(&p.trace);
+    let (largest, joint) = largest_step(&csv, 0);
+    assert!(largest < 1e-12, "joint {joint} moved {largest} rad without a force reading");
+    // The emulated sensor in tactus-sim streams: the press holds on the plant's true force.
+    let inst = instance("fri-netft");
+    let mut p = start_path_with(&inst, 30235, config, &["--netft", sensor]);
+    ok(tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]));
+    std::thread::sleep(Duration::from_secs(8));
+    let st = status(&inst).expect("status");
+    assert_eq!(st["mode"], "running", "{st}");
+    p.stop();
+    let (robot, fri) = (json(&p.robot_report), json(&p.fri_report));
+    println!("robot: {robot}\ntactus-fri: {fri}");
+    assert_session_held(&robot);
+    let n = &fri["netft"];
+    assert!(u(n, "records") > 5000, "1 kHz for 8 s: {fri}");
+    assert_eq!(u(n, "reordered") + u(n, "malformed") + u(n, "status_errors"), 0, "{fri}");
+    assert!(u(n, "stale") <= 10, "the first states only: {fri}");
+    let csv = Csv::read(&p.trace);
+    let (t, fz) = (csv.col("sim_time_s"), csv.col("fz_n"));
+    let touch = csv.rows.iter().find(|r| -r[fz] > 1.0).expect("a touch")[t];
+    let worst = csv.rows.iter().filter(|r| r[t] > touch + 3.0).map(|r| (-r[fz] - 5.0).abs()).fold(0.0, f64::max);
+    println!("touch at {touch:.2} s; largest true force error after 3 s {worst:.3} N");
+    assert!(worst <= 1.0, "true force {worst} N off");
 }

@@ -13,9 +13,10 @@ use tactus_system_tests::{bin_dir, iiwa_config_with_daemon, instance, remove_use
 
 /// Each unit and the exposure `systemd-analyze security` may rate it at most (the targets
 /// of the issue that hardened them: the network speakers a little more).
-const UNITS: [(&str, f64); 4] = [
+const UNITS: [(&str, f64); 5] = [
     ("tactusd@.service", 2.5),
     ("tactus-sim@.service", 2.5),
+    ("tactus-fri@.service", 2.5),
     ("tactus-bridge.service", 3.0),
     ("tactus-operator-example.service", 4.0),
 ];

@@ -28,6 +28,9 @@ pub enum ForceSource {
     /// model's Jacobian: the tool's wrench by damped least squares.
     #[default]
     ExternalTorque,
+    /// An ATI Net F/T sensor between flange and tool, over its RDT stream (`netft`), its
+    /// axes the tool's (the URDF's tip link).
+    Netft,
 }
 
 /// What the robot's external torques are the image of, through `Jᵀ`.
@@ -68,6 +71,19 @@ pub struct FriSection {
     /// `on-tool` or `by-tool`.
     #[serde(default)]
     pub external_torque_sign: ExternalTorqueSign,
+    /// The Net F/T sensor's `ADDR:PORT` (its RDT port is 49152), with `force = "netft"`.
+    #[serde(default)]
+    pub netft: Option<String>,
+    /// The sensor's calibration, counts per N (its web page's "counts per force").
+    #[serde(default = "default_counts")]
+    pub netft_counts_per_force: f64,
+    /// Counts per N·m ("counts per torque").
+    #[serde(default = "default_counts")]
+    pub netft_counts_per_torque: f64,
+    /// Oldest sample a state may take, µs; an older one (or none, or one in error) gives the
+    /// state no force: tactusd refuses it, holds, and faults after `fault_after_bad_ticks`.
+    #[serde(default = "default_netft_age")]
+    pub netft_max_age_us: u32,
     /// Damping λ of the least squares that turns external torques into a wrench, added to
     /// `J·Jᵀ` (m² in its force block): bounds the wrench near a singular pose, and shrinks
     /// it by about λ/σ² elsewhere (σ the Jacobian's smallest singular value, ≈ 0.2 m on the
@@ -91,6 +107,12 @@ fn default_send_period() -> u32 {
 fn default_answer_wait() -> u32 {
     500
 }
+fn default_counts() -> f64 {
+    1e6
+}
+fn default_netft_age() -> u32 {
+    5000
+}
 fn default_damping() -> f64 {
     1e-4
 }
@@ -113,8 +135,11 @@ pub struct FriConfig {
     pub answer_wait_ns: u64,
     /// The force's source.
     pub force: ForceSource,
-    /// Its sign.
+    /// Its sign (the Net F/T's too: `on-tool`, it reads what the surface does to the tool).
     pub external_torque_sign: ExternalTorqueSign,
+    /// The sensor, its calibration and the oldest sample a state takes (ns), with
+    /// [`ForceSource::Netft`].
+    pub netft: Option<(SocketAddr, crate::netft::Calibration, u64)>,
     /// λ.
     pub wrench_damping: f64,
     /// Each joint's range and speed: the tighter of `[limits]` and the URDF's.
@@ -173,6 +198,33 @@ impl FriConfig {
                 "must be above 0 and at most half the send period",
             ));
         }
+        let netft = match (s.force, &s.netft) {
+            (ForceSource::Netft, None) => {
+                return Err(invalid(path, "fri.netft", "(none)", "force = \"netft\" needs the sensor's ADDR:PORT"))
+            }
+            (ForceSource::Netft, Some(a)) => {
+                let addr: SocketAddr = a.parse().map_err(|_| {
+                    invalid(path, "fri.netft", a, "must be the sensor's ADDR:PORT, e.g. 192.168.1.1:49152")
+                })?;
+                for (key, v) in [
+                    ("fri.netft_counts_per_force", s.netft_counts_per_force),
+                    ("fri.netft_counts_per_torque", s.netft_counts_per_torque),
+                ] {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(invalid(path, key, v, "must be a positive count"));
+                    }
+                }
+                if s.netft_max_age_us == 0 {
+                    return Err(invalid(path, "fri.netft_max_age_us", 0, "must be above 0"));
+                }
+                let cal = crate::netft::Calibration {
+                    counts_per_force: s.netft_counts_per_force,
+                    counts_per_torque: s.netft_counts_per_torque,
+                };
+                Some((addr, cal, u64::from(s.netft_max_age_us) * 1000))
+            }
+            (ForceSource::ExternalTorque, _) => None,
+        };
         if !(s.wrench_damping.is_finite() && s.wrench_damping >= 0.0) {
             return Err(invalid(path, "fri.wrench_damping", s.wrench_damping, "must be finite and ≥ 0"));
         }
@@ -196,6 +248,7 @@ impl FriConfig {
             answer_wait_ns: u64::from(s.answer_wait_us) * 1000,
             force: s.force,
             external_torque_sign: s.external_torque_sign,
+            netft,
             wrench_damping: s.wrench_damping,
             limits,
             priority: s.priority,

@@ -53,4 +53,22 @@ impl WrenchEstimator {
         };
         f.iter().all(|x| x.is_finite()).then(|| std::array::from_fn(|i| f[i]))
     }
+
+    /// The wrench the tool applies (base frame) from a sensor's reading `sensor` (N, N·m,
+    /// in the tool frame at `q`: its axes the URDF tip link's), rotated into the base frame
+    /// and signed as [`ExternalTorqueSign`] says (`on-tool`: the sensor reads what the
+    /// surface does to the tool).
+    pub fn from_sensor(&mut self, model: &RobotModel, q: &[f64; LBR_JOINTS], sensor: &[f64; 6]) -> [f64; 6] {
+        let mut qv = JointVector::zeros();
+        qv.as_mut_slice()[..LBR_JOINTS].copy_from_slice(q);
+        self.ws.compute_pose_and_jacobian(model, &qv);
+        let r = self.ws.tcp.rotation;
+        let f = r * nalgebra::Vector3::new(sensor[0], sensor[1], sensor[2]);
+        let t = r * nalgebra::Vector3::new(sensor[3], sensor[4], sensor[5]);
+        let s = match self.sign {
+            ExternalTorqueSign::OnTool => -1.0,
+            ExternalTorqueSign::ByTool => 1.0,
+        };
+        [s * f.x, s * f.y, s * f.z, s * t.x, s * t.y, s * t.z]
+    }
 }

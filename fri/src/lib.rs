@@ -19,6 +19,7 @@ pub mod config;
 pub mod decoder;
 pub mod force;
 pub mod messages;
+pub mod netft;
 pub mod relay;
 pub mod robot;
 pub mod socket;

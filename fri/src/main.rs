@@ -94,6 +94,15 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
         "waiting for the robot"
     );
     let (period_ms, wait_ns) = (cfg.send_period_ms, cfg.answer_wait_ns);
+    let mut netft = match cfg.netft {
+        Some((sensor, calibration, max_age)) => {
+            let c = tactus_fri::netft::NetFtClient::open(sensor, calibration, max_age)
+                .map_err(|e| format!("the Net F/T sensor at {sensor}: {e}"))?;
+            tracing::info!(%sensor, "asked the Net F/T sensor to stream");
+            Some(c)
+        }
+        None => None,
+    };
     let mut relay = Relay::new(cfg, bus::monotonic_ns());
     let mut buf = [0u8; MAX_MESSAGE_BYTES + 1];
     let mut out = Vec::with_capacity(MAX_MESSAGE_BYTES);
@@ -126,6 +135,11 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
         relay.woke_after(waited);
         let arrived_at = arrived.saturating_sub(waited);
         let allocations_before = tactus_core::alloc_counter::thread_allocations();
+        if let Some(sensor) = &mut netft {
+            sensor.poll();
+            // The sample as it stood when the robot's datagram arrived here.
+            relay.set_sensor_sample(sensor.sample(kernel_ns.unwrap_or_else(socket::realtime_ns)));
+        }
         let taken = match relay.take(&buf[..n], from, arrived) {
             Ok(t) => t,
             Err(r) => {
@@ -236,6 +250,10 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
         }
     }
     summary(&relay, "stopped");
+    if let Some(sensor) = &netft {
+        sensor.stop();
+        tracing::info!(counters = ?sensor.counters(), "the Net F/T sensor");
+    }
     let latency = relay.latency();
     if let Some(path) = &cli.report {
         let us = |ns: u64| ns as f64 / 1e3;
@@ -264,6 +282,13 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                 "p999": us(latency.quantile(0.999)),
                 "max": us(latency.max),
             },
+            "netft": netft.as_ref().map(|s| {
+                let n = s.counters();
+                serde_json::json!({
+                    "records": n.records, "malformed": n.malformed, "reordered": n.reordered,
+                    "status_errors": n.status_errors, "stale": n.stale, "requests": n.requests,
+                })
+            }),
             "wake_us": {
                 "p50": us(relay.wake().quantile(0.5)),
                 "p99": us(relay.wake().quantile(0.99)),

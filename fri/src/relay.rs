@@ -10,7 +10,7 @@
 //! restarted plant.
 
 use crate::client::{ClientCounters, ClientSession};
-use crate::config::FriConfig;
+use crate::config::{ForceSource, FriConfig};
 use crate::decoder::MonitoringDecoder;
 use crate::force::WrenchEstimator;
 use crate::messages::*;
@@ -89,6 +89,8 @@ pub struct Relay {
     counters: RelayCounters,
     latency: LatencyStats,
     wake: LatencyStats,
+    /// The Net F/T's sample for the next message (`force = "netft"`).
+    sensor: Result<[f64; 6], crate::netft::NoSample>,
 }
 
 impl Relay {
@@ -112,6 +114,7 @@ impl Relay {
             counters: RelayCounters::default(),
             latency: LatencyStats::new(),
             wake: LatencyStats::new(),
+            sensor: Err(crate::netft::NoSample::None),
         }
     }
 
@@ -147,6 +150,12 @@ impl Relay {
     /// How long answers took to leave after their message arrived, ns.
     pub fn latency(&self) -> &LatencyStats {
         &self.latency
+    }
+
+    /// The force sensor's newest sample (its frame), for the next message taken, with
+    /// `force = "netft"`.
+    pub fn set_sensor_sample(&mut self, sample: Result<[f64; 6], crate::netft::NoSample>) {
+        self.sensor = sample;
     }
 
     /// How long datagrams waited for our loop, ns.
@@ -250,13 +259,22 @@ impl Relay {
             _ => [0.0; LBR_JOINTS],
         };
         self.last_sample = Some((t, q));
-        if let Some(tau) = joint_array(d.external_torque.as_ref()) {
-            match self.force.wrench(&self.cfg.robot.model, &q, &tau) {
+        match self.cfg.force {
+            ForceSource::ExternalTorque => match joint_array(d.external_torque.as_ref())
+                .and_then(|tau| self.force.wrench(&self.cfg.robot.model, &q, &tau))
+            {
                 Some(w) => self.wrench = w,
                 None => self.counters.force_missing += 1,
-            }
-        } else {
-            self.counters.force_missing += 1;
+            },
+            // No young, healthy sample: no force, which tactusd refuses (it holds, and
+            // faults after `fault_after_bad_ticks`), never an old one passed as new.
+            ForceSource::Netft => match self.sensor {
+                Ok(w) => self.wrench = self.force.from_sensor(&self.cfg.robot.model, &q, &w),
+                Err(_) => {
+                    self.counters.force_missing += 1;
+                    self.wrench = [f64::NAN; 6];
+                }
+            },
         }
         self.seq += 1;
         let mut s = PlantState::empty();

@@ -32,6 +32,70 @@ pub struct FriRobotOptions {
     pub client: SocketAddr,
     /// Start the overlay as soon as the session is ready (`--fri-command`).
     pub overlay_at_once: bool,
+    /// Serve an ATI Net F/T sensor's RDT stream here (`--netft`), between the flange and
+    /// the tool: the plant's sensor reading, in the tool's frame.
+    pub netft: Option<SocketAddr>,
+}
+
+/// The emulated sensor's calibration: 1,000,000 counts per N and per N·m (the Net F/T's
+/// usual; `[fri]`'s defaults).
+pub const NETFT_CALIBRATION: tactus_fri::netft::Calibration =
+    tactus_fri::netft::Calibration { counts_per_force: 1e6, counts_per_torque: 1e6 };
+
+/// The sensor's reading the robot's loop writes every period and the emulator streams: six
+/// f64 bit patterns (a component may be a period newer than another; never torn within one).
+#[derive(Debug, Default)]
+struct SensorWrench([std::sync::atomic::AtomicU64; 6]);
+
+impl SensorWrench {
+    fn store(&self, w: &[f64; 6]) {
+        for (a, v) in self.0.iter().zip(w) {
+            a.store(v.to_bits(), std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+    fn load(&self) -> [f64; 6] {
+        std::array::from_fn(|i| f64::from_bits(self.0[i].load(std::sync::atomic::Ordering::Relaxed)))
+    }
+}
+
+/// The Net F/T emulator: answers RDT requests at `bind`, streaming 1 kHz records of the
+/// shared reading to whoever asked, until told to stop or the process ends.
+fn serve_netft(bind: SocketAddr, wrench: std::sync::Arc<SensorWrench>) -> Result<(), SimError> {
+    use tactus_fri::netft::*;
+    let socket = UdpSocket::bind(bind).map_err(io_err("the Net F/T emulator's socket"))?;
+    socket.set_nonblocking(true).map_err(io_err("the Net F/T emulator's socket"))?;
+    tracing::info!(%bind, "the Net F/T emulator listens");
+    let mut client: Option<SocketAddr> = None;
+    let (mut rdt, mut ft) = (0u32, 0u32);
+    let mut buf = [0u8; 64];
+    let mut next = bus::monotonic_ns();
+    while !bus::termination_requested() {
+        while let Ok((n, from)) = socket.recv_from(&mut buf) {
+            match decode_request(&buf[..n]) {
+                Some((COMMAND_STREAM, _)) => {
+                    tracing::info!(%from, "the Net F/T emulator streams");
+                    client = Some(from);
+                    rdt = 0;
+                }
+                Some((COMMAND_STOP, _)) => client = None,
+                _ => tracing::warn!(%from, "the Net F/T emulator ignored a datagram that is no request"),
+            }
+        }
+        ft = ft.wrapping_add(1);
+        if let Some(to) = client {
+            rdt = rdt.wrapping_add(1);
+            let r = Record {
+                rdt_sequence: rdt,
+                ft_sequence: ft,
+                status: 0,
+                counts: NETFT_CALIBRATION.counts(&wrench.load()),
+            };
+            let _ = socket.send_to(&encode_record(&r), to);
+        }
+        next += 1_000_000;
+        bus::sleep_until_ns(next);
+    }
+    Ok(())
 }
 
 /// A socket's error.
@@ -70,6 +134,18 @@ pub fn run(
         tracing::warn!("{e}: the robot's loop runs where the scheduler puts it");
     }
     let mut plant = Engine::new(&cfg.robot, cfg.q0, cfg.plant, cfg.period)?;
+    let sensor = std::sync::Arc::new(SensorWrench::default());
+    if let Some(bind) = opts.netft {
+        let shared = sensor.clone();
+        std::thread::Builder::new()
+            .name("netft".into())
+            .spawn(move || {
+                if let Err(e) = serve_netft(bind, shared) {
+                    tracing::error!("{e}");
+                }
+            })
+            .map_err(io_err("the Net F/T emulator's thread"))?;
+    }
     let speed_limits = std::array::from_fn(|j| {
         let urdf = cfg.robot.model.joints()[j].limits.velocity;
         if urdf > 0.0 {
@@ -110,6 +186,11 @@ pub fn run(
         // τ_ext = J_pᵀ·(force on the tool) = −J_pᵀ·(force the tool applies).
         let tau = -(jp.transpose() * plant.true_force());
         let q = plant.q();
+        // The sensor between flange and tool reads what the surface does to the tool (the
+        // opposite of what the tool applies), in the tool's frame, through the plant's
+        // sensor model (noise, bias, filter).
+        let on_tool = ws.tcp.rotation.transpose() * -plant.sensor_force();
+        sensor.store(&[on_tool.x, on_tool.y, on_tool.z, 0.0, 0.0, 0.0]);
         let measurement = RobotMeasurement {
             position: std::array::from_fn(|j| q[j]),
             torque: std::array::from_fn(|j| tau[j]),

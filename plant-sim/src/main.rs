@@ -55,6 +55,10 @@ struct Cli {
     /// (a robot application that calls its FRI overlay at once); else monitoring only.
     #[arg(long, requires = "fri_robot")]
     fri_command: bool,
+    /// With --fri-robot: serve an ATI Net F/T sensor's RDT stream at ADDR:PORT (1 kHz
+    /// records of the plant's sensor reading in the tool's frame, 1,000,000 counts per N).
+    #[arg(long, value_name = "ADDR:PORT", requires = "fri_robot")]
+    netft: Option<std::net::SocketAddr>,
 
     /// Write one CSV row per plant step to this file.
     #[arg(long)]
@@ -343,7 +347,8 @@ fn plant_process(config: &Path, cli: &Cli) -> u8 {
     };
     let result = match cli.fri_robot.or(cfg.fri_robot) {
         Some(client) => {
-            let opts = tactus_plant::fri_robot::FriRobotOptions { client, overlay_at_once: cli.fri_command };
+            let opts =
+                tactus_plant::fri_robot::FriRobotOptions { client, overlay_at_once: cli.fri_command, netft: cli.netft };
             tactus_plant::fri_robot::run(&cfg, opts, outputs.trace, outputs.latency_report)
         }
         None => tactus_plant::process::run(&cfg, &cli.instance, cli.lockstep, outputs),
