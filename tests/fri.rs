@@ -548,7 +548,7 @@ fn iiwa7_with_netft(sensor: &str) -> Scratch {
     let text = text
         .replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")))
         .replace("force = \"external-torque\"", &format!("force = \"netft\"\nnetft = {sensor:?}"));
-    assert!(text.contains("netft = "), "the shipped config has a force line");
+    assert!(text.contains("force = \"netft\""), "the shipped config has a force line");
     let path = Scratch::new("iiwa7-netft", "toml");
     std::fs::write(&path, text).expect("write config");
     path

@@ -178,7 +178,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                     }
                 }
             }
-            None => {
+            None if taken.send_period_ms.is_some_and(|p| p != period_ms) => {
                 let mismatches = relay.counters().period_mismatch;
                 if mismatches == 1 || mismatches.is_multiple_of(1000) {
                     setting_up = true;
@@ -190,6 +190,8 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                     );
                 }
             }
+            // IDLE, or a message without the robot's measurements: nothing for tactusd.
+            None => {}
         }
         match plant.command().map(|c| (c.epoch, c.seq)) {
             Some(id) if id != last_command => (last_command, without_command) = (id, 0),
