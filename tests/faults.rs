@@ -13,21 +13,23 @@ fn f(v: &serde_json::Value, key: &str) -> f64 {
     v[key].as_f64().unwrap_or_else(|| panic!("{key} missing in {v}"))
 }
 
-/// configs/iiwa7.toml (100 Hz, `hold_after_missed = 10`) with `daemon` appended to its
-/// last section, `[daemon]`, and `[faults]` set to `faults`, in the temp directory.
+/// configs/iiwa7.toml (100 Hz, `hold_after_missed = 10`) with `daemon`'s settings in its
+/// `[daemon]` section, and `[faults]` set to `faults`, in the temp directory.
 fn iiwa_with_faults(tag: &str, daemon: &str, faults: &str) -> Scratch {
     let text = std::fs::read_to_string(root().join("configs/iiwa7.toml")).expect("shipped config");
-    assert!(text.rfind("\n[").and_then(|i| text[i..].strip_prefix("\n[daemon]")).is_some(), "[daemon] comes last");
     let urdf = root().join("configs/iiwa7.urdf");
     let body = text.replace("urdf = \"iiwa7.urdf\"", &format!("urdf = {:?}", urdf.to_str().expect("utf-8")));
-    // Each `key = value` of `daemon` replaces the shipped line of that key, or is added.
+    // Each `key = value` of `daemon` replaces the shipped line of that key in `[daemon]`, or
+    // is added at the section's end (sections follow it: `[fri]`).
     let mut lines: Vec<String> = body.lines().map(str::to_owned).collect();
     for setting in daemon.lines().filter(|l| !l.trim().is_empty()) {
         let key = setting.split('=').next().expect("key").trim();
         let daemon_at = lines.iter().position(|l| l == "[daemon]").expect("[daemon]");
-        match lines[daemon_at..].iter_mut().find(|l| l.split('=').next().is_some_and(|k| k.trim() == key)) {
+        let end =
+            lines[daemon_at + 1..].iter().position(|l| l.starts_with('[')).map_or(lines.len(), |i| daemon_at + 1 + i);
+        match lines[daemon_at..end].iter_mut().find(|l| l.split('=').next().is_some_and(|k| k.trim() == key)) {
             Some(line) => *line = setting.to_owned(),
-            None => lines.push(setting.to_owned()),
+            None => lines.insert(end, setting.to_owned()),
         }
     }
     let path = Scratch::new(&format!("faults-{tag}"), "toml");
