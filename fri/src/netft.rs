@@ -178,6 +178,11 @@ impl NetFtClient {
         self.counters
     }
 
+    /// When the newest record reached this machine, `CLOCK_REALTIME` ns.
+    pub fn newest_stamp_ns(&self) -> Option<u64> {
+        self.newest.map(|(_, t)| t)
+    }
+
     /// Takes every record waiting, keeps the newest; asks for the stream again after a
     /// second without one (a sensor that restarted forgets it). Allocation-free.
     pub fn poll(&mut self) {

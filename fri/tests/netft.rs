@@ -51,8 +51,14 @@ fn record(seq: u32, fz: f64, status: u32) -> [u8; RECORD_BYTES] {
     })
 }
 
-fn settle() {
-    std::thread::sleep(Duration::from_millis(20));
+/// Polls until `done` says the datagrams sent have all been taken (2 s at most): loopback
+/// is fast, but a loaded machine may not run the receiver at once.
+fn poll_until(client: &mut NetFtClient, done: impl Fn(&NetFtCounters) -> bool) {
+    let start = std::time::Instant::now();
+    while !done(&client.counters()) && start.elapsed() < Duration::from_secs(2) {
+        std::thread::sleep(Duration::from_millis(1));
+        client.poll();
+    }
 }
 
 #[test]
@@ -66,8 +72,7 @@ fn the_client_keeps_the_newest_record_and_drops_reordered_and_foreign_ones() {
     let stranger = UdpSocket::bind("127.0.0.1:0").expect("socket");
     stranger.send_to(&record(9, 99.0, 0), to).expect("send");
     sensor.send_to(&[0u8; 12], to).expect("send");
-    settle();
-    client.poll();
+    poll_until(&mut client, |c| c.records + c.reordered + c.malformed == 6);
     let w = client.sample(tactus_fri::socket::realtime_ns()).expect("a sample");
     assert_eq!(w[2], 4.0, "the newest, not the reordered one after it");
     let c = client.counters();
@@ -76,19 +81,20 @@ fn the_client_keeps_the_newest_record_and_drops_reordered_and_foreign_ones() {
 
 #[test]
 fn a_sample_too_old_or_in_error_gives_no_force() {
+    // Ages judged at a given time, not by sleeping: 5 ms is the limit, asked 1 s on.
     let (sensor, mut client, to) = sensor_and_client(5);
+    let later = |ms: u64| tactus_fri::socket::realtime_ns() + ms * 1_000_000;
     sensor.send_to(&record(1, 5.0, 0), to).expect("send");
-    settle();
-    client.poll();
-    assert!(matches!(client.sample(tactus_fri::socket::realtime_ns()), Err(NoSample::Old(us)) if us >= 5000));
+    poll_until(&mut client, |c| c.records == 1);
+    assert!(matches!(client.sample(later(1000)), Err(NoSample::Old(us)) if us >= 1_000_000));
     sensor.send_to(&record(2, 5.0, 0x8000_0000), to).expect("send");
-    std::thread::sleep(Duration::from_millis(2));
-    client.poll();
-    assert_eq!(client.sample(tactus_fri::socket::realtime_ns()), Err(NoSample::Status(0x8000_0000)));
+    poll_until(&mut client, |c| c.records == 2);
+    assert_eq!(client.sample(later(0)), Err(NoSample::Status(0x8000_0000)));
     sensor.send_to(&record(3, 5.0, 0), to).expect("send");
-    std::thread::sleep(Duration::from_millis(1));
-    client.poll();
-    assert_eq!(client.sample(tactus_fri::socket::realtime_ns()).map(|w| w[2]), Ok(5.0));
+    poll_until(&mut client, |c| c.records == 3);
+    // Judged at its own arrival: young.
+    let arrived = client.newest_stamp_ns().expect("a record");
+    assert_eq!(client.sample(arrived).map(|w| w[2]), Ok(5.0));
     assert_eq!(client.counters().stale, 2);
 }
 
