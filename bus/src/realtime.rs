@@ -145,6 +145,27 @@ pub fn set_fifo(priority: i32) -> Result<(), String> {
     .map_err(|e| format!("SCHED_FIFO priority {priority} refused: {e:?}"))
 }
 
+/// A process's loop made real-time as a robot controller's is, each refusal a warning
+/// naming `what` (the loop runs anyway, with a clock that may jitter): SCHED_FIFO at
+/// `priority` (refused: the least timer slack instead), the CPUs of `placement`, and all
+/// memory locked. For the loops that keep a robot's clock or answer it (tactus-sim's plant,
+/// its FRI robot, tactus-fri); tactusd's has its own, with `policy = "enforce"`.
+pub fn make_loop_real_time(what: &str, priority: i32, placement: &CpuPlacement) {
+    if let Err(e) = set_fifo(priority) {
+        tracing::warn!("{e}: the {what} may jitter");
+        let _ = set_timer_slack_ns(1);
+    }
+    match place_current_thread(placement) {
+        Ok(Some(cpus)) => tracing::info!(?cpus, %placement, "{what} placed"),
+        Ok(None) => tracing::info!("{what} unplaced (cpus = \"any\")"),
+        Err(e) => tracing::warn!("{e}: the {what} runs where the scheduler puts it"),
+    }
+    // SAFETY: mlockall only changes this process's paging.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        tracing::warn!("mlockall refused: {}", std::io::Error::last_os_error());
+    }
+}
+
 /// Timer slack of the calling thread, ns (the kernel may add this much to a sleep of a
 /// SCHED_OTHER thread to batch wake-ups; SCHED_FIFO threads have none). 1 is the least.
 pub fn set_timer_slack_ns(ns: u64) -> Result<(), String> {

@@ -64,6 +64,32 @@ impl LatencyStats {
     }
 }
 
+/// A distribution as a report gives it, µs: the median, p99, p99.9 and the maximum.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct QuantilesUs {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest (exact).
+    pub max: f64,
+}
+
+impl LatencyStats {
+    /// [`QuantilesUs`] now (a scan of the fixed buckets; does not allocate).
+    pub fn quantiles_us(&self) -> QuantilesUs {
+        let us = |ns: u64| ns as f64 / 1e3;
+        QuantilesUs {
+            p50: us(self.quantile(0.5)),
+            p99: us(self.quantile(0.99)),
+            p999: us(self.quantile(0.999)),
+            max: us(self.max),
+        }
+    }
+}
+
 /// True when something `late_ns` past its time, in a loop of period `period_ns`, was
 /// stopped by the host (a VM's steal time, another process) rather than delayed by
 /// ordinary scheduling: half a period or more, and at least 500 µs. Every process counts

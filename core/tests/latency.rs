@@ -40,3 +40,17 @@ fn a_single_odd_value_is_its_own_maximum_and_every_quantile() {
     assert_eq!(s.quantile(0.25), 1, "recorded as the histogram's lowest value, 1 ns");
     assert_eq!(s.quantile(0.75), 50_279_548);
 }
+
+#[test]
+fn a_reports_quantiles_are_the_quantiles_in_microseconds() {
+    let mut s = LatencyStats::new();
+    for v in 1..=1000u64 {
+        s.record(v * 1000);
+    }
+    let q = s.quantiles_us();
+    assert_eq!(q.p50, s.quantile(0.5) as f64 / 1e3);
+    assert_eq!(q.p99, s.quantile(0.99) as f64 / 1e3);
+    assert_eq!(q.p999, s.quantile(0.999) as f64 / 1e3);
+    assert_eq!(q.max, 1000.0);
+    assert!(q.p50 < q.p99 && q.p99 <= q.p999 && q.p999 <= q.max, "{q:?}");
+}

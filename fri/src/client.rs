@@ -56,6 +56,11 @@ pub struct ClientSession {
     counters: ClientCounters,
 }
 
+/// The interpolator's joint positions of `m` (the commanding states carry them).
+fn ipo_position(m: &FriMonitoringMessage) -> Result<[f64; LBR_JOINTS], NoAnswer> {
+    m.ipo_data.as_ref().and_then(|d| crate::joint_array(d.joint_position.as_ref())).ok_or(NoAnswer::NoPositions)
+}
+
 impl ClientSession {
     /// A client for a robot with these joints.
     pub fn new(limits: [JointLimit; LBR_JOINTS]) -> Self {
@@ -110,20 +115,13 @@ impl ClientSession {
             }
             SessionState::CommandingWait => {
                 self.active = false;
-                m.ipo_data
-                    .as_ref()
-                    .and_then(|d| crate::joint_array(d.joint_position.as_ref()))
-                    .ok_or(NoAnswer::NoPositions)?
+                ipo_position(m)?
             }
             SessionState::CommandingActive => {
                 // Continuous with the interpolator: the first step starts where it holds the arm.
                 let from = match (self.active, self.last) {
                     (true, Some(last)) => last,
-                    _ => m
-                        .ipo_data
-                        .as_ref()
-                        .and_then(|d| crate::joint_array(d.joint_position.as_ref()))
-                        .ok_or(NoAnswer::NoPositions)?,
+                    _ => ipo_position(m)?,
                 };
                 self.active = true;
                 match omega.filter(|w| w.iter().all(|x| x.is_finite())) {
@@ -136,11 +134,7 @@ impl ClientSession {
             }
         };
         self.last = Some(position);
-        out.header = MessageHeader {
-            message_identifier: LBR_COMMAND_MESSAGE_ID,
-            sequence_counter: self.sequence,
-            reflected_sequence_counter: m.header.sequence_counter,
-        };
+        out.header = crate::answer_header(&m.header, self.sequence);
         out.end_of_message_data = None;
         let data = out.command_data.get_or_insert_with(|| crate::position_command(position));
         let joints = data.joint_position.get_or_insert_with(|| crate::joints(position));

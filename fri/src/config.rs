@@ -33,6 +33,26 @@ pub enum ForceSource {
     Netft,
 }
 
+/// The force's source, validated: [`ForceSource`] with what each needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Force {
+    /// The robot's external torque estimate.
+    ExternalTorque,
+    /// A Net F/T sensor.
+    Netft(NetFtSettings),
+}
+
+/// `force = "netft"`'s sensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NetFtSettings {
+    /// Its `ADDR:PORT`.
+    pub sensor: SocketAddr,
+    /// Its counts per N and per N·m.
+    pub calibration: crate::netft::Calibration,
+    /// The oldest sample a state takes, ns.
+    pub max_age_ns: u64,
+}
+
 /// What the robot's external torques are the image of, through `Jᵀ`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -86,8 +106,8 @@ pub struct FriSection {
     pub netft_max_age_us: u32,
     /// Damping λ of the least squares that turns external torques into a wrench, added to
     /// `J·Jᵀ` (m² in its force block): bounds the wrench near a singular pose, and shrinks
-    /// it by about λ/σ² elsewhere (σ the Jacobian's smallest singular value, ≈ 0.2 m on the
-    /// iiwa's working poses; 0.2 shrank a 11.2 N press to a 5 N reading).
+    /// it by about λ/σ² elsewhere (σ the Jacobian's smallest singular value: 0.21 at the
+    /// paper's start pose, where λ = 0.2 reads a 5 N press as 2.3 N; see the README).
     #[serde(default = "default_damping")]
     pub wrench_damping: f64,
     /// SCHED_FIFO priority of the session's loop, 1..=99, above `[daemon] priority`.
@@ -133,13 +153,10 @@ pub struct FriConfig {
     pub send_period_ms: u32,
     /// ns.
     pub answer_wait_ns: u64,
-    /// The force's source.
-    pub force: ForceSource,
+    /// Where the force comes from.
+    pub force: Force,
     /// Its sign (the Net F/T's too: `on-tool`, it reads what the surface does to the tool).
     pub external_torque_sign: ExternalTorqueSign,
-    /// The sensor, its calibration and the oldest sample a state takes (ns), with
-    /// [`ForceSource::Netft`].
-    pub netft: Option<(SocketAddr, crate::netft::Calibration, u64)>,
     /// λ.
     pub wrench_damping: f64,
     /// Each joint's range and speed: the tighter of `[limits]` and the URDF's.
@@ -198,7 +215,7 @@ impl FriConfig {
                 "must be above 0 and at most half the send period",
             ));
         }
-        let netft = match (s.force, &s.netft) {
+        let force = match (s.force, &s.netft) {
             (ForceSource::Netft, None) => {
                 return Err(invalid(path, "fri.netft", "(none)", "force = \"netft\" needs the sensor's ADDR:PORT"))
             }
@@ -217,13 +234,17 @@ impl FriConfig {
                 if s.netft_max_age_us == 0 {
                     return Err(invalid(path, "fri.netft_max_age_us", 0, "must be above 0"));
                 }
-                let cal = crate::netft::Calibration {
+                let calibration = crate::netft::Calibration {
                     counts_per_force: s.netft_counts_per_force,
                     counts_per_torque: s.netft_counts_per_torque,
                 };
-                Some((addr, cal, u64::from(s.netft_max_age_us) * 1000))
+                Force::Netft(NetFtSettings {
+                    sensor: addr,
+                    calibration,
+                    max_age_ns: u64::from(s.netft_max_age_us) * 1000,
+                })
             }
-            (ForceSource::ExternalTorque, _) => None,
+            (ForceSource::ExternalTorque, _) => Force::ExternalTorque,
         };
         if !(s.wrench_damping.is_finite() && s.wrench_damping >= 0.0) {
             return Err(invalid(path, "fri.wrench_damping", s.wrench_damping, "must be finite and ≥ 0"));
@@ -246,9 +267,8 @@ impl FriConfig {
             robot_address,
             send_period_ms: s.send_period_ms,
             answer_wait_ns: u64::from(s.answer_wait_us) * 1000,
-            force: s.force,
+            force,
             external_torque_sign: s.external_torque_sign,
-            netft,
             wrench_damping: s.wrench_damping,
             limits,
             priority: s.priority,

@@ -29,6 +29,13 @@ impl WrenchEstimator {
         WrenchEstimator { ws: KinematicsWorkspace::new(), sign, damping }
     }
 
+    /// The tool's pose and Jacobian at `q` (rad), into the workspace.
+    fn pose_at(&mut self, model: &RobotModel, q: &[f64; LBR_JOINTS]) {
+        let mut qv = JointVector::zeros();
+        qv.as_mut_slice()[..LBR_JOINTS].copy_from_slice(q);
+        self.ws.compute_pose_and_jacobian(model, &qv);
+    }
+
     /// The wrench the tool applies (force N, then torque N·m, base frame, at the TCP) at
     /// joint angles `q` (rad) from external torques `tau_ext` (N·m). None when it is not
     /// finite (a singular pose with no damping).
@@ -59,9 +66,7 @@ impl WrenchEstimator {
     /// and signed as [`ExternalTorqueSign`] says (`on-tool`: the sensor reads what the
     /// surface does to the tool).
     pub fn from_sensor(&mut self, model: &RobotModel, q: &[f64; LBR_JOINTS], sensor: &[f64; 6]) -> [f64; 6] {
-        let mut qv = JointVector::zeros();
-        qv.as_mut_slice()[..LBR_JOINTS].copy_from_slice(q);
-        self.ws.compute_pose_and_jacobian(model, &qv);
+        self.pose_at(model, q);
         let r = self.ws.tcp.rotation;
         let f = r * nalgebra::Vector3::new(sensor[0], sensor[1], sensor[2]);
         let t = r * nalgebra::Vector3::new(sensor[3], sensor[4], sensor[5]);

@@ -169,13 +169,15 @@ pub fn position_command(position: [f64; LBR_JOINTS]) -> MessageCommandData {
 /// command identifier, this client's answer counter `sequence`, the robot's counter
 /// reflected, and `command` (None: a header only, as in the monitoring states).
 pub fn answer(monitoring: &MessageHeader, sequence: u32, command: Option<MessageCommandData>) -> FriCommandMessage {
-    FriCommandMessage {
-        header: MessageHeader {
-            message_identifier: LBR_COMMAND_MESSAGE_ID,
-            sequence_counter: sequence,
-            reflected_sequence_counter: monitoring.sequence_counter,
-        },
-        command_data: command,
-        end_of_message_data: None,
+    FriCommandMessage { header: answer_header(monitoring, sequence), command_data: command, end_of_message_data: None }
+}
+
+/// An answer's header: the command identifier, the client's counter `sequence`, the
+/// robot's counter reflected.
+pub fn answer_header(monitoring: &MessageHeader, sequence: u32) -> MessageHeader {
+    MessageHeader {
+        message_identifier: LBR_COMMAND_MESSAGE_ID,
+        sequence_counter: sequence,
+        reflected_sequence_counter: monitoring.sequence_counter,
     }
 }

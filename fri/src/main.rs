@@ -15,7 +15,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 use tactus_bus as bus;
 use tactus_core::messages::ServiceNames;
-use tactus_fri::config::FriConfig;
+use tactus_fri::config::{Force, FriConfig};
 use tactus_fri::relay::{Refusal, Relay};
 use tactus_fri::{socket, MAX_MESSAGE_BYTES};
 
@@ -76,16 +76,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
     }
     socket.set_read_timeout(Some(Duration::from_millis(100))).map_err(|e| format!("socket timeout: {e}"))?;
     let mut plant = bus::PlantEnd::open("tactus-fri", &cli.instance, &names).map_err(|e| e.to_string())?;
-    if let Err(e) = bus::realtime::set_fifo(cfg.priority) {
-        tracing::warn!("{e}: answers may be late on a busy host");
-    }
-    if let Err(e) = bus::realtime::place_current_thread(&cfg.cpus) {
-        tracing::warn!("{e}: the loop runs where the scheduler puts it");
-    }
-    // SAFETY: mlockall only changes this process's paging.
-    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-        tracing::warn!("mlockall refused: {}", std::io::Error::last_os_error());
-    }
+    bus::realtime::make_loop_real_time("FRI loop", cfg.priority, &cfg.cpus);
     tracing::info!(
         instance = %cli.instance,
         listen = %cfg.listen,
@@ -94,14 +85,14 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
         "waiting for the robot"
     );
     let (period_ms, wait_ns) = (cfg.send_period_ms, cfg.answer_wait_ns);
-    let mut netft = match cfg.netft {
-        Some((sensor, calibration, max_age)) => {
-            let c = tactus_fri::netft::NetFtClient::open(sensor, calibration, max_age)
-                .map_err(|e| format!("the Net F/T sensor at {sensor}: {e}"))?;
-            tracing::info!(%sensor, "asked the Net F/T sensor to stream");
+    let mut netft = match cfg.force {
+        Force::Netft(n) => {
+            let c = tactus_fri::netft::NetFtClient::open(n.sensor, n.calibration, n.max_age_ns)
+                .map_err(|e| format!("the Net F/T sensor at {}: {e}", n.sensor))?;
+            tracing::info!(sensor = %n.sensor, "asked the Net F/T sensor to stream");
             Some(c)
         }
-        None => None,
+        Force::ExternalTorque => None,
     };
     let mut relay = Relay::new(cfg, bus::monotonic_ns());
     let mut buf = [0u8; MAX_MESSAGE_BYTES + 1];
@@ -109,12 +100,10 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
     let mut session = relay.session();
     let mut connected = false;
     let mut next_summary = bus::monotonic_ns() + 10_000_000_000;
-    // The newest command's (epoch, seq), and messages since it changed: a daemon silent
-    // for ten has its board released (it may have died; see `PlantEnd::release_command_board`).
+    // The newest command's (epoch, seq) by the last message, and messages since it changed
+    // (see `PlantEnd::release_command_board`).
     let (mut last_command, mut without_command) = ((0u64, 0u64), 0u32);
     let (mut loop_allocations, mut loop_messages) = (0u64, 0u64);
-    // The daemon run whose command the last period read.
-    let mut daemon_epoch = None;
     while !bus::termination_requested() {
         let (n, from, kernel_ns) = match socket::recv_stamped(&socket, &mut buf) {
             Ok(r) => (r.len, r.from, r.kernel_ns),
@@ -193,7 +182,11 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             // IDLE, or a message without the robot's measurements: nothing for tactusd.
             None => {}
         }
-        match plant.command().map(|c| (c.epoch, c.seq)) {
+        // tactusd's newest command, read once: a daemon whose command has not changed for
+        // ten messages has its board released (it may have died).
+        let newest = plant.command().map(|c| (c.epoch, c.seq));
+        let same_daemon = newest.is_some_and(|(epoch, _)| epoch == last_command.0);
+        match newest {
             Some(id) if id != last_command => (last_command, without_command) = (id, 0),
             Some(_) => {
                 without_command += 1;
@@ -232,9 +225,6 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
         // in periods without set-up work, while one daemon run answers (iceoryx2 connects
         // our notifier to a new daemon's listener on the first notification after it
         // starts, and allocates then).
-        let epoch = plant.command().map(|c| c.epoch);
-        let same_daemon = epoch.is_some() && epoch == daemon_epoch;
-        daemon_epoch = epoch;
         if relay.counters().messages > 100 && !setting_up && same_daemon {
             let allocations = tactus_core::alloc_counter::thread_allocations() - allocations_before;
             loop_messages += 1;
@@ -258,7 +248,6 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
     }
     let latency = relay.latency();
     if let Some(path) = &cli.report {
-        let us = |ns: u64| ns as f64 / 1e3;
         let (c, a) = (relay.counters(), relay.client_counters());
         let (state, quality) = relay.session();
         let report = serde_json::json!({
@@ -273,17 +262,13 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             "force_missing": c.force_missing,
             "late_answers": c.late_answers,
             "host_stalls": c.host_stalls,
+            "holds_begun": c.holds_begun,
             "answers": a.answers,
             "holds": a.holds,
             "limited": a.limited,
             "loop_messages": loop_messages,
             "loop_allocations": loop_allocations,
-            "answer_us": {
-                "p50": us(latency.quantile(0.5)),
-                "p99": us(latency.quantile(0.99)),
-                "p999": us(latency.quantile(0.999)),
-                "max": us(latency.max),
-            },
+            "answer_us": latency.quantiles_us(),
             "netft": netft.as_ref().map(|s| {
                 let n = s.counters();
                 serde_json::json!({
@@ -291,12 +276,7 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                     "status_errors": n.status_errors, "stale": n.stale, "requests": n.requests,
                 })
             }),
-            "wake_us": {
-                "p50": us(relay.wake().quantile(0.5)),
-                "p99": us(relay.wake().quantile(0.99)),
-                "p999": us(relay.wake().quantile(0.999)),
-                "max": us(relay.wake().max),
-            },
+            "wake_us": relay.wake().quantiles_us(),
         });
         std::fs::write(path, format!("{report}\n")).map_err(|e| format!("report {}: {e}", path.display()))?;
     }

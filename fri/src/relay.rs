@@ -10,13 +10,13 @@
 //! restarted plant.
 
 use crate::client::{ClientCounters, ClientSession};
-use crate::config::{ForceSource, FriConfig};
+use crate::config::{Force, FriConfig};
 use crate::decoder::MonitoringDecoder;
 use crate::force::WrenchEstimator;
 use crate::messages::*;
 use crate::{joint_array, WireError, LBR_JOINTS};
 use std::net::SocketAddr;
-use tactus_core::latency::LatencyStats;
+use tactus_core::latency::{host_stalled, LatencyStats};
 use tactus_core::messages::{JointCommand, PlantState, PLANT_COMMANDED_Q, PLANT_HOLDING, SCHEMA_VERSION};
 
 /// What the relay has seen, for the log, the report and the plant state's counters.
@@ -41,9 +41,13 @@ pub struct RelayCounters {
     /// Answers that left later than half a period after their message arrived (at this
     /// machine: the kernel's receive stamp).
     pub late_answers: u64,
-    /// Datagrams that waited half a period or more for our loop to read them: the host
-    /// stalled tactus-fri (its thread is at real-time priority and waits only on them).
+    /// Datagrams that waited for our loop to read them past [`host_stalled`]'s bound (half
+    /// a period, at least 500 µs): the host stalled tactus-fri (its thread is at real-time
+    /// priority and waits only on them).
     pub host_stalls: u64,
+    /// Times the states began to say [`PLANT_HOLDING`]: the robot left `COMMANDING_ACTIVE`
+    /// (an overlay's end, a restarted session).
+    pub holds_begun: u64,
 }
 
 /// Why a datagram was not taken.
@@ -89,6 +93,8 @@ pub struct Relay {
     counters: RelayCounters,
     latency: LatencyStats,
     wake: LatencyStats,
+    /// The last state published was in `COMMANDING_ACTIVE`.
+    commanding: bool,
     /// The Net F/T's sample for the next message (`force = "netft"`).
     sensor: Result<[f64; 6], crate::netft::NoSample>,
 }
@@ -114,6 +120,7 @@ impl Relay {
             counters: RelayCounters::default(),
             latency: LatencyStats::new(),
             wake: LatencyStats::new(),
+            commanding: false,
             sensor: Err(crate::netft::NoSample::None),
         }
     }
@@ -142,11 +149,6 @@ impl Relay {
         self.seq
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &FriConfig {
-        &self.cfg
-    }
-
     /// How long answers took to leave after their message arrived, ns.
     pub fn latency(&self) -> &LatencyStats {
         &self.latency
@@ -163,10 +165,11 @@ impl Relay {
         &self.wake
     }
 
-    /// Records a datagram that waited `ns` in the socket for our loop.
+    /// Records a datagram that waited `ns` in the socket for our loop (a host stall by the
+    /// rule every Tactus process counts them with, [`host_stalled`]).
     pub fn woke_after(&mut self, ns: u64) {
         self.wake.record(ns);
-        if ns * 2 >= self.period_ns() {
+        if host_stalled(ns, self.period_ns()) {
             self.counters.host_stalls += 1;
         }
     }
@@ -174,7 +177,7 @@ impl Relay {
     /// Records an answer that left `ns` after its message arrived.
     pub fn answered_after(&mut self, ns: u64) {
         self.latency.record(ns);
-        if ns * 2 > u64::from(self.cfg.send_period_ms) * 1_000_000 {
+        if ns * 2 > self.period_ns() {
             self.counters.late_answers += 1;
         }
     }
@@ -260,7 +263,7 @@ impl Relay {
         };
         self.last_sample = Some((t, q));
         match self.cfg.force {
-            ForceSource::ExternalTorque => match joint_array(d.external_torque.as_ref())
+            Force::ExternalTorque => match joint_array(d.external_torque.as_ref())
                 .and_then(|tau| self.force.wrench(&self.cfg.robot.model, &q, &tau))
             {
                 Some(w) => self.wrench = w,
@@ -268,7 +271,7 @@ impl Relay {
             },
             // No young, healthy sample: no force, which tactusd refuses (it holds, and
             // faults after `fault_after_bad_ticks`), never an old one passed as new.
-            ForceSource::Netft => match self.sensor {
+            Force::Netft(_) => match self.sensor {
                 Ok(w) => self.wrench = self.force.from_sensor(&self.cfg.robot.model, &q, &w),
                 Err(_) => {
                     self.counters.force_missing += 1;
@@ -293,14 +296,18 @@ impl Relay {
         }
         if !commanding {
             s.flags |= PLANT_HOLDING;
+            if self.commanding {
+                self.counters.holds_begun += 1;
+            }
         }
+        self.commanding = commanding;
         // The plant's round trip, as tactus-sim reports it: here the robot's datagram in to
         // our answer out, tactusd's tick inside it.
         let r = &self.latency;
         (s.rtt_last_ns, s.rtt_p50_ns, s.rtt_p99_ns, s.rtt_max_ns) = (r.last, r.p50, r.p99, r.max);
         let c = self.client.counters();
         (s.late, s.missing) = (self.counters.late_answers, c.holds);
-        s.hold_events = self.counters.sessions.saturating_sub(1);
+        s.hold_events = self.counters.holds_begun;
         s.host_stalls = self.counters.host_stalls;
         Some(s)
     }

@@ -4,6 +4,10 @@
 //! in error given to no state; and `force = "netft"` in the relay.
 
 use std::net::UdpSocket;
+use tactus_core::alloc_counter::{count_allocations, CountingAllocator};
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 use std::time::Duration;
 use tactus_fri::netft::*;
 
@@ -121,14 +125,16 @@ fn with_force_netft_the_state_takes_the_sensors_reading_in_the_base_frame_or_non
         speed_limits: [1.0; 7],
         control_mode: tactus_fri::ControlMode::PositionControlmode,
     });
+    // The arm at rest at the paper's start, at `ns` on the robot's clock.
     let q0 = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
-    let m = robot.next_message(&tactus_fri::robot::RobotMeasurement {
+    let at_rest = |ns: u32| tactus_fri::robot::RobotMeasurement {
         position: q0,
         torque: [0.0; 7],
         external_torque: [0.0; 7],
         ipo_position: q0,
-        timestamp: (0, 0),
-    });
+        timestamp: (0, ns),
+    };
+    let m = robot.next_message(&at_rest(0));
     let from: std::net::SocketAddr = "127.0.0.1:30200".parse().expect("addr");
     // The paper's tool points down (R ≈ diag(−0.7…, 0.7…, −1) about z): the surface pushing
     // the tool up along its own −z is +z in the base frame; the tool applies −z.
@@ -136,14 +142,28 @@ fn with_force_netft_the_state_takes_the_sensors_reading_in_the_base_frame_or_non
     let s = relay.take(&m.encode_to_vec(), from, 0).expect("taken").state.expect("state");
     assert!((s.wrench[2] + 5.0).abs() < 0.01, "{:?}", s.wrench);
     relay.set_sensor_sample(Err(NoSample::Old(9000)));
-    let m = robot.next_message(&tactus_fri::robot::RobotMeasurement {
-        position: q0,
-        torque: [0.0; 7],
-        external_torque: [0.0; 7],
-        ipo_position: q0,
-        timestamp: (0, 10_000_000),
-    });
+    let m = robot.next_message(&at_rest(10_000_000));
     let s = relay.take(&m.encode_to_vec(), from, 10_000_000).expect("taken").state.expect("state");
     assert!(s.wrench.iter().all(|x| x.is_nan()), "no force from an old sample: {:?}", s.wrench);
     assert_eq!(relay.counters().force_missing, 1);
+}
+
+#[test]
+fn taking_the_stream_and_sampling_it_allocate_nothing() {
+    let (sensor, mut client, to) = sensor_and_client(1000);
+    // Once through, so every lazily made thing is made.
+    sensor.send_to(&record(1, 1.0, 0), to).expect("send");
+    poll_until(&mut client, |c| c.records == 1);
+    for seq in 2..=50 {
+        sensor.send_to(&record(seq, 2.0, 0), to).expect("send");
+    }
+    // Every record is in the socket before the count starts (the poll's wait is outside it).
+    std::thread::sleep(Duration::from_millis(50));
+    let (sample, allocations) = count_allocations(|| {
+        client.poll();
+        client.sample(tactus_fri::socket::realtime_ns())
+    });
+    assert_eq!(client.counters().records, 50, "{:?}", client.counters());
+    assert_eq!(sample.map(|w| w[2]), Ok(2.0));
+    assert_eq!(allocations, 0, "poll and sample allocated {allocations} times");
 }

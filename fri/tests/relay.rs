@@ -23,13 +23,7 @@ const ROBOT: &str = "127.0.0.1:30200";
 const Q0: [f64; LBR_JOINTS] = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
 
 fn robot() -> RobotSession {
-    RobotSession::new(RobotSettings {
-        send_period_ms: 10,
-        overlay_at_once: true,
-        commanding_wait_periods: 2,
-        speed_limits: [1.5; LBR_JOINTS],
-        control_mode: ControlMode::PositionControlmode,
-    })
+    RobotSession::new(robot_settings())
 }
 
 fn measurement(k: u32, q: [f64; LBR_JOINTS]) -> RobotMeasurement {

@@ -98,15 +98,9 @@ fn serve_netft(bind: SocketAddr, wrench: std::sync::Arc<SensorWrench>) -> Result
     Ok(())
 }
 
-/// A socket's error.
+/// A socket's (or its thread's) error.
 fn io_err(what: &'static str) -> impl Fn(std::io::Error) -> SimError {
-    move |source| SimError::Output { what, path: "udp".into(), source }
-}
-
-/// The robot's clock: Unix time, (s, ns).
-fn unix_now() -> (u32, u32) {
-    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
-    (t.as_secs() as u32, t.subsec_nanos())
+    move |source| SimError::Socket { what, source }
 }
 
 /// Runs the simulated robot until SIGINT/SIGTERM; `trace` gets one CSV row a period,
@@ -127,12 +121,7 @@ pub fn run(
     let socket = UdpSocket::bind("0.0.0.0:0").map_err(io_err("the robot's socket"))?;
     socket.set_nonblocking(true).map_err(io_err("the robot's socket"))?;
     tactus_fri::socket::enable_timestamps(&socket).map_err(io_err("the robot's socket"))?;
-    if let Err(e) = bus::realtime::set_fifo(cfg.priority) {
-        tracing::warn!("{e}: the robot's clock may jitter");
-    }
-    if let Err(e) = bus::realtime::place_current_thread(&cfg.cpus) {
-        tracing::warn!("{e}: the robot's loop runs where the scheduler puts it");
-    }
+    bus::realtime::make_loop_real_time("robot's loop", cfg.priority, &cfg.cpus);
     let mut plant = Engine::new(&cfg.robot, cfg.q0, cfg.plant, cfg.period)?;
     let sensor = std::sync::Arc::new(SensorWrench::default());
     if let Some(bind) = opts.netft {
@@ -196,7 +185,11 @@ pub fn run(
             torque: std::array::from_fn(|j| tau[j]),
             external_torque: std::array::from_fn(|j| tau[j]),
             ipo_position: ipo,
-            timestamp: unix_now(),
+            // The robot's clock: Unix time, (s, ns).
+            timestamp: {
+                let ns = tactus_fri::socket::realtime_ns();
+                ((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
+            },
         };
         let m = session.next_message(&measurement);
         if !matches!(session.state(), SessionState::CommandingWait | SessionState::CommandingActive) {
@@ -205,7 +198,7 @@ pub fn run(
         if states.last() != Some(&session.state()) {
             states.push(session.state());
             if session.state() == SessionState::CommandingActive && at_overlay.is_none() {
-                at_overlay = Some((session.counters(), rtt.count()));
+                at_overlay = Some(session.counters());
             }
             tracing::info!(state = ?session.state(), quality = ?session.quality(), "session");
         }
@@ -278,7 +271,6 @@ pub fn run(
     let c = session.counters();
     tracing::info!(?c, quality = ?session.quality(), rtt_p99_us = rtt.quantile(0.99) / 1000, "the robot stopped");
     if let Some(path) = report {
-        let us = |ns: u64| ns as f64 / 1e3;
         let r = serde_json::json!({
             "states": states.iter().map(|s| format!("{s:?}")).collect::<Vec<_>>(),
             "state": format!("{:?}", session.state()),
@@ -291,7 +283,7 @@ pub fn run(
             "commands_taken": c.commands_taken,
             "overlays_ended": c.overlays_ended,
             "excused": c.excused,
-            "overlay": at_overlay.map(|(a, _)| serde_json::json!({
+            "overlay": at_overlay.map(|a| serde_json::json!({
                 "sent": c.sent - a.sent,
                 "unanswered": c.unanswered - a.unanswered,
                 "stale": c.stale - a.stale,
@@ -299,12 +291,7 @@ pub fn run(
             })),
             "robot_stalls": stalls,
             "malformed_answers": malformed,
-            "answer_us": {
-                "p50": us(rtt.quantile(0.5)),
-                "p99": us(rtt.quantile(0.99)),
-                "p999": us(rtt.quantile(0.999)),
-                "max": us(rtt.max),
-            },
+            "answer_us": rtt.quantiles_us(),
         });
         std::fs::write(path, format!("{r}\n")).map_err(|source| SimError::Output {
             what: "FRI report",

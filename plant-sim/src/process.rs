@@ -216,6 +216,14 @@ pub enum SimError {
     /// `--fri-robot` on a robot or at a rate FRI has not.
     #[error("--fri-robot: {0}")]
     FriRobot(String),
+    /// `--fri-robot`'s or `--netft`'s socket, or the emulator's thread, could not be set up.
+    #[error("{what}: {source}")]
+    Socket {
+        /// Which.
+        what: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+    },
     /// An output file could not be written.
     #[error("{what} {path}: {source}")]
     Output {
@@ -328,7 +336,8 @@ pub struct Outputs<'a> {
 pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>) -> Result<(), SimError> {
     let names = ServiceNames::for_instance(instance)?;
     let mut bus_end = bus::PlantEnd::open("tactus-sim", instance, &names)?;
-    set_real_time_priority(cfg);
+    // A robot controller keeps its clock even when the host is busy.
+    bus::realtime::make_loop_real_time("plant loop", cfg.priority, &cfg.cpus);
     let robot = &cfg.robot;
     let mut task = PlantTask::new(cfg, lockstep, bus::monotonic_ns())?;
     let period_ns = (cfg.period * 1e9).round() as u64;
@@ -492,25 +501,6 @@ impl Injected {
         if self.spoilt && omega.iter().any(|w| *w != 0.0) {
             self.moved += 1;
         }
-    }
-}
-
-/// A robot controller keeps its clock even when the host is busy: real-time priority
-/// (below the daemon's), its CPU, locked memory. Each refusal is a warning: the plant
-/// runs anyway, with a clock that may jitter.
-fn set_real_time_priority(cfg: &SimConfig) {
-    if let Err(e) = bus::realtime::set_fifo(cfg.priority) {
-        tracing::warn!("{e}: the plant clock may jitter");
-        let _ = bus::realtime::set_timer_slack_ns(1);
-    }
-    match bus::realtime::place_current_thread(&cfg.cpus) {
-        Ok(Some(cpus)) => tracing::info!(?cpus, placement = %cfg.cpus, "plant loop placed"),
-        Ok(None) => tracing::info!("plant loop unplaced (cpus = \"any\")"),
-        Err(e) => tracing::warn!("{e}: the plant runs where the scheduler puts it"),
-    }
-    // SAFETY: mlockall only changes this process's paging.
-    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-        tracing::warn!("mlockall refused: {}", std::io::Error::last_os_error());
     }
 }
 
