@@ -175,6 +175,14 @@ fn press_and_circle(tag: &str, port: u16, config: &str, drawing: &Drawing, perio
         return;
     }
     assert_session_held(&robot);
+    // tactusd's status shows the session as the robot had it, and nothing dropped.
+    let link = &st["link"];
+    assert_eq!(
+        (link["kind"].as_str(), link["session"].as_str(), link["quality"].as_str()),
+        (Some("kuka-fri"), Some("commanding-active"), Some("excellent")),
+        "{st}"
+    );
+    assert_eq!((u(link, "dropped"), u(link, "sessions")), (0, 1), "{st}");
     let allocated: Vec<String> =
         p.fri.log_text().lines().filter(|l| l.contains("the loop allocated")).map(str::to_owned).collect();
     println!("tactus-fri's allocations: {allocated:?}");
@@ -493,6 +501,16 @@ fn bad_datagrams_a_restarted_and_a_silent_robot_each_get_their_named_outcome_and
     let st = status(&inst).expect("status");
     println!("after the spoilt press: rt_allocations {}", u(&st, "rt_allocations"));
     assert_eq!(st["mode"], "running", "bad datagrams stopped nothing: {st}");
+    // tactusd's status counts them as tactus-fri does, each by its reason.
+    let link = &st["link"];
+    assert_eq!(
+        (link["kind"].as_str(), link["session"].as_str()),
+        (Some("kuka-fri"), Some("commanding-active")),
+        "{st}"
+    );
+    assert_eq!(u(link, "malformed"), w.bad_sent, "{st}");
+    assert_eq!(u(link, "foreign"), w.foreign_sent, "{st}");
+    assert_eq!(u(link, "dropped"), w.bad_sent + w.foreign_sent, "{st}");
     assert_eq!(robot.state(), SessionState::CommandingActive, "{:?}", robot.last_end());
     assert_eq!(robot.counters().overlays_ended, 0);
     // The robot restarts its application: 0.5 s of silence, a new session counting from 1.
@@ -506,6 +524,7 @@ fn bad_datagrams_a_restarted_and_a_silent_robot_each_get_their_named_outcome_and
     let restarted = status(&inst).expect("status");
     println!("after the restart: rt_allocations {}", u(&restarted, "rt_allocations"));
     assert_eq!(u(&restarted, "plant_restarts"), 1, "tactusd saw a restarted plant: {restarted}");
+    assert_eq!(u(&restarted["link"], "sessions"), 2, "{restarted}");
     assert_eq!(restarted["mode"], "idle", "a new robot session is not commanded from the old set-point: {restarted}");
     // Commanded again, then the robot goes silent: tactusd faults.
     ok(tactus(&["--instance", &inst, "move", "point", "0.56,-0.068,0.0458", "--force", "5", "--normal", "0,0,1"]));

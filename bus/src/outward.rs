@@ -7,6 +7,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use tactus_core::messages::{AcceptedOrder, ServiceNames, Telemetry, TickRecord};
 
 /// One thing the daemon published.
+// Handed to a callback by value and dropped there, never stored in bulk: boxing the
+// telemetry would only add an allocation per sample.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum Event {
     /// A tick of tactus-rt.

@@ -302,6 +302,28 @@ fn status_line(t: &Telemetry) -> String {
     )
 }
 
+/// The robot link's line of `status`: None for a simulator.
+fn link_line(l: &tactus_core::messages::RobotLinkStatus) -> Option<String> {
+    use tactus_core::messages::{LinkKind, LinkQuality, LinkSession};
+    let kind = LinkKind::from_code(l.kind);
+    if kind == Some(LinkKind::Simulator) {
+        return None;
+    }
+    Some(format!(
+        "robot link: {} session {}, quality {}; {} sessions; dropped {} (foreign {}, malformed {}, stale {}); period mismatches {}; states without force {}",
+        kind.map_or("unknown", LinkKind::name),
+        LinkSession::from_code(l.session).map_or("unknown", LinkSession::name),
+        LinkQuality::from_code(l.quality).map_or("unknown", LinkQuality::name),
+        l.sessions,
+        l.dropped(),
+        l.foreign,
+        l.malformed,
+        l.stale,
+        l.period_mismatches,
+        l.force_missing
+    ))
+}
+
 /// `tactus status [--json]`
 pub fn status(instance: &str, json: bool) -> u8 {
     let l = match link(instance) {
@@ -336,6 +358,9 @@ pub fn status(instance: &str, json: bool) -> u8 {
                     t.violation_torque_rate,
                     t.reflexes
                 );
+                if let Some(line) = link_line(&t.link) {
+                    println!("{line}");
+                }
                 if t.true_force_n.is_finite() {
                     println!(
                         "plant: true pressing force {:.3} N (the simulator's; measured {:.3} N)",

@@ -15,7 +15,7 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Version of every message layout below; bumped on any change.
-pub const SCHEMA_VERSION: u32 = 8;
+pub const SCHEMA_VERSION: u32 = 9;
 
 /// [`PlantState::flags`]: the simulator holds the arm still (no command for too long).
 pub const PLANT_HOLDING: u32 = 1;
@@ -30,10 +30,138 @@ pub const PLANT_TRUE_FORCE: u32 = 8;
 /// set-point (KUKA FRI reports it beside the measured angles as the commanded position).
 pub const PLANT_COMMANDED_Q: u32 = 16;
 
-/// One sample of the plant, published every period by `tactus-sim`.
+/// A `Copy` enum carried on the wire as a `u32`: each variant with its code and name,
+/// written once. Generates `ALL`, `code`, `from_code` (which refuses unknown codes: a value
+/// from another process is decoded, never transmuted) and `name`.
+macro_rules! wire_enum {
+    ($(#[$m:meta])* $vis:vis enum $name:ident {
+        $($(#[$vm:meta])* $variant:ident = $code:literal => $text:literal,)+
+    }) => {
+        $(#[$m])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        $vis enum $name { $($(#[$vm])* $variant,)+ }
+
+        impl $name {
+            /// Every variant, in code order.
+            pub const ALL: &'static [$name] = &[$($name::$variant,)+];
+            /// Wire code.
+            pub const fn code(self) -> u32 {
+                match self { $($name::$variant => $code,)+ }
+            }
+            /// From a wire code; `None` for a code this build does not know.
+            pub fn from_code(c: u32) -> Option<Self> {
+                match c { $($code => Some($name::$variant),)+ _ => None }
+            }
+            /// Name, as in `status --json` and the logs.
+            pub const fn name(self) -> &'static str {
+                match self { $($name::$variant => $text,)+ }
+            }
+        }
+    };
+}
+
+wire_enum! {
+    /// [`RobotLinkStatus::kind`]: what publishes the plant state.
+    pub enum LinkKind {
+        /// A simulator (`tactus-sim`): there is no link to a robot.
+        Simulator = 0 => "simulator",
+        /// `tactus-fri`: a KUKA controller over its Fast Robot Interface.
+        KukaFri = 1 => "kuka-fri",
+    }
+}
+
+wire_enum! {
+    /// [`RobotLinkStatus::session`]: the FRI session's state as the robot last reported
+    /// it, with KUKA's codes (`ESessionState` of the FRI Client SDK).
+    pub enum LinkSession {
+        /// No session (the application has not opened one, or closed it).
+        Idle = 0 => "idle",
+        /// Monitoring; the robot grades the answers' timeliness.
+        MonitoringWait = 1 => "monitoring-wait",
+        /// Monitoring with a quality good enough to command.
+        MonitoringReady = 2 => "monitoring-ready",
+        /// The overlay requested; the client mirrors the interpolator's position.
+        CommandingWait = 3 => "commanding-wait",
+        /// The overlay runs: the robot takes the client's joint positions.
+        CommandingActive = 4 => "commanding-active",
+    }
+}
+
+wire_enum! {
+    /// [`RobotLinkStatus::quality`]: the connection's quality as the robot grades it from
+    /// the answers' timeliness, with KUKA's codes (`EConnectionQuality`); below `good` the
+    /// robot ends an overlay.
+    pub enum LinkQuality {
+        /// Answers missing or late often.
+        Poor = 0 => "poor",
+        /// Answers late now and then.
+        Fair = 1 => "fair",
+        /// Good enough to command.
+        Good = 2 => "good",
+        /// Every answer in time.
+        Excellent = 3 => "excellent",
+    }
+}
+
+/// The plant driver's link to a real robot, as it last saw it: all zero (`simulator`) from
+/// a simulator. Counters count since the driver started.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::PlantState.v4")]
+#[type_name("tactus::RobotLinkStatus.v1")]
+pub struct RobotLinkStatus {
+    /// [`LinkKind`] code.
+    pub kind: u32,
+    /// [`LinkSession`] code.
+    pub session: u32,
+    /// [`LinkQuality`] code.
+    pub quality: u32,
+    /// Padding; zero.
+    pub reserved: u32,
+    /// Sessions begun: the first, and each restart of the robot's (each a new plant epoch).
+    pub sessions: u64,
+    /// Datagrams dropped unanswered because they came from another address than the
+    /// robot's.
+    pub foreign: u64,
+    /// Datagrams dropped unanswered because they are no monitoring message of this robot
+    /// (truncated, another message, a wrong joint count, non-finite values).
+    pub malformed: u64,
+    /// Datagrams dropped as repeated or older than the last one (reordered on the way).
+    pub stale: u64,
+    /// Messages at another send period than the config's: answered holding, no state.
+    pub period_mismatches: u64,
+    /// States with no usable force reading (the estimate singular, the sensor's sample
+    /// stale or missing).
+    pub force_missing: u64,
+}
+
+impl RobotLinkStatus {
+    /// A simulator's: no link.
+    pub const fn none() -> Self {
+        RobotLinkStatus {
+            kind: 0,
+            session: 0,
+            quality: 0,
+            reserved: 0,
+            sessions: 0,
+            foreign: 0,
+            malformed: 0,
+            stale: 0,
+            period_mismatches: 0,
+            force_missing: 0,
+        }
+    }
+
+    /// Datagrams dropped unanswered, for whatever reason.
+    pub const fn dropped(&self) -> u64 {
+        self.foreign + self.malformed + self.stale
+    }
+}
+
+/// One sample of the plant, published every period by the plant's driver (`tactus-sim`,
+/// or `tactus-fri` for a KUKA robot).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tactus::PlantState.v5")]
 pub struct PlantState {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -83,6 +211,8 @@ pub struct PlantState {
     /// The command moves this, so the controller linearises about it (a moving arm's lag
     /// otherwise drifts the tool along the normal: µm, which a stiff surface makes N).
     pub q_commanded: [f64; MAX_JOINTS],
+    /// The driver's link to the robot (a simulator's is all zero).
+    pub link: RobotLinkStatus,
 }
 
 impl PlantState {
@@ -110,6 +240,7 @@ impl PlantState {
             epoch: 0,
             true_force: [0.0; 3],
             q_commanded: [0.0; MAX_JOINTS],
+            link: RobotLinkStatus::none(),
         }
     }
 }
@@ -155,36 +286,6 @@ impl JointCommand {
             epoch: 0,
         }
     }
-}
-
-/// A `Copy` enum carried on the wire as a `u32`: each variant with its code and name,
-/// written once. Generates `ALL`, `code`, `from_code` (which refuses unknown codes: a value
-/// from another process is decoded, never transmuted) and `name`.
-macro_rules! wire_enum {
-    ($(#[$m:meta])* $vis:vis enum $name:ident {
-        $($(#[$vm:meta])* $variant:ident = $code:literal => $text:literal,)+
-    }) => {
-        $(#[$m])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-        $vis enum $name { $($(#[$vm])* $variant,)+ }
-
-        impl $name {
-            /// Every variant, in code order.
-            pub const ALL: &'static [$name] = &[$($name::$variant,)+];
-            /// Wire code.
-            pub const fn code(self) -> u32 {
-                match self { $($name::$variant => $code,)+ }
-            }
-            /// From a wire code; `None` for a code this build does not know.
-            pub fn from_code(c: u32) -> Option<Self> {
-                match c { $($code => Some($name::$variant),)+ _ => None }
-            }
-            /// Name, as in `status --json` and the logs.
-            pub const fn name(self) -> &'static str {
-                match self { $($name::$variant => $text,)+ }
-            }
-        }
-    };
 }
 
 wire_enum! {
@@ -486,7 +587,7 @@ pub struct Request {
 /// Live figures of the daemon, served by `status` and published as telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tactus::Telemetry.v7")]
+#[type_name("tactus::Telemetry.v8")]
 pub struct Telemetry {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -659,6 +760,8 @@ pub struct Telemetry {
     pub reach_m: f64,
     /// The robot's name (its URDF's), zero-padded UTF-8.
     pub robot: [u8; ROBOT_NAME_LEN],
+    /// The plant driver's link to the robot, from the last state.
+    pub link: RobotLinkStatus,
 }
 
 impl Telemetry {
@@ -743,6 +846,7 @@ impl Telemetry {
             approach_remaining_m: 0.0,
             reach_m: 0.0,
             robot: [0; ROBOT_NAME_LEN],
+            link: RobotLinkStatus::none(),
         }
     }
 

@@ -14,9 +14,9 @@
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use tactus_core::messages::{
-    places, service_settings, AcceptedOrder, Fault, JointCommand, Mode, Phase, PlantState, Request, RequestKind,
-    Response, ServiceNames, TaskKind, Telemetry, TickRecord, TickStatus, WireSetpoint, REASON_LEN, ROBOT_NAME_LEN,
-    SCHEMA_VERSION,
+    places, service_settings, AcceptedOrder, Fault, JointCommand, LinkKind, LinkQuality, LinkSession, Mode, Phase,
+    PlantState, Request, RequestKind, Response, RobotLinkStatus, ServiceNames, TaskKind, Telemetry, TickRecord,
+    TickStatus, WireSetpoint, REASON_LEN, ROBOT_NAME_LEN, SCHEMA_VERSION,
 };
 use tactus_core::MAX_JOINTS;
 
@@ -96,6 +96,7 @@ fn compiled() -> BTreeMap<&'static str, (usize, usize)> {
         (std::mem::size_of::<T>(), std::mem::align_of::<T>())
     }
     BTreeMap::from([
+        ("RobotLinkStatus", of::<RobotLinkStatus>()),
         ("PlantState", of::<PlantState>()),
         ("JointCommand", of::<JointCommand>()),
         ("WireSetpoint", of::<WireSetpoint>()),
@@ -118,6 +119,9 @@ fn enums() -> Value {
         "TickStatus": table(TickStatus::ALL, TickStatus::code, TickStatus::name),
         "RequestKind": table(RequestKind::ALL, RequestKind::code, RequestKind::name),
         "TaskKind": table(TaskKind::ALL, TaskKind::code, TaskKind::name),
+        "LinkKind": table(LinkKind::ALL, LinkKind::code, LinkKind::name),
+        "LinkSession": table(LinkSession::ALL, LinkSession::code, LinkSession::name),
+        "LinkQuality": table(LinkQuality::ALL, LinkQuality::code, LinkQuality::name),
     })
 }
 

@@ -107,5 +107,6 @@ pub fn telemetry(status: &RtStatus, counters: &SupervisorCounters, dof: usize, t
         approach_remaining_m: t.approach_remaining_m,
         reach_m: t.arm.workspace.reach,
         robot: t.arm.workspace.robot_bytes(),
+        link: plant.link,
     }
 }

@@ -17,7 +17,9 @@ use crate::messages::*;
 use crate::{joint_array, WireError, LBR_JOINTS};
 use std::net::SocketAddr;
 use tactus_core::latency::{host_stalled, LatencyStats};
-use tactus_core::messages::{JointCommand, PlantState, PLANT_COMMANDED_Q, PLANT_HOLDING, SCHEMA_VERSION};
+use tactus_core::messages::{
+    JointCommand, LinkKind, PlantState, RobotLinkStatus, PLANT_COMMANDED_Q, PLANT_HOLDING, SCHEMA_VERSION,
+};
 
 /// What the relay has seen, for the log, the report and the plant state's counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -142,6 +144,24 @@ impl Relay {
     /// The session's state and quality as the robot last reported them.
     pub fn session(&self) -> (SessionState, ConnectionQuality) {
         (self.last_state, self.quality)
+    }
+
+    /// The link as tactusd sees it in each state: the session, its quality, the drops.
+    pub fn link_status(&self) -> RobotLinkStatus {
+        let c = &self.counters;
+        RobotLinkStatus {
+            kind: LinkKind::KukaFri.code(),
+            // prost's enums carry KUKA's codes, which LinkSession and LinkQuality keep.
+            session: self.last_state as i32 as u32,
+            quality: self.quality as i32 as u32,
+            reserved: 0,
+            sessions: c.sessions,
+            foreign: c.foreign,
+            malformed: c.malformed,
+            stale: c.stale,
+            period_mismatches: c.period_mismatch,
+            force_missing: c.force_missing,
+        }
     }
 
     /// The last state's number.
@@ -309,6 +329,7 @@ impl Relay {
         (s.late, s.missing) = (self.counters.late_answers, c.holds);
         s.hold_events = self.counters.holds_begun;
         s.host_stalls = self.counters.host_stalls;
+        s.link = self.link_status();
         Some(s)
     }
 

@@ -5,7 +5,9 @@
 
 use prost::Message;
 use std::net::SocketAddr;
-use tactus_core::messages::{JointCommand, PLANT_COMMANDED_Q, PLANT_HOLDING, SCHEMA_VERSION};
+use tactus_core::messages::{
+    JointCommand, LinkKind, LinkQuality, LinkSession, PLANT_COMMANDED_Q, PLANT_HOLDING, SCHEMA_VERSION,
+};
 use tactus_core::{JointVector, KinematicsWorkspace};
 use tactus_fri::config::{ExternalTorqueSign, FriConfig};
 use tactus_fri::force::WrenchEstimator;
@@ -108,11 +110,16 @@ fn states_hold_the_arm_until_the_overlay_runs_and_then_carry_the_commanded_angle
         assert_eq!(&s.q[..7], &Q0);
         assert!((s.sim_time - f64::from(k) * 0.01).abs() < 1e-9, "the robot's clock: {}", s.sim_time);
         assert_ne!(s.flags & PLANT_COMMANDED_Q, 0);
+        // The session as the robot reports it, in every state.
+        let session = LinkSession::from_code(s.link.session).expect("a session code");
+        let quality = LinkQuality::from_code(s.link.quality).expect("a quality code");
         if !taken.commanding {
             assert_ne!(s.flags & PLANT_HOLDING, 0, "a state outside the overlay must hold the arm");
+            assert_ne!(session, LinkSession::CommandingActive);
             held += 1;
         } else {
             assert_eq!(s.flags & PLANT_HOLDING, 0);
+            assert_eq!((session, quality), (LinkSession::CommandingActive, LinkQuality::Excellent));
             break;
         }
         let a = relay.answer(&taken, Some(&command_for(s.seq, 0.5))).expect("an answer");
@@ -183,6 +190,13 @@ fn foreign_malformed_and_stale_datagrams_are_dropped_and_counted_by_name() {
     assert!(matches!(relay.take(&newer.encode_to_vec(), from(ROBOT), 0).err(), Some(Refusal::Stale(..))));
     let c = relay.counters();
     assert_eq!((c.foreign, c.malformed, c.stale, c.messages), (1, 2, 2, 2));
+    // tactusd learns of them with the next state, and of the session as the robot has it.
+    let next = robot.next_message(&measurement(3, Q0));
+    let state = relay.take(&next.encode_to_vec(), from(ROBOT), 0).expect("taken").state.expect("a state");
+    let link = state.link;
+    assert_eq!(LinkKind::from_code(link.kind), Some(LinkKind::KukaFri));
+    assert_eq!((link.foreign, link.malformed, link.stale, link.dropped(), link.sessions), (1, 2, 2, 5, 1));
+    assert_eq!(LinkSession::from_code(link.session), Some(LinkSession::MonitoringWait), "{link:?}");
 }
 
 #[test]

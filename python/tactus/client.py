@@ -196,6 +196,9 @@ class Status:
     generation: int
     q: List[float]
     omega: List[float]
+    #: The plant driver's link to a robot (``kind`` "simulator", or "kuka-fri" with the
+    #: session, its quality and the datagrams dropped by reason).
+    link: Dict[str, Any]
     #: Seconds since the epoch when this sample was read (not in the JSON).
     received_at: float = field(default=0.0, compare=False)
 
@@ -285,12 +288,33 @@ class Status:
             generation=t.generation,
             q=list(t.q)[:dof],
             omega=list(t.omega)[:dof],
+            link=_link(t.link),
             received_at=time.time(),
         )
 
     def as_dict(self) -> Dict[str, Any]:
         """The object ``tactus status --json`` prints."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "received_at"}
+
+
+def _link(link: Any) -> Dict[str, Any]:
+    """``scope::status::link_json``."""
+    names = wire.ENUMS
+    kind = names["LinkKind"].get(link.kind)
+    if kind == "simulator":
+        return {"kind": "simulator", "session": None, "quality": None}
+    return {
+        "kind": kind or "unknown",
+        "session": names["LinkSession"].get(link.session, "unknown"),
+        "quality": names["LinkQuality"].get(link.quality, "unknown"),
+        "sessions": link.sessions,
+        "dropped": link.foreign + link.malformed + link.stale,
+        "foreign": link.foreign,
+        "malformed": link.malformed,
+        "stale": link.stale,
+        "period_mismatches": link.period_mismatches,
+        "force_missing": link.force_missing,
+    }
 
 
 def _encode(path_kind: str, path: Sequence[float], force: Sequence[float], force_kind: str, normal: Sequence[float],

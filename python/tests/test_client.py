@@ -113,11 +113,12 @@ def test_status_has_the_fields_and_values_of_the_cli(planar):
         return {k: keys(x) for k, x in v.items()} if isinstance(v, dict) else None
 
     assert keys(py) == keys(cli)
-    for k in ["mode", "fault", "phase", "generation", "config_generation", "rt_allocations"]:
+    for k in ["mode", "fault", "phase", "generation", "config_generation", "rt_allocations", "link"]:
         assert py[k] == cli[k], k
     assert len(py["q"]) == len(cli["q"]) == 4
     assert max(abs(a - b) for a, b in zip(py["q"], cli["q"])) < 1e-6  # idle: the arm is still
     assert shape(py["target"]) == {"position": "list", "force_n": "float", "normal": "list"}
+    assert py["link"] == {"kind": "simulator", "session": None, "quality": None}  # tactus-sim: no robot link
 
 
 def test_the_stream_survives_a_daemon_restart_and_records_into_numpy_and_pandas(planar):

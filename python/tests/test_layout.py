@@ -12,7 +12,7 @@ def test_every_message_has_the_rust_size_alignment_and_offsets_and_its_pinned_na
     d = wire.DESCRIPTION
     assert {m["name"] for m in d["messages"]} == {
         "PlantState", "JointCommand", "WireSetpoint", "Request", "Telemetry", "Response",
-        "TickRecord", "AcceptedOrder",
+        "TickRecord", "AcceptedOrder", "RobotLinkStatus",
     }
     for m in d["messages"]:
         cls = wire.MESSAGES[m["name"]]
@@ -22,6 +22,9 @@ def test_every_message_has_the_rust_size_alignment_and_offsets_and_its_pinned_na
     # The response carries a whole telemetry and the request a whole set-point.
     assert wire.Response.telemetry.size == ctypes.sizeof(wire.Telemetry)
     assert wire.Request.setpoint.size == ctypes.sizeof(wire.WireSetpoint)
+    # The plant state and the telemetry each carry a whole robot link's status.
+    link = ctypes.sizeof(wire.MESSAGES["RobotLinkStatus"])
+    assert wire.PlantState.link.size == wire.Telemetry.link.size == link
     # An accepted order carries two whole set-points.
     assert wire.MESSAGES["AcceptedOrder"].resolved.size == ctypes.sizeof(wire.WireSetpoint)
 

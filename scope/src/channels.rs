@@ -187,6 +187,7 @@ pub fn telemetry_json(t: &Telemetry) -> Value {
         "unconverged_ticks": t.unconverged_ticks, "infeasible_ticks": t.infeasible_ticks,
         "rt_allocations": t.rt_allocations, "trace_dropped": t.trace_dropped, "trace_published": t.trace_published,
         "stiffness_n_m": t.stiffness_n_m,
+        "link": crate::status::link_json(&t.link),
     })
 }
 

@@ -2,7 +2,9 @@
 //! Python client's `Status` mirrors key by key, and what `tactus-bridge` answers a remote
 //! status query with.
 
-use tactus_core::messages::{Fault, Mode, Phase, TaskKind, Telemetry, TickStatus};
+use tactus_core::messages::{
+    Fault, LinkKind, LinkQuality, LinkSession, Mode, Phase, RobotLinkStatus, TaskKind, Telemetry, TickStatus,
+};
 
 /// ns → µs.
 fn us(ns: u64) -> f64 {
@@ -93,6 +95,28 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
         "generation": t.generation,
         "q": &t.q[..t.dof as usize],
         "omega": &t.omega[..t.dof as usize],
+        "link": link_json(&t.link),
+    })
+}
+
+/// The plant driver's link to a robot: `kind` "simulator" with nulls for a simulator, else
+/// the session and quality as the robot reports them and the datagrams dropped, by reason.
+pub fn link_json(l: &RobotLinkStatus) -> serde_json::Value {
+    let kind = LinkKind::from_code(l.kind);
+    if kind == Some(LinkKind::Simulator) {
+        return serde_json::json!({ "kind": "simulator", "session": null, "quality": null });
+    }
+    serde_json::json!({
+        "kind": kind.map_or("unknown", LinkKind::name),
+        "session": LinkSession::from_code(l.session).map_or("unknown", LinkSession::name),
+        "quality": LinkQuality::from_code(l.quality).map_or("unknown", LinkQuality::name),
+        "sessions": l.sessions,
+        "dropped": l.dropped(),
+        "foreign": l.foreign,
+        "malformed": l.malformed,
+        "stale": l.stale,
+        "period_mismatches": l.period_mismatches,
+        "force_missing": l.force_missing,
     })
 }
 
