@@ -9,7 +9,8 @@
 //! - **approach**: towards the surface at `approach_speed` while the tool is more than the
 //!   set-point's `surface_margin` above where the surface is expected (the path lies on
 //!   it), then at `contact_speed` (faster, up to 8×, once a slowly rising force shows a
-//!   soft surface), never deeper than `max_search_depth` past the margin;
+//!   soft surface; with the servos' stiffness known, as fast as a halt keeps the press
+//!   under 2·Fd, up to 16×), never deeper than `max_search_depth` past the margin;
 //! - **contact** when the pressing force (filtered, tared) crosses `contact_force`: the
 //!   force law with the learned stiffness K̂, so the loop gain is k·T·K_true/K̂ ≈ k·T on any
 //!   surface; K̂ starts from the secant of the touch-down (the force over the depth
@@ -161,7 +162,17 @@ const TOUCH_SPEEDUP_RATE: f64 = 1.25;
 const APPROACH_INERTIA_SHARE: f64 = 0.1;
 /// The touch's design peak with the servos' stiffness known, a share of the commanded force
 /// ([`ContactState::set_arm_stiffness`]).
-const TOUCH_PEAK_SHARE: f64 = 1.5;
+const TOUCH_PEAK_SHARE: f64 = 2.0;
+/// With the servos' stiffness known, the touch goes at its bound up to this many times
+/// `contact_speed` (6.4 mm/s at 0.4 mm/s) at a period of [`TOUCH_IMPACT_PERIOD`] or longer:
+/// the bound knows the servos' stiffness, not the arm's inertia on them (soft servos at
+/// 7.8 mm/s pressed 5.1 N, at 15.6 mm/s 23.5 N)...
+const TOUCH_BOUND_SPEEDUP_MAX: f64 = 16.0;
+/// ...and at a shorter period proportionally less, never below [`TOUCH_SPEEDUP_MAX`]: the
+/// arm's momentum meets the surface as an impact, and a reading averaged over a shorter
+/// period sees more of it (a rigid tool under 2e4 N·m/rad servos read 43 N over the 1 ms
+/// period it touched in at 6.4 mm/s, 21 N at 3.2 mm/s; at 10 ms every tool read ≤ 5.4 N).
+const TOUCH_IMPACT_PERIOD: f64 = 0.01;
 /// Ticks the stiffness estimate compares over: the force change across the window against
 /// the depth commanded across it. A delay of d periods between a command and the force it
 /// makes (transport, a filter, the servo) misattributes d/W of the pairing; one tick's
@@ -328,12 +339,15 @@ impl ContactState {
     /// joint servos' compliance at the TCP, from the robot's `servo_stiffness`), and how many
     /// periods a halt takes from the touch (the tick that reads it and the state's delay).
     /// The touch inside the margin then goes at the speed whose overtravel in those periods
-    /// (and half the period the reading averages) peaks at 1.5 × the commanded force Fd,
-    /// `(1.5·Fd − f_c)/(K·(periods + ½)·T)`, within `contact_speed`..8 × `contact_speed`
-    /// (the soft surface's speed-up, [`Self::touch_speed`]): on servos of 2e4 N·m/rad (an
-    /// iiwa under MuJoCo, 1.1e5 N/m at the TCP by this bound) 3.9 mm/s at 100 Hz, held to
-    /// 3.2 mm/s, instead of the rigid table's 0.4 mm/s, which took 25 s over the last
-    /// centimetre. It also bounds the stiffness estimate ([`Self::stiffness_ceiling`]).
+    /// (and half the period the reading averages) peaks at 2 × the commanded force Fd (the
+    /// touch-down's limit), `(2·Fd − f_c)/(K·(periods + ½)·T)`, within
+    /// `contact_speed`..16 × `contact_speed` (8× at 1 kHz: the impact's reading,
+    /// [`TOUCH_IMPACT_PERIOD`]): on servos of 2e4 N·m/rad (an iiwa under
+    /// MuJoCo, 1.1e5 N/m at the TCP by this bound) 5.4 mm/s at 100 Hz, instead of the rigid
+    /// table's 0.4 mm/s, which took 25 s over the last centimetre. K is the stiffest the
+    /// arm can meet a surface with (the tip held), so a real touch peaks lower: 5.1–5.4 N of
+    /// 5 N on every tool of the engine's matrix, the rigid one included. It also bounds the
+    /// stiffness estimate ([`Self::stiffness_ceiling`]).
     pub fn set_arm_stiffness(&mut self, stiffness: f64, halt_periods: usize) {
         self.arm_stiffness = stiffness;
         self.halt_periods = halt_periods.max(1) as u32;
@@ -848,16 +862,19 @@ impl ContactState {
         // TOUCH_PEAK_SHARE of the commanded force.
         let rise = TOUCH_PEAK_SHARE * force_target.abs() - threshold;
         let bound = rise / (self.arm_stiffness * (self.halt_periods as f64 + 0.5) * period);
-        // Never faster than the soft surface's speed-up may go: the bound knows the servos'
-        // stiffness, not the arm's inertia on them, and soft servos (2e3 N·m/rad) let the arm
-        // run on past a halt: 15.6 mm/s pressed 23.5 N where 7.8 mm/s pressed 5.1 N.
-        let fast =
-            (TOUCH_SPEEDUP_MAX * settings.contact_speed).min(settings.approach_speed).max(settings.contact_speed);
+        // Never faster than TOUCH_BOUND_SPEEDUP_MAX × contact_speed: the bound knows the
+        // servos' stiffness, not the arm's inertia on them, and soft servos (2e3 N·m/rad) let
+        // the arm run on past a halt: 15.6 mm/s pressed 23.5 N where 7.8 mm/s pressed 5.1 N.
+        let cap =
+            |times: f64| (times * settings.contact_speed).min(settings.approach_speed).max(settings.contact_speed);
         let slow = if bound.is_finite() && bound > 0.0 {
-            bound.clamp(settings.contact_speed, fast)
+            let times = (TOUCH_BOUND_SPEEDUP_MAX * period / TOUCH_IMPACT_PERIOD)
+                .clamp(TOUCH_SPEEDUP_MAX, TOUCH_BOUND_SPEEDUP_MAX);
+            bound.clamp(settings.contact_speed, cap(times))
         } else {
             settings.contact_speed
         };
+        let fast = cap(TOUCH_SPEEDUP_MAX).max(slow);
         let rising = quiet && self.secant_force.is_finite() && self.secant_depth > MIN_EXCITATION && read < threshold;
         // The secant since the rise began, or the first tick's step where that is stiffer (a
         // lower bound of the stiffness: the tool may have touched late in that tick). NaN

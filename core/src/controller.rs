@@ -142,11 +142,15 @@ pub struct ControllerSection {
     pub limit_margin: f64,
     /// Weight of a push away from a joint's angle limit once the joint is within
     /// `limit_avoidance_band` of it, added to the objective's linear term c (eq. 12) and so
-    /// acting in the task's null space only: c_i ± w·(depth into the band)/band, in c's
+    /// acting in the task's null space only: c_i ± w·(depth into the band / band)², in c's
     /// units. The torque optimisation left alone drives the iiwa's joint 6 into its 2 rad
     /// limit after 15 s of the circle, where the six other joints could not hold the task:
     /// the tool left its path by up to 5.6 mm and a quarter of the ticks went unconverged
-    /// (0: none, the paper's).
+    /// (0: none, the paper's). Squared, the push begins with no slope: at the self-motion's
+    /// gain 1/μ a push linear in the depth stopped a 0.9 rad/s posture swing within 30 ms
+    /// of the band's edge, and on an arm under position servos that stop is a lag which
+    /// pressed the tool 1.7 N into the surface (the iiwa circle under MuJoCo; 0.55 N
+    /// squared).
     pub limit_avoidance_gain: f64,
     /// rad: how far from each angle limit the push begins.
     pub limit_avoidance_band: f64,
@@ -1461,9 +1465,9 @@ impl ActiveController {
                 let near_max = input.q[i] - (limits.position_max[i] - band);
                 let near_min = limits.position_min[i] + band - input.q[i];
                 if near_max > 0.0 {
-                    problem.cost[i] += w * near_max / band;
+                    problem.cost[i] += w * (near_max / band).powi(2);
                 } else if near_min > 0.0 {
-                    problem.cost[i] -= w * near_min / band;
+                    problem.cost[i] -= w * (near_min / band).powi(2);
                 }
             }
         }

@@ -423,27 +423,34 @@ fn with_the_servos_stiffness_known_the_touch_goes_as_fast_as_it_can_halt_within_
     c.begin(&s, true, false);
     assert!((inside(&mut c) + s.contact_speed).abs() < 1e-12);
     // Known: the overtravel in the halt's periods (and half the averaged one) peaks at
-    // 1.5·Fd: (1.5·5 − 1)/(K·1.5·T) on 2e5 N/m is 2.17 mm/s.
+    // 2·Fd, the touch-down's limit: (2·5 − 1)/(K·1.5·T) on 2e5 N/m is 3.0 mm/s.
     let k = 2e5;
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
     c.set_arm_stiffness(k, 1);
-    let bound = (1.5 * fd - fc) / (k * 1.5 * period);
-    assert!(bound > s.contact_speed && bound < 8.0 * s.contact_speed, "the case tests the bound itself: {bound}");
+    let bound = (2.0 * fd - fc) / (k * 1.5 * period);
+    assert!(bound > s.contact_speed && bound < 16.0 * s.contact_speed, "the case tests the bound itself: {bound}");
     assert!((inside(&mut c) + bound).abs() < 1e-12);
     // A period of delay halts a period later: slower.
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
     c.set_arm_stiffness(k, 2);
-    assert!((inside(&mut c) + (1.5 * fd - fc) / (k * 2.5 * period)).abs() < 1e-12);
-    // Soft servos never go past the soft surface's speed-up (8 × contact_speed), and a
-    // stiffer arm than the rigid table's never slower than contact_speed.
-    for (k, speed) in [(1e3, 8.0 * s.contact_speed), (1e9, s.contact_speed)] {
+    assert!((inside(&mut c) + (2.0 * fd - fc) / (k * 2.5 * period)).abs() < 1e-12);
+    // Soft servos never go past 16 × contact_speed (the arm's inertia, which the bound
+    // does not know, runs it on past the halt), and a stiffer arm than the rigid table's
+    // never slower than contact_speed.
+    for (k, speed) in [(1e3, 16.0 * s.contact_speed), (1e9, s.contact_speed)] {
         let mut c = ContactState::new(&s);
         c.begin(&s, true, false);
         c.set_arm_stiffness(k, 1);
         assert!((inside(&mut c) + speed).abs() < 1e-12, "{k} N/m");
     }
+    // At 1 kHz an impact's reading is ten times the 100 Hz one: 8 × contact_speed at most.
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    c.set_arm_stiffness(1e3, 1);
+    let fast = c.normal_speed(&s, &N, &(N * 0.005), &Vector3::zeros(), 0.005, Some(0.01), fd, 0.0, 8.0, 0.1, 0.001);
+    assert!((fast.speed + 8.0 * s.contact_speed).abs() < 1e-12, "{}", fast.speed);
 }
 
 #[test]

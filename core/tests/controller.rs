@@ -281,7 +281,9 @@ fn with_the_servos_stiffness_known_a_planar_arm_touches_at_its_bound() {
     let stiffness = (plane * plane.transpose() / ks).try_inverse().expect("the plane's compliance")[(1, 1)];
     let c = &settings.contact;
     let threshold = c.contact_force.min(0.5 * fd);
-    let bound = (1.5 * fd - threshold) / (stiffness * 1.5 * settings.period);
-    assert!(bound > c.contact_speed && bound < 8.0 * c.contact_speed, "the case tests the bound: {bound}");
+    let bound = (2.0 * fd - threshold) / (stiffness * 1.5 * settings.period);
+    // At 100 Hz the bound may go up to 16 × contact_speed.
+    assert_eq!(settings.period, 0.01);
+    assert!(bound > c.contact_speed && bound < 16.0 * c.contact_speed, "the case tests the bound: {bound}");
     assert!((asked + bound).abs() < 1e-9, "normal rate asked {asked}, bound {bound}");
 }

@@ -50,11 +50,15 @@ fn on_a_long_circle_the_joints_keep_off_their_limits_and_the_tool_on_its_path_fo
     // Two and a half turns (the circle takes 12.6 s).
     let avoided = run(&long_circle("", 32.0));
     let plain = run(&long_circle("limit_avoidance_gain = 0.0", 32.0));
+    println!("(worst path error m, closest to a limit rad, mean ‖τ‖ N·m): avoided {avoided:?}, plain {plain:?}");
     // Without the push, joint 6 reaches its 2 rad limit after 15 s and the six others
     // cannot hold the task: the tool leaves its path by millimetres.
     assert!(plain.1 < 1e-3 && plain.0 > 1e-3, "the unavoided run: {plain:?}");
-    // With it, no joint comes within a third of the band, and the path holds to 0.1 mm.
-    assert!(avoided.1 > 0.1 && avoided.0 < 1e-4, "the avoided run: {avoided:?}");
+    // With it, no joint comes within 0.09 rad of its limit, and the path holds to 0.1 mm.
+    // (The push grows with the square of the depth into the band, smooth at its edge, so a
+    // joint settles deeper than under a push linear in the depth: 0.097 rad from the limit
+    // against 0.115, measured.)
+    assert!(avoided.1 > 0.09 && avoided.0 < 1e-4, "the avoided run: {avoided:?}");
     // The torque optimisation gives up little for it.
     assert!(avoided.2 <= plain.2 * 1.02, "mean ‖τ‖ {} against {} N·m", avoided.2, plain.2);
 }

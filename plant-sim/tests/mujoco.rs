@@ -175,3 +175,16 @@ fn a_rigid_tool_on_the_servos_touches_down_and_presses() {
         assert!(c.max_force_err_n <= 0.2, "{c:?}");
     }
 }
+
+#[test]
+fn the_iiwa_circle_on_the_engine_meets_every_target_of_the_matrix() {
+    use tactus_plant::robustness::{run_cell, scenario_on, targets_missed, ENGINE_BASE};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    // The base cell: a 50 g tool on 2e4 N/m, friction 0.3, servos of 2e4 N·m/rad. With the
+    // limit avoidance's push linear in the depth, the posture swing stopped at the band's
+    // edge pressed the tool 1.66 N over 5 N; the touch-down took 3.4 s from 1 cm at 8 ×
+    // contact_speed.
+    let s = scenario_on(&dir, "iiwa-circle", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
+    let c = run_cell(&s, "tool 2e4 N/m").expect("the cell runs");
+    assert_eq!(targets_missed(&c), Vec::<String>::new(), "{c:?}");
+}
