@@ -147,8 +147,8 @@ pub struct ControllerSection {
     /// limit after 15 s of the circle, where the six other joints could not hold the task:
     /// the tool left its path by up to 5.6 mm and a quarter of the ticks went unconverged
     /// (0: none, the paper's). Squared, the push begins with no slope: at the self-motion's
-    /// gain 1/μ a push linear in the depth stopped a 0.9 rad/s posture swing within 30 ms
-    /// of the band's edge, and on an arm under position servos that stop is a lag which
+    /// gain 1/μ a push linear in the depth stopped a 0.9 rad/s posture swing in 0.1 s
+    /// once past the band's edge, and on an arm under position servos that stop is a lag which
     /// pressed the tool 1.7 N into the surface (the iiwa circle under MuJoCo; 0.55 N
     /// squared).
     pub limit_avoidance_gain: f64,
