@@ -304,16 +304,9 @@ fn status_line(t: &Telemetry) -> String {
 
 /// The robot link's line of `status`: None for a simulator.
 fn link_line(l: &tactus_core::messages::RobotLinkStatus) -> Option<String> {
-    use tactus_core::messages::{LinkKind, LinkQuality, LinkSession};
-    let kind = LinkKind::from_code(l.kind);
-    if kind == Some(LinkKind::Simulator) {
-        return None;
-    }
+    let (kind, session, quality) = l.names()?;
     Some(format!(
-        "robot link: {} session {}, quality {}; {} sessions; dropped {} (foreign {}, malformed {}, stale {}); period mismatches {}; states without force {}",
-        kind.map_or("unknown", LinkKind::name),
-        LinkSession::from_code(l.session).map_or("unknown", LinkSession::name),
-        LinkQuality::from_code(l.quality).map_or("unknown", LinkQuality::name),
+        "robot link: {kind} session {session}, quality {quality}; {} sessions; dropped {} (foreign {}, malformed {}, stale {}); period mismatches {}; states without force {}",
         l.sessions,
         l.dropped(),
         l.foreign,

@@ -171,7 +171,7 @@ const TOUCH_BOUND_SPEEDUP_MAX: f64 = 16.0;
 /// ...and at a shorter period proportionally less, never below [`TOUCH_SPEEDUP_MAX`]: the
 /// arm's momentum meets the surface as an impact, and a reading averaged over a shorter
 /// period sees more of it (a rigid tool under 2e4 N·m/rad servos read 43 N over the 1 ms
-/// period it touched in at 6.4 mm/s, 21 N at 3.2 mm/s; at 10 ms every tool read ≤ 5.4 N).
+/// period it touched in at 6.4 mm/s, 21 N at 3.2 mm/s; at 10 ms and 5.4 mm/s it read 7.5 N).
 const TOUCH_IMPACT_PERIOD: f64 = 0.01;
 /// Ticks the stiffness estimate compares over: the force change across the window against
 /// the depth commanded across it. A delay of d periods between a command and the force it
@@ -345,9 +345,10 @@ impl ContactState {
     /// [`TOUCH_IMPACT_PERIOD`]): on servos of 2e4 N·m/rad (an iiwa under
     /// MuJoCo, 1.1e5 N/m at the TCP by this bound) 5.4 mm/s at 100 Hz, instead of the rigid
     /// table's 0.4 mm/s, which took 25 s over the last centimetre. K is the stiffest the
-    /// arm can meet a surface with (the tip held), so a real touch peaks lower: 5.1–5.4 N of
-    /// 5 N on every tool of the engine's matrix, the rigid one included. It also bounds the
-    /// stiffness estimate ([`Self::stiffness_ceiling`]).
+    /// arm can meet a surface with (the tip held), so a real touch peaks lower: on the
+    /// engine's matrix the point press of 5 N peaked at 5.1–5.3 N on the sprung tools,
+    /// 6.2 N on 1e5 N/m and 7.5 N on the rigid tool. It also bounds the stiffness estimate
+    /// ([`Self::stiffness_ceiling`]).
     pub fn set_arm_stiffness(&mut self, stiffness: f64, halt_periods: usize) {
         self.arm_stiffness = stiffness;
         self.halt_periods = halt_periods.max(1) as u32;

@@ -155,6 +155,19 @@ impl RobotLinkStatus {
     pub const fn dropped(&self) -> u64 {
         self.foreign + self.malformed + self.stale
     }
+
+    /// The names of its kind, session and quality, as `status` shows them ("unknown" for a
+    /// code this build does not know); None for a simulator's (no link).
+    pub fn names(&self) -> Option<(&'static str, &'static str, &'static str)> {
+        let kind = LinkKind::from_code(self.kind);
+        (kind != Some(LinkKind::Simulator)).then(|| {
+            (
+                kind.map_or("unknown", LinkKind::name),
+                LinkSession::from_code(self.session).map_or("unknown", LinkSession::name),
+                LinkQuality::from_code(self.quality).map_or("unknown", LinkQuality::name),
+            )
+        })
+    }
 }
 
 /// One sample of the plant, published every period by the plant's driver (`tactus-sim`,

@@ -18,7 +18,8 @@ use crate::{joint_array, WireError, LBR_JOINTS};
 use std::net::SocketAddr;
 use tactus_core::latency::{host_stalled, LatencyStats};
 use tactus_core::messages::{
-    JointCommand, LinkKind, PlantState, RobotLinkStatus, PLANT_COMMANDED_Q, PLANT_HOLDING, SCHEMA_VERSION,
+    JointCommand, LinkKind, LinkQuality, LinkSession, PlantState, RobotLinkStatus, PLANT_COMMANDED_Q, PLANT_HOLDING,
+    SCHEMA_VERSION,
 };
 
 /// What the relay has seen, for the log, the report and the plant state's counters.
@@ -50,6 +51,28 @@ pub struct RelayCounters {
     /// Times the states began to say [`PLANT_HOLDING`]: the robot left `COMMANDING_ACTIVE`
     /// (an overlay's end, a restarted session).
     pub holds_begun: u64,
+}
+
+/// The FRI session state as the wire's [`LinkSession`] (by name: a variant either side
+/// may add must be placed here).
+fn link_session(s: SessionState) -> LinkSession {
+    match s {
+        SessionState::Idle => LinkSession::Idle,
+        SessionState::MonitoringWait => LinkSession::MonitoringWait,
+        SessionState::MonitoringReady => LinkSession::MonitoringReady,
+        SessionState::CommandingWait => LinkSession::CommandingWait,
+        SessionState::CommandingActive => LinkSession::CommandingActive,
+    }
+}
+
+/// The FRI connection quality as the wire's [`LinkQuality`].
+fn link_quality(q: ConnectionQuality) -> LinkQuality {
+    match q {
+        ConnectionQuality::Poor => LinkQuality::Poor,
+        ConnectionQuality::Fair => LinkQuality::Fair,
+        ConnectionQuality::Good => LinkQuality::Good,
+        ConnectionQuality::Excellent => LinkQuality::Excellent,
+    }
 }
 
 /// Why a datagram was not taken.
@@ -151,9 +174,8 @@ impl Relay {
         let c = &self.counters;
         RobotLinkStatus {
             kind: LinkKind::KukaFri.code(),
-            // prost's enums carry KUKA's codes, which LinkSession and LinkQuality keep.
-            session: self.last_state as i32 as u32,
-            quality: self.quality as i32 as u32,
+            session: link_session(self.last_state).code(),
+            quality: link_quality(self.quality).code(),
             reserved: 0,
             sessions: c.sessions,
             foreign: c.foreign,

@@ -2,9 +2,7 @@
 //! Python client's `Status` mirrors key by key, and what `tactus-bridge` answers a remote
 //! status query with.
 
-use tactus_core::messages::{
-    Fault, LinkKind, LinkQuality, LinkSession, Mode, Phase, RobotLinkStatus, TaskKind, Telemetry, TickStatus,
-};
+use tactus_core::messages::{Fault, Mode, Phase, RobotLinkStatus, TaskKind, Telemetry, TickStatus};
 
 /// ns → µs.
 fn us(ns: u64) -> f64 {
@@ -102,14 +100,13 @@ pub fn status_json(t: &Telemetry) -> serde_json::Value {
 /// The plant driver's link to a robot: `kind` "simulator" with nulls for a simulator, else
 /// the session and quality as the robot reports them and the datagrams dropped, by reason.
 pub fn link_json(l: &RobotLinkStatus) -> serde_json::Value {
-    let kind = LinkKind::from_code(l.kind);
-    if kind == Some(LinkKind::Simulator) {
+    let Some((kind, session, quality)) = l.names() else {
         return serde_json::json!({ "kind": "simulator", "session": null, "quality": null });
-    }
+    };
     serde_json::json!({
-        "kind": kind.map_or("unknown", LinkKind::name),
-        "session": LinkSession::from_code(l.session).map_or("unknown", LinkSession::name),
-        "quality": LinkQuality::from_code(l.quality).map_or("unknown", LinkQuality::name),
+        "kind": kind,
+        "session": session,
+        "quality": quality,
         "sessions": l.sessions,
         "dropped": l.dropped(),
         "foreign": l.foreign,
