@@ -438,3 +438,43 @@ fn reloads_of_a_file_written_in_place_during_a_sighup_storm_apply_whole_or_not_a
     assert!(took < Duration::from_secs(2), "stopping took {took:?}");
     assert_eq!(sim.stop(), Some(0));
 }
+
+/// A daemon that hangs after commanding and is then killed leaves its board to the next
+/// daemon. The plant releases a silent daemon's board and looks again 100 ms later; the
+/// hung daemon's board was still there and came back with its old command, and the plant
+/// held it for good: its writer was killed, and the next daemon waited 10 s for the board
+/// and gave up (found in CI, where a daemon killed at random before its first command left
+/// the same: a board the plant never released). The plant now drops an opened board that
+/// brings no new command within a second.
+#[test]
+fn a_daemon_killed_while_hung_leaves_its_board_to_the_next_daemon() {
+    let _g = serial();
+    let inst = instance("faults-hung-kill");
+    // 100 Hz: the hang comes 1 s after the plant is served, and outlasts the test.
+    let config = iiwa_with_faults("hung-kill", "rt_hang_exit_ms = 0", "hang_at_tick = 100\nhang_ms = 60000");
+    let report_path = Scratch::new("faults-hung-kill-report", "json");
+    let (mut sim, mut hung) = start(&inst, &config, &report_path, &[]);
+    let t = Instant::now();
+    while !sim.log_text().contains("released the silent daemon's command board") {
+        assert!(t.elapsed() < Duration::from_secs(10), "no hold after the hang; {}", sim.diagnosis());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // The plant's looks find the hung daemon's board again; then the daemon dies.
+    std::thread::sleep(Duration::from_millis(400));
+    hung.kill();
+    let c = config.to_str().expect("utf-8");
+    let mut next = Proc::start_faulty("tactusd", &["--config", c, "--instance", &inst], &[]);
+    let started = Instant::now();
+    while !sim.log_text().contains("a restarted tactusd answers") {
+        assert!(
+            started.elapsed() < Duration::from_secs(8) && next.running(),
+            "the next daemon never commanded the plant; {}\n{}",
+            next.diagnosis(),
+            sim.diagnosis()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    eprintln!("the next daemon commanded the plant {:?} after its start", started.elapsed());
+    assert_eq!(next.stop(), Some(0), "{}", next.log_text());
+    assert_eq!(sim.stop(), Some(0), "{}", sim.log_text());
+}

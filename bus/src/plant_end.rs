@@ -133,6 +133,17 @@ impl PlantEnd {
             tracing::info!(seq, "released the silent daemon's command board");
         }
     }
+
+    /// Drops a command board that brought no new command since we opened it (its writer may
+    /// have died before its first command, or it is a dead daemon's old board that the
+    /// next daemon has not cleared yet): it must go, as in
+    /// [`release_command_board`](Self::release_command_board), and is looked for again in
+    /// 100 ms. Quiet: with no daemon started, a dead board is reopened and dropped again.
+    pub fn drop_unused_command_board(&mut self, seq: u64) {
+        if self.command_port.take().is_some() {
+            tracing::debug!(seq, "dropped a command board that brought no command");
+        }
+    }
 }
 
 /// One attempt at the daemon's command board (it creates the board). May allocate.

@@ -190,10 +190,15 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
             Some(id) if id != last_command => (last_command, without_command) = (id, 0),
             Some(_) => {
                 without_command += 1;
-                if without_command.is_multiple_of(10) {
+                // Released again every ten messages while nothing new comes: a board
+                // opened again after the release may be a hung or dead daemon's.
+                if without_command == 10 {
                     setting_up = true;
                     plant.release_command_board(relay.seq());
                     tracing::warn!(seq = relay.seq(), "tactusd fell silent: answering holding");
+                } else if without_command.is_multiple_of(10) {
+                    setting_up = true;
+                    plant.drop_unused_command_board(relay.seq());
                 }
             }
             None => {}

@@ -359,7 +359,9 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         injected.apply(&mut state);
         bus_end.publish(state);
         // The daemon creates the command board; look for it every 100 ms until it appears.
-        let _ = bus_end.look_for_command_board(published);
+        if bus_end.look_for_command_board(published) && bus_end.has_command_board() {
+            task.watch_opened_board();
+        }
         let answered = if lockstep {
             wait_in_lockstep(&mut task, &mut bus_end)
         } else {
@@ -386,6 +388,8 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         // did: a slow daemon that still sends keeps it.
         if end.went_silent {
             bus_end.release_command_board(task.seq());
+        } else if end.board_unused {
+            bus_end.drop_unused_command_board(task.seq());
         }
         if let Some(tr) = &mut trace {
             tr.row(&task, &robot.model, &end);

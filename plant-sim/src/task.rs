@@ -55,7 +55,20 @@ pub struct PeriodEnd {
     /// command board is to be released (it may have died, and a dead writer's board blocks
     /// the next daemon), also when the arm was held already. Once per silence.
     pub went_silent: bool,
+    /// A command board opened ([`PlantTask::watch_opened_board`]) brought no new command
+    /// within [`OPENED_BOARD_ALLOWANCE_S`]: it goes again, quietly, and is looked for anew.
+    pub board_unused: bool,
 }
+
+/// How long, s, a command board just opened may go without a new command before it is
+/// released again (at least `hold_after_missed` periods). A board can be a dead daemon's:
+/// its writer died before its first command, or it is the old board of a daemon that died
+/// after commanding, opened again before the next daemon started and cleared it (found: a
+/// restart that took 200 ms on a loaded host, after the 100 ms look had reopened the dead
+/// board; the next daemon waited 10 s for it and gave up, `tests/waits.rs`). A live
+/// daemon's first command comes within a few periods of its board; one that is slower only
+/// loses its commands until the next look, 100 ms on.
+pub const OPENED_BOARD_ALLOWANCE_S: f64 = 1.0;
 
 /// Counters the plant publishes in every state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -103,6 +116,10 @@ pub struct PlantTask {
     commanded: bool,
     /// Periods since the last new command, counted once one came after the last silence.
     periods_without_command: Option<u32>,
+    /// Periods since a command board was opened, while it has brought no new command.
+    periods_on_unused_board: Option<u32>,
+    /// [`OPENED_BOARD_ALLOWANCE_S`] in periods, at least `hold_after_missed`.
+    opened_board_allowance: u32,
     omega: JointVector,
     rtt: LatencyStats,
     counters: PlantCounters,
@@ -134,6 +151,8 @@ impl PlantTask {
             last_command: JointCommand::empty(),
             commanded: false,
             periods_without_command: None,
+            periods_on_unused_board: None,
+            opened_board_allowance: ((OPENED_BOARD_ALLOWANCE_S / cfg.period).ceil() as u32).max(cfg.hold_after_missed),
             omega: JointVector::zeros(),
             rtt: LatencyStats::new(),
             counters: PlantCounters::default(),
@@ -263,6 +282,15 @@ impl PlantTask {
             (false, Some(k)) => Some(k + 1),
             (false, None) => None,
         };
+        let mut board_unused = false;
+        self.periods_on_unused_board = match (self.commanded, self.periods_on_unused_board) {
+            (true, _) | (false, None) => None,
+            (false, Some(k)) if k + 1 >= self.opened_board_allowance => {
+                board_unused = true;
+                None
+            }
+            (false, Some(k)) => Some(k + 1),
+        };
         let applied = if self.holding { JointVector::zeros() } else { self.omega };
         PeriodEnd {
             answered: self.answered,
@@ -271,7 +299,14 @@ impl PlantTask {
             hold_released,
             silent_periods: self.silent_periods,
             went_silent,
+            board_unused,
         }
+    }
+
+    /// A command board was opened this period: unless a new command comes within
+    /// [`OPENED_BOARD_ALLOWANCE_S`], [`PeriodEnd::board_unused`] says to release it.
+    pub fn watch_opened_board(&mut self) {
+        self.periods_on_unused_board = Some(0);
     }
 
     /// Moves the arm by one period with `applied` (from [`end_period`](Self::end_period)).

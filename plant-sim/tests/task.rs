@@ -270,3 +270,42 @@ fn a_daemon_that_sends_one_late_command_while_held_and_dies_is_released_again() 
     // Nothing new keeps coming: no more releases.
     assert!((51..=100u64).all(|k| !period(&mut t, k * PERIOD_NS, None).1.went_silent));
 }
+
+/// A command board opened again after its daemon fell silent (a dead daemon's board stays
+/// in shared memory until the next daemon clears it, and the plant looks every 100 ms):
+/// with no new command within the allowance it goes again, once; a board that brings a
+/// command stays. Without this the reopened dead board was held for good and the next
+/// daemon gave up after waiting 10 s for it (`tests/waits.rs`, 50 kills).
+#[test]
+fn a_reopened_board_that_brings_no_new_command_goes_again_and_one_that_does_stays() {
+    let allowance = (tactus_plant::task::OPENED_BOARD_ALLOWANCE_S * 1e9 / PERIOD_NS as f64).ceil() as u64;
+    assert!(allowance > 20, "the allowance is longer than hold_after_missed here");
+    let mut t = task(false);
+    t.watch_opened_board();
+    for k in 1..=5u64 {
+        assert!(!period(&mut t, k * PERIOD_NS, Some(command(5, k, k))).1.board_unused, "a board that commands stays");
+    }
+    let released = (6..=25u64).filter(|&k| period(&mut t, k * PERIOD_NS, None).1.went_silent).count();
+    assert_eq!(released, 1, "the silent daemon's board released once");
+    // The look opens the dead daemon's board again: its newest command is the old one.
+    t.watch_opened_board();
+    let old = command(5, 5, 5);
+    let ends: Vec<_> = (0..allowance + 200).map(|k| period(&mut t, (100 + k) * PERIOD_NS, Some(old)).1).collect();
+    let unused: Vec<usize> = ends.iter().enumerate().filter(|(_, e)| e.board_unused).map(|(i, _)| i).collect();
+    assert_eq!(unused, vec![allowance as usize - 1], "dropped once, after the allowance");
+    assert!(ends.iter().all(|e| !e.went_silent && !e.hold_released), "no new silence, no release of the hold");
+    // A board whose writer died before its first command: its entry is empty.
+    t.watch_opened_board();
+    let empty = JointCommand::empty();
+    let dropped = (0..allowance).filter(|&k| period(&mut t, (2000 + k) * PERIOD_NS, Some(empty)).1.board_unused);
+    assert_eq!(dropped.collect::<Vec<_>>(), vec![allowance - 1], "an empty board goes too");
+    // A restarted daemon's board, opened: its first command comes late in the allowance.
+    t.watch_opened_board();
+    let s0 = 4000;
+    assert!((0..allowance - 2).all(|k| !period(&mut t, (s0 + k) * PERIOD_NS, None).1.board_unused));
+    let seq = t.seq() + 1;
+    let (receipt, end) = period(&mut t, (s0 + allowance) * PERIOD_NS, Some(command(6, 1, seq)));
+    assert_eq!(receipt, Some(Receipt::Answer));
+    assert!(end.hold_released && !end.board_unused, "the new daemon answers and keeps its board");
+    assert!((1..=allowance + 10).all(|k| !period(&mut t, (s0 + allowance + k) * PERIOD_NS, None).1.board_unused));
+}
