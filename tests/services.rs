@@ -87,7 +87,7 @@ enum RealTimeGrant {
     /// The units' way: RLIMIT_RTPRIO 99 and RLIMIT_MEMLOCK unlimited, no capability at all.
     Limits,
     /// Where root may not raise those limits (a container without CAP_SYS_RESOURCE, as this
-    /// workplace's machines are: their hard RLIMIT_RTPRIO is 0), the drop-in the README gives
+    /// workplace's machines are: their hard RLIMIT_RTPRIO is 0), the drop-in the book gives (docs/src/operating/service-manager.md)
     /// for such hosts: CAP_SYS_NICE and CAP_IPC_LOCK as the only (ambient) capabilities.
     Capabilities,
 }

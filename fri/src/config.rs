@@ -107,7 +107,7 @@ pub struct FriSection {
     /// Damping λ of the least squares that turns external torques into a wrench, added to
     /// `J·Jᵀ` (m² in its force block): bounds the wrench near a singular pose, and shrinks
     /// it by about λ/σ² elsewhere (σ the Jacobian's smallest singular value: 0.21 at the
-    /// paper's start pose, where λ = 0.2 reads a 5 N press as 2.3 N; see the README).
+    /// paper's start pose, where λ = 0.2 reads a 5 N press as 2.3 N; see docs/src/fri.md).
     #[serde(default = "default_damping")]
     pub wrench_damping: f64,
     /// SCHED_FIFO priority of the session's loop, 1..=99, above `[daemon] priority`.

@@ -13,7 +13,7 @@ use crate::plant::{EngineKind, Plant, PlantSettings};
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
     /// The engine is not in this build.
-    #[error("engine {0}: this tactus-sim was built without it (build with `--features mujoco` after `scripts/fetch-mujoco`, as the README says)")]
+    #[error("engine {0}: this tactus-sim was built without it (build with `--features mujoco` after `scripts/fetch-mujoco`, as docs/src/concepts/engine.md says)")]
     NotBuilt(&'static str),
     /// MuJoCo's model could not be made.
     #[cfg(feature = "mujoco")]

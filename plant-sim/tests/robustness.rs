@@ -1,5 +1,5 @@
 //! The robustness matrix (`tactus-sim robustness`): what holds in every cell, and what holds
-//! where the targets are met (the README shows every figure, met or not).
+//! where the targets are met (the book, docs/src/concepts/engine.md and contact-any-surface.md, shows every figure, met or not).
 
 use std::path::PathBuf;
 use std::sync::OnceLock;

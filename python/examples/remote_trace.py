@@ -5,7 +5,7 @@ sample numbered, the last ``[bridge] recovery_ticks`` kept. An advanced subscrib
 recovery asks the bridge again for a tick the network dropped and delivers it in order; a
 tick it asks for too late (the reader stopped for longer than the bridge keeps ticks) is
 reported to its miss listener, never skipped in silence. Needs ``eclipse-zenoh`` 1.10 (PyPI)
-and a zenoh config that reaches the cell's router (mTLS: see the README, "Many robots, many
+and a zenoh config that reaches the cell's router (mTLS: see docs/src/many-hosts.md, "Many robots, many
 hosts"):
 
     python python/examples/remote_trace.py --zenoh-config room.json5 --host cell1 --instance lab

@@ -1,4 +1,4 @@
-//! The key-expression map, in one place (the README's table is this).
+//! The key-expression map, in one place (the book's table in docs/src/many-hosts.md is this).
 //!
 //! | key | what | how |
 //! |---|---|---|
