@@ -212,7 +212,7 @@ fn press_and_circle(tag: &str, port: u16, config: &str, drawing: &Drawing, perio
     let active = csv.rows.iter().position(|r| r[state] == 4.0).expect("COMMANDING_ACTIVE");
     assert!(csv.rows[active..].iter().all(|r| r[state] == 4.0), "the overlay ended");
     let (step, joint) = largest_step(&csv, active);
-    let robot_cfg = tactus_core::config::RobotConfig::load(&root().join(config)).expect("config");
+    let robot_cfg = tactus_core::control::robot::RobotConfig::load(&root().join(config)).expect("config");
     let speed = robot_cfg.model.joints()[joint].limits.velocity;
     assert!(step <= speed * period, "joint {joint} stepped {step} rad in one period");
 }
@@ -461,7 +461,7 @@ fn bad_datagrams_a_restarted_and_a_silent_robot_each_get_their_named_outcome_and
     // Another host on the robot's network (every address of 127/8 is this machine's).
     let stranger = std::net::UdpSocket::bind("127.0.0.2:0").expect("a stranger's socket");
     // The robot's speed limits: the iiwa 7's datasheet, as its URDF gives them.
-    let robot_cfg = tactus_core::config::RobotConfig::load(&root().join("configs/iiwa7.toml")).expect("config");
+    let robot_cfg = tactus_core::control::robot::RobotConfig::load(&root().join("configs/iiwa7.toml")).expect("config");
     let speed: [f64; 7] = std::array::from_fn(|j| robot_cfg.model.joints()[j].limits.velocity);
     let settings = || RobotSettings {
         send_period_ms: 10,

@@ -2,7 +2,7 @@
 //! real iceoryx2 shared memory, each test on its own instance.
 
 use std::time::Duration;
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 use tactus_system_tests::{bin_dir, instance, root, serial, status, tactus, wait_for, Csv, Proc, Scratch};
 
 fn trace_path(tag: &str) -> Scratch {
@@ -859,7 +859,7 @@ fn a_foreign_board_in_the_plants_place_stops_the_daemon_with_the_reason_and_exit
     let _g = serial();
     let inst = instance("foreign");
     // Something that is not tactus-sim holds the plant's board, with another entry type.
-    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let names = tactus_core::wire::messages::ServiceNames::for_instance(&inst).expect("names");
     let node = tactus_bus::node(&format!("impostor-{inst}")).expect("node");
     let _board =
         tactus_bus::take_board(&node, &names.state_board, 7u64, Duration::from_secs(2), &|| false).expect("board");
@@ -1028,7 +1028,7 @@ fn the_request_queue_is_bounded_and_a_client_past_it_is_told_so() {
     let mut daemon = Proc::start("tactusd", &["--config", "configs/iiwa7.toml", "--instance", &inst]);
     wait_for(&inst, Duration::from_secs(15), |s| u(s, "state_seq") > 0);
     // Every client place taken by this process.
-    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let names = tactus_core::wire::messages::ServiceNames::for_instance(&inst).expect("names");
     let node = tactus_bus::node(&format!("crowd-{inst}")).expect("node");
     let control = tactus_bus::control(&node, &names).expect("request service");
     let clients: Vec<_> = (0..tactus_bus::MAX_CLIENTS).map_while(|_| control.client_builder().create().ok()).collect();
@@ -1060,7 +1060,7 @@ fn services_made_by_another_program_or_held_by_one_are_refused_by_name() {
     use iceoryx2::prelude::ServiceName;
     // The request service with other message types.
     let inst = instance("foreign-requests");
-    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let names = tactus_core::wire::messages::ServiceNames::for_instance(&inst).expect("names");
     let node = tactus_bus::node(&format!("impostor-{inst}")).expect("node");
     let name = ServiceName::new(&names.control).expect("name");
     let _requests = node.service_builder(&name).request_response::<u64, u64>().create().expect("impostor");
@@ -1070,7 +1070,7 @@ fn services_made_by_another_program_or_held_by_one_are_refused_by_name() {
 
     // Telemetry with another sample type.
     let inst = instance("foreign-telemetry");
-    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let names = tactus_core::wire::messages::ServiceNames::for_instance(&inst).expect("names");
     let name = ServiceName::new(&names.telemetry).expect("name");
     let _telemetry = node.service_builder(&name).publish_subscribe::<[u8; 16]>().create().expect("impostor");
     let (code, log) = daemon_alone_until_it_ends(&inst);
@@ -1079,7 +1079,7 @@ fn services_made_by_another_program_or_held_by_one_are_refused_by_name() {
 
     // The right telemetry service, but its one publisher is someone else's.
     let inst = instance("second-publisher");
-    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let names = tactus_core::wire::messages::ServiceNames::for_instance(&inst).expect("names");
     let telemetry = tactus_bus::telemetry(&node, &names).expect("telemetry service");
     let _publisher = telemetry.publisher_builder().create().expect("impostor publisher");
     let (code, log) = daemon_alone_until_it_ends(&inst);
@@ -1088,7 +1088,7 @@ fn services_made_by_another_program_or_held_by_one_are_refused_by_name() {
 
     // The command board with another entry type.
     let inst = instance("foreign-command-board");
-    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let names = tactus_core::wire::messages::ServiceNames::for_instance(&inst).expect("names");
     let board = tactus_bus::take_board(&node, &names.command_board, 7u64, Duration::from_secs(2), &|| false)
         .expect("impostor board");
     // Kept open by a reader, without its writer: the daemon may write it, if it can.
@@ -1106,14 +1106,14 @@ fn garbage_on_the_command_board_is_refused_counted_and_moves_nothing() {
     let inst = instance("garbage-commands");
     let trace = trace_path("garbage-commands");
     let report = Scratch::new("garbage-commands-report", "json");
-    let names = tactus_core::messages::ServiceNames::for_instance(&inst).expect("names");
+    let names = tactus_core::wire::messages::ServiceNames::for_instance(&inst).expect("names");
     let node = tactus_bus::node(&format!("impostor-{inst}")).expect("node");
     // An impostor writes the command board (the right type, garbage inside) before the
     // plant comes: another schema, then NaN rates, a new number each time.
     let board = tactus_bus::take_board(
         &node,
         &names.command_board,
-        tactus_core::messages::JointCommand::empty(),
+        tactus_core::wire::messages::JointCommand::empty(),
         Duration::from_secs(2),
         &|| false,
     )
@@ -1135,7 +1135,7 @@ fn garbage_on_the_command_board_is_refused_counted_and_moves_nothing() {
     let mut seq = 0;
     while start.elapsed() < Duration::from_secs(3) {
         seq += 1;
-        let mut cmd = tactus_core::messages::JointCommand::empty();
+        let mut cmd = tactus_core::wire::messages::JointCommand::empty();
         (cmd.seq, cmd.answers_seq, cmd.epoch) = (seq, seq, 4242);
         cmd.omega[..7].copy_from_slice(&[0.5; 7]);
         if seq % 2 == 0 {

@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 use tactus_bus::{self as bus, ENTRY};
-use tactus_core::messages::{PlantState, ServiceNames, PLANT_HOLDING};
+use tactus_core::wire::messages::{PlantState, ServiceNames, PLANT_HOLDING};
 use tactus_system_tests::{instance, serial, status, Proc};
 
 /// Reads the plant's state board of one instance, as the daemon does.

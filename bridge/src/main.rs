@@ -99,7 +99,7 @@ fn router(path: &std::path::Path) -> u8 {
 /// Local instances with a request service, from iceoryx2's list of services.
 fn local_instances() -> BTreeSet<String> {
     use iceoryx2::prelude::*;
-    let prefix = format!("tactus/v{}/", tactus_core::messages::SCHEMA_VERSION);
+    let prefix = format!("tactus/v{}/", tactus_core::wire::messages::SCHEMA_VERSION);
     let mut found = BTreeSet::new();
     let _ = iceoryx2::service::ipc::Service::list(tactus_bus::domain(), |s| {
         if let Some(instance) =
@@ -198,7 +198,7 @@ fn run(cfg: BridgeConfig) -> u8 {
             let instances: Vec<&str> = served.iter().map(|(i, _)| i.as_str()).collect();
             let v = json!({
                 "schema": keys::schema::BRIDGE, "version": env!("CARGO_PKG_VERSION"), "host": cfg.host,
-                "instances": instances, "wire_schema": tactus_core::messages::SCHEMA_VERSION,
+                "instances": instances, "wire_schema": tactus_core::wire::messages::SCHEMA_VERSION,
                 "trace": cfg.trace, "telemetry_hz": cfg.telemetry_hz, "commands": !cfg.remote.command.is_empty(),
                 "ros2": { "enabled": cfg.ros2.enabled, "domain_id": cfg.ros2.domain_id, "rate_hz": cfg.ros2.rate_hz },
             });

@@ -15,9 +15,9 @@ use tactus_bridge_wire::remote::{self, Gate};
 use tactus_bridge_wire::ros2;
 use tactus_bus::link::Link;
 use tactus_bus::outward::{Event, Source, UnixClock};
-use tactus_core::description::Description;
-use tactus_core::messages::TickRecord;
-use tactus_core::model::RobotModel;
+use tactus_core::robot::model::RobotModel;
+use tactus_core::wire::description::Description;
+use tactus_core::wire::messages::TickRecord;
 use tactus_scope::frames::UrdfFrames;
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
@@ -369,7 +369,7 @@ pub fn publish(
 
 /// `tactus.status.v1`: `tactus status --json`'s object with the instance and host it is of
 /// (one shape for the status query and the telemetry).
-fn status_payload(t: &tactus_core::messages::Telemetry, instance: &str, host: &str) -> Value {
+fn status_payload(t: &tactus_core::wire::messages::Telemetry, instance: &str, host: &str) -> Value {
     let mut v = tactus_scope::status::status_json(t);
     v["instance"] = json!(instance);
     v["host"] = json!(host);

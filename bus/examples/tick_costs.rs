@@ -21,7 +21,7 @@ fn per_call_ns(n: u32, mut f: impl FnMut()) -> f64 {
 
 fn main() {
     let _ = tactus_bus::realtime::set_fifo(80);
-    let _ = tactus_bus::realtime::place_current_thread(&tactus_core::placement::CpuPlacement::Last);
+    let _ = tactus_bus::realtime::place_current_thread(&tactus_core::config::placement::CpuPlacement::Last);
     let getrusage = per_call_ns(200_000, || {
         // SAFETY: plain data written by the kernel for this thread.
         let mut usage: libc::rusage = unsafe { std::mem::zeroed() };

@@ -15,10 +15,10 @@ use std::os::unix::fs::PermissionsExt;
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use tactus_core::messages::{Request, Response};
+use tactus_core::wire::messages::{Request, Response};
 
-pub use tactus_core::messages::places::DEFAULT_RUNTIME_DIR;
-use tactus_core::messages::places::{CONTROL_SOCKET_FILE, RUNTIME_DIR_ENV};
+pub use tactus_core::wire::messages::places::DEFAULT_RUNTIME_DIR;
+use tactus_core::wire::messages::places::{CONTROL_SOCKET_FILE, RUNTIME_DIR_ENV};
 
 /// The runtime directory in force.
 pub fn runtime_dir() -> PathBuf {

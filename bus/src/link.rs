@@ -4,8 +4,10 @@
 use crate::access::{SocketClient, SocketError};
 use crate::{self as bus, Ipc};
 use std::time::{Duration, Instant};
-use tactus_core::messages::{Request, RequestKind, Response, ServiceNames, Telemetry, WireSetpoint, SCHEMA_VERSION};
-use tactus_core::setpoint::Setpoint;
+use tactus_core::control::setpoint::Setpoint;
+use tactus_core::wire::messages::{
+    Request, RequestKind, Response, ServiceNames, Telemetry, WireSetpoint, SCHEMA_VERSION,
+};
 
 /// How long a request waits for its answer.
 pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(2);

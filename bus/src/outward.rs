@@ -4,7 +4,7 @@
 
 use crate::{self as bus, Ipc};
 use iceoryx2::port::subscriber::Subscriber;
-use tactus_core::messages::{AcceptedOrder, ServiceNames, Telemetry, TickRecord};
+use tactus_core::wire::messages::{AcceptedOrder, ServiceNames, Telemetry, TickRecord};
 
 /// One thing the daemon published.
 // Handed to a callback by value and dropped there, never stored in bulk: boxing the

@@ -9,7 +9,7 @@
 
 use crate::{BusError, ENTRY};
 use std::time::Duration;
-use tactus_core::messages::{JointCommand, PlantState, ServiceNames};
+use tactus_core::wire::messages::{JointCommand, PlantState, ServiceNames};
 
 /// The daemon's command board with our reader and its entry.
 type CommandPort = (

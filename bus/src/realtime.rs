@@ -4,8 +4,8 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use tactus_core::config::placement::{CpuPlacement, CPU_SETSIZE};
 use tactus_core::latency::LatencyStats;
-use tactus_core::placement::{CpuPlacement, CPU_SETSIZE};
 
 /// The CPUs the calling thread may run on (its affinity mask), ascending; empty when the
 /// kernel does not say.

@@ -13,7 +13,7 @@
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{blackboard, event, publish_subscribe, request_response};
 use std::time::{Duration, Instant};
-use tactus_core::messages::{AcceptedOrder, Request, Response, ServiceNames, Telemetry, TickRecord};
+use tactus_core::wire::messages::{AcceptedOrder, Request, Response, ServiceNames, Telemetry, TickRecord};
 
 /// The iceoryx2 service flavour: inter-process, shared memory.
 pub type Ipc = ipc::Service;
@@ -62,7 +62,7 @@ pub enum ServiceError {
         name: String,
         /// iceoryx2's reason.
         detail: String,
-        /// This build's [`tactus_core::messages::SCHEMA_VERSION`].
+        /// This build's [`tactus_core::wire::messages::SCHEMA_VERSION`].
         schema: u32,
     },
     /// It could not be opened or created.
@@ -162,7 +162,7 @@ fn open_err(kind: &'static str, name: &str, e: impl std::fmt::Debug) -> ServiceE
     let detail = format!("{e:?}");
     // iceoryx2 names every mismatch of types, pattern or settings `Incompatible...`.
     if detail.contains("Incompatible") {
-        let schema = tactus_core::messages::SCHEMA_VERSION;
+        let schema = tactus_core::wire::messages::SCHEMA_VERSION;
         return ServiceError::Foreign { kind, name: name.to_owned(), detail, schema };
     }
     ServiceError::Open { kind, name: name.to_owned(), detail }
@@ -193,7 +193,7 @@ pub fn domain() -> &'static iceoryx2::config::Config {
         let uid = unsafe { libc::geteuid() };
         if uid != 0 {
             use iceoryx2::prelude::*;
-            use tactus_core::messages::places::{USER_DOMAIN_PREFIX, USER_DOMAIN_ROOT};
+            use tactus_core::wire::messages::places::{USER_DOMAIN_PREFIX, USER_DOMAIN_ROOT};
             let root = USER_DOMAIN_ROOT.replace("UID", &uid.to_string());
             let prefix = USER_DOMAIN_PREFIX.replace("UID", &uid.to_string());
             if let (Ok(root), Ok(prefix)) = (Path::new(root.as_bytes()), FileName::new(prefix.as_bytes())) {
@@ -418,12 +418,12 @@ pub fn private_listener(
     Ok((node, event, listener))
 }
 
-use tactus_core::messages::service_settings;
+use tactus_core::wire::messages::service_settings;
 
 /// Request-response port factory for client requests.
 pub type Control = request_response::PortFactory<Ipc, Request, (), Response, ()>;
 
-pub use tactus_core::messages::service_settings::{
+pub use tactus_core::wire::messages::service_settings::{
     CONTROL_MAX_CLIENTS as MAX_CLIENTS, CONTROL_MAX_REQUESTS_IN_FLIGHT as MAX_REQUESTS_IN_FLIGHT,
     TELEMETRY_MAX_SUBSCRIBERS as MAX_SUBSCRIBERS,
 };

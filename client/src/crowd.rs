@@ -12,8 +12,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use tactus_bus::link::{Link, LinkError};
-use tactus_core::messages::RequestKind;
-use tactus_core::setpoint::{ForceProfile, Setpoint};
+use tactus_core::control::setpoint::{ForceProfile, Setpoint};
+use tactus_core::wire::messages::RequestKind;
 
 /// What one request client saw.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]

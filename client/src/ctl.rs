@@ -9,8 +9,8 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tactus_bus::link::{Link, LinkError};
-use tactus_core::messages::{Fault, Mode, Phase, RequestKind, Response, TaskKind, Telemetry, TickStatus};
-use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
+use tactus_core::control::setpoint::{ForceProfile, Path, Setpoint};
+use tactus_core::wire::messages::{Fault, Mode, Phase, RequestKind, Response, TaskKind, Telemetry, TickStatus};
 
 /// `tactus move ...`
 #[derive(Debug, Subcommand)]
@@ -303,7 +303,7 @@ fn status_line(t: &Telemetry) -> String {
 }
 
 /// The robot link's line of `status`: None for a simulator.
-fn link_line(l: &tactus_core::messages::RobotLinkStatus) -> Option<String> {
+fn link_line(l: &tactus_core::wire::messages::RobotLinkStatus) -> Option<String> {
     let (kind, session, quality) = l.names()?;
     Some(format!(
         "robot link: {kind} session {session}, quality {quality}; {} sessions; dropped {} (foreign {}, malformed {}, stale {}); period mismatches {}; states without force {}",
@@ -603,7 +603,7 @@ pub fn follow_then(
 
 /// `tactus scenario run FILE`
 pub fn scenario_run(instance: &str, file: &std::path::Path, json: bool) -> u8 {
-    let scenario = match tactus_core::scenario::Scenario::load(file) {
+    let scenario = match tactus_core::config::scenario::Scenario::load(file) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");

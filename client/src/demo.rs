@@ -8,7 +8,7 @@ use crate::ctl::{follow, us, RunFigures};
 use crate::exit;
 use crate::stack::Children;
 use std::path::Path;
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 
 /// Runs the demo; `config` is the robot config, `scenario` the scenario file.
 /// `unplaced` leaves both children's real-time loops where the scheduler puts them;
@@ -36,7 +36,7 @@ pub fn run(
             }
         },
     };
-    let scenario = match tactus_core::scenario::Scenario::load(scenario_file) {
+    let scenario = match tactus_core::config::scenario::Scenario::load(scenario_file) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
@@ -124,9 +124,14 @@ fn noopt_baseline(scenario_file: &Path) -> Option<f64> {
         .and_then(|v| v["j_tau"].as_f64())
 }
 
-fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline: Option<f64>, json: bool) -> u8 {
+fn summary(
+    scenario: &tactus_core::config::scenario::Scenario,
+    f: &RunFigures,
+    baseline: Option<f64>,
+    json: bool,
+) -> u8 {
     let reduction = baseline.map(|b| 1.0 - f.j_tau / b);
-    let last = f.last.unwrap_or_else(tactus_core::messages::Telemetry::empty);
+    let last = f.last.unwrap_or_else(tactus_core::wire::messages::Telemetry::empty);
     let misses = last.late + last.missing;
     if json {
         // The daemon's figures as `status --json` names them, mapped in one place (ctl).
@@ -169,8 +174,8 @@ fn summary(scenario: &tactus_core::scenario::Scenario, f: &RunFigures, baseline:
             last.controlled_ticks,
             last.reflexes
         );
-        if let Some(fault) =
-            tactus_core::messages::Fault::from_code(last.fault).and_then(tactus_core::messages::Fault::label)
+        if let Some(fault) = tactus_core::wire::messages::Fault::from_code(last.fault)
+            .and_then(tactus_core::wire::messages::Fault::label)
         {
             println!("  fault                  {fault}");
         }

@@ -238,8 +238,8 @@ fn main() -> ExitCode {
         Command::Watch { duration } => ctl::watch(inst, duration),
         Command::Move(cmd) => ctl::move_cmd(inst, cmd),
         Command::Force(ForceCommand::Set { newtons, ramp }) => ctl::force_set(inst, newtons, ramp),
-        Command::Hold => ctl::simple(inst, tactus_core::messages::RequestKind::Hold),
-        Command::Stop => ctl::simple(inst, tactus_core::messages::RequestKind::Stop),
+        Command::Hold => ctl::simple(inst, tactus_core::wire::messages::RequestKind::Hold),
+        Command::Stop => ctl::simple(inst, tactus_core::wire::messages::RequestKind::Stop),
         Command::Tare => ctl::tare(inst),
         Command::Scenario(ScenarioCommand::Run { file, json }) => ctl::scenario_run(inst, &file, json),
         Command::Record { file, duration, visual_hz } => {

@@ -4,7 +4,7 @@ use crate::exit;
 use clap::Subcommand;
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::config::RobotConfig;
+use tactus_core::control::robot::RobotConfig;
 use tactus_core::{JointKind, JointVector, KinematicsWorkspace};
 
 #[derive(Debug, Subcommand)]

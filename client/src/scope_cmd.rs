@@ -7,7 +7,7 @@ use crate::exit;
 use std::path::Path;
 use std::time::{Duration, Instant};
 use tactus_bus::outward::{Event, Source, UnixClock};
-use tactus_core::messages::{Telemetry, TickRecord};
+use tactus_core::wire::messages::{Telemetry, TickRecord};
 use tactus_scope::{Channels, Recording};
 
 /// Counts of one recording or view.

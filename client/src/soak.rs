@@ -22,8 +22,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tactus_bus::link::Link;
 use tactus_bus::realtime::{LatenessProbe, ProbeReport};
-use tactus_core::messages::{Fault, Mode, Telemetry};
-use tactus_core::placement::CpuPlacement;
+use tactus_core::config::placement::CpuPlacement;
+use tactus_core::wire::messages::{Fault, Mode, Telemetry};
 
 /// What to soak.
 #[derive(Debug)]
@@ -87,11 +87,11 @@ fn default_rate() -> f64 {
     100.0
 }
 fn default_priority() -> i32 {
-    tactus_core::placement::DEFAULT_SIM_PRIORITY
+    tactus_core::config::placement::DEFAULT_SIM_PRIORITY
 }
 
 fn sim_place(config: &Path) -> Result<SimPlace, String> {
-    let file = tactus_core::config_file::ConfigFile::read(config).map_err(|e| e.to_string())?;
+    let file = tactus_core::config::file::ConfigFile::read(config).map_err(|e| e.to_string())?;
     match file.table.get("sim") {
         Some(v) => v.clone().try_into().map_err(|e| format!("{}: [sim]: {e}", config.display())),
         None => Err(format!("{}: has no [sim] section", config.display())),
@@ -166,7 +166,7 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
         eprintln!("error: --floor-duration {floor_s}: must lie in [0, 1e6] s");
         return exit::BAD_VALUE;
     }
-    let scenario = match tactus_core::scenario::Scenario::load(a.scenario) {
+    let scenario = match tactus_core::config::scenario::Scenario::load(a.scenario) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");

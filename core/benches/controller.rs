@@ -9,9 +9,10 @@ use clarabel::solver::IPSolver;
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::config::RobotConfig;
-use tactus_core::controller::{ActiveController, Controller, ControllerSection, TickInput};
-use tactus_core::setpoint::Setpoint;
+use tactus_core::config::controller::ControllerSection;
+use tactus_core::control::controller::{ActiveController, Controller, TickInput};
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::control::setpoint::Setpoint;
 use tactus_core::JointVector;
 
 fn config(name: &str) -> (PathBuf, RobotConfig) {

@@ -4,7 +4,7 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::config::RobotConfig;
+use tactus_core::control::robot::RobotConfig;
 use tactus_core::{JointVector, KinematicsWorkspace};
 
 fn config(name: &str) -> RobotConfig {

@@ -5,11 +5,12 @@
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::config::RobotConfig;
-use tactus_core::controller::{ControllerSection, TickInput};
-use tactus_core::messages::PlantState;
-use tactus_core::setpoint::Setpoint;
+use tactus_core::config::controller::ControllerSection;
+use tactus_core::control::controller::TickInput;
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::control::setpoint::Setpoint;
 use tactus_core::task::{ControlTask, Order, OrderKind, TaskSettings};
+use tactus_core::wire::messages::PlantState;
 use tactus_core::{JointVector, KinematicsWorkspace};
 
 fn state(q: &JointVector, n: usize, seq: u64, force: Vector3<f64>) -> PlantState {

@@ -6,9 +6,10 @@
 use nalgebra::Vector3;
 use std::path::PathBuf;
 use std::time::Instant;
-use tactus_core::config::RobotConfig;
-use tactus_core::controller::{Controller, ControllerSection, TickInput};
-use tactus_core::setpoint::Setpoint;
+use tactus_core::config::controller::ControllerSection;
+use tactus_core::control::controller::{Controller, TickInput};
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::control::setpoint::Setpoint;
 use tactus_core::JointVector;
 
 fn main() {

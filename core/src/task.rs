@@ -11,19 +11,23 @@
 //! Counters live in a small `Copy` [`TaskStatus`]; they become wire telemetry only at the
 //! daemon's edge.
 
-use crate::config::{JointLimits, RobotConfig, TaskSpace};
-use crate::contact::ContactEvent;
-use crate::controller::{ActivateError, ActiveController, Controller, ControllerSettings, JointReference, TickInput};
-use crate::controller::{Residuals, TickOutput};
-use crate::guard::guard_command;
+use crate::control::contact::ContactEvent;
+use crate::control::controller::{
+    ActivateError, ActiveController, Controller, ControllerSettings, JointReference, TickInput,
+};
+use crate::control::controller::{Residuals, TickOutput};
+use crate::control::guard::guard_command;
+use crate::control::network::SolveReport;
+use crate::control::robot::JointLimits;
+use crate::control::robot::RobotConfig;
+use crate::control::setpoint::{ForceProfile, Path, Setpoint, SetpointError, MIN_JERK_PEAK_RATE};
+use crate::control::workspace::{Outside, Workspace};
 use crate::latency::host_stalled;
-use crate::messages::{
+use crate::robot::TaskSpace;
+use crate::wire::messages::{
     Fault, JointCommand, Mode, PlantState, TickRecord, TickStatus, PLANT_COMMANDED_Q, PLANT_HOLDING, PLANT_TRUE_FORCE,
     SCHEMA_VERSION,
 };
-use crate::network::SolveReport;
-use crate::setpoint::{ForceProfile, Path, Setpoint, SetpointError, MIN_JERK_PEAK_RATE};
-use crate::workspace::{Outside, Workspace};
 use crate::{JointVector, KinematicsWorkspace, MAX_JOINTS};
 use nalgebra::Vector3;
 
@@ -72,7 +76,7 @@ pub struct ArmSnapshot {
     /// `[limits] max_force` in force, N: no order may ask for more.
     pub max_force: f64,
     /// Touch-down phase.
-    pub phase: crate::messages::Phase,
+    pub phase: crate::wire::messages::Phase,
     /// Where the TCP can and may go (`[limits]`): every move is checked against it.
     pub workspace: Workspace,
     /// `[controller] approach_speed`, m/s: a hold point farther than
@@ -147,7 +151,9 @@ impl OrderKind {
         let t = arm.time;
         let (setpoint, hold) = match *self {
             OrderKind::Stop => return Ok(Resolved::Stop),
-            OrderKind::Tare if arm.phase == crate::messages::Phase::Contact => return Err(OrderRefusal::TareInContact),
+            OrderKind::Tare if arm.phase == crate::wire::messages::Phase::Contact => {
+                return Err(OrderRefusal::TareInContact)
+            }
             OrderKind::Tare => return Ok(Resolved::Tare),
             OrderKind::Hold => (
                 Setpoint {
@@ -205,8 +211,8 @@ impl OrderKind {
 /// guarded touch-down, none (0) under the paper's force law.
 fn approach_lines(settings: &ControllerSettings) -> f64 {
     match settings.contact.touch_down {
-        crate::contact::TouchDown::Guarded => settings.contact.approach_speed,
-        crate::contact::TouchDown::ForceLaw => 0.0,
+        crate::control::contact::TouchDown::Guarded => settings.contact.approach_speed,
+        crate::control::contact::TouchDown::ForceLaw => 0.0,
     }
 }
 
@@ -413,7 +419,7 @@ impl TaskStatus {
             *w -= b;
         }
         TickRecord {
-            schema: crate::messages::SCHEMA_VERSION,
+            schema: crate::wire::messages::SCHEMA_VERSION,
             dof: self.plant.dof,
             mode: self.mode.code(),
             fault: self.fault.code(),
@@ -523,7 +529,7 @@ impl ControlTask {
             normal,
             force_now: 0.0,
             max_force: robot.limits.max_force,
-            phase: crate::messages::Phase::Free,
+            phase: crate::wire::messages::Phase::Free,
             workspace: robot.limits.workspace,
             approach_speed: approach_lines(&controller),
         };
@@ -862,7 +868,7 @@ impl ControlTask {
         let arm = &mut self.status.arm;
         (arm.time, arm.tcp, arm.controlling, arm.setpoint, arm.normal) = (time, tcp, controlling, setpoint, normal);
         arm.force_now = if controlling { setpoint.force_at(time) } else { 0.0 };
-        arm.phase = if controlling { self.controller.contact().phase() } else { crate::messages::Phase::Free };
+        arm.phase = if controlling { self.controller.contact().phase() } else { crate::wire::messages::Phase::Free };
     }
 
     /// Runs the controller when controlling (or the reflex's retreat) and guards its

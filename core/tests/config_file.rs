@@ -2,10 +2,11 @@
 //! scenario is an error naming the file, the key and the nearest valid name.
 
 use std::path::{Path, PathBuf};
-use tactus_core::config::{ConfigError, RobotConfig};
-use tactus_core::config_file::{fields_of, nearest, ConfigFile};
-use tactus_core::controller::ControllerSection;
-use tactus_core::scenario::Scenario;
+use tactus_core::config::controller::ControllerSection;
+use tactus_core::config::file::{fields_of, nearest, ConfigFile};
+use tactus_core::config::scenario::Scenario;
+use tactus_core::config::ConfigError;
+use tactus_core::control::robot::RobotConfig;
 
 fn configs() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs")

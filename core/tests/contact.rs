@@ -2,9 +2,9 @@
 //! detection, the learned stiffness, loss and the bounded search.
 
 use nalgebra::Vector3;
-use tactus_core::contact::{ContactEvent, ContactSettings, ContactState, StiffnessMode, TouchDown};
-use tactus_core::controller::ControllerSettings;
-use tactus_core::messages::Phase;
+use tactus_core::control::contact::{ContactEvent, ContactSettings, ContactState, StiffnessMode, TouchDown};
+use tactus_core::control::controller::ControllerSettings;
+use tactus_core::wire::messages::Phase;
 
 fn settings() -> ContactSettings {
     ContactSettings { force_filter: 0.0, ..ControllerSettings::default().contact }
@@ -36,7 +36,7 @@ fn step(
     f: &Vector3<f64>,
     fd: f64,
     period: f64,
-) -> tactus_core::contact::NormalCommand {
+) -> tactus_core::control::contact::NormalCommand {
     c.sense(s, f, period);
     let cmd = c.normal_speed(
         s,

@@ -4,12 +4,13 @@ mod common;
 
 use nalgebra::Vector3;
 use std::path::Path;
+use tactus_core::config::controller::ControllerSection;
 use tactus_core::config::ConfigError;
-use tactus_core::controller::{
-    ActivateError, Controller, ControllerSection, ControllerSettings, IntegratorKind, TickInput, Variant,
+use tactus_core::control::controller::{
+    ActivateError, Controller, ControllerSettings, IntegratorKind, TickInput, Variant,
 };
-use tactus_core::network::SolveStatus;
-use tactus_core::setpoint::Setpoint;
+use tactus_core::control::network::SolveStatus;
+use tactus_core::control::setpoint::Setpoint;
 use tactus_core::JointVector;
 
 fn planar_input() -> TickInput {
@@ -122,7 +123,11 @@ fn paper() -> ControllerSettings {
 /// The paper's settings with a network budget large enough to converge every tick.
 fn converging_settings() -> ControllerSettings {
     ControllerSettings {
-        solve: tactus_core::network::SolveSettings { max_iterations: 100_000, tolerance: 1e-12, ..paper().solve },
+        solve: tactus_core::control::network::SolveSettings {
+            max_iterations: 100_000,
+            tolerance: 1e-12,
+            ..paper().solve
+        },
         ..paper()
     }
 }
@@ -205,17 +210,21 @@ fn jmpi_meets_the_task_rows_exactly_and_ignores_the_box() {
 /// `measured` reports a servo with a 5 ms lag instead of its set-point. Returns the
 /// controller and the largest distance between the tool (at the set-point now) and the
 /// path over the last half.
-fn run_delayed(delay: usize, measured: bool, ticks: usize) -> (tactus_core::controller::ActiveController, f64) {
+fn run_delayed(
+    delay: usize,
+    measured: bool,
+    ticks: usize,
+) -> (tactus_core::control::controller::ActiveController, f64) {
     let settings = ControllerSettings { period: 0.001, ..ControllerSettings::default() };
     let input = planar_input();
     let start = {
-        let mut ws = tactus_core::kinematics::KinematicsWorkspace::new();
+        let mut ws = tactus_core::robot::kinematics::KinematicsWorkspace::new();
         ws.compute_pose_and_jacobian(planar_controller(settings).model(), &input.q);
         ws.tcp_position()
     };
     let to = start + Vector3::new(0.0, 0.05, 0.0);
     let sp = Setpoint {
-        path: tactus_core::setpoint::Path::Line { from: start.into(), to: to.into(), duration: 2.0 },
+        path: tactus_core::control::setpoint::Path::Line { from: start.into(), to: to.into(), duration: 2.0 },
         ..Setpoint::hold(start, 0.0, Vector3::x())
     };
     let mut active = planar_controller(settings).activate(&input, sp).expect("activates");
@@ -230,7 +239,7 @@ fn run_delayed(delay: usize, measured: bool, ticks: usize) -> (tactus_core::cont
         reported.remove(0);
         reported.push(if measured { q_lagging } else { q_set });
         if k > ticks / 2 {
-            let mut ws = tactus_core::kinematics::KinematicsWorkspace::new();
+            let mut ws = tactus_core::robot::kinematics::KinematicsWorkspace::new();
             ws.compute_pose_and_jacobian(active.model(), &q_set);
             let target = sp.sample((k + 1) as f64 * 0.001).position;
             worst = worst.max((ws.tcp_position() - target).norm());
@@ -264,7 +273,7 @@ fn with_the_servos_stiffness_known_a_planar_arm_touches_at_its_bound() {
     // (with it, the found command's curvature is taken off the row too).
     let defaults = ControllerSettings::default();
     let settings = ControllerSettings {
-        contact: tactus_core::contact::ContactSettings { servo_stiffness: ks, ..defaults.contact },
+        contact: tactus_core::control::contact::ContactSettings { servo_stiffness: ks, ..defaults.contact },
         step_feedforward: false,
         ..defaults
     };

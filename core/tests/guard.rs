@@ -3,8 +3,8 @@
 
 use proptest::prelude::*;
 use std::path::PathBuf;
-use tactus_core::config::RobotConfig;
-use tactus_core::guard::guard_command;
+use tactus_core::control::guard::guard_command;
+use tactus_core::control::robot::RobotConfig;
 use tactus_core::JointVector;
 
 fn iiwa() -> RobotConfig {

@@ -2,8 +2,8 @@
 
 mod common;
 
-use tactus_core::messages::{DecodeError, Mode, Response, ServiceNames, Telemetry, WireSetpoint, REASON_LEN};
-use tactus_core::setpoint::Setpoint;
+use tactus_core::control::setpoint::Setpoint;
+use tactus_core::wire::messages::{DecodeError, Mode, Response, ServiceNames, Telemetry, WireSetpoint, REASON_LEN};
 
 #[test]
 fn every_set_point_kind_survives_the_wire() {
@@ -58,9 +58,9 @@ fn service_names_carry_the_instance_and_reject_bad_ones() {
 
 mod hostile {
     use proptest::prelude::*;
-    use tactus_core::config::TaskSpace;
-    use tactus_core::messages::WireSetpoint;
-    use tactus_core::setpoint::Setpoint;
+    use tactus_core::control::setpoint::Setpoint;
+    use tactus_core::robot::TaskSpace;
+    use tactus_core::wire::messages::WireSetpoint;
 
     /// Numbers a hostile or broken client might send: ordinary ones, zero, huge, tiny,
     /// negative, infinite and NaN.
@@ -174,7 +174,7 @@ mod hostile {
 
 #[test]
 fn every_wire_enum_round_trips_its_codes_and_refuses_unknown_ones() {
-    use tactus_core::messages::{Fault, Mode, RequestKind, TickStatus};
+    use tactus_core::wire::messages::{Fault, Mode, RequestKind, TickStatus};
     fn check<T: Copy + PartialEq + std::fmt::Debug>(
         all: &[T],
         code: fn(T) -> u32,

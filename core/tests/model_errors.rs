@@ -2,7 +2,8 @@
 
 mod common;
 
-use tactus_core::config::{ConfigError, RobotConfig};
+use tactus_core::config::ConfigError;
+use tactus_core::control::robot::RobotConfig;
 use tactus_core::{ModelError, RobotModel};
 
 fn urdf(joints: &str, links: &[&str]) -> String {

@@ -51,10 +51,10 @@ fn kinematics_and_force_hessian_allocate_nothing() {
 fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloads_restarts_reflexes_and_the_guard() {
     // Every method documented real-time safe runs inside the count: process, retune,
     // start, sent, stop.
-    use tactus_core::controller::{ControllerSettings, Variant};
-    use tactus_core::messages::PlantState;
-    use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
+    use tactus_core::control::controller::{ControllerSettings, Variant};
+    use tactus_core::control::setpoint::{ForceProfile, Path, Setpoint};
     use tactus_core::task::{ControlTask, Order, OrderKind, TaskSettings};
+    use tactus_core::wire::messages::PlantState;
     for (name, q0, normal, period) in [
         ("iiwa7.toml", vec![-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909], Vector3::z(), 0.01),
         ("planar4.toml", vec![1.57, -1.26, -0.52, -0.52], Vector3::y(), 0.001),
@@ -65,8 +65,11 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
             // The servos' stiffness and the tool's mass known: the touch's bound (a 3×3
             // pseudo-inverse) and the approach's acceleration run every tick too.
             let defaults = ControllerSettings::default();
-            let contact =
-                tactus_core::contact::ContactSettings { servo_stiffness: 2e4, tool_mass: 0.05, ..defaults.contact };
+            let contact = tactus_core::control::contact::ContactSettings {
+                servo_stiffness: 2e4,
+                tool_mass: 0.05,
+                ..defaults.contact
+            };
             let settings = ControllerSettings { variant, period, contact, ..defaults };
             let mut task = ControlTask::new(&cfg, settings, TaskSettings::default(), 7).expect("task");
             let mut q = JointVector::zeros();
@@ -150,7 +153,7 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     state.stamp_ns = k * period_ns + 1;
                     state.sim_time = k as f64 * period;
                     state.q[..dof].copy_from_slice(&q.as_slice()[..dof]);
-                    state.flags |= tactus_core::messages::PLANT_COMMANDED_Q;
+                    state.flags |= tactus_core::wire::messages::PLANT_COMMANDED_Q;
                     state.q_commanded[..dof].copy_from_slice(&(q + lag).as_slice()[..dof]);
                     state.wrench[..3].copy_from_slice(force.as_slice());
                     if (1600..1603).contains(&k) {
@@ -166,7 +169,7 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
                     }
                     let out = task.process(&state, order.as_ref(), state.stamp_ns);
                     task.sent(state.stamp_ns + 50_000);
-                    if task.controller().contact_event() == tactus_core::contact::ContactEvent::Halted {
+                    if task.controller().contact_event() == tactus_core::control::contact::ContactEvent::Halted {
                         halts += 1;
                     }
                     if task.controller().contact().holds_path() {
@@ -206,10 +209,10 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
 
 #[test]
 fn orders_refused_outside_the_workspace_and_a_far_point_approached_allocate_nothing() {
-    use tactus_core::controller::ControllerSettings;
-    use tactus_core::messages::PlantState;
-    use tactus_core::setpoint::Setpoint;
+    use tactus_core::control::controller::ControllerSettings;
+    use tactus_core::control::setpoint::Setpoint;
     use tactus_core::task::{ControlTask, Order, OrderKind, OrderOutcome, OrderRefusal, TaskSettings};
+    use tactus_core::wire::messages::PlantState;
     let cfg = common::robot("iiwa7.toml");
     let dof = cfg.model.dof();
     let mut task = ControlTask::new(&cfg, ControllerSettings::default(), TaskSettings::default(), 7).expect("task");

@@ -6,10 +6,11 @@ mod common;
 
 use common::qp_oracle;
 use nalgebra::{Rotation3, Vector3};
-use tactus_core::config::{RobotConfig, TaskSpace};
-use tactus_core::controller::{ActiveController, Controller, ControllerSettings, TickInput};
-use tactus_core::network::{self, Integrator, NetworkState, SolveSettings, SolveStatus, TickProblem};
-use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
+use tactus_core::control::controller::{ActiveController, Controller, ControllerSettings, TickInput};
+use tactus_core::control::network::{self, Integrator, NetworkState, SolveSettings, SolveStatus, TickProblem};
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::control::setpoint::{ForceProfile, Path, Setpoint};
+use tactus_core::robot::TaskSpace;
 use tactus_core::JointVector;
 
 use common::Rng;
@@ -324,7 +325,7 @@ fn infeasible_command_stays_off_the_surface(
     force: Vector3<f64>,
     normal: Vector3<f64>,
 ) {
-    use tactus_core::messages::TickStatus;
+    use tactus_core::wire::messages::TickStatus;
     let ctl = Controller::configure(robot, ControllerSettings::default());
     let input = TickInput { time: 0.0, q, force };
     let mut ws = tactus_core::KinematicsWorkspace::new();

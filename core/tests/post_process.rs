@@ -7,10 +7,11 @@
 mod common;
 
 use nalgebra::Vector3;
-use tactus_core::config::{RobotConfig, TaskSpace};
-use tactus_core::controller::{Controller, ControllerSettings, TickInput};
-use tactus_core::network::{self, Integrator, NetworkState, Polish, SolveSettings, TickProblem};
-use tactus_core::setpoint::{Path, Setpoint};
+use tactus_core::control::controller::{Controller, ControllerSettings, TickInput};
+use tactus_core::control::network::{self, Integrator, NetworkState, Polish, SolveSettings, TickProblem};
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::control::setpoint::{Path, Setpoint};
+use tactus_core::robot::TaskSpace;
 use tactus_core::{JointVector, KinematicsWorkspace};
 
 use common::{robot, Rng};
@@ -184,7 +185,7 @@ fn sliding_from(
     robot: &RobotConfig,
     settings: ControllerSettings,
     input: &TickInput,
-) -> tactus_core::controller::ActiveController {
+) -> tactus_core::control::controller::ActiveController {
     let mut active = Controller::configure(robot, settings)
         .activate(input, Setpoint::hold(Vector3::zeros(), 0.0, Vector3::z()))
         .expect("activates");

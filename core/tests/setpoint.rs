@@ -3,8 +3,8 @@
 mod common;
 
 use nalgebra::Vector3;
-use tactus_core::config::TaskSpace;
-use tactus_core::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
+use tactus_core::control::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
+use tactus_core::robot::TaskSpace;
 
 fn all_kinds() -> Vec<Setpoint> {
     let mut out = vec![];
@@ -191,7 +191,7 @@ fn planar_robots_reject_out_of_plane_set_points() {
 /// at an enormous time, passed every rule and sampled NaN (`ω·t` overflowed).
 #[test]
 fn enormous_rates_and_times_are_refused_by_name() {
-    use tactus_core::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
+    use tactus_core::control::setpoint::{ForceProfile, Path, Setpoint, SetpointError};
     let mut sp = Setpoint {
         path: Path::Hold { point: [0.0; 3] },
         force: ForceProfile::Sine { mean: 1.77, amplitude: 1e-300, omega: 1e300, phase: 0.0 },
@@ -200,7 +200,7 @@ fn enormous_rates_and_times_are_refused_by_name() {
         force_start_time: Some(1e300),
         surface_margin: Some(-0.01),
     };
-    let field = |sp: &Setpoint| match sp.validate(tactus_core::config::TaskSpace::Spatial) {
+    let field = |sp: &Setpoint| match sp.validate(tactus_core::robot::TaskSpace::Spatial) {
         Err(SetpointError::Invalid { field, .. }) => field,
         other => panic!("{sp:?} must be refused: {other:?}"),
     };
@@ -210,7 +210,7 @@ fn enormous_rates_and_times_are_refused_by_name() {
     sp.surface_margin = Some(f64::NAN);
     assert!(
         matches!(
-            sp.validate(tactus_core::config::TaskSpace::Spatial),
+            sp.validate(tactus_core::robot::TaskSpace::Spatial),
             Err(SetpointError::NonFinite { field: "surface_margin", .. })
         ),
         "a NaN margin is refused by name"
@@ -231,5 +231,5 @@ fn enormous_rates_and_times_are_refused_by_name() {
     sp.start_time = -2e9;
     assert_eq!(field(&sp), "start_time");
     sp.start_time = 1e8;
-    assert!(sp.validate(tactus_core::config::TaskSpace::Spatial).is_ok());
+    assert!(sp.validate(tactus_core::robot::TaskSpace::Spatial).is_ok());
 }

@@ -3,14 +3,16 @@
 //! and the guard.
 
 use nalgebra::Vector3;
-use tactus_core::config::{RobotConfig, TaskSpace};
-use tactus_core::controller::{ControllerSection, ControllerSettings, Variant};
-use tactus_core::messages::{Fault, JointCommand, Mode, PlantState, PLANT_HOLDING, SCHEMA_VERSION};
-use tactus_core::setpoint::{ForceProfile, Path, Setpoint};
+use tactus_core::config::controller::ControllerSection;
+use tactus_core::control::controller::{ControllerSettings, Variant};
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::control::setpoint::{ForceProfile, Path, Setpoint};
+use tactus_core::robot::TaskSpace;
 use tactus_core::task::{
     transition, ArmSnapshot, ControlTask, Order, OrderKind, OrderOutcome, OrderRefusal, Resolved, TaskEvent,
     TaskSettings,
 };
+use tactus_core::wire::messages::{Fault, JointCommand, Mode, PlantState, PLANT_HOLDING, SCHEMA_VERSION};
 use tactus_core::JointVector;
 
 const THETA0: [f64; 7] = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
@@ -141,8 +143,8 @@ fn arm(controlling: bool, has_setpoint: bool) -> ArmSnapshot {
         normal: Vector3::z(),
         force_now: if controlling { 5.0 } else { 0.0 },
         max_force: 50.0,
-        phase: tactus_core::messages::Phase::Free,
-        workspace: tactus_core::workspace::Workspace::UNBOUNDED,
+        phase: tactus_core::wire::messages::Phase::Free,
+        workspace: tactus_core::control::workspace::Workspace::UNBOUNDED,
         approach_speed: 0.05,
     }
 }
@@ -284,7 +286,7 @@ fn malformed_plant_states_fault_after_the_configured_count_and_never_resume_moti
 
 #[test]
 fn a_nan_measured_angle_is_refused_even_when_the_servo_set_point_is_the_input() {
-    use tactus_core::messages::PLANT_COMMANDED_Q;
+    use tactus_core::wire::messages::PLANT_COMMANDED_Q;
     let mut r = rig();
     r.press();
     let servo = |seq: u64| {
@@ -531,7 +533,7 @@ fn a_run_of_infeasible_ticks_is_a_fault_not_a_status_line() {
     for seq in 1..after as u64 {
         r.tick(&beyond(seq));
         assert_eq!(r.mode(), (Mode::Running, Fault::None), "tick {seq}: one infeasible tick is answered, not faulted");
-        assert_eq!(r.task.status().tick_status, tactus_core::messages::TickStatus::Infeasible);
+        assert_eq!(r.task.status().tick_status, tactus_core::wire::messages::TickStatus::Infeasible);
     }
     r.tick(&beyond(after as u64));
     assert_eq!(r.mode(), (Mode::Fault, Fault::Infeasible), "{after} in a row");
@@ -540,7 +542,7 @@ fn a_run_of_infeasible_ticks_is_a_fault_not_a_status_line() {
 
 #[test]
 fn the_rows_are_linearised_about_the_servo_set_point_when_the_plant_reports_it() {
-    use tactus_core::messages::PLANT_COMMANDED_Q;
+    use tactus_core::wire::messages::PLANT_COMMANDED_Q;
     // The measured angles lag the servos' set-point; the command moves the set-point, so the
     // tick's kinematics are taken there when the plant says where it is, else measured.
     let lagging: Vec<f64> = THETA0.iter().enumerate().map(|(i, q)| q + 0.01 * (i as f64 + 1.0)).collect();
@@ -560,8 +562,10 @@ fn the_rows_are_linearised_about_the_servo_set_point_when_the_plant_reports_it()
     }
     // The measured angles' way is the paper's, and a setting keeps it.
     let (robot, controller) = config();
-    let measured =
-        ControllerSettings { joint_reference: tactus_core::controller::JointReference::Measured, ..controller };
+    let measured = ControllerSettings {
+        joint_reference: tactus_core::control::controller::JointReference::Measured,
+        ..controller
+    };
     let mut r = Rig {
         task: ControlTask::new(&robot, measured, TaskSettings::default(), 42).expect("task"),
         order: None,

@@ -7,10 +7,11 @@ mod common;
 
 use nalgebra::Vector3;
 use proptest::prelude::*;
-use tactus_core::config::{RobotConfig, TaskSpace};
-use tactus_core::setpoint::{ForceProfile, Path, Setpoint, MIN_JERK_PEAK_RATE};
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::control::setpoint::{ForceProfile, Path, Setpoint, MIN_JERK_PEAK_RATE};
+use tactus_core::control::workspace::{CellBox, Outside, Workspace};
+use tactus_core::robot::TaskSpace;
 use tactus_core::task::{ArmSnapshot, OrderKind, OrderRefusal, Resolved};
-use tactus_core::workspace::{CellBox, Outside, Workspace};
 use tactus_core::{JointVector, KinematicsWorkspace};
 
 fn tcp_at(robot: &RobotConfig, q: &[f64]) -> Vector3<f64> {
@@ -103,7 +104,7 @@ fn arm_at(tcp: Vector3<f64>, workspace: Workspace, approach_speed: f64) -> ArmSn
         normal: Vector3::z(),
         force_now: 0.0,
         max_force: 50.0,
-        phase: tactus_core::messages::Phase::Free,
+        phase: tactus_core::wire::messages::Phase::Free,
         workspace,
         approach_speed,
     }

@@ -1,10 +1,10 @@
 //! The daemon's part of a robot config: the `[daemon]` section, validated once.
 
 use serde::Deserialize;
-use tactus_core::placement::CpuPlacement;
+use tactus_core::config::placement::CpuPlacement;
 
+use tactus_core::config::file::{fields_of, ConfigFile, Fields};
 use tactus_core::config::{invalid, ConfigError};
-use tactus_core::config_file::{fields_of, ConfigFile, Fields};
 
 /// The sections of a robot config tactusd reads, with their fields; `[sim]` is tactus-sim's,
 /// `[fri]` tactus-fri's.
@@ -15,7 +15,7 @@ pub const DAEMON_FILE: [(&str, Option<Fields>); 7] = [
     ("daemon", Some(fields_of::<DaemonSection>)),
     ("sim", None),
     ("fri", None),
-    (tactus_core::faults::SECTION, Some(fields_of::<tactus_core::faults::FaultPlan>)),
+    (tactus_core::config::faults::SECTION, Some(fields_of::<tactus_core::config::faults::FaultPlan>)),
 ];
 
 /// True in builds with the `fault-injection` feature (test builds): only they read
@@ -87,7 +87,7 @@ pub struct DaemonSection {
 impl Default for DaemonSection {
     fn default() -> Self {
         DaemonSection {
-            priority: tactus_core::placement::DEFAULT_DAEMON_PRIORITY,
+            priority: tactus_core::config::placement::DEFAULT_DAEMON_PRIORITY,
             policy: RtPolicy::Warn,
             cpus: CpuPlacement::Last,
             cpu_dma_latency_us: -1,
@@ -119,7 +119,7 @@ impl DaemonSection {
         if !(1..=99).contains(&d.priority) {
             return Err(invalid(path, "daemon.priority", d.priority, "SCHED_FIFO priorities are 1 to 99"));
         }
-        tactus_core::placement::check_priority_order(file)?;
+        tactus_core::config::placement::check_priority_order(file)?;
         if d.spin_us > 100_000 {
             return Err(invalid(
                 path,

@@ -18,8 +18,8 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::sync::Arc;
 use tactus_core::alloc_counter::CountingAllocator;
-use tactus_core::messages::ServiceNames;
 use tactus_core::task::{ControlTask, Order, OrderKind, TaskSettings};
+use tactus_core::wire::messages::ServiceNames;
 
 // Counts allocations per thread so the real-time thread's count can be reported live.
 #[global_allocator]
@@ -55,7 +55,7 @@ struct Args {
     /// Where tactus-rt runs, overriding `[daemon] cpus`: `last`, `any`, or CPU numbers
     /// (`1`, `0,2`). `tactus demo --unplaced` and `soak --unplaced` pass `any`.
     #[arg(long, value_name = "PLACEMENT")]
-    cpus: Option<tactus_core::placement::CpuPlacement>,
+    cpus: Option<tactus_core::config::placement::CpuPlacement>,
     /// Measurement mode: answer every plant state with a zero command through the same
     /// iceoryx2 path, without running the controller (the echo floor of `tactus soak`).
     /// The arm is held still; set-points are accepted but not acted on.

@@ -9,10 +9,12 @@
 
 use crate::config::{DaemonSection, DAEMON_FILE};
 use std::path::Path;
-use tactus_core::config::{JointLimits, RobotConfig};
-use tactus_core::config_file::ConfigFile;
-use tactus_core::controller::{ControllerSection, ControllerSettings};
-use tactus_core::faults::FaultPlan;
+use tactus_core::config::controller::ControllerSection;
+use tactus_core::config::faults::FaultPlan;
+use tactus_core::config::file::ConfigFile;
+use tactus_core::control::controller::ControllerSettings;
+use tactus_core::control::robot::JointLimits;
+use tactus_core::control::robot::RobotConfig;
 
 /// Everything tactusd reads from its config file, validated.
 #[derive(Debug, Clone)]

@@ -17,8 +17,8 @@ use std::time::Duration;
 use tactus_bus::{self as bus, ENTRY};
 use tactus_core::alloc_counter::thread_allocations;
 use tactus_core::latency::LatencyStats;
-use tactus_core::messages::{JointCommand, PlantState, ServiceNames, TickRecord};
 use tactus_core::task::{ControlTask, Order, TaskStatus};
+use tactus_core::wire::messages::{JointCommand, PlantState, ServiceNames, TickRecord};
 
 /// The real-time thread's own figures, beside the task's.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -159,7 +159,7 @@ pub struct RtSetup {
     pub echo: bool,
     /// `[faults]`: what to inject (all zero: nothing; only fault-injection builds read it).
     #[cfg_attr(not(feature = "fault-injection"), allow(dead_code))]
-    pub faults: tactus_core::faults::FaultPlan,
+    pub faults: tactus_core::config::faults::FaultPlan,
     /// The trace ring's producer end (`[daemon] trace_ring`; `None`: no trace): one
     /// [`TickRecord`] per command, pushed wait-free, dropped and counted when full.
     pub trace: Option<rtrb::Producer<TickRecord>>,
@@ -475,7 +475,7 @@ mod inject {
     /// the rest spin.
     #[cfg(feature = "fault-injection")]
     pub(super) fn before_send(s: &RtSetup) -> Send {
-        use tactus_core::faults::FaultPlan;
+        use tactus_core::config::faults::FaultPlan;
         let (plan, n) = (s.faults, s.task.status().commands);
         if plan.hang_at_tick == n {
             s.live.injected_hang_ns.store(tactus_bus::monotonic_ns(), std::sync::atomic::Ordering::Release);
@@ -535,7 +535,7 @@ fn echo(
     let cmd = JointCommand {
         seq: lp.echo_commands,
         answers_seq: state.seq,
-        mode: tactus_core::messages::Mode::Idle.code(),
+        mode: tactus_core::wire::messages::Mode::Idle.code(),
         epoch: lp.echo_epoch,
         ..JointCommand::empty()
     };

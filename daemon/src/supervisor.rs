@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tactus_bus as bus;
-use tactus_core::config::TaskSpace;
+use tactus_core::robot::TaskSpace;
 
 /// Longest a request waits for tactus-rt to take the order accepted before it (a tick at
 /// 100 Hz is 10 ms; this VM's host stalls a process for tens of milliseconds at times: a
@@ -35,11 +35,11 @@ const CONNECTION_UPDATE_EVERY: Duration = Duration::from_millis(20);
 
 /// How often the supervisor reads the kernel's count of tactus-rt's voluntary switches.
 const SWITCH_READ_EVERY: Duration = Duration::from_millis(20);
-use tactus_core::messages::{
+use tactus_core::task::{Order, OrderKind, Resolved};
+use tactus_core::wire::messages::{
     service_settings, AcceptedOrder, Fault, Mode, Request, RequestKind, Response, ServiceNames, TickRecord,
     WireSetpoint, SCHEMA_VERSION,
 };
-use tactus_core::task::{Order, OrderKind, Resolved};
 
 /// What the supervisor needs.
 pub struct Supervisor {
@@ -91,7 +91,7 @@ mod inject {
 
     impl SupervisorStall {
         #[cfg(feature = "fault-injection")]
-        pub(super) fn new(plan: Option<tactus_core::faults::FaultPlan>) -> Self {
+        pub(super) fn new(plan: Option<tactus_core::config::faults::FaultPlan>) -> Self {
             let at = plan.filter(|p| p.supervisor_stall_at_s > 0).map(|p| {
                 (
                     std::time::Instant::now() + std::time::Duration::from_secs(p.supervisor_stall_at_s),
@@ -102,7 +102,7 @@ mod inject {
         }
 
         #[cfg(not(feature = "fault-injection"))]
-        pub(super) fn new(_: Option<tactus_core::faults::FaultPlan>) -> Self {
+        pub(super) fn new(_: Option<tactus_core::config::faults::FaultPlan>) -> Self {
             SupervisorStall {}
         }
 
@@ -196,7 +196,7 @@ impl Publishers {
     fn describe(&self, instance: &str, config: &DaemonConfig, generation: u64) {
         let urdf_path = &config.robot.urdf_path;
         let urdf = &self.urdf;
-        let description = tactus_core::description::Description {
+        let description = tactus_core::wire::description::Description {
             schema: SCHEMA_VERSION,
             instance: instance.to_owned(),
             config_generation: generation,

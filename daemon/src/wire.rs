@@ -2,8 +2,8 @@
 //! here and nowhere else.
 
 use crate::rt::RtStatus;
-use tactus_core::config::TaskSpace;
-use tactus_core::messages::{TaskKind, Telemetry, SCHEMA_VERSION};
+use tactus_core::robot::TaskSpace;
+use tactus_core::wire::messages::{TaskKind, Telemetry, SCHEMA_VERSION};
 
 /// The supervisor's own counters that go on the wire.
 #[derive(Debug, Default, Clone, Copy)]

@@ -5,9 +5,10 @@ use crate::LBR_JOINTS;
 use serde::Deserialize;
 use std::net::{IpAddr, SocketAddr};
 use std::path::Path;
-use tactus_core::config::{invalid, ConfigError, RobotConfig};
-use tactus_core::config_file::{fields_of, ConfigFile, Fields};
-use tactus_core::placement::CpuPlacement;
+use tactus_core::config::file::{fields_of, ConfigFile, Fields};
+use tactus_core::config::placement::CpuPlacement;
+use tactus_core::config::{invalid, ConfigError};
+use tactus_core::control::robot::RobotConfig;
 
 /// The sections of a robot config tactus-fri reads, with their fields; `[daemon]` and
 /// `[sim]` are the other programs'.

@@ -14,7 +14,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 use tactus_bus as bus;
-use tactus_core::messages::ServiceNames;
+use tactus_core::wire::messages::ServiceNames;
 use tactus_fri::config::{Force, FriConfig};
 use tactus_fri::relay::{Refusal, Relay};
 use tactus_fri::{socket, MAX_MESSAGE_BYTES};

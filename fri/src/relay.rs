@@ -17,7 +17,7 @@ use crate::messages::*;
 use crate::{joint_array, WireError, LBR_JOINTS};
 use std::net::SocketAddr;
 use tactus_core::latency::{host_stalled, LatencyStats};
-use tactus_core::messages::{
+use tactus_core::wire::messages::{
     JointCommand, LinkKind, LinkQuality, LinkSession, PlantState, RobotLinkStatus, PLANT_COMMANDED_Q, PLANT_HOLDING,
     SCHEMA_VERSION,
 };

@@ -5,7 +5,7 @@
 
 use prost::Message;
 use std::net::SocketAddr;
-use tactus_core::messages::{
+use tactus_core::wire::messages::{
     JointCommand, LinkKind, LinkQuality, LinkSession, PLANT_COMMANDED_Q, PLANT_HOLDING, SCHEMA_VERSION,
 };
 use tactus_core::{JointVector, KinematicsWorkspace};

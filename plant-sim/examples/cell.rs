@@ -2,7 +2,7 @@
 //! force error (true force, from `AFTER_TOUCH` after the touch) fell and how the errors of
 //! that window spread: `cargo run --release -p tactus-plant --example cell -- SCENARIO
 //! 'PLANT_KEY = VALUE;…' [EVERY ['CONTROLLER_KEY = VALUE;…' [SECONDS]]]`.
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 use tactus_plant::robustness;
 use tactus_plant::scenario::Runner;
 

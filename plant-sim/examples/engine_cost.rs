@@ -3,7 +3,7 @@
 //! wall time per period, its 99th percentile and the largest, and their share of the period
 //! (the largest is this host's worst stall as much as the engine's):
 //! `cargo run --release -p tactus-plant --features mujoco --example engine_cost`.
-use tactus_core::config::RobotConfig;
+use tactus_core::control::robot::RobotConfig;
 use tactus_core::{JointVector, KinematicsWorkspace};
 use tactus_plant::mujoco::MujocoPlant;
 use tactus_plant::plant::{EngineKind, PlantSettings, Surface};

@@ -1,6 +1,6 @@
 //! Joint rates and torques of one robustness cell over a time window: `cargo run --release
 //! -p tactus-plant --example joints -- SCENARIO 'KEY = VALUE' FROM TO [EVERY]`.
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 use tactus_plant::robustness;
 use tactus_plant::scenario::Runner;
 

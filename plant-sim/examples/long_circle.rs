@@ -4,7 +4,7 @@
 //! `cargo run --release -p tactus-plant --example long_circle -- ['KEY = VALUE' ...]`
 //! (controller keys, e.g. `'limit_avoidance_gain = 0.0'` to see the joint reach its limit;
 //! `SCENARIO=iiwa-point` for the point instead of the circle).
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 use tactus_plant::scenario::Runner;
 
 fn main() {
@@ -19,8 +19,8 @@ fn main() {
         let extra: toml::Table = toml::from_str(&kv).expect("KEY = VALUE");
         controller.extend(extra);
     }
-    let mut s =
-        tactus_core::scenario::Scenario::load_overridden(path, &controller, &toml::Table::new()).expect("scenario");
+    let mut s = tactus_core::config::scenario::Scenario::load_overridden(path, &controller, &toml::Table::new())
+        .expect("scenario");
     s.period = 0.001;
     s.duration = 40.0;
     let mut r = Runner::new(&s, Variant::Rnn).expect("runner");

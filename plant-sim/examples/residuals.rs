@@ -1,6 +1,6 @@
 //! Per-tick residuals of a scenario's run, in physical units: their distribution, and the
 //! first ticks' statuses. `cargo run --release -p tactus-plant --example residuals -- configs/scenarios/iiwa-point.toml [rnn|noopt|jmpi]`
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 use tactus_plant::scenario::{Runner, Scenario};
 
 fn main() {
@@ -22,13 +22,13 @@ fn main() {
                 s.status, s.residuals, s.iterations, s.residual, s.mode, s.fault
             );
         }
-        if s.t >= scenario.settle && s.status != tactus_core::messages::TickStatus::Tracking {
+        if s.t >= scenario.settle && s.status != tactus_core::wire::messages::TickStatus::Tracking {
             late.push((s.t, s.status));
         }
         rows.push(s.residuals);
     }
     println!("after settling, {} ticks not tracking: {:?}", late.len(), &late[..late.len().min(8)]);
-    let pct = |f: &dyn Fn(&tactus_core::controller::Residuals) -> f64, name: &str| {
+    let pct = |f: &dyn Fn(&tactus_core::control::controller::Residuals) -> f64, name: &str| {
         let mut v: Vec<f64> = rows.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
         let q = |p: f64| v[((v.len() - 1) as f64 * p) as usize];

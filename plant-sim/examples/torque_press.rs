@@ -1,7 +1,7 @@
 //! A press the torque limit forbids (40 N on the planar point asks ~12 N·m of joint 1):
 //! `cargo run --release -p tactus-plant --example torque_press -- 'stiffness = 1e5'`.
-use tactus_core::controller::Variant;
-use tactus_core::setpoint::ForceProfile;
+use tactus_core::control::controller::Variant;
+use tactus_core::control::setpoint::ForceProfile;
 use tactus_plant::scenario::Runner;
 
 fn main() {
@@ -15,7 +15,7 @@ fn main() {
     for k in 0..s.ticks() {
         let x = runner.tick().expect("tick");
         worst = worst.max(x.tau.amax());
-        if k % 2000 == 0 || x.fault != tactus_core::messages::Fault::None && k % 200 == 0 {
+        if k % 2000 == 0 || x.fault != tactus_core::wire::messages::Fault::None && k % 200 == 0 {
             println!(
                 "{:.3} F {:.2} τmax {:.3} (limit {limit}) {} {}",
                 x.t,

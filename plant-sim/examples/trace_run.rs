@@ -1,7 +1,7 @@
 //! Prints a scenario run tick by tick (time, mode, fault, true and measured pressing force,
 //! TCP, command norm): `cargo run --release -p tactus-plant --example trace_run -- FILE
 //! [--set KEY=VALUE]... [--plant KEY=VALUE]... [--every N]`.
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 use tactus_plant::scenario::{Runner, Scenario};
 
 fn main() {

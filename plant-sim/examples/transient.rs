@@ -1,7 +1,7 @@
 //! The iiwa circle's start: largest errors of the true pose and force from 1 s on, and the
 //! torque reduction, with `[controller]` overrides: `cargo run --release -p tactus-plant
 //! --example transient -- 'polish = true' 'max_self_motion_rate = 0.5'`.
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 use tactus_plant::scenario::{run, Scenario};
 
 fn main() {

@@ -3,8 +3,8 @@
 //! robot controller ([`crate::task`]) and the in-process runs ([`crate::scenario`]).
 
 use nalgebra::Vector3;
-use tactus_core::config::RobotConfig;
-use tactus_core::messages::PlantState;
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::wire::messages::PlantState;
 use tactus_core::JointVector;
 
 use crate::plant::{EngineKind, Plant, PlantSettings};

@@ -13,8 +13,9 @@
 //! leaves at the contact's). The sign: `τ_ext = J_pᵀ·F`, `F` the force the surface applies
 //! to the tool (tactus-fri's `external_torque_sign = "on-tool"`).
 
+use crate::config::SimConfig;
 use crate::engine::Engine;
-use crate::process::{SimConfig, SimError};
+use crate::process::SimError;
 use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;

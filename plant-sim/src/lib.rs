@@ -7,6 +7,7 @@
 //! scenarios run in-process ([`scenario`], [`report`]), and the robustness matrix
 //! ([`robustness`]).
 
+pub mod config;
 pub mod engine;
 pub mod fri_robot;
 #[cfg(feature = "mujoco")]

@@ -3,9 +3,9 @@
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use tactus_core::controller::Variant;
-use tactus_core::messages::TickRecord;
-use tactus_core::scenario::EngineKind;
+use tactus_core::config::scenario::EngineKind;
+use tactus_core::control::controller::Variant;
+use tactus_core::wire::messages::TickRecord;
 use tactus_plant::report;
 use tactus_plant::scenario::{run, run_traced, Run, Scenario};
 
@@ -40,7 +40,7 @@ struct Cli {
     /// Where the plant's loop runs, overriding `[sim] cpus`: `last`, `any`, or CPU numbers
     /// (`1`, `0,2`).
     #[arg(long, value_name = "PLACEMENT")]
-    cpus: Option<tactus_core::placement::CpuPlacement>,
+    cpus: Option<tactus_core::config::placement::CpuPlacement>,
     /// The plant's physics, overriding `[sim] engine`: `kinematic` or `mujoco` (a build
     /// with the `mujoco` feature).
     #[arg(long)]
@@ -186,8 +186,8 @@ struct ReproduceOutputs<'a> {
 fn scenario_description(scenario: &Scenario) -> String {
     let robot = &scenario.robot;
     let read = |p: &Path| std::fs::read_to_string(p).unwrap_or_default();
-    let description = tactus_core::description::Description {
-        schema: tactus_core::messages::SCHEMA_VERSION,
+    let description = tactus_core::wire::description::Description {
+        schema: tactus_core::wire::messages::SCHEMA_VERSION,
         instance: format!("reproduce:{}", scenario.name),
         config_generation: 0,
         config: read(&scenario.path),
@@ -205,7 +205,7 @@ fn scenario_description(scenario: &Scenario) -> String {
 /// and the other controllers' ticks of the same scenario on `/tactus/compare/<variant>/tick`
 /// (so one file plots ‖τ‖ with and without optimisation).
 fn write_recordings(scenario: &Scenario, runs: &[(Variant, Vec<TickRecord>)], dir: &Path) -> Result<(), String> {
-    use tactus_core::messages::{AcceptedOrder, RequestKind, WireSetpoint};
+    use tactus_core::wire::messages::{AcceptedOrder, RequestKind, WireSetpoint};
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let period_ns = (scenario.period * 1e9).round() as u64;
     let setpoint = WireSetpoint::encode(&scenario.setpoint);
@@ -217,7 +217,7 @@ fn write_recordings(scenario: &Scenario, runs: &[(Variant, Vec<TickRecord>)], di
         let mut recording = tactus_scope::Recording::create(&file, 100.0).map_err(named)?;
         recording.describe(&scenario_description(scenario), 0).map_err(named)?;
         let order = AcceptedOrder {
-            schema: tactus_core::messages::SCHEMA_VERSION,
+            schema: tactus_core::wire::messages::SCHEMA_VERSION,
             kind: RequestKind::Move.code(),
             generation: 1,
             time: 0.0,
@@ -333,7 +333,7 @@ fn plant_process(config: &Path, cli: &Cli) -> u8 {
     tactus_bus::install_termination_handlers();
     let outputs =
         tactus_plant::process::Outputs { trace: cli.trace.as_deref(), latency_report: cli.latency_report.as_deref() };
-    let cfg = match tactus_plant::process::SimConfig::load_on(config, cli.rate, cli.engine) {
+    let cfg = match tactus_plant::config::SimConfig::load_on(config, cli.rate, cli.engine) {
         Ok(mut c) => {
             if let Some(cpus) = &cli.cpus {
                 c.cpus = cpus.clone();
@@ -364,11 +364,11 @@ fn plant_process(config: &Path, cli: &Cli) -> u8 {
 
 /// `--check-config FILE`: a scenario file (it has a `setpoint`) or a robot config.
 fn check_config(path: &Path) -> u8 {
-    let is_scenario = tactus_core::config_file::ConfigFile::read(path).is_ok_and(|f| f.table.contains_key("setpoint"));
+    let is_scenario = tactus_core::config::file::ConfigFile::read(path).is_ok_and(|f| f.table.contains_key("setpoint"));
     let errors = if is_scenario {
         Scenario::load(path).err().map(|e| vec![e]).unwrap_or_default()
     } else {
-        tactus_plant::process::SimConfig::check(path, None).err().unwrap_or_default()
+        tactus_plant::config::SimConfig::check(path, None).err().unwrap_or_default()
     };
     if errors.is_empty() {
         println!("{}: valid", path.display());

@@ -32,8 +32,8 @@ use std::sync::Arc;
 
 use mujoco_rs::prelude::*;
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
-use tactus_core::config::RobotConfig;
-use tactus_core::messages::PlantState;
+use tactus_core::control::robot::RobotConfig;
+use tactus_core::wire::messages::PlantState;
 use tactus_core::JointVector;
 
 use crate::plant::{contact_geometry, CommandPath, Measured, PlantSettings, SensorChain, Surface};

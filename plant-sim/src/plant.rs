@@ -19,12 +19,12 @@
 //!   and low-pass filtered. Seeded and deterministic.
 
 use nalgebra::{Rotation3, Vector3};
-use tactus_core::config::TaskSpace;
-use tactus_core::messages::{PlantState, PLANT_COMMANDED_Q, PLANT_IN_CONTACT, PLANT_TRUE_FORCE};
-use tactus_core::scenario::MAX_PLANT_DELAY;
+use tactus_core::config::scenario::MAX_PLANT_DELAY;
+use tactus_core::robot::TaskSpace;
+use tactus_core::wire::messages::{PlantState, PLANT_COMMANDED_Q, PLANT_IN_CONTACT, PLANT_TRUE_FORCE};
 use tactus_core::{JointVector, KinematicsWorkspace, RobotModel};
 
-pub use tactus_core::scenario::{Dynamics, EngineKind, PlantSettings, Surface};
+pub use tactus_core::config::scenario::{Dynamics, EngineKind, PlantSettings, Surface};
 
 /// SplitMix64: small, seedable, reproducible across platforms.
 #[derive(Debug, Clone)]

@@ -3,7 +3,7 @@
 use crate::scenario::{Metrics, Run, Scenario};
 use plotters::prelude::*;
 use std::path::Path;
-use tactus_core::controller::Variant;
+use tactus_core::control::controller::Variant;
 
 /// Relative reduction of `j_tau` of `m` against the `noopt` run of the same scenario.
 pub fn reduction(m: &Metrics, runs: &[Run]) -> Option<f64> {

@@ -8,10 +8,10 @@
 //! at a time from a base of 1e4 N/m (10× the model) with no delay, noise, lag or friction.
 
 use crate::scenario::{limit_violations, touch_to_settle, Runner, Sample};
+use tactus_core::config::scenario::Scenario;
 use tactus_core::config::ConfigError;
-use tactus_core::controller::Variant;
-use tactus_core::messages::Mode;
-use tactus_core::scenario::Scenario;
+use tactus_core::control::controller::Variant;
+use tactus_core::wire::messages::Mode;
 
 /// The scenarios of the matrix.
 pub const SCENARIOS: [&str; 4] = ["iiwa-point", "iiwa-circle", "planar-point", "planar-line"];
@@ -158,7 +158,7 @@ pub fn scenario_on(
     s.duration = DURATION;
     // On the engine the robot's config knows its servos, as an iiwa's does its joint
     // impedance: the controller is told the plant's stiffness unless the cell says otherwise.
-    if s.plant.engine == tactus_core::scenario::EngineKind::Mujoco {
+    if s.plant.engine == tactus_core::config::scenario::EngineKind::Mujoco {
         if !set.contains_key("servo_stiffness") {
             s.controller.servo_stiffness = s.plant.servo_stiffness;
         }
@@ -177,7 +177,9 @@ pub fn run_cell(s: &Scenario, cell: &str) -> Result<CellFigures, ConfigError> {
     let mut detected = None;
     for k in 0..s.ticks() {
         trace.push(runner.tick()?);
-        if detected.is_none() && runner.task().controller().contact().phase() == tactus_core::messages::Phase::Contact {
+        if detected.is_none()
+            && runner.task().controller().contact().phase() == tactus_core::wire::messages::Phase::Contact
+        {
             detected = Some(k);
         }
     }
@@ -322,7 +324,7 @@ pub fn matrix(
     phases: usize,
     set: &toml::Table,
     duration: f64,
-    engine: tactus_core::scenario::EngineKind,
+    engine: tactus_core::config::scenario::EngineKind,
 ) -> Result<Vec<CellFigures>, ConfigError> {
     if !(duration.is_finite() && duration > AFTER_TOUCH && duration <= 3600.0) {
         return Err(tactus_core::config::invalid(
@@ -332,7 +334,7 @@ pub fn matrix(
             format!("must lie in ({AFTER_TOUCH}, 3600] s"),
         ));
     }
-    let on_engine = engine == tactus_core::scenario::EngineKind::Mujoco;
+    let on_engine = engine == tactus_core::config::scenario::EngineKind::Mujoco;
     let (base, cells): (&str, &[(&str, &str)]) = if on_engine { (ENGINE_BASE, &ENGINE_CELLS) } else { (BASE, &CELLS) };
     let scenarios: Vec<(&str, f64, &str)> =
         if on_engine { ENGINE_SCENARIOS.to_vec() } else { SCENARIOS.iter().map(|n| (*n, 0.0, *n)).collect() };

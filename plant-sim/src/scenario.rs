@@ -1,19 +1,20 @@
 //! The paper's scenarios run in-process and deterministically: the daemon's control task
 //! against the plant, one tick per plant step. The scenario files themselves are
-//! `tactus_core::scenario`.
+//! `tactus_core::config::scenario`.
 //!
 //! Every figure is judged on what the plant really did (the true force and pose), beside
 //! what the sensor said.
 
 use crate::engine::Engine;
 use nalgebra::Vector3;
-use tactus_core::config::{invalid, ConfigError, TaskSpace};
-use tactus_core::controller::{Residuals, Variant};
-use tactus_core::messages::{Fault, Mode, TickStatus};
+use tactus_core::config::{invalid, ConfigError};
+use tactus_core::control::controller::{Residuals, Variant};
+use tactus_core::robot::TaskSpace;
 use tactus_core::task::{ControlTask, Order, OrderKind, OrderOutcome, TaskSettings};
+use tactus_core::wire::messages::{Fault, Mode, TickStatus};
 use tactus_core::JointVector;
 
-pub use tactus_core::scenario::{PaperFigures, PlantSection, Scenario};
+pub use tactus_core::config::scenario::{PaperFigures, PlantSection, Scenario};
 
 /// One tick of a run.
 #[derive(Debug, Clone, Copy)]
@@ -187,7 +188,7 @@ impl Runner {
             ticks: 0,
             time: 0.0,
             path: scenario.path.clone(),
-            scenario_planar: robot.task == tactus_core::config::TaskSpace::Planar,
+            scenario_planar: robot.task == tactus_core::robot::TaskSpace::Planar,
         })
     }
 
@@ -303,7 +304,7 @@ pub(crate) fn touch_to_settle(trace: &[Sample], touch: f64) -> Option<f64> {
 /// worst break.
 pub(crate) fn limit_violations(
     trace: &[Sample],
-    limits: &tactus_core::config::JointLimits,
+    limits: &tactus_core::control::robot::JointLimits,
     n: usize,
 ) -> (usize, Option<Violation>) {
     let mut violations = 0;
@@ -342,7 +343,7 @@ pub fn run(scenario: &Scenario, variant: Variant) -> Result<Run, ConfigError> {
 pub fn run_traced(
     scenario: &Scenario,
     variant: Variant,
-    on_tick: &mut dyn FnMut(&tactus_core::messages::TickRecord),
+    on_tick: &mut dyn FnMut(&tactus_core::wire::messages::TickRecord),
 ) -> Result<Run, ConfigError> {
     let mut runner = Runner::new(scenario, variant)?;
     let n = scenario.robot.model.dof();

@@ -7,10 +7,10 @@
 //! arm by one period. Allocation-free after [`PlantTask::new`]; `process.rs` only does the
 //! plumbing (clock, iceoryx2, signals, logs) around it.
 
+use crate::config::SimConfig;
 use crate::engine::{Engine, EngineError};
-use crate::process::SimConfig;
 use tactus_core::latency::LatencyStats;
-use tactus_core::messages::{JointCommand, PlantState, PLANT_HOLDING, PLANT_LOCKSTEP, SCHEMA_VERSION};
+use tactus_core::wire::messages::{JointCommand, PlantState, PLANT_HOLDING, PLANT_LOCKSTEP, SCHEMA_VERSION};
 use tactus_core::{JointVector, MAX_JOINTS};
 
 /// What a command seen on the board meant.

@@ -5,9 +5,9 @@
 
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::controller::Variant;
-use tactus_core::messages::{Fault, Mode};
+use tactus_core::control::controller::Variant;
 use tactus_core::task::OrderKind;
+use tactus_core::wire::messages::{Fault, Mode};
 use tactus_plant::scenario::{Runner, Sample, Scenario};
 
 fn scenario(name: &str, surface: &str, bandwidth: f64) -> Scenario {

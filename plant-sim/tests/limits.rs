@@ -1,8 +1,8 @@
 //! The daemon's controller on a long circle: the torque optimisation keeps the iiwa's
 //! joints off their angle limits, so the tool stays on its path turn after turn.
 
-use tactus_core::controller::Variant;
-use tactus_core::scenario::Scenario;
+use tactus_core::config::scenario::Scenario;
+use tactus_core::control::controller::Variant;
 use tactus_plant::scenario::Runner;
 
 /// The paper's iiwa circle with the daemon's `[controller]` (configs/iiwa7.toml) and

@@ -4,7 +4,7 @@
 #![cfg(feature = "mujoco")]
 
 use std::path::PathBuf;
-use tactus_core::config::RobotConfig;
+use tactus_core::control::robot::RobotConfig;
 use tactus_core::{JointVector, KinematicsWorkspace};
 use tactus_plant::mujoco::MujocoPlant;
 use tactus_plant::plant::{EngineKind, PlantSettings, Surface};

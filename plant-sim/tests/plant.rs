@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::config::RobotConfig;
+use tactus_core::control::robot::RobotConfig;
 use tactus_core::JointVector;
 use tactus_plant::plant::{Plant, PlantSettings, Surface};
 

@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
-use tactus_core::controller::Variant;
-use tactus_core::setpoint::ForceProfile;
+use tactus_core::control::controller::Variant;
+use tactus_core::control::setpoint::ForceProfile;
 use tactus_core::KinematicsWorkspace;
 use tactus_plant::scenario::{run, Metrics, Scenario};
 

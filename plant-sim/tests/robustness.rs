@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
-use tactus_core::scenario::EngineKind;
+use tactus_core::config::scenario::EngineKind;
 use tactus_plant::robustness::{matrix, targets_missed, CellFigures, CELLS, DURATION, SCENARIOS};
 
 fn cells() -> &'static Vec<CellFigures> {
@@ -78,8 +78,8 @@ fn the_learned_stiffness_is_the_surfaces_on_a_still_point() {
 
 #[test]
 fn a_force_past_the_torque_limit_stops_at_the_limit_on_a_stiff_surface() {
-    use tactus_core::controller::Variant;
-    use tactus_core::setpoint::ForceProfile;
+    use tactus_core::control::controller::Variant;
+    use tactus_core::control::setpoint::ForceProfile;
     use tactus_plant::scenario::Runner;
     // 40 N on the planar point asks joint 1 for about 12 N·m of contact torque, past its
     // 10 N·m: the press stops where the limits allow (less the rows' 2% margin), no reflex.
@@ -109,8 +109,8 @@ fn a_force_past_the_torque_limit_stops_at_the_limit_on_a_stiff_surface() {
 
 #[test]
 fn an_approach_halting_on_a_stiff_surface_stops_the_arm_where_it_touched() {
-    use tactus_core::contact::ContactEvent;
-    use tactus_core::controller::Variant;
+    use tactus_core::control::contact::ContactEvent;
+    use tactus_core::control::controller::Variant;
     use tactus_plant::scenario::Runner;
     // The planar line presses 1 N at 1 kHz; under 300/s servos the arm's pose trails its
     // set-point by v/300 (2.7 µm at 0.8 mm/s, 2.7 N on 1e6 N/m; 1.3 µm at the shipped 0.4). The halt takes that
@@ -150,9 +150,9 @@ fn an_approach_halting_on_a_stiff_surface_stops_the_arm_where_it_touched() {
 
 #[test]
 fn a_torque_limit_lowered_under_a_press_fires_the_reflex_and_the_arm_really_retreats() {
-    use tactus_core::controller::Variant;
-    use tactus_core::messages::Fault;
-    use tactus_core::setpoint::ForceProfile;
+    use tactus_core::control::controller::Variant;
+    use tactus_core::control::setpoint::ForceProfile;
+    use tactus_core::wire::messages::Fault;
     use tactus_plant::scenario::Runner;
     // 25 N on the planar point (about 7.5 N·m on joint 1), then a reload lowers the torque
     // limit to 6 N·m: the reflex fires at once and must really retreat, along the normal only
@@ -235,8 +235,8 @@ fn on_a_soft_surface_the_touch_speeds_up_once_the_force_rises() {
 
 #[test]
 fn the_path_waits_for_the_contact_and_runs_from_where_the_tool_touched() {
-    use tactus_core::controller::Variant;
-    use tactus_core::messages::Phase;
+    use tactus_core::control::controller::Variant;
+    use tactus_core::wire::messages::Phase;
     use tactus_plant::scenario::Runner;
     // The planar line slides at up to 5 cm/s (from rest: 1.2 cm in its first second); with the guarded touch-down its clock stands
     // still until the dwell at the touch ends, so the tool comes down where the path starts
@@ -286,8 +286,8 @@ fn the_path_waits_for_the_contact_and_runs_from_where_the_tool_touched() {
 
 #[test]
 fn a_hard_touch_at_the_torque_rows_bound_is_met_by_holding_still_not_by_a_posture_swing() {
-    use tactus_core::contact::ContactEvent;
-    use tactus_core::controller::Variant;
+    use tactus_core::control::contact::ContactEvent;
+    use tactus_core::control::controller::Variant;
     use tactus_plant::scenario::Runner;
     // The iiwa point on the rigid table at the matrix's phase: the touch reads 23.6 N with
     // joint 2 at its torque rows' bound. Rows that took the prior 1000 N/m (or none) for
@@ -319,7 +319,7 @@ fn a_hard_touch_at_the_torque_rows_bound_is_met_by_holding_still_not_by_a_postur
 
 #[test]
 fn a_velocity_lag_is_not_taken_for_a_state_delay_and_a_delay_still_is() {
-    use tactus_core::controller::Variant;
+    use tactus_core::control::controller::Variant;
     use tactus_plant::scenario::Runner;
     // A first-order lag of τ is exactly a delay of τ for a command that changes linearly
     // (the approach at constant speed): the 20 ms lag read as two periods there, and kept,

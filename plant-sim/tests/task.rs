@@ -3,9 +3,9 @@
 //! commands, lockstep repeats.
 
 use std::path::PathBuf;
-use tactus_core::messages::{JointCommand, PLANT_HOLDING, PLANT_LOCKSTEP, SCHEMA_VERSION};
+use tactus_core::wire::messages::{JointCommand, PLANT_HOLDING, PLANT_LOCKSTEP, SCHEMA_VERSION};
 use tactus_core::JointVector;
-use tactus_plant::process::SimConfig;
+use tactus_plant::config::SimConfig;
 use tactus_plant::task::{PlantTask, Receipt};
 
 const PERIOD_NS: u64 = 1_000_000;

@@ -1,7 +1,7 @@
 """Tactus from Python: set trajectory and force targets, read status, stream telemetry.
 
 Talks to ``tactusd`` through the same iceoryx2 shared-memory services as the ``tactus``
-command line, with the same messages (``core/src/messages.rs``, described in
+command line, with the same messages (``core/src/wire/messages.rs``, described in
 ``wire.json`` and checked against ctypes' layout at import)::
 
     from tactus import Tactus

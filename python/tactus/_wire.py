@@ -1,6 +1,6 @@
 """The wire messages as ctypes structures, built from ``wire.json``.
 
-``wire.json`` is generated from ``core/src/messages.rs`` by the Rust test
+``wire.json`` is generated from ``core/src/wire/messages.rs`` by the Rust test
 ``core/tests/wire_layout.rs`` (which fails when the file is stale). Here each message
 becomes a ``ctypes.Structure`` with its pinned iceoryx2 type name, and ctypes' own layout
 of it (size, alignment, every field's offset) is checked against the description: a

@@ -29,7 +29,7 @@ use nalgebra::{Isometry3, Rotation3, UnitQuaternion, Vector3};
 use serde_json::{json, Value};
 use std::collections::VecDeque;
 use std::sync::Arc;
-use tactus_core::messages::{
+use tactus_core::wire::messages::{
     AcceptedOrder, Fault, Mode, Phase, RequestKind, Telemetry, TickRecord, TickStatus, WireSetpoint, PLANT_TRUE_FORCE,
 };
 use tactus_core::RobotModel;
@@ -65,7 +65,7 @@ pub mod topics {
 
 /// The daemon's description as published on its description service (JSON), defined
 /// in `tactus-core` for both sides.
-pub use tactus_core::description::Description;
+pub use tactus_core::wire::description::Description;
 
 /// Why the channels could not be made or fed.
 #[derive(Debug, thiserror::Error)]

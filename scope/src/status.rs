@@ -2,7 +2,7 @@
 //! Python client's `Status` mirrors key by key, and what `tactus-bridge` answers a remote
 //! status query with.
 
-use tactus_core::messages::{Fault, Mode, Phase, RobotLinkStatus, TaskKind, Telemetry, TickStatus};
+use tactus_core::wire::messages::{Fault, Mode, Phase, RobotLinkStatus, TaskKind, Telemetry, TickStatus};
 
 /// ns → µs.
 fn us(ns: u64) -> f64 {

@@ -2,7 +2,7 @@
 //! fields that exist: a renamed topic or tick field breaks this test, not a user's panel.
 
 use serde_json::Value;
-use tactus_core::messages::TickRecord;
+use tactus_core::wire::messages::TickRecord;
 use tactus_scope::channels::{tick_json, topics};
 
 fn strings<'a>(v: &'a Value, out: &mut Vec<(&'a str, &'a str)>) {

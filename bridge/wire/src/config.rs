@@ -196,7 +196,7 @@ impl BridgeConfig {
             ));
         }
         for i in &raw.bridge.instances {
-            if tactus_core::messages::ServiceNames::for_instance(i).is_err() {
+            if tactus_core::wire::messages::ServiceNames::for_instance(i).is_err() {
                 return Err(bad(
                     "bridge.instances",
                     format!("{i:?}"),

@@ -18,8 +18,8 @@ use crate::config::RemoteConfig;
 use serde::Deserialize;
 use std::collections::HashMap;
 use std::time::Instant;
-use tactus_core::messages::RequestKind;
-use tactus_core::setpoint::{ForceProfile, Setpoint};
+use tactus_core::control::setpoint::{ForceProfile, Setpoint};
+use tactus_core::wire::messages::RequestKind;
 
 #[derive(Debug, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]

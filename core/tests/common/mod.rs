@@ -3,7 +3,7 @@
 
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::config::RobotConfig;
+use tactus_core::control::robot::RobotConfig;
 
 /// Path of a file in the repository's `configs/` directory.
 pub fn config_path(name: &str) -> PathBuf {
@@ -20,9 +20,9 @@ pub mod setpoints;
 /// The paper's controller settings: the force law from the first tick, kf fixed, no sensor
 /// filter (the torque-rate rows of eq. 18 as printed, with Fd).
 #[allow(dead_code)]
-pub fn paper_settings() -> tactus_core::controller::ControllerSettings {
-    use tactus_core::contact::{StiffnessMode, TouchDown};
-    use tactus_core::controller::ControllerSection;
+pub fn paper_settings() -> tactus_core::control::controller::ControllerSettings {
+    use tactus_core::config::controller::ControllerSection;
+    use tactus_core::control::contact::{StiffnessMode, TouchDown};
     let section = ControllerSection {
         touch_down: TouchDown::ForceLaw,
         stiffness_mode: StiffnessMode::Fixed,
@@ -34,7 +34,7 @@ pub fn paper_settings() -> tactus_core::controller::ControllerSettings {
         limit_avoidance_gain: 0.0,
         torque_margin: 0.0,
         force_integral_gain: 0.0,
-        joint_reference: tactus_core::controller::JointReference::Measured,
+        joint_reference: tactus_core::control::controller::JointReference::Measured,
         ..ControllerSection::default()
     };
     section.validate(std::path::Path::new("<paper>")).expect("valid")

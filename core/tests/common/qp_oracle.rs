@@ -4,7 +4,7 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use tactus_core::network::TickProblem;
+use tactus_core::control::network::TickProblem;
 use tactus_core::JointVector;
 
 /// Clarabel's answer.

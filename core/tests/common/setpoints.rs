@@ -1,7 +1,7 @@
 //! One of every set-point path and force profile, shared by the set-point and wire tests.
 #![allow(dead_code)]
 
-use tactus_core::setpoint::{ForceProfile, Path};
+use tactus_core::control::setpoint::{ForceProfile, Path};
 
 /// Every path kind, arcs both convex and concave and in two planes. Durations (s): line
 /// 2.0, arcs 4.0, 3.0 and 15.0 (kinks of the timing sit at those local times).

@@ -4,35 +4,22 @@
 //! the limits the controller enforces. Values are rejected, never clamped; every
 //! error names the file, the field, the value and the rule it breaks.
 
-use crate::kinematics::JointVector;
-use crate::model::{ModelError, RobotModel, MAX_JOINTS};
-use crate::workspace::{CellBox, Workspace};
+pub mod controller;
+pub mod error;
+pub mod faults;
+pub mod file;
+pub mod placement;
+pub mod scenario;
+
+pub use error::{invalid, parse_toml, read_text, ConfigError};
+
+use crate::control::robot::{JointLimits, RobotConfig};
+use crate::control::workspace::{CellBox, Workspace};
+use crate::robot::kinematics::JointVector;
+use crate::robot::model::{RobotModel, MAX_JOINTS};
+use crate::robot::TaskSpace;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-
-/// Which task rows the controller has.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum TaskSpace {
-    /// Planar arm: TCP x and y in the base frame (2 rows), no orientation.
-    Planar,
-    /// Spatial arm: TCP position (3 rows) and orientation (3 rows).
-    Spatial,
-}
-
-impl TaskSpace {
-    /// Number of position rows `mp`.
-    pub fn position_rows(self) -> usize {
-        match self {
-            TaskSpace::Planar => 2,
-            TaskSpace::Spatial => 3,
-        }
-    }
-    /// True when orientation rows are part of the task.
-    pub fn has_orientation(self) -> bool {
-        matches!(self, TaskSpace::Spatial)
-    }
-}
 
 /// A scalar for every joint, or one value per joint.
 #[derive(Debug, Clone, Deserialize)]
@@ -96,126 +83,6 @@ fn default_max_force() -> f64 {
     DEFAULT_MAX_FORCE
 }
 
-/// Limits the controller enforces, per joint; entries past `dof` are zero.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct JointLimits {
-    /// θmin, rad.
-    pub position_min: JointVector,
-    /// θmax, rad.
-    pub position_max: JointVector,
-    /// θ̇min, rad/s.
-    pub velocity_min: JointVector,
-    /// θ̇max, rad/s.
-    pub velocity_max: JointVector,
-    /// τmin, N·m.
-    pub torque_min: JointVector,
-    /// τmax, N·m.
-    pub torque_max: JointVector,
-    /// Hard limit on the measured contact force ‖F‖, N (not per joint): the reflex's.
-    pub max_force: f64,
-    /// Where the TCP can and may go: the arm's reach and `[limits] workspace`.
-    pub workspace: Workspace,
-}
-
-/// Why a config file was rejected.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read config file {path}: {source}")]
-    Io {
-        /// File path.
-        path: String,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// The file is not valid TOML or does not match the schema.
-    #[error("{path}: {message}")]
-    Syntax {
-        /// File path.
-        path: String,
-        /// Parser message with line and column.
-        message: String,
-    },
-    /// A value breaks a rule.
-    #[error("{path}: `{field}` = {value}: {rule}")]
-    Invalid {
-        /// File path.
-        path: String,
-        /// Dotted field name.
-        field: String,
-        /// The value as written.
-        value: String,
-        /// The rule it breaks.
-        rule: String,
-    },
-    /// Names the file's kind does not know (misspelt sections or keys), all of them.
-    #[error("{}", errors.join("\n"))]
-    Unknown {
-        /// One line per unknown name, with the nearest valid one.
-        errors: Vec<String>,
-    },
-    /// A section the file must have is missing.
-    #[error("{path}: missing section [{section}]")]
-    Missing {
-        /// File path.
-        path: String,
-        /// The section.
-        section: &'static str,
-    },
-    /// The URDF named by the config could not be turned into a model.
-    #[error("{path}: robot model {urdf}: {source}")]
-    Model {
-        /// Config file path.
-        path: String,
-        /// URDF path as resolved.
-        urdf: String,
-        /// Why the model was rejected.
-        source: ModelError,
-    },
-}
-
-/// A validated robot: model, task rows and limits.
-#[derive(Debug, Clone)]
-pub struct RobotConfig {
-    /// Path of the config file it came from.
-    pub path: PathBuf,
-    /// The URDF path, resolved against the config file's directory.
-    pub urdf_path: PathBuf,
-    /// The kinematic model.
-    pub model: RobotModel,
-    /// Task rows.
-    pub task: TaskSpace,
-    /// Controller limits.
-    pub limits: JointLimits,
-    /// Accepted but noteworthy facts, e.g. a controller limit above the URDF's.
-    pub warnings: Vec<String>,
-}
-
-/// Parses a TOML document into `T`, mapping errors to [`ConfigError::Syntax`].
-pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| ConfigError::Syntax { path: path.display().to_string(), message: e.to_string() })
-}
-
-/// Reads a file into a string, mapping errors to [`ConfigError::Io`].
-pub fn read_text(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.display().to_string(), source })
-}
-
-/// Rule check helper: `Err(ConfigError::Invalid)` naming `field`, `value` and `rule`.
-pub fn invalid(
-    path: &Path,
-    field: impl Into<String>,
-    value: impl std::fmt::Display,
-    rule: impl Into<String>,
-) -> ConfigError {
-    ConfigError::Invalid {
-        path: path.display().to_string(),
-        field: field.into(),
-        value: value.to_string(),
-        rule: rule.into(),
-    }
-}
-
 /// Expands a [`PerJoint`] into `n` values, each finite and strictly positive.
 fn expand_positive(path: &Path, field: &str, v: &PerJoint, n: usize) -> Result<JointVector, ConfigError> {
     let mut out = JointVector::zeros();
@@ -244,27 +111,27 @@ fn expand_positive(path: &Path, field: &str, v: &PerJoint, n: usize) -> Result<J
 
 /// The tables of a robot config every program reads: `[robot]`, `[limits]` and
 /// `[controller]`, with the fields of each. Programs add the sections they own.
-pub const ROBOT_TABLES: [(&str, Option<crate::config_file::Fields>); 3] = [
-    ("robot", Some(crate::config_file::fields_of::<RobotSection>)),
-    ("limits", Some(crate::config_file::fields_of::<LimitsSection>)),
-    ("controller", Some(crate::config_file::fields_of::<crate::controller::ControllerSection>)),
+pub const ROBOT_TABLES: [(&str, Option<crate::config::file::Fields>); 3] = [
+    ("robot", Some(crate::config::file::fields_of::<RobotSection>)),
+    ("limits", Some(crate::config::file::fields_of::<LimitsSection>)),
+    ("controller", Some(crate::config::file::fields_of::<crate::config::controller::ControllerSection>)),
 ];
 
 /// [`ROBOT_TABLES`] and the sections of the daemon and the simulator, known by name only:
 /// for a reader of the robot part (a scenario, `tactus model`), which checks those three.
-pub const ROBOT_TABLES_AND_OTHERS: [(&str, Option<crate::config_file::Fields>); 6] =
+pub const ROBOT_TABLES_AND_OTHERS: [(&str, Option<crate::config::file::Fields>); 6] =
     [ROBOT_TABLES[0], ROBOT_TABLES[1], ROBOT_TABLES[2], ("sim", None), ("daemon", None), ("fri", None)];
 
 impl RobotConfig {
     /// Loads and validates the robot part of the config file at `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let file = crate::config_file::ConfigFile::read(path)?;
+        let file = crate::config::file::ConfigFile::read(path)?;
         file.check_names(&ROBOT_TABLES_AND_OTHERS)?;
         Self::from_file(&file)
     }
 
     /// Validates the `[robot]` and `[limits]` sections of a file already read.
-    pub fn from_file(file: &crate::config_file::ConfigFile) -> Result<Self, ConfigError> {
+    pub fn from_file(file: &crate::config::file::ConfigFile) -> Result<Self, ConfigError> {
         let missing = |section| ConfigError::Missing { path: file.path.display().to_string(), section };
         let robot: RobotSection = file.section("robot")?.ok_or_else(|| missing("robot"))?;
         let limits: LimitsSection = file.section("limits")?.ok_or_else(|| missing("limits"))?;

@@ -12,8 +12,8 @@
 //!
 //! Real-time safe: fixed-size arithmetic, no allocation.
 
-use crate::config::JointLimits;
-use crate::kinematics::JointVector;
+use crate::control::robot::JointLimits;
+use crate::robot::kinematics::JointVector;
 
 /// Applies the guard to `omega` (rad/s) for joint angles `q` (rad) over one `period` (s);
 /// returns how many joints it changed (0: the command passed untouched).

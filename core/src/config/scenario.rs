@@ -3,10 +3,12 @@
 //! Validated once here; `tactus-sim reproduce` runs them, `tactus scenario run` and
 //! `tactus demo` send their set-points to a daemon.
 
-use crate::config::{invalid, ConfigError, RobotConfig};
-use crate::config_file::{fields_of, nearest, ConfigFile, Schema};
-use crate::controller::{ControllerSection, Variant};
-use crate::setpoint::Setpoint;
+use crate::config::controller::ControllerSection;
+use crate::config::file::{fields_of, nearest, ConfigFile, Schema};
+use crate::config::{invalid, ConfigError};
+use crate::control::controller::Variant;
+use crate::control::robot::RobotConfig;
+use crate::control::setpoint::Setpoint;
 use crate::JointVector;
 use nalgebra::Vector3;
 use serde::Deserialize;

@@ -8,9 +8,12 @@
 //! Units: s, ns, rad, rad/s, m, N, N·m; vectors in the robot's base frame. Joint arrays
 //! hold [`MAX_JOINTS`] entries; entries past `dof` are zero.
 
-use crate::model::MAX_JOINTS;
-use crate::setpoint::{ForceProfile, Path, Setpoint};
-pub use crate::workspace::ROBOT_NAME_LEN;
+use crate::codes::wire_enum;
+pub use crate::control::contact::Phase;
+pub use crate::control::controller::TickStatus;
+use crate::control::setpoint::{ForceProfile, Path, Setpoint};
+pub use crate::control::workspace::ROBOT_NAME_LEN;
+use crate::robot::model::MAX_JOINTS;
 use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
@@ -29,36 +32,6 @@ pub const PLANT_TRUE_FORCE: u32 = 8;
 /// [`PlantState::flags`]: [`PlantState::q_commanded`] holds the joint position servos'
 /// set-point (KUKA FRI reports it beside the measured angles as the commanded position).
 pub const PLANT_COMMANDED_Q: u32 = 16;
-
-/// A `Copy` enum carried on the wire as a `u32`: each variant with its code and name,
-/// written once. Generates `ALL`, `code`, `from_code` (which refuses unknown codes: a value
-/// from another process is decoded, never transmuted) and `name`.
-macro_rules! wire_enum {
-    ($(#[$m:meta])* $vis:vis enum $name:ident {
-        $($(#[$vm:meta])* $variant:ident = $code:literal => $text:literal,)+
-    }) => {
-        $(#[$m])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-        $vis enum $name { $($(#[$vm])* $variant,)+ }
-
-        impl $name {
-            /// Every variant, in code order.
-            pub const ALL: &'static [$name] = &[$($name::$variant,)+];
-            /// Wire code.
-            pub const fn code(self) -> u32 {
-                match self { $($name::$variant => $code,)+ }
-            }
-            /// From a wire code; `None` for a code this build does not know.
-            pub fn from_code(c: u32) -> Option<Self> {
-                match c { $($code => Some($name::$variant),)+ _ => None }
-            }
-            /// Name, as in `status --json` and the logs.
-            pub const fn name(self) -> &'static str {
-                match self { $($name::$variant => $text,)+ }
-            }
-        }
-    };
-}
 
 wire_enum! {
     /// [`RobotLinkStatus::kind`]: what publishes the plant state.
@@ -302,7 +275,7 @@ impl JointCommand {
 }
 
 wire_enum! {
-    /// The robot's task on the wire ([`crate::config::TaskSpace`]): how many coordinates a
+    /// The robot's task on the wire ([`crate::robot::TaskSpace`]): how many coordinates a
     /// point takes.
     pub enum TaskKind {
         /// TCP position x, y, z and orientation.
@@ -312,11 +285,11 @@ wire_enum! {
     }
 }
 
-impl From<crate::config::TaskSpace> for TaskKind {
-    fn from(task: crate::config::TaskSpace) -> Self {
+impl From<crate::robot::TaskSpace> for TaskKind {
+    fn from(task: crate::robot::TaskSpace) -> Self {
         match task {
-            crate::config::TaskSpace::Spatial => TaskKind::Spatial,
-            crate::config::TaskSpace::Planar => TaskKind::Planar,
+            crate::robot::TaskSpace::Spatial => TaskKind::Spatial,
+            crate::robot::TaskSpace::Planar => TaskKind::Planar,
         }
     }
 }
@@ -366,49 +339,6 @@ impl Fault {
     /// The fault's name, `None` for no fault (`null` in `status --json`).
     pub fn label(self) -> Option<&'static str> {
         (self != Fault::None).then(|| self.name())
-    }
-}
-
-wire_enum! {
-    /// Where the tool is in meeting the surface ([`crate::contact`]).
-    pub enum Phase {
-        /// No force asked for (or not controlling): no touch-down in progress.
-        Free = 0 => "free",
-        /// Moving towards the surface, not yet touching.
-        Approach = 1 => "approach",
-        /// Touching: the force law runs.
-        Contact = 2 => "contact",
-        /// Contact was lost while pressing: searching along the normal.
-        Lost = 3 => "lost",
-    }
-}
-
-wire_enum! {
-    /// What a controller tick's command is worth, judged in physical units
-    /// ([`crate::controller::Residuals`] against `[controller]` tolerances).
-    pub enum TickStatus {
-        /// No controller tick yet (or not controlling).
-        None = 0 => "none",
-        /// The command meets the task rows and every constraint within the tolerances
-        /// (the torque optimum may still be improving: it is a slower, secondary goal).
-        Tracking = 1 => "tracking",
-        /// The step budget ran out with a residual outside the tolerances.
-        Unconverged = 2 => "unconverged",
-        /// No command meets every constraint; the command is the safe fallback (no motion
-        /// along the surface, a retreat along the normal if the force law asks for one).
-        Infeasible = 3 => "infeasible",
-        /// The input or the network's result was not finite; the command is zero.
-        NonFinite = 4 => "non-finite",
-        /// The task asks for more speed than the joint box allows; the command keeps every
-        /// constraint and comes as close to the task as it can.
-        Saturated = 5 => "saturated",
-    }
-}
-
-impl TickStatus {
-    /// Name of a wire code; `none` for a code this build does not know.
-    pub fn name_of(code: u32) -> &'static str {
-        TickStatus::from_code(code).map_or("none", TickStatus::name)
     }
 }
 

@@ -1,6 +1,6 @@
 //! What a daemon (or a reproduction) says about itself to recorders and views: the config
 //! file in force and the robot's URDF. Published as JSON on the description service
-//! ([`crate::messages::ServiceNames::description`]) and read back by `tactus-scope`;
+//! ([`crate::wire::messages::ServiceNames::description`]) and read back by `tactus-scope`;
 //! defined once here for both sides.
 
 use serde::{Deserialize, Serialize};
@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 /// A run's description.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Description {
-    /// Wire schema ([`crate::messages::SCHEMA_VERSION`]).
+    /// Wire schema ([`crate::wire::messages::SCHEMA_VERSION`]).
     pub schema: u32,
     /// Instance name (`reproduce:<scenario>` for a reproduction).
     pub instance: String,

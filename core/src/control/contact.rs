@@ -28,8 +28,22 @@
 //! later reading; a free-space reading beyond `max_free_force` refuses to press
 //! ([`ContactEvent::SensorLoaded`]). Everything is `Copy` and fixed-size: real-time safe.
 
-use crate::messages::Phase;
+use crate::codes::wire_enum;
 use nalgebra::{Matrix4, Vector2, Vector3, Vector4};
+
+wire_enum! {
+    /// Where the tool is in meeting the surface ([`crate::control::contact`]).
+    pub enum Phase {
+        /// No force asked for (or not controlling): no touch-down in progress.
+        Free = 0 => "free",
+        /// Moving towards the surface, not yet touching.
+        Approach = 1 => "approach",
+        /// Touching: the force law runs.
+        Contact = 2 => "contact",
+        /// Contact was lost while pressing: searching along the normal.
+        Lost = 3 => "lost",
+    }
+}
 
 /// How the tool meets the surface.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]

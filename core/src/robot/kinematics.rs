@@ -4,7 +4,7 @@
 //! [`JointVector`]s of length [`MAX_JOINTS`]; entries beyond the model's `dof()` are
 //! ignored on input and left at zero on output, so the same buffers serve every robot.
 
-use crate::model::{JointKind, RobotModel, MAX_JOINTS};
+use crate::robot::model::{JointKind, RobotModel, MAX_JOINTS};
 use nalgebra::{IsometryMatrix3, Rotation3, SMatrix, SVector, Translation3, Vector3};
 
 /// Joint-space vector (rad or m per joint), padded to [`MAX_JOINTS`].

@@ -10,8 +10,8 @@
 //!
 //! Counts are 1-based: `drop_every = 10` drops the 10th, 20th, ... command.
 
+use crate::config::file::ConfigFile;
 use crate::config::{invalid, ConfigError};
-use crate::config_file::ConfigFile;
 use serde::Deserialize;
 
 /// The section's name.
@@ -82,7 +82,7 @@ impl Corruption {
     }
 
     /// Spoils `state` this way.
-    pub fn apply(self, state: &mut crate::messages::PlantState) {
+    pub fn apply(self, state: &mut crate::wire::messages::PlantState) {
         match self {
             Corruption::NanAngle => state.q[0] = f64::NAN,
             Corruption::InfiniteForce => state.wrench[2] = f64::INFINITY,
@@ -239,7 +239,7 @@ mod tests {
         assert_eq!(kinds[0], Corruption::NanAngle);
         assert_eq!(kinds[3], Corruption::WrongSchema);
         assert_eq!(kinds[4], Corruption::NanAngle);
-        let mut s = crate::messages::PlantState::empty();
+        let mut s = crate::wire::messages::PlantState::empty();
         s.dof = 7;
         Corruption::WrongJointCount.apply(&mut s);
         assert_eq!(s.dof, 8);

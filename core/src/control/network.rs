@@ -17,14 +17,14 @@
 //!
 //! Everything here is fixed-size; [`solve`] is real-time safe (no allocation, no panic).
 
-use crate::kinematics::{JointMatrix, JointVector};
-use crate::model::MAX_JOINTS;
+use crate::robot::kinematics::{JointMatrix, JointVector};
+use crate::robot::model::MAX_JOINTS;
 use nalgebra::{SMatrix, SVector};
 
 /// Largest number of task (equality) rows: 3 position + 3 orientation.
 pub const MAX_TASK_ROWS: usize = 6;
 /// Task Jacobian `J̃`, rows padded with zeros to [`MAX_TASK_ROWS`].
-pub type TaskMatrix = SMatrix<f64, MAX_TASK_ROWS, { crate::model::MAX_JOINTS }>;
+pub type TaskMatrix = SMatrix<f64, MAX_TASK_ROWS, { crate::robot::model::MAX_JOINTS }>;
 /// Task-space vector (m/s for position rows, rad/s for orientation rows).
 pub type TaskVector = SVector<f64, MAX_TASK_ROWS>;
 

@@ -4,7 +4,7 @@
 //! fixed transform from the previous movable joint's frame (fixed joints folded in),
 //! its axis and its URDF limits, and the fixed transform from the last joint to the
 //! tip. It never changes after [`RobotModel::from_urdf_str`]; all per-tick buffers
-//! live in [`crate::kinematics::KinematicsWorkspace`].
+//! live in [`crate::robot::kinematics::KinematicsWorkspace`].
 
 use nalgebra::{IsometryMatrix3, Rotation3, Translation3, Unit, Vector3};
 use std::collections::HashMap;

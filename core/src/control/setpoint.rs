@@ -9,7 +9,7 @@
 //! `n` points from the surface into free space, so pressing with `f > 0` newtons means
 //! `F = −f n` (the paper's planar `Fd = [0, −10]` on the surface `y = 0`).
 
-use crate::config::TaskSpace;
+use crate::robot::TaskSpace;
 use nalgebra::Vector3;
 use serde::Deserialize;
 

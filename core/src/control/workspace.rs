@@ -24,9 +24,9 @@
 //! TCP's own position is never judged: a path that starts there may lead back inside.
 //! Everything here is `Copy` and allocation-free: the real-time thread checks orders too.
 
-use crate::config::TaskSpace;
-use crate::model::{JointKind, RobotModel};
-use crate::setpoint::{orthonormal, Path, Setpoint};
+use crate::control::setpoint::{orthonormal, Path, Setpoint};
+use crate::robot::model::{JointKind, RobotModel};
+use crate::robot::TaskSpace;
 use nalgebra::Vector3;
 
 /// Longest robot name a [`Workspace`] carries (for its refusals), bytes.

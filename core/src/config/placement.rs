@@ -22,7 +22,7 @@ pub const DEFAULT_SIM_PRIORITY: i32 = 90;
 /// Where one file configures both processes (`[sim]` and `[daemon]`), the plant's
 /// priority must be above the daemon's (see [`DEFAULT_SIM_PRIORITY`]); the defaults stand
 /// for a key that is absent. A file without `[sim]` (a real robot) is not checked.
-pub fn check_priority_order(file: &crate::config_file::ConfigFile) -> Result<(), crate::config::ConfigError> {
+pub fn check_priority_order(file: &crate::config::file::ConfigFile) -> Result<(), crate::config::ConfigError> {
     let priority = |section: &str, default: i32| {
         file.table
             .get(section)
