@@ -509,7 +509,7 @@ fn config_fields(file: &str, name: &str, flattened: &[(&str, &str)]) -> Vec<Conf
                 } else {
                     "required".to_owned()
                 };
-                out.push(ConfigField { key, ty, default, doc: doc.join(" ") });
+                out.push(ConfigField { key, ty, default, doc: without_intra_doc_links(&doc.join(" ")) });
             }
             (doc, attrs) = (Vec::new(), String::new());
         } else if l.is_empty() || l.starts_with("//") {
@@ -517,6 +517,24 @@ fn config_fields(file: &str, name: &str, flattened: &[(&str, &str)]) -> Vec<Conf
             panic!("{file}: {name}: a line the reader does not know: `{l}`");
         }
     }
+    out
+}
+
+/// A doc comment as the book shows it: rustdoc's intra-doc links (`` [`a::b::Item`] ``), which
+/// mean nothing outside rustdoc, become the item's name in code (`` `Item` ``).
+fn without_intra_doc_links(doc: &str) -> String {
+    let mut out = String::new();
+    let mut rest = doc;
+    while let Some(at) = rest.find("[`") {
+        let Some(len) = rest[at + 2..].find("`]") else { break };
+        let path = &rest[at + 2..at + 2 + len];
+        out.push_str(&rest[..at]);
+        out.push('`');
+        out.push_str(path.rsplit("::").next().unwrap_or(path));
+        out.push('`');
+        rest = &rest[at + 2 + len + 2..];
+    }
+    out.push_str(rest);
     out
 }
 
@@ -543,14 +561,14 @@ const CONFIG_SECTIONS: [(&str, &str, &str, &str); 12] = [
     ("robot config", "robot", "RobotSection", "core/src/config/mod.rs"),
     ("robot config", "limits", "LimitsSection", "core/src/config/mod.rs"),
     ("robot config", "limits.workspace", "WorkspaceSection", "core/src/config/mod.rs"),
-    ("robot config", "controller", "ControllerSection", "core/src/config/controller.rs"),
+    ("robot config", "controller", "ControllerSettings", "core/src/control/settings.rs"),
     ("robot config", "sim", "SimSection", "plant-sim/src/config.rs"),
     ("robot config", "daemon", "DaemonSection", "daemon/src/config.rs"),
     ("robot config", "fri", "FriSection", "fri/src/config.rs"),
     ("robot config", "faults", "FaultPlan", "core/src/config/faults.rs"),
     ("scenario", "setpoint", "Setpoint", "core/src/control/setpoint.rs"),
     ("scenario", "plant", "PlantSection", "core/src/config/scenario.rs"),
-    ("scenario", "controller", "ControllerSection", "core/src/config/controller.rs"),
+    ("scenario", "controller", "ControllerSettings", "core/src/control/settings.rs"),
     ("scenario", "paper", "PaperFigures", "core/src/config/scenario.rs"),
 ];
 
@@ -591,10 +609,10 @@ fn the_config_page_reads_the_fields_the_checker_knows() {
         ("RobotSection", "core/src/config/mod.rs", "robot", fields_of::<tactus_core::config::RobotSection>()),
         ("LimitsSection", "core/src/config/mod.rs", "limits", fields_of::<tactus_core::config::LimitsSection>()),
         (
-            "ControllerSection",
-            "core/src/config/controller.rs",
+            "ControllerSettings",
+            "core/src/control/settings.rs",
             "controller",
-            fields_of::<tactus_core::config::controller::ControllerSection>(),
+            fields_of::<tactus_core::control::settings::ControllerSettings>(),
         ),
         ("FaultPlan", "core/src/config/faults.rs", "faults", fields_of::<tactus_core::config::faults::FaultPlan>()),
         (
@@ -675,4 +693,13 @@ fn the_exit_code_reader_takes_every_code_and_its_meaning() {
     assert_eq!(exit_codes(help), vec![(0, "success".into()), (1, "config error".into()), (130, "interrupted".into())]);
     let listing = "Commands:\n  model   Inspect\n          a model\n  help    Print this\n\nOptions:\n  -h\n";
     assert_eq!(subcommands(listing), vec!["model".to_owned()]);
+}
+
+#[test]
+fn intra_doc_links_become_the_items_name() {
+    assert_eq!(
+        without_intra_doc_links("as [`crate::control::network::polish`] does, and [`Phase`]; `x` [1]"),
+        "as `polish` does, and `Phase`; `x` [1]"
+    );
+    assert_eq!(without_intra_doc_links("an open [`link"), "an open [`link");
 }

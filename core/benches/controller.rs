@@ -9,10 +9,10 @@ use clarabel::solver::IPSolver;
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::config::controller::ControllerSection;
 use tactus_core::control::controller::{ActiveController, Controller, TickInput};
 use tactus_core::control::robot::RobotConfig;
 use tactus_core::control::setpoint::Setpoint;
+use tactus_core::control::settings::ControllerSettings;
 use tactus_core::JointVector;
 
 fn config(name: &str) -> (PathBuf, RobotConfig) {
@@ -24,7 +24,7 @@ fn config(name: &str) -> (PathBuf, RobotConfig) {
 /// The shipped config's controller, run at `period`.
 fn controller_for(name: &str, period: f64) -> Controller {
     let (path, cfg) = config(name);
-    let mut section = ControllerSection::load(&path).expect("controller section");
+    let mut section = ControllerSettings::load(&path).expect("controller section");
     section.period = period;
     Controller::configure(&cfg, section.validate(&path).expect("valid settings"))
 }
@@ -92,7 +92,7 @@ fn bench(c: &mut Criterion) {
         // Twice the step budget: in closed loop (iiwa circle) this matches the tracking of
         // an exactly solved QP every tick (README, "Benchmarks").
         let mut doubled = active.clone();
-        doubled.set_solve_budget(2 * active.settings().solve.max_iterations);
+        doubled.set_solve_budget(2 * active.settings().max_iterations);
         bench_tick(c, &format!("{label} [twice the step budget]"), &doubled, &input);
         // Equal per-tick quality: the same warm-started tick run to the 1e-8 tolerance.
         let mut converging = active.clone();

@@ -5,10 +5,10 @@
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::Vector3;
 use std::path::PathBuf;
-use tactus_core::config::controller::ControllerSection;
 use tactus_core::control::controller::TickInput;
 use tactus_core::control::robot::RobotConfig;
 use tactus_core::control::setpoint::Setpoint;
+use tactus_core::control::settings::ControllerSettings;
 use tactus_core::task::{ControlTask, Order, OrderKind, TaskSettings};
 use tactus_core::wire::messages::PlantState;
 use tactus_core::{JointVector, KinematicsWorkspace};
@@ -24,7 +24,7 @@ fn state(q: &JointVector, n: usize, seq: u64, force: Vector3<f64>) -> PlantState
 fn bench(c: &mut Criterion) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/iiwa7.toml");
     let robot = RobotConfig::load(&path).expect("shipped config");
-    let settings = ControllerSection::load(&path).and_then(|s| s.validate(&path)).expect("settings");
+    let settings = ControllerSettings::load(&path).expect("settings");
     let n = robot.model.dof();
     let mut task = ControlTask::new(&robot, settings, TaskSettings::default(), 1).expect("task");
     let mut q = JointVector::zeros();

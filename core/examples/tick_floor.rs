@@ -6,16 +6,16 @@
 use nalgebra::Vector3;
 use std::path::PathBuf;
 use std::time::Instant;
-use tactus_core::config::controller::ControllerSection;
 use tactus_core::control::controller::{Controller, TickInput};
 use tactus_core::control::robot::RobotConfig;
 use tactus_core::control::setpoint::Setpoint;
+use tactus_core::control::settings::ControllerSettings;
 use tactus_core::JointVector;
 
 fn main() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/iiwa7.toml");
     let cfg = RobotConfig::load(&path).expect("config");
-    let section = ControllerSection::load(&path).expect("section");
+    let section = ControllerSettings::load(&path).expect("section");
     let period = 0.01;
     let ctl = Controller::configure(&cfg, section.validate(&path).expect("valid"));
     let mut q = JointVector::zeros();

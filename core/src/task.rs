@@ -210,8 +210,8 @@ impl OrderKind {
 /// The peak speed of the line that approaches a far hold point: `approach_speed` under a
 /// guarded touch-down, none (0) under the paper's force law.
 fn approach_lines(settings: &ControllerSettings) -> f64 {
-    match settings.contact.touch_down {
-        crate::control::contact::TouchDown::Guarded => settings.contact.approach_speed,
+    match settings.touch_down {
+        crate::control::contact::TouchDown::Guarded => settings.approach_speed,
         crate::control::contact::TouchDown::ForceLaw => 0.0,
     }
 }

@@ -2,11 +2,11 @@
 //! scenario is an error naming the file, the key and the nearest valid name.
 
 use std::path::{Path, PathBuf};
-use tactus_core::config::controller::ControllerSection;
 use tactus_core::config::file::{fields_of, nearest, ConfigFile};
 use tactus_core::config::scenario::Scenario;
 use tactus_core::config::ConfigError;
 use tactus_core::control::robot::RobotConfig;
+use tactus_core::control::settings::ControllerSettings;
 
 fn configs() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs")
@@ -108,7 +108,7 @@ fn the_shipped_files_are_clean() {
 
 #[test]
 fn field_names_come_from_the_types_and_suggestions_only_for_near_misses() {
-    let fields = fields_of::<ControllerSection>();
+    let fields = fields_of::<ControllerSettings>();
     assert!(fields.contains(&"max_normal_speed") && fields.contains(&"cold_start_iterations"), "{fields:?}");
     assert_eq!(nearest("stifness", fields), Some("stiffness"));
     assert_eq!(nearest("varient", fields), Some("variant"));

@@ -2,12 +2,12 @@
 //! detection, the learned stiffness, loss and the bounded search.
 
 use nalgebra::Vector3;
-use tactus_core::control::contact::{ContactEvent, ContactSettings, ContactState, StiffnessMode, TouchDown};
-use tactus_core::control::controller::ControllerSettings;
+use tactus_core::control::contact::{ContactEvent, ContactState, StiffnessMode, TouchDown};
+use tactus_core::control::settings::ControllerSettings;
 use tactus_core::wire::messages::Phase;
 
-fn settings() -> ContactSettings {
-    ContactSettings { force_filter: 0.0, ..ControllerSettings::default().contact }
+fn settings() -> ControllerSettings {
+    ControllerSettings { force_filter: 0.0, ..ControllerSettings::default() }
 }
 
 const N: Vector3<f64> = Vector3::new(0.0, 0.0, 1.0);
@@ -31,7 +31,7 @@ impl Line {
 /// k = 8/s, at most 0.1 m/s), the tool moved by it.
 fn step(
     c: &mut ContactState,
-    s: &ContactSettings,
+    s: &ControllerSettings,
     line: &mut Line,
     f: &Vector3<f64>,
     fd: f64,
@@ -57,7 +57,7 @@ fn step(
 
 fn run(
     c: &mut ContactState,
-    s: &ContactSettings,
+    s: &ControllerSettings,
     line: &mut Line,
     fd: f64,
     period: f64,
@@ -180,7 +180,7 @@ fn a_soft_surface_speeds_the_touch_up_and_a_stiff_or_noisy_one_does_not() {
         }
     }
     // A noisy sensor (0.3 N, filtered) keeps the slow touch on the softest surface too.
-    let s = ContactSettings { force_filter: 0.01, ..settings() };
+    let s = ControllerSettings { force_filter: 0.01, ..settings() };
     let mut c = ContactState::new(&s);
     c.begin(&s, true, true);
     let mut line = Line { height: 0.0102, surface: 0.0, stiffness: 1e3 };
@@ -222,7 +222,7 @@ fn a_vanished_surface_is_searched_for_no_deeper_than_max_search_depth() {
 
 #[test]
 fn the_paper_mode_asks_for_the_force_law_from_the_first_tick() {
-    let s = ContactSettings { touch_down: TouchDown::ForceLaw, stiffness_mode: StiffnessMode::Fixed, ..settings() };
+    let s = ControllerSettings { touch_down: TouchDown::ForceLaw, stiffness_mode: StiffnessMode::Fixed, ..settings() };
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
     let cmd = c.normal_speed(&s, &N, &(N * 0.02), &Vector3::zeros(), 0.02, None, 5.0, 0.0, 8.0, 0.1, 0.01);
@@ -235,7 +235,7 @@ fn the_paper_mode_asks_for_the_force_law_from_the_first_tick() {
 #[allow(clippy::too_many_arguments)]
 fn run_imperfect(
     c: &mut ContactState,
-    s: &ContactSettings,
+    s: &ControllerSettings,
     line: &mut Line,
     fd: f64,
     period: f64,
@@ -290,7 +290,7 @@ fn a_noisy_sensor_does_not_start_the_touch_down_secant_in_free_space() {
     // 0.3 N of noise crossed the secant's start threshold in free space: the depth counted
     // from there gave a stiffness 100× too soft. The tare measures the noise; the secant
     // starts above twice it and spans two forces.
-    let s = ContactSettings { force_filter: 0.01, ..settings() };
+    let s = ControllerSettings { force_filter: 0.01, ..settings() };
     for k in [1e3, 1e4, 1e5] {
         let mut c = ContactState::new(&s);
         c.begin(&s, true, true);
@@ -324,7 +324,7 @@ fn the_integral_removes_the_error_a_drifting_surface_leaves_the_proportional_law
     for ki in [0.0, 16.0] {
         // The stiffness fixed at the surface's: the integral alone is judged (a receding
         // surface also teaches the estimator a softer stiffness, which lowers the lag).
-        let s = ContactSettings {
+        let s = ControllerSettings {
             force_integral_gain: ki,
             stiffness_mode: StiffnessMode::Fixed,
             stiffness: k,
@@ -457,7 +457,7 @@ fn with_the_servos_stiffness_known_the_touch_goes_as_fast_as_it_can_halt_within_
 fn with_the_tools_mass_known_the_approach_changes_speed_no_faster_than_its_inertia_allows() {
     // A 1 kg tool: its inertia on the sensor stays under a tenth of the contact force (1 N),
     // so the approach accelerates at most 0.1 m/s², from rest and braking for the margin.
-    let s = ContactSettings { tool_mass: 1.0, ..settings() };
+    let s = ControllerSettings { tool_mass: 1.0, ..settings() };
     let accel = 0.1 * s.contact_force / s.tool_mass;
     let period = 0.01;
     let mut c = ContactState::new(&s);

@@ -4,7 +4,6 @@ mod common;
 
 use nalgebra::Vector3;
 use std::path::Path;
-use tactus_core::config::controller::ControllerSection;
 use tactus_core::config::ConfigError;
 use tactus_core::control::controller::{
     ActivateError, Controller, ControllerSettings, IntegratorKind, TickInput, Variant,
@@ -27,37 +26,43 @@ fn planar_controller(settings: ControllerSettings) -> Controller {
 fn defaults_validate_and_shipped_configs_load_their_controller_section() {
     let d = ControllerSettings::default();
     assert_eq!(d.variant, Variant::Rnn);
+    // The defaults are what a file without `[controller]` gives, and already what the
+    // controller takes: the rules pass them unchanged.
+    assert_eq!(d.validate(Path::new("<defaults>")).expect("the defaults pass every rule"), d);
     for name in ["iiwa7.toml", "planar4.toml"] {
         let path = common::config_path(name);
-        let s = ControllerSection::load(&path).expect("section").validate(&path).expect("valid");
-        assert!(s.mu > 0.0 && s.solve.max_iterations >= 1);
+        let s = ControllerSettings::load(&path).expect("valid");
+        assert!(s.mu > 0.0 && s.max_iterations >= 1);
     }
 }
 
 #[test]
 fn settings_reject_nan_negative_and_overshooting_euler_steps() {
     let p = Path::new("x.toml");
-    let cases: Vec<(ControllerSection, &str)> = vec![
-        (ControllerSection { alpha: f64::NAN, ..Default::default() }, "controller.alpha"),
-        (ControllerSection { k: -1.0, ..Default::default() }, "controller.k"),
-        (ControllerSection { mu: -0.1, ..Default::default() }, "controller.mu"),
+    let cases: Vec<(ControllerSettings, &str)> = vec![
+        (ControllerSettings { alpha: f64::NAN, ..Default::default() }, "controller.alpha"),
+        (ControllerSettings { k: -1.0, ..Default::default() }, "controller.k"),
+        (ControllerSettings { mu: -0.1, ..Default::default() }, "controller.mu"),
         // A far hold point is approached at this speed: no faster than a set-point may ask.
-        (ControllerSection { approach_speed: 1.5, ..Default::default() }, "controller.approach_speed"),
-        (ControllerSection { max_self_motion_rate: -1.0, ..Default::default() }, "controller.max_self_motion_rate"),
-        (ControllerSection { limit_avoidance_gain: f64::NAN, ..Default::default() }, "controller.limit_avoidance_gain"),
-        (ControllerSection { limit_avoidance_band: 0.0, ..Default::default() }, "controller.limit_avoidance_band"),
-        (ControllerSection { limit_avoidance_band: 1.5, ..Default::default() }, "controller.limit_avoidance_band"),
-        (ControllerSection { stiffness: 0.0, ..Default::default() }, "controller.stiffness"),
-        (ControllerSection { max_iterations: 0, ..Default::default() }, "controller.max_iterations"),
-        (ControllerSection { period: 2.0, ..Default::default() }, "controller.period"),
-        (ControllerSection { max_normal_speed: f64::NAN, ..Default::default() }, "controller.max_normal_speed"),
-        (ControllerSection { max_normal_speed: 0.0, ..Default::default() }, "controller.max_normal_speed"),
+        (ControllerSettings { approach_speed: 1.5, ..Default::default() }, "controller.approach_speed"),
+        (ControllerSettings { max_self_motion_rate: -1.0, ..Default::default() }, "controller.max_self_motion_rate"),
         (
-            ControllerSection { cold_start_iterations: 2_000_000, ..Default::default() },
+            ControllerSettings { limit_avoidance_gain: f64::NAN, ..Default::default() },
+            "controller.limit_avoidance_gain",
+        ),
+        (ControllerSettings { limit_avoidance_band: 0.0, ..Default::default() }, "controller.limit_avoidance_band"),
+        (ControllerSettings { limit_avoidance_band: 1.5, ..Default::default() }, "controller.limit_avoidance_band"),
+        (ControllerSettings { stiffness: 0.0, ..Default::default() }, "controller.stiffness"),
+        (ControllerSettings { max_iterations: 0, ..Default::default() }, "controller.max_iterations"),
+        (ControllerSettings { period: 2.0, ..Default::default() }, "controller.period"),
+        (ControllerSettings { max_normal_speed: f64::NAN, ..Default::default() }, "controller.max_normal_speed"),
+        (ControllerSettings { max_normal_speed: 0.0, ..Default::default() }, "controller.max_normal_speed"),
+        (
+            ControllerSettings { cold_start_iterations: 2_000_000, ..Default::default() },
             "controller.cold_start_iterations",
         ),
         (
-            ControllerSection {
+            ControllerSettings {
                 integrator: IntegratorKind::Euler,
                 epsilon: 0.001,
                 max_iterations: 1,
@@ -73,14 +78,24 @@ fn settings_reject_nan_negative_and_overshooting_euler_steps() {
             other => panic!("{field}: expected rejection, got {other:?}"),
         }
     }
-    let euler = ControllerSection {
+    let euler = ControllerSettings {
         integrator: IntegratorKind::Euler,
         epsilon: 0.02,
         max_iterations: 1,
         period: 0.01,
         ..Default::default()
     };
-    assert!(euler.validate(p).is_ok(), "r = 0.5 is the paper's 100 Hz step");
+    let checked = euler.validate(p).expect("r = 0.5 is the paper's 100 Hz step");
+    assert_eq!(
+        checked.solve().integrator,
+        tactus_core::control::network::Integrator::Euler { rate: 0.5 },
+        "r = period / (max_iterations · ε)"
+    );
+    // A cold start gets at least the normal budget, and the catch-up at most a million.
+    let budgets =
+        ControllerSettings { max_iterations: 50, cold_start_iterations: 10, catch_up_iterations: u32::MAX, ..euler };
+    let checked = budgets.validate(p).expect("valid");
+    assert_eq!((checked.cold_start_iterations, checked.catch_up_iterations), (50, 1_000_000));
 }
 
 #[test]
@@ -122,14 +137,7 @@ fn paper() -> ControllerSettings {
 
 /// The paper's settings with a network budget large enough to converge every tick.
 fn converging_settings() -> ControllerSettings {
-    ControllerSettings {
-        solve: tactus_core::control::network::SolveSettings {
-            max_iterations: 100_000,
-            tolerance: 1e-12,
-            ..paper().solve
-        },
-        ..paper()
-    }
+    ControllerSettings { max_iterations: 100_000, tolerance: 1e-12, ..paper() }
 }
 
 #[test]
@@ -163,16 +171,16 @@ fn a_large_force_set_point_approaches_no_faster_than_max_normal_speed() {
 #[test]
 fn first_tick_after_activation_or_reset_converges_then_ticks_keep_their_budget() {
     let settings = paper();
-    assert!(settings.cold_start_iterations > settings.solve.max_iterations);
+    assert!(settings.cold_start_iterations > settings.max_iterations);
     let ctl = planar_controller(settings);
     let sp = Setpoint::hold(Vector3::new(0.3, 0.0, 0.0), 10.0, Vector3::y());
     let mut active = ctl.activate(&planar_input(), sp).expect("activates");
     let first = active.tick(&planar_input());
     assert_eq!(first.report.status, SolveStatus::Converged, "{:?}", first.report);
-    assert!(first.report.iterations > settings.solve.max_iterations, "{:?}", first.report);
+    assert!(first.report.iterations > settings.max_iterations, "{:?}", first.report);
     // The same state again: warm, within the ordinary budget, and the same answer.
     let second = active.tick(&planar_input());
-    assert!(second.report.iterations <= settings.solve.max_iterations, "{:?}", second.report);
+    assert!(second.report.iterations <= settings.max_iterations, "{:?}", second.report);
     assert!((second.omega - first.omega).amax() < 1e-6);
     // A non-finite tick clears the warm start; the next tick is cold again.
     let mut bad = planar_input();
@@ -272,11 +280,7 @@ fn with_the_servos_stiffness_known_a_planar_arm_touches_at_its_bound() {
     // Without the step feed-forward the normal row asks the contact machine's speed alone
     // (with it, the found command's curvature is taken off the row too).
     let defaults = ControllerSettings::default();
-    let settings = ControllerSettings {
-        contact: tactus_core::control::contact::ContactSettings { servo_stiffness: ks, ..defaults.contact },
-        step_feedforward: false,
-        ..defaults
-    };
+    let settings = ControllerSettings { servo_stiffness: ks, step_feedforward: false, ..defaults };
     let ctl = planar_controller(settings);
     let input = planar_input();
     let mut ws = tactus_core::KinematicsWorkspace::new();
@@ -288,7 +292,7 @@ fn with_the_servos_stiffness_known_a_planar_arm_touches_at_its_bound() {
     let asked = active.problem().task_rate[1];
     let plane = ws.jacobian.fixed_rows::<2>(0).into_owned();
     let stiffness = (plane * plane.transpose() / ks).try_inverse().expect("the plane's compliance")[(1, 1)];
-    let c = &settings.contact;
+    let c = &settings;
     let threshold = c.contact_force.min(0.5 * fd);
     let bound = (2.0 * fd - threshold) / (stiffness * 1.5 * settings.period);
     // At 100 Hz the bound may go up to 16 × contact_speed.

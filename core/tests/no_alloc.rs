@@ -65,12 +65,7 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
             // The servos' stiffness and the tool's mass known: the touch's bound (a 3×3
             // pseudo-inverse) and the approach's acceleration run every tick too.
             let defaults = ControllerSettings::default();
-            let contact = tactus_core::control::contact::ContactSettings {
-                servo_stiffness: 2e4,
-                tool_mass: 0.05,
-                ..defaults.contact
-            };
-            let settings = ControllerSettings { variant, period, contact, ..defaults };
+            let settings = ControllerSettings { variant, period, servo_stiffness: 2e4, tool_mass: 0.05, ..defaults };
             let mut task = ControlTask::new(&cfg, settings, TaskSettings::default(), 7).expect("task");
             let mut q = JointVector::zeros();
             q.rows_mut(0, dof).copy_from_slice(&q0);

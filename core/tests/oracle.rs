@@ -267,7 +267,7 @@ fn assert_infeasible_is_safe(robot: &RobotConfig, q: JointVector, force: Vector3
             );
         }
         let s = active.network_state();
-        let bound = settings.solve.dual_bound;
+        let bound = settings.dual_bound;
         assert!(s.lambda_task.amax() <= bound && s.lambda_upper.amax() <= bound && s.lambda_lower.amax() <= bound);
         last = Some(out);
     }

@@ -3,7 +3,6 @@
 //! and the guard.
 
 use nalgebra::Vector3;
-use tactus_core::config::controller::ControllerSection;
 use tactus_core::control::controller::{ControllerSettings, Variant};
 use tactus_core::control::robot::RobotConfig;
 use tactus_core::control::setpoint::{ForceProfile, Path, Setpoint};
@@ -21,7 +20,7 @@ const PERIOD_NS: u64 = 10_000_000;
 fn config() -> (RobotConfig, ControllerSettings) {
     let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/iiwa7.toml");
     let robot = RobotConfig::load(&path).expect("shipped config");
-    let settings = ControllerSection::load(&path).and_then(|s| s.validate(&path)).expect("settings");
+    let settings = ControllerSettings::load(&path).expect("settings");
     (robot, settings)
 }
 

@@ -9,7 +9,6 @@
 
 use crate::config::{DaemonSection, DAEMON_FILE};
 use std::path::Path;
-use tactus_core::config::controller::ControllerSection;
 use tactus_core::config::faults::FaultPlan;
 use tactus_core::config::file::ConfigFile;
 use tactus_core::control::controller::ControllerSettings;
@@ -62,10 +61,9 @@ impl DaemonConfig {
 
     /// Validates a file already read.
     fn from_file(file: ConfigFile) -> Result<Self, Vec<String>> {
-        let path = file.path.as_path();
         let mut errors = file.errors(&DAEMON_FILE);
         let robot = RobotConfig::from_file(&file).map_err(|e| errors.note(e));
-        let settings = ControllerSection::from_file(&file).and_then(|s| s.validate(path)).map_err(|e| errors.note(e));
+        let settings = ControllerSettings::from_file(&file).map_err(|e| errors.note(e));
         let daemon = DaemonSection::from_file(&file).map_err(|e| errors.note(e));
         let faults = FaultPlan::from_file(&file, "tactusd", crate::config::FAULT_INJECTION).map_err(|e| errors.note(e));
         match (robot, settings, daemon, faults) {

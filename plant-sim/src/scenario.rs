@@ -171,7 +171,7 @@ impl Runner {
     /// The task and the plant of `scenario` with `variant`, and the scenario's set-point as
     /// the first order (placed on the arm as a client's move is).
     pub fn new(scenario: &Scenario, variant: Variant) -> Result<Self, ConfigError> {
-        let mut section = scenario.controller.clone();
+        let mut section = scenario.controller;
         section.variant = variant;
         section.period = scenario.period;
         let settings = section.validate(&scenario.path)?;

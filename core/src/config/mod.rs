@@ -114,7 +114,7 @@ fn expand_positive(path: &Path, field: &str, v: &PerJoint, n: usize) -> Result<J
 pub const ROBOT_TABLES: [(&str, Option<crate::config::file::Fields>); 3] = [
     ("robot", Some(crate::config::file::fields_of::<RobotSection>)),
     ("limits", Some(crate::config::file::fields_of::<LimitsSection>)),
-    ("controller", Some(crate::config::file::fields_of::<crate::config::controller::ControllerSection>)),
+    ("controller", Some(crate::config::file::fields_of::<crate::control::settings::ControllerSettings>)),
 ];
 
 /// [`ROBOT_TABLES`] and the sections of the daemon and the simulator, known by name only:

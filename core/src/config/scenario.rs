@@ -3,12 +3,12 @@
 //! Validated once here; `tactus-sim reproduce` runs them, `tactus scenario run` and
 //! `tactus demo` send their set-points to a daemon.
 
-use crate::config::controller::ControllerSection;
 use crate::config::file::{fields_of, nearest, ConfigFile, Schema};
 use crate::config::{invalid, ConfigError};
 use crate::control::controller::Variant;
 use crate::control::robot::RobotConfig;
 use crate::control::setpoint::Setpoint;
+use crate::control::settings::ControllerSettings;
 use crate::JointVector;
 use nalgebra::Vector3;
 use serde::Deserialize;
@@ -436,7 +436,7 @@ pub const SCENARIO_TABLES: Schema<'static> = &[
     ("controllers", None),
     ("setpoint", Some(fields_of::<Setpoint>)),
     ("plant", Some(fields_of::<PlantSection>)),
-    ("controller", Some(fields_of::<ControllerSection>)),
+    ("controller", Some(fields_of::<ControllerSettings>)),
     ("paper", Some(fields_of::<PaperFigures>)),
 ];
 
@@ -466,7 +466,7 @@ pub struct Scenario {
     /// The plant.
     pub plant: PlantSettings,
     /// Controller settings (robot config's `[controller]` overlaid by the scenario's).
-    pub controller: ControllerSection,
+    pub controller: ControllerSettings,
     /// What the paper reports.
     pub paper: PaperFigures,
 }
@@ -519,18 +519,18 @@ impl Scenario {
         table.extend(file.controller.clone());
         table.extend(overrides.clone());
         for key in overrides.keys() {
-            if !fields_of::<ControllerSection>().contains(&key.as_str()) {
-                let hint = nearest(key, fields_of::<ControllerSection>())
+            if !fields_of::<ControllerSettings>().contains(&key.as_str()) {
+                let hint = nearest(key, fields_of::<ControllerSettings>())
                     .map_or(String::new(), |n| format!(": did you mean `{n}`?"));
                 return Err(ConfigError::Unknown {
                     errors: vec![format!("unknown [controller] key `{key}` in --set{hint}")],
                 });
             }
         }
-        let controller: ControllerSection = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
+        let written: ControllerSettings = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
             ConfigError::Syntax { path: path.display().to_string(), message: e.to_string() }
         })?;
-        let settings = controller.validate(path)?;
+        let controller = written.validate(path)?;
         let check_pos = |field: &str, x: f64| {
             if x.is_finite() && x > 0.0 {
                 Ok(())
@@ -555,7 +555,7 @@ impl Scenario {
             q0[i] = x;
         }
         file.setpoint.validate(robot.task).map_err(|e| invalid(path, "setpoint", "", e.to_string()))?;
-        let plant = file.plant.settings(path, "plant", settings.stiffness)?;
+        let plant = file.plant.settings(path, "plant", controller.stiffness)?;
         if file.controllers.is_empty() {
             return Err(invalid(path, "controllers", "[]", "name at least one of rnn, noopt, jmpi"));
         }

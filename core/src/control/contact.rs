@@ -29,6 +29,8 @@
 //! ([`ContactEvent::SensorLoaded`]). Everything is `Copy` and fixed-size: real-time safe.
 
 use crate::codes::wire_enum;
+use crate::control::settings::ControllerSettings;
+pub use crate::control::settings::{StiffnessMode, TouchDown};
 use nalgebra::{Matrix4, Vector2, Vector3, Vector4};
 
 wire_enum! {
@@ -43,79 +45,6 @@ wire_enum! {
         /// Contact was lost while pressing: searching along the normal.
         Lost = 3 => "lost",
     }
-}
-
-/// How the tool meets the surface.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TouchDown {
-    /// The paper's: the force law's normal speed from the first tick (bounded by
-    /// `max_normal_speed`), fixed kf. For the reproduction.
-    ForceLaw,
-    /// Fast to the margin, slow to the touch, contact detected, then the force law.
-    Guarded,
-}
-
-/// Where the force row's stiffness comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum StiffnessMode {
-    /// The configured `stiffness`, as the paper.
-    Fixed,
-    /// Learned online along the normal, within `stiffness_min`..`stiffness_max`.
-    Learned,
-}
-
-/// Validated contact settings (from `[controller]`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ContactSettings {
-    /// Touch-down policy.
-    pub touch_down: TouchDown,
-    /// Stiffness source.
-    pub stiffness_mode: StiffnessMode,
-    /// The model stiffness kf, N/m: the fixed value, and the learned one's prior.
-    pub stiffness: f64,
-    /// Bounds of the learned stiffness, N/m.
-    pub stiffness_min: f64,
-    /// Upper bound, N/m.
-    pub stiffness_max: f64,
-    /// RLS forgetting factor per informative tick, (0, 1].
-    pub forgetting: f64,
-    /// m/s, free-space approach speed down to the margin.
-    pub approach_speed: f64,
-    /// m/s, approach speed inside the margin (and the search speed after a loss) until a
-    /// slowly rising force shows a soft surface ([`ContactState::normal_speed`]).
-    pub contact_speed: f64,
-    /// N, pressing force that means contact, at most half the commanded force (released
-    /// below half of it).
-    pub contact_force: f64,
-    /// m, deepest the tool goes looking for a surface past the margin (or past where it
-    /// lost contact).
-    pub max_search_depth: f64,
-    /// s, time constant of the low-pass on the measured force (0: none).
-    pub force_filter: f64,
-    /// The path along the surface waits for the contact (guarded touch-down only).
-    pub path_waits_for_contact: bool,
-    /// Free-space readings averaged by a tare.
-    pub tare_samples: u32,
-    /// N, a free-space reading beyond this refuses to press (the sensor is loaded or
-    /// broken, or the tool already touches).
-    pub max_free_force: f64,
-    /// s, how long the tool holds still at the touch before pressing: the arm's servo (and
-    /// any delay) catches up, so the touch-down secant sees the settled force.
-    pub contact_dwell: f64,
-    /// 1/s², integral gain of the force loop in contact: the paper's law is proportional
-    /// only, so a steady uncommanded drift along the normal d (m/s: position servos lagging
-    /// a moving arm, a tilted surface, friction) leaves an error K·d/k; the integral removes
-    /// it (k_i ≤ k²/4 keeps the loop free of overshoot; 0: none, the paper's).
-    pub force_integral_gain: f64,
-    /// N·m/rad, the joint servos' stiffness (0: unknown): with it the touch's speed comes
-    /// from the arm's stiffness ([`ContactState::set_arm_stiffness`]).
-    pub servo_stiffness: f64,
-    /// kg, the tool's mass beyond the force sensor (its load data; 0: unknown): with it the
-    /// approach changes its speed along the normal no faster than keeps the tool's inertia
-    /// on the sensor under a tenth of the contact force ([`ContactState::normal_speed`]).
-    pub tool_mass: f64,
 }
 
 /// What the contact machine says beyond the normal speed.
@@ -301,7 +230,7 @@ pub struct NormalCommand {
 
 impl ContactState {
     /// Free, untared, the stiffness at its prior `settings.stiffness`.
-    pub fn new(settings: &ContactSettings) -> Self {
+    pub fn new(settings: &ControllerSettings) -> Self {
         ContactState {
             phase: Phase::Free,
             filtered: Vector3::zeros(),
@@ -417,7 +346,7 @@ impl ContactState {
     /// with joint 2 at its torque rows' bound, and rows that took 1000 N/m (or nothing)
     /// for the press saw no cheaper way down than a self-motion of 4 rad/s, which pressed
     /// on to 33 N and broke the torque limit.
-    pub fn pressing_stiffness(&self, settings: &ContactSettings) -> f64 {
+    pub fn pressing_stiffness(&self, settings: &ControllerSettings) -> f64 {
         let touching = self.phase == Phase::Contact || self.pending;
         if !touching {
             return 0.0;
@@ -445,7 +374,7 @@ impl ContactState {
     }
 
     /// Starts a tare: the next `tare_samples` readings, averaged, become the bias.
-    pub fn start_tare(&mut self, settings: &ContactSettings) {
+    pub fn start_tare(&mut self, settings: &ControllerSettings) {
         self.tare_left = settings.tare_samples.max(1);
         self.tare_taken = 0;
         self.tare_sum = Vector3::zeros();
@@ -455,7 +384,7 @@ impl ContactState {
     /// A new set-point begins: approach (a press) or free; the estimate keeps what it
     /// learned, the phase starts over. A guarded press starts with a tare when the tool
     /// starts above the margin (surely in free space).
-    pub fn begin(&mut self, settings: &ContactSettings, pressing: bool, in_free_space: bool) {
+    pub fn begin(&mut self, settings: &ControllerSettings, pressing: bool, in_free_space: bool) {
         self.phase = if pressing { Phase::Approach } else { Phase::Free };
         self.low_ticks = 0;
         self.slope_feed = 0.0;
@@ -473,7 +402,7 @@ impl ContactState {
 
     /// Takes one raw reading `raw` (N, base frame) `period` s after the last: the low-pass,
     /// and a tare in progress. Returns `Tared` or `SensorLoaded` when a tare ends.
-    pub fn sense(&mut self, settings: &ContactSettings, raw: &Vector3<f64>, period: f64) -> ContactEvent {
+    pub fn sense(&mut self, settings: &ControllerSettings, raw: &Vector3<f64>, period: f64) -> ContactEvent {
         let tau = settings.force_filter;
         self.raw = *raw;
         if !self.primed || tau <= 0.0 {
@@ -516,7 +445,7 @@ impl ContactState {
     #[allow(clippy::too_many_arguments)]
     pub fn normal_speed(
         &mut self,
-        settings: &ContactSettings,
+        settings: &ControllerSettings,
         normal: &Vector3<f64>,
         tcp: &Vector3<f64>,
         path_velocity: &Vector3<f64>,
@@ -865,7 +794,7 @@ impl ContactState {
     /// surface) too; and a noisy sensor (its secant over a tick is noise over µm).
     fn touch_speed(
         &mut self,
-        settings: &ContactSettings,
+        settings: &ControllerSettings,
         read: f64,
         threshold: f64,
         force_target: f64,
@@ -910,7 +839,7 @@ impl ContactState {
     /// ([`Self::set_arm_stiffness`]): no surface pushes back harder than the servos let the
     /// arm be pushed (sliding on a rigid tool read 5.4e5 N/m on about 6e4). Every estimate
     /// (the secant, the least-squares fit, the surface fit) is bounded by it.
-    fn stiffness_ceiling(&self, settings: &ContactSettings) -> f64 {
+    fn stiffness_ceiling(&self, settings: &ControllerSettings) -> f64 {
         if self.arm_stiffness.is_finite() {
             settings.stiffness_max.min(self.arm_stiffness.max(settings.stiffness_min))
         } else {
@@ -923,7 +852,7 @@ impl ContactState {
     /// unbounded with the tool's mass unknown. Why: a 50 g tool started at 5 cm/s in one
     /// 1 kHz tick reads 2.5 N on the sensor, a 1 kg one at 100 Hz 5 N, and both were taken
     /// for a touch in free space.
-    fn approach_acceleration(settings: &ContactSettings, threshold: f64) -> f64 {
+    fn approach_acceleration(settings: &ControllerSettings, threshold: f64) -> f64 {
         if settings.tool_mass > 0.0 {
             APPROACH_INERTIA_SHARE * threshold / settings.tool_mass
         } else {
@@ -962,7 +891,7 @@ impl ContactState {
     }
 
     /// The touch-down secant: the force over the depth commanded since it first rose.
-    fn learn_secant(&mut self, settings: &ContactSettings, pressing: f64, read: f64, quiet: bool) {
+    fn learn_secant(&mut self, settings: &ControllerSettings, pressing: f64, read: f64, quiet: bool) {
         // Between the force where the count began and the settled one: a spring's secant
         // whatever the force was when it began (above the noise, it may be well above zero).
         let mut rise = pressing - self.secant_force;
@@ -994,7 +923,7 @@ impl ContactState {
     /// One recursive least-squares step of Δf = K·Δx over the last `ESTIMATE_WINDOW`
     /// ticks (Δx the depth commanded across them, less the slope's feed-forward), while in
     /// contact and moving enough to be informative.
-    fn learn(&mut self, settings: &ContactSettings, pressing: f64, period: f64) {
+    fn learn(&mut self, settings: &ControllerSettings, pressing: f64, period: f64) {
         if settings.stiffness_mode != StiffnessMode::Learned || self.phase != Phase::Contact || self.dwell_left > 0.0 {
             self.window_len = 0;
             return;
@@ -1032,7 +961,7 @@ impl ContactState {
         // Normalised regressor: the covariance stays O(1) whatever the scale of Δx.
         let x = dx / (w * MIN_EXCITATION);
         let y = df / (w * MIN_EXCITATION);
-        let lambda = settings.forgetting;
+        let lambda = settings.stiffness_forgetting;
         let gain = self.covariance * x / (lambda + x * x * self.covariance);
         let estimate = self.stiffness + gain * (y - self.stiffness * x);
         self.covariance = ((self.covariance - gain * x * self.covariance) / lambda).clamp(1e-12, 1e6);

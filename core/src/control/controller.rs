@@ -8,17 +8,19 @@
 //! safe: fixed-size state, no allocation, no panic, and a `Copy` status every tick.
 
 use crate::codes::wire_enum;
-use crate::control::contact::{ContactEvent, ContactSettings, ContactState, StiffnessMode, TouchDown};
+use crate::control::contact::{ContactEvent, ContactState};
 pub use crate::control::network::Residuals;
 use crate::control::network::{self, NetworkState, SolveReport, SolveSettings, SolveStatus, TaskVector, TickProblem};
 use crate::control::robot::JointLimits;
 use crate::control::robot::RobotConfig;
 use crate::control::setpoint::{Setpoint, SetpointError, SetpointSample};
+pub use crate::control::settings::{
+    ControllerSettings, IntegratorKind, JointReference, StiffnessMode, TouchDown, Variant,
+};
 use crate::robot::kinematics::{JointVector, KinematicsWorkspace};
 use crate::robot::model::{RobotModel, MAX_JOINTS};
 use crate::robot::TaskSpace;
 use nalgebra::{Matrix3, Rotation3, SMatrix, UnitQuaternion, Vector3};
-use serde::Deserialize;
 
 wire_enum! {
     /// What a controller tick's command is worth, judged in physical units
@@ -47,113 +49,6 @@ impl TickStatus {
     pub fn name_of(code: u32) -> &'static str {
         TickStatus::from_code(code).map_or("none", TickStatus::name)
     }
-}
-
-/// Which command law runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Variant {
-    /// The paper's method: the network with torque optimisation (`c = Hᵀ J_pᵀ Fd`).
-    Rnn,
-    /// The network without optimisation (`c = 0`), the paper's "without optimization".
-    Noopt,
-    /// Jacobian pseudo-inverse with null-space torque descent, no inequalities (section 7).
-    Jmpi,
-}
-
-impl Variant {
-    /// Lower-case name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Variant::Rnn => "rnn",
-            Variant::Noopt => "noopt",
-            Variant::Jmpi => "jmpi",
-        }
-    }
-}
-
-/// Network integrator as written in a config file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum IntegratorKind {
-    /// Adaptive extragradient (default).
-    Extragradient,
-    /// Explicit Euler with `r = period / (max_iterations · ε)`, the paper's reading.
-    Euler,
-}
-
-/// Which joint angles a tick linearises about.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum JointReference {
-    /// The position servos' set-point when the plant reports it
-    /// ([`crate::wire::messages::PLANT_COMMANDED_Q`]), else the measured angles: the command
-    /// moves the set-point, and the measured angles follow it with the servos' lag, which
-    /// on a moving arm drifts the tool along the normal.
-    Commanded,
-    /// The measured angles, always (the paper's).
-    Measured,
-}
-
-/// Validated controller settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ControllerSettings {
-    /// Command law.
-    pub variant: Variant,
-    /// α, 1/s.
-    pub alpha: f64,
-    /// β, 1/s.
-    pub beta: f64,
-    /// k, 1/s.
-    pub k: f64,
-    /// k_o, 1/s.
-    pub k_orientation: f64,
-    /// ε, s.
-    pub epsilon: f64,
-    /// μ.
-    pub mu: f64,
-    /// kf, N/m.
-    pub stiffness: f64,
-    /// m/s, bound on the force loop's normal speed.
-    pub max_normal_speed: f64,
-    /// How the network runs within a tick.
-    pub solve: SolveSettings,
-    /// Step budget of a tick without warm start (≥ `solve.max_iterations`).
-    pub cold_start_iterations: u32,
-    /// Extra steps for a tick outside the tracking tolerances.
-    pub catch_up_iterations: u32,
-    /// κ of JMPI.
-    pub jmpi_gain: f64,
-    /// Nominal tick period, s.
-    pub period: f64,
-    /// The residuals a `tracking` tick may have (m/s, rad/s, rad/s, N·m/s).
-    pub tolerances: Residuals,
-    /// Reflex retreat speed, m/s.
-    pub retreat_speed: f64,
-    /// Reflex retreat distance, m.
-    pub retreat_distance: f64,
-    /// Force below which the retreat counts the contact as released, N.
-    pub release_force: f64,
-    /// Infeasible ticks in a row before the `infeasible` fault.
-    pub infeasible_fault_after: u32,
-    /// The position rows take off the period's second-order motion of the last command.
-    pub step_feedforward: bool,
-    /// The task rows are made exact after the network where the constraints allow.
-    pub polish: bool,
-    /// Bound on the torque optimisation's null-space rate, rad/s (0: none).
-    pub max_self_motion_rate: f64,
-    /// How far inside each angle limit the box aims, rad.
-    pub limit_margin: f64,
-    /// Weight of the push away from an angle limit inside the band (0: none).
-    pub limit_avoidance_gain: f64,
-    /// Width of that band, rad.
-    pub limit_avoidance_band: f64,
-    /// Fraction of each torque limit the torque-rate rows keep in reserve.
-    pub torque_margin: f64,
-    /// The joint angles the rows are linearised about.
-    pub joint_reference: JointReference,
-    /// Touch-down, contact detection, tare and the stiffness estimate.
-    pub contact: ContactSettings,
 }
 
 /// Measured input of one tick.
@@ -312,7 +207,7 @@ impl Controller {
             command_history: [JointVector::zeros(); COMMAND_HISTORY],
             previous_q: None,
             state_delay: 0,
-            contact: ContactState::new(&self.settings.contact),
+            contact: ContactState::new(&self.settings),
             contact_event: ContactEvent::None,
             torque_limited: false,
             last_tick_time: f64::NAN,
@@ -375,20 +270,20 @@ impl ActiveController {
         // A tool already pressing keeps pressing: no new touch-down for a set-point change.
         let touching = self.contact.phase() == crate::control::contact::Phase::Contact;
         if !(touching && pressing) {
-            self.contact.begin(&self.base.settings.contact, pressing, free);
+            self.contact.begin(&self.base.settings, pressing, free);
         }
     }
 
     /// Takes a force reading on a tick the controller does not run (idle, faulted): the
     /// sensor's filter and a tare in progress keep going. Real-time safe.
     pub fn sense(&mut self, force: &Vector3<f64>) -> ContactEvent {
-        self.contact_event = self.contact.sense(&self.base.settings.contact, force, self.base.settings.period);
+        self.contact_event = self.contact.sense(&self.base.settings, force, self.base.settings.period);
         self.contact_event
     }
 
     /// Starts a tare: the next `tare_samples` readings become the bias. Real-time safe.
     pub fn start_tare(&mut self) {
-        self.contact.start_tare(&self.base.settings.contact);
+        self.contact.start_tare(&self.base.settings);
     }
 
     /// The contact machine (phase, learned stiffness, tare).
@@ -454,7 +349,7 @@ impl ActiveController {
     /// Changes the network's step budget per tick (`max_iterations`), keeping the warm
     /// start: for benchmarks and studies of what the budget costs. Real-time safe.
     pub fn set_solve_budget(&mut self, max_iterations: u32) {
-        self.base.settings.solve.max_iterations = max_iterations.max(1);
+        self.base.settings.max_iterations = max_iterations.max(1);
     }
 
     /// Replaces the held tool orientation, base frame. Real-time safe.
@@ -510,7 +405,7 @@ impl ActiveController {
         let errors = self.pose_problem(input);
         let report = match self.base.settings.variant {
             Variant::Rnn | Variant::Noopt => {
-                let mut solve = self.base.settings.solve;
+                let mut solve = self.base.settings.solve();
                 if self.cold {
                     solve.max_iterations = self.base.settings.cold_start_iterations;
                 }
@@ -518,7 +413,7 @@ impl ActiveController {
                 // Catching up: a tick whose command misses the physical tolerances (a fast
                 // change of the optimum, a posture swing) gets up to `catch_up_iterations`
                 // more steps, checked in rounds of the normal budget.
-                let tolerances = self.base.settings.tolerances;
+                let tolerances = self.base.settings.tolerances();
                 let mut extra = self.base.settings.catch_up_iterations;
                 while extra > 0
                     && matches!(report.status, SolveStatus::IterationLimit)
@@ -568,7 +463,7 @@ impl ActiveController {
             let residuals = self.problem.residuals(&omega);
             let status = if report.status == SolveStatus::Saturated {
                 TickStatus::Saturated
-            } else if residuals.within(&self.base.settings.tolerances) {
+            } else if residuals.within(&self.base.settings.tolerances()) {
                 TickStatus::Tracking
             } else {
                 TickStatus::Unconverged
@@ -818,9 +713,8 @@ impl ActiveController {
         // surface wherever the path has got to: the iiwa circle at 0.45 mm/s touched a
         // surface tilted 3° at 48 s, sliding at 5 cm/s while the surface rose under it at
         // 2.6 mm/s, and overshot 72–146%.
-        let holding = settings.contact.path_waits_for_contact
-            && settings.contact.touch_down == TouchDown::Guarded
-            && self.contact.holds_path();
+        let holding =
+            settings.path_waits_for_contact && settings.touch_down == TouchDown::Guarded && self.contact.holds_path();
         let elapsed = input.time - self.last_tick_time;
         if holding && elapsed > 0.0 && elapsed.is_finite() {
             self.setpoint.hold_path(elapsed);
@@ -832,7 +726,7 @@ impl ActiveController {
         }
         self.sample = sp;
         self.ws.compute_pose_and_jacobian(model, &input.q);
-        let learned = settings.contact.stiffness_mode == StiffnessMode::Learned;
+        let learned = settings.stiffness_mode == StiffnessMode::Learned;
         // c = Hᵀ J_pᵀ Fd and H = ∂(J_pᵀFd)/∂θ from the commanded force (paper eq. 12–13).
         self.ws.compute_force_hessian(model, &sp.force);
         let cost = if settings.variant == Variant::Noopt { JointVector::zeros() } else { self.ws.torque_norm_gradient };
@@ -855,7 +749,7 @@ impl ActiveController {
         // The force loop's normal speed. Before contact F = 0 and it asks for k·|Fd|/kf
         // towards the surface; bounded, so a large force set-point cannot turn into a fast
         // impact (controller.md section 3: touch-down needs a bounded approach policy).
-        self.contact_event = self.contact.sense(&settings.contact, &force, settings.period);
+        self.contact_event = self.contact.sense(settings, &force, settings.period);
         // The pressing force the contact-torque limits allow, with the margin the torque rows
         // keep: τ = J_pᵀF = −f·J_pᵀn along the normal, so each joint bounds f. A press past it
         // aims there instead (the rows alone then trade the force row against the torque
@@ -879,7 +773,7 @@ impl ActiveController {
             }
         }
         self.torque_limited = force_target < -sp.normal.dot(&sp.force);
-        if settings.contact.servo_stiffness > 0.0 {
+        if settings.servo_stiffness > 0.0 {
             // The stiffest push-back a surface can give the TCP along the normal: the servos'
             // compliance seen there, J_p·K⁻¹·J_pᵀ, with the tip held in every direction (a
             // sticking contact; sliding would be softer). A halt takes the tick that reads
@@ -887,13 +781,13 @@ impl ActiveController {
             // A planar arm's J_p has no row out of its plane, so the compliance is singular
             // there: its pseudo-inverse is the stiffness within the directions the arm moves
             // in (fixed size, no allocation). The inverse left the planar arm with no bound.
-            let compliance = jp * jp.transpose() / settings.contact.servo_stiffness;
+            let compliance = jp * jp.transpose() / settings.servo_stiffness;
             let floor = 1e-12 * compliance.trace().abs();
             let stiffest = compliance.pseudo_inverse(floor).map_or(f64::INFINITY, |s| sp.normal.dot(&(s * sp.normal)));
             self.contact.set_arm_stiffness(stiffest, 1 + self.state_delay);
         }
         let command = self.contact.normal_speed(
-            &settings.contact,
+            settings,
             &sp.normal,
             &p,
             &sp.velocity,
@@ -920,7 +814,7 @@ impl ActiveController {
         let (hessian, mut tau_rate_ff) = if learned {
             let measured = self.ws.force_hessian_at(model, &self.contact.force());
             let n_jp = jp.transpose() * sp.normal;
-            self.torque_per_normal_speed = n_jp * self.contact.pressing_stiffness(&settings.contact);
+            self.torque_per_normal_speed = n_jp * self.contact.pressing_stiffness(settings);
             (measured + self.torque_per_normal_speed * n_jp.transpose(), JointVector::zeros())
         } else {
             (self.ws.force_hessian, jp.transpose() * sp.force_rate)

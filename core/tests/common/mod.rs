@@ -21,9 +21,8 @@ pub mod setpoints;
 /// filter (the torque-rate rows of eq. 18 as printed, with Fd).
 #[allow(dead_code)]
 pub fn paper_settings() -> tactus_core::control::controller::ControllerSettings {
-    use tactus_core::config::controller::ControllerSection;
     use tactus_core::control::contact::{StiffnessMode, TouchDown};
-    let section = ControllerSection {
+    let section = tactus_core::control::controller::ControllerSettings {
         touch_down: TouchDown::ForceLaw,
         stiffness_mode: StiffnessMode::Fixed,
         force_filter: 0.0,
@@ -35,7 +34,7 @@ pub fn paper_settings() -> tactus_core::control::controller::ControllerSettings 
         torque_margin: 0.0,
         force_integral_gain: 0.0,
         joint_reference: tactus_core::control::controller::JointReference::Measured,
-        ..ControllerSection::default()
+        ..Default::default()
     };
     section.validate(std::path::Path::new("<paper>")).expect("valid")
 }
