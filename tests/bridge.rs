@@ -241,7 +241,9 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
 
     // The control room reads for the soak's length while the cell takes orders (a hold
     // every second: each one an order on the orders stream).
-    let accepted_at_start = status(&inst).expect("status")["accepted"].as_u64().unwrap_or(0);
+    let at_start = status(&inst).expect("status");
+    let accepted_at_start = at_start["accepted"].as_u64().unwrap_or(0);
+    let (seq_at_start, read_begun) = (at_start["seq"].as_u64().unwrap_or(0), Instant::now());
     let read = std::thread::scope(|scope| {
         let reader = scope.spawn(|| room.run("intruder", &["read", "--seconds", &soak.to_string()]));
         let begun = Instant::now();
@@ -254,7 +256,12 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
         }
         reader.join().expect("the control room's reader")
     });
-    let orders_given = status(&inst).expect("status")["accepted"].as_u64().unwrap_or(0) - accepted_at_start;
+    let at_end = status(&inst).expect("status");
+    let orders_given = at_end["accepted"].as_u64().unwrap_or(0) - accepted_at_start;
+    // The cell's own tick rate over the read, measured in the same run: on a host that
+    // stalls the plant, the trace can carry no more ticks than the cell made.
+    let cell_rate =
+        at_end["seq"].as_u64().unwrap_or(0).saturating_sub(seq_at_start) as f64 / read_begun.elapsed().as_secs_f64();
     let (m2, s2, stalls2) = misses(&inst);
     println!("control room read: {read}");
     println!("bridge: {}", read["telemetry"]["last"]["bridge"]);
@@ -274,7 +281,12 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
     // zenoh, and none missing at the reader (what the network lost, the reader took back
     // from the bridge's cache), never out of order or twice.
     let trace = &read["trace"];
-    assert!(f(&trace["rate_hz"]) > 900.0, "trace: {trace}");
+    assert!(cell_rate > 500.0, "the cell ticked at {cell_rate:.0} Hz, configured 1 kHz");
+    assert!(
+        f(&trace["rate_hz"]) > 0.9 * cell_rate,
+        "trace at {} Hz, the cell ticked at {cell_rate:.0} Hz: {trace}",
+        trace["rate_hz"]
+    );
     let bridge_side = &tel["last"]["bridge"];
     assert_eq!(bridge_side["ticks_lost_before_bridge"].as_u64(), Some(0), "{bridge_side}");
     assert_eq!(bridge_side["put_errors"].as_u64(), Some(0), "{bridge_side}");
@@ -284,7 +296,7 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
         assert_eq!(v["out_of_order"].as_u64(), Some(0), "{stream}: out of order: {v}");
         assert_eq!(v["duplicates"].as_u64(), Some(0), "{stream}: twice: {v}");
     }
-    assert!(trace["ticks"].as_f64().unwrap_or(0.0) >= 0.9 * soak * 1000.0, "trace: {trace}");
+    assert!(trace["ticks"].as_f64().unwrap_or(0.0) >= 0.9 * soak * cell_rate, "trace: {trace}");
     assert!(orders_given >= 1, "no order was given during the read");
     assert_eq!(read["orders"]["count"].as_u64(), Some(orders_given), "orders given {orders_given}: {}", read["orders"]);
     // A reader that stops reading for longer than the bridge keeps ticks (8 s against
