@@ -11,6 +11,15 @@ use crate::{BusError, ENTRY};
 use std::time::Duration;
 use tactus_core::wire::messages::{JointCommand, PlantState, ServiceNames};
 
+/// Why the plant lets go of the daemon's command board ([`PlantEnd::release_command_board`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoardRelease {
+    /// The daemon fell silent (it may have died).
+    Silent,
+    /// The board brought no new command since it was opened.
+    Unused,
+}
+
 /// The daemon's command board with our reader and its entry.
 type CommandPort = (
     crate::Board,
@@ -128,20 +137,17 @@ impl PlantEnd {
     /// node's own creation timeout (1 s each), seconds the plant's clock must not wait
     /// (found: a plant that stopped publishing right after its daemon was killed,
     /// `tests/waits.rs`).
-    pub fn release_command_board(&mut self, seq: u64) {
+    ///
+    /// `why` [`BoardRelease::Unused`]: a board that brought no new command since we opened it
+    /// (its writer died before its first command, or a dead daemon's old board the next
+    /// daemon has not cleared yet) goes the same way, quietly: with no daemon started, a dead
+    /// board is reopened and dropped again every look.
+    pub fn release_command_board(&mut self, seq: u64, why: BoardRelease) {
         if self.command_port.take().is_some() {
-            tracing::info!(seq, "released the silent daemon's command board");
-        }
-    }
-
-    /// Drops a command board that brought no new command since we opened it (its writer may
-    /// have died before its first command, or it is a dead daemon's old board that the
-    /// next daemon has not cleared yet): it must go, as in
-    /// [`release_command_board`](Self::release_command_board), and is looked for again in
-    /// 100 ms. Quiet: with no daemon started, a dead board is reopened and dropped again.
-    pub fn drop_unused_command_board(&mut self, seq: u64) {
-        if self.command_port.take().is_some() {
-            tracing::debug!(seq, "dropped a command board that brought no command");
+            match why {
+                BoardRelease::Silent => tracing::info!(seq, "released the silent daemon's command board"),
+                BoardRelease::Unused => tracing::debug!(seq, "dropped a command board that brought no command"),
+            }
         }
     }
 }

@@ -194,11 +194,11 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                 // opened again after the release may be a hung or dead daemon's.
                 if without_command == 10 {
                     setting_up = true;
-                    plant.release_command_board(relay.seq());
+                    plant.release_command_board(relay.seq(), tactus_bus::plant_end::BoardRelease::Silent);
                     tracing::warn!(seq = relay.seq(), "tactusd fell silent: answering holding");
                 } else if without_command.is_multiple_of(10) {
                     setting_up = true;
-                    plant.drop_unused_command_board(relay.seq());
+                    plant.release_command_board(relay.seq(), tactus_bus::plant_end::BoardRelease::Unused);
                 }
             }
             None => {}
