@@ -382,13 +382,21 @@ fn the_live_view_serves_a_foxglove_protocol_client() {
     assert_eq!(urdf, std::fs::read_to_string(root().join("configs/planar4.urdf")).expect("urdf"));
     // The loop paid nothing for the view: it misses no more often while viewed than before
     // (twice the rate before, or 2 in 1000 where it missed nothing, is the host's noise: on
-    // a bad hour the same run missed 0.44% of its ticks before the view and 0.38% during).
+    // a bad hour the same run missed 0.44% of its ticks before the view and 0.38% during),
+    // but for the misses the daemon's own wake stalls explain (the soak's and the bridge's
+    // rule: a SCHED_FIFO thread woken half a period late was held by the host, not by a
+    // process of lower priority; CI once saw 11 misses in 4,800 viewed ticks with 41 such
+    // stalls on a host that stalled the plant 54 times in those 5 s).
     let misses = |s: &serde_json::Value| u(s, "late") + u(s, "missing");
     let ticks = |s: &serde_json::Value| u(s, "seq");
     let rate_before = misses(&before) as f64 / ticks(&before).max(1) as f64;
     let viewed = (ticks(&after) - ticks(&before)) as f64;
     let missed = (misses(&after) - misses(&before)) as f64;
-    assert!(missed <= viewed * (2.0 * rate_before).max(2e-3), "the view cost misses: {before} → {after}");
+    let wake_stalls = (u(&after, "rt_wake_stalls") - u(&before, "rt_wake_stalls")) as f64;
+    assert!(
+        missed <= viewed * (2.0 * rate_before).max(2e-3) + wake_stalls,
+        "the view cost misses ({wake_stalls} explained by the daemon's wake stalls): {before} → {after}"
+    );
     assert_eq!(u(&after, "rt_allocations"), 0);
     assert_eq!(u(&after, "trace_dropped"), 0);
     assert_eq!(view.stop(), Some(0), "{}", view.log_text());
