@@ -49,6 +49,21 @@ const STEPS_PER_RADIAN: f64 = 4.0;
 /// flange sensor read it smooth). 0.1 ms costs 12% of a 1 kHz period (`engine_cost`).
 const MAX_SUBSTEP: f64 = 1e-4;
 
+/// The time constant of the friction's reference, s (MuJoCo's default `solref`).
+///
+/// MuJoCo's friction, like its normal force, is a soft constraint that drives the sliding
+/// velocity to zero with this time constant, within the cone. At the normal's two sub-steps
+/// (0.2 ms) a sliding tip's friction asked the arm to stop within a sub-step, and the solver,
+/// which trades the cone's normal against its tangent, bought that friction with normal
+/// force the tip did not press with: the 50 g tip was thrown off the surface and fell back
+/// on its spring every 4–5 sub-steps (contact 21.9 N for one sub-step, none for three, with
+/// the flange reading 5.1 N steady; the 1 kHz circle's period-mean force alternated 4.1/6.2
+/// N). A pyramidal cone ignores the friction's own reference; with an elliptic one at 20 ms
+/// the same tip slides in contact every sub-step at 5.07 N, its friction 1.52 N = 0.3 × the
+/// normal (the circle at 1 kHz: tick-to-tick change 1.9 → 0.001 N RMS). Below the cone a
+/// tangential load creeps to rest within about this time.
+const FRICTION_TIME_CONSTANT: f64 = 0.02;
+
 /// Why the engine's model could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum MujocoError {
@@ -206,15 +221,20 @@ fn mjcf(
     let mut x = String::new();
     let mu = settings.friction;
     let condim = if mu > 0.0 { 3 } else { 1 };
-    // Contact as stiff as the sub-step allows (time constant two sub-steps, critically
-    // damped); friction the configured Coulomb coefficient on both geoms.
-    let contact = format!(
-        r#"condim="{condim}" friction="{} 0.005 0.0001" solref="{} 1" solimp="0.95 0.99 0.0001""#,
+    // The tip against the surface, the one contact there is, as an explicit pair: the normal
+    // as stiff as the sub-step allows (time constant two sub-steps, critically damped), the
+    // Coulomb coefficient on an elliptic cone, and friction's own reference at
+    // FRICTION_TIME_CONSTANT (only a pair sets it, and only an elliptic cone uses it).
+    let contact_pair = format!(
+        r#"<contact><pair geom1="tip" geom2="surface" condim="{condim}" friction="{0} {0} 0.005 0.0001 0.0001" solref="{1} 1" solreffriction="{2} 1" solimp="0.95 0.99 0.0001"/></contact>"#,
         f(mu.max(1e-6)),
-        f(2.0 * substep)
+        f(2.0 * substep),
+        f(FRICTION_TIME_CONSTANT)
     );
+    // The pair is the only collision: no geom collides by type.
+    let contact = r#"contype="0" conaffinity="0""#;
     x += &format!(
-        r#"<mujoco model="{}"><compiler angle="radian" autolimits="true"/><option timestep="{}" gravity="0 0 0" integrator="implicitfast"/><worldbody>"#,
+        r#"<mujoco model="{}"><compiler angle="radian" autolimits="true"/><option timestep="{}" gravity="0 0 0" integrator="implicitfast" cone="elliptic"/><worldbody>"#,
         robot.model.name,
         f(substep)
     );
@@ -286,7 +306,7 @@ fn mjcf(
     let m = d.tool_mass;
     let i_tip = 0.4 * m * r * r;
     x += &format!(
-        r#"<inertial pos="{}" mass="{}" diaginertia="{} {} {}"/><geom name="tip" type="sphere" size="{}" pos="{}" contype="1" conaffinity="1" {contact}/><site name="tcp" pos="{}"/></body>"#,
+        r#"<inertial pos="{}" mass="{}" diaginertia="{} {} {}"/><geom name="tip" type="sphere" size="{}" pos="{}" {contact}/><site name="tcp" pos="{}"/></body>"#,
         v3(tip_centre.as_slice()),
         f(m),
         f(i_tip),
@@ -299,7 +319,11 @@ fn mjcf(
     for _ in arm {
         x += "</body>";
     }
-    x += "</worldbody><actuator>";
+    x += "</worldbody>";
+    if !matches!(settings.surface, Surface::None) {
+        x += &contact_pair;
+    }
+    x += "<actuator>";
     // Torque motors: the servo law runs here, each sub-step, so its torque (stiffness and
     // damping together) saturates at the joint's effort limit as a real drive's does.
     let mut k = 0usize;

@@ -169,9 +169,14 @@ fn a_rigid_tool_on_the_servos_touches_down_and_presses() {
     let fast = run_cell(&s, "rigid").expect("the cell runs");
     assert!(slow.descent_s.is_some_and(|d| d > 20.0), "{slow:?}");
     assert!(fast.descent_s.is_some_and(|d| d < 4.0), "from 1 cm to settled: {fast:?}");
+    // The peak: at contact_speed barely over Fd (5.15 N); at the servos' bound within the
+    // issue's touch-down limit of 2 × Fd (7.46 N on a pyramidal friction cone, 7.64 N on the
+    // elliptic one the engine takes now: the overtravel of the halt's periods on a tool with
+    // no spring).
+    assert!(slow.peak_n <= 1.5 * slow.force_n, "{slow:?}");
+    assert!(fast.peak_n <= 2.0 * fast.force_n, "{fast:?}");
     for c in [&slow, &fast] {
         assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
-        assert!(c.peak_n <= 1.5 * c.force_n, "{c:?}");
         assert!(c.max_force_err_n <= 0.2, "{c:?}");
     }
 }
@@ -187,4 +192,22 @@ fn the_iiwa_circle_on_the_engine_meets_every_target_of_the_matrix() {
     let s = scenario_on(&dir, "iiwa-circle", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
     let c = run_cell(&s, "tool 2e4 N/m").expect("the cell runs");
     assert_eq!(targets_missed(&c), Vec::<String>::new(), "{c:?}");
+}
+
+#[test]
+fn a_sliding_tip_stays_on_the_surface_at_1_khz() {
+    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    // The base tool (50 g on 2e4 N/m, friction 0.3) drawn round the circle at 1 kHz: each
+    // period's mean contact force is ten sub-steps' mean. When MuJoCo's friction drove the
+    // slip to rest in the normal's two sub-steps, the solver bought that friction with normal
+    // force and threw the tip off every 4–5 sub-steps, and the period mean alternated 4.1 /
+    // 6.2 N (tick-to-tick change 1.9 N RMS, error 2.1 N) while the flange read 5.1 N steady.
+    let mut s = scenario_on(&dir, "iiwa-circle", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
+    s.period = 0.001;
+    s.duration = 12.0;
+    let c = run_cell(&s, "tool 2e4 N/m at 1 kHz").expect("the cell runs");
+    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+    assert!(c.force_step_rms_n <= 0.05, "the tip bounces: {c:?}");
+    assert!(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= 0.3, "{c:?}");
 }
