@@ -14,8 +14,10 @@ fn main() {
     // `contact_speed = 0.00045`).
     let set: toml::Table =
         toml::from_str(&args.get(3).cloned().unwrap_or_default().replace(';', "\n")).expect("controller keys");
-    let mut s =
-        robustness::scenario_set(std::path::Path::new("configs/scenarios"), &args[0], &keys, &set).expect("scenario");
+    // CELL_ENGINE=1: the engine matrix's base plant (MuJoCo) under the cell's keys.
+    let base = if std::env::var_os("CELL_ENGINE").is_some() { robustness::ENGINE_BASE } else { robustness::BASE };
+    let mut s = robustness::scenario_on(std::path::Path::new("configs/scenarios"), &args[0], base, &keys, &set)
+        .expect("scenario");
     // CELL_PERIOD=SECONDS: the plant's and the controller's period (the matrix's 1 kHz rows).
     if let Some(period) = std::env::var("CELL_PERIOD").ok().and_then(|p| p.parse().ok()) {
         s.period = period;

@@ -211,3 +211,21 @@ fn a_sliding_tip_stays_on_the_surface_at_1_khz() {
     assert!(c.force_step_rms_n <= 0.05, "the tip bounces: {c:?}");
     assert!(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= 0.3, "{c:?}");
 }
+
+#[test]
+fn soft_servos_press_after_a_lost_touch_at_1_khz() {
+    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    // Servos of 2e3 N·m/rad: the first touch's reading (1.2 N, the arm's momentum) is more
+    // than the halted set-point presses, and the dwell loses it. The search's servo lag,
+    // read while the press was still on under the release force and taken back at the next
+    // halt, unloaded every touch after (0.2–1.2 N for the whole run, RMS error 4.5 N).
+    let mut s =
+        scenario_on(&dir, "iiwa-circle", ENGINE_BASE, "servo_stiffness = 2e3", &toml::Table::new()).expect("scenario");
+    s.period = 0.001;
+    s.duration = 12.0;
+    let c = run_cell(&s, "soft servos at 1 kHz").expect("the cell runs");
+    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+    assert!(c.touch_to_settle_s.is_some_and(|t| t <= 3.0), "never pressed: {c:?}");
+    assert!(c.rms_force_err_n <= 0.3, "{c:?}");
+}

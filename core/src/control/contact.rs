@@ -327,8 +327,15 @@ impl ContactState {
     /// True while the tool is believed free and the force has not begun to rise (above the
     /// noise floor, [`normal_speed`](Self::normal_speed)'s secant): a servo lag read now is
     /// the free motion's alone, with no contact deflection in it.
+    ///
+    /// Never while searching for a lost contact: the surface is where the press just was,
+    /// and a press under the release force still deflects the servos. Taken back at the next
+    /// halt, that lag unloaded the press again: under MuJoCo at 1 kHz, soft servos
+    /// (2e3 N·m/rad) held the first touch's 1.2 N down to 0.25 N (the arm's momentum had
+    /// read more than the set-point presses), lost it, searched, and took 78 µm of
+    /// set-point back at every halt after, for the whole 60 s (0.2–1.2 N, never 5 N).
     pub fn feels_nothing(&self) -> bool {
-        matches!(self.phase, Phase::Free | Phase::Approach | Phase::Lost) && !self.pending && self.secant_force.is_nan()
+        matches!(self.phase, Phase::Free | Phase::Approach) && !self.pending && self.secant_force.is_nan()
     }
 
     /// Between the first reading over the contact force and the end of the dwell.
