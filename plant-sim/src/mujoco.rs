@@ -49,7 +49,7 @@ const STEPS_PER_RADIAN: f64 = 4.0;
 /// flange sensor read it smooth). 0.1 ms costs 12% of a 1 kHz period (`engine_cost`).
 const MAX_SUBSTEP: f64 = 1e-4;
 
-/// The time constant of the friction's reference, s (MuJoCo's default `solref`).
+/// The time constant of the friction's reference, s.
 ///
 /// MuJoCo's friction, like its normal force, is a soft constraint that drives the sliding
 /// velocity to zero with this time constant, within the cone. At the normal's two sub-steps
@@ -59,10 +59,13 @@ const MAX_SUBSTEP: f64 = 1e-4;
 /// on its spring every 4–5 sub-steps (contact 21.9 N for one sub-step, none for three, with
 /// the flange reading 5.1 N steady; the 1 kHz circle's period-mean force alternated 4.1/6.2
 /// N). A pyramidal cone ignores the friction's own reference; with an elliptic one at 20 ms
-/// the same tip slides in contact every sub-step at 5.07 N, its friction 1.52 N = 0.3 × the
-/// normal (the circle at 1 kHz: tick-to-tick change 1.9 → 0.001 N RMS). Below the cone a
-/// tangential load creeps to rest within about this time.
-const FRICTION_TIME_CONSTANT: f64 = 0.02;
+/// (MuJoCo's default `solref`) the same tip slides in contact every sub-step at 5.07 N, its
+/// friction 1.52 N = 0.3 × the normal (the circle at 1 kHz: tick-to-tick change 1.9 → 0.001
+/// N RMS), but at friction 0.6 it still bounced during the posture's fast swings (0.35 N
+/// tick to tick, settled only after 25 s); at 50 ms it slides clean there too, its friction
+/// still exactly 0.6 × the normal; at 200 ms the circle's position error grew sevenfold.
+/// Below the cone a tangential load creeps to rest within about this time.
+const FRICTION_TIME_CONSTANT: f64 = 0.05;
 
 /// Why the engine's model could not be built.
 #[derive(Debug, thiserror::Error)]

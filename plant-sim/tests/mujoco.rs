@@ -203,13 +203,17 @@ fn a_sliding_tip_stays_on_the_surface_at_1_khz() {
     // slip to rest in the normal's two sub-steps, the solver bought that friction with normal
     // force and threw the tip off every 4–5 sub-steps, and the period mean alternated 4.1 /
     // 6.2 N (tick-to-tick change 1.9 N RMS, error 2.1 N) while the flange read 5.1 N steady.
-    let mut s = scenario_on(&dir, "iiwa-circle", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
-    s.period = 0.001;
-    s.duration = 12.0;
-    let c = run_cell(&s, "tool 2e4 N/m at 1 kHz").expect("the cell runs");
-    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
-    assert!(c.force_step_rms_n <= 0.05, "the tip bounces: {c:?}");
-    assert!(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= 0.3, "{c:?}");
+    // At 20 ms friction 0.3 slid clean, 0.6 still bounced in the posture's fast swings
+    // (0.35 N tick to tick); at 50 ms both are clean.
+    for friction in ["friction = 0.3", "friction = 0.6"] {
+        let mut s = scenario_on(&dir, "iiwa-circle", ENGINE_BASE, friction, &toml::Table::new()).expect("scenario");
+        s.period = 0.001;
+        s.duration = 25.0;
+        let c = run_cell(&s, &format!("tool 2e4 N/m at 1 kHz, {friction}")).expect("the cell runs");
+        assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+        assert!(c.force_step_rms_n <= 0.05, "the tip bounces: {c:?}");
+        assert!(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= 0.3, "{c:?}");
+    }
 }
 
 #[test]
