@@ -233,3 +233,20 @@ fn soft_servos_press_after_a_lost_touch_at_1_khz() {
     assert!(c.touch_to_settle_s.is_some_and(|t| t <= 3.0), "never pressed: {c:?}");
     assert!(c.rms_force_err_n <= 0.3, "{c:?}");
 }
+
+#[test]
+fn a_touch_read_above_the_margin_that_falls_away_is_approached_again() {
+    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    // The planar line starts 8 cm off its path with its joints at their 2 rad/s limit, and
+    // the 50 g tool's swing reads 1.5 N on the sensor 4.6 cm above the surface (0.04 s in):
+    // a touch, halted, that falls away in the dwell. Searched for as a lost surface at the
+    // touch's speed from there, the search gave up at max_search_depth and the tool never
+    // touched in 60 s; approached again, it touches the real surface.
+    let mut s = scenario_on(&dir, "planar-line", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
+    s.duration = 8.0;
+    let c = run_cell(&s, "tool 2e4 N/m").expect("the cell runs");
+    assert!(c.detected_s.is_some_and(|t| t < 0.1), "the swing no longer reads as a touch: {c:?}");
+    assert!(c.touch_s.is_some_and(|t| t < 5.0), "never touched: {c:?}");
+    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+}

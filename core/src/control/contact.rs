@@ -581,7 +581,21 @@ impl ContactState {
                     self.lose_contact(height);
                     self.dwell_left = 0.0;
                     event = ContactEvent::Lost;
-                    -settings.contact_speed
+                    if margin.is_some_and(|m| height > m) {
+                        // A touch that fell away before it was confirmed, above the margin the
+                        // surface is known within, was not the surface (the tool's own
+                        // inertia on the sensor, a light brush): approach again, down to the
+                        // margin at the approach's speed. Searched for as a lost surface, at
+                        // the touch's speed from where it was read, the 1 kHz engine's 1 kg
+                        // tool (a reading of 2.2 N 3.5 cm above the surface while the posture
+                        // decelerated) reached the surface 3 s later, and the planar line's
+                        // 50 g tool (1.5 N, 4.6 cm above, its joints at their speed limit)
+                        // gave up the search at max_search_depth and never touched.
+                        self.phase = Phase::Approach;
+                        self.follow_height(0.0, height, k, max_speed, period)
+                    } else {
+                        -settings.contact_speed
+                    }
                 } else if self.dwell_left > 0.0 {
                     self.follow_height(0.0, height, k, max_speed, period)
                 } else {
