@@ -501,3 +501,53 @@ fn with_the_servos_stiffness_known_no_estimate_reads_stiffer_than_the_arm() {
     }
     assert!(touched && c.stiffness() > 0.5 * bound, "it pressed and learned: {} N/m", c.stiffness());
 }
+
+/// A reading over the contact force for `pulse` ticks at `height` in free space, then
+/// nothing: the events and the last command.
+fn phantom_touch(
+    c: &mut ContactState,
+    s: &ControllerSettings,
+    height: f64,
+    pulse: usize,
+) -> (Vec<ContactEvent>, tactus_core::control::contact::NormalCommand) {
+    let mut line = Line { height, surface: -1.0, stiffness: 1e4 };
+    let mut events = Vec::new();
+    let mut last = None;
+    for tick in 0..40 {
+        let f = if tick < pulse { -N * 2.0 } else { Vector3::zeros() };
+        let cmd = step(c, s, &mut line, &f, 5.0, 0.01);
+        events.push(cmd.event);
+        last = Some(cmd);
+        if cmd.event == ContactEvent::Lost {
+            break;
+        }
+    }
+    (events, last.expect("ticks"))
+}
+
+#[test]
+fn a_touch_that_falls_away_above_the_margin_is_approached_again_and_within_it_searched_for() {
+    let s = settings();
+    // 5 cm above the expected surface, its margin 1 cm: a 2 N reading for three ticks (the
+    // tool's swing) halts, is confirmed, falls away in the dwell, and the machine approaches
+    // again at the approach's speed, the free motion's servo lag read again.
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let (events, _) = phantom_touch(&mut c, &s, 0.05, 3);
+    for e in [ContactEvent::Halted, ContactEvent::Touched, ContactEvent::Lost] {
+        assert!(events.contains(&e), "{e:?} not in {events:?}");
+    }
+    assert_eq!(c.phase(), Phase::Approach);
+    assert!(c.feels_nothing());
+    let next = c.normal_speed(&s, &N, &(N * 0.05), &Vector3::zeros(), 0.05, Some(0.01), 5.0, 0.0, 8.0, 0.1, 0.01);
+    assert!((next.speed + s.approach_speed).abs() < 1e-12, "{next:?}");
+    // Within the margin the same reading may be the surface: a loss is searched for at the
+    // touch's speed, and the servos' lag is not read (the press may still be on).
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let (events, lost) = phantom_touch(&mut c, &s, 0.005, 3);
+    assert_eq!(events.last(), Some(&ContactEvent::Lost), "{events:?}");
+    assert_eq!(c.phase(), Phase::Lost);
+    assert!(!c.feels_nothing());
+    assert!((lost.speed + s.contact_speed).abs() < 1e-12, "{lost:?}");
+}

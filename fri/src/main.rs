@@ -14,6 +14,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 use tactus_bus as bus;
+use tactus_bus::plant_end::BoardRelease;
 use tactus_core::wire::messages::ServiceNames;
 use tactus_fri::config::{Force, FriConfig};
 use tactus_fri::relay::{Refusal, Relay};
@@ -194,11 +195,11 @@ fn run(cli: &Cli, cfg: FriConfig) -> Result<(), String> {
                 // opened again after the release may be a hung or dead daemon's.
                 if without_command == 10 {
                     setting_up = true;
-                    plant.release_command_board(relay.seq(), tactus_bus::plant_end::BoardRelease::Silent);
+                    plant.release_command_board(relay.seq(), BoardRelease::Silent);
                     tracing::warn!(seq = relay.seq(), "tactusd fell silent: answering holding");
                 } else if without_command.is_multiple_of(10) {
                     setting_up = true;
-                    plant.release_command_board(relay.seq(), tactus_bus::plant_end::BoardRelease::Unused);
+                    plant.release_command_board(relay.seq(), BoardRelease::Unused);
                 }
             }
             None => {}

@@ -43,10 +43,13 @@ const STEPS_PER_RADIAN: f64 = 4.0;
 /// The longest sub-step, s.
 ///
 /// The tool's tip on the surface is a mode too, and the step rule above does not see it: the
-/// contact's time constant is two sub-steps, so at 0.33–0.5 ms the 50 g tip chattered in and
-/// out of contact from sub-step to sub-step under friction (the iiwa circle at 100 Hz: the
-/// period's mean contact force changed 0.27 N RMS tick to tick, 0.06 N at 0.1 ms, while the
-/// flange sensor read it smooth). 0.1 ms costs 12% of a 1 kHz period (`engine_cost`).
+/// contact's time constant is two sub-steps. Chosen when the tip chattered in and out of
+/// contact under friction at 0.33–0.5 ms (0.27 N RMS tick to tick on the 100 Hz circle,
+/// 0.06 N at 0.1 ms); that chatter was the friction's reference ([`FRICTION_TIME_CONSTANT`]),
+/// but with it mended, 0.25 ms still kept the 1 kHz circle's 1 kg tool and friction 0.6
+/// less settled than 0.1 ms (tick-to-tick 1.76 against 0.70 N, 0.81 against 0.35 N, measured
+/// 2026-12-21 on the friction's 20 ms reference by editing this bound). 0.1 ms costs 12% of a
+/// 1 kHz period (`engine_cost`).
 const MAX_SUBSTEP: f64 = 1e-4;
 
 /// The time constant of the friction's reference, s.
@@ -235,7 +238,7 @@ fn mjcf(
         f(FRICTION_TIME_CONSTANT)
     );
     // The pair is the only collision: no geom collides by type.
-    let contact = r#"contype="0" conaffinity="0""#;
+    let no_collision = r#"contype="0" conaffinity="0""#;
     x += &format!(
         r#"<mujoco model="{}"><compiler angle="radian" autolimits="true"/><option timestep="{}" gravity="0 0 0" integrator="implicitfast" cone="elliptic"/><worldbody>"#,
         robot.model.name,
@@ -248,7 +251,7 @@ fn mjcf(
             let n = tilt * Vector3::from(normal).normalize();
             let p = Vector3::from(point) + n * settings.surface_offset;
             x += &format!(
-                r#"<geom name="surface" type="plane" size="0 0 1" pos="{}" quat="{}" {contact}/>"#,
+                r#"<geom name="surface" type="plane" size="0 0 1" pos="{}" quat="{}" {no_collision}/>"#,
                 v3(p.as_slice()),
                 quat(&z_onto(&n))
             );
@@ -259,7 +262,7 @@ fn mjcf(
             }
             let ax = tilt * Vector3::from(axis).normalize();
             x += &format!(
-                r#"<geom name="surface" type="cylinder" size="{} 2" pos="{}" quat="{}" {contact}/>"#,
+                r#"<geom name="surface" type="cylinder" size="{} 2" pos="{}" quat="{}" {no_collision}/>"#,
                 f(radius + settings.surface_offset),
                 v3(&centre),
                 quat(&z_onto(&ax))
@@ -309,7 +312,7 @@ fn mjcf(
     let m = d.tool_mass;
     let i_tip = 0.4 * m * r * r;
     x += &format!(
-        r#"<inertial pos="{}" mass="{}" diaginertia="{} {} {}"/><geom name="tip" type="sphere" size="{}" pos="{}" {contact}/><site name="tcp" pos="{}"/></body>"#,
+        r#"<inertial pos="{}" mass="{}" diaginertia="{} {} {}"/><geom name="tip" type="sphere" size="{}" pos="{}" {no_collision}/><site name="tcp" pos="{}"/></body>"#,
         v3(tip_centre.as_slice()),
         f(m),
         f(i_tip),

@@ -12,6 +12,7 @@ use crate::config::SimConfig;
 use crate::task::{PeriodEnd, PlantTask, Receipt};
 use std::path::Path;
 use tactus_bus as bus;
+use tactus_bus::plant_end::BoardRelease;
 use tactus_core::config::faults::{Corruption, FaultPlan};
 use tactus_core::latency::host_stalled;
 use tactus_core::wire::messages::{PlantState, ServiceNames};
@@ -202,9 +203,9 @@ pub fn run(cfg: &SimConfig, instance: &str, lockstep: bool, outputs: Outputs<'_>
         // The board goes when its writer fell silent (it may have died), whatever the hold
         // did: a slow daemon that still sends keeps it.
         if end.went_silent {
-            bus_end.release_command_board(task.seq(), tactus_bus::plant_end::BoardRelease::Silent);
+            bus_end.release_command_board(task.seq(), BoardRelease::Silent);
         } else if end.board_unused {
-            bus_end.release_command_board(task.seq(), tactus_bus::plant_end::BoardRelease::Unused);
+            bus_end.release_command_board(task.seq(), BoardRelease::Unused);
         }
         if let Some(tr) = &mut trace {
             tr.row(&task, &robot.model, &end);
@@ -372,7 +373,7 @@ fn wait_in_lockstep(task: &mut PlantTask, bus_end: &mut bus::PlantEnd) -> bool {
             republish_at += 100_000_000;
             unanswered += 1;
             if unanswered >= 5 {
-                bus_end.release_command_board(task.seq(), tactus_bus::plant_end::BoardRelease::Silent);
+                bus_end.release_command_board(task.seq(), BoardRelease::Silent);
             }
             if !bus_end.has_command_board() {
                 return false; // go round to look for the command board

@@ -32,6 +32,19 @@ fn engine(surface: Surface) -> PlantSettings {
 
 const IIWA_Q0: [f64; 7] = [-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909];
 
+/// A scenario of the engine matrix: `name` on its base plant (MuJoCo) with the cell's
+/// `[plant]` keys and these `[controller]` keys over the robot's.
+fn engine_cell(name: &str, keys: &str, controller: &toml::Table) -> tactus_plant::scenario::Scenario {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    tactus_plant::robustness::scenario_on(&dir, name, tactus_plant::robustness::ENGINE_BASE, keys, controller)
+        .expect("scenario")
+}
+
+/// No reflex, no faulted tick, no limit broken.
+fn assert_unfaulted(c: &tactus_plant::robustness::CellFigures) {
+    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+}
+
 #[test]
 fn the_engines_tcp_is_the_models_at_every_pose() {
     for (name, q0) in
@@ -140,12 +153,11 @@ fn a_rigid_tool_presses_through_the_servos_alone() {
 
 #[test]
 fn the_daemons_controller_holds_a_press_on_the_engine() {
-    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
-    let s = scenario_on(&dir, "iiwa-point", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
+    use tactus_plant::robustness::run_cell;
+    let s = engine_cell("iiwa-point", "", &toml::Table::new());
     let c = run_cell(&s, "base").expect("the cell runs");
     assert_eq!(c.engine, "mujoco");
-    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+    assert_unfaulted(&c);
     // The true force after settling, on an arm with mass, a tool on its spring, friction.
     assert!(c.max_force_err_n <= 0.1 && c.rms_force_err_n <= 0.05, "{c:?}");
     assert!(c.force_step_rms_n <= 0.01, "a still press has no limit cycle: {c:?}");
@@ -153,18 +165,17 @@ fn the_daemons_controller_holds_a_press_on_the_engine() {
 
 #[test]
 fn a_rigid_tool_on_the_servos_touches_down_and_presses() {
-    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    use tactus_plant::robustness::run_cell;
     // The servos' stiffness unknown to the controller, the touch at contact_speed (0.4 mm/s):
     // before the lag taken back at the halt was the free approach's alone, this touch cycled
     // 0.05 → 0.6 → 1.1 N every three ticks and never confirmed a contact.
     let unknown: toml::Table = toml::from_str("servo_stiffness = 0.0").expect("keys");
-    let mut s = scenario_on(&dir, "iiwa-point", ENGINE_BASE, "rigid = true", &unknown).expect("scenario");
+    let mut s = engine_cell("iiwa-point", "rigid = true", &unknown);
     s.duration = 32.0;
     let slow = run_cell(&s, "rigid, servos unknown").expect("the cell runs");
     // Known (the matrix's premise), the touch goes at the speed the servos' stiffness allows:
     // the last centimetre took 25 s before.
-    let mut s = scenario_on(&dir, "iiwa-point", ENGINE_BASE, "rigid = true", &toml::Table::new()).expect("scenario");
+    let mut s = engine_cell("iiwa-point", "rigid = true", &toml::Table::new());
     s.duration = 8.0;
     let fast = run_cell(&s, "rigid").expect("the cell runs");
     assert!(slow.descent_s.is_some_and(|d| d > 20.0), "{slow:?}");
@@ -176,28 +187,26 @@ fn a_rigid_tool_on_the_servos_touches_down_and_presses() {
     assert!(slow.peak_n <= 1.5 * slow.force_n, "{slow:?}");
     assert!(fast.peak_n <= 2.0 * fast.force_n, "{fast:?}");
     for c in [&slow, &fast] {
-        assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+        assert_unfaulted(c);
         assert!(c.max_force_err_n <= 0.2, "{c:?}");
     }
 }
 
 #[test]
 fn the_iiwa_circle_on_the_engine_meets_every_target_of_the_matrix() {
-    use tactus_plant::robustness::{run_cell, scenario_on, targets_missed, ENGINE_BASE};
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    use tactus_plant::robustness::{run_cell, targets_missed};
     // The base cell: a 50 g tool on 2e4 N/m, friction 0.3, servos of 2e4 N·m/rad. With the
     // limit avoidance's push linear in the depth, the posture swing stopped at the band's
     // edge pressed the tool 1.66 N over 5 N; the touch-down took 3.4 s from 1 cm at 8 ×
     // contact_speed.
-    let s = scenario_on(&dir, "iiwa-circle", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
+    let s = engine_cell("iiwa-circle", "", &toml::Table::new());
     let c = run_cell(&s, "tool 2e4 N/m").expect("the cell runs");
     assert_eq!(targets_missed(&c), Vec::<String>::new(), "{c:?}");
 }
 
 #[test]
 fn a_sliding_tip_stays_on_the_surface_at_1_khz() {
-    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    use tactus_plant::robustness::run_cell;
     // The base tool (50 g on 2e4 N/m, friction 0.3) drawn round the circle at 1 kHz: each
     // period's mean contact force is ten sub-steps' mean. When MuJoCo's friction drove the
     // slip to rest in the normal's two sub-steps, the solver bought that friction with normal
@@ -206,11 +215,11 @@ fn a_sliding_tip_stays_on_the_surface_at_1_khz() {
     // At 20 ms friction 0.3 slid clean, 0.6 still bounced in the posture's fast swings
     // (0.35 N tick to tick); at 50 ms both are clean.
     for friction in ["friction = 0.3", "friction = 0.6"] {
-        let mut s = scenario_on(&dir, "iiwa-circle", ENGINE_BASE, friction, &toml::Table::new()).expect("scenario");
+        let mut s = engine_cell("iiwa-circle", friction, &toml::Table::new());
         s.period = 0.001;
         s.duration = 25.0;
         let c = run_cell(&s, &format!("tool 2e4 N/m at 1 kHz, {friction}")).expect("the cell runs");
-        assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+        assert_unfaulted(&c);
         assert!(c.force_step_rms_n <= 0.05, "the tip bounces: {c:?}");
         assert!(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= 0.3, "{c:?}");
     }
@@ -218,35 +227,32 @@ fn a_sliding_tip_stays_on_the_surface_at_1_khz() {
 
 #[test]
 fn soft_servos_press_after_a_lost_touch_at_1_khz() {
-    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    use tactus_plant::robustness::run_cell;
     // Servos of 2e3 N·m/rad: the first touch's reading (1.2 N, the arm's momentum) is more
     // than the halted set-point presses, and the dwell loses it. The search's servo lag,
     // read while the press was still on under the release force and taken back at the next
     // halt, unloaded every touch after (0.2–1.2 N for the whole run, RMS error 4.5 N).
-    let mut s =
-        scenario_on(&dir, "iiwa-circle", ENGINE_BASE, "servo_stiffness = 2e3", &toml::Table::new()).expect("scenario");
+    let mut s = engine_cell("iiwa-circle", "servo_stiffness = 2e3", &toml::Table::new());
     s.period = 0.001;
     s.duration = 12.0;
     let c = run_cell(&s, "soft servos at 1 kHz").expect("the cell runs");
-    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+    assert_unfaulted(&c);
     assert!(c.touch_to_settle_s.is_some_and(|t| t <= 3.0), "never pressed: {c:?}");
     assert!(c.rms_force_err_n <= 0.3, "{c:?}");
 }
 
 #[test]
 fn a_touch_read_above_the_margin_that_falls_away_is_approached_again() {
-    use tactus_plant::robustness::{run_cell, scenario_on, ENGINE_BASE};
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/scenarios");
+    use tactus_plant::robustness::run_cell;
     // The planar line starts 8 cm off its path with its joints at their 2 rad/s limit, and
     // the 50 g tool's swing reads 1.5 N on the sensor 4.6 cm above the surface (0.04 s in):
     // a touch, halted, that falls away in the dwell. Searched for as a lost surface at the
     // touch's speed from there, the search gave up at max_search_depth and the tool never
     // touched in 60 s; approached again, it touches the real surface.
-    let mut s = scenario_on(&dir, "planar-line", ENGINE_BASE, "", &toml::Table::new()).expect("scenario");
+    let mut s = engine_cell("planar-line", "", &toml::Table::new());
     s.duration = 8.0;
     let c = run_cell(&s, "tool 2e4 N/m").expect("the cell runs");
     assert!(c.detected_s.is_some_and(|t| t < 0.1), "the swing no longer reads as a touch: {c:?}");
     assert!(c.touch_s.is_some_and(|t| t < 5.0), "never touched: {c:?}");
-    assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
+    assert_unfaulted(&c);
 }

@@ -578,22 +578,22 @@ impl ContactState {
                 // ticks on), and a search step of 0.8 µm into the table then pressed 3.8 N.
                 self.low_ticks = if pressing.max(read) < floor { self.low_ticks + 1 } else { 0 };
                 if self.low_ticks >= LOST_TICKS {
-                    self.lose_contact(height);
                     self.dwell_left = 0.0;
                     event = ContactEvent::Lost;
+                    // A touch that fell away before it was confirmed, above the margin the
+                    // surface is known within, was not the surface (the tool's own inertia on
+                    // the sensor, a light brush): approach again, down to the margin at the
+                    // approach's speed. Searched for as a lost surface, at the touch's speed
+                    // from where it was read, the 1 kHz engine's 1 kg tool (a reading of 2.2 N
+                    // 3.5 cm above the surface while the posture decelerated) reached the
+                    // surface 3 s later, and the planar line's 50 g tool (1.5 N, 4.6 cm above,
+                    // its joints at their speed limit) gave up the search at
+                    // max_search_depth and never touched.
                     if margin.is_some_and(|m| height > m) {
-                        // A touch that fell away before it was confirmed, above the margin the
-                        // surface is known within, was not the surface (the tool's own
-                        // inertia on the sensor, a light brush): approach again, down to the
-                        // margin at the approach's speed. Searched for as a lost surface, at
-                        // the touch's speed from where it was read, the 1 kHz engine's 1 kg
-                        // tool (a reading of 2.2 N 3.5 cm above the surface while the posture
-                        // decelerated) reached the surface 3 s later, and the planar line's
-                        // 50 g tool (1.5 N, 4.6 cm above, its joints at their speed limit)
-                        // gave up the search at max_search_depth and never touched.
-                        self.phase = Phase::Approach;
+                        self.lose_contact(height, Phase::Approach);
                         self.follow_height(0.0, height, k, max_speed, period)
                     } else {
+                        self.lose_contact(height, Phase::Lost);
                         -settings.contact_speed
                     }
                 } else if self.dwell_left > 0.0 {
@@ -640,7 +640,7 @@ impl ContactState {
             Phase::Contact => {
                 self.low_ticks = if pressing.max(read) < floor { self.low_ticks + 1 } else { 0 };
                 if self.low_ticks >= LOST_TICKS {
-                    self.lose_contact(height);
+                    self.lose_contact(height, Phase::Lost);
                     event = ContactEvent::Lost;
                     -settings.contact_speed
                 } else {
@@ -888,9 +888,11 @@ impl ContactState {
         self.feed
     }
 
-    /// Contact is lost at `height`: the search begins there.
-    fn lose_contact(&mut self, height: f64) {
-        self.phase = Phase::Lost;
+    /// Contact is lost at `height`: the estimates of the press start over and the machine
+    /// goes on in `resume`, [`Phase::Lost`] (the search begins there) or [`Phase::Approach`]
+    /// (a touch that was not the surface).
+    fn lose_contact(&mut self, height: f64, resume: Phase) {
+        self.phase = resume;
         self.lost_at = height;
         self.slope_feed = 0.0;
         self.surface_fitting = false;
