@@ -322,7 +322,14 @@ fn a_control_room_on_another_host_reads_the_cell_and_only_a_listed_certificate_c
     assert_eq!(st["out_of_order"].as_u64(), Some(0), "{st}");
     let bt = &beside["trace"];
     assert_eq!(bt["missing"].as_u64(), Some(0), "the reader beside a stalled one lost ticks: {bt}");
-    assert!(bt["ticks"].as_u64().unwrap_or(0) > 12_000, "{bt}");
+    // It read through the whole stall: every tick the stalled reader missed came to it (the
+    // count of ticks depends on how fast the host let the cell tick; the span does not).
+    let span = |v: &serde_json::Value, i: usize| v["missing_span"][i].as_u64().unwrap_or(0);
+    let (first_missed, last_missed) = (span(st, 0), span(st, 1));
+    assert!(
+        bt["first"].as_u64().unwrap_or(u64::MAX) <= first_missed && bt["last"].as_u64().unwrap_or(0) >= last_missed,
+        "the reader beside did not read through the stall ({first_missed}..={last_missed} missed): {bt}"
+    );
     let bridge_then = &beside["telemetry"]["last"]["bridge"];
     assert_eq!(bridge_then["ticks_lost_before_bridge"].as_u64(), Some(0), "{bridge_then}");
     assert!(

@@ -92,6 +92,7 @@ class Stream:
             "last": max(seqs),
             "missing": len(missing),
             "missing_at": missing[:20],
+            "missing_span": [missing[0], missing[-1]] if missing else None,
             "out_of_order": sum(1 for a, b in zip(seqs, seqs[1:]) if b < a),
             "duplicates": len(seqs) - len(set(seqs)),
             "reported_missed": self.reported_missed,
