@@ -453,6 +453,92 @@ fn with_the_servos_stiffness_known_the_touch_goes_as_fast_as_it_can_halt_within_
     assert!((fast.speed + 8.0 * s.contact_speed).abs() < 1e-12, "{}", fast.speed);
 }
 
+/// The touch's speed inside the margin once it has settled (the approach accelerates within
+/// the tool's inertia), m/s: 300 ticks at 1 kHz from 9 mm above the expected surface.
+fn settled_touch_speed(c: &mut ContactState, s: &ControllerSettings, fd: f64, period: f64) -> f64 {
+    let mut height = 0.009;
+    let mut speed = 0.0;
+    for _ in 0..300 {
+        speed = c
+            .normal_speed(s, &N, &(N * height), &Vector3::zeros(), height, Some(0.01), fd, 0.0, 8.0, 0.1, period)
+            .speed;
+        height += speed * period;
+    }
+    -speed
+}
+
+/// The largest force a tool spring of `k_tool` (N/m) takes from an arm of `mass` (kg) held
+/// by servos of `k_arm` (N/m) to a set-point that goes on at `v` (m/s) for `halt` s from the
+/// moment the arm meets the spring moving with it, and then stops: M·ÿ = K_a(s − y) − k·y,
+/// integrated (RK4, 1 µs) for 0.3 s.
+fn simulated_touch_press(k_tool: f64, k_arm: f64, mass: f64, v: f64, halt: f64) -> f64 {
+    let dt = 1e-6;
+    let accel = |t: f64, y: f64| (k_arm * (v * t.min(halt) - y) - k_tool * y) / mass;
+    let (mut y, mut u, mut peak) = (0.0, v, 0.0f64);
+    for i in 0..300_000 {
+        let t = i as f64 * dt;
+        let (k1y, k1u) = (u, accel(t, y));
+        let (k2y, k2u) = (u + 0.5 * dt * k1u, accel(t + 0.5 * dt, y + 0.5 * dt * k1y));
+        let (k3y, k3u) = (u + 0.5 * dt * k2u, accel(t + 0.5 * dt, y + 0.5 * dt * k2y));
+        let (k4y, k4u) = (u + dt * k3u, accel(t + dt, y + dt * k3y));
+        y += dt / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y);
+        u += dt / 6.0 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u);
+        peak = peak.max(k_tool * y);
+    }
+    peak
+}
+
+#[test]
+fn with_the_tool_and_the_arms_inertia_known_the_touch_goes_as_fast_as_what_meets_the_surface_allows() {
+    let (fd, period, k_arm, arm) = (5.0, 0.001, 1.1e5, 6.6);
+    // A 50 g tool on 2e4 N/m, an arm of 6.6 kg at the TCP on servos of 1.1e5 N/m (the iiwa
+    // under MuJoCo): the arm's run-on into the spring, its ring undamped, presses half the
+    // commanded force at the speed the touch takes, far faster than the 8 × contact_speed
+    // (3.2 mm/s) it keeps at 1 kHz without the tool's stiffness.
+    // At 100 Hz the spring's ring (22 Hz) turns within the halt's 15 ms, and the touch is a
+    // little faster than the 16 × contact_speed it keeps there without the tool's stiffness.
+    let s = ControllerSettings { tool_mass: 0.05, tool_stiffness: 2e4, ..settings() };
+    for (period, faster_than) in [(0.001, 3.0 * 8.0 * s.contact_speed), (0.01, 16.0 * s.contact_speed)] {
+        let mut c = ContactState::new(&s);
+        c.begin(&s, true, false);
+        c.set_arm_stiffness(k_arm, 1);
+        c.set_touch_dynamics(arm, s.tool_stiffness);
+        let v = settled_touch_speed(&mut c, &s, fd, period);
+        assert!(v > faster_than, "{v} m/s at {period} s");
+        let press = simulated_touch_press(2e4, k_arm, arm, v, 1.5 * period);
+        assert!((press - 0.5 * fd).abs() < 0.01 * fd, "at {v} m/s ({period} s) the run-on presses {press} N");
+    }
+    // Unknown (no inertia, or no tool stiffness): the servos' bound, 8 × contact_speed.
+    for (tool_stiffness, inertia) in [(2e4, f64::NAN), (0.0, arm)] {
+        let s = ControllerSettings { tool_stiffness, ..s };
+        let mut c = ContactState::new(&s);
+        c.begin(&s, true, false);
+        c.set_arm_stiffness(k_arm, 1);
+        c.set_touch_dynamics(inertia, s.tool_stiffness);
+        let v = settled_touch_speed(&mut c, &s, fd, period);
+        assert!((v - 8.0 * s.contact_speed).abs() < 1e-9, "{tool_stiffness} N/m, {inertia} kg: {v} m/s");
+    }
+    // A rigid tool: the arm itself meets the surface, its impact over the period m·v/T at
+    // most the commanded force, slower than without the inertia known.
+    let s = ControllerSettings { tool_mass: 0.05, tool_stiffness: f64::INFINITY, ..settings() };
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    c.set_arm_stiffness(k_arm, 1);
+    c.set_touch_dynamics(arm, s.tool_stiffness);
+    let v = settled_touch_speed(&mut c, &s, fd, period);
+    assert!(((arm + 0.05) * v / period - fd).abs() < 1e-6, "the rigid tool's impact at {v} m/s");
+    // A soft spring rings slower than the halt: the run-on is the overtravel, and the touch
+    // is never slower than the servos' bound that was safe without the dynamics.
+    let s = ControllerSettings { tool_mass: 0.05, tool_stiffness: 1e5, ..settings() };
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    c.set_arm_stiffness(k_arm, 1);
+    c.set_touch_dynamics(arm, s.tool_stiffness);
+    let v = settled_touch_speed(&mut c, &s, fd, 0.01);
+    let servos = (2.0 * fd - s.contact_force) / (k_arm * 1.5 * 0.01);
+    assert!((v - servos).abs() < 1e-9, "{v} m/s, the servos' bound {servos} m/s");
+}
+
 #[test]
 fn with_the_tools_mass_known_the_approach_changes_speed_no_faster_than_its_inertia_allows() {
     // A 1 kg tool: its inertia on the sensor stays under a tenth of the contact force (1 N),

@@ -202,9 +202,121 @@ proptest! {
     }
 }
 
-/// A chain with rpy rotations, a prismatic joint, a continuous joint and fixed joints in between.
+/// The kinetic energy `½θ̇ᵀM(θ)θ̇` of the model's joint inertia against the bodies' own,
+/// `Σ ½m|v_c|² + ½ωᵀIω`, with each body's velocities from central differences of its
+/// frame along θ̇ (forward kinematics alone).
+fn check_mass_matrix_against_energy(
+    model: &RobotModel,
+    q: JointVector,
+    qdot: JointVector,
+) -> Result<(), TestCaseError> {
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(model, &q);
+    let m = ws.mass_matrix(model, 0.0);
+    let n = model.dof();
+    let ours = 0.5 * (qdot.transpose() * m * qdot)[0];
+    let now = ws.body_frames;
+    let h = 1e-6;
+    ws.compute_pose_and_jacobian(model, &(q + qdot * h));
+    let ahead = ws.body_frames;
+    ws.compute_pose_and_jacobian(model, &(q - qdot * h));
+    let behind = ws.body_frames;
+    let mut bodies = 0.0;
+    for (b, joint) in model.joints().iter().enumerate().take(n) {
+        let body = &joint.body;
+        let centre = |f: &nalgebra::IsometryMatrix3<f64>| f.rotation * body.com + f.translation.vector;
+        let v = (centre(&ahead[b]) - centre(&behind[b])) / (2.0 * h);
+        // The turn over 2h from its skew part, sin θ·axis (acos of the trace loses half the
+        // digits of a small angle).
+        let turn = (ahead[b].rotation * behind[b].rotation.inverse()).into_inner();
+        let skew = (turn - turn.transpose()) * 0.5;
+        let w = Vector3::new(skew[(2, 1)], skew[(0, 2)], skew[(1, 0)]) / (2.0 * h);
+        let r = now[b].rotation.matrix();
+        let inertia = r * body.rotational * r.transpose();
+        bodies += 0.5 * body.mass * v.norm_squared() + 0.5 * w.dot(&(inertia * w));
+    }
+    prop_assert!(
+        (ours - bodies).abs() <= 1e-6 * bodies.abs().max(1e-3),
+        "{}: ½θ̇ᵀMθ̇ = {ours}, the bodies' energy {bodies}",
+        model.name
+    );
+    // Symmetric, and positive definite where every joint moves some mass.
+    prop_assert!((m - m.transpose()).amax() < 1e-12);
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(100))]
+
+    #[test]
+    fn the_joint_inertia_holds_the_bodies_kinetic_energy(q in angles(7), w in rates(7), p in angles(4), v in rates(4)) {
+        check_mass_matrix_against_energy(&common::robot("iiwa7.toml").model, q, w)?;
+        check_mass_matrix_against_energy(&common::robot("iiwa14.toml").model, q, w)?;
+        check_mass_matrix_against_energy(&common::robot("planar4.toml").model, p, v)?;
+        let model = RobotModel::from_urdf_str(MIXED_CHAIN, "base", "tip").expect("mixed chain loads");
+        check_mass_matrix_against_energy(&model, p, v)?;
+    }
+}
+
+/// One joint about z carrying a link (2 kg, 0.1 m out, izz 0.01 kg·m²) and a link fixed to
+/// it 0.2 m out, turned a quarter about x (1 kg 0.1 m further out, its iyy 0.03 about
+/// what is then the joint's axis, its izz 0.07 about one across it).
+const PENDULUM: &str = r#"<robot name="pendulum">
+  <link name="base"/>
+  <link name="arm"><inertial><origin xyz="0.1 0 0"/><mass value="2"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.01"/></inertial></link>
+  <link name="hand"><inertial><origin xyz="0.1 0 0"/><mass value="1"/><inertia ixx="0.002" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.07"/></inertial></link>
+  <joint name="swing" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="wrist" type="fixed"><parent link="arm"/><child link="hand"/><origin xyz="0.2 0 0" rpy="1.5707963267948966 0 0"/></joint>
+</robot>"#;
+
+#[test]
+fn a_fixed_links_mass_moves_with_its_joint_turned_and_shifted_into_its_frame() {
+    let model = RobotModel::from_urdf_str(PENDULUM, "base", "hand").expect("pendulum loads");
+    let mut ws = KinematicsWorkspace::new();
+    ws.compute_pose_and_jacobian(&model, &joint_vector(&[0.4]));
+    // izz of the arm, its mass at 0.1 m, the hand's iyy (now about z), its mass at 0.3 m,
+    // and the rotor's 0.5.
+    let want = 0.01 + 2.0 * 0.01 + 0.03 + 1.0 * 0.09 + 0.5;
+    let m = ws.mass_matrix(&model, 0.5);
+    assert!((m[(0, 0)] - want).abs() < 1e-12, "M = {}, want {want}", m[(0, 0)]);
+    // At the tip 0.2 m out the TCP's inertia across the arm is M/r², along it infinite.
+    let across = ws.jacobian.fixed_view::<3, 1>(0, 0).normalize();
+    let got = ws.tcp_inertia_along(&model, &m, &across);
+    assert!((got - want / 0.04).abs() < 1e-9, "across: {got} kg, want {}", want / 0.04);
+    let along = ws.tcp_position().normalize();
+    assert_eq!(ws.tcp_inertia_along(&model, &m, &along), f64::INFINITY);
+}
+
+#[test]
+fn an_unphysical_inertial_is_refused_by_link() {
+    for (inertial, why) in [
+        (r#"<mass value="-1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>"#, "negative mass"),
+        (
+            r#"<mass value="1"/><inertia ixx="-0.1" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>"#,
+            "negative principal moment",
+        ),
+        (r#"<mass value="NaN"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>"#, "not finite"),
+    ] {
+        let urdf = PENDULUM.replace(
+            r#"<mass value="2"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.01"/>"#,
+            inertial,
+        );
+        let e = RobotModel::from_urdf_str(&urdf, "base", "hand").expect_err(why);
+        let text = e.to_string();
+        assert!(text.contains("link `arm`") && text.contains(why), "{text}");
+    }
+}
+
+/// A chain with rpy rotations, a prismatic joint, a continuous joint and fixed joints in
+/// between; every link but the base's with a mass off its origin, turned.
 const MIXED_CHAIN: &str = r#"<robot name="mixed">
-  <link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="d"/><link name="e"/><link name="tip"/>
+  <link name="base"/>
+  <link name="a"><inertial><origin xyz="0.02 0.01 0.1" rpy="0.2 0 0.4"/><mass value="1.5"/><inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.02" iyz="0.002" izz="0.015"/></inertial></link>
+  <link name="b"><inertial><origin xyz="0 0.05 0" rpy="0 0.3 0"/><mass value="0.7"/><inertia ixx="0.003" ixy="0" ixz="0.0005" iyy="0.004" iyz="0" izz="0.002"/></inertial></link>
+  <link name="c"><inertial><origin xyz="0.03 0 0.12"/><mass value="1.1"/><inertia ixx="0.008" ixy="0" ixz="0" iyy="0.009" iyz="0" izz="0.003"/></inertial></link>
+  <link name="d"><inertial><origin xyz="0.1 0.02 0" rpy="-0.5 0.1 0"/><mass value="0.9"/><inertia ixx="0.002" ixy="0" ixz="0" iyy="0.006" iyz="0.001" izz="0.005"/></inertial></link>
+  <link name="e"><inertial><origin xyz="0 0 0.05"/><mass value="0.4"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.0005"/></inertial></link>
+  <link name="tip"><inertial><origin xyz="0 0 0.02"/><mass value="0.2"/><inertia ixx="0.0002" ixy="0" ixz="0" iyy="0.0002" iyz="0" izz="0.0001"/></inertial></link>
   <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><origin xyz="0.1 0 0.2" rpy="0.3 -0.2 0.5"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
   <joint name="f1" type="fixed"><parent link="a"/><child link="b"/><origin xyz="0 0.15 0" rpy="0 0.7 0"/></joint>
   <joint name="j2" type="prismatic"><parent link="b"/><child link="c"/><origin xyz="0.05 0 0" rpy="0 0 0"/><axis xyz="1 1 0"/><limit lower="-0.5" upper="0.5" effort="10" velocity="1"/></joint>

@@ -40,6 +40,9 @@ fn kinematics_and_force_hessian_allocate_nothing() {
                 let omega = q * 0.5;
                 std::hint::black_box(ws.tcp_position_moved(&cfg.model, &(omega * 0.01)));
                 std::hint::black_box(ws.angular_drift(&cfg.model, &omega, 0.01));
+                // The arm's inertia at the TCP.
+                let mass = ws.mass_matrix(&cfg.model, 0.1);
+                std::hint::black_box(ws.tcp_inertia_along(&cfg.model, &mass, &Vector3::z()));
                 std::hint::black_box(&ws);
             }
         });
@@ -62,10 +65,19 @@ fn the_control_task_allocates_nothing_for_every_variant_with_orders_faults_reloa
         let cfg = common::robot(name);
         let dof = cfg.model.dof();
         for variant in [Variant::Rnn, Variant::Noopt, Variant::Jmpi] {
-            // The servos' stiffness and the tool's mass known: the touch's bound (a 3×3
-            // pseudo-inverse) and the approach's acceleration run every tick too.
+            // The servos' stiffness, the tool's mass and stiffness known: the touch's bound (a
+            // 3×3 pseudo-inverse), the arm's inertia at the TCP (the joint inertia and its
+            // Cholesky factor) and the approach's acceleration run every tick too.
             let defaults = ControllerSettings::default();
-            let settings = ControllerSettings { variant, period, servo_stiffness: 2e4, tool_mass: 0.05, ..defaults };
+            let settings = ControllerSettings {
+                variant,
+                period,
+                servo_stiffness: 2e4,
+                tool_mass: 0.05,
+                tool_stiffness: 2e4,
+                joint_armature: 0.1,
+                ..defaults
+            };
             let mut task = ControlTask::new(&cfg, settings, TaskSettings::default(), 7).expect("task");
             let mut q = JointVector::zeros();
             q.rows_mut(0, dof).copy_from_slice(&q0);

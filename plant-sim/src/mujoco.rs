@@ -518,6 +518,18 @@ impl MujocoPlant {
         &self.qdot
     }
 
+    /// The arm's joint-space inertia at the last step's state, kg·m², row-major over the
+    /// arm's joints (the tool's mass moves with the last link; the tool spring's own
+    /// coordinate is left out): MuJoCo's own `mj_fullM`, for the controller's model to be
+    /// checked against (set-up: allocates).
+    pub fn joint_inertia(&self) -> Result<Vec<f64>, MujocoError> {
+        let nv = self.data.model().ffi().nv as usize;
+        let mut full = vec![0.0; nv * nv];
+        self.data.full_m(&mut full).map_err(|e| MujocoError::Compile(format!("{e:?}")))?;
+        let n = self.dof;
+        Ok((0..n * n).map(|k| full[(k / n) * nv + k % n]).collect())
+    }
+
     /// The servos' set-point, rad.
     pub fn q_commanded(&self) -> &JointVector {
         &self.command.q_set

@@ -166,6 +166,14 @@ pub fn scenario_on(
         if !set.contains_key("tool_mass") {
             s.controller.tool_mass = s.plant.dynamics.tool_mass;
         }
+        // Its tool's stiffness, as a compliant tool's datasheet gives it (or that it is
+        // mounted rigid), and its drives' rotor inertia.
+        if !set.contains_key("tool_stiffness") {
+            s.controller.tool_stiffness = if s.plant.rigid { f64::INFINITY } else { s.plant.stiffness };
+        }
+        if !set.contains_key("joint_armature") {
+            s.controller.joint_armature = s.plant.dynamics.armature;
+        }
     }
     Ok(s)
 }

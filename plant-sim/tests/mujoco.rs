@@ -63,6 +63,44 @@ fn the_engines_tcp_is_the_models_at_every_pose() {
 }
 
 #[test]
+fn the_models_joint_inertia_and_tcp_inertia_are_mujocos_at_every_pose() {
+    for (name, q0) in
+        [("iiwa7", IIWA_Q0.to_vec()), ("iiwa14", IIWA_Q0.to_vec()), ("planar4", vec![1.57, -1.26, -0.52, -0.52])]
+    {
+        let r = robot(name);
+        let n = r.model.dof();
+        for (k, armature) in [0.0, 0.1, 0.35].into_iter().cycle().take(12).enumerate() {
+            let pose: Vec<f64> = q0.iter().enumerate().map(|(i, x)| x + 0.6 * ((k * 5 + i * 3) as f64).sin()).collect();
+            // A rigid tool of no mass to speak of: the arm's links and rotors alone.
+            let mut settings = PlantSettings { rigid: true, ..engine(Surface::None) };
+            settings.dynamics.tool_mass = 1e-12;
+            settings.dynamics.armature = armature;
+            let p = MujocoPlant::new(&r, q(&pose), settings, 0.01).expect("engine");
+            let theirs = p.joint_inertia().expect("mj_fullM");
+            let mut ws = KinematicsWorkspace::new();
+            ws.compute_pose_and_jacobian(&r.model, &q(&pose));
+            let ours = ws.mass_matrix(&r.model, armature);
+            let scale = (0..n).map(|i| theirs[i * n + i]).fold(0.0, f64::max);
+            for i in 0..n {
+                for j in 0..n {
+                    let (a, b) = (ours[(i, j)], theirs[i * n + j]);
+                    assert!((a - b).abs() < 1e-9 * scale, "{name} pose {k}: M[{i}][{j}] ours {a}, MuJoCo's {b}");
+                }
+            }
+            // The TCP's inertia along a direction from MuJoCo's matrix, inverted here.
+            let m = nalgebra::DMatrix::from_row_slice(n, n, &theirs);
+            let direction = nalgebra::Vector3::new(0.3, -0.5, 0.8).normalize();
+            let direction = if name == "planar4" { nalgebra::Vector3::new(0.6, 0.8, 0.0) } else { direction };
+            let lever = ws.jacobian.fixed_rows::<3>(0).columns(0, n).transpose() * direction;
+            let want = 1.0 / lever.dot(&(m.try_inverse().expect("invertible") * &lever));
+            let got = ws.tcp_inertia_along(&r.model, &ours, &direction);
+            // (M agrees to 1e-9 of its scale; its inverse amplifies that by its condition.)
+            assert!((got - want).abs() < 1e-6 * want, "{name} pose {k}: TCP inertia ours {got} kg, MuJoCo's {want} kg");
+        }
+    }
+}
+
+#[test]
 fn the_servos_follow_the_integrated_command_in_free_space() {
     let r = robot("iiwa7");
     let mut p = MujocoPlant::new(&r, q(&IIWA_Q0), engine(Surface::None), 0.01).expect("engine");
@@ -223,6 +261,27 @@ fn a_sliding_tip_stays_on_the_surface_at_1_khz() {
         assert!(c.force_step_rms_n <= 0.05, "the tip bounces: {c:?}");
         assert!(c.max_force_err_n <= 1.0 && c.rms_force_err_n <= 0.3, "{c:?}");
     }
+}
+
+#[test]
+fn a_touch_that_knows_its_tool_and_arm_meets_the_surface_within_a_second_at_1_khz() {
+    use tactus_plant::robustness::{run_cell, targets_missed};
+    // The base cell at 1 kHz. Told the tool's 2e4 N/m and the drives' rotor inertia, the
+    // touch goes at what the arm's run-on into the spring allows (about 15 mm/s): 1 cm to
+    // settled in under 1 s, every target met. Not told them (tool_stiffness 0), it keeps
+    // 8 × contact_speed (3.2 mm/s): 3.4 s.
+    let mut known = engine_cell("iiwa-circle", "", &toml::Table::new());
+    known.period = 0.001;
+    known.duration = 12.0;
+    let c = run_cell(&known, "tool 2e4 N/m at 1 kHz").expect("the cell runs");
+    assert_eq!(targets_missed(&c), Vec::<String>::new(), "{c:?}");
+    assert!(c.descent_s.is_some_and(|d| d <= 1.0), "{c:?}");
+    let unknown: toml::Table = toml::from_str("tool_stiffness = 0.0").expect("keys");
+    let mut s = engine_cell("iiwa-circle", "", &unknown);
+    s.period = 0.001;
+    s.duration = 12.0;
+    let c = run_cell(&s, "tool unknown at 1 kHz").expect("the cell runs");
+    assert!(c.descent_s.is_some_and(|d| d > 2.0), "as fast with the tool unknown: {c:?}");
 }
 
 #[test]

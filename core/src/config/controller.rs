@@ -153,6 +153,20 @@ impl ControllerSettings {
         )?;
         require(
             path,
+            self.tool_stiffness >= 0.0,
+            "tool_stiffness",
+            self.tool_stiffness,
+            "must be ≥ 0 N/m (0: unknown, inf: rigid)",
+        )?;
+        require(
+            path,
+            self.joint_armature.is_finite() && self.joint_armature >= 0.0,
+            "joint_armature",
+            self.joint_armature,
+            "must be finite and ≥ 0 kg·m² (0: the links' inertia alone)",
+        )?;
+        require(
+            path,
             self.contact_dwell.is_finite() && (0.0..=1.0).contains(&self.contact_dwell),
             "contact_dwell",
             self.contact_dwell,

@@ -116,11 +116,40 @@ const TOUCH_BOUND_SPEEDUP_MAX: f64 = 16.0;
 /// period sees more of it (a rigid tool under 2e4 N·m/rad servos read 43 N over the 1 ms
 /// period it touched in at 6.4 mm/s, 21 N at 3.2 mm/s; at 10 ms and 5.4 mm/s it read 7.5 N).
 const TOUCH_IMPACT_PERIOD: f64 = 0.01;
+/// With the tool's stiffness and the arm's inertia known
+/// ([`ContactState::set_touch_dynamics`]): what meets the surface first (the tip's mass,
+/// or the arm's through a rigid tool) stops within a period, and a period-mean reading of
+/// that impact, m·v/T, stays under this share of the commanded force (a rigid tool under
+/// 2e4 N·m/rad servos, 6.6 kg at the TCP, read 21 N over the 1 ms period it touched in at
+/// 3.2 mm/s: m·v/T = 21 N)...
+const TOUCH_IMPACT_SHARE: f64 = 1.0;
+/// ...and the arm's run-on into the tool's spring after the halt, its momentum against
+/// the servos and the spring, `v·k_t·√(M/(K_a + k_t))`, with the halt's overtravel through
+/// both, under this share of it (on the commanded force the loop presses by then: 25.6 mm/s
+/// on a 2e4 N/m tool, 3.7 N by the formula, overshot 5 N by 3.65 N).
+const TOUCH_RUN_ON_SHARE: f64 = 0.5;
 /// Ticks the stiffness estimate compares over: the force change across the window against
 /// the depth commanded across it. A delay of d periods between a command and the force it
 /// makes (transport, a filter, the servo) misattributes d/W of the pairing; one tick's
 /// pair with d = 1 is all misattribution (the force has not moved yet: K̂ → 0).
 const ESTIMATE_WINDOW: usize = 8;
+
+/// The largest force a touch at 1 m/s presses through a tool of stiffness `k_tool` (N/m)
+/// on an arm of inertia `arm_inertia` (kg) at the TCP held by servos of `arm_stiffness`
+/// (N/m) to a set-point that goes on at the touch's speed for `halt` s and then stops,
+/// N per m/s (the press is linear in the speed). The arm meets the spring moving with its
+/// set-point; the two springs in parallel on its mass ring at ω = √((K_a + k)/M) about a
+/// rest that moves with the set-point at r = K_a/(K_a + k) of its speed, so the spring's
+/// compression is `r·v·t + (1 − r)·(v/ω)·sin ωt` until the halt and rings about `r·v·t_h`
+/// after it, at most `r·v·t_h + (v/ω)·√((1 − r)² + r² + 2r(1 − r)·cos ωt_h)`. With no
+/// inertia it is the halt's overtravel through both springs, `k·r·t_h`; with a halt long
+/// after the ring's period the ring is spent before it and the overtravel remains.
+fn touch_press_per_speed(k_tool: f64, arm_stiffness: f64, arm_inertia: f64, halt: f64) -> f64 {
+    let r = arm_stiffness / (arm_stiffness + k_tool);
+    let omega = ((arm_stiffness + k_tool) / arm_inertia).sqrt();
+    let ring = ((1.0 - r).powi(2) + r * r + 2.0 * r * (1.0 - r) * (omega * halt).cos()).max(0.0).sqrt();
+    k_tool * (r * halt + ring / omega)
+}
 
 /// The contact machine's state: filter, tare, phase, stiffness estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -208,6 +237,10 @@ pub struct ContactState {
     /// takes ([`Self::set_arm_stiffness`]; `NaN`: unknown).
     arm_stiffness: f64,
     halt_periods: u32,
+    /// The arm's inertia at the TCP along the normal, kg, and the tool's stiffness along
+    /// it, N/m ([`Self::set_touch_dynamics`]; `NaN` and 0: unknown).
+    arm_inertia: f64,
+    tool_stiffness: f64,
     /// The approach's (or search's) speed along its height reference last tick, m/s (into
     /// free space positive): the next one changes from it within the tool's acceleration.
     feed: f64,
@@ -273,6 +306,8 @@ impl ContactState {
             touch_speed: 0.0,
             arm_stiffness: f64::NAN,
             halt_periods: 1,
+            arm_inertia: f64::NAN,
+            tool_stiffness: 0.0,
             feed: 0.0,
             height_ref: f64::NAN,
         }
@@ -295,6 +330,23 @@ impl ContactState {
     pub fn set_arm_stiffness(&mut self, stiffness: f64, halt_periods: usize) {
         self.arm_stiffness = stiffness;
         self.halt_periods = halt_periods.max(1) as u32;
+    }
+
+    /// This tick's inertia of the arm at the TCP along the normal, kg (the URDF's link
+    /// inertias and `joint_armature`, every joint free: what the tool's spring pushes
+    /// against). With it, the tool's `tool_stiffness` and the servos' stiffness
+    /// ([`Self::set_arm_stiffness`]) the touch's speed is bounded by what meets the surface,
+    /// not by a cap on `contact_speed`: the period's impact of the tip's mass (the arm's
+    /// with a rigid tool) under [`TOUCH_IMPACT_SHARE`] of the commanded force, and the arm's
+    /// run-on into the tool's spring under [`TOUCH_RUN_ON_SHARE`] of it.
+    ///
+    /// `tool_stiffness` is the tool's along the normal, N/m (`inf`: rigid there; 0:
+    /// unknown): its spring's, `tool_stiffness`, over the square of the cosine between its
+    /// axis and the normal (the tool gives only along its axis; a planar arm presses with
+    /// the tool at whatever angle its posture holds it, 48° on the planar line's start).
+    pub fn set_touch_dynamics(&mut self, arm_inertia: f64, tool_stiffness: f64) {
+        self.arm_inertia = arm_inertia;
+        self.tool_stiffness = tool_stiffness;
     }
 
     /// The phase.
@@ -825,19 +877,48 @@ impl ContactState {
         // The force read at a tick is the period's, so the touch runs on half a period past
         // it besides the halt's own periods; the rise in that time may take the press to
         // TOUCH_PEAK_SHARE of the commanded force.
-        let rise = TOUCH_PEAK_SHARE * force_target.abs() - threshold;
-        let bound = rise / (self.arm_stiffness * (self.halt_periods as f64 + 0.5) * period);
-        // Never faster than TOUCH_BOUND_SPEEDUP_MAX × contact_speed: the bound knows the
-        // servos' stiffness, not the arm's inertia on them, and soft servos (2e3 N·m/rad) let
-        // the arm run on past a halt: 15.6 mm/s pressed 23.5 N where 7.8 mm/s pressed 5.1 N.
+        let fd = force_target.abs();
+        let rise = TOUCH_PEAK_SHARE * fd - threshold;
+        let halt = (self.halt_periods as f64 + 0.5) * period;
         let cap =
             |times: f64| (times * settings.contact_speed).min(settings.approach_speed).max(settings.contact_speed);
-        let slow = if bound.is_finite() && bound > 0.0 {
+        // The servos' bound: the halt's overtravel through the servos alone (the stiffest a
+        // surface can push back), never faster than TOUCH_BOUND_SPEEDUP_MAX × contact_speed
+        // (less at a shorter period): it knows the servos' stiffness, not the arm's inertia
+        // on them, and soft servos (2e3 N·m/rad) let the arm run on past a halt: 15.6 mm/s
+        // pressed 23.5 N where 7.8 mm/s pressed 5.1 N. Safe on every tool of the engine's
+        // matrix.
+        let servo_bound = rise / (self.arm_stiffness * halt);
+        let capped = if servo_bound.is_finite() && servo_bound > 0.0 {
             let times = (TOUCH_BOUND_SPEEDUP_MAX * period / TOUCH_IMPACT_PERIOD)
                 .clamp(TOUCH_SPEEDUP_MAX, TOUCH_BOUND_SPEEDUP_MAX);
-            bound.clamp(settings.contact_speed, cap(times))
+            servo_bound.clamp(settings.contact_speed, cap(times))
         } else {
             settings.contact_speed
+        };
+        let k_tool = self.tool_stiffness;
+        let known = k_tool > 0.0 && self.arm_inertia.is_finite() && self.arm_inertia > 0.0 && capped > 0.0;
+        let slow = if known && servo_bound.is_finite() && servo_bound > 0.0 {
+            // With the tool and the arm's inertia known, what meets the surface bounds the
+            // touch: the overtravel through the servos and the tool in series...
+            let overtravel = rise / (self.pushed_stiffness() * halt);
+            // ...what meets the surface first, stopped within the period: its impact, m·v/T
+            // (the tip's mass, or the arm's through a rigid tool)...
+            let hitting = if k_tool.is_finite() { settings.tool_mass } else { self.arm_inertia + settings.tool_mass };
+            let impact = if hitting > 0.0 { TOUCH_IMPACT_SHARE * fd * period / hitting } else { f64::INFINITY };
+            // ...and the arm's run-on into the tool's spring (with a rigid tool the impact
+            // has taken its momentum). The run-on's model has no damping, so it never
+            // holds the touch below the servos' bound, which was safe without it (on the
+            // 1e5 N/m tool at 100 Hz it asked 2.7 mm/s where 5.4 mm/s peaked at 6.2 N).
+            let run_on = if k_tool.is_finite() {
+                (TOUCH_RUN_ON_SHARE * fd / touch_press_per_speed(k_tool, self.arm_stiffness, self.arm_inertia, halt))
+                    .max(capped)
+            } else {
+                f64::INFINITY
+            };
+            overtravel.min(impact).min(run_on).clamp(settings.contact_speed, settings.approach_speed)
+        } else {
+            capped
         };
         let fast = cap(TOUCH_SPEEDUP_MAX).max(slow);
         let rising = quiet && self.secant_force.is_finite() && self.secant_depth > MIN_EXCITATION && read < threshold;
@@ -862,9 +943,22 @@ impl ContactState {
     /// (the secant, the least-squares fit, the surface fit) is bounded by it.
     fn stiffness_ceiling(&self, settings: &ControllerSettings) -> f64 {
         if self.arm_stiffness.is_finite() {
-            settings.stiffness_max.min(self.arm_stiffness.max(settings.stiffness_min))
+            settings.stiffness_max.min(self.pushed_stiffness().max(settings.stiffness_min))
         } else {
             settings.stiffness_max
+        }
+    }
+
+    /// The stiffest a surface can push back at the TCP, N/m: through the servos'
+    /// (`arm_stiffness`) and the tool's spring along the normal (when known) in series. A
+    /// fast touch's secant reads the arm's run-on into the spring as stiffness (the 1 kHz
+    /// circle on a 2e4 N/m tool read 1.1e5, the servos' bound, on 1.7e4: the force loop
+    /// then took 1.7 s to climb from 2.3 to 5 N).
+    fn pushed_stiffness(&self) -> f64 {
+        if self.tool_stiffness > 0.0 {
+            1.0 / (1.0 / self.arm_stiffness + 1.0 / self.tool_stiffness)
+        } else {
+            self.arm_stiffness
         }
     }
 

@@ -8,7 +8,7 @@
 //! safe: fixed-size state, no allocation, no panic, and a `Copy` status every tick.
 
 use crate::codes::wire_enum;
-use crate::control::contact::{ContactEvent, ContactState};
+use crate::control::contact::{ContactEvent, ContactState, Phase};
 pub use crate::control::network::Residuals;
 use crate::control::network::{self, NetworkState, SolveReport, SolveSettings, SolveStatus, TaskVector, TickProblem};
 use crate::control::robot::JointLimits;
@@ -785,6 +785,17 @@ impl ActiveController {
             let floor = 1e-12 * compliance.trace().abs();
             let stiffest = compliance.pseudo_inverse(floor).map_or(f64::INFINITY, |s| sp.normal.dot(&(s * sp.normal)));
             self.contact.set_arm_stiffness(stiffest, 1 + self.state_delay);
+            // With the tool's stiffness known too, the touch's speed follows what meets the
+            // surface: the arm's inertia at the TCP along the normal, while it approaches.
+            if settings.tool_stiffness > 0.0 && matches!(self.contact.phase(), Phase::Approach | Phase::Lost) {
+                let mass = self.ws.mass_matrix(model, settings.joint_armature);
+                // The tool gives along its axis (the last joint's frame to the TCP) only.
+                let axis = self.ws.body_frames[n - 1].rotation * model.tip.translation.vector;
+                let along = axis.normalize().dot(&sp.normal);
+                let tool = settings.tool_stiffness / (along * along);
+                let tool = if tool.is_nan() { f64::INFINITY } else { tool };
+                self.contact.set_touch_dynamics(self.ws.tcp_inertia_along(model, &mass, &sp.normal), tool);
+            }
         }
         let command = self.contact.normal_speed(
             settings,

@@ -234,6 +234,19 @@ pub struct ControllerSettings {
     /// (a speed step is otherwise read as a touch: a 50 g tool started at 5 cm/s in one
     /// 1 kHz tick reads 2.5 N).
     pub tool_mass: f64,
+    /// N/m: the stiffness of the tool between the force sensor and its tip along the tool's
+    /// axis (a compliant tool's datasheet; `inf`: mounted rigid); 0: unknown. Known with
+    /// `servo_stiffness`, the touch inside the margin goes as fast as what meets the
+    /// surface allows: the period's impact of the tip's mass (the arm's with a rigid tool)
+    /// and the arm's run-on into the tool's spring after the halt, from the arm's inertia
+    /// at the TCP (the URDF's link inertias and `joint_armature`), instead of at most
+    /// 16 × `contact_speed` (8 × at 1 kHz)
+    /// ([`crate::control::contact::ContactState::set_touch_dynamics`]).
+    pub tool_stiffness: f64,
+    /// kg·m² (kg for a sliding joint): every drive's rotor inertia reflected through its
+    /// gear, added to the URDF's link inertias for the arm's inertia at the TCP; 0: the
+    /// links' alone.
+    pub joint_armature: f64,
     /// With the guarded touch-down: the path along the surface waits for the contact (its
     /// clock stands still while the tool approaches, dwells at the touch or searches for a
     /// lost surface), so the tool meets the surface where the path starts (or where it
@@ -297,6 +310,8 @@ impl Default for ControllerSettings {
             force_integral_gain: 16.0,
             servo_stiffness: 0.0,
             tool_mass: 0.0,
+            tool_stiffness: 0.0,
+            joint_armature: 0.0,
             path_waits_for_contact: true,
         }
     }

@@ -29,6 +29,9 @@ pub struct KinematicsWorkspace {
     pub axes: [Vector3<f64>; MAX_JOINTS],
     /// Points on the joint axes (the joint frame origins) in the base frame, m.
     pub origins: [Vector3<f64>; MAX_JOINTS],
+    /// Each joint's moved frame (its child link's) in the base frame: where the body it
+    /// moves ([`crate::robot::model::Joint::body`]) is.
+    pub body_frames: [IsometryMatrix3<f64>; MAX_JOINTS],
     /// Force of the last [`compute_force_hessian`](Self::compute_force_hessian), N, base frame.
     pub force: Vector3<f64>,
     /// Contact torque `τ = J_pᵀ F`, N·m (N for prismatic joints).
@@ -55,6 +58,7 @@ impl KinematicsWorkspace {
             jacobian: Jacobian::zeros(),
             axes: [Vector3::zeros(); MAX_JOINTS],
             origins: [Vector3::zeros(); MAX_JOINTS],
+            body_frames: [IsometryMatrix3::identity(); MAX_JOINTS],
             force: Vector3::zeros(),
             tau: JointVector::zeros(),
             force_hessian: JointMatrix::zeros(),
@@ -89,6 +93,7 @@ impl KinematicsWorkspace {
                 }
             };
             frame *= motion;
+            self.body_frames[i] = frame;
         }
         self.tcp = frame * model.tip;
         let p = self.tcp.translation.vector;
@@ -224,6 +229,76 @@ impl KinematicsWorkspace {
             }
         }
         out
+    }
+}
+
+impl KinematicsWorkspace {
+    /// The joint-space inertia `M(θ)` at the last
+    /// [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian)'s pose (kg·m² between
+    /// rotating joints, kg between sliding ones), with `armature` (the drives' rotors'
+    /// inertia reflected through the gears, kg·m² or kg) added to every joint's diagonal:
+    /// `Σ_b m_b J_v,bᵀ J_v,b + J_ω,bᵀ I_b J_ω,b` over the bodies the joints move, each at its
+    /// centre of mass. Beyond `dof()` the diagonal is 1, so the matrix factors as it is.
+    ///
+    /// Real-time safe: no allocation.
+    pub fn mass_matrix(&self, model: &RobotModel, armature: f64) -> JointMatrix {
+        let n = model.dof();
+        let mut m = JointMatrix::zeros();
+        for i in 0..MAX_JOINTS {
+            m[(i, i)] = if i < n { armature } else { 1.0 };
+        }
+        let mut linear = [Vector3::zeros(); MAX_JOINTS];
+        let mut angular = [Vector3::zeros(); MAX_JOINTS];
+        for (b, joint) in model.joints().iter().enumerate() {
+            let body = &joint.body;
+            if body.mass <= 0.0 && body.rotational.amax() <= 0.0 {
+                continue;
+            }
+            let frame = &self.body_frames[b];
+            let centre = frame.rotation * body.com + frame.translation.vector;
+            let r = frame.rotation.matrix();
+            let rotational = r * body.rotational * r.transpose();
+            for (j, moved_by) in model.joints().iter().enumerate().take(b + 1) {
+                let z = self.axes[j];
+                (linear[j], angular[j]) = match moved_by.kind {
+                    JointKind::Prismatic => (z, Vector3::zeros()),
+                    _ => (z.cross(&(centre - self.origins[j])), z),
+                };
+            }
+            for j in 0..=b {
+                let turned = rotational * angular[j];
+                for k in 0..=j {
+                    let e = body.mass * linear[j].dot(&linear[k]) + angular[k].dot(&turned);
+                    m[(j, k)] += e;
+                    if j != k {
+                        m[(k, j)] += e;
+                    }
+                }
+            }
+        }
+        m
+    }
+
+    /// The arm's inertia at the TCP along the unit direction `direction` (base frame), kg:
+    /// the mass a force there along it meets with every joint free,
+    /// `1/(nᵀ J_p M⁻¹ J_pᵀ n)` (the operational-space inertia, one direction) of
+    /// `mass_matrix` ([`Self::mass_matrix`]) and the last Jacobian. Infinite where no joint
+    /// moves the TCP along it; NaN where the matrix is not positive definite.
+    ///
+    /// Real-time safe: no allocation.
+    pub fn tcp_inertia_along(&self, model: &RobotModel, mass_matrix: &JointMatrix, direction: &Vector3<f64>) -> f64 {
+        let mut lever = JointVector::zeros();
+        let columns = &self.jacobian.data.0;
+        for (j, c) in columns.iter().enumerate().take(model.dof()) {
+            lever[j] = c[0] * direction.x + c[1] * direction.y + c[2] * direction.z;
+        }
+        let Some(factor) = mass_matrix.cholesky() else { return f64::NAN };
+        let mobility = lever.dot(&factor.solve(&lever));
+        if mobility > 0.0 {
+            1.0 / mobility
+        } else {
+            f64::INFINITY
+        }
     }
 }
 

@@ -3,10 +3,11 @@
 //! The model holds the chain between two named links: every movable joint with its
 //! fixed transform from the previous movable joint's frame (fixed joints folded in),
 //! its axis and its URDF limits, and the fixed transform from the last joint to the
-//! tip. It never changes after [`RobotModel::from_urdf_str`]; all per-tick buffers
+//! tip, and the mass of the links that move with each joint (for the arm's inertia at the
+//! TCP). It never changes after [`RobotModel::from_urdf_str`]; all per-tick buffers
 //! live in [`crate::robot::kinematics::KinematicsWorkspace`].
 
-use nalgebra::{IsometryMatrix3, Rotation3, Translation3, Unit, Vector3};
+use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, Unit, Vector3};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -45,6 +46,81 @@ pub struct UrdfLimits {
     pub effort: f64,
 }
 
+/// The mass properties of a rigid body, in the frame it moves with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inertia {
+    /// Mass, kg.
+    pub mass: f64,
+    /// Centre of mass in the body's frame, m.
+    pub com: Vector3<f64>,
+    /// Rotational inertia about the centre of mass, in the body frame's axes, kg·m².
+    pub rotational: Matrix3<f64>,
+}
+
+impl Inertia {
+    /// No mass.
+    pub const ZERO: Inertia = Inertia {
+        mass: 0.0,
+        com: Vector3::new(0.0, 0.0, 0.0),
+        rotational: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    /// `other`, a body whose frame sits at `pose` in this one's, welded on: the masses add
+    /// at their common centre, each rotational inertia moved there (parallel axes).
+    pub fn weld(&mut self, other: &Inertia, pose: &IsometryMatrix3<f64>) {
+        let mass = self.mass + other.mass;
+        if mass <= 0.0 {
+            return;
+        }
+        let other_com = pose * nalgebra::Point3::from(other.com);
+        let com = (self.com * self.mass + other_com.coords * other.mass) / mass;
+        let shift = |m: f64, d: Vector3<f64>| (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * m;
+        let r = pose.rotation.matrix();
+        self.rotational = self.rotational
+            + shift(self.mass, self.com - com)
+            + r * other.rotational * r.transpose()
+            + shift(other.mass, other_com.coords - com);
+        self.mass = mass;
+        self.com = com;
+    }
+
+    /// A URDF link's `<inertial>` (none: no mass), checked finite and physical.
+    fn of_link(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
+        let i = &link.inertial;
+        let t = &i.inertia;
+        let bad = |value: f64, why: &'static str| ModelError::Inertial { link: link.name.clone(), value, why };
+        for v in i.origin.xyz.0.iter().chain(&i.origin.rpy.0).chain(&[
+            i.mass.value,
+            t.ixx,
+            t.ixy,
+            t.ixz,
+            t.iyy,
+            t.iyz,
+            t.izz,
+        ]) {
+            if !v.is_finite() {
+                return Err(bad(*v, "is not finite"));
+            }
+        }
+        if i.mass.value < 0.0 {
+            return Err(bad(i.mass.value, "is a negative mass"));
+        }
+        for v in [t.ixx, t.iyy, t.izz] {
+            if v < 0.0 {
+                return Err(bad(v, "is a negative principal moment"));
+            }
+        }
+        let [roll, pitch, yaw] = i.origin.rpy.0;
+        let r = Rotation3::from_euler_angles(roll, pitch, yaw);
+        let local = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
+        Ok(Inertia {
+            mass: i.mass.value,
+            com: Vector3::from(i.origin.xyz.0),
+            rotational: r.matrix() * local * r.matrix().transpose(),
+        })
+    }
+}
+
 /// One movable joint of the chain.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Joint {
@@ -62,6 +138,10 @@ pub struct Joint {
     pub axis: Unit<Vector3<f64>>,
     /// Limits from the URDF.
     pub limits: UrdfLimits,
+    /// The links this joint moves until the next movable joint (its child and every link
+    /// fixed to it along the chain, the tip's included for the last), in this joint's
+    /// moved frame (its child link's). Links off the chain are not counted.
+    pub body: Inertia,
 }
 
 /// Immutable kinematic model of the serial chain from `base_link` to `tip_link`.
@@ -172,6 +252,16 @@ pub enum ModelError {
         /// The value.
         value: f64,
     },
+    /// A link's `<inertial>` is not physical.
+    #[error("link `{link}` has an inertial whose {value} {why}")]
+    Inertial {
+        /// Link name.
+        link: String,
+        /// The offending number.
+        value: f64,
+        /// What is wrong with it.
+        why: &'static str,
+    },
     /// The chain between base and tip has no movable joint.
     #[error("the chain from `{base}` to `{tip}` has no movable joint")]
     NoMovableJoint {
@@ -272,13 +362,23 @@ impl RobotModel {
         }
         chain.reverse();
 
-        let mut joints = Vec::new();
+        let link_inertia = |name: &str| match robot.links.iter().find(|l| l.name == name) {
+            Some(l) => Inertia::of_link(l),
+            None => Ok(Inertia::ZERO),
+        };
+        let mut joints: Vec<Joint> = Vec::new();
         let mut pending = IsometryMatrix3::identity();
         for j in chain {
             let origin = origin_transform(j)?;
             let kind = match j.joint_type {
                 urdf_rs::JointType::Fixed => {
                     pending *= origin;
+                    // A link fixed to the last movable joint's body moves with it (before
+                    // the first joint it is the base's, and never moves).
+                    let child = link_inertia(&j.child.link)?;
+                    if let Some(last) = joints.last_mut() {
+                        last.body.weld(&child, &pending);
+                    }
                     continue;
                 }
                 urdf_rs::JointType::Revolute => JointKind::Revolute,
@@ -337,6 +437,7 @@ impl RobotModel {
                 origin: pending * origin,
                 axis,
                 limits,
+                body: link_inertia(&j.child.link)?,
             });
             pending = IsometryMatrix3::identity();
         }
