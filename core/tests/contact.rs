@@ -540,6 +540,46 @@ fn with_the_tool_and_the_arms_inertia_known_the_touch_goes_as_fast_as_what_meets
 }
 
 #[test]
+fn a_tare_takes_no_reading_under_the_tools_own_inertia_and_no_touch_goes_on_before_it() {
+    let s = settings();
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, true);
+    let inertial = Vector3::new(0.85, 0.2, 0.0);
+    // The arm accelerates (0.15 N of the tool's inertia, over a tenth of the contact force,
+    // or not known yet): the readings it makes are no bias, however many.
+    for inertia in [f64::NAN, 0.15, 0.15, 0.15].into_iter().cycle().take(4 * s.tare_samples as usize) {
+        c.set_tool_inertia(inertia);
+        assert_eq!(c.sense(&s, &inertial, 0.001), ContactEvent::None);
+        // Inside the margin the touch waits for the tare.
+        let hold =
+            c.normal_speed(&s, &N, &(N * 0.005), &Vector3::zeros(), 0.005, Some(0.01), 5.0, 0.0, 8.0, 0.1, 0.001);
+        assert_eq!(hold.speed, 0.0, "the touch went on before the tare");
+    }
+    // Still: the tare takes its readings and ends.
+    let mut last = ContactEvent::None;
+    for _ in 0..s.tare_samples {
+        c.set_tool_inertia(0.01);
+        last = c.sense(&s, &Vector3::new(0.0, 0.0, 0.1), 0.001);
+    }
+    assert_eq!(last, ContactEvent::Tared);
+    assert!((c.bias() - Vector3::new(0.0, 0.0, 0.1)).norm() < 1e-12, "bias {:?}", c.bias());
+    let touch = c.normal_speed(&s, &N, &(N * 0.005), &Vector3::zeros(), 0.005, Some(0.01), 5.0, 0.0, 8.0, 0.1, 0.001);
+    assert!(touch.speed < 0.0, "no touch after the tare: {touch:?}");
+    // A tool never still: after a second's wait the tare takes the readings as they come.
+    c.start_tare(&s);
+    let mut ticks = 0;
+    loop {
+        c.set_tool_inertia(0.15);
+        ticks += 1;
+        if c.sense(&s, &inertial, 0.001) == ContactEvent::Tared {
+            break;
+        }
+        assert!(ticks < 2000, "the tare never ended");
+    }
+    assert!((1000..=1000 + s.tare_samples as usize + 1).contains(&ticks), "{ticks} ticks");
+}
+
+#[test]
 fn with_the_tools_mass_known_the_approach_changes_speed_no_faster_than_its_inertia_allows() {
     // A 1 kg tool: its inertia on the sensor stays under a tenth of the contact force (1 N),
     // so the approach accelerates at most 0.1 m/s², from rest and braking for the margin.

@@ -52,13 +52,14 @@ fn main() {
             if in_window || near_touch {
                 let c = runner.task().controller().contact();
                 println!(
-                    "{:.3} {} {} d{} true {:.3} meas {:.3} off {:.2e} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {} ω {:.3?} θ {:.4?} τ {:.2?}",
+                    "{:.3} {} {} d{} true {:.3} meas {:.3} bias {:.3?} off {:.2e} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {} ω {:.3?} θ {:.4?} τ {:.2?}",
                     x.t,
                     c.phase().name(),
                     x.mode.name(),
                     runner.task().controller().state_delay(),
                     x.true_pressing_force,
                     x.pressing_force,
+                    c.bias().as_slice(),
                     x.true_pos_err,
                     c.stiffness(),
                     c.surface_slope(),

@@ -128,6 +128,8 @@ const TOUCH_IMPACT_SHARE: f64 = 1.0;
 /// both, under this share of it (on the commanded force the loop presses by then: 25.6 mm/s
 /// on a 2e4 N/m tool, 3.7 N by the formula, overshot 5 N by 3.65 N).
 const TOUCH_RUN_ON_SHARE: f64 = 0.5;
+/// The longest a tare waits for a tool that is not accelerating, s.
+const TARE_WAIT_MAX: f64 = 1.0;
 /// Ticks the stiffness estimate compares over: the force change across the window against
 /// the depth commanded across it. A delay of d periods between a command and the force it
 /// makes (transport, a filter, the servo) misattributes d/W of the pairing; one tick's
@@ -170,6 +172,10 @@ pub struct ContactState {
     /// Readings still to take for a tare in progress (0: none).
     tare_left: u32,
     tare_taken: u32,
+    /// The tool's own inertia on the sensor this tick, N ([`Self::set_tool_inertia`]), and
+    /// how long the tare in progress has waited for a still tool, s.
+    tool_inertia: f64,
+    tare_waited: f64,
     stiffness: f64,
     /// RLS covariance of the stiffness estimate, (N/m)²/m²·… (scalar).
     covariance: f64,
@@ -274,6 +280,8 @@ impl ContactState {
             tare_sum_squares: 0.0,
             noise: 0.0,
             tare_left: 0,
+            tool_inertia: 0.0,
+            tare_waited: 0.0,
             tare_taken: 0,
             stiffness: settings.stiffness,
             covariance: 1.0,
@@ -434,10 +442,18 @@ impl ContactState {
 
     /// Starts a tare: the next `tare_samples` readings, averaged, become the bias.
     pub fn start_tare(&mut self, settings: &ControllerSettings) {
+        self.tare_waited = 0.0;
         self.tare_left = settings.tare_samples.max(1);
         self.tare_taken = 0;
         self.tare_sum = Vector3::zeros();
         self.tare_sum_squares = 0.0;
+    }
+
+    /// This tick's force of the tool's own inertia on the sensor, N: the tool's mass times
+    /// the TCP's measured acceleration (0 with the mass unknown; NaN: not known yet). A tare
+    /// takes no reading while it is over [`APPROACH_INERTIA_SHARE`] of `contact_force`.
+    pub fn set_tool_inertia(&mut self, force: f64) {
+        self.tool_inertia = force;
     }
 
     /// A new set-point begins: approach (a press) or free; the estimate keeps what it
@@ -472,6 +488,22 @@ impl ContactState {
             self.filtered += (raw - self.filtered) * a;
         }
         if self.tare_left == 0 {
+            return ContactEvent::None;
+        }
+        // A reading under the tool's own inertia is no bias: the tare starts over, and takes
+        // its readings from a tool that is not accelerating. The planar line's tare, taken in
+        // the first 20 ms while its joints stepped to their speed limit, read 0.85 N along
+        // the path and 0.18 N along the normal on the 50 g tool: the press then sat 0.18 N
+        // under its 1 N for the whole run.
+        // It waits at most TARE_WAIT_MAX for a still tool (a 1 kg tool on an arm whose
+        // posture swings never sees one), then takes the readings as they come.
+        let loud = !(self.tool_inertia <= APPROACH_INERTIA_SHARE * settings.contact_force);
+        if loud && self.tare_waited < TARE_WAIT_MAX {
+            self.tare_waited += period;
+            self.tare_left = settings.tare_samples.max(1);
+            self.tare_taken = 0;
+            self.tare_sum = Vector3::zeros();
+            self.tare_sum_squares = 0.0;
             return ContactEvent::None;
         }
         self.tare_sum += raw;
@@ -684,6 +716,9 @@ impl ContactState {
                         .min((height - m) / period)
                         .min(settings.contact_speed + (2.0 * accel * (height - m)).sqrt())
                         .max(settings.contact_speed),
+                    // Inside the margin only with the sensor tared: a touch during the tare
+                    // would be taken for its bias.
+                    _ if self.tare_left > 0 => 0.0,
                     _ => -self.touch_speed(settings, read, threshold, force_target, quiet, period),
                 };
                 let feed = self.accelerate(feed, accel, period);

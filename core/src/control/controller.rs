@@ -135,6 +135,9 @@ pub struct ActiveController {
     /// The command of the last tick (zero after activation or a reset), rad/s: the
     /// step feed-forward's prediction of the next period's motion.
     last_omega: JointVector,
+    /// The TCP's measured positions of the last two ticks, newest first, m (NaN: none since
+    /// the (re)activation): the tool's acceleration for its inertia on the sensor.
+    tcp_history: [Vector3<f64>; 2],
     /// The period's second-order motion the task rows took off at this tick: the step
     /// feed-forward's, for `last_omega` ([`Self::refine_step_feedforward`] redoes it for
     /// the command the tick found).
@@ -202,6 +205,7 @@ impl Controller {
             cold: true,
             normal_speed: 0.0,
             last_omega: JointVector::zeros(),
+            tcp_history: [Vector3::repeat(f64::NAN); 2],
             step_drift: StepDrift::default(),
             torque_per_normal_speed: JointVector::zeros(),
             command_history: [JointVector::zeros(); COMMAND_HISTORY],
@@ -241,6 +245,7 @@ impl ActiveController {
         self.state = NetworkState::new();
         self.cold = true;
         self.last_omega = JointVector::zeros();
+        self.tcp_history = [Vector3::repeat(f64::NAN); 2];
         self.command_history = [JointVector::zeros(); COMMAND_HISTORY];
         self.previous_q = None;
         self.setpoint = setpoint;
@@ -277,6 +282,8 @@ impl ActiveController {
     /// Takes a force reading on a tick the controller does not run (idle, faulted): the
     /// sensor's filter and a tare in progress keep going. Real-time safe.
     pub fn sense(&mut self, force: &Vector3<f64>) -> ContactEvent {
+        // Not commanding: the arm holds still.
+        self.contact.set_tool_inertia(0.0);
         self.contact_event = self.contact.sense(&self.base.settings, force, self.base.settings.period);
         self.contact_event
     }
@@ -746,6 +753,15 @@ impl ActiveController {
         // τ = J_pᵀF of the measured force, in the task's own space (planar: x, y only).
         let tau = jp.transpose() * force;
         let e_pos = tangent * (p - pd);
+        // The tool's inertia on the sensor: its mass times the TCP's measured acceleration
+        // (the second difference of its last three positions; unknown, NaN, after a
+        // (re)activation). A tare takes no reading under it.
+        let tcp_now = self.ws.tcp_position();
+        let [last, before] = self.tcp_history;
+        self.tcp_history = [tcp_now, last];
+        let accel = (tcp_now - last * 2.0 + before) / (settings.period * settings.period);
+        let inertia = if settings.tool_mass > 0.0 { settings.tool_mass * accel.norm() } else { 0.0 };
+        self.contact.set_tool_inertia(inertia);
         // The force loop's normal speed. Before contact F = 0 and it asks for k·|Fd|/kf
         // towards the surface; bounded, so a large force set-point cannot turn into a fast
         // impact (controller.md section 3: touch-down needs a bounded approach policy).
