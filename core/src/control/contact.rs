@@ -123,10 +123,10 @@ const TOUCH_IMPACT_PERIOD: f64 = 0.01;
 /// 2e4 N·m/rad servos, 6.6 kg at the TCP, read 21 N over the 1 ms period it touched in at
 /// 3.2 mm/s: m·v/T = 21 N)...
 const TOUCH_IMPACT_SHARE: f64 = 1.0;
-/// ...and the arm's run-on into the tool's spring after the halt, its momentum against
-/// the servos and the spring, `v·k_t·√(M/(K_a + k_t))`, with the halt's overtravel through
-/// both, under this share of it (on the commanded force the loop presses by then: 25.6 mm/s
-/// on a 2e4 N/m tool, 3.7 N by the formula, overshot 5 N by 3.65 N).
+/// ...and the arm's run-on into the tool's spring after the halt ([`touch_press_per_speed`]:
+/// the arm on the servos and the spring, ringing undamped about the halted set-point) under
+/// this share of it: the press comes on top of what the force loop presses by then (with
+/// the share at 1 the 1 kHz circle's touch overshot 103–131%, at ½ 10%).
 const TOUCH_RUN_ON_SHARE: f64 = 0.5;
 /// The longest a tare waits for a tool that is not accelerating, s.
 const TARE_WAIT_MAX: f64 = 1.0;
@@ -491,12 +491,14 @@ impl ContactState {
             return ContactEvent::None;
         }
         // A reading under the tool's own inertia is no bias: the tare starts over, and takes
-        // its readings from a tool that is not accelerating. The planar line's tare, taken in
-        // the first 20 ms while its joints stepped to their speed limit, read 0.85 N along
-        // the path and 0.18 N along the normal on the 50 g tool: the press then sat 0.18 N
-        // under its 1 N for the whole run.
-        // It waits at most TARE_WAIT_MAX for a still tool (a 1 kg tool on an arm whose
-        // posture swings never sees one), then takes the readings as they come.
+        // its readings from a tool that is not accelerating. (The planar line's tare, taken
+        // in the first 20 ms while its joints stepped to their speed limit, read 0.85 N along
+        // the path and 0.18 N along the normal on the 50 g tool, and its press sat 0.18 N
+        // under 1 N for the whole run; that tare still does: the step is in the first two
+        // ticks, before the acceleration is known, and the ring after it is the tool's on its
+        // spring, which the arm's measured position does not see.) It waits at most
+        // TARE_WAIT_MAX for a still tool (a 1 kg tool on an arm whose posture swings may never
+        // be), then takes the readings as they come.
         let loud = !(self.tool_inertia <= APPROACH_INERTIA_SHARE * settings.contact_force);
         if loud && self.tare_waited < TARE_WAIT_MAX {
             self.tare_waited += period;
