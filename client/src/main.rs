@@ -123,8 +123,9 @@ enum Command {
     /// Start tactus-sim and tactusd, run a moving set-point for a while, report the latency.
     ///
     /// Passes (exit 0) when the real-time thread allocated nothing, blocked only in its
-    /// wait, every missed command is explained by a measured stall of the daemon, and the
-    /// daemon ends running without a fault; otherwise exit 6 with the reasons. The children
+    /// wait, every missed command is explained by a measured stall of the daemon or of the
+    /// host, and the daemon ends running without a fault; otherwise exit 6 with the reasons.
+    /// The children
     /// run on instance `soak-<pid>` unless `--instance` names one.
     Soak {
         /// Robot config.

@@ -10,7 +10,8 @@
 //! without the controller: its round trip is the floor (`floor_rtt_us`), and the report
 //! gives the overhead over it. `--load N` runs N CPU hogs throughout. The soak passes when
 //! the real-time thread allocated nothing, blocked only in its wait, every missed command
-//! is explained by a measured stall of the daemon (the plant's own stalls are counted
+//! is explained by a measured stall of the daemon or, in the run the timer probe watched, of
+//! the host (a probe wake-up more than a period late; the plant's own stalls are counted
 //! apart), and the daemon ends running without a fault.
 
 use crate::ctl::follow;
@@ -267,7 +268,7 @@ pub fn run(a: &SoakArgs<'_>) -> u8 {
     } else {
         None
     };
-    let mut problems = verdict(&last);
+    let mut problems = verdict(&last, host.late);
     if let Some((_, run)) = &crowded {
         problems.extend(crowd_verdict(run));
     }
@@ -356,7 +357,7 @@ fn run_stack<T>(
 /// Why the run with clients fails the soak: its own real-time problems, and any request
 /// lost, refused without a reason, applied twice, or any client that could not run.
 fn crowd_verdict(run: &CrowdRun) -> Vec<String> {
-    let mut problems: Vec<String> = verdict(&run.last).into_iter().map(|p| format!("with clients: {p}")).collect();
+    let mut problems: Vec<String> = verdict(&run.last, 0).into_iter().map(|p| format!("with clients: {p}")).collect();
     let (t, c) = (&run.crowd.tally, &run.crowd);
     if t.lost > 0 {
         problems.push(format!("with clients: {} of {} requests got no answer", t.lost, t.sent));
@@ -385,7 +386,7 @@ fn crowd_verdict(run: &CrowdRun) -> Vec<String> {
 /// Why the run with the view fails the soak: its real-time problems, a recording with a
 /// gap or none, a viewer that got nothing.
 fn view_verdict(run: &ViewRun) -> Vec<String> {
-    let mut problems: Vec<String> = verdict(&run.last).into_iter().map(|p| format!("with the view: {p}")).collect();
+    let mut problems: Vec<String> = verdict(&run.last, 0).into_iter().map(|p| format!("with the view: {p}")).collect();
     let w = &run.watchers;
     problems.extend(w.failures.iter().map(|f| format!("with the view: {f}")));
     if w.recorded_gaps > 0 {
@@ -453,8 +454,12 @@ fn crowd_json(plant: &serde_json::Value, run: &CrowdRun) -> serde_json::Value {
     with_run_figures(out, plant, last)
 }
 
-/// Why the soak fails; empty when it passes.
-fn verdict(t: &Telemetry) -> Vec<String> {
+/// Why the soak fails; empty when it passes. `host_stalls`: the timer probe's wake-ups more
+/// than a period late during the run (0 where no probe watched): a host that froze a
+/// timer-only thread at the plant's priority that long may have frozen the daemon after it
+/// woke, which its own wake-stall count does not see (a soak in CI missed one command with
+/// no wake stall of the daemon while the probe saw the host stall 2.2 ms).
+fn verdict(t: &Telemetry, host_stalls: u64) -> Vec<String> {
     let mut problems = Vec::new();
     if t.rt_allocations > 0 {
         problems.push(format!("the real-time thread allocated {} times", t.rt_allocations));
@@ -466,8 +471,11 @@ fn verdict(t: &Telemetry) -> Vec<String> {
         ));
     }
     let misses = t.late + t.missing;
-    if misses > t.rt_wake_stalls {
-        problems.push(format!("{misses} missed commands, only {} explained by stalls of the daemon", t.rt_wake_stalls));
+    if misses > t.rt_wake_stalls + host_stalls {
+        problems.push(format!(
+            "{misses} missed commands, only {} explained by stalls of the daemon and {host_stalls} of the host",
+            t.rt_wake_stalls
+        ));
     }
     if Mode::from_code(t.mode) != Some(Mode::Running) || t.fault != Fault::None.code() {
         let mode = Mode::from_code(t.mode).map_or("unknown", |m| m.name());
@@ -648,7 +656,7 @@ mod tests {
 
     #[test]
     fn a_clean_run_passes_and_each_real_time_problem_fails_it_with_its_reason() {
-        assert!(verdict(&clean()).is_empty(), "{:?}", verdict(&clean()));
+        assert!(verdict(&clean(), 0).is_empty(), "{:?}", verdict(&clean(), 0));
         type Spoil = fn(&mut Telemetry);
         let cases: [(Spoil, &str); 5] = [
             (|t| t.rt_allocations = 3, "allocated 3 times"),
@@ -673,13 +681,23 @@ mod tests {
         for (spoil, reason) in cases {
             let mut t = clean();
             spoil(&mut t);
-            let problems = verdict(&t);
+            let problems = verdict(&t, 0);
             assert!(problems.len() == 1 && problems[0].contains(reason), "{reason}: {problems:?}");
         }
-        // Misses the daemon's own measured stalls explain do not fail a soak.
+        // Misses the daemon's own measured stalls explain do not fail a soak, nor those the
+        // host's measured stalls do; one more than both does.
         let mut t = clean();
         t.late = 2;
         t.rt_wake_stalls = 5;
-        assert!(verdict(&t).is_empty());
+        assert!(verdict(&t, 0).is_empty());
+        let mut t = clean();
+        t.late = 3;
+        t.rt_wake_stalls = 1;
+        assert!(verdict(&t, 2).is_empty());
+        let problems = verdict(&t, 1);
+        assert!(
+            problems.len() == 1 && problems[0].contains("only 1 explained by stalls of the daemon and 1 of the host"),
+            "{problems:?}"
+        );
     }
 }
