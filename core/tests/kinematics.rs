@@ -281,10 +281,10 @@ fn a_fixed_links_mass_moves_with_its_joint_turned_and_shifted_into_its_frame() {
     assert!((m[(0, 0)] - want).abs() < 1e-12, "M = {}, want {want}", m[(0, 0)]);
     // At the tip 0.2 m out the TCP's inertia across the arm is M/r², along it infinite.
     let across = ws.jacobian.fixed_view::<3, 1>(0, 0).normalize();
-    let got = ws.tcp_inertia_along(&model, &m, &across);
+    let got = ws.tcp_inertia_along(&m, &across);
     assert!((got - want / 0.04).abs() < 1e-9, "across: {got} kg, want {}", want / 0.04);
     let along = ws.tcp_position().normalize();
-    assert_eq!(ws.tcp_inertia_along(&model, &m, &along), f64::INFINITY);
+    assert_eq!(ws.tcp_inertia_along(&m, &along), f64::INFINITY);
 }
 
 #[test]

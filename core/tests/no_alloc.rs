@@ -42,7 +42,7 @@ fn kinematics_and_force_hessian_allocate_nothing() {
                 std::hint::black_box(ws.angular_drift(&cfg.model, &omega, 0.01));
                 // The arm's inertia at the TCP.
                 let mass = ws.mass_matrix(&cfg.model, 0.1);
-                std::hint::black_box(ws.tcp_inertia_along(&cfg.model, &mass, &Vector3::z()));
+                std::hint::black_box(ws.tcp_inertia_along(&mass, &Vector3::z()));
                 std::hint::black_box(&ws);
             }
         });

@@ -40,6 +40,19 @@ fn engine_cell(name: &str, keys: &str, controller: &toml::Table) -> tactus_plant
         .expect("scenario")
 }
 
+/// [`engine_cell`] run at 1 kHz (the matrix's `-1k` rows) for `seconds`.
+fn engine_cell_1khz(
+    name: &str,
+    keys: &str,
+    controller: &toml::Table,
+    seconds: f64,
+) -> tactus_plant::scenario::Scenario {
+    let mut s = engine_cell(name, keys, controller);
+    s.period = 0.001;
+    s.duration = seconds;
+    s
+}
+
 /// No reflex, no faulted tick, no limit broken.
 fn assert_unfaulted(c: &tactus_plant::robustness::CellFigures) {
     assert_eq!((c.reflexes, c.fault_ticks, c.limit_violations), (0, 0, 0), "{c:?}");
@@ -93,10 +106,17 @@ fn the_models_joint_inertia_and_tcp_inertia_are_mujocos_at_every_pose() {
             let direction = if name == "planar4" { nalgebra::Vector3::new(0.6, 0.8, 0.0) } else { direction };
             let lever = ws.jacobian.fixed_rows::<3>(0).columns(0, n).transpose() * direction;
             let want = 1.0 / lever.dot(&(m.try_inverse().expect("invertible") * &lever));
-            let got = ws.tcp_inertia_along(&r.model, &ours, &direction);
+            let got = ws.tcp_inertia_along(&ours, &direction);
             // (M agrees to 1e-9 of its scale; its inverse amplifies that by its condition.)
             assert!((got - want).abs() < 1e-6 * want, "{name} pose {k}: TCP inertia ours {got} kg, MuJoCo's {want} kg");
         }
+        // The figure engine.md quotes: the arm at the circle's start pose with the engine's
+        // rotor inertia, pressing down (planar: along y).
+        let mut ws = KinematicsWorkspace::new();
+        ws.compute_pose_and_jacobian(&r.model, &q(&q0));
+        let down = if name == "planar4" { nalgebra::Vector3::y() } else { nalgebra::Vector3::z() };
+        let inertia = ws.tcp_inertia_along(&ws.mass_matrix(&r.model, 0.1), &down);
+        println!("{name} at its start pose, armature 0.1 kg·m²: {inertia:.2} kg at the TCP along the press");
     }
 }
 
@@ -253,9 +273,7 @@ fn a_sliding_tip_stays_on_the_surface_at_1_khz() {
     // At 20 ms friction 0.3 slid clean, 0.6 still bounced in the posture's fast swings
     // (0.35 N tick to tick); at 50 ms both are clean.
     for friction in ["friction = 0.3", "friction = 0.6"] {
-        let mut s = engine_cell("iiwa-circle", friction, &toml::Table::new());
-        s.period = 0.001;
-        s.duration = 25.0;
+        let s = engine_cell_1khz("iiwa-circle", friction, &toml::Table::new(), 25.0);
         let c = run_cell(&s, &format!("tool 2e4 N/m at 1 kHz, {friction}")).expect("the cell runs");
         assert_unfaulted(&c);
         assert!(c.force_step_rms_n <= 0.05, "the tip bounces: {c:?}");
@@ -270,16 +288,12 @@ fn a_touch_that_knows_its_tool_and_arm_meets_the_surface_within_a_second_at_1_kh
     // touch goes at what the arm's run-on into the spring allows (about 15 mm/s): 1 cm to
     // settled in under 1 s, every target met. Not told them (tool_stiffness 0), it keeps
     // 8 × contact_speed (3.2 mm/s): 3.4 s.
-    let mut known = engine_cell("iiwa-circle", "", &toml::Table::new());
-    known.period = 0.001;
-    known.duration = 12.0;
+    let known = engine_cell_1khz("iiwa-circle", "", &toml::Table::new(), 12.0);
     let c = run_cell(&known, "tool 2e4 N/m at 1 kHz").expect("the cell runs");
     assert_eq!(targets_missed(&c), Vec::<String>::new(), "{c:?}");
     assert!(c.descent_s.is_some_and(|d| d <= 1.0), "{c:?}");
     let unknown: toml::Table = toml::from_str("tool_stiffness = 0.0").expect("keys");
-    let mut s = engine_cell("iiwa-circle", "", &unknown);
-    s.period = 0.001;
-    s.duration = 12.0;
+    let s = engine_cell_1khz("iiwa-circle", "", &unknown, 12.0);
     let c = run_cell(&s, "tool unknown at 1 kHz").expect("the cell runs");
     assert!(c.descent_s.is_some_and(|d| d > 2.0), "as fast with the tool unknown: {c:?}");
 }
@@ -291,9 +305,7 @@ fn soft_servos_press_after_a_lost_touch_at_1_khz() {
     // than the halted set-point presses, and the dwell loses it. The search's servo lag,
     // read while the press was still on under the release force and taken back at the next
     // halt, unloaded every touch after (0.2–1.2 N for the whole run, RMS error 4.5 N).
-    let mut s = engine_cell("iiwa-circle", "servo_stiffness = 2e3", &toml::Table::new());
-    s.period = 0.001;
-    s.duration = 12.0;
+    let s = engine_cell_1khz("iiwa-circle", "servo_stiffness = 2e3", &toml::Table::new(), 12.0);
     let c = run_cell(&s, "soft servos at 1 kHz").expect("the cell runs");
     assert_unfaulted(&c);
     assert!(c.touch_to_settle_s.is_some_and(|t| t <= 3.0), "never pressed: {c:?}");

@@ -443,6 +443,11 @@ impl ContactState {
     /// Starts a tare: the next `tare_samples` readings, averaged, become the bias.
     pub fn start_tare(&mut self, settings: &ControllerSettings) {
         self.tare_waited = 0.0;
+        self.restart_tare_readings(settings);
+    }
+
+    /// The tare in progress takes all its readings anew (its wait goes on).
+    fn restart_tare_readings(&mut self, settings: &ControllerSettings) {
         self.tare_left = settings.tare_samples.max(1);
         self.tare_taken = 0;
         self.tare_sum = Vector3::zeros();
@@ -502,10 +507,7 @@ impl ContactState {
         let loud = !(self.tool_inertia <= APPROACH_INERTIA_SHARE * settings.contact_force);
         if loud && self.tare_waited < TARE_WAIT_MAX {
             self.tare_waited += period;
-            self.tare_left = settings.tare_samples.max(1);
-            self.tare_taken = 0;
-            self.tare_sum = Vector3::zeros();
-            self.tare_sum_squares = 0.0;
+            self.restart_tare_readings(settings);
             return ContactEvent::None;
         }
         self.tare_sum += raw;
@@ -934,7 +936,7 @@ impl ContactState {
             settings.contact_speed
         };
         let k_tool = self.tool_stiffness;
-        let known = k_tool > 0.0 && self.arm_inertia.is_finite() && self.arm_inertia > 0.0 && capped > 0.0;
+        let known = k_tool > 0.0 && self.arm_inertia.is_finite() && self.arm_inertia > 0.0;
         let slow = if known && servo_bound.is_finite() && servo_bound > 0.0 {
             // With the tool and the arm's inertia known, what meets the surface bounds the
             // touch: the overtravel through the servos and the tool in series...

@@ -810,7 +810,7 @@ impl ActiveController {
                 let along = axis.normalize().dot(&sp.normal);
                 let tool = settings.tool_stiffness / (along * along);
                 let tool = if tool.is_nan() { f64::INFINITY } else { tool };
-                self.contact.set_touch_dynamics(self.ws.tcp_inertia_along(model, &mass, &sp.normal), tool);
+                self.contact.set_touch_dynamics(self.ws.tcp_inertia_along(&mass, &sp.normal), tool);
             }
         }
         let command = self.contact.normal_speed(

@@ -230,9 +230,7 @@ impl KinematicsWorkspace {
         }
         out
     }
-}
 
-impl KinematicsWorkspace {
     /// The joint-space inertia `M(θ)` at the last
     /// [`compute_pose_and_jacobian`](Self::compute_pose_and_jacobian)'s pose (kg·m² between
     /// rotating joints, kg between sliding ones), with `armature` (the drives' rotors'
@@ -286,12 +284,9 @@ impl KinematicsWorkspace {
     /// moves the TCP along it; NaN where the matrix is not positive definite.
     ///
     /// Real-time safe: no allocation.
-    pub fn tcp_inertia_along(&self, model: &RobotModel, mass_matrix: &JointMatrix, direction: &Vector3<f64>) -> f64 {
-        let mut lever = JointVector::zeros();
-        let columns = &self.jacobian.data.0;
-        for (j, c) in columns.iter().enumerate().take(model.dof()) {
-            lever[j] = c[0] * direction.x + c[1] * direction.y + c[2] * direction.z;
-        }
+    pub fn tcp_inertia_along(&self, mass_matrix: &JointMatrix, direction: &Vector3<f64>) -> f64 {
+        // J_pᵀn; the Jacobian's columns beyond dof() are zero, and so is this there.
+        let lever: JointVector = self.jacobian.fixed_rows::<3>(0).transpose() * direction;
         let Some(factor) = mass_matrix.cholesky() else { return f64::NAN };
         let mobility = lever.dot(&factor.solve(&lever));
         if mobility > 0.0 {
