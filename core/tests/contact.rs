@@ -636,19 +636,61 @@ fn phantom_touch(
     height: f64,
     pulse: usize,
 ) -> (Vec<ContactEvent>, tactus_core::control::contact::NormalCommand) {
+    let (events, _, last) = phantom_touch_phases(c, s, height, pulse);
+    (events, last)
+}
+
+/// [`phantom_touch`], with the phase the machine reported after each tick.
+fn phantom_touch_phases(
+    c: &mut ContactState,
+    s: &ControllerSettings,
+    height: f64,
+    pulse: usize,
+) -> (Vec<ContactEvent>, Vec<Phase>, tactus_core::control::contact::NormalCommand) {
     let mut line = Line { height, surface: -1.0, stiffness: 1e4 };
     let mut events = Vec::new();
+    let mut phases = Vec::new();
     let mut last = None;
     for tick in 0..40 {
         let f = if tick < pulse { -N * 2.0 } else { Vector3::zeros() };
         let cmd = step(c, s, &mut line, &f, 5.0, 0.01);
         events.push(cmd.event);
+        phases.push(c.phase());
         last = Some(cmd);
         if cmd.event == ContactEvent::Lost {
             break;
         }
     }
-    (events, last.expect("ticks"))
+    (events, phases, last.expect("ticks"))
+}
+
+#[test]
+fn a_touch_read_above_the_margin_is_a_contact_only_once_its_dwell_confirms_it() {
+    let s = settings();
+    // 5 cm above the expected surface, its margin 1 cm: the tool's swing (2 N for three
+    // ticks) halts the approach and falls away in the dwell; the phase never said contact
+    // (the engine's planar line reported contact 4.6 cm above the surface for 30 ms).
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let (events, phases, _) = phantom_touch_phases(&mut c, &s, 0.05, 3);
+    assert!(events.contains(&ContactEvent::Touched), "{events:?}");
+    assert!(!phases.contains(&Phase::Contact), "{phases:?}");
+    // A reading that stays through the dwell is a surface above the margin: contact once
+    // the dwell ends, not before.
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let (events, phases, _) = phantom_touch_phases(&mut c, &s, 0.05, 40);
+    let touched = events.iter().position(|e| *e == ContactEvent::Touched).expect("touched");
+    let contact = phases.iter().position(|p| *p == Phase::Contact).expect("contact");
+    let dwell = (s.contact_dwell / 0.01).round() as usize;
+    assert!(contact >= touched + dwell, "contact at tick {contact}, touched at {touched}: {phases:?}");
+    assert_eq!(phases.last(), Some(&Phase::Contact));
+    // Within the margin a touch is a contact from the tick it is read.
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let (events, phases, _) = phantom_touch_phases(&mut c, &s, 0.005, 40);
+    let touched = events.iter().position(|e| *e == ContactEvent::Touched).expect("touched");
+    assert_eq!(phases[touched], Phase::Contact, "{phases:?}");
 }
 
 #[test]

@@ -319,11 +319,14 @@ fn a_touch_read_above_the_margin_that_falls_away_is_approached_again() {
     // the 50 g tool's swing reads 1.5 N on the sensor 4.6 cm above the surface (0.04 s in):
     // a touch, halted, that falls away in the dwell. Searched for as a lost surface at the
     // touch's speed from there, the search gave up at max_search_depth and the tool never
-    // touched in 60 s; approached again, it touches the real surface.
+    // touched in 60 s; approached again, it touches the real surface. Read above the
+    // surface's margin, that touch is no contact until its dwell confirms it: the contact is
+    // detected at the real touch (it was at 0.04 s, the swing's).
     let mut s = engine_cell("planar-line", "", &toml::Table::new());
     s.duration = 8.0;
     let c = run_cell(&s, "tool 2e4 N/m").expect("the cell runs");
-    assert!(c.detected_s.is_some_and(|t| t < 0.1), "the swing no longer reads as a touch: {c:?}");
     assert!(c.touch_s.is_some_and(|t| t < 5.0), "never touched: {c:?}");
+    let (touch, detected) = (c.touch_s.unwrap_or(f64::NAN), c.detected_s.unwrap_or(f64::NAN));
+    assert!((detected - touch).abs() < 0.1, "the contact detected at {detected} s, the touch at {touch} s: {c:?}");
     assert_unfaulted(&c);
 }

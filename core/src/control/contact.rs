@@ -38,7 +38,8 @@ wire_enum! {
     pub enum Phase {
         /// No force asked for (or not controlling): no touch-down in progress.
         Free = 0 => "free",
-        /// Moving towards the surface, not yet touching.
+        /// Moving towards the surface, not yet touching (or holding on a touch read above
+        /// the surface's margin until its dwell confirms it).
         Approach = 1 => "approach",
         /// Touching: the force law runs.
         Contact = 2 => "contact",
@@ -254,6 +255,9 @@ pub struct ContactState {
     /// the speed closes the loop on it, so the tool holds its line along the normal even
     /// while the arm swings (a velocity alone drifts with the step's curvature).
     height_ref: f64,
+    /// The touch in its dwell was read above the margin the surface is known within: not
+    /// the surface until the dwell confirms it ([`Self::phase`] says `approach` meanwhile).
+    confirming_above_margin: bool,
 }
 
 /// The normal speed a tick asks for and the stiffness it uses.
@@ -281,6 +285,7 @@ impl ContactState {
             noise: 0.0,
             tare_left: 0,
             tool_inertia: 0.0,
+            confirming_above_margin: false,
             tare_waited: 0.0,
             tare_taken: 0,
             stiffness: settings.stiffness,
@@ -357,9 +362,14 @@ impl ContactState {
         self.tool_stiffness = tool_stiffness;
     }
 
-    /// The phase.
+    /// The phase. A touch read above the surface's margin is `approach` until its dwell
+    /// confirms it (the tool's own swing reads as a touch there and falls away).
     pub fn phase(&self) -> Phase {
-        self.phase
+        if self.phase == Phase::Contact && self.confirming_above_margin {
+            Phase::Approach
+        } else {
+            self.phase
+        }
     }
 
     /// The surface's slope against the expected one as the presses found it (two tangent
@@ -475,6 +485,7 @@ impl ContactState {
         self.pending = false;
         self.touch_speed = 0.0;
         self.feed = 0.0;
+        self.confirming_above_margin = false;
         if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
             self.start_tare(settings);
         }
@@ -639,6 +650,7 @@ impl ContactState {
                 self.low_ticks = 0;
                 self.height_ref = f64::NAN;
                 self.dwell_left = settings.contact_dwell;
+                self.confirming_above_margin = self.dwell_left > 0.0 && margin.is_some_and(|m| height > m);
                 self.dwell_mid_force = f64::NAN;
                 self.dwell_mid_time = f64::NAN;
                 event = ContactEvent::Touched;
@@ -687,6 +699,7 @@ impl ContactState {
                 } else if self.dwell_left > 0.0 {
                     self.follow_height(0.0, height, k, max_speed, period)
                 } else {
+                    self.confirming_above_margin = false;
                     // Still in contact (above the release force, or the dwell would have lost
                     // it): a touch that halted just over the contact force may settle just
                     // under it, and skipping the secant there left the prior (1000 N/m on
@@ -1026,6 +1039,7 @@ impl ContactState {
     /// (a touch that was not the surface).
     fn lose_contact(&mut self, height: f64, resume: Phase) {
         self.phase = resume;
+        self.confirming_above_margin = false;
         self.lost_at = height;
         self.slope_feed = 0.0;
         self.surface_fitting = false;
