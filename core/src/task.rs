@@ -792,6 +792,11 @@ impl ControlTask {
                 }
                 let (taken, tcp) = self.take_order(order, &input);
                 outcome.order = taken;
+                if self.controlling() && self.controller.settings().tool_mass > 0.0 {
+                    // The tool's inertia is the arm's acceleration, not the set-point's.
+                    let measured = self.tcp_at(&measured_q(state));
+                    self.controller.observe_measured_tcp(measured);
+                }
                 outcome.requested = self.control(&input, &mut omega, tcp);
             }
         }
@@ -1088,4 +1093,11 @@ impl ControlTask {
             epoch: self.epoch,
         }
     }
+}
+
+/// The plant's measured joint angles, rad.
+fn measured_q(state: &PlantState) -> JointVector {
+    let mut q = JointVector::zeros();
+    q.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&state.q);
+    q
 }

@@ -313,6 +313,27 @@ fn soft_servos_press_after_a_lost_touch_at_1_khz() {
 }
 
 #[test]
+fn the_tare_reads_the_arms_acceleration_not_the_set_points() {
+    use tactus_core::control::controller::Variant;
+    use tactus_plant::scenario::Runner;
+    // The planar line starts 8 cm off its path: the set-point's joints step to their
+    // 2 rad/s limit in one tick and then move at constant rate, while the flange follows
+    // through the servos at about 20 m/s² for 30 ms. Judged by the set-point's acceleration
+    // the tare took those ticks' readings, and the 50 g tool's inertia, 0.88 N, became the
+    // sensor's bias (the press then sat 0.15–0.25 N under its 1 N for the whole run).
+    let mut s = engine_cell("planar-line", "", &toml::Table::new());
+    s.duration = 1.5;
+    let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
+    for _ in 0..s.ticks() {
+        runner.tick().expect("tick");
+    }
+    let contact = runner.task().controller().contact();
+    assert!(!contact.taring(), "the tare never ended");
+    let bias = contact.bias();
+    assert!(bias.norm() < 0.1, "the tare read the tool's inertia as a bias: {bias:?} N");
+}
+
+#[test]
 fn a_touch_read_above_the_margin_that_falls_away_is_approached_again() {
     use tactus_plant::robustness::run_cell;
     // The planar line starts 8 cm off its path with its joints at their 2 rad/s limit, and

@@ -507,12 +507,13 @@ impl ContactState {
             return ContactEvent::None;
         }
         // A reading under the tool's own inertia is no bias: the tare starts over, and takes
-        // its readings from a tool that is not accelerating. (The planar line's tare, taken
-        // in the first 20 ms while its joints stepped to their speed limit, read 0.85 N along
-        // the path and 0.18 N along the normal on the 50 g tool, and its press sat 0.18 N
-        // under 1 N for the whole run; that tare still does: the step is in the first two
-        // ticks, before the acceleration is known, and the ring after it is the tool's on its
-        // spring, which the arm's measured position does not see.) It waits at most
+        // its readings from a tool that is not accelerating: the arm's measured acceleration
+        // where the plant reports it, not the servos' set-point's. (The planar line's tare,
+        // taken in the first 20 ms while its joints stepped to their speed limit, read 0.88 N
+        // along the path and 0.15 N along the normal on the 50 g tool, and its press sat
+        // 0.15–0.25 N under 1 N for the whole run: the set-point stepped and then moved at
+        // constant rate, while the flange accelerated at about 20 m/s² for 30 ms. Judged by
+        // the measured arm, it reads [-0.05, 0.01] N.) It waits at most
         // TARE_WAIT_MAX for a still tool (a 1 kg tool on an arm whose posture swings may never
         // be), then takes the readings as they come.
         let loud = !(self.tool_inertia <= APPROACH_INERTIA_SHARE * settings.contact_force);

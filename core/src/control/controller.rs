@@ -138,6 +138,9 @@ pub struct ActiveController {
     /// The TCP's measured positions of the last two ticks, newest first, m (NaN: none since
     /// the (re)activation): the tool's acceleration for its inertia on the sensor.
     tcp_history: [Vector3<f64>; 2],
+    /// The TCP at the measured angles for the next tick, m, base frame, when the tick
+    /// linearises about the servos' set-point ([`Self::observe_measured_tcp`]).
+    measured_tcp: Option<Vector3<f64>>,
     /// The period's second-order motion the task rows took off at this tick: the step
     /// feed-forward's, for `last_omega` ([`Self::refine_step_feedforward`] redoes it for
     /// the command the tick found).
@@ -206,6 +209,7 @@ impl Controller {
             normal_speed: 0.0,
             last_omega: JointVector::zeros(),
             tcp_history: [Vector3::repeat(f64::NAN); 2],
+            measured_tcp: None,
             step_drift: StepDrift::default(),
             torque_per_normal_speed: JointVector::zeros(),
             command_history: [JointVector::zeros(); COMMAND_HISTORY],
@@ -277,6 +281,16 @@ impl ActiveController {
         if !(touching && pressing) {
             self.contact.begin(&self.base.settings, pressing, free);
         }
+    }
+
+    /// The TCP at the measured joint angles (m, base frame) for the next tick, when it
+    /// linearises about the servos' set-point: the tool's acceleration is the arm's, which
+    /// lags the set-point. The set-point's own steps at once and then moves at constant
+    /// rate: at the planar line's start (its joints stepped to their 2 rad/s limit) it
+    /// showed no acceleration after the first tick while the flange accelerated at about
+    /// 20 m/s² for 30 ms, and the tare read the 50 g tool's 0.88 N as a bias.
+    pub fn observe_measured_tcp(&mut self, tcp: Vector3<f64>) {
+        self.measured_tcp = Some(tcp);
     }
 
     /// Takes a force reading on a tick the controller does not run (idle, faulted): the
@@ -756,7 +770,7 @@ impl ActiveController {
         // The tool's inertia on the sensor: its mass times the TCP's measured acceleration
         // (the second difference of its last three positions; unknown, NaN, after a
         // (re)activation). A tare takes no reading under it.
-        let tcp_now = self.ws.tcp_position();
+        let tcp_now = self.measured_tcp.take().unwrap_or_else(|| self.ws.tcp_position());
         let [last, before] = self.tcp_history;
         self.tcp_history = [tcp_now, last];
         let accel = (tcp_now - last * 2.0 + before) / (settings.period * settings.period);
