@@ -502,7 +502,7 @@ fn with_the_tool_and_the_arms_inertia_known_the_touch_goes_as_fast_as_what_meets
         let mut c = ContactState::new(&s);
         c.begin(&s, true, false);
         c.set_arm_stiffness(k_arm, 1);
-        c.set_touch_dynamics(arm, s.tool_stiffness);
+        c.set_touch_dynamics(arm, s.tool_stiffness, s.tool_mass);
         let v = settled_touch_speed(&mut c, &s, fd, period);
         assert!(v > faster_than, "{v} m/s at {period} s");
         let press = simulated_touch_press(2e4, k_arm, arm, v, 1.5 * period);
@@ -514,7 +514,7 @@ fn with_the_tool_and_the_arms_inertia_known_the_touch_goes_as_fast_as_what_meets
         let mut c = ContactState::new(&s);
         c.begin(&s, true, false);
         c.set_arm_stiffness(k_arm, 1);
-        c.set_touch_dynamics(inertia, s.tool_stiffness);
+        c.set_touch_dynamics(inertia, s.tool_stiffness, s.tool_mass);
         let v = settled_touch_speed(&mut c, &s, fd, period);
         assert!((v - 8.0 * s.contact_speed).abs() < 1e-9, "{tool_stiffness} N/m, {inertia} kg: {v} m/s");
     }
@@ -524,7 +524,7 @@ fn with_the_tool_and_the_arms_inertia_known_the_touch_goes_as_fast_as_what_meets
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
     c.set_arm_stiffness(k_arm, 1);
-    c.set_touch_dynamics(arm, s.tool_stiffness);
+    c.set_touch_dynamics(arm, s.tool_stiffness, s.tool_mass);
     let v = settled_touch_speed(&mut c, &s, fd, period);
     assert!(((arm + 0.05) * v / period - fd).abs() < 1e-6, "the rigid tool's impact at {v} m/s");
     // A soft spring rings slower than the halt: the run-on is the overtravel, and the touch
@@ -533,10 +533,30 @@ fn with_the_tool_and_the_arms_inertia_known_the_touch_goes_as_fast_as_what_meets
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
     c.set_arm_stiffness(k_arm, 1);
-    c.set_touch_dynamics(arm, s.tool_stiffness);
+    c.set_touch_dynamics(arm, s.tool_stiffness, s.tool_mass);
     let v = settled_touch_speed(&mut c, &s, fd, 0.01);
     let servos = (2.0 * fd - s.contact_force) / (k_arm * 1.5 * 0.01);
     assert!((v - servos).abs() < 1e-9, "{v} m/s, the servos' bound {servos} m/s");
+}
+
+#[test]
+fn the_tips_impact_is_bounded_by_its_inertia_along_the_normal() {
+    // The planar line's 2e3 N/m tool: 50 g at 63° to the normal meets the surface as 0.25 kg
+    // (1e4 N/m along the normal), on an arm of 0.92 kg at the TCP on servos of 1.9e5 N/m.
+    // Its impact over the period, m·v/T, stays within Fd with the tip's inertia along the
+    // normal; with its bare mass the touch went five times faster.
+    let (fd, period, k_arm, arm) = (1.0, 0.001, 1.9e5, 0.92);
+    let s = ControllerSettings { tool_mass: 0.05, tool_stiffness: 2e3, ..settings() };
+    let speed = |tip: f64| {
+        let mut c = ContactState::new(&s);
+        c.begin(&s, true, false);
+        c.set_arm_stiffness(k_arm, 1);
+        c.set_touch_dynamics(arm, 1e4, tip);
+        settled_touch_speed(&mut c, &s, fd, period)
+    };
+    let (bare, along) = (speed(0.05), speed(0.25));
+    assert!(0.25 * along / period <= fd * (1.0 + 1e-9), "the tip's impact at {along} m/s");
+    assert!(bare > 2.0 * along, "{bare} m/s with the bare mass, {along} m/s along the normal");
 }
 
 #[test]

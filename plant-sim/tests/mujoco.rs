@@ -334,6 +334,21 @@ fn the_tare_reads_the_arms_acceleration_not_the_set_points() {
 }
 
 #[test]
+fn a_tip_at_an_angle_to_the_normal_meets_the_surface_with_more_than_its_mass() {
+    use tactus_plant::robustness::run_cell;
+    // The planar line's 2e3 N/m tool: 50 g on a spring along an axis 63° off the normal. The
+    // tip moves only along its axis, so the surface stops it as 0.05 / cos² = 0.25 kg; at the
+    // 20 mm/s its mass alone allowed (impact m·v/T within Fd = 1 N) it read 7.4 N over the
+    // period it touched in and bounced off three times.
+    let mut s = engine_cell("planar-line", "stiffness = 2e3\ncontact_damping = 0.632", &toml::Table::new());
+    s.duration = 5.0;
+    let c = run_cell(&s, "tool 2e3 N/m").expect("the cell runs");
+    assert!(c.touch_s.is_some(), "never touched: {c:?}");
+    assert!(c.peak_n <= 2.0 * c.force_n, "the tip's impact: peak {} N: {c:?}", c.peak_n);
+    assert_unfaulted(&c);
+}
+
+#[test]
 fn a_touch_read_above_the_margin_that_falls_away_is_approached_again() {
     use tactus_plant::robustness::run_cell;
     // The planar line starts 8 cm off its path with its joints at their 2 rad/s limit, and

@@ -118,8 +118,8 @@ const TOUCH_BOUND_SPEEDUP_MAX: f64 = 16.0;
 /// period it touched in at 6.4 mm/s, 21 N at 3.2 mm/s; at 10 ms and 5.4 mm/s it read 7.5 N).
 const TOUCH_IMPACT_PERIOD: f64 = 0.01;
 /// With the tool's stiffness and the arm's inertia known
-/// ([`ContactState::set_touch_dynamics`]): what meets the surface first (the tip's mass,
-/// or the arm's through a rigid tool) stops within a period, and a period-mean reading of
+/// ([`ContactState::set_touch_dynamics`]): what meets the surface first (the tip's inertia
+/// along the normal, or the arm's through a rigid tool) stops within a period, and a period-mean reading of
 /// that impact, m·v/T, stays under this share of the commanded force (a rigid tool under
 /// 2e4 N·m/rad servos, 6.6 kg at the TCP, read 21 N over the 1 ms period it touched in at
 /// 3.2 mm/s: m·v/T = 21 N)...
@@ -244,10 +244,12 @@ pub struct ContactState {
     /// takes ([`Self::set_arm_stiffness`]; `NaN`: unknown).
     arm_stiffness: f64,
     halt_periods: u32,
-    /// The arm's inertia at the TCP along the normal, kg, and the tool's stiffness along
-    /// it, N/m ([`Self::set_touch_dynamics`]; `NaN` and 0: unknown).
+    /// The arm's inertia at the TCP along the normal, kg, the tool's stiffness along it,
+    /// N/m, and its tip's inertia along it, kg ([`Self::set_touch_dynamics`]; `NaN` and 0:
+    /// unknown).
     arm_inertia: f64,
     tool_stiffness: f64,
+    tip_inertia: f64,
     /// The approach's (or search's) speed along its height reference last tick, m/s (into
     /// free space positive): the next one changes from it within the tool's acceleration.
     feed: f64,
@@ -321,6 +323,7 @@ impl ContactState {
             halt_periods: 1,
             arm_inertia: f64::NAN,
             tool_stiffness: 0.0,
+            tip_inertia: f64::NAN,
             feed: 0.0,
             height_ref: f64::NAN,
         }
@@ -357,9 +360,16 @@ impl ContactState {
     /// unknown): its spring's, `tool_stiffness`, over the square of the cosine between its
     /// axis and the normal (the tool gives only along its axis; a planar arm presses with
     /// the tool at whatever angle its posture holds it, 48° on the planar line's start).
-    pub fn set_touch_dynamics(&mut self, arm_inertia: f64, tool_stiffness: f64) {
+    /// `tip_inertia` is the tool's mass as the surface meets it along the normal, kg: its
+    /// `tool_mass` over the same cosine squared (the tip moves only along its axis, so
+    /// stopping its normal motion stops the motion along the axis that carries it; at most
+    /// the arm's inertia and the tool's). A 50 g tip at 63° to the normal (the planar line's
+    /// 2e3 N/m tool) met the table as 0.25 kg: at the 20 mm/s its mass alone allowed it read
+    /// 7.4 N over the period it touched in and bounced off three times.
+    pub fn set_touch_dynamics(&mut self, arm_inertia: f64, tool_stiffness: f64, tip_inertia: f64) {
         self.arm_inertia = arm_inertia;
         self.tool_stiffness = tool_stiffness;
+        self.tip_inertia = tip_inertia;
     }
 
     /// The phase. A touch read above the surface's margin is `approach` until its dwell
@@ -957,7 +967,7 @@ impl ContactState {
             let overtravel = rise / (self.pushed_stiffness() * halt);
             // ...what meets the surface first, stopped within the period: its impact, m·v/T
             // (the tip's mass, or the arm's through a rigid tool)...
-            let hitting = if k_tool.is_finite() { settings.tool_mass } else { self.arm_inertia + settings.tool_mass };
+            let hitting = if k_tool.is_finite() { self.tip_inertia } else { self.arm_inertia + settings.tool_mass };
             let impact = if hitting > 0.0 { TOUCH_IMPACT_SHARE * fd * period / hitting } else { f64::INFINITY };
             // ...and the arm's run-on into the tool's spring (with a rigid tool the impact
             // has taken its momentum). The run-on's model has no damping, so it never

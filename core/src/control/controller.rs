@@ -824,7 +824,10 @@ impl ActiveController {
                 let along = axis.normalize().dot(&sp.normal);
                 let tool = settings.tool_stiffness / (along * along);
                 let tool = if tool.is_nan() { f64::INFINITY } else { tool };
-                self.contact.set_touch_dynamics(self.ws.tcp_inertia_along(&mass, &sp.normal), tool);
+                let arm = self.ws.tcp_inertia_along(&mass, &sp.normal);
+                let tip = (settings.tool_mass / (along * along)).min(arm + settings.tool_mass);
+                let tip = if tip.is_nan() { arm + settings.tool_mass } else { tip };
+                self.contact.set_touch_dynamics(arm, tool, tip);
             }
         }
         let command = self.contact.normal_speed(
