@@ -27,7 +27,10 @@ from remote_trace import Stream  # noqa: E402
 def config(args):
     c = {
         "mode": "client",
-        "connect": {"endpoints": [args.endpoint], "timeout_ms": 3000, "exit_on_failure": True},
+        # 10 s: a read with the cell's link just cut once took over 3 s to reach the room's own
+        # router (CI of 2026-12-21, "Unable to connect ... Timeout!"); a rogue certificate is
+        # refused whatever the wait.
+        "connect": {"endpoints": [args.endpoint], "timeout_ms": 10000, "exit_on_failure": True},
         "scouting": {"multicast": {"enabled": False}},
         "transport": {
             "link": {
