@@ -794,7 +794,7 @@ impl ControlTask {
                 outcome.order = taken;
                 if self.controlling() && self.controller.settings().tool_mass > 0.0 {
                     // The tool's inertia is the arm's acceleration, not the set-point's.
-                    let measured = self.tcp_at(&measured_q(state));
+                    let measured = self.tcp_at(&JointVector::from_column_slice(&state.q));
                     self.controller.observe_measured_tcp(measured);
                 }
                 outcome.requested = self.control(&input, &mut omega, tcp);
@@ -1093,11 +1093,4 @@ impl ControlTask {
             epoch: self.epoch,
         }
     }
-}
-
-/// The plant's measured joint angles, rad.
-fn measured_q(state: &PlantState) -> JointVector {
-    let mut q = JointVector::zeros();
-    q.as_mut_slice()[..MAX_JOINTS].copy_from_slice(&state.q);
-    q
 }

@@ -825,8 +825,9 @@ impl ActiveController {
                 let tool = settings.tool_stiffness / (along * along);
                 let tool = if tool.is_nan() { f64::INFINITY } else { tool };
                 let arm = self.ws.tcp_inertia_along(&mass, &sp.normal);
+                // f64::min takes the cap where the axis lies in the surface (m/0) or is
+                // undefined (NaN).
                 let tip = (settings.tool_mass / (along * along)).min(arm + settings.tool_mass);
-                let tip = if tip.is_nan() { arm + settings.tool_mass } else { tip };
                 self.contact.set_touch_dynamics(arm, tool, tip);
             }
         }
