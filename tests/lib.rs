@@ -40,16 +40,21 @@ fn builds() -> &'static (PathBuf, PathBuf) {
         };
         let release = root().join("target/release");
         let faulty = release.join("fault-injection");
+        // Both builds name the same packages, so cargo unifies the same features of their
+        // dependencies and the second rebuilds only the workspace's own crates (with the
+        // client, bridge and FRI packages in the second alone, serde_json, syn and toml
+        // took other features and cargo rebuilt nearly everything again: 9 min on CI).
+        let packages = ["-p", "tactus-client", "-p", "tactus-bridge", "-p", "tactus-fri"];
         // The fault-injection builds first, copied aside; then the shipped ones, which
         // cargo puts back in target/release (both stay cached, so later runs only copy).
-        build(&["--features", "tactus-daemon/fault-injection,tactus-plant/fault-injection"]);
+        build(&[&packages[..], &["--features", "tactus-daemon/fault-injection,tactus-plant/fault-injection"]].concat());
         std::fs::create_dir_all(&faulty).expect("create the fault-injection directory");
         for name in ["tactusd", "tactus-sim"] {
             let tmp = faulty.join(format!(".{name}.{}.tmp", std::process::id()));
             std::fs::copy(release.join(name), &tmp).expect("copy a fault-injection binary");
             std::fs::rename(&tmp, faulty.join(name)).expect("place a fault-injection binary");
         }
-        build(&["-p", "tactus-client", "-p", "tactus-bridge", "-p", "tactus-fri"]);
+        build(&packages);
         (release, faulty)
     })
 }
