@@ -955,6 +955,7 @@ impl ControlTask {
             self.apply(TaskEvent::Reflex(why));
             return self.retreat_tick(input, omega, 0.0);
         }
+        // A first halt only: at a halt again (after a bounce) the lag is the bounce's.
         if self.controller.contact_event() == ContactEvent::Halted {
             if let Some(lag) = self.servo_lag {
                 self.controller.take_back_servo_lag(&lag, &mut out.omega);

@@ -739,3 +739,43 @@ fn a_touch_that_falls_away_above_the_margin_is_approached_again_and_within_it_se
     assert!(!c.feels_nothing());
     assert!((lost.speed + s.contact_speed).abs() < 1e-12, "{lost:?}");
 }
+
+/// The events of 30 ticks at `height` (m above the expected surface, margin 1 cm) with a
+/// one-tick reading of 2 N at ticks 2 and 12 and nothing between: a tool bouncing on what
+/// it touched.
+fn bounce_events(c: &mut ContactState, s: &ControllerSettings, height: f64) -> Vec<ContactEvent> {
+    let mut line = Line { height, surface: -1.0, stiffness: 1e4 };
+    (0..30)
+        .map(|tick| {
+            let f = if tick == 2 || tick == 12 { -N * 2.0 } else { Vector3::zeros() };
+            step(c, s, &mut line, &f, 5.0, 0.01).event
+        })
+        .collect()
+}
+
+/// The halts among `events`, first or again.
+fn halts(events: &[ContactEvent]) -> Vec<ContactEvent> {
+    events.iter().copied().filter(|e| matches!(e, ContactEvent::Halted | ContactEvent::HaltedAgain)).collect()
+}
+
+#[test]
+fn a_halt_after_one_that_fell_away_within_the_margin_is_a_halt_again() {
+    let s = settings();
+    // Within the margin: the first reading halts (its servo lag is the free approach's, and
+    // the caller takes it back); it falls away, the approach goes on, and the next reading
+    // is the tool back on the surface it bounced off: HaltedAgain, its lag the bounce's.
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let events = bounce_events(&mut c, &s, 0.005);
+    assert_eq!(halts(&events), [ContactEvent::Halted, ContactEvent::HaltedAgain], "{events:?}");
+    // A new set-point's approach starts over: its first halt is a halt.
+    c.begin(&s, true, false);
+    let events = bounce_events(&mut c, &s, 0.005);
+    assert_eq!(events.iter().find(|e| **e != ContactEvent::None), Some(&ContactEvent::Halted), "{events:?}");
+    // Above the margin a reading that falls away was not the surface (the tool's swing):
+    // the next halt is a first one, and its lag is taken back.
+    let mut c = ContactState::new(&s);
+    c.begin(&s, true, false);
+    let events = bounce_events(&mut c, &s, 0.05);
+    assert_eq!(halts(&events), [ContactEvent::Halted, ContactEvent::Halted], "{events:?}");
+}

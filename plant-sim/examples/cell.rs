@@ -52,7 +52,7 @@ fn main() {
             if in_window || near_touch {
                 let c = runner.task().controller().contact();
                 println!(
-                    "{:.3} {} {} d{} true {:.3} meas {:.3} bias {:.3?} off {:.2e} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.5} {} ω {:.3?} θ {:.4?} τ {:.2?}",
+                    "{:.3} {} {} d{} true {:.3} meas {:.3} bias {:.3?} off {:.2e} K̂ {:.3e} slope {:?} v_n {:.2e} tcp_n {:.8} ctl_n {:.8} lag {:.2e} r_n {:.2e} {} ω {:.3?} θ {:.4?} τ {:.2?}",
                     x.t,
                     c.phase().name(),
                     x.mode.name(),
@@ -65,6 +65,16 @@ fn main() {
                     c.surface_slope(),
                     runner.task().controller().problem().task_rate[if s.robot.task.has_orientation() { 2 } else { 1 }],
                     x.tcp.z.max(x.tcp.y),
+                    {
+                        let c = runner.task().controller().kinematics().tcp_position();
+                        c.z.max(c.y)
+                    },
+                    (runner.plant().q_commanded() - x.q).amax(),
+                    {
+                        let p = runner.task().controller().problem();
+                        let r = p.task_jacobian * x.omega - p.task_rate;
+                        r[if s.robot.task.has_orientation() { 2 } else { 1 }]
+                    },
                     x.status.name(),
                     x.omega.as_slice(),
                     x.q.as_slice(),

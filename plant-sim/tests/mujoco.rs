@@ -313,6 +313,21 @@ fn soft_servos_press_after_a_lost_touch_at_1_khz() {
 }
 
 #[test]
+fn a_rigid_tool_that_bounces_off_the_table_at_1_khz_settles_on_it() {
+    use tactus_plant::robustness::run_cell;
+    // The rigid tool meets the table with the arm's momentum and springs back off it. The
+    // first halt took the free approach's servo lag back; every halt after took back the
+    // bounce's (the set-point had run on 5–11 µm while the arm sprang back) and lifted the
+    // set-point off the table again: one-tick readings of 1.3–6.9 N every five to nine
+    // ticks for 50 s, never a confirmed touch.
+    let s = engine_cell_1khz("iiwa-circle", "rigid = true", &toml::Table::new(), 16.0);
+    let c = run_cell(&s, "rigid tool at 1 kHz").expect("the cell runs");
+    assert_unfaulted(&c);
+    assert!(c.detected_s.is_some(), "the touch was never confirmed: {c:?}");
+    assert!(c.touch_to_settle_s.is_some(), "never settled: {c:?}");
+}
+
+#[test]
 fn the_tare_reads_the_arms_acceleration_not_the_set_points() {
     use tactus_core::control::controller::Variant;
     use tactus_plant::scenario::Runner;

@@ -59,6 +59,13 @@ pub enum ContactEvent {
     /// one confirms the touch). The caller may take the servos' lag back now
     /// ([`ContactState::shift_height_reference`]).
     Halted,
+    /// The approach stopped again on a reading after a halt's reading fell away within the
+    /// surface's margin: the tool bounced off the surface, which is here. The servos' lag
+    /// now is the bounce's (the set-point ran on while the arm sprang back), not the free
+    /// approach's, and is not to be taken back: taken back, it lifted the set-point off the
+    /// surface at every halt (a rigid tool on MuJoCo's table at 1 kHz rattled on it for 50 s,
+    /// 1.3–6.9 N for one tick in five to nine, and never confirmed the touch).
+    HaltedAgain,
     /// Contact was lost this tick (the search begins).
     Lost,
     /// No surface within `max_search_depth`: hold.
@@ -260,6 +267,9 @@ pub struct ContactState {
     /// The touch in its dwell was read above the margin the surface is known within: not
     /// the surface until the dwell confirms it ([`Self::phase`] says `approach` meanwhile).
     confirming_above_margin: bool,
+    /// A halt's reading fell away within the surface's margin since the approach (or the
+    /// search) began: the next halt is [`ContactEvent::HaltedAgain`].
+    halt_fell_away: bool,
 }
 
 /// The normal speed a tick asks for and the stiffness it uses.
@@ -288,6 +298,7 @@ impl ContactState {
             tare_left: 0,
             tool_inertia: 0.0,
             confirming_above_margin: false,
+            halt_fell_away: false,
             tare_waited: 0.0,
             tare_taken: 0,
             stiffness: settings.stiffness,
@@ -496,6 +507,7 @@ impl ContactState {
         self.touch_speed = 0.0;
         self.feed = 0.0;
         self.confirming_above_margin = false;
+        self.halt_fell_away = false;
         if pressing && in_free_space && settings.touch_down == TouchDown::Guarded {
             self.start_tare(settings);
         }
@@ -649,13 +661,14 @@ impl ContactState {
             Phase::Approach | Phase::Lost if felt && !self.pending => {
                 self.pending = self.tare_left == 0;
                 if self.pending {
-                    event = ContactEvent::Halted;
+                    event = if self.halt_fell_away { ContactEvent::HaltedAgain } else { ContactEvent::Halted };
                 }
                 self.follow_height(0.0, height, k, max_speed, period)
             }
             // No touch is believed while a tare is still taking its readings.
             Phase::Approach | Phase::Lost if felt && self.tare_left == 0 => {
                 self.pending = false;
+                self.halt_fell_away = false;
                 self.phase = Phase::Contact;
                 self.surface_fitting = false;
                 self.low_ticks = 0;
@@ -729,6 +742,7 @@ impl ContactState {
                 }
             }
             Phase::Approach => {
+                self.halt_fell_away |= self.pending && margin.is_none_or(|m| height <= m);
                 self.pending = false;
                 let limit = margin.unwrap_or(0.0) + settings.max_search_depth;
                 let accel = Self::approach_acceleration(settings, threshold);
@@ -799,6 +813,7 @@ impl ContactState {
                 }
             }
             Phase::Lost => {
+                self.halt_fell_away |= self.pending;
                 self.pending = false;
                 if height < self.lost_at - settings.max_search_depth {
                     event = ContactEvent::Vanished;
@@ -1051,6 +1066,7 @@ impl ContactState {
     fn lose_contact(&mut self, height: f64, resume: Phase) {
         self.phase = resume;
         self.confirming_above_margin = false;
+        self.halt_fell_away = false;
         self.lost_at = height;
         self.slope_feed = 0.0;
         self.surface_fitting = false;
