@@ -412,17 +412,19 @@ fn a_reload_takes_effect_on_the_next_tick_without_dropping_the_set_point() {
     r.press();
     let before = r.tick(&state(1, 1)).expect("answer");
     let fastest = before.omega.iter().fold(0.0f64, |m, w| m.max(w.abs()));
-    assert!(fastest > 0.06, "moving fast enough to see a tighter limit: {fastest}");
+    assert!(fastest > 0.01, "moving fast enough to see a tighter limit: {fastest}");
+    // Half the fastest joint's rate: a limit the next command must be cut to.
+    let tighter = 0.5 * fastest;
     let mut limits = *r.task.controller().limits();
     for i in 0..7 {
-        limits.velocity_min[i] = -0.03;
-        limits.velocity_max[i] = 0.03;
+        limits.velocity_min[i] = -tighter;
+        limits.velocity_max[i] = tighter;
     }
     let settings = *r.task.controller().settings();
     r.task.retune(settings, limits, 1);
     let after = r.tick(&state(2, 1)).expect("answer");
     assert_eq!(after.mode, Mode::Running.code(), "the set-point carries on");
-    assert!(after.omega.iter().all(|w| w.abs() <= 0.03 + 1e-9), "new rate limit: {:?}", after.omega);
+    assert!(after.omega.iter().all(|w| w.abs() <= tighter + 1e-9), "new rate limit {tighter}: {:?}", after.omega);
     assert_eq!(r.task.status().config_generation, 1);
 }
 

@@ -177,13 +177,13 @@ mod tests {
         let (path, _) = shipped();
         let running = DaemonConfig::load(&path).expect("loads");
         let file =
-            edited("tunable", |t| t.replace("mu = 0.05 ", "mu = 0.1  ").replace("velocity = 2.0 ", "velocity = 1.5 "));
+            edited("tunable", |t| t.replace("mu = 0.1 ", "mu = 0.2 ").replace("velocity = 2.0 ", "velocity = 1.5 "));
         let result = running.reload(&file);
         let _ = std::fs::remove_file(&file);
         let (new, changes) = result.expect("a tunable change is accepted");
-        assert_eq!(new.settings.mu, 0.1);
+        assert_eq!(new.settings.mu, 0.2);
         assert_eq!(new.robot.limits.velocity_max[0], 1.5);
-        assert_eq!(changes, vec!["controller.mu: 0.05 → 0.1".to_owned(), "limits.velocity: 2.0 → 1.5".to_owned()]);
+        assert_eq!(changes, vec!["controller.mu: 0.1 → 0.2".to_owned(), "limits.velocity: 2.0 → 1.5".to_owned()]);
     }
 
     #[test]
@@ -194,7 +194,7 @@ mod tests {
             ("period", "period = 0.01 ", "period = 0.001", "controller.period is fixed"),
             ("daemon", "priority = 80 ", "priority = 60 ", "[daemon] is fixed"),
             ("task", "task = \"spatial\"", "task = \"planar\" ", "[robot]"),
-            ("invalid", "mu = 0.05 ", "mu = -1.0 ", "controller.mu"),
+            ("invalid", "mu = 0.1 ", "mu = -1.0 ", "controller.mu"),
             ("tip", "tip_link = \"iiwa7_tool\"", "tip_link = \"iiwa7_link_7\"", "[robot]"),
         ] {
             let file = edited(tag, |t| {
