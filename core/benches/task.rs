@@ -26,6 +26,12 @@ fn bench(c: &mut Criterion) {
     let robot = RobotConfig::load(&path).expect("shipped config");
     let settings = ControllerSettings::load(&path).expect("settings");
     let n = robot.model.dof();
+    // The same task told its tool's mass: it takes the TCP at the measured angles every
+    // controlling tick too (one forward kinematics more, for the tare's inertia check). Its
+    // own 100 ticks warm it up, so its state differs a little from the first's.
+    let mut with_tool =
+        ControlTask::new(&robot, ControllerSettings { tool_mass: 0.05, ..settings }, TaskSettings::default(), 1)
+            .expect("task with the tool's mass");
     let mut task = ControlTask::new(&robot, settings, TaskSettings::default(), 1).expect("task");
     let mut q = JointVector::zeros();
     q.rows_mut(0, n).copy_from_slice(&[-0.118, 0.736, -0.004, -1.574, 0.004, 0.831, -0.909]);
@@ -42,11 +48,19 @@ fn bench(c: &mut Criterion) {
         }
     };
     // 100 closed-loop ticks (1 s): warm-started, pressing on the table.
+    let start = q;
     for seq in 1..=100 {
         let s = state(&q, n, seq, force_at(&mut ws, &q));
         let cmd = task.process(&s, Some(&order), s.stamp_ns).command.expect("answered");
         q += JointVector::from_column_slice(&cmd.omega) * 0.01;
     }
+    let mut q_tool = start;
+    for seq in 1..=100 {
+        let s = state(&q_tool, n, seq, force_at(&mut ws, &q_tool));
+        let cmd = with_tool.process(&s, Some(&order), s.stamp_ns).command.expect("answered");
+        q_tool += JointVector::from_column_slice(&cmd.omega) * 0.01;
+    }
+    let next_tool = state(&q_tool, n, 101, force_at(&mut ws, &q_tool));
     let next = state(&q, n, 101, force_at(&mut ws, &q));
     let input =
         TickInput { time: next.sim_time, q, force: Vector3::new(next.wrench[0], next.wrench[1], next.wrench[2]) };
@@ -54,6 +68,13 @@ fn bench(c: &mut Criterion) {
         b.iter_batched_ref(
             || task.clone(),
             |t| black_box(t.process(black_box(&next), Some(&order), next.stamp_ns)),
+            BatchSize::SmallInput,
+        )
+    });
+    c.bench_function("iiwa7 task process, the tool's mass known (whole tick)", |b| {
+        b.iter_batched_ref(
+            || with_tool.clone(),
+            |t| black_box(t.process(black_box(&next_tool), Some(&order), next_tool.stamp_ns)),
             BatchSize::SmallInput,
         )
     });

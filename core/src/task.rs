@@ -793,8 +793,12 @@ impl ControlTask {
                 let (taken, tcp) = self.take_order(order, &input);
                 outcome.order = taken;
                 if self.controlling() && self.controller.settings().tool_mass > 0.0 {
-                    // The tool's inertia is the arm's acceleration, not the set-point's.
-                    let measured = self.tcp_at(&JointVector::from_column_slice(&state.q));
+                    // The tool's inertia is the arm's acceleration, not the set-point's: the
+                    // forward kinematics alone, nothing here needs the Jacobian.
+                    let measured = KinematicsWorkspace::tcp_position_at(
+                        self.controller.model(),
+                        &JointVector::from_column_slice(&state.q),
+                    );
                     self.controller.observe_measured_tcp(measured);
                 }
                 outcome.requested = self.control(&input, &mut omega, tcp);
