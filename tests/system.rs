@@ -166,8 +166,15 @@ fn real_time_at_100_hz_misses_nothing_holds_the_force_and_takes_a_new_target_smo
     // 1,000 in 10 s; when the host stops it, it skips periods rather than burst.
     assert_eq!(d("seq") + d("skipped_states"), d("state_seq"), "answered + skipped = published: {st}");
     assert!(d("state_seq") >= 500, "states published in 10 s: {st}");
-    // At 100 Hz every wait really sleeps, and nothing else does.
-    assert!(d("rt_voluntary_switches") <= d("rt_waits"), "tactus-rt blocked outside its wait: {st}");
+    // At 100 Hz every wait really sleeps, and nothing else does: the loop's totals (since
+    // it began) have no switch more than waits. Not the window's differences: the daemon
+    // reads the switches before the waits, so a snapshot may count a wait begun and not
+    // yet slept in, and a window starting there reads one switch over (CI, 2026-12-22:
+    // 2218 of each at the end, the window one switch over).
+    for snapshot in [&window_start, &st] {
+        let (switches, waits) = (u(snapshot, "rt_voluntary_switches"), u(snapshot, "rt_waits"));
+        assert!(switches <= waits, "tactus-rt blocked outside its wait: {snapshot}");
+    }
     assert!(d("rt_voluntary_switches") >= d("seq") / 2, "the loop sleeps in its wait between ticks: {st}");
     // The shipped config rehearses each tick 1 ms before its state is due (a twin of the
     // task, `[daemon] rehearse_us`): that many rehearsals, inside the same count of waits
