@@ -256,10 +256,15 @@ fn the_iiwa_circle_on_the_engine_meets_every_target_of_the_matrix() {
     // The base cell: a 50 g tool on 2e4 N/m, friction 0.3, servos of 2e4 N·m/rad. With the
     // limit avoidance's push linear in the depth, the posture swing stopped at the band's
     // edge pressed the tool 1.66 N over 5 N; the touch-down took 3.4 s from 1 cm at 8 ×
-    // contact_speed.
-    let s = engine_cell("iiwa-circle", "", &toml::Table::new());
-    let c = run_cell(&s, "tool 2e4 N/m").expect("the cell runs");
-    assert_eq!(targets_missed(&c), Vec::<String>::new(), "{c:?}");
+    // contact_speed. That was at μ = 0.05, where the self-motion runs twice as fast as at
+    // the config's 0.1 (at 0.1 the linear push meets the targets too): the cell runs at
+    // both, so the push's shape is judged on the faster swing.
+    for keys in ["", "mu = 0.05"] {
+        let set: toml::Table = toml::from_str(keys).expect("keys");
+        let s = engine_cell("iiwa-circle", "", &set);
+        let c = run_cell(&s, "tool 2e4 N/m").expect("the cell runs");
+        assert_eq!(targets_missed(&c), Vec::<String>::new(), "{keys}: {c:?}");
+    }
 }
 
 #[test]
