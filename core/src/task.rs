@@ -959,9 +959,10 @@ impl ControlTask {
             self.apply(TaskEvent::Reflex(why));
             return self.retreat_tick(input, omega, 0.0);
         }
-        // A first halt only: at a halt again (after a bounce) the lag is the bounce's.
+        // Taken back once: a lag read in free motion belongs to the halt it precedes (read
+        // again only while the contact machine feels nothing).
         if self.controller.contact_event() == ContactEvent::Halted {
-            if let Some(lag) = self.servo_lag {
+            if let Some(lag) = self.servo_lag.take() {
                 self.controller.take_back_servo_lag(&lag, &mut out.omega);
             }
         }

@@ -740,42 +740,45 @@ fn a_touch_that_falls_away_above_the_margin_is_approached_again_and_within_it_se
     assert!((lost.speed + s.contact_speed).abs() < 1e-12, "{lost:?}");
 }
 
-/// The events of 30 ticks at `height` (m above the expected surface, margin 1 cm) with a
-/// one-tick reading of 2 N at ticks 2 and 12 and nothing between: a tool bouncing on what
-/// it touched.
-fn bounce_events(c: &mut ContactState, s: &ControllerSettings, height: f64) -> Vec<ContactEvent> {
+/// Whether the machine felt nothing (a servo lag read then is the free motion's) at each
+/// of 30 ticks at `height` (m above the expected surface, margin 1 cm) with a one-tick
+/// reading of 2 N at ticks 2 and 12 and nothing between (a tool bouncing on what it
+/// touched), and the ticks that halted.
+fn bounce(c: &mut ContactState, s: &ControllerSettings, height: f64) -> (Vec<bool>, Vec<usize>) {
     let mut line = Line { height, surface: -1.0, stiffness: 1e4 };
-    (0..30)
-        .map(|tick| {
-            let f = if tick == 2 || tick == 12 { -N * 2.0 } else { Vector3::zeros() };
-            step(c, s, &mut line, &f, 5.0, 0.01).event
-        })
-        .collect()
-}
-
-/// The halts among `events`, first or again.
-fn halts(events: &[ContactEvent]) -> Vec<ContactEvent> {
-    events.iter().copied().filter(|e| matches!(e, ContactEvent::Halted | ContactEvent::HaltedAgain)).collect()
+    let mut free = Vec::new();
+    let mut halts = Vec::new();
+    for tick in 0..30 {
+        let f = if tick == 2 || tick == 12 { -N * 2.0 } else { Vector3::zeros() };
+        if step(c, s, &mut line, &f, 5.0, 0.01).event == ContactEvent::Halted {
+            halts.push(tick);
+        }
+        free.push(c.feels_nothing());
+    }
+    (free, halts)
 }
 
 #[test]
-fn a_halt_after_one_that_fell_away_within_the_margin_is_a_halt_again() {
+fn after_a_halt_that_fell_away_within_the_margin_no_servo_lag_is_the_free_motions() {
     let s = settings();
-    // Within the margin: the first reading halts (its servo lag is the free approach's, and
-    // the caller takes it back); it falls away, the approach goes on, and the next reading
-    // is the tool back on the surface it bounced off: HaltedAgain, its lag the bounce's.
+    // Within the margin: the first reading halts (the lag read before it is the free
+    // approach's, and the caller takes it back); it falls away, the approach goes on, and
+    // the tool is bouncing on the surface it touched: from the halt on, nothing read is
+    // the free motion's lag, up to the next halt.
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
-    let events = bounce_events(&mut c, &s, 0.005);
-    assert_eq!(halts(&events), [ContactEvent::Halted, ContactEvent::HaltedAgain], "{events:?}");
-    // A new set-point's approach starts over: its first halt is a halt.
+    let (free, halts) = bounce(&mut c, &s, 0.005);
+    assert_eq!(halts, [2, 12], "{free:?}");
+    assert!(free[..2].iter().all(|f| *f), "free before the first halt: {free:?}");
+    assert!(free[2..13].iter().all(|f| !*f), "the bounce read as free motion: {free:?}");
+    // A new set-point's approach starts over.
     c.begin(&s, true, false);
-    let events = bounce_events(&mut c, &s, 0.005);
-    assert_eq!(events.iter().find(|e| **e != ContactEvent::None), Some(&ContactEvent::Halted), "{events:?}");
+    assert!(c.feels_nothing());
     // Above the margin a reading that falls away was not the surface (the tool's swing):
-    // the next halt is a first one, and its lag is taken back.
+    // the approach after it is free motion again.
     let mut c = ContactState::new(&s);
     c.begin(&s, true, false);
-    let events = bounce_events(&mut c, &s, 0.05);
-    assert_eq!(halts(&events), [ContactEvent::Halted, ContactEvent::Halted], "{events:?}");
+    let (free, halts) = bounce(&mut c, &s, 0.05);
+    assert_eq!(halts, [2, 12], "{free:?}");
+    assert!(free[4..12].iter().all(|f| *f), "the approach after a swing's reading: {free:?}");
 }

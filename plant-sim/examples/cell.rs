@@ -33,6 +33,8 @@ fn main() {
     let mut runner = Runner::new(&s, Variant::Rnn).expect("runner");
     let mut touched: Option<usize> = None;
     let fd = s.setpoint.force.peak();
+    // The task row along the normal (z of the spatial task's position rows, y of the planar).
+    let normal_row = if s.robot.task.has_orientation() { 2 } else { 1 };
     // (time, error, |ω| commanded) of every tick from AFTER_TOUCH after the first true contact.
     let mut settled: Vec<(f64, f64, f64)> = Vec::new();
     for k in 0..s.ticks() {
@@ -63,7 +65,7 @@ fn main() {
                     x.true_pos_err,
                     c.stiffness(),
                     c.surface_slope(),
-                    runner.task().controller().problem().task_rate[if s.robot.task.has_orientation() { 2 } else { 1 }],
+                    runner.task().controller().problem().task_rate[normal_row],
                     x.tcp.z.max(x.tcp.y),
                     {
                         let c = runner.task().controller().kinematics().tcp_position();
@@ -73,7 +75,7 @@ fn main() {
                     {
                         let p = runner.task().controller().problem();
                         let r = p.task_jacobian * x.omega - p.task_rate;
-                        r[if s.robot.task.has_orientation() { 2 } else { 1 }]
+                        r[normal_row]
                     },
                     x.status.name(),
                     x.omega.as_slice(),

@@ -59,13 +59,6 @@ pub enum ContactEvent {
     /// one confirms the touch). The caller may take the servos' lag back now
     /// ([`ContactState::shift_height_reference`]).
     Halted,
-    /// The approach stopped again on a reading after a halt's reading fell away within the
-    /// surface's margin: the tool bounced off the surface, which is here. The servos' lag
-    /// now is the bounce's (the set-point ran on while the arm sprang back), not the free
-    /// approach's, and is not to be taken back: taken back, it lifted the set-point off the
-    /// surface at every halt (a rigid tool on MuJoCo's table at 1 kHz rattled on it for 50 s,
-    /// 1.3–6.9 N for one tick in five to nine, and never confirmed the touch).
-    HaltedAgain,
     /// Contact was lost this tick (the search begins).
     Lost,
     /// No surface within `max_search_depth`: hold.
@@ -268,7 +261,8 @@ pub struct ContactState {
     /// the surface until the dwell confirms it ([`Self::phase`] says `approach` meanwhile).
     confirming_above_margin: bool,
     /// A halt's reading fell away within the surface's margin since the approach (or the
-    /// search) began: the next halt is [`ContactEvent::HaltedAgain`].
+    /// search) began: the tool bounced off the surface, and [`Self::feels_nothing`] is
+    /// false until the touch is confirmed or lost.
     halt_fell_away: bool,
 }
 
@@ -425,8 +419,17 @@ impl ContactState {
     /// (2e3 N·m/rad) held the first touch's 1.2 N down to 0.25 N (the arm's momentum had
     /// read more than the set-point presses), lost it, searched, and took 78 µm of
     /// set-point back at every halt after, for the whole 60 s (0.2–1.2 N, never 5 N).
+    ///
+    /// Nor after a halt's reading fell away within the surface's margin: the tool bounced
+    /// off the surface, and the lag then is the bounce's (the set-point ran on while the
+    /// arm sprang back). Taken back at the next halt, it lifted the set-point off the
+    /// surface every time: a rigid tool on MuJoCo's table at 1 kHz rattled on it for 50 s,
+    /// 1.3–6.9 N for one tick in five to nine, and never confirmed the touch.
     pub fn feels_nothing(&self) -> bool {
-        matches!(self.phase, Phase::Free | Phase::Approach) && !self.pending && self.secant_force.is_nan()
+        matches!(self.phase, Phase::Free | Phase::Approach)
+            && !self.pending
+            && self.secant_force.is_nan()
+            && !self.halt_fell_away
     }
 
     /// Between the first reading over the contact force and the end of the dwell.
@@ -661,7 +664,7 @@ impl ContactState {
             Phase::Approach | Phase::Lost if felt && !self.pending => {
                 self.pending = self.tare_left == 0;
                 if self.pending {
-                    event = if self.halt_fell_away { ContactEvent::HaltedAgain } else { ContactEvent::Halted };
+                    event = ContactEvent::Halted;
                 }
                 self.follow_height(0.0, height, k, max_speed, period)
             }
